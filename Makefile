@@ -1,0 +1,35 @@
+# invqp — `make demo` and `make test` are the two entry points (see README.md).
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: demo test lint typecheck unit bench clean
+
+# The virtual environment with everything installed (all extras, test tools included).
+# Up to date while pyproject.toml is unchanged.
+$(VENV): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[all]'
+	touch $(VENV)
+
+demo: $(VENV)
+	$(BIN)/invqp compare scenes/paper_lwr4.toml --out results/paper_lwr4
+
+lint: $(VENV)
+	$(BIN)/ruff check invqp tests benchmarks examples
+	$(BIN)/ruff format --check invqp tests benchmarks examples
+
+typecheck: $(VENV)
+	$(BIN)/mypy invqp
+
+unit: $(VENV)
+	$(BIN)/pytest
+
+test: lint typecheck unit
+
+bench: $(VENV)
+	$(BIN)/python benchmarks/cycle.py --json
+
+clean:
+	rm -rf $(VENV) results .mypy_cache .pytest_cache .ruff_cache

@@ -1,0 +1,51 @@
+"""Exceptions raised by invqp. Each carries the data that explains it."""
+
+from __future__ import annotations
+
+
+class InvqpError(Exception):
+    """Base class of every invqp error."""
+
+
+class InvalidInput(InvqpError, ValueError):
+    """A value given by the user is impossible (wrong shape, sign, name...).
+
+    Attributes:
+        what: name of the offending argument or key.
+        value: the value received.
+        expected: a description of what was expected.
+    """
+
+    def __init__(self, what: str, value: object, expected: str) -> None:
+        self.what = what
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{what}: {expected}, got {value!r}")
+
+
+class UnknownName(InvqpError, KeyError):
+    """A name (frame, joint, backend, body...) that does not exist.
+
+    Attributes:
+        kind: what kind of name ("frame", "backend", ...).
+        name: the name asked for.
+        valid: the names that exist.
+    """
+
+    def __init__(self, kind: str, name: str, valid: list[str] | tuple[str, ...]) -> None:
+        self.kind = kind
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid names: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError quotes its message otherwise
+        return str(self.args[0])
+
+
+class BackendUnavailable(InvqpError, RuntimeError):
+    """A QP backend is known but its library does not import here."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        self.name = name
+        self.reason = reason
+        super().__init__(f"QP backend {name!r} is not available: {reason}")
