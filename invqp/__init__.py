@@ -1,0 +1,89 @@
+"""invqp: plain and augmented invariance control for torque-controlled robot arms.
+
+The supervisor core (model, constraints, invariance functions, QP, controllers,
+supervisor) depends on Pinocchio, Coal and the QP solvers only; MuJoCo is imported by
+`invqp.sim` alone.
+"""
+
+from invqp.constraints import (
+    ApproachSpeedConstraint,
+    CartesianSpeedLimit,
+    Constraint,
+    ConstraintTerms,
+    CycleContext,
+    DistanceConstraint,
+    JointPositionLimits,
+    JointVelocityLimits,
+    TorqueLimits,
+)
+from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
+from invqp.exceptions import BackendUnavailable, InvalidInput, InvqpError, UnknownName
+from invqp.geometry import (
+    Box,
+    Capsule,
+    Circular,
+    ConvexMesh,
+    Cylinder,
+    HalfSpace,
+    Linear,
+    Obstacle,
+    ObstacleState,
+    RobotBody,
+    Sphere,
+    Static,
+    Waypoints,
+)
+from invqp.invariance import invariance_function, invariance_functions
+from invqp.model import RobotModel
+from invqp.qp import CorrectiveQP, available_backends, get_backend
+from invqp.supervisor import (
+    AugmentedInvarianceControl,
+    PlainInvarianceControl,
+    StepReport,
+    Supervisor,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ApproachSpeedConstraint",
+    "AugmentedInvarianceControl",
+    "BackendUnavailable",
+    "Box",
+    "Capsule",
+    "CartesianImpedance",
+    "CartesianSpeedLimit",
+    "Circular",
+    "Constraint",
+    "ConstraintTerms",
+    "ConvexMesh",
+    "CorrectiveQP",
+    "CycleContext",
+    "Cylinder",
+    "DistanceConstraint",
+    "HalfSpace",
+    "InvalidInput",
+    "InvqpError",
+    "JointImpedance",
+    "JointPositionLimits",
+    "JointVelocityLimits",
+    "Linear",
+    "NominalController",
+    "Obstacle",
+    "ObstacleState",
+    "PlainInvarianceControl",
+    "RobotBody",
+    "RobotModel",
+    "Sphere",
+    "StepReport",
+    "Static",
+    "Supervisor",
+    "TorqueLimits",
+    "UnknownName",
+    "Waypoints",
+    "__version__",
+    "available_backends",
+    "get_backend",
+    "invariance_function",
+    "invariance_functions",
+]

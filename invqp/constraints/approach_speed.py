@@ -1,0 +1,50 @@
+"""Approach speed toward obstacles (speed and separation): h = −ḋ − v_max ≤ 0."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.pairs import PairSet
+from invqp.geometry import Obstacle, RobotBody, positive
+from invqp.model import RobotModel
+
+
+class ApproachSpeedConstraint(Constraint):
+    """Limit the speed at which each body approaches each obstacle (relative degree 1).
+
+    Args:
+        bodies: robot bodies.
+        max_speed: largest closing speed −ḋ [m/s], > 0.
+        obstacles: names of the obstacles; None → every obstacle.
+        name, gamma, priority: see Constraint; γ in [m/s^(r+1)].
+    """
+
+    base_degree = 1
+
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        max_speed: float,
+        obstacles: Sequence[str] | None = None,
+        name: str = "approach_speed",
+        gamma: float | None = None,
+        priority: int = 0,
+    ) -> None:
+        super().__init__(name, gamma, priority)
+        self.max_speed = positive(max_speed, f"{name}.max_speed")
+        self.pairs = PairSet(bodies, obstacles)
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        self.pairs.bind(robot, obstacles)
+        self.frames = self.pairs.frames
+        self.row_names = [f"{self.name}:{p}" for p in self.pairs.names]
+
+    def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        jets = self.pairs.jets(ctx)
+        r = ctx.degree + 1
+        derivs = -jets.derivs[:, 1 : r + 1]
+        derivs[:, 0] -= self.max_speed
+        return ConstraintTerms(np.ascontiguousarray(derivs), -jets.rows, -jets.derivs[:, r + 1])

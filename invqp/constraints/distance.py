@@ -1,0 +1,53 @@
+"""Distance between robot bodies and obstacles: h = r_robot + r_obstacle + margin − d ≤ 0."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.pairs import PairSet
+from invqp.exceptions import InvalidInput
+from invqp.geometry import Obstacle, RobotBody
+from invqp.model import RobotModel
+
+
+class DistanceConstraint(Constraint):
+    """Keep every (body, obstacle) pair at least `margin` [m] apart (relative degree 2).
+
+    Args:
+        bodies: robot bodies.
+        obstacles: names of the obstacles; None → every obstacle of the supervisor.
+        margin: extra clearance between the surfaces [m], ≥ 0.
+        name, gamma, priority: see Constraint; γ in [m/sʳ].
+    """
+
+    base_degree = 2
+
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        obstacles: Sequence[str] | None = None,
+        margin: float = 0.0,
+        name: str = "distance",
+        gamma: float | None = None,
+        priority: int = 1,
+    ) -> None:
+        super().__init__(name, gamma, priority)
+        if not np.isfinite(margin) or margin < 0:
+            raise InvalidInput(f"{name}.margin", margin, "must be >= 0")
+        self.margin = float(margin)
+        self.pairs = PairSet(bodies, obstacles)
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        self.pairs.bind(robot, obstacles)
+        self.frames = self.pairs.frames
+        self.row_names = [f"{self.name}:{p}" for p in self.pairs.names]
+
+    def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        jets = self.pairs.jets(ctx)
+        r = ctx.degree + 2
+        derivs = -jets.derivs[:, :r]
+        derivs[:, 0] += jets.radius + self.margin
+        return ConstraintTerms(derivs, -jets.rows, -jets.derivs[:, r])

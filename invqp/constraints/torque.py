@@ -1,0 +1,77 @@
+"""Torque limits |τ_c,j| ≤ τ_max (relative degree 0 w.r.t. τ_c).
+
+Non-augmented, a torque limit is a bound on the input itself (r = 0: always enforced when
+the nominal torque would break it). With augmentation of degree v, τ_c is a state and the
+limit an ordinary constraint of relative degree v on u = τ_c⁽ᵛ⁾, with invariance function.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.exceptions import InvalidInput, UnknownName
+from invqp.geometry import Obstacle
+from invqp.model import RobotModel
+
+
+class TorqueLimits(Constraint):
+    """±τ_c,j ≤ τ_max of the chosen joints.
+
+    Args:
+        joints: joint names; None → every joint.
+        max_torque: limits [Nm or N], scalar or one per joint; None → the URDF's efforts.
+        name, gamma, priority: see Constraint; γ in [Nm/sᵛ].
+    """
+
+    base_degree = 0
+
+    def __init__(
+        self,
+        joints: Sequence[str] | None = None,
+        max_torque: float | Sequence[float] | None = None,
+        name: str = "torque",
+        gamma: float | None = None,
+        priority: int = 3,
+    ) -> None:
+        super().__init__(name, gamma, priority)
+        self.joints = None if joints is None else list(joints)
+        self._max = max_torque
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        names = robot.joint_names if self.joints is None else self.joints
+        for j in names:
+            if j not in robot.joint_names:
+                raise UnknownName("joint", j, robot.joint_names)
+        index = np.array([robot.joint_names.index(j) for j in names], dtype=int)
+        tmax = (
+            robot.effort_limit[index]
+            if self._max is None
+            else np.broadcast_to(np.asarray(self._max, float), index.shape).copy()
+        )
+        if not np.isfinite(tmax).all() or np.any(tmax <= 0):
+            raise InvalidInput(f"{self.name}.max_torque", tmax, "values > 0")
+        self.rows_index = np.concatenate((index, index))
+        self.sign = np.concatenate((np.ones(len(names)), -np.ones(len(names))))
+        self.offset = -np.concatenate((tmax, tmax))
+        eye = np.eye(robot.n)
+        self.rows = eye[self.rows_index] * self.sign[:, None]
+        self.row_names = [f"{self.name}:{j}:+" for j in names] + [
+            f"{self.name}:{j}:-" for j in names
+        ]
+
+    def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        v = ctx.degree
+        derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
+        k = len(self.rows_index)
+        if v == 0:  # h = aᵀu + b itself: the offset is the drift
+            return ConstraintTerms(np.zeros((k, 0)), self.rows, self.offset.copy())
+        derivs[:, 0] += self.offset
+        return ConstraintTerms(derivs, self.rows, np.zeros(k))
+
+    def values(self, ctx: CycleContext) -> np.ndarray:
+        if ctx.degree == 0:
+            raise InvalidInput("degree", 0, "an augmented supervisor (τ_c is the input here)")
+        return super().values(ctx)

@@ -1,0 +1,65 @@
+"""The nominal-controller interface: τ_no and its time derivatives.
+
+The augmented supervisor of degree v needs τ_no, τ̇_no, …, τ_no⁽ᵛ⁾ (Assumption 2), so a
+controller returns its torque together with its analytic time derivatives along the robot's
+motion (q, q̇, q̈). A user brings another controller by subclassing `NominalController`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from invqp.exceptions import InvalidInput
+from invqp.model import RobotModel
+
+Array = NDArray[np.float64]
+
+
+def gains(value: float | Array, size: int, what: str) -> Array:
+    """A positive gain vector of `size` from a scalar or a sequence, or InvalidInput."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 else (
+        np.asarray(value, dtype=float)
+    )
+    if arr.shape != (size,) or not np.isfinite(arr).all() or np.any(arr <= 0):
+        raise InvalidInput(what, value, f"a value > 0 or {size} values > 0")
+    return np.array(arr)
+
+
+class NominalController(ABC):
+    """A nominal control law τ_no(t, q, q̇) with derivatives up to `max_order`."""
+
+    max_order: int = 1
+
+    def bind(self, robot: RobotModel) -> None:
+        """Attach to a robot (own Pinocchio data: the supervisor's is not disturbed)."""
+        self.robot = robot
+        self.data = robot.model.createData()
+
+    @abstractmethod
+    def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
+        """(order + 1, n): τ_no, τ̇_no, … [Nm/sᵏ] at time t [s].
+
+        Args:
+            q, dq: joint positions [rad] and velocities [rad/s].
+            ddq: joint accelerations [rad/s²] (needed for order ≥ 1, else None).
+            order: highest derivative asked for (≤ max_order).
+        """
+
+    def _check_order(self, order: int, ddq: Array | None) -> None:
+        if not 0 <= order <= self.max_order:
+            raise InvalidInput("order", order, f"a derivative order in 0..{self.max_order}")
+        if order >= 1 and ddq is None:
+            raise InvalidInput("ddq", None, "joint accelerations for τ̇_no")
+
+    def _gravity(self, q: Array, dq: Array, order: int) -> tuple[Array, Array | None]:
+        """g(q) [Nm] and ġ = (∂g/∂q) q̇ [Nm/s] (None for order 0)."""
+        m, d = self.robot.model, self.data
+        g = np.array(pin.computeGeneralizedGravity(m, d, q))
+        if order == 0:
+            return g, None
+        dg = pin.computeGeneralizedGravityDerivatives(m, d, q)
+        return g, np.asarray(dg) @ dq

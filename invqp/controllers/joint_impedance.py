@@ -1,0 +1,53 @@
+"""Joint impedance control (3): τ_no = −K(q − q_d) − D q̇ + g(q)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from invqp.controllers.controller import Array, NominalController, gains
+from invqp.exceptions import InvalidInput
+from invqp.model import RobotModel
+
+
+class JointImpedance(NominalController):
+    """Joint-space spring-damper around q_d with gravity compensation.
+
+    Args:
+        stiffness: K [Nm/rad], scalar or one per joint.
+        damping: D [Nms/rad], scalar or one per joint.
+        target: q_d [rad]; None → the configuration of the first call.
+
+    τ̇_no = −K q̇ − D q̈ + (∂g/∂q) q̇.
+    """
+
+    def __init__(
+        self,
+        stiffness: float | Sequence[float],
+        damping: float | Sequence[float],
+        target: Sequence[float] | None = None,
+    ) -> None:
+        self._stiffness = stiffness
+        self._damping = damping
+        self.target = None if target is None else np.asarray(target, dtype=float)
+
+    def bind(self, robot: RobotModel) -> None:
+        super().bind(robot)
+        n = robot.n
+        self.K = gains(np.asarray(self._stiffness), n, "stiffness")
+        self.D = gains(np.asarray(self._damping), n, "damping")
+        if self.target is not None and self.target.shape != (n,):
+            raise InvalidInput("target", self.target, f"{n} joint values")
+
+    def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
+        self._check_order(order, ddq)
+        if self.target is None:
+            self.target = q.copy()
+        g, dg = self._gravity(q, dq, order)
+        out = np.empty((order + 1, len(q)))
+        out[0] = -self.K * (q - self.target) - self.D * dq + g
+        if order >= 1:
+            assert ddq is not None and dg is not None
+            out[1] = -self.K * dq - self.D * ddq + dg
+        return out

@@ -1,0 +1,350 @@
+"""Shapes of robot bodies and obstacles, obstacle motion η(t) with its derivatives.
+
+Obstacles translate (their orientation is fixed); their position, velocity, acceleration and
+jerk enter the drift b_i of (5) exactly. Every shape has a *core* and a radius: the distance
+between a robot body and an obstacle is the distance between their cores minus both radii
+(swept-sphere convention, exact for spheres and capsules).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import coal
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.exceptions import InvalidInput
+
+Array = NDArray[np.float64]
+
+
+def vector3(value: Sequence[float] | Array, what: str) -> Array:
+    """A finite 3-vector, or InvalidInput naming `what`."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,) or not np.isfinite(arr).all():
+        raise InvalidInput(what, value, "three finite numbers")
+    return arr
+
+
+def positive(value: float, what: str) -> float:
+    """A finite number > 0, or InvalidInput naming `what`."""
+    x = float(value)
+    if not np.isfinite(x) or x <= 0.0:
+        raise InvalidInput(what, value, "must be > 0")
+    return x
+
+
+def rpy_matrix(rpy: Sequence[float]) -> Array:
+    """Rotation matrix of roll-pitch-yaw angles [rad] (URDF convention, R = Rz Ry Rx)."""
+    r, p, y = vector3(rpy, "rpy")
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+# -- shapes ------------------------------------------------------------------------------
+
+
+class Shape(ABC):
+    """A convex shape in its own frame (z is the axis of capsules and cylinders)."""
+
+    kind: str = ""
+
+    @abstractmethod
+    def to_coal(self) -> coal.CollisionGeometry:
+        """The Coal geometry of the full shape."""
+
+
+@dataclass(frozen=True)
+class Sphere(Shape):
+    """Sphere of radius [m] centred at the frame origin."""
+
+    radius: float
+    kind = "sphere"
+
+    def __post_init__(self) -> None:
+        positive(self.radius, "radius")
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        return coal.Sphere(self.radius)
+
+
+@dataclass(frozen=True)
+class Capsule(Shape):
+    """Capsule: segment of `length` [m] along z, centred, swept by a sphere of `radius` [m]."""
+
+    radius: float
+    length: float
+    kind = "capsule"
+
+    def __post_init__(self) -> None:
+        positive(self.radius, "radius")
+        positive(self.length, "length")
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        return coal.Capsule(self.radius, self.length)
+
+
+@dataclass(frozen=True)
+class Box(Shape):
+    """Box of full side lengths `size` [m], centred."""
+
+    size: tuple[float, float, float]
+    kind = "box"
+
+    def __post_init__(self) -> None:
+        for i, s in enumerate(vector3(self.size, "size")):
+            positive(s, f"size[{i}]")
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        return coal.Box(*map(float, self.size))
+
+    @property
+    def half(self) -> Array:
+        return 0.5 * np.asarray(self.size, dtype=float)
+
+
+@dataclass(frozen=True)
+class Cylinder(Shape):
+    """Cylinder of `radius` [m] and `length` [m] along z, centred."""
+
+    radius: float
+    length: float
+    kind = "cylinder"
+
+    def __post_init__(self) -> None:
+        positive(self.radius, "radius")
+        positive(self.length, "length")
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        return coal.Cylinder(self.radius, self.length)
+
+
+@dataclass(frozen=True)
+class ConvexMesh(Shape):
+    """Convex hull of `vertices` (k, 3) [m] in the shape frame (e.g. read from an STL)."""
+
+    vertices: Array = field(repr=False)
+    kind = "mesh"
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4 or not np.isfinite(v).all():
+            raise InvalidInput("vertices", v.shape, "at least 4 finite 3-D points")
+
+    @classmethod
+    def from_file(cls, path: str | Path, scale: float = 1.0) -> ConvexMesh:
+        """Vertices of a mesh file (STL, OBJ, … through Coal's assimp loader) [m]."""
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInput("file", str(p), "an existing mesh file")
+        loader = coal.MeshLoader()
+        bvh = loader.load(str(p), np.full(3, float(scale)))
+        return cls(np.array(bvh.vertices()))
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        bvh = coal.BVHModelOBBRSS()
+        verts = np.asarray(self.vertices, dtype=float)
+        bvh.beginModel(0, len(verts))
+        bvh.addVertices(verts)
+        bvh.endModel()
+        bvh.buildConvexHull(True, "Qt")
+        return bvh.convex
+
+
+@dataclass(frozen=True)
+class HalfSpace(Shape):
+    """Half-space {x : normalᵀx ≤ offset} in the obstacle frame (normal points out) [m]."""
+
+    normal: tuple[float, float, float]
+    offset: float = 0.0
+    kind = "halfspace"
+
+    def __post_init__(self) -> None:
+        nrm = float(np.linalg.norm(vector3(self.normal, "normal")))
+        if nrm < 1e-12:
+            raise InvalidInput("normal", self.normal, "a non-zero vector")
+
+    @property
+    def unit_normal(self) -> Array:
+        n = np.asarray(self.normal, dtype=float)
+        return n / np.linalg.norm(n)
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        return coal.Halfspace(self.unit_normal, float(self.offset))
+
+
+# -- obstacle motion -----------------------------------------------------------------------
+
+
+class ObstacleState(NamedTuple):
+    """Translation of an obstacle frame and its time derivatives at one instant.
+
+    Attributes:
+        position: (3,) [m]; velocity: (3,) [m/s]; acceleration: (3,) [m/s²]; jerk: (3,) [m/s³].
+    """
+
+    position: Array
+    velocity: Array
+    acceleration: Array
+    jerk: Array
+
+    def derivatives(self, order: int) -> Array:
+        """(order + 1, 3): position, velocity, … up to `order` (zeros beyond jerk)."""
+        out = np.zeros((order + 1, 3))
+        rows = (self.position, self.velocity, self.acceleration, self.jerk)
+        for k in range(min(order + 1, 4)):
+            out[k] = rows[k]
+        return out
+
+
+class Motion(ABC):
+    """η(t): the obstacle's translation as a function of time."""
+
+    @abstractmethod
+    def state(self, t: float) -> ObstacleState:
+        """Position and derivatives at time t [s]."""
+
+
+_ZERO = np.zeros(3)
+
+
+@dataclass(frozen=True)
+class Static(Motion):
+    """An obstacle that does not move."""
+
+    position: Array
+
+    def state(self, t: float) -> ObstacleState:
+        return ObstacleState(np.asarray(self.position, float), _ZERO, _ZERO, _ZERO)
+
+
+@dataclass(frozen=True)
+class Linear(Motion):
+    """Constant velocity from `start` [m] at t = 0 with `velocity` [m/s]."""
+
+    start: Array
+    velocity: Array
+
+    def state(self, t: float) -> ObstacleState:
+        s, v = np.asarray(self.start, float), np.asarray(self.velocity, float)
+        return ObstacleState(s + t * v, v, _ZERO, _ZERO)
+
+
+@dataclass(frozen=True)
+class Circular(Motion):
+    """Circle of `radius` [m] around `center` [m] in the plane ⟂ `axis`, at `angular_velocity`
+    [rad/s], starting at `phase` [rad]."""
+
+    center: Array
+    radius: float
+    angular_velocity: float
+    axis: Array = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    phase: float = 0.0
+
+    def state(self, t: float) -> ObstacleState:
+        axis = np.asarray(self.axis, float)
+        axis = axis / np.linalg.norm(axis)
+        ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(axis, ref)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        w, r = float(self.angular_velocity), float(self.radius)
+        a = w * t + self.phase
+        c, s = np.cos(a), np.sin(a)
+        pos = np.asarray(self.center, float) + r * (c * e1 + s * e2)
+        vel = r * w * (-s * e1 + c * e2)
+        acc = -r * w**2 * (c * e1 + s * e2)
+        jerk = r * w**3 * (s * e1 - c * e2)
+        return ObstacleState(pos, vel, acc, jerk)
+
+
+@dataclass(frozen=True)
+class Waypoints(Motion):
+    """Through `points` (k, 3) [m] at `times` (k,) [s], each segment a quintic with zero
+    velocity and acceleration at the waypoints (C², bounded jerk); holds the ends."""
+
+    points: Array
+    times: Array
+
+    def __post_init__(self) -> None:
+        p, t = np.asarray(self.points, float), np.asarray(self.times, float)
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2:
+            raise InvalidInput("points", p.shape, "at least two 3-D points")
+        if t.shape != (p.shape[0],) or np.any(np.diff(t) <= 0):
+            raise InvalidInput("times", self.times, "increasing times, one per point")
+
+    def state(self, t: float) -> ObstacleState:
+        p, ts = np.asarray(self.points, float), np.asarray(self.times, float)
+        if t <= ts[0]:
+            return ObstacleState(p[0].copy(), _ZERO, _ZERO, _ZERO)
+        if t >= ts[-1]:
+            return ObstacleState(p[-1].copy(), _ZERO, _ZERO, _ZERO)
+        i = int(np.searchsorted(ts, t, side="right") - 1)
+        T = ts[i + 1] - ts[i]
+        x = (t - ts[i]) / T
+        # s(x) = 10x³ − 15x⁴ + 6x⁵ and its derivatives in x
+        s0 = x**3 * (10 - 15 * x + 6 * x**2)
+        s1 = 30 * x**2 * (1 - x) ** 2
+        s2 = 60 * x * (1 - x) * (1 - 2 * x)
+        s3 = 60 * (1 - 6 * x + 6 * x**2)
+        dp = p[i + 1] - p[i]
+        return ObstacleState(p[i] + s0 * dp, s1 / T * dp, s2 / T**2 * dp, s3 / T**3 * dp)
+
+
+@dataclass
+class Obstacle:
+    """A named obstacle: a shape whose frame follows `motion` with fixed `rotation`.
+
+    Args:
+        name: unique name.
+        shape: its shape.
+        motion: its translation η(t); a bare position means static.
+        rotation: (3, 3) fixed orientation of the shape frame.
+    """
+
+    name: str
+    shape: Shape
+    motion: Motion
+    rotation: Array = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.motion, Motion):
+            self.motion = Static(vector3(self.motion, f"{self.name}.position"))  # type: ignore[arg-type]
+        R = np.asarray(self.rotation, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
+            raise InvalidInput(f"{self.name}.rotation", R, "a 3x3 rotation matrix")
+        self.rotation = R
+
+
+@dataclass(frozen=True)
+class RobotBody:
+    """Safety geometry attached to a robot frame.
+
+    Args:
+        name: unique name.
+        frame: Pinocchio frame it is attached to.
+        shape: its shape (sphere, capsule, box, cylinder, mesh).
+        offset: (3,) position in the frame [m].
+        rotation: (3, 3) orientation in the frame.
+    """
+
+    name: str
+    frame: str
+    shape: Shape
+    offset: Array = field(default_factory=lambda: np.zeros(3))
+    rotation: Array = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        if isinstance(self.shape, HalfSpace):
+            raise InvalidInput(f"{self.name}.shape", "halfspace", "a bounded robot shape")

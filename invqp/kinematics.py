@@ -1,0 +1,211 @@
+"""Time derivatives of joints, frames and body points up to the order the input enters.
+
+With augmentation degree v (0 = plain invariance control) the input u enters the joint
+motion at order v + 2: q⁽ᵛ⁺²⁾ = M⁻¹ u + (drift). Everything here returns the lower
+derivatives exactly and the top one split into its drift (u = 0) and its input map, so that
+a constraint's h⁽ʳ⁾ = aᵀu + b of (5) follows by the chain rule. Exact for v ∈ {0, 1}.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from invqp.exceptions import InvalidInput
+from invqp.model import Dynamics, RobotModel
+
+Array = NDArray[np.float64]
+
+MAX_DEGREE = 1  # augmentation degrees with exact third-order terms
+
+
+class JointJet(NamedTuple):
+    """Joint derivatives q⁽⁰⁾…q⁽ᵛ⁺¹⁾ and the top one q⁽ᵛ⁺²⁾ = input_map·u + top_drift.
+
+    Attributes:
+        lower: (v + 2, n) [rad/sᵏ].
+        top_drift: (n,) [rad/s^(v+2)].
+        input_map: (n, n), M⁻¹ [1/(kg m²)].
+    """
+
+    lower: Array
+    top_drift: Array
+    input_map: Array
+
+
+class FrameJets(NamedTuple):
+    """World-frame derivatives of F frames (origin o and angular velocity ω).
+
+    Attributes:
+        position: (F, 3) origins [m].
+        rotation: (F, 3, 3) orientations.
+        lin: (F, v + 2, 3) ȯ, ö, …, o⁽ᵛ⁺²⁾; the last one is its drift (u = 0) [m/sᵏ].
+        ang: (F, v + 2, 3) ω, ω̇, …, ω⁽ᵛ⁺¹⁾; the last one is its drift [rad/sᵏ⁺¹].
+        input_lin: (F, 3, n) ∂o⁽ᵛ⁺²⁾/∂u.
+        input_ang: (F, 3, n) ∂ω⁽ᵛ⁺¹⁾/∂u.
+    """
+
+    position: Array
+    rotation: Array
+    lin: Array
+    ang: Array
+    input_lin: Array
+    input_ang: Array
+
+
+class PointJets(NamedTuple):
+    """Derivatives of k body points: p⁽⁰⁾…p⁽ᵛ⁺²⁾ (last one: drift) and ∂p⁽ᵛ⁺²⁾/∂u.
+
+    Attributes:
+        derivs: (k, v + 3, 3) [m/sᵏ].
+        input_map: (k, 3, n).
+    """
+
+    derivs: Array
+    input_map: Array
+
+
+def check_degree(degree: int) -> int:
+    """The augmentation degree v as an int in 0..MAX_DEGREE, or InvalidInput."""
+    if not isinstance(degree, int | np.integer) or not 0 <= degree <= MAX_DEGREE:
+        raise InvalidInput(
+            "degree", degree, f"an integer augmentation degree in 0..{MAX_DEGREE}"
+        )
+    return int(degree)
+
+
+def joint_jet(q: Array, dq: Array, dyn: Dynamics, degree: int) -> JointJet:
+    """Joint jet from dynamics computed at τ_c (degree 1 needs ABA derivatives)."""
+    if degree == 0:
+        return JointJet(np.stack((q, dq)), -dyn.Minv @ dyn.nle, dyn.Minv)
+    assert dyn.ddq_dq is not None and dyn.ddq_dv is not None
+    jerk_drift = dyn.ddq_dq @ dq + dyn.ddq_dv @ dyn.ddq
+    return JointJet(np.stack((q, dq, dyn.ddq)), jerk_drift, dyn.Minv)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """Row-wise cross product of (..., 3) arrays (faster than np.cross for small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def frame_jets(
+    robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
+) -> FrameJets:
+    """Frame jets for the given frames at the joint jet (one Pinocchio pass for all).
+
+    degree 0: ö and ω̇ come from the classical acceleration at q̈ = q̈₀.
+    degree 1: o⃛ and ω̈ from the frame acceleration derivatives (LOCAL frame):
+    with body twist (ν, ω_l) and body acceleration (a_ν, a_ω) = d/dt(ν, ω_l),
+    ȧ = ∂a/∂q q̇ + ∂a/∂q̇ q̈ + J q⃛, and
+    o⃛ = R(ω_l×(a_ν + ω_l×ν) + ȧ_ν + a_ω×ν + ω_l×a_ν),  ω̈ = R(ω_l×a_ω + ȧ_ω).
+    """
+    m, d = robot.model, robot.data
+    F, n = len(frame_ids), robot.n
+    position = np.empty((F, 3))
+    rotation = np.empty((F, 3, 3))
+    lin = np.empty((F, degree + 2, 3))
+    ang = np.empty((F, degree + 2, 3))
+    jac = np.empty((F, 6, n))
+    q, dq = jet.lower[0], jet.lower[1]
+    if degree == 0:
+        pin.computeJointJacobians(m, d, q)
+        pin.forwardKinematics(m, d, q, dq, jet.top_drift)
+        pin.updateFramePlacements(m, d)
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        for i, fid in enumerate(frame_ids):
+            oMf = d.oMf[fid]
+            position[i] = oMf.translation
+            rotation[i] = oMf.rotation
+            vel = pin.getFrameVelocity(m, d, fid, lwa)
+            lin[i, 0] = vel.linear
+            ang[i, 0] = vel.angular
+            lin[i, 1] = pin.getFrameClassicalAcceleration(m, d, fid, lwa).linear
+            ang[i, 1] = pin.getFrameAcceleration(m, d, fid, lwa).angular
+            jac[i] = pin.getFrameJacobian(m, d, fid, lwa)
+        return FrameJets(
+            position, rotation, lin, ang, jac[:, :3] @ jet.input_map, jac[:, 3:] @ jet.input_map
+        )
+    ddq = jet.lower[2]
+    pin.computeForwardKinematicsDerivatives(m, d, q, dq, ddq)
+    pin.updateFramePlacements(m, d)
+    local = pin.LOCAL
+    body_vel = np.empty((F, 6))
+    body_acc = np.empty((F, 6))
+    body_acc_rate = np.empty((F, 6))
+    for i, fid in enumerate(frame_ids):
+        oMf = d.oMf[fid]
+        position[i] = oMf.translation
+        rotation[i] = oMf.rotation
+        body_vel[i] = pin.getFrameVelocity(m, d, fid, local).vector
+        body_acc[i] = pin.getFrameAcceleration(m, d, fid, local).vector
+        _, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(m, d, fid, local)
+        jac[i] = a_da
+        body_acc_rate[i] = a_dq @ dq + a_dv @ ddq + a_da @ jet.top_drift
+    nu, om = body_vel[:, :3], body_vel[:, 3:]
+    a_nu, a_om = body_acc[:, :3], body_acc[:, 3:]
+    classical = a_nu + _cross(om, nu)
+    jerk_local = (
+        _cross(om, classical) + body_acc_rate[:, :3] + _cross(a_om, nu) + _cross(om, a_nu)
+    )
+    ang_jerk_local = _cross(om, a_om) + body_acc_rate[:, 3:]
+    rot = rotation
+    lin[:, 0] = np.einsum("fij,fj->fi", rot, nu)
+    lin[:, 1] = np.einsum("fij,fj->fi", rot, classical)
+    lin[:, 2] = np.einsum("fij,fj->fi", rot, jerk_local)
+    ang[:, 0] = np.einsum("fij,fj->fi", rot, om)
+    ang[:, 1] = np.einsum("fij,fj->fi", rot, a_om)
+    ang[:, 2] = np.einsum("fij,fj->fi", rot, ang_jerk_local)
+    input_lin = rot @ jac[:, :3] @ jet.input_map
+    input_ang = rot @ jac[:, 3:] @ jet.input_map
+    return FrameJets(position, rotation, lin, ang, input_lin, input_ang)
+
+
+def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> PointJets:
+    """Jets of k points rigidly attached to frames.
+
+    Args:
+        frames: jets of the frames.
+        frame_index: (k,) row of each point's frame in `frames`.
+        offsets_world: (k, 3) s = p − o, the point's offset from its frame origin,
+            expressed in the world frame [m].
+
+    With ṡ = ω×s: ṗ = ȯ + ω×s, p̈ = ö + ω̇×s + ω×(ω×s),
+    p⃛ = o⃛ + ω̈×s + 2ω̇×(ω×s) + ω×(ω̇×s) + ω×(ω×(ω×s)).
+    """
+    s = offsets_world
+    lin = frames.lin[frame_index]
+    ang = frames.ang[frame_index]
+    degree = lin.shape[1] - 2
+    k = s.shape[0]
+    out = np.empty((k, degree + 3, 3))
+    out[:, 0] = frames.position[frame_index] + s
+    w = ang[:, 0]
+    w_s = _cross(w, s)
+    out[:, 1] = lin[:, 0] + w_s
+    dw = ang[:, 1]
+    w_w_s = _cross(w, w_s)
+    out[:, 2] = lin[:, 1] + _cross(dw, s) + w_w_s
+    if degree >= 1:
+        out[:, 3] = (
+            lin[:, 2]
+            + _cross(ang[:, 2], s)
+            + 2.0 * _cross(dw, w_s)
+            + _cross(w, _cross(dw, s))
+            + _cross(w, w_w_s)
+        )
+    # ω⁽ᵛ⁺¹⁾×s = −[s]× ω⁽ᵛ⁺¹⁾: the input map of the point is B_lin − [s]× B_ang
+    b_lin = frames.input_lin[frame_index]
+    b_ang = frames.input_ang[frame_index]
+    input_map = b_lin.copy()
+    input_map[:, 0] -= s[:, 1, None] * b_ang[:, 2] - s[:, 2, None] * b_ang[:, 1]
+    input_map[:, 1] -= s[:, 2, None] * b_ang[:, 0] - s[:, 0, None] * b_ang[:, 2]
+    input_map[:, 2] -= s[:, 0, None] * b_ang[:, 1] - s[:, 1, None] * b_ang[:, 0]
+    return PointJets(out, input_map)

@@ -1,0 +1,212 @@
+"""RobotModel: a Pinocchio model (and optionally Coal collision geometry) from a URDF.
+
+The supervisor needs, each cycle, the dynamics of (1)
+
+    M(q) q̈ + C(q, q̇) q̇ + g(q) = τ_c
+
+in the form q̈ = M⁻¹ τ_c + q̈₀ (non-augmented) and, for the augmented supervisor of degree
+v = 1, the joint jerk q⃛ = M⁻¹ τ̇_c + (∂q̈/∂q) q̇ + (∂q̈/∂q̇) q̈ from Pinocchio's ABA
+derivatives, plus the kinematics of the frames that carry constraints (see `kinematics.py`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from invqp.exceptions import InvalidInput, UnknownName
+
+Array = NDArray[np.float64]
+
+
+class Dynamics(NamedTuple):
+    """Joint-space dynamics at one state (all arrays are copies owned by the caller).
+
+    Attributes:
+        M: mass matrix (n, n) [kg m²].
+        Minv: its inverse (n, n).
+        nle: nonlinear effects C q̇ + g + D q̇ (n,) [Nm].
+        g: gravity torque (n,) [Nm].
+        ddq: joint acceleration at the given torque (n,) [rad/s²], or q̈₀ = −M⁻¹ nle.
+        ddq_dq: ∂q̈/∂q (n, n) [1/s²], only with derivatives=True.
+        ddq_dv: ∂q̈/∂q̇ (n, n) [1/s], only with derivatives=True.
+    """
+
+    M: Array
+    Minv: Array
+    nle: Array
+    g: Array
+    ddq: Array
+    ddq_dq: Array | None
+    ddq_dv: Array | None
+
+
+def _symmetrised(upper: Array) -> Array:
+    """Full symmetric matrix from one whose upper triangle is valid (Pinocchio's M, M⁻¹)."""
+    full = np.triu(upper)
+    return full + np.triu(full, 1).T
+
+
+class RobotModel:
+    """A fixed-base robot from a URDF, on Pinocchio (dynamics) and Coal (geometry).
+
+    Args:
+        urdf: path of the URDF file.
+        package_dirs: extra roots where ``package://`` URIs are looked up.
+        locked_joints: joints frozen out of the model, name → value [rad or m].
+        collision: also load the URDF's collision geometry as a Coal geometry model.
+        gravity: gravity vector in the world frame [m/s²].
+        joint_damping: viscous joint friction D [Nms/rad] known to the model, scalar or one
+            per joint: (1) becomes M q̈ + C q̇ + g + D q̇ = τ_c. 0 by default.
+
+    Only robots whose configuration space is a vector space (revolute/prismatic joints,
+    nq == nv) are supported: that is every arm the supervisor is meant for.
+    """
+
+    def __init__(
+        self,
+        urdf: str | Path,
+        package_dirs: Sequence[str | Path] = (),
+        locked_joints: Mapping[str, float] | None = None,
+        collision: bool = False,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        joint_damping: float | Sequence[float] = 0.0,
+    ) -> None:
+        urdf = Path(urdf)
+        if not urdf.is_file():
+            raise InvalidInput("urdf", str(urdf), "an existing URDF file")
+        self.urdf_path = urdf
+        self.package_dirs = [str(p) for p in package_dirs]
+        full = pin.buildModelFromUrdf(str(urdf))
+        geom = None
+        if collision:
+            geom = pin.buildGeomFromUrdf(
+                full, str(urdf), pin.GeometryType.COLLISION, package_dirs=self.package_dirs
+            )
+        locked = dict(locked_joints or {})
+        if locked:
+            names = [full.names[i] for i in range(1, full.njoints)]
+            q_ref = pin.neutral(full)
+            ids = []
+            for name, value in locked.items():
+                if not full.existJointName(name):
+                    raise UnknownName("joint", name, names)
+                jid = full.getJointId(name)
+                joint = full.joints[jid]
+                if joint.nq != 1:
+                    raise InvalidInput(f"locked_joints.{name}", value, "a 1-dof joint")
+                q_ref[joint.idx_q] = float(value)
+                ids.append(jid)
+            if geom is not None:
+                full, geom = pin.buildReducedModel(full, geom, ids, q_ref)
+            else:
+                full = pin.buildReducedModel(full, ids, q_ref)
+        if full.nq != full.nv:
+            raise InvalidInput("urdf", str(urdf), "a robot with nq == nv (no free-flyer or SO(2) joint)")
+        full.gravity.linear = np.asarray(gravity, dtype=float)
+        self.model: pin.Model = full
+        self.geometry: pin.GeometryModel | None = geom
+        self.data: pin.Data = full.createData()
+        self.n: int = full.nv
+        self.joint_names: list[str] = [full.names[i] for i in range(1, full.njoints)]
+        self.lower = np.array(full.lowerPositionLimit, dtype=float)
+        self.upper = np.array(full.upperPositionLimit, dtype=float)
+        self.velocity_limit = np.array(full.velocityLimit, dtype=float)
+        self.effort_limit = np.array(full.effortLimit, dtype=float)
+        damping = np.asarray(joint_damping, dtype=float)
+        damping = np.broadcast_to(damping, (self.n,)).copy() if damping.ndim == 0 else damping
+        if damping.shape != (self.n,) or not np.isfinite(damping).all() or np.any(damping < 0):
+            raise InvalidInput("joint_damping", joint_damping, f"a value >= 0 or {self.n} of them")
+        self.joint_damping = damping
+
+    # -- names -------------------------------------------------------------------------
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model (links, joints, fixed frames)."""
+        return [f.name for f in self.model.frames]
+
+    def frame_id(self, name: str) -> int:
+        """Index of a frame, or UnknownName listing the valid frames."""
+        if not self.model.existFrame(name):
+            raise UnknownName("frame", name, self.frame_names)
+        return int(self.model.getFrameId(name))
+
+    def check_configuration(self, q: NDArray, what: str = "q") -> Array:
+        """q as a float array of length n, finite, or InvalidInput."""
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.n,):
+            raise InvalidInput(what, arr.shape, f"an array of shape ({self.n},)")
+        if not np.isfinite(arr).all():
+            raise InvalidInput(what, arr, "finite values")
+        return arr
+
+    # -- dynamics ------------------------------------------------------------------------
+    def dynamics(
+        self, q: Array, dq: Array, tau: Array | None = None, derivatives: bool = False
+    ) -> Dynamics:
+        """Dynamics of (1) at (q, q̇): M, M⁻¹, C q̇ + g, g and q̈.
+
+        Args:
+            q: joint positions (n,) [rad].
+            dq: joint velocities (n,) [rad/s].
+            tau: joint torque (n,) [Nm]; None → q̈ is the drift q̈₀ = −M⁻¹(C q̇ + g).
+            derivatives: also return ∂q̈/∂q and ∂q̈/∂q̇ (ABA derivatives; needs tau).
+        """
+        m, d = self.model, self.data
+        if derivatives:
+            if tau is None:
+                raise InvalidInput("tau", None, "a torque when ABA derivatives are asked for")
+            # q̈ = ABA(q, q̇, τ − D q̇): ∂q̈/∂q̇ gains −M⁻¹D
+            pin.computeABADerivatives(m, d, q, dq, tau - self.joint_damping * dq)
+            Minv = d.Minv.copy()
+            ddq = d.ddq.copy()
+            ddq_dq, ddq_dv = d.ddq_dq.copy(), d.ddq_dv - Minv * self.joint_damping
+            pin.crba(m, d, q)
+            M = _symmetrised(d.M)
+            nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
+        else:
+            pin.crba(m, d, q)
+            M = _symmetrised(d.M)
+            nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
+            pin.computeMinverse(m, d, q)
+            Minv = _symmetrised(d.Minv)
+            ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
+            ddq_dq = ddq_dv = None
+        g = pin.computeGeneralizedGravity(m, d, q).copy()
+        return Dynamics(M, Minv, nle, g, ddq, ddq_dq, ddq_dv)
+
+    def forward_dynamics(self, q: Array, dq: Array, tau: Array) -> Array:
+        """q̈ = ABA(q, q̇, τ − D q̇) [rad/s²]."""
+        return np.array(pin.aba(self.model, self.data, q, dq, tau - self.joint_damping * dq))
+
+    def gravity(self, q: Array) -> Array:
+        """g(q) [Nm]."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+
+    def frame_placement(self, q: Array, frame: str | int) -> tuple[Array, Array]:
+        """World position (3,) [m] and rotation (3, 3) of a frame at q."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[fid]
+        return np.array(oMf.translation), np.array(oMf.rotation)
+
+    def frame_jacobian(self, q: Array, frame: str | int) -> Array:
+        """Jacobian (6, n) of a frame, world-aligned at the frame origin (linear; angular)."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        return np.array(
+            pin.computeFrameJacobian(self.model, self.data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        )
+
+    def frame_jacobian_time_variation(self, q: Array, dq: Array, frame: str | int) -> Array:
+        """J̇ (6, n) of a frame, world-aligned at the frame origin [1/s]."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
+        pin.updateFramePlacements(self.model, self.data)
+        return np.array(
+            pin.getFrameJacobianTimeVariation(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        )

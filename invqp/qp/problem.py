@@ -1,0 +1,323 @@
+"""The corrective QP (7) with the analytic fast path (8) and relaxation.
+
+    u = argmin ½ (u − u_no)ᵀ W (u − u_no)   s.t.   G u ≤ h
+
+The supervisor forms G = A_active and h = z_c − b, so G u_no − h = z_no − z_c.
+
+Per call: K = rows violated by u_no. K empty → u_no. Else the fast path (8)
+
+    u = u_no − W⁻¹ G_Kᵀ λ,   λ = (G_K W⁻¹ G_Kᵀ)⁻¹ (G_K u_no − h_K)
+
+is the exact optimum when |K| < n, G_K has full row rank, λ ≥ 0 and every other row holds
+at u (these are the KKT conditions with active set K); otherwise the backend solves the
+QP ("fell back"). If the backend reports infeasible/failed, or returns a non-finite x or
+one violating G x ≤ h by more than 1e-6, the relaxed problem
+
+    min ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i s_i²   s.t.   G u − s ≤ h,
+    ρ_i = relax_weight · 1000**priority_i
+
+(always feasible; higher-priority rows relax less) is solved with the same backend, then
+with the analytic solver. The returned u is always finite.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+from ..exceptions import InvalidInput
+from .backend import SOLVED, BackendResult, QPBackend
+from .backends.analytic import AnalyticBackend
+from .registry import get_backend
+
+Array = NDArray[np.float64]
+
+#: rows with G u_no − h above this are "violated" (enter K)
+DETECT_TOL = 1e-12
+#: the fast-path u must satisfy every row to this (absolute, units of h)
+FAST_FEAS_TOL = 1e-9
+#: a backend solution violating a row by more than this is rejected (→ relaxation)
+ACCEPT_TOL = 1e-6
+#: G_K W⁻¹ G_Kᵀ with a Cholesky diagonal ratio below this is treated as rank deficient
+#: (condition number above ~1e12)
+RANK_TOL = 1e-6
+
+
+@dataclass
+class QPSolution:
+    """Result of CorrectiveQP.solve.
+
+    Attributes:
+        u: the corrected input (always finite).
+        backend: "nominal" (no row violated), "fast_path", or the name of the backend that
+            produced u ("analytic" when the analytic solver rescued a failed backend).
+        fell_back: the fast path was enabled and rows were violated, but (8) was not
+            applicable or its answer was rejected, so a backend was used.
+        relaxed: the constraints had to be relaxed (infeasible set or failing backend).
+        relaxation: max slack used, max(G u − h, 0) [unit of h]; 0 when not relaxed.
+        slack: per-row slack max(G u − h, 0) when relaxed, else None.
+        max_violation: max(G u − h, 0) of u w.r.t. the original h.
+        solve_time_s: wall time of solve() (time.perf_counter).
+        status: "solved" (u is the optimum of the QP), "relaxed" (optimum of the relaxed
+            QP), or "failed" (every solver failed even on the relaxed QP: u = u_no).
+    """
+
+    u: Array
+    backend: str
+    fell_back: bool
+    relaxed: bool
+    relaxation: float
+    slack: Array | None
+    max_violation: float
+    solve_time_s: float
+    status: str
+
+
+def _finite_array(value: object, what: str, shape: tuple[int, ...], expected: str) -> Array:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise InvalidInput(what, arr.shape, f"{expected} (shape {shape})")
+    if not np.isfinite(arr).all():
+        raise InvalidInput(what, value, f"{expected} with finite entries (no NaN/inf)")
+    return arr
+
+
+class CorrectiveQP:
+    """Preallocated solver of the corrective QP (7) for a fixed input dimension n.
+
+    Args:
+        n: dimension of u.
+        backend: backend name (see invqp.qp.available_backends()).
+        weight: SPD (n, n) weight W (e.g. M⁻¹); None → identity (the paper's norm).
+        fast_path: try the analytic solution (8) before the backend.
+        relax_weight: base slack penalty ρ of the relaxed problem.
+
+    Raises:
+        InvalidInput: bad n, weight or relax_weight.
+        UnknownName / BackendUnavailable: from get_backend.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        backend: str = "daqp",
+        weight: NDArray[np.float64] | None = None,
+        fast_path: bool = True,
+        relax_weight: float = 1e6,
+    ) -> None:
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise InvalidInput("n", n, "a positive integer")
+        self.n = n = int(n)
+        if not (isinstance(relax_weight, int | float) and math.isfinite(relax_weight)):
+            raise InvalidInput("relax_weight", relax_weight, "a finite positive number")
+        if relax_weight <= 0:
+            raise InvalidInput("relax_weight", relax_weight, "a finite positive number")
+        self.relax_weight = float(relax_weight)
+        self.fast_path = bool(fast_path)
+        self.backend_name = backend
+        self._backend: QPBackend = get_backend(backend)
+        # own instance for relaxed problems, so they do not spoil the warm start
+        self._relax_backend: QPBackend = get_backend(backend)
+        self._analytic = AnalyticBackend()
+        if weight is None:
+            self._identity = True
+            self._W = np.eye(n)
+            self._Winv = np.eye(n)
+        else:
+            W = _finite_array(weight, "weight", (n, n), "a symmetric positive definite matrix")
+            if not np.allclose(W, W.T, rtol=1e-10, atol=1e-12 * np.abs(W).max()):
+                raise InvalidInput("weight", weight, "a symmetric positive definite matrix")
+            W = 0.5 * (W + W.T)
+            c, info = dpotrf(W, lower=1, clean=1)
+            d = np.abs(np.diag(c)) if info == 0 else np.zeros(1)
+            if info != 0 or d.min() <= 1e-8 * d.max():
+                raise InvalidInput("weight", weight, "a well-conditioned SPD matrix")
+            self._identity = False
+            self._W = W
+            self._Winv = np.linalg.inv(W)
+            self._Winv = 0.5 * (self._Winv + self._Winv.T)
+        self._f = np.empty(n)
+        self._empty_G = np.zeros((0, n))
+
+    def reset(self) -> None:
+        """Drop the backends' warm-start state."""
+        self._backend.reset()
+        self._relax_backend.reset()
+
+    # ------------------------------------------------------------------ solve
+    def solve(
+        self,
+        u_no: NDArray[np.float64],
+        G: NDArray[np.float64],
+        h: NDArray[np.float64],
+        priority: NDArray[np.integer] | None = None,
+    ) -> QPSolution:
+        """Corrected input closest to u_no (in W) with G u ≤ h; see the module docstring.
+
+        Raises:
+            InvalidInput: an argument has the wrong shape or a NaN/inf entry.
+        """
+        t0 = time.perf_counter()
+        n = self.n
+        u_no = np.asarray(u_no, dtype=np.float64)
+        G = np.asarray(G, dtype=np.float64)
+        h = np.asarray(h, dtype=np.float64)
+        if u_no.shape != (n,):
+            raise InvalidInput("u_no", u_no.shape, f"shape ({n},)")
+        if G.ndim != 2 or G.shape[1] != n:
+            raise InvalidInput("G", G.shape, f"shape (k, {n})")
+        k = G.shape[0]
+        if h.shape != (k,):
+            raise InvalidInput("h", h.shape, f"shape ({k},) (one entry per row of G)")
+        if priority is not None:
+            priority = self._check_priority(priority, k)
+        if k == 0:
+            if not math.isfinite(float(u_no @ u_no)):
+                _finite_array(u_no, "u_no", (n,), "an input vector")
+            return self._nominal(u_no, t0)
+        viol = G @ u_no
+        viol -= h
+        if not math.isfinite(float(viol @ viol)):
+            # NaN/inf somewhere (or overflow of huge finite values): find the culprit
+            _finite_array(u_no, "u_no", (n,), "an input vector")
+            _finite_array(G, "G", (k, n), "a constraint matrix")
+            _finite_array(h, "h", (k,), "a bound vector")
+        mask = viol > DETECT_TOL
+        if not mask.any():
+            return self._nominal(u_no, t0, max(float(viol.max()), 0.0))
+
+        fell_back = False
+        if self.fast_path:
+            u = self._fast(u_no, G, h, viol, mask)
+            if u is not None:
+                return QPSolution(
+                    u, "fast_path", False, False, 0.0, None,
+                    max(float((G @ u - h).max()), 0.0), time.perf_counter() - t0, SOLVED,
+                )  # fmt: skip
+            fell_back = True
+
+        f = self._f
+        if self._identity:
+            np.negative(u_no, out=f)
+        else:
+            np.matmul(self._W, u_no, out=f)
+            np.negative(f, out=f)
+        res = self._backend.solve(self._W, f, G, h)
+        x = self._accept(res, G, h, n)
+        if x is not None:
+            r = G @ x - h
+            return QPSolution(
+                x, self._backend.name, fell_back, False, 0.0, None,
+                max(float(r.max()), 0.0), time.perf_counter() - t0, SOLVED,
+            )  # fmt: skip
+        return self._relaxed(u_no, G, h, priority, fell_back, t0)
+
+    # ------------------------------------------------------------------ pieces
+    def _nominal(self, u_no: Array, t0: float, viol: float = 0.0) -> QPSolution:
+        return QPSolution(
+            u_no.copy(), "nominal", False, False, 0.0, None, viol,
+            time.perf_counter() - t0, SOLVED,
+        )  # fmt: skip
+
+    @staticmethod
+    def _check_priority(priority: object, k: int) -> NDArray[np.float64]:
+        p = np.asarray(priority)
+        if p.shape != (k,):
+            raise InvalidInput("priority", p.shape, f"shape ({k},) (one entry per row of G)")
+        if p.dtype.kind not in "iu":
+            if p.dtype.kind != "f" or not np.isfinite(p).all() or np.any(p != np.round(p)):
+                raise InvalidInput("priority", priority, "an integer array")
+        if np.any(p < 0) or np.any(p > 5):
+            raise InvalidInput("priority", priority, "integers in 0..5")
+        return p.astype(np.float64)
+
+    def _fast(self, u_no: Array, G: Array, h: Array, viol: Array, mask: NDArray[np.bool_]):
+        """Analytic solution (8), or None when it is not the optimum."""
+        n = self.n
+        idx = np.flatnonzero(mask)
+        m = idx.size
+        if m >= n:
+            return None
+        if m == 1:
+            i = int(idx[0])
+            g = G[i]
+            wg = g if self._identity else self._Winv @ g
+            s = float(g @ wg)
+            if not s > 0.0:
+                return None
+            u = u_no - (float(viol[i]) / s) * wg
+        else:
+            GK = G[idx]
+            WG = GK if self._identity else GK @ self._Winv  # rows: (W⁻¹ g_i)ᵀ
+            S = WG @ GK.T
+            c, info = dpotrf(S, lower=1, clean=0)
+            if info != 0:
+                return None
+            d = np.diag(c)
+            if not d.min() > RANK_TOL * d.max():
+                return None
+            lam, info = dpotrs(c, viol[idx], lower=1)
+            if info != 0 or lam.min() < 0.0:
+                return None
+            u = u_no - lam @ WG
+        r = G @ u
+        r -= h
+        if not r.max() <= FAST_FEAS_TOL or not math.isfinite(float(u @ u)):
+            return None
+        return u
+
+    @staticmethod
+    def _accept(res: BackendResult, G: Array, h: Array, n: int) -> Array | None:
+        x = res.x
+        if res.status != SOLVED or x is None or x.shape != (n,):
+            return None
+        if not math.isfinite(float(x @ x)):
+            return None
+        if G.shape[0] and float((G @ x - h).max()) > ACCEPT_TOL:
+            return None
+        return x
+
+    def _relaxed(
+        self,
+        u_no: Array,
+        G: Array,
+        h: Array,
+        priority: NDArray[np.float64] | None,
+        fell_back: bool,
+        t0: float,
+    ) -> QPSolution:
+        n = self.n
+        k = G.shape[0]
+        N = n + k
+        rho = np.full(k, self.relax_weight)
+        if priority is not None:
+            rho *= 1000.0**priority
+        H = np.zeros((N, N))
+        H[:n, :n] = self._W
+        H[np.arange(n, N), np.arange(n, N)] = rho
+        f = np.zeros(N)
+        f[:n] = -(u_no if self._identity else self._W @ u_no)
+        Gr = np.empty((k, N))
+        Gr[:, :n] = G
+        Gr[:, n:] = -np.eye(k)
+        used = self._relax_backend.name
+        x = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
+        if x is None and self._relax_backend.name != "analytic":
+            used = "analytic"
+            x = self._accept(self._analytic.solve(H, f, Gr, h), Gr, h, N)
+        if x is None:  # cannot happen for a strictly convex, feasible problem; stay finite
+            u = u_no.copy()
+            used, status = "nominal", "failed"
+        else:
+            u = x[:n].copy()
+            status = "relaxed"
+        slack = np.maximum(G @ u - h, 0.0)
+        worst = float(slack.max())
+        return QPSolution(
+            u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
+        )

@@ -1,0 +1,310 @@
+"""Plain and augmented invariance control on one mechanism.
+
+Every cycle: constraints linearised at relative degree r + v, invariance functions Φ
+(23)-(25), policy (26), corrective QP (7)/(8), solved for the input u. With v = 0 (plain,
+Fig. 1) u = τ_c. With v ≥ 1 (augmented, Fig. 2) τ_c is the state of an integrator chain
+(Assumption 3) and u = τ_c⁽ᵛ⁾, whose nominal value is (12) — for v = 1, (27):
+τ_ano = τ̇_no − k₀(τ_c − τ_no).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.constraints.constraint import Constraint, CycleContext
+from invqp.controllers.controller import NominalController
+from invqp.exceptions import InvalidInput
+from invqp.geometry import Obstacle, ObstacleState
+from invqp.invariance import invariance_functions, policy, validate_gamma
+from invqp.kinematics import check_degree, frame_jets, joint_jet
+from invqp.model import RobotModel
+from invqp.qp import CorrectiveQP
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class StepReport:
+    """What one supervisor cycle did.
+
+    Attributes:
+        t: time of the cycle [s].
+        tau_c: torque applied at the start of the cycle [Nm].
+        tau_rate: τ̇_c over the cycle [Nm/s] (augmented; zeros for plain).
+        tau_no: nominal torque [Nm].
+        u, u_no: corrected and nominal input (τ_c for plain, τ_c⁽ᵛ⁾ augmented).
+        h: (K,) constraint values [unit]; phi: (K,) invariance functions.
+        active: (K,) rows with Φ ≥ 0; corrected: rows whose bound the nominal input broke.
+        backend: who solved: "nominal", "fast_path" or a QP backend name.
+        fell_back: the fast path was rejected and a QP solved.
+        relaxed, relaxation: the active set was infeasible; largest slack used.
+        cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
+    """
+
+    t: float
+    tau_c: Array
+    tau_rate: Array
+    tau_no: Array
+    u: Array
+    u_no: Array
+    h: Array
+    phi: Array
+    active: NDArray[np.bool_]
+    corrected: NDArray[np.bool_]
+    backend: str
+    fell_back: bool
+    relaxed: bool
+    relaxation: float
+    cycle_time_s: float
+    qp_time_s: float
+    row_names: list[str] = field(repr=False, default_factory=list)
+
+    @property
+    def any_active(self) -> bool:
+        """At least one constraint is active (Φ ≥ 0)."""
+        return bool(self.active.any())
+
+
+class Supervisor:
+    """Invariance control of augmentation degree v (0 = plain) around a nominal controller.
+
+    Args:
+        robot: the robot model (Pinocchio).
+        controller: nominal controller (τ_no and derivatives).
+        constraints: constraint groups.
+        obstacles: obstacles the constraints refer to (their motion models give their
+            state when `step` is not told it).
+        degree: augmentation degree v; 0 is the non-augmented supervisor.
+        gains: k₀ … k_{v−1} of (12) [1/s]; default all 1.
+        dt: control period [s] (integrates the augmentation chain).
+        gamma: γ < 0 of every constraint that sets none.
+        backend: QP backend name (see `invqp.available_backends()`).
+        weight: None (Euclidean norm of (7)) or "inverse_inertia" (‖·‖ weighted by M⁻¹).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        controller: NominalController,
+        constraints: Sequence[Constraint],
+        obstacles: Sequence[Obstacle] = (),
+        degree: int = 0,
+        gains: Sequence[float] | None = None,
+        dt: float = 0.002,
+        gamma: float = -1.0,
+        backend: str = "daqp",
+        weight: str | None = None,
+    ) -> None:
+        self.robot = robot
+        self.degree = check_degree(degree)
+        v = self.degree
+        k = np.ones(v) if gains is None else np.asarray(gains, dtype=float)
+        if k.shape != (v,) or not np.isfinite(k).all() or np.any(k <= 0):
+            raise InvalidInput("gains", gains, f"{v} augmentation gains k_j > 0 [1/s]")
+        self.gains = k
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidInput("dt", dt, "a control period > 0 [s]")
+        self.dt = float(dt)
+        self.gamma = validate_gamma(gamma)
+        if weight not in (None, "inverse_inertia"):
+            raise InvalidInput("weight", weight, "None or 'inverse_inertia'")
+        self.weight = weight
+        self.controller = controller
+        controller.bind(robot)
+        if controller.max_order < v:
+            raise InvalidInput(
+                "controller", type(controller).__name__, f"derivatives up to order {v}"
+            )
+        names = [o.name for o in obstacles]
+        if len(set(names)) != len(names):
+            raise InvalidInput("obstacles", names, "unique obstacle names")
+        self.obstacles = {o.name: o for o in obstacles}
+        self.constraints = list(constraints)
+        for c in self.constraints:
+            c.bind(robot, self.obstacles)
+        self.frame_ids = sorted({f for c in self.constraints for f in c.frames})
+        self.frame_rows = {f: i for i, f in enumerate(self.frame_ids)}
+        self.row_names = [nm for c in self.constraints for nm in c.row_names]
+        sizes = [c.size for c in self.constraints]
+        self.rows = len(self.row_names)
+        self._slices = np.cumsum([0, *sizes])
+        self._gamma_rows = np.concatenate(
+            [np.full(c.size, self.gamma if c.gamma is None else c.gamma) for c in self.constraints]
+            or [np.zeros(0)]
+        )
+        self._priority_rows = np.concatenate(
+            [np.full(c.size, c.priority, dtype=int) for c in self.constraints]
+            or [np.zeros(0, int)]
+        )
+        # constraint groups of equal relative degree, evaluated together
+        degrees = sorted({c.relative_degree(v) for c in self.constraints})
+        self._groups = [
+            (r, [i for i, c in enumerate(self.constraints) if c.relative_degree(v) == r])
+            for r in degrees
+        ]
+        self.qp = CorrectiveQP(robot.n, backend=backend)
+        self.backend = backend
+        self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
+
+    # ------------------------------------------------------------------------------------
+    @property
+    def augmented(self) -> bool:
+        return self.degree > 0
+
+    def reset(self, tau_c: Array | None = None) -> None:
+        """Forget the augmentation state; the next step starts from τ_c = τ_no (or tau_c)."""
+        self._chain = None
+        if tau_c is not None:
+            tau = self.robot.check_configuration(tau_c, "tau_c")
+            self._chain = np.zeros((self.degree, self.robot.n))
+            if self.degree:
+                self._chain[0] = tau
+
+    def obstacle_states(self, t: float) -> dict[str, ObstacleState]:
+        """Every obstacle's state at t from its motion model."""
+        return {name: o.motion.state(t) for name, o in self.obstacles.items()}
+
+    def step(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        obstacles: Mapping[str, ObstacleState] | None = None,
+    ) -> tuple[Array, StepReport]:
+        """One control cycle: the torque to apply [Nm] and what the supervisor did.
+
+        Args:
+            t: time [s].
+            q, dq: measured joint positions [rad] and velocities [rad/s].
+            obstacles: obstacle states (name → ObstacleState); None → motion models.
+
+        For the augmented supervisor the returned τ_c is the value at the start of the
+        cycle; inside the cycle the plant should apply τ_c + (t' − t) · report.tau_rate.
+        """
+        start = time.perf_counter()
+        robot, v = self.robot, self.degree
+        q = robot.check_configuration(q, "q")
+        dq = robot.check_configuration(dq, "dq")
+        states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        if v == 0:
+            dyn = robot.dynamics(q, dq)
+            nominal = self.controller.torques(t, q, dq, None, 0)
+            u_no = nominal[0]
+            chain = np.zeros((0, robot.n))
+        else:
+            if self._chain is None:
+                self._chain = np.zeros((v, robot.n))
+                self._chain[0] = self.controller.torques(t, q, dq, None, 0)[0]
+            chain = self._chain
+            dyn = robot.dynamics(q, dq, chain[0], derivatives=True)
+            nominal = self.controller.torques(t, q, dq, dyn.ddq, v)
+            u_no = nominal[v] - self.gains @ (chain - nominal[:v])  # (12)
+        jet = joint_jet(q, dq, dyn, v)
+        frames = frame_jets(robot, self.frame_ids, jet, v)
+        ctx = CycleContext(t, v, robot, jet, chain, states, frames, self.frame_rows)
+
+        K, n = self.rows, robot.n
+        A = np.empty((K, n))
+        b = np.empty(K)
+        h = np.empty(K)
+        phi = np.empty(K)
+        evaluated = []
+        for r, members in self._groups:
+            terms = [self.constraints[i].terms(ctx) for i in members]
+            sl = np.concatenate([np.arange(self._slices[i], self._slices[i + 1]) for i in members])
+            derivs = np.concatenate([tm.derivatives for tm in terms])
+            A[sl] = np.concatenate([tm.rows for tm in terms])
+            b[sl] = np.concatenate([tm.drifts for tm in terms])
+            if r == 0:
+                h[sl] = A[sl] @ u_no + b[sl]
+                phi[sl] = h[sl]
+            else:
+                if not np.isfinite(derivs).all():
+                    raise InvalidInput("constraint derivatives", derivs, "finite values")
+                h[sl] = derivs[:, 0]
+                phi[sl] = invariance_functions(derivs, self._gamma_rows[sl])
+            evaluated.append((sl, derivs))
+        z_no = A @ u_no + b
+        active = np.zeros(K, bool)
+        z_c = z_no.copy()
+        for sl, derivs in evaluated:
+            res = policy(derivs, phi[sl], z_no[sl], self._gamma_rows[sl])
+            active[sl] = res.active
+            z_c[sl] = res.z_c
+        G = A[active]
+        bound = z_c[active] - b[active]
+        if self.weight == "inverse_inertia":
+            self.qp.set_weight(dyn.Minv)
+        sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
+        u = sol.u
+        corrected = np.zeros(K, bool)
+        corrected[active] = z_no[active] > z_c[active]
+        if v == 0:
+            tau_c, tau_rate = u, np.zeros(n)
+        else:
+            tau_c = chain[0].copy()
+            tau_rate = chain[1] if v > 1 else u
+            # integrator chain (22): τ_c⁽ʲ⁾ ← τ_c⁽ʲ⁾ + Δt τ_c⁽ʲ⁺¹⁾, τ_c⁽ᵛ⁾ = u
+            nxt = np.vstack((chain[1:], u[None]))
+            self._chain = chain + self.dt * nxt
+        report = StepReport(
+            t=t,
+            tau_c=tau_c,
+            tau_rate=np.array(tau_rate),
+            tau_no=nominal[0],
+            u=u,
+            u_no=u_no,
+            h=h,
+            phi=phi,
+            active=active,
+            corrected=corrected,
+            backend=sol.backend,
+            fell_back=sol.fell_back,
+            relaxed=sol.relaxed,
+            relaxation=sol.relaxation,
+            cycle_time_s=time.perf_counter() - start,
+            qp_time_s=sol.solve_time_s,
+            row_names=self.row_names,
+        )
+        return tau_c, report
+
+    def _check_states(self, states: Mapping[str, ObstacleState]) -> Mapping[str, ObstacleState]:
+        missing = [nm for nm in self.obstacles if nm not in states]
+        if missing:
+            raise InvalidInput("obstacles", sorted(states), f"a state for each of {missing}")
+        for nm in self.obstacles:
+            s = states[nm]
+            if not all(np.isfinite(np.asarray(x)).all() for x in s):
+                raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
+        return states
+
+
+def PlainInvarianceControl(
+    robot: RobotModel,
+    controller: NominalController,
+    constraints: Sequence[Constraint],
+    obstacles: Sequence[Obstacle] = (),
+    **kwargs: object,
+) -> Supervisor:
+    """The non-augmented supervisor (Fig. 1): u = τ_c."""
+    return Supervisor(robot, controller, constraints, obstacles, degree=0, **kwargs)  # type: ignore[arg-type]
+
+
+def AugmentedInvarianceControl(
+    robot: RobotModel,
+    controller: NominalController,
+    constraints: Sequence[Constraint],
+    obstacles: Sequence[Obstacle] = (),
+    degree: int = 1,
+    gains: Sequence[float] | None = None,
+    **kwargs: object,
+) -> Supervisor:
+    """The augmented supervisor (Fig. 2) of degree v: u = τ_c⁽ᵛ⁾, nominal input (12)."""
+    return Supervisor(
+        robot, controller, constraints, obstacles, degree=degree, gains=gains, **kwargs  # type: ignore[arg-type]
+    )
