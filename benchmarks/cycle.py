@@ -1,0 +1,133 @@
+"""Supervisor cycle time on the LWR4+ with 1, 10 and 100 sphere-distance constraints.
+
+Each configuration runs a closed loop (Pinocchio forward dynamics as the plant, 500 Hz,
+obstacles sweeping past the arm so constraints switch on and off) and times only
+`Supervisor.step`. `--json` prints a JSON list of records
+{"robot", "supervisor", "constraints", "backend", "median_us", "p99_us", ...}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import invqp
+
+ROOT = Path(__file__).resolve().parents[1]
+URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
+Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
+DT = 0.002
+
+# ten robot spheres along the arm: (frame, offset [m], radius [m])
+SPHERES = [
+    ("lwr_link_7", (0.0, 0.0, 0.0), 0.1),
+    ("lwr_link_6", (0.0, 0.0, 0.0), 0.08),
+    ("lwr_link_5", (0.0, 0.02, 0.1), 0.07),
+    ("lwr_link_5", (0.0, 0.0, 0.0), 0.07),
+    ("lwr_link_4", (0.0, 0.03, 0.1), 0.07),
+    ("lwr_link_4", (0.0, 0.0, 0.0), 0.07),
+    ("lwr_link_3", (0.0, -0.03, 0.1), 0.07),
+    ("lwr_link_3", (0.0, 0.0, 0.0), 0.07),
+    ("lwr_link_2", (0.0, -0.03, 0.1), 0.07),
+    ("lwr_link_2", (0.0, 0.0, 0.0), 0.07),
+]
+
+LAYOUTS = {1: (1, 1), 10: (10, 1), 100: (10, 10)}  # constraints: (spheres, obstacles)
+
+
+def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor, invqp.RobotModel]:
+    """A supervisor with `constraints` sphere-distance rows."""
+    robot = invqp.RobotModel(URDF)
+    spheres, obstacles = LAYOUTS[constraints]
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    bodies = [
+        invqp.RobotBody(f"s{i}", frame, invqp.Sphere(r), offset=np.array(off))
+        for i, (frame, off, r) in enumerate(SPHERES[:spheres])
+    ]
+    obs = [
+        invqp.Obstacle(
+            f"o{j}",
+            invqp.Sphere(0.15),
+            invqp.Linear(p0 + np.array([-0.05 * j, -0.6 - 0.08 * j, -0.16 - 0.04 * j]),
+                         np.array([0.0, 0.1, 0.0])),
+        )
+        for j in range(obstacles)
+    ]
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0)
+    sup = invqp.Supervisor(
+        robot,
+        ctrl,
+        [invqp.DistanceConstraint(bodies)],
+        obs,
+        degree=degree,
+        dt=DT,
+        backend=backend,
+        weight="inverse_inertia",
+    )
+    return sup, robot
+
+
+def run(constraints: int, degree: int, backend: str, cycles: int, warmup: int) -> dict:
+    """Closed loop for warmup + cycles steps; statistics of the timed cycles."""
+    sup, robot = build(constraints, degree, backend)
+    plant = invqp.RobotModel(URDF, joint_damping=0.5)
+    q, dq = Q0.copy(), np.zeros(robot.n)
+    times = np.empty(cycles)
+    active = 0
+    sub = 4
+    h = DT / sub
+    t0 = 2.5  # start when the first obstacle is about to reach the arm
+    for k in range(warmup + cycles):
+        t = t0 + k * DT
+        tau, rep = sup.step(t, q, dq)
+        if k >= warmup:
+            times[k - warmup] = rep.cycle_time_s
+            active += rep.any_active
+        for j in range(sub):
+            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
+            dq = dq + h * ddq
+            q = q + h * dq
+    us = times * 1e6
+    return {
+        "robot": "lwr4plus",
+        "supervisor": "augmented" if degree else "plain",
+        "constraints": constraints,
+        "backend": backend,
+        "median_us": round(float(np.median(us)), 2),
+        "p99_us": round(float(np.percentile(us, 99)), 2),
+        "cycles": cycles,
+        "active_fraction": round(active / cycles, 3),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--json", action="store_true", help="print a JSON list")
+    parser.add_argument("--cycles", type=int, default=3000)
+    parser.add_argument("--warmup", type=int, default=300)
+    parser.add_argument("--backends", default="daqp,analytic")
+    args = parser.parse_args(argv)
+    records = []
+    for backend in args.backends.split(","):
+        for degree in (0, 1):
+            for constraints in (1, 10, 100):
+                records.append(run(constraints, degree, backend, args.cycles, args.warmup))
+                if not args.json:
+                    r = records[-1]
+                    print(
+                        f"{r['supervisor']:>9} {r['backend']:>9} {r['constraints']:>4} rows: "
+                        f"median {r['median_us']:7.1f} µs  p99 {r['p99_us']:7.1f} µs  "
+                        f"active {r['active_fraction']:.0%}",
+                        file=sys.stderr,
+                    )
+    if args.json:
+        print(json.dumps(records, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,98 @@
+"""The `invqp` command: run, compare, scenes, backends (INTERFACE.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from invqp.exceptions import BackendUnavailable, InvalidInput, UnknownName
+
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+BAD_INPUT = 2
+
+
+def _cmd_backends(args: argparse.Namespace) -> int:
+    from invqp.qp import available_backends
+
+    for name in available_backends():
+        print(name)
+    return 0
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from invqp.scene import list_scenes
+
+    directory = Path(args.dir) if args.dir else SCENES_DIR
+    for name, description in list_scenes(directory):
+        print(f"{name:<24} {description}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from invqp.scene import load_scene
+    from invqp.sim.runner import simulate
+
+    scene = load_scene(args.scene)
+    result = simulate(scene, args.supervisor, args.backend)
+    out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
+    result.save(out)
+    print(json.dumps(result.metrics, indent=2))
+    print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from invqp.scene import load_scene
+    from invqp.sim.compare import compare, table
+
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("results") / scene.name
+    report = compare(scene, out, args.backend)
+    print(f"scene {scene.name}: plain vs augmented invariance control")
+    print(table(report))
+    print(f"wrote {out}/compare.json and figures", file=sys.stderr)
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of `invqp`."""
+    p = argparse.ArgumentParser(
+        prog="invqp", description="Plain and augmented invariance control for robot arms."
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="simulate one scene")
+    run.add_argument("scene", help="scene file (TOML)")
+    run.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
+    run.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
+    run.add_argument("--out", default=None, help="output folder")
+    run.set_defaults(func=_cmd_run)
+    cmp_ = sub.add_parser("compare", help="plain vs augmented on one scene")
+    cmp_.add_argument("scene", help="scene file (TOML)")
+    cmp_.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
+    cmp_.add_argument("--out", default=None, help="output folder")
+    cmp_.set_defaults(func=_cmd_compare)
+    sc = sub.add_parser("scenes", help="list bundled scenes")
+    sc.add_argument("--dir", default=None, help="folder of scenes (default: bundled)")
+    sc.set_defaults(func=_cmd_scenes)
+    be = sub.add_parser("backends", help="list QP backends usable here")
+    be.set_defaults(func=_cmd_backends)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: exit 0 on success, 2 on bad input, 1 otherwise."""
+    args = parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (InvalidInput, UnknownName, BackendUnavailable) as exc:
+        print(f"invqp: error: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    except KeyboardInterrupt:
+        print("invqp: interrupted", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

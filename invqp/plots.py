@@ -1,0 +1,94 @@
+"""PNG figures in the style of the paper: force (Fig. 4), h (Fig. 5), activation (Fig. 6),
+and the end-effector path beside the obstacle's."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from invqp.sim.runner import Result
+
+COLORS = {"augmented": "tab:red", "plain": "tab:blue", "none": "tab:gray"}
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _distance_h(r: Result) -> np.ndarray:
+    cols = [i for i, nm in enumerate(r.row_names) if nm.startswith("distance")]
+    h = r.log["h"][:, cols] if cols else r.log["h"]
+    return h.max(axis=1) if h.shape[1] else np.zeros(len(r.log["t"]))
+
+
+def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
+    plt = _pyplot()
+    # Fig. 4: vertical force without gravity
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for kind, r in runs.items():
+        ax.plot(r.log["t"], r.log["F"][:, 2], color=COLORS.get(kind), lw=1, label=kind)
+    ax.set(xlabel="t [s]", ylabel="F_z [N]", title="Vertical force at the end effector (no gravity)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / f"force{suffix}.png", dpi=120)
+    plt.close(fig)
+    # Fig. 5: constraint h
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for kind, r in runs.items():
+        ax.plot(r.log["t"], 1e3 * _distance_h(r), color=COLORS.get(kind), lw=1, label=kind)
+    ax.axhline(0.0, color="k", lw=0.8, ls="--")
+    ax.set(xlabel="t [s]", ylabel="h [mm]", title="Distance constraint h (admissible: h ≤ 0)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / f"h{suffix}.png", dpi=120)
+    plt.close(fig)
+    # Fig. 6: activation
+    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 1.2 + 1.1 * len(runs)), sharex=True,
+                             squeeze=False)
+    for ax, (kind, r) in zip(axes[:, 0], runs.items(), strict=True):
+        ax.step(r.log["t"], r.log["active"].any(axis=1).astype(int), where="post",
+                color=COLORS.get(kind), lw=1)
+        ax.set(ylabel=kind, yticks=[0, 1], ylim=(-0.2, 1.2))
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title("Constraint active (Φ ≥ 0)")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(out / f"activation{suffix}.png", dpi=120)
+    plt.close(fig)
+    # path of the end effector beside the obstacles (y–z plane, the avoidance plane)
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    first = next(iter(runs.values()))
+    for j in range(first.log["obstacles"].shape[1]):
+        o = first.log["obstacles"][:, j]
+        ax.plot(o[:, 1], o[:, 2], color="c", lw=1, ls="--", label="obstacle centre" if j == 0
+                else None)
+    for kind, r in runs.items():
+        ax.plot(r.log["p"][:, 1], r.log["p"][:, 2], color=COLORS.get(kind), lw=1.2, label=kind)
+    ax.set(xlabel="y [m]", ylabel="z [m]", title="End-effector path and obstacle path")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / f"path{suffix}.png", dpi=120)
+    plt.close(fig)
+
+
+def plot_run(result: Result, out: str | Path) -> None:
+    """force.png, h.png, activation.png, path.png of one run."""
+    _figures({result.supervisor: result}, Path(out))
+
+
+def plot_comparison(runs: Mapping[str, Result], out: str | Path) -> None:
+    """The same figures with both supervisors overlaid."""
+    _figures(runs, Path(out))

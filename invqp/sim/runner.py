@@ -1,0 +1,183 @@
+"""Simulate a scene: the supervisor in closed loop with the MuJoCo plant, logged."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.constraints import DistanceConstraint
+from invqp.controllers import CartesianImpedance
+from invqp.exceptions import InvalidInput
+from invqp.metrics import compute_metrics
+from invqp.scene import Scene
+from invqp.sim.plant import MujocoPlant, PlantOptions
+from invqp.supervisor import Supervisor
+
+SUPERVISORS = ("augmented", "plain", "none")
+
+
+@dataclass
+class Result:
+    """One simulated run.
+
+    Attributes:
+        scene: scene name; supervisor: "augmented", "plain" or "none".
+        metrics: the figures of INTERFACE.md ("Results").
+        log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
+        row_names: constraint row names (columns of h, phi, active).
+    """
+
+    scene: str
+    supervisor: str
+    metrics: dict[str, Any]
+    log: dict[str, NDArray[Any]]
+    row_names: list[str] = field(default_factory=list)
+
+    def save(self, out: str | Path, plots: bool = True) -> Path:
+        """Write metrics.json, log.npz and (optionally) the PNG plots into `out`."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(self.metrics, indent=2) + "\n")
+        np.savez_compressed(out / "log.npz", row_names=np.array(self.row_names), **self.log)
+        if plots:
+            from invqp.plots import plot_run
+
+            plot_run(self, out)
+        return out
+
+
+def _progress(total: int, label: str) -> Any:
+    """A tqdm bar on a terminal, else a silent stand-in."""
+    if sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+
+            return tqdm(total=total, desc=label, unit="cycle", leave=False, mininterval=0.25)
+        except ImportError:  # pragma: no cover - tqdm is a dependency of the sim extra
+            pass
+
+    class _Silent:
+        def update(self, n: int) -> None:
+            pass
+
+        def close(self) -> None:
+            pass
+
+    return _Silent()
+
+
+def simulate(
+    scene: Scene,
+    supervisor: str | None = None,
+    backend: str | None = None,
+    progress: bool = True,
+    plant_overrides: dict[str, Any] | None = None,
+) -> Result:
+    """Run `scene` with the chosen supervisor ("augmented", "plain", "none").
+
+    Args:
+        scene: a loaded scene (`invqp.load_scene`).
+        supervisor: overrides the scene's [supervisor].type.
+        backend: overrides the scene's QP backend.
+        progress: show a progress bar when stderr is a terminal.
+        plant_overrides: plant switches replacing the scene's [plant] values.
+    """
+    kind = supervisor or scene.supervisor["type"]
+    if kind not in SUPERVISORS:
+        raise InvalidInput("supervisor", kind, f"one of {', '.join(SUPERVISORS)}")
+    robot = scene.build_robot()
+    sup: Supervisor | None = scene.build_supervisor(kind, backend)
+    # the unsupervised run is still monitored: same constraints, plain, torque discarded
+    monitor = sup if sup is not None else scene.build_supervisor("plain", backend)
+    assert monitor is not None
+    controller = monitor.controller
+    plant_opts = {**scene.plant, **(plant_overrides or {})}
+    options = PlantOptions(physics_substeps=scene.physics_substeps, **plant_opts)
+    plant = MujocoPlant(robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0,
+                        options)
+    dt = 1.0 / scene.control_rate
+    N = int(round(scene.duration * scene.control_rate))
+    n, K = robot.n, monitor.rows
+    frame = controller.frame if isinstance(controller, CartesianImpedance) else None
+    frame = frame or robot.frame_names[-1]
+    fid = robot.frame_id(frame)
+    log: dict[str, NDArray[Any]] = {
+        "t": np.empty(N),
+        "q": np.empty((N, n)),
+        "dq": np.empty((N, n)),
+        "tau_c": np.empty((N, n)),
+        "tau_no": np.empty((N, n)),
+        "h": np.empty((N, K)),
+        "phi": np.empty((N, K)),
+        "active": np.zeros((N, K), bool),
+        "F": np.empty((N, 3)),
+        "p": np.empty((N, 3)),
+        "target": np.empty((N, 3)),
+        "cycle_time_s": np.empty(N),
+        "fallback": np.zeros(N, bool),
+        "relaxed": np.zeros(N, bool),
+    }
+    obstacle_names = list(monitor.obstacles)
+    log["obstacles"] = np.empty((N, len(obstacle_names), 3))
+    bar = _progress(N, f"{scene.name} [{kind}]")
+    for k in range(N):
+        t = k * dt
+        _, q_meas, dq_meas = plant.measure()
+        _, q, dq = plant.true_state()
+        tau, rep = monitor.step(t, q_meas, dq_meas)
+        if sup is None:
+            tau = rep.tau_no
+            rate = None
+            log["active"][k] = False
+        else:
+            rate = rep.tau_rate
+            log["active"][k] = rep.active
+        plant.apply(tau, rate)
+        g = robot.gravity(q)
+        J = robot.frame_jacobian(q, fid)[:3]
+        log["F"][k] = np.linalg.lstsq(J.T, tau - g, rcond=None)[0]
+        log["p"][k] = robot.frame_placement(q, fid)[0]
+        target = getattr(controller, "target", None)
+        log["target"][k] = target if target is not None and np.shape(target) == (3,) else np.nan
+        log["t"][k], log["q"][k], log["dq"][k] = t, q, dq
+        log["tau_c"][k], log["tau_no"][k] = tau, rep.tau_no
+        log["h"][k], log["phi"][k] = rep.h, rep.phi
+        log["cycle_time_s"][k] = rep.cycle_time_s
+        log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
+        for j, name in enumerate(obstacle_names):
+            log["obstacles"][k, j] = monitor.obstacles[name].motion.state(t).position
+        if k % 50 == 0:
+            bar.update(min(50, N - k))
+    bar.close()
+    distance_cols = _distance_columns(monitor)
+    err = np.linalg.norm(log["p"] - log["target"], axis=1)
+    metrics = compute_metrics(
+        log["t"],
+        log["tau_c"],
+        log["F"],
+        log["h"][:, distance_cols],
+        log["active"].any(axis=1),
+        np.where(np.isfinite(err), err, np.inf),
+        log["cycle_time_s"],
+        log["fallback"],
+        log["relaxed"],
+    )
+    metrics = {"scene": scene.name, "supervisor": kind, **metrics}
+    return Result(scene.name, kind, metrics, log, list(monitor.row_names))
+
+
+def _distance_columns(sup: Supervisor) -> NDArray[np.int_]:
+    """Columns of the distance-constraint rows."""
+    cols: list[int] = []
+    start = 0
+    for c in sup.constraints:
+        if isinstance(c, DistanceConstraint):
+            cols.extend(range(start, start + c.size))
+        start += c.size
+    return np.array(cols, dtype=int)
