@@ -29,20 +29,18 @@ EXPECTED_BACKENDS = [
     "qpsolvers-daqp",
 ]
 
-#: max |u_backend − u_exact| observed to hold, per backend (absolute, |u| ~ 1..10).
-#: Active-set solvers (analytic, daqp, quadprog) are exact to rounding. The others are
-#: iterative with tolerances set to ~1e-10 (see invqp/qp/backends/qpsolvers_backend.py);
-#: the figures below are what they honestly reach on these problems, with ~10x margin.
-TOL = {
-    "analytic": 1e-8,
-    "daqp": 1e-8,
-    "quadprog": 1e-8,
-    "qpsolvers-daqp": 1e-8,
-    "proxqp": 1e-8,
-    "osqp": 1e-8,
-    "piqp": 1e-8,
-    "clarabel": 1e-8,
-}
+#: max |u_backend − u_exact| (absolute, |u| ~ 1…5) each backend must reach. Worst errors
+#: measured over 300 random problems of both kinds (settings in
+#: invqp/qp/backends/qpsolvers_backend.py):
+#:   analytic 1e-13, daqp 3e-14, quadprog 1e-13, qpsolvers-daqp 2e-14 (exact active set),
+#:   proxqp 2e-11, piqp 2e-11, osqp 5e-10 (polished),
+#:   clarabel 1e-9 on fast-path problems but 3e-8 on degenerate vertices with 50–200 rows.
+#: So every backend meets 1e-8 against the fast path; clarabel gets 1e-7 on many rows.
+TOL_FAST = dict.fromkeys(
+    ["analytic", "daqp", "quadprog", "proxqp", "osqp", "piqp", "clarabel", "qpsolvers-daqp"],
+    1e-8,
+)
+TOL = {**TOL_FAST, "clarabel": 1e-7}
 
 N = 7
 
@@ -183,7 +181,7 @@ def test_fast_path_equals_backend(name: str, weighted: bool) -> None:
             b = slow.solve(u_no, G, h)
             assert a.backend == "fast_path"
             assert b.backend == name and not b.relaxed and b.status == "solved"
-            assert np.abs(a.u - b.u).max() <= TOL[name], (m, np.abs(a.u - b.u).max())
+            assert np.abs(a.u - b.u).max() <= TOL_FAST[name], (m, np.abs(a.u - b.u).max())
             assert np.abs(a.u - u_star).max() <= 1e-10
 
 

@@ -48,10 +48,7 @@ class CartesianImpedance(NominalController):
         self.frame_id = robot.frame_id(self.frame)
         self.K = gains(np.asarray(self._stiffness), 3, "stiffness")
         self.D = gains(np.asarray(self._damping), 3, "damping")
-        dq_gain = np.broadcast_to(np.asarray(self._joint_damping, float), (robot.n,)).copy()
-        if not np.isfinite(dq_gain).all() or np.any(dq_gain < 0):
-            raise InvalidInput("joint_damping", self._joint_damping, "values >= 0")
-        self.Dq = dq_gain
+        self.Dq = gains(np.asarray(self._joint_damping), robot.n, "joint_damping", True)
         if self.target is not None and self.target.shape != (3,):
             raise InvalidInput("target", self.target, "a 3-D position [m]")
 

@@ -19,13 +19,15 @@ from invqp.model import RobotModel
 Array = NDArray[np.float64]
 
 
-def gains(value: float | Array, size: int, what: str) -> Array:
-    """A positive gain vector of `size` from a scalar or a sequence, or InvalidInput."""
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 else (
-        np.asarray(value, dtype=float)
-    )
-    if arr.shape != (size,) or not np.isfinite(arr).all() or np.any(arr <= 0):
-        raise InvalidInput(what, value, f"a value > 0 or {size} values > 0")
+def gains(value: float | Array, size: int, what: str, allow_zero: bool = False) -> Array:
+    """A gain vector of `size` (> 0, or ≥ 0 with allow_zero) from a scalar or a sequence of
+    exactly `size` values, or InvalidInput."""
+    raw = np.asarray(value, dtype=float)
+    arr = np.full(size, float(raw)) if raw.ndim == 0 else raw
+    bad = np.any(arr < 0) if allow_zero else np.any(arr <= 0)
+    if arr.shape != (size,) or not np.isfinite(arr).all() or bad:
+        sign = ">= 0" if allow_zero else "> 0"
+        raise InvalidInput(what, value, f"a value {sign} or {size} values {sign}")
     return np.array(arr)
 
 

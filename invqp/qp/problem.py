@@ -48,7 +48,7 @@ ACCEPT_TOL = 1e-6
 RANK_TOL = 1e-6
 
 
-@dataclass
+@dataclass(slots=True)
 class QPSolution:
     """Result of CorrectiveQP.solve.
 
@@ -187,17 +187,18 @@ class CorrectiveQP:
             _finite_array(u_no, "u_no", (n,), "an input vector")
             _finite_array(G, "G", (k, n), "a constraint matrix")
             _finite_array(h, "h", (k,), "a bound vector")
-        mask = viol > DETECT_TOL
-        if not mask.any():
-            return self._nominal(u_no, t0, max(float(viol.max()), 0.0))
+        vmax = float(viol.max())
+        if not vmax > DETECT_TOL:
+            return self._nominal(u_no, t0, max(vmax, 0.0))
 
         fell_back = False
         if self.fast_path:
-            u = self._fast(u_no, G, h, viol, mask)
-            if u is not None:
+            fast = self._fast(u_no, G, h, viol)
+            if fast is not None:
+                u, worst = fast
                 return QPSolution(
-                    u, "fast_path", False, False, 0.0, None,
-                    max(float((G @ u - h).max()), 0.0), time.perf_counter() - t0, SOLVED,
+                    u, "fast_path", False, False, 0.0, None, max(worst, 0.0),
+                    time.perf_counter() - t0, SOLVED,
                 )  # fmt: skip
             fell_back = True
 
@@ -207,13 +208,12 @@ class CorrectiveQP:
         else:
             np.matmul(self._W, u_no, out=f)
             np.negative(f, out=f)
-        res = self._backend.solve(self._W, f, G, h)
-        x = self._accept(res, G, h, n)
-        if x is not None:
-            r = G @ x - h
+        acc = self._accept(self._backend.solve(self._W, f, G, h), G, h, n)
+        if acc is not None:
+            x, worst = acc
             return QPSolution(
-                x, self._backend.name, fell_back, False, 0.0, None,
-                max(float(r.max()), 0.0), time.perf_counter() - t0, SOLVED,
+                x, self._backend.name, fell_back, False, 0.0, None, max(worst, 0.0),
+                time.perf_counter() - t0, SOLVED,
             )  # fmt: skip
         return self._relaxed(u_no, G, h, priority, fell_back, t0)
 
@@ -236,10 +236,10 @@ class CorrectiveQP:
             raise InvalidInput("priority", priority, "integers in 0..5")
         return p.astype(np.float64)
 
-    def _fast(self, u_no: Array, G: Array, h: Array, viol: Array, mask: NDArray[np.bool_]):
-        """Analytic solution (8), or None when it is not the optimum."""
+    def _fast(self, u_no: Array, G: Array, h: Array, viol: Array) -> tuple[Array, float] | None:
+        """(u, max(G u − h)) of the analytic solution (8), or None when it is not the optimum."""
         n = self.n
-        idx = np.flatnonzero(mask)
+        idx = np.flatnonzero(viol > DETECT_TOL)
         m = idx.size
         if m >= n:
             return None
@@ -267,20 +267,25 @@ class CorrectiveQP:
             u = u_no - lam @ WG
         r = G @ u
         r -= h
-        if not r.max() <= FAST_FEAS_TOL or not math.isfinite(float(u @ u)):
+        worst = float(r.max())
+        if not worst <= FAST_FEAS_TOL or not math.isfinite(float(u @ u)):
             return None
-        return u
+        return u, worst
 
     @staticmethod
-    def _accept(res: BackendResult, G: Array, h: Array, n: int) -> Array | None:
+    def _accept(res: BackendResult, G: Array, h: Array, n: int) -> tuple[Array, float] | None:
+        """(x, max(G x − h)) when the backend's answer is usable, else None."""
         x = res.x
         if res.status != SOLVED or x is None or x.shape != (n,):
             return None
         if not math.isfinite(float(x @ x)):
             return None
-        if G.shape[0] and float((G @ x - h).max()) > ACCEPT_TOL:
+        r = G @ x
+        r -= h
+        worst = float(r.max()) if r.size else 0.0
+        if not worst <= ACCEPT_TOL:
             return None
-        return x
+        return x, worst
 
     def _relaxed(
         self,
@@ -306,15 +311,15 @@ class CorrectiveQP:
         Gr[:, :n] = G
         Gr[:, n:] = -np.eye(k)
         used = self._relax_backend.name
-        x = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
-        if x is None and self._relax_backend.name != "analytic":
+        acc = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
+        if acc is None and self._relax_backend.name != "analytic":
             used = "analytic"
-            x = self._accept(self._analytic.solve(H, f, Gr, h), Gr, h, N)
-        if x is None:  # cannot happen for a strictly convex, feasible problem; stay finite
+            acc = self._accept(self._analytic.solve(H, f, Gr, h), Gr, h, N)
+        if acc is None:  # cannot happen for a strictly convex, feasible problem; stay finite
             u = u_no.copy()
             used, status = "nominal", "failed"
         else:
-            u = x[:n].copy()
+            u = acc[0][:n].copy()
             status = "relaxed"
         slack = np.maximum(G @ u - h, 0.0)
         worst = float(slack.max())

@@ -3,13 +3,20 @@
 One class, ``QpsolversBackend(solver, settings=None)``. Per-solver default settings are
 chosen so that answers are correct to the tolerances the tests check (DESIGN §9):
 
-* proxqp: eps_abs = 1e-10 with check_duality_gap=True (default ProxQP can report SOLVED
-  with a wrong answer on dense problems with many rows) and
-  primal_infeasibility_solving=True (near-infeasible problems); dense backend.
-* osqp: eps_abs = eps_rel = 1e-10, polish=True, max_iter = 200000 (default 1e-3 is far
-  too loose for a safety constraint). Polishing recovers the exact active set on most
-  problems; the tests allow osqp a looser tolerance (see tests/test_qp.py).
-* piqp, clarabel: tightened eps_abs/eps_rel (interior point: ~1e-9 agreement).
+* proxqp: check_duality_gap=True (default ProxQP can report SOLVED with a wrong answer on
+  dense problems with many rows) with eps_abs = eps_duality_gap_abs = 1e-12 (at 1e-10 the
+  answers were off by ~1e-6; the gap tolerance defaults loose), dense backend.
+  primal_infeasibility_solving is OFF: with it ProxQP took ~30 s to give up on a plainly
+  infeasible pair of rows (u0 ≤ −1, −u0 ≤ −1); without it it reports infeasibility in
+  ~0.1 ms and CorrectiveQP relaxes the problem itself.
+* osqp: eps_abs = eps_rel = 1e-11, polish=True, polish_refine_iter=10, max_iter=200000
+  (the default 1e-3 is far too loose for a safety constraint; 1e-10 with 3 refinement
+  steps left errors up to 5.6e-8, 1e-12 made some solves fail). Measured: ≤ 5e-10.
+* piqp: eps_abs = 1e-12, eps_rel = 0 and check_duality_gap with gap tolerance 1e-12
+  (1e-10/1e-10 without the gap check gave errors ~2e-7). Measured: ≤ 2e-11.
+* clarabel: tol_gap_abs = tol_gap_rel = tol_feas = 1e-11 (1e-10 gave errors up to 8e-8;
+  1e-12 made ~1% of solves end "AlmostSolved", which counts as failure). Measured: ≤ 1e-9
+  on the fast-path problems, ≤ 3e-8 on degenerate vertices with 50–200 rows.
 * quadprog, daqp: exact active-set solvers, defaults (daqp: primal_tol 1e-10).
 
 Only qpsolvers' own exceptions (QPError: the solver refused the problem) are turned into
@@ -34,21 +41,30 @@ SOLVER_SETTINGS: dict[str, dict[str, Any]] = {
     "quadprog": {},
     "proxqp": {
         "backend": "dense",
-        "eps_abs": 1e-10,
+        "eps_abs": 1e-12,
         "eps_rel": 0.0,
         "check_duality_gap": True,
-        "primal_infeasibility_solving": True,
-        "max_iter": 100000,
+        "eps_duality_gap_abs": 1e-12,
+        "eps_duality_gap_rel": 0.0,
+        "primal_infeasibility_solving": False,
+        "max_iter": 10000,
     },
     "osqp": {
-        "eps_abs": 1e-10,
-        "eps_rel": 1e-10,
+        "eps_abs": 1e-11,
+        "eps_rel": 1e-11,
         "polish": True,
+        "polish_refine_iter": 10,
         "max_iter": 200000,
         "verbose": False,
     },
-    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
-    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "piqp": {
+        "eps_abs": 1e-12,
+        "eps_rel": 0.0,
+        "check_duality_gap": True,
+        "eps_duality_gap_abs": 1e-12,
+        "eps_duality_gap_rel": 0.0,
+    },
+    "clarabel": {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11},
     "daqp": {"primal_tol": 1e-10},
 }
 

@@ -1,0 +1,1 @@
+"""Simulation of the supervised arm: the MuJoCo plant (the only place MuJoCo is imported)."""

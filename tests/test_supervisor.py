@@ -1,0 +1,96 @@
+"""Closed-loop behaviour of the supervisors on the LWR4+ integrated with Pinocchio alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import invqp
+
+URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
+Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
+DT = 0.002
+SUBSTEPS = 8
+PLANT_DAMPING = 0.5  # [Nms/rad] viscous joint damping of the simulated plant
+
+
+def closed_loop(degree: int, duration: float, direction: np.ndarray, offset: np.ndarray,
+                weight: str | None = "inverse_inertia") -> dict[str, np.ndarray]:
+    """Simulate the ee sphere (r = 0.1 m) and a ball (r = 0.2 m) at 0.1 m/s; log h, τ_c."""
+    robot = invqp.RobotModel(URDF, joint_damping=PLANT_DAMPING)
+    plant = invqp.RobotModel(URDF, joint_damping=PLANT_DAMPING)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    start = p0 + offset - 0.6 * direction
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Linear(start, 0.1 * direction))
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    sup = invqp.Supervisor(
+        robot,
+        invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0),
+        [invqp.DistanceConstraint([ee])],
+        [ball],
+        degree=degree,
+        dt=DT,
+        backend="daqp",
+        weight=weight,
+    )
+    q, dq = Q0.copy(), np.zeros(7)
+    N = int(duration / DT)
+    hs, taus, active = np.empty(N), np.empty((N, 7)), np.zeros(N, bool)
+    h = DT / SUBSTEPS
+    for k in range(N):
+        tau, rep = sup.step(k * DT, q, dq)
+        hs[k], taus[k], active[k] = rep.h[0], tau, rep.any_active
+        for j in range(SUBSTEPS):
+            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
+            dq = dq + h * ddq
+            q = q + h * dq
+    return {"h": hs, "tau": taus, "active": active}
+
+
+@pytest.fixture(scope="module")
+def passing_ball() -> dict[str, dict[str, np.ndarray]]:
+    """Both supervisors on a ball passing 0.156 m below the ee (the paper's geometry)."""
+    direction = np.array([0.0, 1.0, 0.0])
+    offset = np.array([0.0, 0.0, -0.156])
+    return {deg: closed_loop(deg, 7.0, direction, offset) for deg in (0, 1)}
+
+
+@pytest.fixture(scope="module")
+def head_on_ball() -> dict[int, dict[str, np.ndarray]]:
+    """Both supervisors on a ball moving straight at the ee, slightly off-centre."""
+    direction = np.array([-1.0, 0.0, 0.0])
+    offset = np.array([0.0, 0.02, -0.05])
+    return {deg: closed_loop(deg, 7.0, direction, offset) for deg in (0, 1)}
+
+
+def _max_step(tau: np.ndarray) -> float:
+    return float(np.abs(np.diff(tau, axis=0)).max())
+
+
+@pytest.mark.parametrize("case", ["passing_ball", "head_on_ball"])
+def test_plain_and_augmented_keep_the_distance(case: str, request: pytest.FixtureRequest) -> None:
+    """Plain and augmented keep h ≤ 1 mm at 500 Hz, and the constraint really was active."""
+    runs = request.getfixturevalue(case)
+    for deg, run in runs.items():
+        assert run["active"].any(), f"degree {deg}: the constraint never became active"
+        assert run["h"].max() <= 1e-3, f"degree {deg}: max h = {run['h'].max():.2e} m"
+
+
+@pytest.mark.parametrize("case", ["passing_ball", "head_on_ball"])
+def test_augmented_torque_steps_ten_times_smaller(case: str, request: pytest.FixtureRequest) -> None:
+    """The augmented supervisor's largest torque step is at least 10x smaller than plain's."""
+    runs = request.getfixturevalue(case)
+    plain, aug = _max_step(runs[0]["tau"]), _max_step(runs[1]["tau"])
+    assert aug * 10 <= plain, f"plain {plain:.3g} Nm vs augmented {aug:.3g} Nm"
+
+
+def test_nominal_alone_would_violate() -> None:
+    """Without correction the ball would push into the ee: the test scenario is not vacuous."""
+    robot = invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    start = p0 + np.array([0.0, 0.0, -0.156]) - 0.6 * np.array([0.0, 1.0, 0.0])
+    t = np.linspace(0, 7, 701)
+    centre = start[None] + 0.1 * t[:, None] * np.array([0.0, 1.0, 0.0])
+    assert (0.3 - np.linalg.norm(centre - p0, axis=1)).max() > 0.1
