@@ -45,6 +45,21 @@ from invqp.supervisor import (
 
 __version__ = "0.1.0"
 
+
+def load_scene(path: str) -> "Scene":  # noqa: F821
+    """Load and validate a scene file (TOML); see INTERFACE.md."""
+    from invqp.scene import load_scene as _load
+
+    return _load(path)
+
+
+def simulate(scene: "Scene", supervisor: str | None = None, **kwargs: object) -> "Result":  # noqa: F821
+    """Simulate a scene with MuJoCo ("augmented", "plain" or "none"): a Result with
+    .metrics and .log. Imports MuJoCo (the supervisor core does not)."""
+    from invqp.sim.runner import simulate as _simulate
+
+    return _simulate(scene, supervisor, **kwargs)  # type: ignore[arg-type]
+
 __all__ = [
     "ApproachSpeedConstraint",
     "AugmentedInvarianceControl",
@@ -86,4 +101,6 @@ __all__ = [
     "get_backend",
     "invariance_function",
     "invariance_functions",
+    "load_scene",
+    "simulate",
 ]

@@ -89,7 +89,7 @@ def joint_jet(q: Array, dq: Array, dyn: Dynamics, degree: int) -> JointJet:
 
 def _cross(a: Array, b: Array) -> Array:
     """Row-wise cross product of (..., 3) arrays (faster than np.cross for small arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.ndim >= b.ndim else b.shape)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]

@@ -876,7 +876,7 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     if backend not in backends:
         raise r.error(
             "supervisor.backend",
-            f"must be one of the backends usable here: {', '.join(backends)}; got {_fmt(backend)}",
+            f"must be one of the backends usable here: {', '.join(backends)}, got {_fmt(backend)}",
         )
     gamma = r.number(t.get("gamma", -1.0), "supervisor.gamma", lt=0)
     weight = r.choice(t.get("weight", "inverse_inertia"), "supervisor.weight", WEIGHTS)

@@ -85,6 +85,13 @@ class Supervisor:
         gamma: γ < 0 of every constraint that sets none.
         backend: QP backend name (see `invqp.available_backends()`).
         weight: None (Euclidean norm of (7)) or "inverse_inertia" (‖·‖ weighted by M⁻¹).
+        implicit_nominal: discretise the augmented nominal input implicitly (see below).
+
+    Discrete time (augmented): with damping in the nominal controller, τ̇_no depends on q̈
+    and so on τ_c: u_no = c − S τ_c with S = k₀I − (∂τ̇_no/∂q̈) M⁻¹, a fast stable pole
+    (D_C/Λ ≈ 10³ 1/s for the LWR4+ wrist) that explicit integration at 500 Hz makes
+    unstable. With implicit_nominal, u_no ← (I + Δt S)⁻¹ u_no: the implicit-Euler step of
+    (27), which tends to (27) as Δt → 0 (v = 1; for v > 1 the last gain is used).
     """
 
     def __init__(
@@ -99,6 +106,7 @@ class Supervisor:
         gamma: float = -1.0,
         backend: str = "daqp",
         weight: str | None = None,
+        implicit_nominal: bool = True,
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -114,6 +122,7 @@ class Supervisor:
         if weight not in (None, "inverse_inertia"):
             raise InvalidInput("weight", weight, "None or 'inverse_inertia'")
         self.weight = weight
+        self.implicit_nominal = bool(implicit_nominal)
         self.controller = controller
         controller.bind(robot)
         if controller.max_order < v:
@@ -204,6 +213,10 @@ class Supervisor:
             dyn = robot.dynamics(q, dq, chain[0], derivatives=True)
             nominal = self.controller.torques(t, q, dq, dyn.ddq, v)
             u_no = nominal[v] - self.gains @ (chain - nominal[:v])  # (12)
+            if self.implicit_nominal:
+                gain = self.controller.acceleration_gain(q, dq)
+                S = self.gains[-1] * np.eye(robot.n) - gain @ dyn.Minv
+                u_no = np.linalg.solve(np.eye(robot.n) + self.dt * S, u_no)
         jet = joint_jet(q, dq, dyn, v)
         frames = frame_jets(robot, self.frame_ids, jet, v)
         ctx = CycleContext(t, v, robot, jet, chain, states, frames, self.frame_rows)

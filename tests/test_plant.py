@@ -367,7 +367,8 @@ def test_render_in_a_fresh_headless_process():
         "from invqp.sim.plant import MujocoPlant\n"
         f"p = MujocoPlant(RobotModel({str(LWR_URDF)!r}), [], 500.0, np.zeros(7))\n"
         "img = p.render(64, 48)\n"
-        "print('IMAGE', img.shape, img.dtype) if img is not None else print('NONE', p.render_error)\n"
+        "print('IMAGE', img.shape, img.dtype) if img is not None "
+        "else print('NONE', p.render_error)\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = "egl"

@@ -381,3 +381,23 @@ def test_never_raises_always_finite(seed: int, k: int, scale: float, name: str) 
     assert np.all(np.isfinite(sol.u))
     if not sol.relaxed:
         assert sol.max_violation <= 1e-6
+
+
+@pytest.mark.parametrize("name", ["analytic", "daqp"])
+def test_set_weight_changes_metric(name: str) -> None:
+    """set_weight(W) per cycle gives the W-optimum (fast path and backend) and validates W."""
+    rng = np.random.default_rng(80)
+    qp = CorrectiveQP(N, backend=name)
+    slow = CorrectiveQP(N, backend=name, fast_path=False)
+    for m in (1, 3, N):
+        W = random_spd(rng, N)
+        u_no, G, h, u_star = fast_path_problem(rng, m, W) if m < N else vertex_problem(rng, 20, W)
+        for q in (qp, slow):
+            q.set_weight(W)
+            sol = q.solve(u_no, G, h)
+            assert np.abs(sol.u - u_star).max() <= 1e-8
+        qp.set_weight(None)
+        assert np.abs(qp.solve(u_no, G, h).u - u_star).max() > 1e-6  # other metric
+    with pytest.raises(InvalidInput) as err:
+        qp.set_weight(np.triu(random_spd(rng, N)))  # e.g. an unsymmetrised M⁻¹
+    assert err.value.what == "weight"

@@ -24,6 +24,9 @@ class CartesianImpedance(NominalController):
         damping: D_C [Ns/m], scalar or one per world axis.
         target: p_d [m] in the world; None → the frame's position at the first call.
         joint_damping: D_q [Nms/rad] ≥ 0, scalar or one per joint.
+        inertial_damping: d_M [1/s] ≥ 0: adds −d_M M(q) q̇, a damping that slows every
+            joint at the same rate whatever its inertia (stable at 500 Hz even for the
+            light wrist joints, where −D_q q̇ is limited to D_q < 2 I_j / Δt).
 
     With f = −K_C(p − p_d) − D_C ṗ, ḟ = −K_C ṗ − D_C p̈ and p̈ = J q̈ + J̇ q̇:
     τ̇_no = J̇ᵀf + Jᵀḟ + (∂g/∂q) q̇ − D_q q̈.
@@ -36,12 +39,16 @@ class CartesianImpedance(NominalController):
         damping: float | Sequence[float],
         target: Sequence[float] | None = None,
         joint_damping: float | Sequence[float] = 0.0,
+        inertial_damping: float = 0.0,
     ) -> None:
         self.frame = frame
         self._stiffness = stiffness
         self._damping = damping
         self.target = None if target is None else np.asarray(target, dtype=float)
         self._joint_damping = joint_damping
+        if not (np.isfinite(inertial_damping) and inertial_damping >= 0):
+            raise InvalidInput("inertial_damping", inertial_damping, "a rate >= 0 [1/s]")
+        self.inertial_damping = float(inertial_damping)
 
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
@@ -63,6 +70,15 @@ class CartesianImpedance(NominalController):
         p = np.array(d.oMf[fid].translation)
         return p, J @ dq, J, dJ
 
+    def acceleration_gain(self, q: Array, dq: Array) -> Array:
+        """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q."""
+        _, _, J, _ = self.frame_state(q, dq)
+        gain = -(J.T * self.D) @ J - np.diag(self.Dq)
+        if self.inertial_damping:
+            M = pin.crba(self.robot.model, self.data, q)
+            gain -= self.inertial_damping * (np.triu(M) + np.triu(M, 1).T)
+        return gain
+
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
         p, dp, J, dJ = self.frame_state(q, dq)
@@ -72,9 +88,19 @@ class CartesianImpedance(NominalController):
         f = -self.K * (p - self.target) - self.D * dp
         out = np.empty((order + 1, len(q)))
         out[0] = J.T @ f + g - self.Dq * dq
+        dm = self.inertial_damping
+        if dm:
+            m, d = self.robot.model, self.data
+            M = pin.crba(m, d, q)
+            M = np.triu(M) + np.triu(M, 1).T
+            out[0] -= dm * (M @ dq)
         if order >= 1:
             assert ddq is not None and dg is not None
             ddp = J @ ddq + dJ @ dq
             df = -self.K * dp - self.D * ddp
             out[1] = dJ.T @ f + J.T @ df + dg - self.Dq * ddq
+            if dm:
+                # d/dt(M q̇) = Ṁ q̇ + M q̈ with Ṁ = C + Cᵀ
+                C = pin.computeCoriolisMatrix(m, d, q, dq)
+                out[1] -= dm * ((C + C.T) @ dq + M @ ddq)
         return out

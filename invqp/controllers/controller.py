@@ -51,6 +51,13 @@ class NominalController(ABC):
             order: highest derivative asked for (≤ max_order).
         """
 
+    def acceleration_gain(self, q: Array, dq: Array) -> Array:
+        """∂τ̇_no/∂q̈ (n, n) [Nm s]: how the torque rate depends on the joint acceleration.
+
+        Damping terms make τ̇_no depend on q̈ (−D q̈), hence on τ_c itself; the augmented
+        supervisor treats that stiff part implicitly. Default: zeros (no such term)."""
+        return np.zeros((len(q), len(q)))
+
     def _check_order(self, order: int, ddq: Array | None) -> None:
         if not 0 <= order <= self.max_order:
             raise InvalidInput("order", order, f"a derivative order in 0..{self.max_order}")

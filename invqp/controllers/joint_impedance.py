@@ -40,6 +40,10 @@ class JointImpedance(NominalController):
         if self.target is not None and self.target.shape != (n,):
             raise InvalidInput("target", self.target, f"{n} joint values")
 
+    def acceleration_gain(self, q: Array, dq: Array) -> Array:
+        """∂τ̇_no/∂q̈ = −D."""
+        return -np.diag(self.D)
+
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
         if self.target is None:

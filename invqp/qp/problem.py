@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
 
 from ..exceptions import InvalidInput
 from .backend import SOLVED, BackendResult, QPBackend
@@ -124,25 +124,52 @@ class CorrectiveQP:
         # own instance for relaxed problems, so they do not spoil the warm start
         self._relax_backend: QPBackend = get_backend(backend)
         self._analytic = AnalyticBackend()
+        self._identity = True
+        self._W: Array = np.eye(n)
+        self._Winv: Array | None = np.eye(n)
+        self._Wchol: Array | None = None
+        self.set_weight(weight)
+        self._f = np.empty(n)
+
+    def set_weight(self, weight: NDArray[np.float64] | None) -> None:
+        """Change the weight W (e.g. M⁻¹(q) every cycle); None → identity.
+
+        W must be symmetric to 1e-10 (relative) and positive definite with a Cholesky
+        diagonal ratio above 1e-8 (condition number below ~1e16). Note that pinocchio's
+        computeMinverse fills only the upper triangle: symmetrise it first. W⁻¹ (needed
+        by the fast path only) is computed lazily from the Cholesky factor.
+
+        Raises:
+            InvalidInput: wrong shape, non-finite, not symmetric or not positive definite.
+        """
+        n = self.n
         if weight is None:
             self._identity = True
             self._W = np.eye(n)
             self._Winv = np.eye(n)
-        else:
-            W = _finite_array(weight, "weight", (n, n), "a symmetric positive definite matrix")
-            if not np.allclose(W, W.T, rtol=1e-10, atol=1e-12 * np.abs(W).max()):
-                raise InvalidInput("weight", weight, "a symmetric positive definite matrix")
-            W = 0.5 * (W + W.T)
-            c, info = dpotrf(W, lower=1, clean=1)
-            d = np.abs(np.diag(c)) if info == 0 else np.zeros(1)
-            if info != 0 or d.min() <= 1e-8 * d.max():
-                raise InvalidInput("weight", weight, "a well-conditioned SPD matrix")
-            self._identity = False
-            self._W = W
-            self._Winv = np.linalg.inv(W)
-            self._Winv = 0.5 * (self._Winv + self._Winv.T)
-        self._f = np.empty(n)
-        self._empty_G = np.zeros((0, n))
+            self._Wchol = None
+            return
+        W = _finite_array(weight, "weight", (n, n), "a symmetric positive definite matrix")
+        scale = float(np.abs(W).max())
+        if not float(np.abs(W - W.T).max()) <= 1e-10 * scale:
+            raise InvalidInput("weight", weight, "a symmetric positive definite matrix")
+        W = 0.5 * (W + W.T)
+        c, info = dpotrf(W, lower=1, clean=1)
+        d = np.abs(np.diag(c)) if info == 0 else np.zeros(1)
+        if info != 0 or not d.min() > 1e-8 * d.max():
+            raise InvalidInput("weight", weight, "a well-conditioned SPD matrix")
+        self._identity = False
+        self._W = W
+        self._Wchol = c
+        self._Winv = None
+
+    def _weight_inverse(self) -> Array:
+        if self._Winv is None:
+            assert self._Wchol is not None
+            inv, _info = dpotri(self._Wchol, lower=1)
+            inv = np.tril(inv)
+            self._Winv = inv + np.tril(inv, -1).T
+        return self._Winv
 
     def reset(self) -> None:
         """Drop the backends' warm-start state."""
@@ -174,20 +201,20 @@ class CorrectiveQP:
         k = G.shape[0]
         if h.shape != (k,):
             raise InvalidInput("h", h.shape, f"shape ({k},) (one entry per row of G)")
-        if priority is not None:
-            priority = self._check_priority(priority, k)
+        prio = None if priority is None else self._check_priority(priority, k)
         if k == 0:
             if not math.isfinite(float(u_no @ u_no)):
                 _finite_array(u_no, "u_no", (n,), "an input vector")
             return self._nominal(u_no, t0)
-        viol = G @ u_no
+        # hot path: ndarray.dot / argmax are ~2x cheaper than @ / max on tiny arrays
+        viol = G.dot(u_no)
         viol -= h
-        if not math.isfinite(float(viol @ viol)):
+        if not math.isfinite(float(viol.dot(viol))):
             # NaN/inf somewhere (or overflow of huge finite values): find the culprit
             _finite_array(u_no, "u_no", (n,), "an input vector")
             _finite_array(G, "G", (k, n), "a constraint matrix")
             _finite_array(h, "h", (k,), "a bound vector")
-        vmax = float(viol.max())
+        vmax = float(viol[viol.argmax()])
         if not vmax > DETECT_TOL:
             return self._nominal(u_no, t0, max(vmax, 0.0))
 
@@ -215,7 +242,7 @@ class CorrectiveQP:
                 x, self._backend.name, fell_back, False, 0.0, None, max(worst, 0.0),
                 time.perf_counter() - t0, SOLVED,
             )  # fmt: skip
-        return self._relaxed(u_no, G, h, priority, fell_back, t0)
+        return self._relaxed(u_no, G, h, prio, fell_back, t0)
 
     # ------------------------------------------------------------------ pieces
     def _nominal(self, u_no: Array, t0: float, viol: float = 0.0) -> QPSolution:
@@ -229,9 +256,10 @@ class CorrectiveQP:
         p = np.asarray(priority)
         if p.shape != (k,):
             raise InvalidInput("priority", p.shape, f"shape ({k},) (one entry per row of G)")
-        if p.dtype.kind not in "iu":
-            if p.dtype.kind != "f" or not np.isfinite(p).all() or np.any(p != np.round(p)):
-                raise InvalidInput("priority", priority, "an integer array")
+        if p.dtype.kind not in "iu" and (
+            p.dtype.kind != "f" or not np.isfinite(p).all() or np.any(p != np.round(p))
+        ):
+            raise InvalidInput("priority", priority, "an integer array")
         if np.any(p < 0) or np.any(p > 5):
             raise InvalidInput("priority", priority, "integers in 0..5")
         return p.astype(np.float64)
@@ -239,21 +267,21 @@ class CorrectiveQP:
     def _fast(self, u_no: Array, G: Array, h: Array, viol: Array) -> tuple[Array, float] | None:
         """(u, max(G u − h)) of the analytic solution (8), or None when it is not the optimum."""
         n = self.n
-        idx = np.flatnonzero(viol > DETECT_TOL)
+        idx = (viol > DETECT_TOL).nonzero()[0]
         m = idx.size
         if m >= n:
             return None
         if m == 1:
             i = int(idx[0])
             g = G[i]
-            wg = g if self._identity else self._Winv @ g
-            s = float(g @ wg)
+            wg = g if self._identity else self._weight_inverse() @ g
+            s = float(g.dot(wg))
             if not s > 0.0:
                 return None
             u = u_no - (float(viol[i]) / s) * wg
         else:
             GK = G[idx]
-            WG = GK if self._identity else GK @ self._Winv  # rows: (W⁻¹ g_i)ᵀ
+            WG = GK if self._identity else GK @ self._weight_inverse()  # rows: (W⁻¹ g_i)ᵀ
             S = WG @ GK.T
             c, info = dpotrf(S, lower=1, clean=0)
             if info != 0:
@@ -265,10 +293,10 @@ class CorrectiveQP:
             if info != 0 or lam.min() < 0.0:
                 return None
             u = u_no - lam @ WG
-        r = G @ u
+        r = G.dot(u)
         r -= h
-        worst = float(r.max())
-        if not worst <= FAST_FEAS_TOL or not math.isfinite(float(u @ u)):
+        worst = float(r[r.argmax()])
+        if not worst <= FAST_FEAS_TOL or not math.isfinite(float(u.dot(u))):
             return None
         return u, worst
 
@@ -278,11 +306,11 @@ class CorrectiveQP:
         x = res.x
         if res.status != SOLVED or x is None or x.shape != (n,):
             return None
-        if not math.isfinite(float(x @ x)):
+        if not math.isfinite(float(x.dot(x))):
             return None
-        r = G @ x
+        r = G.dot(x)
         r -= h
-        worst = float(r.max()) if r.size else 0.0
+        worst = float(r[r.argmax()]) if r.size else 0.0
         if not worst <= ACCEPT_TOL:
             return None
         return x, worst
@@ -302,14 +330,17 @@ class CorrectiveQP:
         rho = np.full(k, self.relax_weight)
         if priority is not None:
             rho *= 1000.0**priority
-        H = np.zeros((N, N))
+        # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
+        # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
+        # clarabel, return a feasible but wrong point)
+        sigma = 1.0 / np.sqrt(rho)
+        H = np.eye(N)
         H[:n, :n] = self._W
-        H[np.arange(n, N), np.arange(n, N)] = rho
         f = np.zeros(N)
         f[:n] = -(u_no if self._identity else self._W @ u_no)
-        Gr = np.empty((k, N))
+        Gr = np.zeros((k, N))
         Gr[:, :n] = G
-        Gr[:, n:] = -np.eye(k)
+        Gr[np.arange(k), np.arange(n, N)] = -sigma
         used = self._relax_backend.name
         acc = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
         if acc is None and self._relax_backend.name != "analytic":

@@ -303,7 +303,9 @@ class MujocoPlant:
         try:
             model = spec.compile()
         except Exception as exc:  # mujoco.FatalError / ValueError with MuJoCo's message
-            raise InvalidInput("urdf", str(robot.urdf_path), f"a model MuJoCo compiles ({exc})")
+            raise InvalidInput(
+                "urdf", str(robot.urdf_path), f"a model MuJoCo compiles ({exc})"
+            ) from exc
         self._model = model
         self._data = mujoco.MjData(model)
         self._scratch = mujoco.MjData(model)
@@ -413,9 +415,7 @@ class MujocoPlant:
             conaffinity=0,
             group=2,
         )
-        world.add_light(
-            name="key", pos=[1.0, -1.0, 3.0], dir=[-0.3, 0.3, -1.0], castshadow=False
-        )
+        world.add_light(name="key", pos=[1.0, -1.0, 3.0], dir=[-0.3, 0.3, -1.0], castshadow=False)
         world.add_camera(name=_CAMERA, pos=[2.0, -2.0, 1.5])  # aimed in _place_camera
         return spec
 
@@ -623,7 +623,9 @@ class MujocoPlant:
             raise UnknownName("body", body_name, names)
         return self._data.xpos[bid].copy()
 
-    def render(self, width: int = 640, height: int = 480, camera: str = _CAMERA) -> Array | None:
+    def render(
+        self, width: int = 640, height: int = 480, camera: str = _CAMERA
+    ) -> NDArray[np.uint8] | None:
         """An RGB image (height, width, 3) uint8 of the current state, or None.
 
         None (with the reason logged once and kept in `render_error`) when no OpenGL context
@@ -631,8 +633,10 @@ class MujocoPlant:
         library — or when the size exceeds the reserved offscreen buffer. Never raises.
         """
         gl = os.environ.get("MUJOCO_GL", "").lower()
-        if sys.platform.startswith("linux") and gl in ("", "glfw", "glx") and not (
-            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        if (
+            sys.platform.startswith("linux")
+            and gl in ("", "glfw", "glx")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
         ):
             return self._no_image(
                 f"no display and MUJOCO_GL={gl!r} when mujoco was imported; offscreen "
@@ -658,7 +662,8 @@ class MujocoPlant:
         self.render_error = ""
         return image
 
-    def _no_image(self, reason: str) -> None:
+    def _no_image(self, reason: str) -> NDArray[np.uint8] | None:
+        """Log (once per distinct reason) and keep why there is no image; None."""
         if reason != self.render_error:
             log.warning("plant.render: no image: %s", reason)
         self.render_error = reason

@@ -14,14 +14,14 @@ Python loops run per active-set change (≤ a few tens of iterations), never per
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..backend import FAILED, INFEASIBLE, SOLVED, BackendResult, QPBackend
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float64 throughout; np.linalg results type as floating[Any]
 
 #: a violated row whose normal is this close (sine of the angle) to the span of the active
 #: normals is treated as linearly dependent on them.
@@ -60,11 +60,14 @@ class AnalyticBackend(QPBackend):
     # ------------------------------------------------------------------ internals
     def _factor(self, H: Array) -> Array | None:
         """Cholesky factor of H (cached), None when H is the identity."""
-        if self._H_key is not None and self._H_key.shape == H.shape:
-            if np.array_equal(self._H_key, H):
-                return self._L
+        if (
+            self._H_key is not None
+            and self._H_key.shape == H.shape
+            and np.array_equal(self._H_key, H)
+        ):
+            return self._L
         n = H.shape[0]
-        L = None if np.array_equal(H, np.eye(n)) else np.linalg.cholesky(H)
+        L: Array | None = None if np.array_equal(H, np.eye(n)) else np.linalg.cholesky(H)
         self._H_key = H.copy()
         self._L = L
         return L
@@ -77,6 +80,9 @@ class AnalyticBackend(QPBackend):
             L = self._factor(H)
         except np.linalg.LinAlgError:
             return KKTResult(None, None, FAILED, 0, np.empty(0, np.intp))
+        g: Array
+        A: Array
+        x: Array
         if L is None:
             g = f
             A = G
