@@ -57,7 +57,7 @@ def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor
         )
         for j in range(obstacles)
     ]
-    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0)
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, inertial_damping=2.0)
     sup = invqp.Supervisor(
         robot,
         ctrl,
@@ -74,7 +74,7 @@ def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor
 def run(constraints: int, degree: int, backend: str, cycles: int, warmup: int) -> dict:
     """Closed loop for warmup + cycles steps; statistics of the timed cycles."""
     sup, robot = build(constraints, degree, backend)
-    plant = invqp.RobotModel(URDF, joint_damping=0.5)
+    plant = invqp.RobotModel(URDF)
     q, dq = Q0.copy(), np.zeros(robot.n)
     times = np.empty(cycles)
     active = 0

@@ -265,8 +265,13 @@ def invariance_functions(derivatives: ArrayLike, gamma: ArrayLike) -> FloatArray
             (not 2-D, r < 1, non-finite).
     """
     d = _as_derivative_matrix(derivatives, 1)
-    k, r = d.shape
-    g = _gamma_rows(gamma, k)
+    return phi_rows(d, _gamma_rows(gamma, d.shape[0]))
+
+
+def phi_rows(d: FloatArray, g: float | FloatArray) -> FloatArray:
+    """Φ of :func:`invariance_functions` without validation: for callers (the supervisor)
+    that have already checked d (finite, (k, r ≥ 1)) and γ (< 0) once."""
+    r = d.shape[1]
     if r == 1:
         return d[:, 0].copy()
     if r == 2:
@@ -324,7 +329,13 @@ def policy(
         return PolicyResult(z >= 0.0, np.minimum(z, 0.0))
     if phi is None:
         raise InvalidInput("phi", phi, f"a ({k},) array when r >= 1")
-    ph = _as_row_vector("phi", phi, k)
+    return policy_rows(d, _as_row_vector("phi", phi, k), z, g)
+
+
+def policy_rows(d: FloatArray, ph: FloatArray, z: FloatArray, g: float | FloatArray) -> PolicyResult:
+    """:func:`policy` without validation (see :func:`phi_rows`); r = d.shape[1] ≥ 0."""
+    if d.shape[1] == 0:
+        return PolicyResult(z >= 0.0, np.minimum(z, 0.0))
     active = ph >= 0.0
     lower = d[:, 1:]
     some_pos = (lower > 0.0).any(axis=1)

@@ -87,13 +87,16 @@ def joint_jet(q: Array, dq: Array, dyn: Dynamics, degree: int) -> JointJet:
     return JointJet(np.stack((q, dq, dyn.ddq)), jerk_drift, dyn.Minv)
 
 
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+
+
 def _cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (..., 3) arrays (faster than np.cross for small arrays)."""
-    out = np.empty(a.shape if a.ndim >= b.ndim else b.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+    """Cross product along the last axis of stacked (..., 3) arrays.
+
+    Seven numpy operations whatever the stack size (np.cross costs ~40 µs on small
+    arrays): stack independent products into one call."""
+    return a.take(_I1, -1) * b.take(_I2, -1) - a.take(_I2, -1) * b.take(_I1, -1)
 
 
 def frame_jets(
@@ -139,7 +142,7 @@ def frame_jets(
     local = pin.LOCAL
     body_vel = np.empty((F, 6))
     body_acc = np.empty((F, 6))
-    body_acc_rate = np.empty((F, 6))
+    partials = np.empty((F, 6, 3 * n))  # [∂a/∂q, ∂a/∂q̇, ∂a/∂q̈] side by side
     for i, fid in enumerate(frame_ids):
         oMf = d.oMf[fid]
         position[i] = oMf.translation
@@ -147,25 +150,37 @@ def frame_jets(
         body_vel[i] = pin.getFrameVelocity(m, d, fid, local).vector
         body_acc[i] = pin.getFrameAcceleration(m, d, fid, local).vector
         _, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(m, d, fid, local)
-        jac[i] = a_da
-        body_acc_rate[i] = a_dq @ dq + a_dv @ ddq + a_da @ jet.top_drift
+        partials[i, :, :n], partials[i, :, n : 2 * n], partials[i, :, 2 * n :] = a_dq, a_dv, a_da
+    jac[:] = partials[:, :, 2 * n :]
+    # ȧ = ∂a/∂q q̇ + ∂a/∂q̇ q̈ + J q⃛₀ for every frame in one product
+    body_acc_rate = partials @ np.concatenate((dq, ddq, jet.top_drift))
     nu, om = body_vel[:, :3], body_vel[:, 3:]
     a_nu, a_om = body_acc[:, :3], body_acc[:, 3:]
-    classical = a_nu + _cross(om, nu)
-    jerk_local = (
-        _cross(om, classical) + body_acc_rate[:, :3] + _cross(a_om, nu) + _cross(om, a_nu)
+    om_nu = _cross(om, nu)
+    classical = a_nu + om_nu
+    # one stacked call: ω×classical, a_ω×ν, ω×a_ν, ω×a_ω
+    c = _cross(
+        np.stack((om, a_om, om, om), axis=1), np.stack((classical, nu, a_nu, a_om), axis=1)
     )
-    ang_jerk_local = _cross(om, a_om) + body_acc_rate[:, 3:]
-    rot = rotation
-    lin[:, 0] = np.einsum("fij,fj->fi", rot, nu)
-    lin[:, 1] = np.einsum("fij,fj->fi", rot, classical)
-    lin[:, 2] = np.einsum("fij,fj->fi", rot, jerk_local)
-    ang[:, 0] = np.einsum("fij,fj->fi", rot, om)
-    ang[:, 1] = np.einsum("fij,fj->fi", rot, a_om)
-    ang[:, 2] = np.einsum("fij,fj->fi", rot, ang_jerk_local)
-    input_lin = rot @ jac[:, :3] @ jet.input_map
-    input_ang = rot @ jac[:, 3:] @ jet.input_map
+    jerk_local = c[:, 0] + body_acc_rate[:, :3] + c[:, 1] + c[:, 2]
+    ang_jerk_local = c[:, 3] + body_acc_rate[:, 3:]
+    # rotate the six local vectors to the world in one product: R @ [ν, …] (F, 3, 6)
+    local = np.stack((nu, classical, jerk_local, om, a_om, ang_jerk_local), axis=2)
+    world = rotation @ local
+    lin[:] = world[:, :, :3].transpose(0, 2, 1)
+    ang[:] = world[:, :, 3:].transpose(0, 2, 1)
+    input_lin = rotation @ (jac[:, :3] @ jet.input_map)
+    input_ang = rotation @ (jac[:, 3:] @ jet.input_map)
     return FrameJets(position, rotation, lin, ang, input_lin, input_ang)
+
+
+def frame_points(frames: FrameJets, frame_index: NDArray[np.int_]) -> PointJets:
+    """Jets of the frame origins themselves (no offset: nothing to compute)."""
+    degree = frames.lin.shape[1] - 2
+    out = np.empty((len(frame_index), degree + 3, 3))
+    out[:, 0] = frames.position[frame_index]
+    out[:, 1:] = frames.lin[frame_index]
+    return PointJets(out, frames.input_lin[frame_index])
 
 
 def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> PointJets:
@@ -187,20 +202,18 @@ def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> P
     k = s.shape[0]
     out = np.empty((k, degree + 3, 3))
     out[:, 0] = frames.position[frame_index] + s
-    w = ang[:, 0]
-    w_s = _cross(w, s)
+    w, dw = ang[:, 0], ang[:, 1]
+    if degree == 0:
+        w_s, dw_s = _cross(np.stack((w, dw), 1), s[:, None]).transpose(1, 0, 2)
+        w_w_s = _cross(w, w_s)
+    else:
+        w_s, dw_s, ddw_s = _cross(np.stack((w, dw, ang[:, 2]), 1), s[:, None]).transpose(1, 0, 2)
+        w_w_s, dw_w_s, w_dw_s = _cross(
+            np.stack((w, dw, w), 1), np.stack((w_s, w_s, dw_s), 1)
+        ).transpose(1, 0, 2)
+        out[:, 3] = lin[:, 2] + ddw_s + 2.0 * dw_w_s + w_dw_s + _cross(w, w_w_s)
     out[:, 1] = lin[:, 0] + w_s
-    dw = ang[:, 1]
-    w_w_s = _cross(w, w_s)
-    out[:, 2] = lin[:, 1] + _cross(dw, s) + w_w_s
-    if degree >= 1:
-        out[:, 3] = (
-            lin[:, 2]
-            + _cross(ang[:, 2], s)
-            + 2.0 * _cross(dw, w_s)
-            + _cross(w, _cross(dw, s))
-            + _cross(w, w_w_s)
-        )
+    out[:, 2] = lin[:, 1] + dw_s + w_w_s
     # ω⁽ᵛ⁺¹⁾×s = −[s]× ω⁽ᵛ⁺¹⁾: the input map of the point is B_lin − [s]× B_ang
     b_lin = frames.input_lin[frame_index]
     b_ang = frames.input_ang[frame_index]

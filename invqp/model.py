@@ -49,7 +49,7 @@ class Dynamics(NamedTuple):
 _MASKS: dict[int, tuple[Array, Array]] = {}
 
 
-def _symmetrised(upper: Array) -> Array:
+def symmetrised(upper: Array) -> Array:
     """Full symmetric matrix from one whose upper triangle is valid (Pinocchio's M, M⁻¹).
 
     Uses cached triangle masks: np.triu costs ~10 µs per call, this ~2 µs."""
@@ -145,6 +145,19 @@ class RobotModel:
             raise UnknownName("frame", name, self.frame_names)
         return int(self.model.getFrameId(name))
 
+    def joint_anchor(self, frame: str, offset: Sequence[float] | Array) -> tuple[int, Array]:
+        """The JOINT frame carrying `frame`, and `offset` [m] (given in `frame`) expressed
+        in that joint frame: points on one link share one frame's jets."""
+        fid = self.frame_id(frame)
+        f = self.model.frames[fid]
+        jid = f.parentJoint
+        joint_frame = int(self.model.getFrameId(self.model.names[jid], pin.FrameType.JOINT))
+        if joint_frame >= len(self.model.frames):  # no JOINT frame (the universe): use fid
+            return fid, np.asarray(offset, dtype=float)
+        jf = self.model.frames[joint_frame]
+        local = jf.placement.actInv(f.placement.act(np.asarray(offset, dtype=float)))
+        return joint_frame, np.array(local)
+
     def check_configuration(self, q: NDArray, what: str = "q") -> Array:
         """q as a float array of length n, finite, or InvalidInput."""
         arr = np.asarray(q, dtype=float)
@@ -176,14 +189,14 @@ class RobotModel:
             ddq = d.ddq.copy()
             ddq_dq, ddq_dv = d.ddq_dq.copy(), d.ddq_dv - Minv * self.joint_damping
             pin.crba(m, d, q)
-            M = _symmetrised(d.M)
+            M = symmetrised(d.M)
             nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
         else:
             pin.crba(m, d, q)
-            M = _symmetrised(d.M)
+            M = symmetrised(d.M)
             nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
             pin.computeMinverse(m, d, q)
-            Minv = _symmetrised(d.Minv)
+            Minv = symmetrised(d.Minv)
             ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
         g = pin.computeGeneralizedGravity(m, d, q).copy()

@@ -22,7 +22,8 @@ Schema (``*`` = required; defaults after ``=``)::
                  shape keys, offset = [0, 0, 0], rpy = [0, 0, 0]
     [controller] type* = "cartesian_impedance" | "joint_impedance", stiffness*, damping*,
                  target (default: the frame's position at q0 / q0);
-                 cartesian only: frame*, joint_damping = 0.0
+                 cartesian only: frame*, joint_damping = 0.0, inertial_damping = 0.0 [1/s],
+                 nullspace_stiffness = 0.0, nullspace_damping = 0.0, posture (default q0)
     [supervisor] type = "augmented" | "plain" | "none", degree = 1, gains = [1.0]*degree,
                  backend = "daqp" (or "analytic" without daqp), gamma = -1.0,
                  weight = "inverse_inertia" | "euclidean"
@@ -143,10 +144,20 @@ _MOTION_KEYS: dict[str, tuple[str, ...]] = {
     "circular": ("center", "radius", "angular_velocity", "axis", "phase"),
 }
 _CONTROLLER_KEYS: dict[str, tuple[str, ...]] = {
-    "cartesian_impedance": ("frame", "stiffness", "damping", "target", "joint_damping"),
+    "cartesian_impedance": (
+        "frame",
+        "stiffness",
+        "damping",
+        "target",
+        "joint_damping",
+        "inertial_damping",
+        "nullspace_stiffness",
+        "nullspace_damping",
+        "posture",
+    ),
     "joint_impedance": ("stiffness", "damping", "target"),
 }
-_SUPERVISOR_KEYS = ("type", "degree", "gains", "backend", "gamma", "weight")
+_SUPERVISOR_KEYS = ("type", "degree", "gains", "backend", "gamma", "weight", "lookahead")
 _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "distance": ("bodies", "obstacles", "margin"),
     "approach_speed": ("bodies", "obstacles", "max_speed"),
@@ -459,6 +470,7 @@ class ControllerSettings:
         frame: controlled frame (cartesian only, else None).
         target: [x, y, z] or joint target; None → the frame's position at q0 / q0.
         joint_damping: D_q [Nms/rad] of the cartesian controller.
+        inertial_damping: d_M [1/s] of the cartesian controller (−d_M M q̇).
     """
 
     type: str
@@ -467,6 +479,10 @@ class ControllerSettings:
     frame: str | None = None
     target: list[float] | None = None
     joint_damping: float | list[float] = 0.0
+    inertial_damping: float = 0.0
+    nullspace_stiffness: float | list[float] = 0.0
+    nullspace_damping: float | list[float] = 0.0
+    posture: list[float] | None = None
 
 
 @dataclass
@@ -479,6 +495,7 @@ class SupervisorSettings:
     backend: str = "daqp"
     gamma: float = -1.0
     weight: str = "inverse_inertia"
+    lookahead: bool = True
 
 
 @dataclass
@@ -568,7 +585,15 @@ class Scene:
         else:
             target = c.target
         return CartesianImpedance(
-            c.frame, c.stiffness, c.damping, target=target, joint_damping=c.joint_damping
+            c.frame,
+            c.stiffness,
+            c.damping,
+            target=target,
+            joint_damping=c.joint_damping,
+            inertial_damping=c.inertial_damping,
+            nullspace_stiffness=c.nullspace_stiffness,
+            nullspace_damping=c.nullspace_damping,
+            posture=self.robot.q0 if c.posture is None else c.posture,
         )
 
     def build_constraints(self, robot: RobotModel | None = None) -> list[Constraint]:
@@ -615,6 +640,7 @@ class Scene:
             gamma=s.gamma,
             backend=backend,
             weight=None if s.weight == "euclidean" else s.weight,
+            lookahead=s.lookahead,
         )
 
 
@@ -849,7 +875,21 @@ def _read_controller(r: _Reader, value: Any, model: RobotModel) -> ControllerSet
     joint_damping = r.scalar_or_list(
         t.get("joint_damping", 0.0), "controller.joint_damping", n, ge=0, what=" (one per joint)"
     )
-    return ControllerSettings(kind, stiffness, damping, frame, target, joint_damping)
+    inertial = r.number(t.get("inertial_damping", 0.0), "controller.inertial_damping", ge=0)
+    per_joint = " (one per joint)"
+    ns_k = r.scalar_or_list(
+        t.get("nullspace_stiffness", 0.0), "controller.nullspace_stiffness", n, ge=0,
+        what=per_joint,
+    )
+    ns_d = r.scalar_or_list(
+        t.get("nullspace_damping", 0.0), "controller.nullspace_damping", n, ge=0, what=per_joint
+    )
+    posture = None
+    if "posture" in t:
+        posture = r.numbers(t["posture"], "controller.posture", length=n, what=per_joint)
+    return ControllerSettings(
+        kind, stiffness, damping, frame, target, joint_damping, inertial, ns_k, ns_d, posture
+    )
 
 
 def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
@@ -880,7 +920,8 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
         )
     gamma = r.number(t.get("gamma", -1.0), "supervisor.gamma", lt=0)
     weight = r.choice(t.get("weight", "inverse_inertia"), "supervisor.weight", WEIGHTS)
-    return SupervisorSettings(kind, degree, gains, backend, gamma, weight)
+    lookahead = r.boolean(t.get("lookahead", True), "supervisor.lookahead")
+    return SupervisorSettings(kind, degree, gains, backend, gamma, weight, lookahead)
 
 
 def _read_plant(r: _Reader, value: Any, n: int) -> dict[str, Any]:

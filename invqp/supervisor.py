@@ -9,6 +9,7 @@ Fig. 1) u = τ_c. With v ≥ 1 (augmented, Fig. 2) τ_c is the state of an integ
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
-from invqp.invariance import invariance_functions, policy, validate_gamma
+from invqp.invariance import phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import RobotModel
 from invqp.qp import CorrectiveQP
@@ -86,6 +87,15 @@ class Supervisor:
         backend: QP backend name (see `invqp.available_backends()`).
         weight: None (Euclidean norm of (7)) or "inverse_inertia" (‖·‖ weighted by M⁻¹).
         implicit_nominal: discretise the augmented nominal input implicitly (see below).
+        lookahead: also activate a constraint whose Φ would reach 0 by the end of the cycle
+            if the nominal input were applied over it (see below); False is the paper's
+            policy (26) evaluated at the sampling instants only.
+
+    Sampled data: (26) switches when Φ ≥ 0 at a sample, but between samples the nominal
+    input acts for a whole cycle: at the boundary an impedance spring can build up ḣ for
+    2 ms and the recovery at γ then overshoots. With lookahead the derivatives are shifted
+    one period ahead, h⁽ʲ⁾(t + Δt) = Σ_{i≥j} h⁽ⁱ⁾Δtⁱ⁻ʲ/(i−j)! with h⁽ʳ⁾ = z_no, and a row
+    is active when Φ(t) ≥ 0 or Φ(t + Δt) ≥ 0; z_c still follows (26) at t.
 
     Discrete time (augmented): with damping in the nominal controller, τ̇_no depends on q̈
     and so on τ_c: u_no = c − S τ_c with S = k₀I − (∂τ̇_no/∂q̈) M⁻¹, a fast stable pole
@@ -107,6 +117,7 @@ class Supervisor:
         backend: str = "daqp",
         weight: str | None = None,
         implicit_nominal: bool = True,
+        lookahead: bool = True,
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -123,6 +134,8 @@ class Supervisor:
             raise InvalidInput("weight", weight, "None or 'inverse_inertia'")
         self.weight = weight
         self.implicit_nominal = bool(implicit_nominal)
+        self.lookahead = bool(lookahead)
+        self._taylor = np.array([self.dt**i / math.factorial(i) for i in range(8)])
         self.controller = controller
         controller.bind(robot)
         if controller.max_order < v:
@@ -226,37 +239,37 @@ class Supervisor:
         b = np.empty(K)
         h = np.empty(K)
         phi = np.empty(K)
-        evaluated = []
+        active = np.empty(K, bool)
+        z_c = np.empty(K)
         for r, members in self._groups:
-            terms = [self.constraints[i].terms(ctx) for i in members]
-            sl = np.concatenate([np.arange(self._slices[i], self._slices[i + 1]) for i in members])
-            derivs = np.concatenate([tm.derivatives for tm in terms])
-            A[sl] = np.concatenate([tm.rows for tm in terms])
-            b[sl] = np.concatenate([tm.drifts for tm in terms])
-            if r == 0:
-                h[sl] = A[sl] @ u_no + b[sl]
-                phi[sl] = h[sl]
-            else:
-                if not np.isfinite(derivs).all():
-                    raise InvalidInput("constraint derivatives", derivs, "finite values")
-                h[sl] = derivs[:, 0]
-                phi[sl] = invariance_functions(derivs, self._gamma_rows[sl])
-            evaluated.append((sl, derivs))
-        z_no = A @ u_no + b
-        active = np.zeros(K, bool)
-        z_c = z_no.copy()
-        for sl, derivs in evaluated:
-            res = policy(derivs, phi[sl], z_no[sl], self._gamma_rows[sl])
-            active[sl] = res.active
-            z_c[sl] = res.z_c
+            for i in members:
+                sl = slice(self._slices[i], self._slices[i + 1])
+                tm = self.constraints[i].terms(ctx)
+                A[sl], b[sl] = tm.rows, tm.drifts
+                z_no = tm.rows @ u_no + tm.drifts
+                g = self._gamma_rows[sl]
+                if r == 0:
+                    h[sl] = phi[sl] = z_no
+                else:
+                    d = tm.derivatives
+                    if not np.isfinite(d).all():
+                        raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
+                    h[sl] = d[:, 0]
+                    phi[sl] = phi_rows(d, g)
+                switch = phi[sl]
+                if self.lookahead and r > 0:
+                    switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
+                res = policy_rows(tm.derivatives, switch, z_no, g)
+                active[sl] = res.active
+                z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
         G = A[active]
-        bound = z_c[active] - b[active]
+        bound = z_c[active]
         if self.weight == "inverse_inertia":
-            self.qp.set_weight(dyn.Minv)
+            self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
         u = sol.u
         corrected = np.zeros(K, bool)
-        corrected[active] = z_no[active] > z_c[active]
+        corrected[active] = G @ u_no > bound + 1e-12
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
         else:
@@ -285,6 +298,17 @@ class Supervisor:
             row_names=self.row_names,
         )
         return tau_c, report
+
+    def _shift(self, d: Array, z_no: Array) -> Array:
+        """Derivatives one period ahead under the nominal input (Taylor, exact for a
+        constant h⁽ʳ⁾ = z_no)."""
+        r = d.shape[1]
+        full = np.column_stack((d, z_no))
+        out = np.empty_like(d)
+        for j in range(r):
+            coeff = self._taylor[: r + 1 - j]
+            out[:, j] = full[:, j:] @ coeff
+        return out
 
     def _check_states(self, states: Mapping[str, ObstacleState]) -> Mapping[str, ObstacleState]:
         missing = [nm for nm in self.obstacles if nm not in states]

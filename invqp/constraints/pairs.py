@@ -26,7 +26,7 @@ from invqp.constraints.constraint import CycleContext
 from invqp.constraints.features import closest_features
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
-from invqp.kinematics import point_jets
+from invqp.kinematics import frame_points, point_jets
 from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -64,7 +64,10 @@ class PairSet:
         self.names: list[str] = []
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
-        """Resolve frames and obstacle names; build the index arrays of the pairs."""
+        """Resolve frames and obstacle names; build the index arrays of the pairs.
+
+        Bodies are anchored to the JOINT frame of their link, so bodies on one link share
+        one frame jet; their centres are fixed offsets from it."""
         names = list(obstacles) if self.obstacle_names is None else self.obstacle_names
         for name in names:
             if name not in obstacles:
@@ -72,91 +75,114 @@ class PairSet:
         if not names:
             raise InvalidInput("obstacles", names, "at least one obstacle to keep away from")
         self.obstacles = [obstacles[nm] for nm in names]
-        self.frames = sorted({robot.frame_id(b.frame) for b in self.bodies})
-        body_frame, body_offset, body_radius, body_rot = [], [], [], []
-        for b in self.bodies:
-            body_frame.append(robot.frame_id(b.frame))
-            body_offset.append(np.asarray(b.offset, float))
-            body_rot.append(np.asarray(b.rotation, float))
-            radius = b.shape.radius if isinstance(b.shape, Sphere | Capsule) else 0.0
-            body_radius.append(radius)
+        anchors = [robot.joint_anchor(b.frame, b.offset) for b in self.bodies]
+        centre = [a[0] for a in anchors]
+        self.body_local = np.array([a[1] for a in anchors])
+        self.frames = sorted(set(centre))
         pair_body, pair_obs = np.meshgrid(
             np.arange(len(self.bodies)), np.arange(len(self.obstacles)), indexing="ij"
         )
         self.pair_body = pair_body.ravel()
         self.pair_obstacle = pair_obs.ravel()
-        self.pair_frame = np.array(body_frame)[self.pair_body]
-        self.body_offset = np.array(body_offset)
-        self.body_rotation = np.array(body_rot)
-        self.body_radius = np.array(body_radius)
-        self.sphere = np.array([isinstance(b.shape, Sphere) for b in self.bodies])
+        self.pair_frame = np.array(centre)[self.pair_body]
+        self.pair_local = self.body_local[self.pair_body]
+        self.offset_free = not np.any(self.pair_local)
+        self.body_rotation = np.array([np.asarray(b.rotation, float) for b in self.bodies])
+        self.body_radius = np.array(
+            [b.shape.radius if isinstance(b.shape, Sphere | Capsule) else 0.0 for b in self.bodies]
+        )
+        self.pair_radius_body = self.body_radius[self.pair_body]
+        self.pair_sphere = np.array([isinstance(b.shape, Sphere) for b in self.bodies])[
+            self.pair_body
+        ]
+        self.all_spheres = bool(self.pair_sphere.all())
+        sphere_obstacle = np.array([isinstance(o.shape, Sphere) for o in self.obstacles])
+        self.obstacle_radius = np.array(
+            [o.shape.radius if isinstance(o.shape, Sphere) else 0.0 for o in self.obstacles]
+        )
+        # obstacles whose closest feature must be found each cycle (not a sphere centre)
+        self._featured = [
+            (j, np.nonzero(self.pair_obstacle == j)[0])
+            for j in range(len(self.obstacles))
+            if not sphere_obstacle[j]
+        ]
         self.names = [
             f"{self.bodies[i].name}|{self.obstacles[j].name}"
             for i, j in zip(self.pair_body, self.pair_obstacle, strict=True)
         ]
         self._coal_bodies = [b.shape.to_coal() for b in self.bodies]
         self._coal_obstacles = [o.shape.to_coal() for o in self.obstacles]
-        self._by_obstacle = [np.nonzero(self.pair_obstacle == j)[0] for j in range(len(names))]
+        self._rows: Array | None = None
+        self._rows_key: int | None = None
 
-    def _core_points(self, ctx: CycleContext, rows: Array, rot: Array, pos: Array) -> Array:
-        """World core points (k, 3) of every pair's robot body [m]."""
-        pts = pos + np.einsum("kij,kj->ki", rot, self.body_offset[self.pair_body])
-        if self.sphere.all():
-            return pts
+    def _core_offsets(self, ctx: CycleContext, rows: Array) -> Array:
+        """Offsets (k, 3) [m], in the world, of each pair's robot core point from its anchor
+        frame: the body centre for spheres; from Coal's witness point for other shapes."""
+        rot = ctx.frames.rotation[rows]
+        offsets = (rot @ self.pair_local[:, :, None])[:, :, 0]
+        if self.all_spheres:
+            return offsets
+        pos = ctx.frames.position[rows] + offsets
         req = coal.DistanceRequest()
-        for k in np.nonzero(~self.sphere[self.pair_body])[0]:
+        for k in np.nonzero(~self.pair_sphere)[0]:
             bi, oi = self.pair_body[k], self.pair_obstacle[k]
             obst = self.obstacles[oi]
-            tf_b = coal.Transform3s(rot[k] @ self.body_rotation[bi], pts[k])
+            tf_b = coal.Transform3s(rot[k] @ self.body_rotation[bi], pos[k])
             tf_o = coal.Transform3s(obst.rotation, ctx.obstacles[obst.name].position)
-            res = coal.DistanceResult()
+            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
             coal.distance(self._coal_bodies[bi], tf_b, self._coal_obstacles[oi], tf_o, req, res)
             # Coal's normal points from the body to the obstacle; step back to the core
-            pts[k] = res.getNearestPoint1() - self.body_radius[bi] * np.asarray(res.normal)
-        return pts
+            core = res.getNearestPoint1() - self.body_radius[bi] * np.asarray(res.normal)
+            offsets[k] = core - ctx.frames.position[rows[k]]
+        return offsets
 
     def jets(self, ctx: CycleContext) -> DistanceJets:
         """Centre distances and derivatives of every pair (DESIGN §3)."""
         v = ctx.degree
-        rows = np.fromiter((ctx.frame_rows[f] for f in self.pair_frame), int, len(self.pair_frame))
-        rot = ctx.frames.rotation[rows]
-        pos = ctx.frames.position[rows]
-        core = self._core_points(ctx, rows, rot, pos)
-        pj = point_jets(ctx.frames, rows, core - pos)
-        k = len(rows)
-        ref = np.empty((k, 3))
-        proj = np.empty((k, 3, 3))
-        planar = np.empty(k, bool)
-        plane_n = np.empty((k, 3))
-        r_obs = np.empty(k)
-        obs_derivs = np.empty((k, v + 3, 3))
-        for j, idx in enumerate(self._by_obstacle):
-            obst = self.obstacles[j]
-            state = ctx.obstacles[obst.name]
-            feat = closest_features(obst, state.position, core[idx])
-            ref[idx], proj[idx], planar[idx] = feat.ref, feat.projector, feat.planar
-            plane_n[idx], r_obs[idx] = feat.normal, feat.radius
-            obs_derivs[idx] = state.derivatives(v + 2)
-        e = pj.derivs - obs_derivs
-        e[:, 0] = pj.derivs[:, 0] - ref
-        eh = np.einsum("kij,kmj->kmi", proj, e)
-        d_free = np.sqrt(np.einsum("ki,ki->k", eh[:, 0], eh[:, 0]))
-        free = ~planar
-        normal = np.where(free[:, None], eh[:, 0] / np.maximum(d_free, 1e-12)[:, None], plane_n)
-        d = np.where(free, d_free, np.einsum("ki,ki->k", plane_n, e[:, 0]))
-        kappa = free.astype(float)
-        dd = np.empty((k, v + 3))
+        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
+            self._rows_key = id(ctx.frame_rows)
+        rows = self._rows
+        if self.all_spheres and self.offset_free:
+            pj = frame_points(ctx.frames, rows)
+        else:
+            pj = point_jets(ctx.frames, rows, self._core_offsets(ctx, rows))
+        # obstacle translation and derivatives (O, v + 3, 3)
+        obs = np.zeros((len(self.obstacles), v + 3, 3))
+        for j, o in enumerate(self.obstacles):
+            st = ctx.obstacles[o.name]
+            obs[j, 0], obs[j, 1], obs[j, 2] = st.position, st.velocity, st.acceleration
+            if v >= 1:
+                obs[j, 3] = st.jerk
+        e = pj.derivs - obs[self.pair_obstacle]
+        r_obs = self.obstacle_radius[self.pair_obstacle]
+        planar = None
+        for j, idx in self._featured:  # closest features of non-sphere obstacles
+            feat = closest_features(self.obstacles[j], obs[j, 0], pj.derivs[idx, 0])
+            e[idx, 0] = pj.derivs[idx, 0] - feat.ref
+            e[idx] = e[idx] @ feat.projector  # P symmetric: rows of P e
+            r_obs[idx] = feat.radius
+            if feat.planar.any():
+                if planar is None:
+                    planar, plane_n = np.zeros(len(rows), bool), np.zeros((len(rows), 3))
+                planar[idx], plane_n[idx] = feat.planar, feat.normal
+        e0 = e[:, 0]
+        d = np.sqrt((e0 * e0).sum(axis=1))
+        normal = e0 / np.maximum(d, 1e-12)[:, None]
+        kappa: Array | float = 1.0
+        if planar is not None:  # planes: signed distance nᵀe, no curvature terms
+            normal[planar] = plane_n[planar]
+            d[planar] = (plane_n[planar] * e0[planar]).sum(axis=1)
+            kappa = (~planar).astype(float)
+        inv_d = kappa / np.where(d > 1e-12, d, 1.0)
+        dots = (e @ normal[:, :, None])[:, :, 0]  # nᵀe⁽ᵐ⁾, m = 0 … v + 2
+        e1 = e[:, 1]
+        dd = np.empty((len(rows), v + 3))
         dd[:, 0] = d
-        dd[:, 1] = np.einsum("ki,ki->k", normal, eh[:, 1])
-        safe_d = np.where(free, np.maximum(d, 1e-12), 1.0)
-        e1e1 = np.einsum("ki,ki->k", eh[:, 1], eh[:, 1])
-        dd[:, 2] = np.einsum("ki,ki->k", normal, eh[:, 2]) + kappa * (e1e1 - dd[:, 1] ** 2) / safe_d
+        dd[:, 1] = dots[:, 1]
+        dd[:, 2] = dots[:, 2] + ((e1 * e1).sum(axis=1) - dots[:, 1] ** 2) * inv_d
         if v >= 1:
-            e1e2 = np.einsum("ki,ki->k", eh[:, 1], eh[:, 2])
-            dd[:, 3] = (
-                np.einsum("ki,ki->k", normal, eh[:, 3])
-                + 3.0 * kappa * (e1e2 - dd[:, 1] * dd[:, 2]) / safe_d
-            )
-        input_rows = np.einsum("ki,kin->kn", normal, pj.input_map)
-        radius = self.body_radius[self.pair_body] + r_obs
-        return DistanceJets(dd, input_rows, radius, normal)
+            e1e2 = (e1 * e[:, 2]).sum(axis=1)
+            dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
+        input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
+        return DistanceJets(dd, input_rows, self.pair_radius_body + r_obs, normal)

@@ -1,4 +1,5 @@
-"""Cartesian impedance control (28): τ_no = Jᵀ(−K_C(p − p_d) − D_C ṗ) + g(q) − D_q q̇."""
+"""Cartesian impedance control (28): τ_no = Jᵀ(−K_C(p − p_d) − D_C ṗ) + g(q), plus optional
+damping and a null-space posture impedance for redundant arms."""
 
 from __future__ import annotations
 
@@ -9,14 +10,22 @@ import pinocchio as pin
 
 from invqp.controllers.controller import Array, NominalController, gains
 from invqp.exceptions import InvalidInput
-from invqp.model import RobotModel
+from invqp.model import RobotModel, symmetrised
 
 
 class CartesianImpedance(NominalController):
     """Position impedance of one frame with gravity compensation (the paper's (28)).
 
-    (28) controls the position only; the remaining degrees of freedom of a redundant arm
-    are undamped. `joint_damping` D_q adds −D_q q̇ (0 gives exactly (28)); DESIGN §7.
+    (28) controls the position only: the other degrees of freedom of a redundant arm are
+    left free, and on the real arm joint friction holds them (DESIGN §7). Three optional
+    terms (all 0 by default, giving exactly (28)) hold them in simulation:
+
+    * joint damping −D_q q̇;
+    * inertial damping −d_M M(q) q̇: slows every joint at the rate d_M whatever its
+      inertia (at 500 Hz a plain −D_q q̇ must stay below 2 I_j/Δt on light wrist joints);
+    * null-space posture impedance N(−K_n(q − q_n) − D_n q̇), N = I − J⁺J with
+      J⁺ = Jᵀ(JJᵀ)⁻¹: a spring to the posture q_n in the joint motions that leave the
+      frame's position alone (the elbow's self-motion of a 7-DoF arm).
 
     Args:
         frame: controlled Pinocchio frame.
@@ -24,12 +33,15 @@ class CartesianImpedance(NominalController):
         damping: D_C [Ns/m], scalar or one per world axis.
         target: p_d [m] in the world; None → the frame's position at the first call.
         joint_damping: D_q [Nms/rad] ≥ 0, scalar or one per joint.
-        inertial_damping: d_M [1/s] ≥ 0: adds −d_M M(q) q̇, a damping that slows every
-            joint at the same rate whatever its inertia (stable at 500 Hz even for the
-            light wrist joints, where −D_q q̇ is limited to D_q < 2 I_j / Δt).
+        inertial_damping: d_M [1/s] ≥ 0.
+        nullspace_stiffness: K_n [Nm/rad] ≥ 0, scalar or one per joint.
+        nullspace_damping: D_n [Nms/rad] ≥ 0, scalar or one per joint.
+        posture: q_n [rad]; None → the configuration of the first call.
 
-    With f = −K_C(p − p_d) − D_C ṗ, ḟ = −K_C ṗ − D_C p̈ and p̈ = J q̈ + J̇ q̇:
-    τ̇_no = J̇ᵀf + Jᵀḟ + (∂g/∂q) q̇ − D_q q̈.
+    Time derivative, with f = −K_C(p − p_d) − D_C ṗ, ḟ = −K_C ṗ − D_C p̈, p̈ = J q̈ + J̇ q̇,
+    w = −K_n(q − q_n) − D_n q̇, ẇ = −K_n q̇ − D_n q̈, Ṁ = C + Cᵀ, A = JJᵀ:
+    τ̇_no = J̇ᵀf + Jᵀḟ + (∂g/∂q) q̇ − D_q q̈ − d_M(Ṁ q̇ + M q̈) + Ṅ w + N ẇ,
+    Ṅ = −(J̇ᵀA⁻¹J + JᵀA⁻¹J̇ − JᵀA⁻¹ȦA⁻¹J), Ȧ = J̇Jᵀ + JJ̇ᵀ.
     """
 
     def __init__(
@@ -40,6 +52,9 @@ class CartesianImpedance(NominalController):
         target: Sequence[float] | None = None,
         joint_damping: float | Sequence[float] = 0.0,
         inertial_damping: float = 0.0,
+        nullspace_stiffness: float | Sequence[float] = 0.0,
+        nullspace_damping: float | Sequence[float] = 0.0,
+        posture: Sequence[float] | None = None,
     ) -> None:
         self.frame = frame
         self._stiffness = stiffness
@@ -49,15 +64,25 @@ class CartesianImpedance(NominalController):
         if not (np.isfinite(inertial_damping) and inertial_damping >= 0):
             raise InvalidInput("inertial_damping", inertial_damping, "a rate >= 0 [1/s]")
         self.inertial_damping = float(inertial_damping)
+        self._ns_stiffness = nullspace_stiffness
+        self._ns_damping = nullspace_damping
+        self.posture = None if posture is None else np.asarray(posture, dtype=float)
+        self._last: tuple[Array, Array] | None = None
 
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
+        n = robot.n
         self.frame_id = robot.frame_id(self.frame)
         self.K = gains(np.asarray(self._stiffness), 3, "stiffness")
         self.D = gains(np.asarray(self._damping), 3, "damping")
-        self.Dq = gains(np.asarray(self._joint_damping), robot.n, "joint_damping", True)
+        self.Dq = gains(np.asarray(self._joint_damping), n, "joint_damping", True)
+        self.Kn = gains(np.asarray(self._ns_stiffness), n, "nullspace_stiffness", True)
+        self.Dn = gains(np.asarray(self._ns_damping), n, "nullspace_damping", True)
+        self.nullspace = bool(self.Kn.any() or self.Dn.any())
         if self.target is not None and self.target.shape != (3,):
             raise InvalidInput("target", self.target, "a 3-D position [m]")
+        if self.posture is not None and self.posture.shape != (n,):
+            raise InvalidInput("posture", self.posture, f"{n} joint values [rad]")
 
     def frame_state(self, q: Array, dq: Array) -> tuple[Array, Array, Array, Array]:
         """p [m], ṗ [m/s], J (3, n) and J̇ (3, n) of the controlled frame (world-aligned)."""
@@ -70,37 +95,57 @@ class CartesianImpedance(NominalController):
         p = np.array(d.oMf[fid].translation)
         return p, J @ dq, J, dJ
 
+    def _projector(self, J: Array) -> tuple[Array, Array]:
+        """N = I − Jᵀ(JJᵀ)⁻¹J and (JJᵀ)⁻¹."""
+        A_inv = np.linalg.inv(J @ J.T)
+        return np.eye(J.shape[1]) - J.T @ A_inv @ J, A_inv
+
     def acceleration_gain(self, q: Array, dq: Array) -> Array:
-        """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q."""
-        _, _, J, _ = self.frame_state(q, dq)
+        """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q − d_M M − N D_n."""
+        if self._last is not None and self._last[0] is q:
+            J = self._last[1]
+        else:
+            J = self.frame_state(q, dq)[2]
         gain = -(J.T * self.D) @ J - np.diag(self.Dq)
         if self.inertial_damping:
-            M = pin.crba(self.robot.model, self.data, q)
-            gain -= self.inertial_damping * (np.triu(M) + np.triu(M, 1).T)
+            gain -= self.inertial_damping * symmetrised(pin.crba(self.robot.model, self.data, q))
+        if self.nullspace:
+            gain -= self._projector(J)[0] * self.Dn
         return gain
 
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
+        m, d = self.robot.model, self.data
         p, dp, J, dJ = self.frame_state(q, dq)
+        self._last = (q, J)
         if self.target is None:
             self.target = p.copy()
+        if self.posture is None:
+            self.posture = q.copy()
         g, dg = self._gravity(q, dq, order)
         f = -self.K * (p - self.target) - self.D * dp
         out = np.empty((order + 1, len(q)))
         out[0] = J.T @ f + g - self.Dq * dq
         dm = self.inertial_damping
         if dm:
-            m, d = self.robot.model, self.data
-            M = pin.crba(m, d, q)
-            M = np.triu(M) + np.triu(M, 1).T
+            M = symmetrised(pin.crba(m, d, q))
             out[0] -= dm * (M @ dq)
+        if self.nullspace:
+            N, A_inv = self._projector(J)
+            w = -self.Kn * (q - self.posture) - self.Dn * dq
+            out[0] += N @ w
         if order >= 1:
             assert ddq is not None and dg is not None
             ddp = J @ ddq + dJ @ dq
             df = -self.K * dp - self.D * ddp
             out[1] = dJ.T @ f + J.T @ df + dg - self.Dq * ddq
             if dm:
-                # d/dt(M q̇) = Ṁ q̇ + M q̈ with Ṁ = C + Cᵀ
                 C = pin.computeCoriolisMatrix(m, d, q, dq)
                 out[1] -= dm * ((C + C.T) @ dq + M @ ddq)
+            if self.nullspace:
+                dA = dJ @ J.T + J @ dJ.T
+                JtA = J.T @ A_inv
+                dN = -(dJ.T @ A_inv @ J + JtA @ dJ - JtA @ dA @ JtA.T)
+                dw = -self.Kn * dq - self.Dn * ddq
+                out[1] += dN @ w + N @ dw
         return out

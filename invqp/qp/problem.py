@@ -163,6 +163,14 @@ class CorrectiveQP:
         self._Wchol = c
         self._Winv = None
 
+    def set_inertia_weight(self, Minv: Array, M: Array) -> None:
+        """W = M⁻¹ with its known inverse M, without checks (every cycle, from Pinocchio:
+        both symmetric positive definite by construction)."""
+        self._identity = False
+        self._W = Minv
+        self._Winv = M
+        self._Wchol = None
+
     def _weight_inverse(self) -> Array:
         if self._Winv is None:
             assert self._Wchol is not None
