@@ -52,8 +52,10 @@ def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor
         invqp.Obstacle(
             f"o{j}",
             invqp.Sphere(0.15),
-            invqp.Linear(p0 + np.array([-0.05 * j, -0.6 - 0.08 * j, -0.16 - 0.04 * j]),
-                         np.array([0.0, 0.1, 0.0])),
+            invqp.Linear(
+                p0 + np.array([-0.05 * j, -0.6 - 0.08 * j, -0.16 - 0.04 * j]),
+                np.array([0.0, 0.1, 0.0]),
+            ),
         )
         for j in range(obstacles)
     ]

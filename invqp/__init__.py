@@ -5,6 +5,8 @@ supervisor) depends on Pinocchio, Coal and the QP solvers only; MuJoCo is import
 `invqp.sim` alone.
 """
 
+from typing import TYPE_CHECKING
+
 from invqp.constraints import (
     ApproachSpeedConstraint,
     CartesianSpeedLimit,
@@ -45,20 +47,25 @@ from invqp.supervisor import (
 
 __version__ = "0.1.0"
 
+if TYPE_CHECKING:
+    from invqp.scene import Scene
+    from invqp.sim.runner import Result
 
-def load_scene(path: str) -> "Scene":  # noqa: F821
+
+def load_scene(path: str) -> "Scene":
     """Load and validate a scene file (TOML); see INTERFACE.md."""
     from invqp.scene import load_scene as _load
 
     return _load(path)
 
 
-def simulate(scene: "Scene", supervisor: str | None = None, **kwargs: object) -> "Result":  # noqa: F821
+def simulate(scene: "Scene", supervisor: str | None = None, **kwargs: object) -> "Result":
     """Simulate a scene with MuJoCo ("augmented", "plain" or "none"): a Result with
     .metrics and .log. Imports MuJoCo (the supervisor core does not)."""
     from invqp.sim.runner import simulate as _simulate
 
     return _simulate(scene, supervisor, **kwargs)  # type: ignore[arg-type]
+
 
 __all__ = [
     "ApproachSpeedConstraint",

@@ -332,7 +332,9 @@ def policy(
     return policy_rows(d, _as_row_vector("phi", phi, k), z, g)
 
 
-def policy_rows(d: FloatArray, ph: FloatArray, z: FloatArray, g: float | FloatArray) -> PolicyResult:
+def policy_rows(
+    d: FloatArray, ph: FloatArray, z: FloatArray, g: float | FloatArray
+) -> PolicyResult:
     """:func:`policy` without validation (see :func:`phi_rows`); r = d.shape[1] ≥ 0."""
     if d.shape[1] == 0:
         return PolicyResult(z >= 0.0, np.minimum(z, 0.0))

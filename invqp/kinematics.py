@@ -72,9 +72,7 @@ class PointJets(NamedTuple):
 def check_degree(degree: int) -> int:
     """The augmentation degree v as an int in 0..MAX_DEGREE, or InvalidInput."""
     if not isinstance(degree, int | np.integer) or not 0 <= degree <= MAX_DEGREE:
-        raise InvalidInput(
-            "degree", degree, f"an integer augmentation degree in 0..{MAX_DEGREE}"
-        )
+        raise InvalidInput("degree", degree, f"an integer augmentation degree in 0..{MAX_DEGREE}")
     return int(degree)
 
 
@@ -159,9 +157,7 @@ def frame_jets(
     om_nu = _cross(om, nu)
     classical = a_nu + om_nu
     # one stacked call: ω×classical, a_ω×ν, ω×a_ν, ω×a_ω
-    c = _cross(
-        np.stack((om, a_om, om, om), axis=1), np.stack((classical, nu, a_nu, a_om), axis=1)
-    )
+    c = _cross(np.stack((om, a_om, om, om), axis=1), np.stack((classical, nu, a_nu, a_om), axis=1))
     jerk_local = c[:, 0] + body_acc_rate[:, :3] + c[:, 1] + c[:, 2]
     ang_jerk_local = c[:, 3] + body_acc_rate[:, 3:]
     # rotate the six local vectors to the world in one product: R @ [ν, …] (F, 3, 6)
@@ -174,7 +170,7 @@ def frame_jets(
     return FrameJets(position, rotation, lin, ang, input_lin, input_ang)
 
 
-def frame_points(frames: FrameJets, frame_index: NDArray[np.int_]) -> PointJets:
+def frame_points(frames: FrameJets, frame_index: NDArray[np.int_] | Array) -> PointJets:
     """Jets of the frame origins themselves (no offset: nothing to compute)."""
     degree = frames.lin.shape[1] - 2
     out = np.empty((len(frame_index), degree + 3, 3))

@@ -116,7 +116,9 @@ class RobotModel:
             else:
                 full = pin.buildReducedModel(full, ids, q_ref)
         if full.nq != full.nv:
-            raise InvalidInput("urdf", str(urdf), "a robot with nq == nv (no free-flyer or SO(2) joint)")
+            raise InvalidInput(
+                "urdf", str(urdf), "a robot with nq == nv (no free-flyer or SO(2) joint)"
+            )
         full.gravity.linear = np.asarray(gravity, dtype=float)
         self.model: pin.Model = full
         self.geometry: pin.GeometryModel | None = geom

@@ -36,7 +36,9 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for kind, r in runs.items():
         ax.plot(r.log["t"], r.log["F"][:, 2], color=COLORS.get(kind), lw=1, label=kind)
-    ax.set(xlabel="t [s]", ylabel="F_z [N]", title="Vertical force at the end effector (no gravity)")
+    ax.set(
+        xlabel="t [s]", ylabel="F_z [N]", title="Vertical force at the end effector (no gravity)"
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -54,11 +56,17 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     fig.savefig(out / f"h{suffix}.png", dpi=120)
     plt.close(fig)
     # Fig. 6: activation
-    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 1.2 + 1.1 * len(runs)), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(runs), 1, figsize=(7, 1.2 + 1.1 * len(runs)), sharex=True, squeeze=False
+    )
     for ax, (kind, r) in zip(axes[:, 0], runs.items(), strict=True):
-        ax.step(r.log["t"], r.log["active"].any(axis=1).astype(int), where="post",
-                color=COLORS.get(kind), lw=1)
+        ax.step(
+            r.log["t"],
+            r.log["active"].any(axis=1).astype(int),
+            where="post",
+            color=COLORS.get(kind),
+            lw=1,
+        )
         ax.set(ylabel=kind, yticks=[0, 1], ylim=(-0.2, 1.2))
         ax.grid(alpha=0.3)
     axes[0, 0].set_title("Constraint active (Φ ≥ 0)")
@@ -71,8 +79,9 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     first = next(iter(runs.values()))
     for j in range(first.log["obstacles"].shape[1]):
         o = first.log["obstacles"][:, j]
-        ax.plot(o[:, 1], o[:, 2], color="c", lw=1, ls="--", label="obstacle centre" if j == 0
-                else None)
+        ax.plot(
+            o[:, 1], o[:, 2], color="c", lw=1, ls="--", label="obstacle centre" if j == 0 else None
+        )
     for kind, r in runs.items():
         ax.plot(r.log["p"][:, 1], r.log["p"][:, 2], color=COLORS.get(kind), lw=1.2, label=kind)
     ax.set(xlabel="y [m]", ylabel="z [m]", title="End-effector path and obstacle path")

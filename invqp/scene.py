@@ -593,7 +593,7 @@ class Scene:
             inertial_damping=c.inertial_damping,
             nullspace_stiffness=c.nullspace_stiffness,
             nullspace_damping=c.nullspace_damping,
-            posture=self.robot.q0 if c.posture is None else c.posture,
+            posture=list(map(float, self.robot.q0 if c.posture is None else c.posture)),
         )
 
     def build_constraints(self, robot: RobotModel | None = None) -> list[Constraint]:
@@ -878,7 +878,10 @@ def _read_controller(r: _Reader, value: Any, model: RobotModel) -> ControllerSet
     inertial = r.number(t.get("inertial_damping", 0.0), "controller.inertial_damping", ge=0)
     per_joint = " (one per joint)"
     ns_k = r.scalar_or_list(
-        t.get("nullspace_stiffness", 0.0), "controller.nullspace_stiffness", n, ge=0,
+        t.get("nullspace_stiffness", 0.0),
+        "controller.nullspace_stiffness",
+        n,
+        ge=0,
         what=per_joint,
     )
     ns_d = r.scalar_or_list(

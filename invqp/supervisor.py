@@ -160,8 +160,7 @@ class Supervisor:
             or [np.zeros(0)]
         )
         self._priority_rows = np.concatenate(
-            [np.full(c.size, c.priority, dtype=int) for c in self.constraints]
-            or [np.zeros(0, int)]
+            [np.full(c.size, c.priority, dtype=int) for c in self.constraints] or [np.zeros(0, int)]
         )
         # constraint groups of equal relative degree, evaluated together
         degrees = sorted({c.relative_degree(v) for c in self.constraints})
@@ -343,5 +342,11 @@ def AugmentedInvarianceControl(
 ) -> Supervisor:
     """The augmented supervisor (Fig. 2) of degree v: u = τ_c⁽ᵛ⁾, nominal input (12)."""
     return Supervisor(
-        robot, controller, constraints, obstacles, degree=degree, gains=gains, **kwargs  # type: ignore[arg-type]
+        robot,
+        controller,
+        constraints,
+        obstacles,
+        degree=degree,
+        gains=gains,
+        **kwargs,  # type: ignore[arg-type]
     )

@@ -126,17 +126,18 @@ def test_damping_enters_like_the_model(lwr: RobotModel):
 
 
 def test_locked_joints_are_frozen_at_their_value(panda: RobotModel):
-    """Locked Panda fingers are removed from the plant; a wrong locked value is refused."""
+    """Locked Panda fingers are removed from the plant at the model's locked values; a
+    locked value that contradicts the model is refused."""
     plant = MujocoPlant(panda, [], RATE, PANDA_Q0, locked_joints=PANDA_LOCKED)
     names = [plant.model.joint(i).name for i in range(plant.model.njnt)]
     assert names == panda.joint_names
     assert plant.model.neq == 0  # the fingers' mimic equality went with them
     opened = RobotModel(panda_urdf(), locked_joints={k: 0.02 for k in PANDA_LOCKED})
-    with pytest.raises(InvalidInput, match="locked_joints"):
-        MujocoPlant(opened, [], RATE, PANDA_Q0)  # values unknown → frozen at 0 → mismatch
-    ok = MujocoPlant(opened, [], RATE, PANDA_Q0, locked_joints={k: 0.02 for k in PANDA_LOCKED})
+    ok = MujocoPlant(opened, [], RATE, PANDA_Q0)  # values taken from the RobotModel
     pos, _ = opened.frame_placement(PANDA_Q0, "panda_leftfinger")
     np.testing.assert_allclose(ok.frame_position("panda_leftfinger"), pos, atol=1e-12)
+    with pytest.raises(InvalidInput, match="locked_joints"):
+        MujocoPlant(opened, [], RATE, PANDA_Q0, locked_joints={k: 0.0 for k in PANDA_LOCKED})
 
 
 def test_package_uris_resolve_for_example_robot_data():

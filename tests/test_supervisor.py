@@ -13,21 +13,31 @@ URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.u
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
 SUBSTEPS = 8
-PLANT_DAMPING = 0.5  # [Nms/rad] viscous joint damping of the simulated plant
+# the paper scene's controller terms that hold the arm's free degrees of freedom
+HOLD = {
+    "inertial_damping": 2.0,
+    "nullspace_stiffness": [50.0] * 6 + [1.0],
+    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
+}
 
 
-def closed_loop(degree: int, duration: float, direction: np.ndarray, offset: np.ndarray,
-                weight: str | None = "inverse_inertia") -> dict[str, np.ndarray]:
+def closed_loop(
+    degree: int,
+    duration: float,
+    direction: np.ndarray,
+    offset: np.ndarray,
+    weight: str | None = "inverse_inertia",
+) -> dict[str, np.ndarray]:
     """Simulate the ee sphere (r = 0.1 m) and a ball (r = 0.2 m) at 0.1 m/s; log h, τ_c."""
-    robot = invqp.RobotModel(URDF, joint_damping=PLANT_DAMPING)
-    plant = invqp.RobotModel(URDF, joint_damping=PLANT_DAMPING)
+    robot = invqp.RobotModel(URDF)
+    plant = invqp.RobotModel(URDF)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     start = p0 + offset - 0.6 * direction
     ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Linear(start, 0.1 * direction))
     ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
     sup = invqp.Supervisor(
         robot,
-        invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0),
+        invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
         [invqp.DistanceConstraint([ee])],
         [ball],
         degree=degree,
@@ -54,7 +64,7 @@ def passing_ball() -> dict[str, dict[str, np.ndarray]]:
     """Both supervisors on a ball passing 0.156 m below the ee (the paper's geometry)."""
     direction = np.array([0.0, 1.0, 0.0])
     offset = np.array([0.0, 0.0, -0.156])
-    return {deg: closed_loop(deg, 7.0, direction, offset) for deg in (0, 1)}
+    return {deg: closed_loop(deg, 10.0, direction, offset) for deg in (0, 1)}
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +72,7 @@ def head_on_ball() -> dict[int, dict[str, np.ndarray]]:
     """Both supervisors on a ball moving straight at the ee, slightly off-centre."""
     direction = np.array([-1.0, 0.0, 0.0])
     offset = np.array([0.0, 0.02, -0.05])
-    return {deg: closed_loop(deg, 7.0, direction, offset) for deg in (0, 1)}
+    return {deg: closed_loop(deg, 10.0, direction, offset) for deg in (0, 1)}
 
 
 def _max_step(tau: np.ndarray) -> float:
@@ -79,7 +89,9 @@ def test_plain_and_augmented_keep_the_distance(case: str, request: pytest.Fixtur
 
 
 @pytest.mark.parametrize("case", ["passing_ball", "head_on_ball"])
-def test_augmented_torque_steps_ten_times_smaller(case: str, request: pytest.FixtureRequest) -> None:
+def test_augmented_torque_steps_ten_times_smaller(
+    case: str, request: pytest.FixtureRequest
+) -> None:
     """The augmented supervisor's largest torque step is at least 10x smaller than plain's."""
     runs = request.getfixturevalue(case)
     plain, aug = _max_step(runs[0]["tau"]), _max_step(runs[1]["tau"])

@@ -97,8 +97,9 @@ class CartesianImpedance(NominalController):
 
     def _projector(self, J: Array) -> tuple[Array, Array]:
         """N = I − Jᵀ(JJᵀ)⁻¹J and (JJᵀ)⁻¹."""
-        A_inv = np.linalg.inv(J @ J.T)
-        return np.eye(J.shape[1]) - J.T @ A_inv @ J, A_inv
+        A_inv: Array = np.asarray(np.linalg.inv(J @ J.T), dtype=np.float64)
+        N: Array = np.eye(J.shape[1]) - J.T @ A_inv @ J
+        return N, A_inv
 
     def acceleration_gain(self, q: Array, dq: Array) -> Array:
         """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q − d_M M − N D_n."""

@@ -45,9 +45,7 @@ def reductions(plain: dict[str, Any], augmented: dict[str, Any]) -> dict[str, An
         ),
         "max_abs_force": _reduction(plain["max_abs_force_N"], augmented["max_abs_force_N"]),
         "chattering": _reduction(plain["chattering_hz"], augmented["chattering_hz"]),
-        "max_torque_step": _reduction(
-            plain["max_torque_step_Nm"], augmented["max_torque_step_Nm"]
-        ),
+        "max_torque_step": _reduction(plain["max_torque_step_Nm"], augmented["max_torque_step_Nm"]),
         "max_torque_step_ratio": step_ratio,
         "activation_lead_s": lead,
     }
@@ -96,27 +94,62 @@ def table(report: dict[str, Any]) -> str:
     paper = report["paper"]
     pct = lambda x: "—" if x is None else f"{100 * x:+.1f} %"  # noqa: E731
     rows = [
-        ("max violation [mm]", _fmt(1e3 * p["max_violation_m"] if p["max_violation_m"] is not
-                                    None else None), _fmt(1e3 * a["max_violation_m"] if
-                                    a["max_violation_m"] is not None else None), "", "< 1 (both)"),
-        ("∫|F_z| dt [Ns]", _fmt(p["integrated_abs_force_Ns"]), _fmt(a["integrated_abs_force_Ns"]),
-         pct(-red["integrated_abs_force"] if red["integrated_abs_force"] is not None else None),
-         "-89.7 %"),
-        ("max |F_z| [N]", _fmt(p["max_abs_force_N"]), _fmt(a["max_abs_force_N"]),
-         pct(-red["max_abs_force"] if red["max_abs_force"] is not None else None),
-         "43.3 → 3.2 (-92.6 %)"),
-        ("chattering [Hz]", _fmt(p["chattering_hz"]), _fmt(a["chattering_hz"]),
-         pct(-red["chattering"] if red["chattering"] is not None else None),
-         "13.20 → 3.95 (-70 %)"),
-        ("first activation [s]", _fmt(p["first_activation_s"]), _fmt(a["first_activation_s"]),
-         _fmt(red["activation_lead_s"], ".3f") + " s earlier", "≈ 0.2 s earlier"),
-        ("max torque step [Nm]", _fmt(p["max_torque_step_Nm"]), _fmt(a["max_torque_step_Nm"]),
-         _fmt(red["max_torque_step_ratio"], ".3g") + "× smaller", "(not reported)"),
-        ("settle time [s]", _fmt(p["settle_time_s"]), _fmt(a["settle_time_s"]), "",
-         "augmented slower"),
-        ("cycle median/p99 [µs]", f"{_fmt(p['cycle_time_us_median'], '.0f')}/"
-         f"{_fmt(p['cycle_time_us_p99'], '.0f')}", f"{_fmt(a['cycle_time_us_median'], '.0f')}/"
-         f"{_fmt(a['cycle_time_us_p99'], '.0f')}", "", ""),
+        (
+            "max violation [mm]",
+            _fmt(1e3 * p["max_violation_m"] if p["max_violation_m"] is not None else None),
+            _fmt(1e3 * a["max_violation_m"] if a["max_violation_m"] is not None else None),
+            "",
+            "< 1 (both)",
+        ),
+        (
+            "∫|F_z| dt [Ns]",
+            _fmt(p["integrated_abs_force_Ns"]),
+            _fmt(a["integrated_abs_force_Ns"]),
+            pct(-red["integrated_abs_force"] if red["integrated_abs_force"] is not None else None),
+            "-89.7 %",
+        ),
+        (
+            "max |F_z| [N]",
+            _fmt(p["max_abs_force_N"]),
+            _fmt(a["max_abs_force_N"]),
+            pct(-red["max_abs_force"] if red["max_abs_force"] is not None else None),
+            "43.3 → 3.2 (-92.6 %)",
+        ),
+        (
+            "chattering [Hz]",
+            _fmt(p["chattering_hz"]),
+            _fmt(a["chattering_hz"]),
+            pct(-red["chattering"] if red["chattering"] is not None else None),
+            "13.20 → 3.95 (-70 %)",
+        ),
+        (
+            "first activation [s]",
+            _fmt(p["first_activation_s"]),
+            _fmt(a["first_activation_s"]),
+            _fmt(red["activation_lead_s"], ".3f") + " s earlier",
+            "≈ 0.2 s earlier",
+        ),
+        (
+            "max torque step [Nm]",
+            _fmt(p["max_torque_step_Nm"]),
+            _fmt(a["max_torque_step_Nm"]),
+            _fmt(red["max_torque_step_ratio"], ".3g") + "× smaller",
+            "(not reported)",
+        ),
+        (
+            "settle time [s]",
+            _fmt(p["settle_time_s"]),
+            _fmt(a["settle_time_s"]),
+            "",
+            "augmented slower",
+        ),
+        (
+            "cycle median/p99 [µs]",
+            f"{_fmt(p['cycle_time_us_median'], '.0f')}/{_fmt(p['cycle_time_us_p99'], '.0f')}",
+            f"{_fmt(a['cycle_time_us_median'], '.0f')}/{_fmt(a['cycle_time_us_p99'], '.0f')}",
+            "",
+            "",
+        ),
     ]
     del paper
     head = ("metric", "plain", "augmented", "change", "paper (real LWR4+)")

@@ -44,7 +44,8 @@ class Result:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "metrics.json").write_text(json.dumps(self.metrics, indent=2) + "\n")
-        np.savez_compressed(out / "log.npz", row_names=np.array(self.row_names), **self.log)
+        arrays: dict[str, Any] = {"row_names": np.array(self.row_names), **self.log}
+        np.savez_compressed(out / "log.npz", **arrays)
         if plots:
             from invqp.plots import plot_run
 
@@ -88,7 +89,7 @@ def simulate(
         progress: show a progress bar when stderr is a terminal.
         plant_overrides: plant switches replacing the scene's [plant] values.
     """
-    kind = supervisor or scene.supervisor["type"]
+    kind = supervisor or scene.supervisor.type
     if kind not in SUPERVISORS:
         raise InvalidInput("supervisor", kind, f"one of {', '.join(SUPERVISORS)}")
     robot = scene.build_robot()
@@ -99,8 +100,9 @@ def simulate(
     controller = monitor.controller
     plant_opts = {**scene.plant, **(plant_overrides or {})}
     options = PlantOptions(physics_substeps=scene.physics_substeps, **plant_opts)
-    plant = MujocoPlant(robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0,
-                        options)
+    plant = MujocoPlant(
+        robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0, options
+    )
     dt = 1.0 / scene.control_rate
     N = int(round(scene.duration * scene.control_rate))
     n, K = robot.n, monitor.rows
@@ -162,7 +164,7 @@ def simulate(
         log["tau_c"],
         log["F"],
         log["h"][:, distance_cols],
-        log["active"].any(axis=1),
+        np.asarray(log["active"].any(axis=1), dtype=bool),
         np.where(np.isfinite(err), err, np.inf),
         log["cycle_time_s"],
         log["fallback"],
