@@ -187,6 +187,9 @@ def invariance_function(derivatives: ArrayLike, gamma: float) -> float:
 # --------------------------------------------------------------------------- batched Phi
 
 
+_SCALAR_ROWS = 4
+
+
 def _phi3_batched(d: FloatArray, g: float | FloatArray) -> FloatArray:
     """Vectorised closed form (24)/(25), corrected (II), for a ``(k, 3)`` array."""
     h, hd, hdd = d[:, 0], d[:, 1], d[:, 2]
@@ -271,7 +274,11 @@ def invariance_functions(derivatives: ArrayLike, gamma: ArrayLike) -> FloatArray
 def phi_rows(d: FloatArray, g: float | FloatArray) -> FloatArray:
     """Φ of :func:`invariance_functions` without validation: for callers (the supervisor)
     that have already checked d (finite, (k, r ≥ 1)) and γ (< 0) once."""
-    r = d.shape[1]
+    k, r = d.shape
+    if r == 3 and k <= _SCALAR_ROWS:  # a few rows: plain floats beat numpy's overhead
+        gs = [float(g)] * k if np.ndim(g) == 0 else np.asarray(g, dtype=float).tolist()
+        rows = d.tolist()
+        return np.array([_phi3_scalar(a, b, c, gi) for (a, b, c), gi in zip(rows, gs, strict=True)])
     if r == 1:
         return d[:, 0].copy()
     if r == 2:

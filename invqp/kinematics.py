@@ -79,10 +79,10 @@ def check_degree(degree: int) -> int:
 def joint_jet(q: Array, dq: Array, dyn: Dynamics, degree: int) -> JointJet:
     """Joint jet from dynamics computed at τ_c (degree 1 needs ABA derivatives)."""
     if degree == 0:
-        return JointJet(np.stack((q, dq)), -dyn.Minv @ dyn.nle, dyn.Minv)
+        return JointJet(np.array((q, dq)), -dyn.Minv @ dyn.nle, dyn.Minv)
     assert dyn.ddq_dq is not None and dyn.ddq_dv is not None
     jerk_drift = dyn.ddq_dq @ dq + dyn.ddq_dv @ dyn.ddq
-    return JointJet(np.stack((q, dq, dyn.ddq)), jerk_drift, dyn.Minv)
+    return JointJet(np.array((q, dq, dyn.ddq)), jerk_drift, dyn.Minv)
 
 
 _I1 = np.array([1, 2, 0])
@@ -157,11 +157,14 @@ def frame_jets(
     om_nu = _cross(om, nu)
     classical = a_nu + om_nu
     # one stacked call: ω×classical, a_ω×ν, ω×a_ν, ω×a_ω
-    c = _cross(np.stack((om, a_om, om, om), axis=1), np.stack((classical, nu, a_nu, a_om), axis=1))
+    c = _cross(
+        np.array((om, a_om, om, om)).transpose(1, 0, 2),
+        np.array((classical, nu, a_nu, a_om)).transpose(1, 0, 2),
+    )
     jerk_local = c[:, 0] + body_acc_rate[:, :3] + c[:, 1] + c[:, 2]
     ang_jerk_local = c[:, 3] + body_acc_rate[:, 3:]
     # rotate the six local vectors to the world in one product: R @ [ν, …] (F, 3, 6)
-    local = np.stack((nu, classical, jerk_local, om, a_om, ang_jerk_local), axis=2)
+    local = np.array((nu, classical, jerk_local, om, a_om, ang_jerk_local)).transpose(1, 2, 0)
     world = rotation @ local
     lin[:] = world[:, :, :3].transpose(0, 2, 1)
     ang[:] = world[:, :, 3:].transpose(0, 2, 1)
@@ -200,13 +203,11 @@ def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> P
     out[:, 0] = frames.position[frame_index] + s
     w, dw = ang[:, 0], ang[:, 1]
     if degree == 0:
-        w_s, dw_s = _cross(np.stack((w, dw), 1), s[:, None]).transpose(1, 0, 2)
+        w_s, dw_s = _cross(np.array((w, dw)), s[None])
         w_w_s = _cross(w, w_s)
     else:
-        w_s, dw_s, ddw_s = _cross(np.stack((w, dw, ang[:, 2]), 1), s[:, None]).transpose(1, 0, 2)
-        w_w_s, dw_w_s, w_dw_s = _cross(
-            np.stack((w, dw, w), 1), np.stack((w_s, w_s, dw_s), 1)
-        ).transpose(1, 0, 2)
+        w_s, dw_s, ddw_s = _cross(np.array((w, dw, ang[:, 2])), s[None])
+        w_w_s, dw_w_s, w_dw_s = _cross(np.array((w, dw, w)), np.array((w_s, w_s, dw_s)))
         out[:, 3] = lin[:, 2] + ddw_s + 2.0 * dw_w_s + w_dw_s + _cross(w, w_w_s)
     out[:, 1] = lin[:, 0] + w_s
     out[:, 2] = lin[:, 1] + dw_s + w_w_s

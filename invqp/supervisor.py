@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dgesv
 
 from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.controllers.controller import NominalController
@@ -135,6 +136,7 @@ class Supervisor:
         self.weight = weight
         self.implicit_nominal = bool(implicit_nominal)
         self.lookahead = bool(lookahead)
+        self._eye = np.eye(robot.n)
         self._taylor = np.array([self.dt**i / math.factorial(i) for i in range(8)])
         self.controller = controller
         controller.bind(robot)
@@ -227,8 +229,9 @@ class Supervisor:
             u_no = nominal[v] - self.gains @ (chain - nominal[:v])  # (12)
             if self.implicit_nominal:
                 gain = self.controller.acceleration_gain(q, dq)
-                S = self.gains[-1] * np.eye(robot.n) - gain @ dyn.Minv
-                u_no = np.linalg.solve(np.eye(robot.n) + self.dt * S, u_no)
+                # I + Δt S = (1 + Δt k) I − Δt (∂τ̇_no/∂q̈) M⁻¹
+                step = (1.0 + self.dt * self.gains[-1]) * self._eye - self.dt * (gain @ dyn.Minv)
+                u_no = dgesv(step, u_no)[2]
         jet = joint_jet(q, dq, dyn, v)
         frames = frame_jets(robot, self.frame_ids, jet, v)
         ctx = CycleContext(t, v, robot, jet, chain, states, frames, self.frame_rows)

@@ -67,7 +67,8 @@ class CartesianImpedance(NominalController):
         self._ns_stiffness = nullspace_stiffness
         self._ns_damping = nullspace_damping
         self.posture = None if posture is None else np.asarray(posture, dtype=float)
-        self._last: tuple[Array, Array] | None = None
+        # (q, J, M, N) of the last `torques` call, for `acceleration_gain`
+        self._last: tuple[Array, Array, Array | None, Array | None] | None = None
 
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
@@ -95,30 +96,38 @@ class CartesianImpedance(NominalController):
         p = np.array(d.oMf[fid].translation)
         return p, J @ dq, J, dJ
 
-    def _projector(self, J: Array) -> tuple[Array, Array]:
-        """N = I − Jᵀ(JJᵀ)⁻¹J and (JJᵀ)⁻¹."""
-        A_inv: Array = np.asarray(np.linalg.inv(J @ J.T), dtype=np.float64)
+    @staticmethod
+    def _projector(J: Array) -> tuple[Array, Array]:
+        """N = I − Jᵀ(JJᵀ)⁻¹J and (JJᵀ)⁻¹ (3 × 3 inverse by cofactors: numpy's inv costs
+        ~10 µs of overhead on a 3 × 3)."""
+        (a, b, c), (_, e, f), (_, _, i) = (J @ J.T).tolist()
+        co = (e * i - f * f, c * f - b * i, b * f - c * e, a * i - c * c, b * c - a * f)
+        det = a * co[0] + b * co[1] + c * co[2]
+        A_inv = (
+            np.array([[co[0], co[1], co[2]], [co[1], co[3], co[4]], [co[2], co[4], a * e - b * b]])
+            / det
+        )
         N: Array = np.eye(J.shape[1]) - J.T @ A_inv @ J
         return N, A_inv
 
     def acceleration_gain(self, q: Array, dq: Array) -> Array:
-        """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q − d_M M − N D_n."""
-        if self._last is not None and self._last[0] is q:
-            J = self._last[1]
-        else:
-            J = self.frame_state(q, dq)[2]
+        """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q − d_M M − N D_n (reuses the last `torques` call's
+        terms when q is the same array)."""
+        if self._last is None or self._last[0] is not q:
+            self.torques(0.0, q, dq, None, 0)
+        assert self._last is not None
+        _, J, M, N = self._last
         gain = -(J.T * self.D) @ J - np.diag(self.Dq)
-        if self.inertial_damping:
-            gain -= self.inertial_damping * symmetrised(pin.crba(self.robot.model, self.data, q))
-        if self.nullspace:
-            gain -= self._projector(J)[0] * self.Dn
+        if M is not None:
+            gain -= self.inertial_damping * M
+        if N is not None:
+            gain -= N * self.Dn
         return gain
 
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
         m, d = self.robot.model, self.data
         p, dp, J, dJ = self.frame_state(q, dq)
-        self._last = (q, J)
         if self.target is None:
             self.target = p.copy()
         if self.posture is None:
@@ -128,6 +137,7 @@ class CartesianImpedance(NominalController):
         out = np.empty((order + 1, len(q)))
         out[0] = J.T @ f + g - self.Dq * dq
         dm = self.inertial_damping
+        M = N = None
         if dm:
             M = symmetrised(pin.crba(m, d, q))
             out[0] -= dm * (M @ dq)
@@ -135,15 +145,16 @@ class CartesianImpedance(NominalController):
             N, A_inv = self._projector(J)
             w = -self.Kn * (q - self.posture) - self.Dn * dq
             out[0] += N @ w
+        self._last = (q, J, M, N)
         if order >= 1:
             assert ddq is not None and dg is not None
             ddp = J @ ddq + dJ @ dq
             df = -self.K * dp - self.D * ddp
             out[1] = dJ.T @ f + J.T @ df + dg - self.Dq * ddq
-            if dm:
+            if M is not None:
                 C = pin.computeCoriolisMatrix(m, d, q, dq)
                 out[1] -= dm * ((C + C.T) @ dq + M @ ddq)
-            if self.nullspace:
+            if N is not None:
                 dA = dJ @ J.T + J @ dJ.T
                 JtA = J.T @ A_inv
                 dN = -(dJ.T @ A_inv @ J + JtA @ dJ - JtA @ dA @ JtA.T)

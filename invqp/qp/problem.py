@@ -209,7 +209,8 @@ class CorrectiveQP:
         k = G.shape[0]
         if h.shape != (k,):
             raise InvalidInput("h", h.shape, f"shape ({k},) (one entry per row of G)")
-        prio = None if priority is None else self._check_priority(priority, k)
+        if priority is not None and np.shape(priority) != (k,):
+            raise InvalidInput("priority", np.shape(priority), f"shape ({k},) (one per row)")
         if k == 0:
             if not math.isfinite(float(u_no @ u_no)):
                 _finite_array(u_no, "u_no", (n,), "an input vector")
@@ -250,6 +251,8 @@ class CorrectiveQP:
                 x, self._backend.name, fell_back, False, 0.0, None, max(worst, 0.0),
                 time.perf_counter() - t0, SOLVED,
             )  # fmt: skip
+        # priorities matter (and are checked) only when the set must be relaxed
+        prio = None if priority is None else self._check_priority(priority, k)
         return self._relaxed(u_no, G, h, prio, fell_back, t0)
 
     # ------------------------------------------------------------------ pieces
