@@ -55,7 +55,10 @@ FIGURES = DOCS / "figures"
 
 FRICTION_S3 = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]  # [Nm] /work/shared/lwr4plus.yaml, S3 hint
 VEL_EST = {"velocity_from_positions": True, "velocity_filter": 0.005}
-ALL = {"position_noise": 2e-5, **VEL_EST, "delay_cycles": 1, "mass_scale": 1.1}
+SENSING = {"position_noise": 2e-5, **VEL_EST, "delay_cycles": 1}
+ALL = {**SENSING, "mass_scale": 1.1}
+DIVERGED_DQ = 20.0  # [rad/s] a joint faster than this counts as diverged
+RESET_JUMP = 0.5  # [rad] a one-cycle jump of the true q: MuJoCo reset the unstable state
 
 # name, group, what it is, plant overrides, scene edits (attribute path -> value), figure prefix
 VARIANTS: list[dict[str, Any]] = [
@@ -73,6 +76,11 @@ VARIANTS: list[dict[str, Any]] = [
          plant={"joint_friction": FRICTION_S3}, edit={}),
     dict(name="mass_1.1", group="plant", label="plant masses ×1.1 (model mismatch)",
          plant={"mass_scale": 1.1}, edit={}),
+    dict(name="mass_1.02", group="plant", label="plant masses ×1.02",
+         plant={"mass_scale": 1.02}, edit={}),
+    dict(name="sensing", group="plant",
+         label="noise 2e-5 + q̇ estimate + delay 1 (no mass error)", plant=dict(SENSING),
+         edit={}),
     dict(name="all", group="plant",
          label="all: noise 2e-5 + q̇ estimate + delay 1 + mass ×1.1", plant=dict(ALL), edit={},
          figures="real_"),
@@ -84,6 +92,9 @@ VARIANTS: list[dict[str, Any]] = [
     dict(name="no_lookahead_all", group="departure",
          label="lookahead = false on the 'all' plant", plant=dict(ALL),
          edit={"supervisor.lookahead": False}, figures="real_nolookahead_"),
+    dict(name="no_lookahead_sensing", group="departure",
+         label="lookahead = false on the 'sensing' plant", plant=dict(SENSING),
+         edit={"supervisor.lookahead": False}),
     dict(name="euclidean", group="departure",
          label='supervisor.weight = "euclidean" (paper\'s norm (7))', plant={},
          edit={"supervisor.weight": "euclidean"}),
@@ -104,7 +115,15 @@ def _diagnostics(res: Any, scene: Any) -> dict[str, Any]:
     r_obs = scene.obstacles[0].shape.radius
     h_true = r_eff + r_obs - np.linalg.norm(p - L["obstacles"][:, 0], axis=1)
     idx = np.flatnonzero(active)
+    dq_max = np.abs(L["dq"]).max(axis=1)
+    jump = np.r_[0.0, np.abs(np.diff(L["q"], axis=0)).max(axis=1)]
+    bad = (~np.isfinite(dq_max)) | (dq_max > DIVERGED_DQ) | (jump > RESET_JUMP)
+    err = np.linalg.norm(p - tgt, axis=1)
+    before = err[: idx[0]] if idx.size else err
     out: dict[str, Any] = {
+        "diverged_at_s": float(t[np.argmax(bad)]) if bad.any() else None,
+        "state_resets": int(np.count_nonzero(jump > RESET_JUMP)),
+        "max_frame_error_before_activation_m": float(before.max()) if before.size else None,
         "true_max_violation_m": float(np.nanmax(h_true)) if np.isfinite(h_true).any() else None,
         "nonfinite_cycles": int(np.count_nonzero(~np.isfinite(L["q"]).all(axis=1))),
         "max_abs_dq": float(np.nanmax(np.abs(L["dq"]))),
@@ -233,8 +252,9 @@ def tables(results: list[dict[str, Any]]) -> str:
     lines = [
         "| variant | supervisor | max viol. [mm] (measured / true) | ∫\\|F_z\\| [Ns] | "
         "max \\|F_z\\| [N] | chattering [Hz] (pulses) | 1st act. [s] | max Δτ [Nm] | "
-        "settle [s] | max \\|q̇\\| [rad/s] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "settle [s] | max \\|q̇\\| [rad/s] | diverged at [s] (resets) | "
+        "max ‖p−p_d‖ before 1st act. [mm] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for res in results:
         for kind in ("plain", "augmented"):
@@ -242,7 +262,7 @@ def tables(results: list[dict[str, Any]]) -> str:
             d = res["diagnostics"].get(kind, {})
             if m is None:
                 lines.append(f"| {res['name']} | {kind} | error: {res['errors'].get(kind)} |"
-                             " | | | | | | |")
+                             " | | | | | | | | |")
                 continue
             mv = m["max_violation_m"]
             tv = d.get("true_max_violation_m")
@@ -252,7 +272,9 @@ def tables(results: list[dict[str, Any]]) -> str:
                 f"{_f(m['integrated_abs_force_Ns'])} | {_f(m['max_abs_force_N'])} | "
                 f"{_f(m['chattering_hz'])} ({m['activation_pulses']}) | "
                 f"{_f(m['first_activation_s'])} | {_f(m['max_torque_step_Nm'])} | "
-                f"{_f(m['settle_time_s'])} | {_f(d.get('max_abs_dq'))} |"
+                f"{_f(m['settle_time_s'])} | {_f(d.get('max_abs_dq'))} | "
+                f"{_f(d.get('diverged_at_s'))} ({d.get('state_resets')}) | "
+                f"{_f(1e3 * d['max_frame_error_before_activation_m'])} |"
             )
     lines += [
         "",

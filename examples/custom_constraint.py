@@ -62,10 +62,8 @@ def main() -> None:
             dq = dq + dt / sub * ddq
             q = q + dt / sub * dq
         lowest = min(lowest, robot.frame_placement(q, "lwr_link_7")[0][2])
-    print(f"z_min: {z_min:.3f} m")
-    print(f"target height: {target[2]:.3f} m")
-    print(f"lowest height reached: {lowest:.4f} m")
-    print(f"active cycles: {active}")
+    print(f"z_min: {z_min:.3f} m, target height: {target[2]:.3f} m")
+    print(f"lowest height reached: {lowest:.4f} m ({active} active cycles)")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from invqp.model import Dynamics, RobotModel
 
 Array = NDArray[np.float64]
 
-MAX_DEGREE = 1  # augmentation degrees with exact third-order terms
+EXACT_DEGREE = 1  # augmentation degrees with exact (analytic) third-order terms
+MAX_DEGREE = 4  # beyond EXACT_DEGREE: a flow stencil on the exact terms (supervisor.py)
 
 
 class JointJet(NamedTuple):
@@ -69,10 +70,10 @@ class PointJets(NamedTuple):
     input_map: Array
 
 
-def check_degree(degree: int) -> int:
-    """The augmentation degree v as an int in 0..MAX_DEGREE, or InvalidInput."""
-    if not isinstance(degree, int | np.integer) or not 0 <= degree <= MAX_DEGREE:
-        raise InvalidInput("degree", degree, f"an integer augmentation degree in 0..{MAX_DEGREE}")
+def check_degree(degree: int, most: int = MAX_DEGREE) -> int:
+    """The augmentation degree v as an int in 0..most, or InvalidInput."""
+    if not isinstance(degree, int | np.integer) or not 0 <= degree <= most:
+        raise InvalidInput("degree", degree, f"an integer augmentation degree in 0..{most}")
     return int(degree)
 
 

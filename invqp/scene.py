@@ -903,8 +903,7 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     if degree > MAX_DEGREE:
         raise r.error(
             "supervisor.degree",
-            f"must be <= {MAX_DEGREE} (augmentation degrees with exact third-order terms), "
-            f"got {degree}",
+            f"must be <= {MAX_DEGREE} (the largest augmentation degree supported), got {degree}",
         )
     gains = r.numbers(
         t.get("gains", [1.0] * degree),

@@ -18,16 +18,44 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv
 
-from invqp.constraints.constraint import Constraint, CycleContext
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.invariance import phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
-from invqp.model import RobotModel
+from invqp.model import Dynamics, RobotModel
 from invqp.qp import CorrectiveQP
 
 Array = NDArray[np.float64]
+
+FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
+
+
+def _stencil(order: int, step: float) -> tuple[list[float], Array]:
+    """Central finite-difference points and weights for derivatives 0 … order.
+
+    Returns the points s_i [s] and W (order + 1, points) with dᵐf/dsᵐ(0) ≈ Σ_i W_mi f(s_i)."""
+    half = max(1, (order + 1) // 2)
+    pts = np.arange(-half, half + 1) * step
+    V = np.vander(pts, increasing=True).T  # V[j, i] = s_iʲ
+    W = np.empty((order + 1, len(pts)))
+    for m in range(order + 1):
+        rhs = np.zeros(len(pts))
+        rhs[m] = math.factorial(m)
+        W[m] = np.linalg.solve(V, rhs)
+    return [float(p) for p in pts], W
+
+
+def _shifted_states(states: Mapping[str, ObstacleState], s: float) -> dict[str, ObstacleState]:
+    """Obstacle states s [s] later by their Taylor series (jerk held)."""
+    out = {}
+    for name, st in states.items():
+        p, v, a, j = st
+        out[name] = ObstacleState(
+            p + s * v + s**2 / 2 * a + s**3 / 6 * j, v + s * a + s**2 / 2 * j, a + s * j, j
+        )
+    return out
 
 
 @dataclass
@@ -137,13 +165,13 @@ class Supervisor:
         self.implicit_nominal = bool(implicit_nominal)
         self.lookahead = bool(lookahead)
         self._eye = np.eye(robot.n)
+        if self.degree >= 2:
+            self._stencil_points, self._stencil_weights = _stencil(self.degree - 1, FLOW_STEP)
         self._taylor = np.array([self.dt**i / math.factorial(i) for i in range(8)])
         self.controller = controller
         controller.bind(robot)
-        if controller.max_order < v:
-            raise InvalidInput(
-                "controller", type(controller).__name__, f"derivatives up to order {v}"
-            )
+        if controller.max_order < min(v, 1):
+            raise InvalidInput("controller", type(controller).__name__, "a first derivative")
         names = [o.name for o in obstacles]
         if len(set(names)) != len(names):
             raise InvalidInput("obstacles", names, "unique obstacle names")
@@ -217,24 +245,27 @@ class Supervisor:
         if v == 0:
             dyn = robot.dynamics(q, dq)
             nominal = self.controller.torques(t, q, dq, None, 0)
-            u_no = nominal[0]
             chain = np.zeros((0, robot.n))
+            all_terms = self._terms(t, q, dq, dyn, chain, states, 0)
         else:
             if self._chain is None:
                 self._chain = np.zeros((v, robot.n))
                 self._chain[0] = self.controller.torques(t, q, dq, None, 0)[0]
             chain = self._chain
             dyn = robot.dynamics(q, dq, chain[0], derivatives=True)
-            nominal = self.controller.torques(t, q, dq, dyn.ddq, v)
-            u_no = nominal[v] - self.gains @ (chain - nominal[:v])  # (12)
+            if v == 1:
+                nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
+                all_terms = self._terms(t, q, dq, dyn, chain, states, 1)
+            else:
+                nominal, all_terms = self._higher_degree(t, q, dq, dyn, chain, states)
+        u_no = nominal[v] if v else nominal[0]
+        if v:
+            u_no = u_no - self.gains @ (chain - nominal[:v])  # (12)
             if self.implicit_nominal:
                 gain = self.controller.acceleration_gain(q, dq)
                 # I + Δt S = (1 + Δt k) I − Δt (∂τ̇_no/∂q̈) M⁻¹
                 step = (1.0 + self.dt * self.gains[-1]) * self._eye - self.dt * (gain @ dyn.Minv)
                 u_no = dgesv(step, u_no)[2]
-        jet = joint_jet(q, dq, dyn, v)
-        frames = frame_jets(robot, self.frame_ids, jet, v)
-        ctx = CycleContext(t, v, robot, jet, chain, states, frames, self.frame_rows)
 
         K, n = self.rows, robot.n
         A = np.empty((K, n))
@@ -246,7 +277,7 @@ class Supervisor:
         for r, members in self._groups:
             for i in members:
                 sl = slice(self._slices[i], self._slices[i + 1])
-                tm = self.constraints[i].terms(ctx)
+                tm = all_terms[i]
                 A[sl], b[sl] = tm.rows, tm.drifts
                 z_no = tm.rows @ u_no + tm.drifts
                 g = self._gamma_rows[sl]
@@ -300,6 +331,81 @@ class Supervisor:
             row_names=self.row_names,
         )
         return tau_c, report
+
+    def _terms(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        dyn: Dynamics,
+        chain: Array,
+        states: Mapping[str, ObstacleState],
+        degree: int,
+    ) -> list[ConstraintTerms]:
+        """Every constraint's terms at augmentation degree 0 or 1 (exact)."""
+        jet = joint_jet(q, dq, dyn, degree)
+        frames = frame_jets(self.robot, self.frame_ids, jet, degree)
+        ctx = CycleContext(
+            t, degree, self.robot, jet, chain[:degree], states, frames, self.frame_rows
+        )
+        return [c.terms(ctx) for c in self.constraints]
+
+    def _higher_degree(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        dyn: Dynamics,
+        chain: Array,
+        states: Mapping[str, ObstacleState],
+    ) -> tuple[Array, list[ConstraintTerms]]:
+        """Nominal derivatives and constraint terms for v ≥ 2 from the exact degree-1 terms.
+
+        With H = h⁽ʳ⁰⁺¹⁾ = aᵀτ̇_c + b₁ exact at any state (degree 1), h⁽ʳ⁰⁺¹⁺ᵐ⁾ = dᵐH/dsᵐ
+        along the drift flow (u = τ_c⁽ᵛ⁾ = 0), whose top derivative m = v − 1 is b_i, the
+        row staying a_i. The derivatives along the flow come from a central stencil of
+        half-width ε = FLOW_STEP over states shifted by their Taylor series (q to q⃛, the
+        chain exactly); τ_no⁽¹⁺ᵐ⁾ likewise from τ̇_no. Exact to O(ε²) (≈1e-6 relative).
+        """
+        v, n = self.degree, self.robot.n
+        jet = joint_jet(q, dq, dyn, 1)
+        jerk = dyn.Minv @ chain[1] + jet.top_drift
+        H: list[list[Array]] = []
+        rates: list[Array] = []
+        base_terms: list[ConstraintTerms] = []
+        base_nominal = np.zeros((2, n))
+        for s in self._stencil_points:
+            if s == 0.0:
+                qs, dqs, chs, dyn_s, st = q, dq, chain, dyn, states
+            else:
+                qs = q + s * dq + s**2 / 2 * dyn.ddq + s**3 / 6 * jerk
+                dqs = dq + s * dyn.ddq + s**2 / 2 * jerk
+                chs = np.array(
+                    [
+                        sum(chain[j + i] * s**i / math.factorial(i) for i in range(v - j))
+                        for j in range(v)
+                    ]
+                )
+                dyn_s = self.robot.dynamics(qs, dqs, chs[0], derivatives=True)
+                st = _shifted_states(states, s)
+            terms = self._terms(t + s, qs, dqs, dyn_s, chs, st, 1)
+            nom = self.controller.torques(t + s, qs, dqs, dyn_s.ddq, 1)
+            H.append([tm.rows @ chs[1] + tm.drifts for tm in terms])
+            rates.append(nom[1])
+            if s == 0.0:
+                base_terms, base_nominal = terms, nom
+        W = self._stencil_weights  # (v, points): d⁰ … d^(v−1)/dsᵐ
+        nominal = np.empty((v + 1, n))
+        nominal[:2] = base_nominal
+        rate_derivs = W @ np.array(rates)
+        nominal[2:] = rate_derivs[1:v]
+        out = []
+        for i, tm in enumerate(base_terms):
+            Hi = np.array([H[p][i] for p in range(len(self._stencil_points))])  # (points, k)
+            dH = W @ Hi  # (v, k)
+            derivs = np.column_stack((tm.derivatives, dH[: v - 1].T))
+            out.append(ConstraintTerms(derivs, tm.rows, dH[v - 1]))
+        return nominal, out
 
     def _shift(self, d: Array, z_no: Array) -> Array:
         """Derivatives one period ahead under the nominal input (Taylor, exact for a

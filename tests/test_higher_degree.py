@@ -1,0 +1,103 @@
+"""Augmentation degree v ≥ 2: flow-stencil terms and the closed loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import invqp
+from invqp.supervisor import _stencil
+
+URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
+Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
+HOLD = {
+    "inertial_damping": 2.0,
+    "nullspace_stiffness": [50.0] * 6 + [1.0],
+    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
+}
+
+
+def test_stencil_is_exact_on_polynomials() -> None:
+    """The flow stencil differentiates polynomials of its degree exactly."""
+    for order in (1, 2, 3):
+        pts, W = _stencil(order, 0.1)
+        coeffs = np.arange(1.0, len(pts) + 1)
+        f = np.array([np.polyval(coeffs[::-1], s) for s in pts])
+        for m in range(order + 1):
+            exact = float(np.prod(np.arange(1, m + 1))) * coeffs[m]
+            assert W[m] @ f == pytest.approx(exact, rel=1e-9, abs=1e-9)
+
+
+def test_degree_two_fourth_derivative_matches_finite_differences() -> None:
+    """For v = 2, h⁽⁴⁾ = aᵀτ̈_c + b matches a finite difference of h along a trajectory."""
+    robot = invqp.RobotModel(URDF)
+    q0 = np.array([0.3, -0.5, 0.2, 1.0, 0.4, -1.2, 0.5])
+    dq0 = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.3, 0.1])
+    ball = invqp.Obstacle(
+        "ball", invqp.Sphere(0.2), invqp.Circular(np.array([0.5, 0.2, 0.4]), 0.1, 2.0)
+    )
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1), offset=np.array([0.01, 0, 0.05]))
+    sup = invqp.Supervisor(
+        robot, invqp.JointImpedance(10.0, 1.0), [invqp.DistanceConstraint([ee])], [ball],
+        degree=2, backend="analytic",
+    )  # fmt: skip
+    g0, A, w = robot.gravity(q0), 0.5 * np.sin(np.arange(7.0)), 3.0
+    tau = lambda t: g0 + A * np.sin(w * t)  # noqa: E731
+    dtau = lambda t: A * w * np.cos(w * t)  # noqa: E731
+    ddtau = lambda t: -A * w * w * np.sin(w * t)  # noqa: E731
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[7:], robot.forward_dynamics(x[:7], x[7:], tau(t))])
+
+    step = 2e-4
+    times = 0.1 + step * np.arange(-3, 4)
+    sol = solve_ivp(rhs, (0, 0.11), np.concatenate([q0, dq0]), dense_output=True,
+                    rtol=1e-13, atol=1e-13, method="DOP853")  # fmt: skip
+
+    def terms(t: float):
+        x = sol.sol(t)
+        dyn = robot.dynamics(x[:7], x[7:], tau(t), derivatives=True)
+        chain = np.array([tau(t), dtau(t)])
+        return sup._higher_degree(t, x[:7], x[7:], dyn, chain, sup.obstacle_states(t))[1][0]
+
+    h = np.array([terms(t).derivatives[0, 0] for t in times])
+    fd4 = (-h[0] + 12 * h[1] - 39 * h[2] + 56 * h[3] - 39 * h[4] + 12 * h[5] - h[6]) / (6 * step**4)
+    tm = terms(0.1)
+    pred = float(tm.rows[0] @ ddtau(0.1) + tm.drifts[0])
+    assert tm.derivatives.shape == (1, 4)
+    assert pred == pytest.approx(fd4, rel=1e-3)
+
+
+def test_degree_two_keeps_distance_with_continuous_torque_rate() -> None:
+    """v = 2 at 2 kHz keeps h ≤ 1 mm with a C¹ torque (tiny second differences)."""
+    robot, plant = invqp.RobotModel(URDF), invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    ball = invqp.Obstacle(
+        "ball", invqp.Sphere(0.2), invqp.Linear(p0 + [0.0, -0.35, -0.156], [0.0, 0.1, 0.0])
+    )
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    dt, sub = 0.0005, 2
+    sup = invqp.Supervisor(
+        robot, invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
+        [invqp.DistanceConstraint([ee])], [ball], degree=2, gains=[4.0, 4.0], dt=dt,
+        weight="inverse_inertia",
+    )  # fmt: skip
+    q, dq = Q0.copy(), np.zeros(7)
+    hs, taus, active = [], [], False
+    for k in range(int(3.0 / dt)):
+        tau, rep = sup.step(k * dt, q, dq)
+        hs.append(rep.h[0])
+        taus.append(tau)
+        active |= rep.any_active
+        h = dt / sub
+        for j in range(sub):
+            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
+            dq = dq + h * ddq
+            q = q + h * dq
+    T = np.array(taus)
+    assert active
+    assert max(hs) <= 1e-3
+    assert np.abs(np.diff(T, 2, axis=0)).max() < 1e-2
