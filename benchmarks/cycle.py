@@ -36,13 +36,22 @@ SPHERES = [
     ("lwr_link_2", (0.0, 0.0, 0.0), 0.07),
 ]
 
-LAYOUTS = {1: (1, 1), 10: (10, 1), 100: (10, 10)}  # constraints: (spheres, obstacles)
+# (robot spheres, obstacles): 10 constraints both as 10 arm spheres x 1 obstacle and as the
+# end effector x 10 obstacles (one frame to differentiate instead of six)
+LAYOUTS = [(1, 1), (10, 1), (1, 10), (10, 10)]
+# the paper scene's controller terms that hold the arm's free degrees of freedom
+HOLD = {
+    "inertial_damping": 2.0,
+    "nullspace_stiffness": [50.0] * 6 + [1.0],
+    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
+}
 
 
-def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor, invqp.RobotModel]:
-    """A supervisor with `constraints` sphere-distance rows."""
+def build(
+    spheres: int, obstacles: int, degree: int, backend: str
+) -> tuple[invqp.Supervisor, invqp.RobotModel]:
+    """A supervisor with spheres × obstacles sphere-distance rows."""
     robot = invqp.RobotModel(URDF)
-    spheres, obstacles = LAYOUTS[constraints]
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     bodies = [
         invqp.RobotBody(f"s{i}", frame, invqp.Sphere(r), offset=np.array(off))
@@ -59,7 +68,7 @@ def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor
         )
         for j in range(obstacles)
     ]
-    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, inertial_damping=2.0)
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD)  # type: ignore[arg-type]
     sup = invqp.Supervisor(
         robot,
         ctrl,
@@ -73,9 +82,9 @@ def build(constraints: int, degree: int, backend: str) -> tuple[invqp.Supervisor
     return sup, robot
 
 
-def run(constraints: int, degree: int, backend: str, cycles: int, warmup: int) -> dict:
+def run(spheres: int, obstacles: int, degree: int, backend: str, cycles: int, warmup: int) -> dict:
     """Closed loop for warmup + cycles steps; statistics of the timed cycles."""
-    sup, robot = build(constraints, degree, backend)
+    sup, robot = build(spheres, obstacles, degree, backend)
     plant = invqp.RobotModel(URDF)
     q, dq = Q0.copy(), np.zeros(robot.n)
     times = np.empty(cycles)
@@ -97,7 +106,8 @@ def run(constraints: int, degree: int, backend: str, cycles: int, warmup: int) -
     return {
         "robot": "lwr4plus",
         "supervisor": "augmented" if degree else "plain",
-        "constraints": constraints,
+        "constraints": spheres * obstacles,
+        "layout": f"{spheres} spheres x {obstacles} obstacles",
         "backend": backend,
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
@@ -116,12 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     records = []
     for backend in args.backends.split(","):
         for degree in (0, 1):
-            for constraints in (1, 10, 100):
-                records.append(run(constraints, degree, backend, args.cycles, args.warmup))
+            for spheres, obstacles in LAYOUTS:
+                records.append(run(spheres, obstacles, degree, backend, args.cycles, args.warmup))
                 if not args.json:
                     r = records[-1]
                     print(
-                        f"{r['supervisor']:>9} {r['backend']:>9} {r['constraints']:>4} rows: "
+                        f"{r['supervisor']:>9} {r['backend']:>9} {r['layout']:>24}: "
                         f"median {r['median_us']:7.1f} µs  p99 {r['p99_us']:7.1f} µs  "
                         f"active {r['active_fraction']:.0%}",
                         file=sys.stderr,
