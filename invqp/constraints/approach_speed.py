@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.constraints.pairs import PairSet
-from invqp.geometry import Obstacle, RobotBody, positive
-from invqp.model import RobotModel
+from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.pairs import PairConstraint
+from invqp.geometry import RobotBody, positive
 
 
-class ApproachSpeedConstraint(Constraint):
+class ApproachSpeedConstraint(PairConstraint):
     """Limit the speed at which each body approaches each obstacle (relative degree 1).
 
     Args:
@@ -33,14 +32,8 @@ class ApproachSpeedConstraint(Constraint):
         gamma: float | None = None,
         priority: int = 0,
     ) -> None:
-        super().__init__(name, gamma, priority)
+        super().__init__(bodies, obstacles, name, gamma, priority)
         self.max_speed = positive(max_speed, f"{name}.max_speed")
-        self.pairs = PairSet(bodies, obstacles)
-
-    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
-        self.pairs.bind(robot, obstacles)
-        self.frames = self.pairs.frames
-        self.row_names = [f"{self.name}:{p}" for p in self.pairs.names]
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         jets = self.pairs.jets(ctx)

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.constraints.pairs import PairSet
+from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.pairs import PairConstraint
 from invqp.exceptions import InvalidInput
-from invqp.geometry import Obstacle, RobotBody
-from invqp.model import RobotModel
+from invqp.geometry import RobotBody
 
 
-class DistanceConstraint(Constraint):
+class DistanceConstraint(PairConstraint):
     """Keep every (body, obstacle) pair at least `margin` [m] apart (relative degree 2).
 
     Args:
@@ -34,16 +33,10 @@ class DistanceConstraint(Constraint):
         gamma: float | None = None,
         priority: int = 1,
     ) -> None:
-        super().__init__(name, gamma, priority)
+        super().__init__(bodies, obstacles, name, gamma, priority)
         if not np.isfinite(margin) or margin < 0:
             raise InvalidInput(f"{name}.margin", margin, "must be >= 0")
         self.margin = float(margin)
-        self.pairs = PairSet(bodies, obstacles)
-
-    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
-        self.pairs.bind(robot, obstacles)
-        self.frames = self.pairs.frames
-        self.row_names = [f"{self.name}:{p}" for p in self.pairs.names]
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         jets = self.pairs.jets(ctx)

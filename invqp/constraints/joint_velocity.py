@@ -6,13 +6,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.exceptions import InvalidInput, UnknownName
+from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.joint_bounds import JointBounds
+from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle
 from invqp.model import RobotModel
 
 
-class JointVelocityLimits(Constraint):
+class JointVelocityLimits(JointBounds):
     """±q̇_j ≤ q̇_max of the chosen joints.
 
     Args:
@@ -31,29 +32,15 @@ class JointVelocityLimits(Constraint):
         gamma: float | None = None,
         priority: int = 0,
     ) -> None:
-        super().__init__(name, gamma, priority)
-        self.joints = None if joints is None else list(joints)
+        super().__init__(joints, name, gamma, priority)
         self._max = max_velocity
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
-        names = robot.joint_names if self.joints is None else self.joints
-        for j in names:
-            if j not in robot.joint_names:
-                raise UnknownName("joint", j, robot.joint_names)
-        index = np.array([robot.joint_names.index(j) for j in names], dtype=int)
-        vmax = (
-            robot.velocity_limit[index]
-            if self._max is None
-            else np.broadcast_to(np.asarray(self._max, float), index.shape).copy()
-        )
-        if not np.isfinite(vmax).all() or np.any(vmax <= 0):
+        names, index = self._joint_index(robot)
+        vmax = self._per_joint(self._max, robot.velocity_limit[index], f"{self.name}.max_velocity")
+        if np.any(vmax <= 0):
             raise InvalidInput(f"{self.name}.max_velocity", vmax, "values > 0")
-        self.rows_index = np.concatenate((index, index))
-        self.sign = np.concatenate((np.ones(len(names)), -np.ones(len(names))))
-        self.offset = -np.concatenate((vmax, vmax))
-        self.row_names = [f"{self.name}:{j}:+" for j in names] + [
-            f"{self.name}:{j}:-" for j in names
-        ]
+        self._bind_bounds(names, index, -vmax, vmax)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         r = ctx.degree + 1

@@ -22,7 +22,7 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import CycleContext
+from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.constraints.features import closest_features
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
@@ -46,6 +46,27 @@ class DistanceJets(NamedTuple):
     rows: Array
     radius: Array
     normal: Array
+
+
+class PairConstraint(Constraint):
+    """Base of constraints on (robot body, obstacle) pairs: binds a PairSet; subclasses
+    implement `terms` from `self.pairs.jets(ctx)`."""
+
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        obstacles: Sequence[str] | None,
+        name: str,
+        gamma: float | None,
+        priority: int,
+    ) -> None:
+        super().__init__(name, gamma, priority)
+        self.pairs = PairSet(bodies, obstacles)
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        self.pairs.bind(robot, obstacles)
+        self.frames = self.pairs.frames
+        self.row_names = [f"{self.name}:{p}" for p in self.pairs.names]
 
 
 class PairSet:

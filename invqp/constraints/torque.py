@@ -11,13 +11,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.exceptions import InvalidInput, UnknownName
+from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.joint_bounds import JointBounds
+from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle
 from invqp.model import RobotModel
 
 
-class TorqueLimits(Constraint):
+class TorqueLimits(JointBounds):
     """±τ_c,j ≤ τ_max of the chosen joints.
 
     Args:
@@ -36,38 +37,23 @@ class TorqueLimits(Constraint):
         gamma: float | None = None,
         priority: int = 3,
     ) -> None:
-        super().__init__(name, gamma, priority)
-        self.joints = None if joints is None else list(joints)
+        super().__init__(joints, name, gamma, priority)
         self._max = max_torque
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
-        names = robot.joint_names if self.joints is None else self.joints
-        for j in names:
-            if j not in robot.joint_names:
-                raise UnknownName("joint", j, robot.joint_names)
-        index = np.array([robot.joint_names.index(j) for j in names], dtype=int)
-        tmax = (
-            robot.effort_limit[index]
-            if self._max is None
-            else np.broadcast_to(np.asarray(self._max, float), index.shape).copy()
-        )
-        if not np.isfinite(tmax).all() or np.any(tmax <= 0):
+        names, index = self._joint_index(robot)
+        tmax = self._per_joint(self._max, robot.effort_limit[index], f"{self.name}.max_torque")
+        if np.any(tmax <= 0):
             raise InvalidInput(f"{self.name}.max_torque", tmax, "values > 0")
-        self.rows_index = np.concatenate((index, index))
-        self.sign = np.concatenate((np.ones(len(names)), -np.ones(len(names))))
-        self.offset = -np.concatenate((tmax, tmax))
-        eye = np.eye(robot.n)
-        self.rows = eye[self.rows_index] * self.sign[:, None]
-        self.row_names = [f"{self.name}:{j}:+" for j in names] + [
-            f"{self.name}:{j}:-" for j in names
-        ]
+        self._bind_bounds(names, index, -tmax, tmax)
+        self.rows = np.eye(robot.n)[self.rows_index] * self.sign[:, None]
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         v = ctx.degree
-        derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
         k = len(self.rows_index)
         if v == 0:  # h = aᵀu + b itself: the offset is the drift
             return ConstraintTerms(np.zeros((k, 0)), self.rows, self.offset.copy())
+        derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
         derivs[:, 0] += self.offset
         return ConstraintTerms(derivs, self.rows, np.zeros(k))
 
