@@ -5,6 +5,7 @@ frame jets the supervisor computes each cycle (ctx.frames). The nominal controll
 the flange 0.15 m down, the augmented supervisor stops it at z_min (Pinocchio-only plant).
 """
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +26,12 @@ class MinHeight(invqp.Constraint):
         super().__init__(name)
         self.frame, self.z_min = frame, float(z_min)
 
-    def bind(self, robot, obstacles):
+    def bind(self, robot: invqp.RobotModel, obstacles: Mapping[str, invqp.Obstacle]) -> None:
         self.frame_id = robot.frame_id(self.frame)
         self.frames = [self.frame_id]  # ask the supervisor for this frame's jets
         self.row_names = [f"{self.name}:{self.frame}"]
 
-    def terms(self, ctx):
+    def terms(self, ctx: invqp.CycleContext) -> invqp.ConstraintTerms:
         row = np.array([ctx.frame_rows[self.frame_id]])
         pj = point_jets(ctx.frames, row, np.zeros((1, 3)))  # p, ṗ, …, p⁽ʳ⁾ drift
         r = self.relative_degree(ctx.degree)

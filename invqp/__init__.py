@@ -48,11 +48,13 @@ from invqp.supervisor import (
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from invqp.scene import Scene
     from invqp.sim.runner import Result
 
 
-def load_scene(path: str) -> "Scene":
+def load_scene(path: "str | Path") -> "Scene":
     """Load and validate a scene file (TOML); see INTERFACE.md."""
     from invqp.scene import load_scene as _load
 

@@ -30,10 +30,19 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_backend(name: str | None) -> None:
+    """--backend must name a backend usable here (exit 2 otherwise)."""
+    from invqp.qp import available_backends
+
+    if name is not None and name not in available_backends():
+        raise InvalidInput("--backend", name, f"one of {', '.join(available_backends())}")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from invqp.scene import load_scene
     from invqp.sim.runner import simulate
 
+    _check_backend(args.backend)
     scene = load_scene(args.scene)
     result = simulate(scene, args.supervisor, args.backend)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
@@ -47,6 +56,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from invqp.scene import load_scene
     from invqp.sim.compare import compare, table
 
+    _check_backend(args.backend)
     scene = load_scene(args.scene)
     out = Path(args.out) if args.out else Path("results") / scene.name
     report = compare(scene, out, args.backend)

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import coal
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from invqp.exceptions import InvalidInput
 
@@ -223,7 +223,7 @@ _ZERO = np.zeros(3)
 class Static(Motion):
     """An obstacle that does not move."""
 
-    position: Array
+    position: ArrayLike
 
     def state(self, t: float) -> ObstacleState:
         return ObstacleState(np.asarray(self.position, float), _ZERO, _ZERO, _ZERO)
@@ -233,8 +233,8 @@ class Static(Motion):
 class Linear(Motion):
     """Constant velocity from `start` [m] at t = 0 with `velocity` [m/s]."""
 
-    start: Array
-    velocity: Array
+    start: ArrayLike
+    velocity: ArrayLike
 
     def state(self, t: float) -> ObstacleState:
         s, v = np.asarray(self.start, float), np.asarray(self.velocity, float)
@@ -246,10 +246,10 @@ class Circular(Motion):
     """Circle of `radius` [m] around `center` [m] in the plane ⟂ `axis`, at `angular_velocity`
     [rad/s], starting at `phase` [rad]."""
 
-    center: Array
+    center: ArrayLike
     radius: float
     angular_velocity: float
-    axis: Array = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    axis: ArrayLike = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     phase: float = 0.0
 
     def state(self, t: float) -> ObstacleState:
@@ -274,8 +274,8 @@ class Waypoints(Motion):
     """Through `points` (k, 3) [m] at `times` (k,) [s], each segment a quintic with zero
     velocity and acceleration at the waypoints (C², bounded jerk); holds the ends."""
 
-    points: Array
-    times: Array
+    points: ArrayLike
+    times: ArrayLike
 
     def __post_init__(self) -> None:
         p, t = np.asarray(self.points, float), np.asarray(self.times, float)

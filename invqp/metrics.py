@@ -48,6 +48,9 @@ def compute_metrics(
         distance_h: (N, k) h of every distance-constraint row [m] (k may be 0).
         any_active: (N,) some constraint active (Φ ≥ 0).
         frame_error: (N,) distance of the controlled frame from its target [m].
+
+    settle_time_s is measured from the last deactivation; a run that never activates has
+    no settling (None), like one whose frame never stays within 1 cm.
         cycle_time_s: (N,) wall-clock time of each supervisor cycle [s].
         fallbacks, relaxed: (N,) QP fallback / relaxation flags.
     """
@@ -71,8 +74,6 @@ def compute_metrics(
             outside = np.flatnonzero(~after)
             start = outside[-1] + 1 if outside.size else 0
             settle = float(t[last + 1 + start] - t_end)
-    elif N and frame_error[-1] < SETTLE_RADIUS_M:
-        settle = 0.0
     max_violation = float(distance_h.max()) if distance_h.size else None
     steps = torque_steps(tau_c)
     us = cycle_time_s * 1e6

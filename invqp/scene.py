@@ -1165,8 +1165,11 @@ def list_scenes(directory: str | Path) -> list[tuple[str, str]]:
     Only the TOML is read (no validation): a file that does not parse is listed with the
     parse error as its description. The name is the file's `name` key (default: stem).
     """
+    folder = Path(directory)
+    if not folder.is_dir():
+        raise InvalidInput("--dir", str(folder), "an existing folder of scene files")
     out = []
-    for f in sorted(Path(directory).glob("*.toml")):
+    for f in sorted(folder.glob("*.toml")):
         try:
             data = tomllib.loads(f.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -16,7 +17,10 @@ from invqp.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenes" / "paper_lwr4.toml"
-INVQP = Path(sys.executable).parent / "invqp"  # the installed console script of this venv
+# the installed console script of this interpreter's environment (.venv/bin/invqp)
+INVQP = Path(sys.executable).parent / "invqp"
+if not INVQP.exists():  # pragma: no cover - an interpreter outside a venv
+    INVQP = Path(shutil.which("invqp") or "invqp")
 
 METRIC_KEYS = {
     "supervisor",
@@ -180,11 +184,16 @@ def test_bad_options_exit_2_with_one_error_line(argv, needle, scenes, capsys):
     assert "Traceback" not in err and out == ""
 
 
-@pytest.mark.xfail(strict=True, reason="invqp scenes --dir <missing folder> exits 0, lists nothing")
 def test_scenes_with_missing_directory_is_bad_input(tmp_path, capsys):
     """`invqp scenes --dir` on a folder that does not exist is bad input (exit 2 naming it)."""
     code, _, err = invoke(["scenes", "--dir", str(tmp_path / "none")], capsys)
     assert code == 2 and str(tmp_path / "none") in err
+
+
+def test_unknown_backend_names_the_option(capsys):
+    """`--backend nope` is refused before anything runs, naming the option and the choices."""
+    code, _, err = invoke(["run", "scenes/paper_lwr4.toml", "--backend", "nope"], capsys)
+    assert code == 2 and "--backend" in err and "analytic" in err
 
 
 # -- run -------------------------------------------------------------------------------------
@@ -193,7 +202,7 @@ def test_scenes_with_missing_directory_is_bad_input(tmp_path, capsys):
 def test_run_writes_metrics_with_every_interface_key(run_dir):
     """metrics.json of a 4 s run holds every key of INTERFACE.md ("Results"), consistently."""
     metrics = json.loads((run_dir / "metrics.json").read_text())
-    assert METRIC_KEYS <= set(metrics)
+    assert not METRIC_KEYS - set(metrics)
     assert metrics["supervisor"] == "augmented"
     assert metrics["cycles"] == 2000  # 4 s at 500 Hz
     assert metrics["max_violation_m"] <= 1e-3
@@ -205,7 +214,7 @@ def test_run_writes_metrics_with_every_interface_key(run_dir):
 def test_run_writes_the_time_series(run_dir):
     """log.npz holds t, q, dq, tau_c, tau_no, h, phi, active, F with one row per cycle."""
     with np.load(run_dir / "log.npz") as log:
-        assert LOG_KEYS <= set(log.files)
+        assert not LOG_KEYS - set(log.files)
         n = len(log["t"])
         assert n == 2000
         np.testing.assert_allclose(np.diff(log["t"]), 0.002)
@@ -266,12 +275,14 @@ def test_compare_writes_report_and_prints_table(scenes, tmp_path, capsys):
     report = json.loads((out_dir / "compare.json").read_text())
     assert report["scene"] == "paper_lwr4"
     plain, aug = report["runs"]["plain"], report["runs"]["augmented"]
-    assert METRIC_KEYS <= set(plain) and METRIC_KEYS <= set(aug)
+    assert not METRIC_KEYS - set(plain) and not METRIC_KEYS - set(aug)
     assert plain["supervisor"] == "plain" and aug["supervisor"] == "augmented"
     red = report["reduction"]
     expected = 1 - aug["integrated_abs_force_Ns"] / plain["integrated_abs_force_Ns"]
     assert red["integrated_abs_force"] == pytest.approx(expected)
-    assert red["max_abs_force"] == pytest.approx(1 - aug["max_abs_force_N"] / plain["max_abs_force_N"])
+    assert red["max_abs_force"] == pytest.approx(
+        1 - aug["max_abs_force_N"] / plain["max_abs_force_N"]
+    )
     assert -1.0 < red["max_torque_step"] <= 1.0  # a fraction, not a percentage
     assert report["paper"]["integrated_abs_force"] == pytest.approx(0.897)
     for name in ("force.png", "h.png", "activation.png"):

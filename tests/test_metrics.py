@@ -94,7 +94,7 @@ def test_constant_torque_has_zero_step_and_short_series_have_none_to_take():
 
 
 def test_force_integrals_and_peak():
-    """∫|F_z| dt and ∫‖F‖ dt are Σ·Δt (each sample held one period); max |F_z| takes the sign off."""
+    """∫|F_z| dt and ∫‖F‖ dt are Σ·Δt (each sample held one period); max |F_z| drops the sign."""
     force = np.zeros((N, 3))
     force[:, 0] = 3.0  # ‖(3, 0, ±4)‖ = 5 where F_z = ±4
     force[2, 2], force[3, 2], force[4, 2] = 4.0, -4.0, -6.0
@@ -144,6 +144,7 @@ def test_settle_time_none_when_never_back_or_active_to_the_end():
     near = np.zeros(N)
     assert metrics(active=[0, 0, 0, 0, 0, 0, 0, 0, 1, 1], error=near)["settle_time_s"] is None
     assert metrics(error=far)["settle_time_s"] is None  # never active, never at the target
+    assert metrics(error=near)["settle_time_s"] is None  # never active: nothing to settle from
 
 
 def test_cycle_counts_and_times():

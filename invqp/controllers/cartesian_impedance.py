@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from invqp.controllers.controller import Array, NominalController, gains
 from invqp.exceptions import InvalidInput
@@ -49,12 +50,12 @@ class CartesianImpedance(NominalController):
         frame: str,
         stiffness: float | Sequence[float],
         damping: float | Sequence[float],
-        target: Sequence[float] | None = None,
+        target: ArrayLike | None = None,
         joint_damping: float | Sequence[float] = 0.0,
         inertial_damping: float = 0.0,
         nullspace_stiffness: float | Sequence[float] = 0.0,
         nullspace_damping: float | Sequence[float] = 0.0,
-        posture: Sequence[float] | None = None,
+        posture: ArrayLike | None = None,
     ) -> None:
         self.frame = frame
         self._stiffness = stiffness

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from invqp.controllers.controller import Array, NominalController, gains
 from invqp.exceptions import InvalidInput
@@ -26,7 +27,7 @@ class JointImpedance(NominalController):
         self,
         stiffness: float | Sequence[float],
         damping: float | Sequence[float],
-        target: Sequence[float] | None = None,
+        target: ArrayLike | None = None,
     ) -> None:
         self._stiffness = stiffness
         self._damping = damping
