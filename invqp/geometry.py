@@ -225,8 +225,11 @@ class Static(Motion):
 
     position: ArrayLike
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_p", vector3(self.position, "position"))  # type: ignore[arg-type]
+
     def state(self, t: float) -> ObstacleState:
-        return ObstacleState(np.asarray(self.position, float), _ZERO, _ZERO, _ZERO)
+        return ObstacleState(self._p, _ZERO, _ZERO, _ZERO)  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -236,8 +239,12 @@ class Linear(Motion):
     start: ArrayLike
     velocity: ArrayLike
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_s", vector3(self.start, "start"))  # type: ignore[arg-type]
+        object.__setattr__(self, "_v", vector3(self.velocity, "velocity"))  # type: ignore[arg-type]
+
     def state(self, t: float) -> ObstacleState:
-        s, v = np.asarray(self.start, float), np.asarray(self.velocity, float)
+        s, v = self._s, self._v  # type: ignore[attr-defined]
         return ObstacleState(s + t * v, v, _ZERO, _ZERO)
 
 

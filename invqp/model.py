@@ -11,6 +11,7 @@ derivatives, plus the kinematics of the frames that carry constraints (see `kine
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -165,7 +166,7 @@ class RobotModel:
         arr = np.asarray(q, dtype=float)
         if arr.shape != (self.n,):
             raise InvalidInput(what, arr.shape, f"an array of shape ({self.n},)")
-        if not np.isfinite(arr).all():
+        if not math.isfinite(arr.dot(arr)):  # one call; NaN, inf (and |q| > 1e154) fail
             raise InvalidInput(what, arr, "finite values")
         return arr
 

@@ -290,7 +290,7 @@ class Supervisor:
                     h[sl] = d[:, 0]
                     phi[sl] = phi_rows(d, g)
                 switch = phi[sl]
-                if self.lookahead and r > 0:
+                if self.lookahead and r > 0 and (switch < 0.0).any():
                     switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
                 res = policy_rows(tm.derivatives, switch, z_no, g)
                 active[sl] = res.active
@@ -309,8 +309,10 @@ class Supervisor:
             tau_c = chain[0].copy()
             tau_rate = chain[1] if v > 1 else u
             # integrator chain (22): τ_c⁽ʲ⁾ ← τ_c⁽ʲ⁾ + Δt τ_c⁽ʲ⁺¹⁾, τ_c⁽ᵛ⁾ = u
-            nxt = np.vstack((chain[1:], u[None]))
-            self._chain = chain + self.dt * nxt
+            nxt = chain.copy()
+            nxt[:-1] += self.dt * chain[1:]
+            nxt[-1] += self.dt * u
+            self._chain = nxt
         report = StepReport(
             t=t,
             tau_c=tau_c,
