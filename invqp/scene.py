@@ -101,6 +101,7 @@ Array = NDArray[np.float64]
 SUPERVISOR_TYPES = ("augmented", "plain", "none")
 CONTROLLER_TYPES = ("cartesian_impedance", "joint_impedance")
 COLLISION_MODES = ("bodies", "urdf")
+NOMINAL_RATES = ("model", "measured")
 WEIGHTS = ("inverse_inertia", "euclidean")
 BODY_SHAPES = ("sphere", "capsule", "box", "cylinder", "mesh")
 OBSTACLE_SHAPES = (*BODY_SHAPES, "halfspace")
@@ -157,7 +158,16 @@ _CONTROLLER_KEYS: dict[str, tuple[str, ...]] = {
     ),
     "joint_impedance": ("stiffness", "damping", "target"),
 }
-_SUPERVISOR_KEYS = ("type", "degree", "gains", "backend", "gamma", "weight", "lookahead")
+_SUPERVISOR_KEYS = (
+    "type",
+    "degree",
+    "gains",
+    "backend",
+    "gamma",
+    "weight",
+    "lookahead",
+    "nominal_rate",
+)
 _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "distance": ("bodies", "obstacles", "margin"),
     "approach_speed": ("bodies", "obstacles", "max_speed"),
@@ -496,6 +506,7 @@ class SupervisorSettings:
     gamma: float = -1.0
     weight: str = "inverse_inertia"
     lookahead: bool = True
+    nominal_rate: str = "model"
 
 
 @dataclass
@@ -641,6 +652,7 @@ class Scene:
             backend=backend,
             weight=None if s.weight == "euclidean" else s.weight,
             lookahead=s.lookahead,
+            nominal_rate=s.nominal_rate,
         )
 
 
@@ -923,7 +935,8 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     gamma = r.number(t.get("gamma", -1.0), "supervisor.gamma", lt=0)
     weight = r.choice(t.get("weight", "inverse_inertia"), "supervisor.weight", WEIGHTS)
     lookahead = r.boolean(t.get("lookahead", True), "supervisor.lookahead")
-    return SupervisorSettings(kind, degree, gains, backend, gamma, weight, lookahead)
+    rate = r.choice(t.get("nominal_rate", "model"), "supervisor.nominal_rate", NOMINAL_RATES)
+    return SupervisorSettings(kind, degree, gains, backend, gamma, weight, lookahead, rate)
 
 
 def _read_plant(r: _Reader, value: Any, n: int) -> dict[str, Any]:

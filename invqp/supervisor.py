@@ -116,6 +116,9 @@ class Supervisor:
         backend: QP backend name (see `invqp.available_backends()`).
         weight: None (Euclidean norm of (7)) or "inverse_inertia" (‖·‖ weighted by M⁻¹).
         implicit_nominal: discretise the augmented nominal input implicitly (see below).
+        nominal_rate: where τ̇_no in (27) comes from (v = 1): "model" (analytic, along the
+            motion the model predicts from τ_c) or "measured" (backward difference of τ_no
+            over the last cycle: robust to a model the plant does not follow).
         lookahead: also activate a constraint whose Φ would reach 0 by the end of the cycle
             if the nominal input were applied over it (see below); False is the paper's
             policy (26) evaluated at the sampling instants only.
@@ -147,6 +150,7 @@ class Supervisor:
         weight: str | None = None,
         implicit_nominal: bool = True,
         lookahead: bool = True,
+        nominal_rate: str = "model",
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -164,6 +168,10 @@ class Supervisor:
         self.weight = weight
         self.implicit_nominal = bool(implicit_nominal)
         self.lookahead = bool(lookahead)
+        if nominal_rate not in ("model", "measured"):
+            raise InvalidInput("nominal_rate", nominal_rate, "'model' or 'measured'")
+        self.nominal_rate = nominal_rate
+        self._prev_nominal: tuple[float, Array] | None = None
         self._eye = np.eye(robot.n)
         if self.degree >= 2:
             self._stencil_points, self._stencil_weights = _stencil(self.degree - 1, FLOW_STEP)
@@ -210,11 +218,38 @@ class Supervisor:
     def reset(self, tau_c: Array | None = None) -> None:
         """Forget the augmentation state; the next step starts from τ_c = τ_no (or tau_c)."""
         self._chain = None
+        self._prev_nominal = None
         if tau_c is not None:
             tau = self.robot.check_configuration(tau_c, "tau_c")
             self._chain = np.zeros((self.degree, self.robot.n))
             if self.degree:
                 self._chain[0] = tau
+
+    def values(
+        self, t: float, q: Array, dq: Array, obstacles: Mapping[str, ObstacleState] | None = None
+    ) -> Array:
+        """h of every row at (t, q, q̇) without supervising (NaN for input rows, r = 0):
+        e.g. the true constraint values of a simulation whose supervisor sees noisy data."""
+        q = self.robot.check_configuration(q, "q")
+        dq = self.robot.check_configuration(dq, "dq")
+        states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        dyn = self.robot.dynamics(q, dq)
+        terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
+        return np.concatenate(
+            [
+                tm.derivatives[:, 0] if tm.derivatives.shape[1] else np.full(len(tm.drifts), np.nan)
+                for tm in terms
+            ]
+        )
+
+    def _measured_rate(self, t: float, tau_no: Array, model_rate: Array) -> Array:
+        """τ̇_no as the backward difference of the nominal torque of the measured states
+        (the model's rate on the first cycle and after a gap in time)."""
+        prev = self._prev_nominal
+        self._prev_nominal = (t, tau_no.copy())
+        if prev is None or not 0.0 < t - prev[0] <= 1.5 * self.dt:
+            return model_rate
+        return (tau_no - prev[1]) / (t - prev[0])
 
     def obstacle_states(self, t: float) -> dict[str, ObstacleState]:
         """Every obstacle's state at t from its motion model."""
@@ -255,6 +290,8 @@ class Supervisor:
             dyn = robot.dynamics(q, dq, chain[0], derivatives=True)
             if v == 1:
                 nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
+                if self.nominal_rate == "measured":
+                    nominal[1] = self._measured_rate(t, nominal[0], nominal[1])
                 all_terms = self._terms(t, q, dq, dyn, chain, states, 1)
             else:
                 nominal, all_terms = self._higher_degree(t, q, dq, dyn, chain, states)

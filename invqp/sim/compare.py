@@ -152,6 +152,17 @@ def table(report: dict[str, Any]) -> str:
         ),
     ]
     del paper
+    if p.get("diverged_at_s") is not None or a.get("diverged_at_s") is not None:
+        rows.insert(
+            0,
+            (
+                "DIVERGED at [s]",
+                _fmt(p.get("diverged_at_s")),
+                _fmt(a.get("diverged_at_s")),
+                "metrics cover the run until then",
+                "",
+            ),
+        )
     head = ("metric", "plain", "augmented", "change", "paper (real LWR4+)")
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(5)]
     lines = [" | ".join(str(c).ljust(w) for c, w in zip(head, widths, strict=True))]

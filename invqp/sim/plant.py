@@ -391,6 +391,8 @@ class MujocoPlant:
         opt.timestep = self.timestep
         opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         opt.gravity = np.asarray(opts.gravity, dtype=float)
+        # no contacts, no joint limits, and no silent reset of a diverging simulation
+        opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
             mujoco.mjtDisableBit.mjDSBL_LIMIT
         )

@@ -116,6 +116,7 @@ def simulate(
         "tau_c": np.empty((N, n)),
         "tau_no": np.empty((N, n)),
         "h": np.empty((N, K)),
+        "h_true": np.empty((N, K)),
         "phi": np.empty((N, K)),
         "active": np.zeros((N, K), bool),
         "F": np.empty((N, 3)),
@@ -127,11 +128,17 @@ def simulate(
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
+    # the supervisor sees measurements; the metrics judge the true state
+    noisy = bool(options.position_noise or options.velocity_from_positions or options.delay_cycles)
     bar = _progress(N, f"{scene.name} [{kind}]")
+    diverged_at: float | None = None
     for k in range(N):
         t = k * dt
         _, q_meas, dq_meas = plant.measure()
         _, q, dq = plant.true_state()
+        if not _sane(q, dq):
+            diverged_at = t
+            break
         tau, rep = monitor.step(t, q_meas, dq_meas)
         if sup is None:
             tau = rep.tau_no
@@ -150,6 +157,7 @@ def simulate(
         log["t"][k], log["q"][k], log["dq"][k] = t, q, dq
         log["tau_c"][k], log["tau_no"][k] = tau, rep.tau_no
         log["h"][k], log["phi"][k] = rep.h, rep.phi
+        log["h_true"][k] = monitor.values(t, q, dq) if noisy else rep.h
         log["cycle_time_s"][k] = rep.cycle_time_s
         log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
         for j, name in enumerate(obstacle_names):
@@ -157,21 +165,34 @@ def simulate(
         if k % 50 == 0:
             bar.update(min(50, N - k))
     bar.close()
+    if diverged_at is not None:  # keep what ran; the metrics say the run diverged
+        kept = int(round(diverged_at / dt))
+        log = {key: value[:kept] for key, value in log.items()}
     distance_cols = _distance_columns(monitor)
     err = np.linalg.norm(log["p"] - log["target"], axis=1)
     metrics = compute_metrics(
         log["t"],
         log["tau_c"],
         log["F"],
-        log["h"][:, distance_cols],
+        log["h_true"][:, distance_cols],
         np.asarray(log["active"].any(axis=1), dtype=bool),
         np.where(np.isfinite(err), err, np.inf),
         log["cycle_time_s"],
         log["fallback"],
         log["relaxed"],
     )
-    metrics = {"scene": scene.name, "supervisor": kind, **metrics}
+    metrics = {"scene": scene.name, "supervisor": kind, **metrics, "diverged_at_s": diverged_at}
     return Result(scene.name, kind, metrics, log, list(monitor.row_names))
+
+
+DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
+
+
+def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
+    """Finite state and joint speeds below DIVERGED_SPEED."""
+    return bool(
+        np.isfinite(q).all() and np.isfinite(dq).all() and np.abs(dq).max() < DIVERGED_SPEED
+    )
 
 
 def _distance_columns(sup: Supervisor) -> NDArray[np.int_]:
