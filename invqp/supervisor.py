@@ -200,11 +200,10 @@ class Supervisor:
         self._priority_rows = np.concatenate(
             [np.full(c.size, c.priority, dtype=int) for c in self.constraints] or [np.zeros(0, int)]
         )
-        # constraint groups of equal relative degree, evaluated together
-        degrees = sorted({c.relative_degree(v) for c in self.constraints})
-        self._groups = [
-            (r, [i for i, c in enumerate(self.constraints) if c.relative_degree(v) == r])
-            for r in degrees
+        # (constraint, relative degree seen by u, its rows)
+        self._rows_of = [
+            (i, c.relative_degree(v), slice(int(self._slices[i]), int(self._slices[i + 1])))
+            for i, c in enumerate(self.constraints)
         ]
         self.qp = CorrectiveQP(robot.n, backend=backend)
         self.backend = backend
@@ -311,27 +310,25 @@ class Supervisor:
         phi = np.empty(K)
         active = np.empty(K, bool)
         z_c = np.empty(K)
-        for r, members in self._groups:
-            for i in members:
-                sl = slice(self._slices[i], self._slices[i + 1])
-                tm = all_terms[i]
-                A[sl], b[sl] = tm.rows, tm.drifts
-                z_no = tm.rows @ u_no + tm.drifts
-                g = self._gamma_rows[sl]
-                if r == 0:
-                    h[sl] = phi[sl] = z_no
-                else:
-                    d = tm.derivatives
-                    if not np.isfinite(d).all():
-                        raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
-                    h[sl] = d[:, 0]
-                    phi[sl] = phi_rows(d, g)
-                switch = phi[sl]
-                if self.lookahead and r > 0 and (switch < 0.0).any():
-                    switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
-                res = policy_rows(tm.derivatives, switch, z_no, g)
-                active[sl] = res.active
-                z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
+        for i, r, sl in self._rows_of:
+            tm = all_terms[i]
+            A[sl], b[sl] = tm.rows, tm.drifts
+            z_no = tm.rows @ u_no + tm.drifts
+            g = self._gamma_rows[sl]
+            if r == 0:
+                h[sl] = phi[sl] = z_no
+            else:
+                d = tm.derivatives
+                if not np.isfinite(d).all():
+                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
+                h[sl] = d[:, 0]
+                phi[sl] = phi_rows(d, g)
+            switch = phi[sl]
+            if self.lookahead and r > 0 and (switch < 0.0).any():
+                switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
+            res = policy_rows(tm.derivatives, switch, z_no, g)
+            active[sl] = res.active
+            z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
         G = A[active]
         bound = z_c[active]
         if self.weight == "inverse_inertia":
