@@ -101,7 +101,3 @@ class Constraint(ABC):
     @abstractmethod
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         """h and its derivatives, a_i and b_i of every row at this cycle."""
-
-    def values(self, ctx: CycleContext) -> Array:
-        """h of every row (default: from `terms`; cheaper overrides welcome)."""
-        return self.terms(ctx).derivatives[:, 0]

@@ -56,8 +56,3 @@ class TorqueLimits(JointBounds):
         derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
         derivs[:, 0] += self.offset
         return ConstraintTerms(derivs, self.rows, np.zeros(k))
-
-    def values(self, ctx: CycleContext) -> np.ndarray:
-        if ctx.degree == 0:
-            raise InvalidInput("degree", 0, "an augmented supervisor (τ_c is the input here)")
-        return super().values(ctx)
