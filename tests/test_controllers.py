@@ -74,6 +74,16 @@ def controllers(robot: invqp.RobotModel) -> dict[str, NominalController]:
             target=p_target,
             joint_damping=[0.5, 0.5, 0.4, 0.4, 0.2, 0.1, 0.1],
         ),
+        "cartesian-held": invqp.CartesianImpedance(
+            "lwr_link_7",
+            300.0,
+            100.0,
+            target=p_target,
+            inertial_damping=2.0,
+            nullspace_stiffness=[50.0] * 6 + [1.0],
+            nullspace_damping=[5.0] * 4 + [0.5, 0.5, 0.01],
+            posture=Q_TARGET,
+        ),
     }
 
 
@@ -83,6 +93,7 @@ CONTROLLERS = [
     "cartesian",
     "cartesian-per-axis",
     "cartesian-joint-damping",
+    "cartesian-held",
 ]
 
 
@@ -138,12 +149,27 @@ def test_torque_at_rest_at_target_is_gravity(robot, name):
     if isinstance(ctrl, invqp.CartesianImpedance):
         q = Q0 + np.array([0.05, 0.1, -0.1, 0.2, 0.0, -0.1, 0.3])
         ctrl.target = ee_point(robot, q, ctrl.frame)
+        ctrl.posture = q.copy()
     else:
         q = Q_TARGET
     ctrl.bind(robot)
     out = ctrl.torques(0.0, q, np.zeros(7), np.zeros(7), 1)
     np.testing.assert_allclose(out[0], robot.gravity(q), rtol=0, atol=1e-10)
     np.testing.assert_allclose(out[1], 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_acceleration_gain_is_the_derivative_of_the_rate_wrt_ddq(robot, name):
+    """acceleration_gain(q, q̇) = ∂τ̇_no/∂q̈ (τ̇_no is affine in q̈: differences are exact)."""
+    ctrl = controllers(robot)[name]
+    ctrl.bind(robot)
+    rng = np.random.default_rng(7)
+    q, dq, ddq = Q0 + 0.1 * rng.normal(size=7), rng.normal(size=7), rng.normal(size=7)
+    base = ctrl.torques(0.0, q, dq, ddq, 1)[1]
+    numeric = np.column_stack(
+        [ctrl.torques(0.0, q, dq, ddq + np.eye(7)[j], 1)[1] - base for j in range(7)]
+    )
+    np.testing.assert_allclose(ctrl.acceleration_gain(q, dq), numeric, rtol=1e-9, atol=1e-9)
 
 
 def test_default_target_is_first_configuration(robot):
