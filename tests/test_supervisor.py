@@ -106,3 +106,53 @@ def test_nominal_alone_would_violate() -> None:
     t = np.linspace(0, 7, 701)
     centre = start[None] + 0.1 * t[:, None] * np.array([0.0, 1.0, 0.0])
     assert (0.3 - np.linalg.norm(centre - p0, axis=1)).max() > 0.1
+
+
+def _paper_supervisor(degree: int, **kwargs: object) -> invqp.Supervisor:
+    robot = invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    ball = invqp.Obstacle(
+        "ball", invqp.Sphere(0.2), invqp.Linear(p0 + [0.0, -0.6, -0.156], [0.0, 0.1, 0.0])
+    )
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    return invqp.Supervisor(
+        robot, invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
+        [invqp.DistanceConstraint([ee])], [ball], degree=degree, dt=DT, **kwargs,  # type: ignore[arg-type]
+    )  # fmt: skip
+
+
+def test_lookahead_shift_is_the_taylor_step_of_a_constant_top_derivative() -> None:
+    """The lookahead's derivatives one period ahead are exact when h⁽ʳ⁾ = z_no is constant."""
+    sup = _paper_supervisor(1)
+    d = np.array([[-0.01, 0.2, -0.5], [0.003, -0.1, 0.4]])
+    z = np.array([2.0, -3.0])
+    s = DT
+    expected = np.column_stack(
+        (
+            d[:, 0] + d[:, 1] * s + d[:, 2] * s**2 / 2 + z * s**3 / 6,
+            d[:, 1] + d[:, 2] * s + z * s**2 / 2,
+            d[:, 2] + z * s,
+        )
+    )
+    np.testing.assert_allclose(sup._shift(d, z), expected, rtol=1e-14)
+
+
+def test_values_equal_the_step_report() -> None:
+    """Supervisor.values(t, q, q̇) gives the h the step reports for the same state."""
+    sup = _paper_supervisor(0)
+    q, dq = Q0 + 0.01, np.full(7, 0.05)
+    _, rep = sup.step(3.0, q, dq)
+    np.testing.assert_allclose(sup.values(3.0, q, dq), rep.h, rtol=1e-12)
+
+
+def test_measured_nominal_rate_is_the_backward_difference() -> None:
+    """nominal_rate='measured' uses (τ_no,k − τ_no,k−1)/Δt for τ̇_no in (27)."""
+    sup = _paper_supervisor(1, nominal_rate="measured", implicit_nominal=False)
+    q0, q1 = Q0.copy(), Q0 + 1e-3
+    _, r0 = sup.step(0.0, q0, np.zeros(7))
+    tau0 = r0.tau_no
+    chain = sup._chain.copy()
+    _, r1 = sup.step(DT, q1, np.zeros(7))
+    rate = (r1.tau_no - tau0) / DT
+    expected = rate - sup.gains[0] * (chain[0] - r1.tau_no)
+    np.testing.assert_allclose(r1.u_no, expected, rtol=1e-10, atol=1e-10)
