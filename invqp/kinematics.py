@@ -21,7 +21,7 @@ from invqp.model import Dynamics, RobotModel
 Array = NDArray[np.float64]
 
 EXACT_DEGREE = 1  # augmentation degrees with exact (analytic) third-order terms
-MAX_DEGREE = 4  # beyond EXACT_DEGREE: a flow stencil on the exact terms (supervisor.py)
+MAX_DEGREE = 3  # beyond EXACT_DEGREE: a flow stencil on the exact terms (supervisor.py)
 
 
 class JointJet(NamedTuple):
@@ -118,8 +118,8 @@ def frame_jets(
     jac = np.empty((F, 6, n))
     q, dq = jet.lower[0], jet.lower[1]
     if degree == 0:
-        pin.computeJointJacobians(m, d, q)
         pin.forwardKinematics(m, d, q, dq, jet.top_drift)
+        pin.computeJointJacobians(m, d)  # from the placements just computed
         pin.updateFramePlacements(m, d)
         lwa = pin.LOCAL_WORLD_ALIGNED
         for i, fid in enumerate(frame_ids):

@@ -48,11 +48,11 @@ def compute_metrics(
         distance_h: (N, k) h of every distance-constraint row [m] (k may be 0).
         any_active: (N,) some constraint active (Φ ≥ 0).
         frame_error: (N,) distance of the controlled frame from its target [m].
+        cycle_time_s: (N,) wall-clock time of each supervisor cycle [s].
+        fallbacks, relaxed: (N,) QP fallback / relaxation flags.
 
     settle_time_s is measured from the last deactivation; a run that never activates has
     no settling (None), like one whose frame never stays within 1 cm.
-        cycle_time_s: (N,) wall-clock time of each supervisor cycle [s].
-        fallbacks, relaxed: (N,) QP fallback / relaxation flags.
     """
     N = len(t)
     dt = float(t[1] - t[0]) if N > 1 else 0.0

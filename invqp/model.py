@@ -32,7 +32,6 @@ class Dynamics(NamedTuple):
         M: mass matrix (n, n) [kg m²].
         Minv: its inverse (n, n).
         nle: nonlinear effects C q̇ + g + D q̇ (n,) [Nm].
-        g: gravity torque (n,) [Nm].
         ddq: joint acceleration at the given torque (n,) [rad/s²], or q̈₀ = −M⁻¹ nle.
         ddq_dq: ∂q̈/∂q (n, n) [1/s²], only with derivatives=True.
         ddq_dv: ∂q̈/∂q̇ (n, n) [1/s], only with derivatives=True.
@@ -41,7 +40,6 @@ class Dynamics(NamedTuple):
     M: Array
     Minv: Array
     nle: Array
-    g: Array
     ddq: Array
     ddq_dq: Array | None
     ddq_dv: Array | None
@@ -51,9 +49,9 @@ _MASKS: dict[int, tuple[Array, Array]] = {}
 
 
 def symmetrised(upper: Array) -> Array:
-    """Full symmetric matrix from one whose upper triangle is valid (Pinocchio's M, M⁻¹).
-
-    Uses cached triangle masks: np.triu costs ~10 µs per call, this ~2 µs."""
+    """Full symmetric matrix from one whose upper triangle is valid. Pinocchio 4.1 returns
+    M and M⁻¹ already full, older releases only their upper triangle: this keeps both
+    right. Cached triangle masks: np.triu costs ~10 µs per call, this ~2 µs."""
     n = upper.shape[0]
     if n not in _MASKS:
         _MASKS[n] = (np.triu(np.ones((n, n))), np.triu(np.ones((n, n)), 1))
@@ -148,18 +146,19 @@ class RobotModel:
             raise UnknownName("frame", name, self.frame_names)
         return int(self.model.getFrameId(name))
 
-    def joint_anchor(self, frame: str, offset: Sequence[float] | Array) -> tuple[int, Array]:
-        """The JOINT frame carrying `frame`, and `offset` [m] (given in `frame`) expressed
-        in that joint frame: points on one link share one frame's jets."""
+    def joint_anchor(self, frame: str, offset: Sequence[float] | Array) -> tuple[int, Array, Array]:
+        """The JOINT frame carrying `frame`; `offset` [m] (given in `frame`) and the
+        orientation of `frame`, both expressed in that joint frame: points on one link
+        share one frame's jets."""
         fid = self.frame_id(frame)
         f = self.model.frames[fid]
         jid = f.parentJoint
         joint_frame = int(self.model.getFrameId(self.model.names[jid], pin.FrameType.JOINT))
         if joint_frame >= len(self.model.frames):  # no JOINT frame (the universe): use fid
-            return fid, np.asarray(offset, dtype=float)
-        jf = self.model.frames[joint_frame]
-        local = jf.placement.actInv(f.placement.act(np.asarray(offset, dtype=float)))
-        return joint_frame, np.array(local)
+            return fid, np.asarray(offset, dtype=float), np.eye(3)
+        jMf = self.model.frames[joint_frame].placement.actInv(f.placement)
+        local = jMf.act(np.asarray(offset, dtype=float))
+        return joint_frame, np.array(local), np.array(jMf.rotation)
 
     def check_configuration(self, q: NDArray, what: str = "q") -> Array:
         """q as a float array of length n, finite, or InvalidInput."""
@@ -174,7 +173,7 @@ class RobotModel:
     def dynamics(
         self, q: Array, dq: Array, tau: Array | None = None, derivatives: bool = False
     ) -> Dynamics:
-        """Dynamics of (1) at (q, q̇): M, M⁻¹, C q̇ + g, g and q̈.
+        """Dynamics of (1) at (q, q̇): M, M⁻¹, C q̇ + g and q̈.
 
         Args:
             q: joint positions (n,) [rad].
@@ -188,7 +187,7 @@ class RobotModel:
                 raise InvalidInput("tau", None, "a torque when ABA derivatives are asked for")
             # q̈ = ABA(q, q̇, τ − D q̇): ∂q̈/∂q̇ gains −M⁻¹D
             pin.computeABADerivatives(m, d, q, dq, tau - self.joint_damping * dq)
-            Minv = d.Minv.copy()
+            Minv = symmetrised(d.Minv)
             ddq = d.ddq.copy()
             ddq_dq, ddq_dv = d.ddq_dq.copy(), d.ddq_dv - Minv * self.joint_damping
             pin.crba(m, d, q)
@@ -202,8 +201,7 @@ class RobotModel:
             Minv = symmetrised(d.Minv)
             ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
-        g = pin.computeGeneralizedGravity(m, d, q).copy()
-        return Dynamics(M, Minv, nle, g, ddq, ddq_dq, ddq_dv)
+        return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv)
 
     def forward_dynamics(self, q: Array, dq: Array, tau: Array) -> Array:
         """q̈ = ABA(q, q̇, τ − D q̇) [rad/s²]."""

@@ -68,8 +68,10 @@ class StepReport:
         tau_rate: τ̇_c over the cycle [Nm/s] (augmented; zeros for plain).
         tau_no: nominal torque [Nm].
         u, u_no: corrected and nominal input (τ_c for plain, τ_c⁽ᵛ⁾ augmented).
-        h: (K,) constraint values [unit]; phi: (K,) invariance functions.
-        active: (K,) rows with Φ ≥ 0; corrected: rows whose bound the nominal input broke.
+        h: (K,) constraint values [unit] (input rows, r = 0: their nominal value aᵀu_no + b);
+            phi: (K,) invariance functions Φ(t).
+        active: (K,) rows with Φ(t) ≥ 0 or, with lookahead, Φ(t + Δt) ≥ 0;
+            corrected: active rows whose bound the nominal input broke.
         backend: who solved: "nominal", "fast_path" or a QP backend name.
         fell_back: the fast path was rejected and a QP solved.
         relaxed, relaxation: the active set was infeasible; largest slack used.
@@ -168,10 +170,15 @@ class Supervisor:
         self.weight = weight
         self.implicit_nominal = bool(implicit_nominal)
         self.lookahead = bool(lookahead)
-        if nominal_rate not in ("model", "measured"):
-            raise InvalidInput("nominal_rate", nominal_rate, "'model' or 'measured'")
+        if nominal_rate not in ("model", "measured") or (
+            nominal_rate == "measured" and self.degree != 1
+        ):
+            raise InvalidInput(
+                "nominal_rate", nominal_rate, "'model', or 'measured' with augmentation degree 1"
+            )
         self.nominal_rate = nominal_rate
         self._prev_nominal: tuple[float, Array] | None = None
+        self._states_from_models = True
         self._eye = np.eye(robot.n)
         if self.degree >= 2:
             self._stencil_points, self._stencil_weights = _stencil(self.degree - 1, FLOW_STEP)
@@ -206,7 +213,7 @@ class Supervisor:
             for i, c in enumerate(self.constraints)
         ]
         self.qp = CorrectiveQP(robot.n, backend=backend)
-        self.backend = backend
+        self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
 
     # ------------------------------------------------------------------------------------
@@ -275,6 +282,7 @@ class Supervisor:
         robot, v = self.robot, self.degree
         q = robot.check_configuration(q, "q")
         dq = robot.check_configuration(dq, "dq")
+        self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
         if v == 0:
             dyn = robot.dynamics(q, dq)
@@ -305,15 +313,16 @@ class Supervisor:
 
         K, n = self.rows, robot.n
         A = np.empty((K, n))
-        b = np.empty(K)
+        z_nom = np.empty(K)
         h = np.empty(K)
         phi = np.empty(K)
         active = np.empty(K, bool)
         z_c = np.empty(K)
+        z_pol = np.empty(K)  # z_c of (26)
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
-            A[sl], b[sl] = tm.rows, tm.drifts
-            z_no = tm.rows @ u_no + tm.drifts
+            A[sl] = tm.rows
+            z_no = z_nom[sl] = tm.rows @ u_no + tm.drifts
             g = self._gamma_rows[sl]
             if r == 0:
                 h[sl] = phi[sl] = z_no
@@ -328,6 +337,7 @@ class Supervisor:
                 switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
             res = policy_rows(tm.derivatives, switch, z_no, g)
             active[sl] = res.active
+            z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
         G = A[active]
         bound = z_c[active]
@@ -335,8 +345,7 @@ class Supervisor:
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
         u = sol.u
-        corrected = np.zeros(K, bool)
-        corrected[active] = G @ u_no > bound + 1e-12
+        corrected = active & (z_nom > z_pol + 1e-12)
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
         else:
@@ -423,7 +432,7 @@ class Supervisor:
                     ]
                 )
                 dyn_s = self.robot.dynamics(qs, dqs, chs[0], derivatives=True)
-                st = _shifted_states(states, s)
+                st = self._states_at(t, s, states)
             terms = self._terms(t + s, qs, dqs, dyn_s, chs, st, 1)
             nom = self.controller.torques(t + s, qs, dqs, dyn_s.ddq, 1)
             H.append([tm.rows @ chs[1] + tm.drifts for tm in terms])
@@ -442,6 +451,15 @@ class Supervisor:
             derivs = np.column_stack((tm.derivatives, dH[: v - 1].T))
             out.append(ConstraintTerms(derivs, tm.rows, dH[v - 1]))
         return nominal, out
+
+    def _states_at(
+        self, t: float, s: float, states: Mapping[str, ObstacleState]
+    ) -> Mapping[str, ObstacleState]:
+        """Obstacle states s [s] later: from the motion models when they gave `states`
+        (every derivative exact), else by the states' Taylor series with the jerk held."""
+        if self._states_from_models:
+            return self.obstacle_states(t + s)
+        return _shifted_states(states, s)
 
     def _shift(self, d: Array, z_no: Array) -> Array:
         """Derivatives one period ahead under the nominal input (Taylor, exact for a

@@ -31,13 +31,15 @@ def test_stencil_is_exact_on_polynomials() -> None:
             assert W[m] @ f == pytest.approx(exact, rel=1e-9, abs=1e-9)
 
 
-def test_degree_two_fourth_derivative_matches_finite_differences() -> None:
-    """For v = 2, h⁽⁴⁾ = aᵀτ̈_c + b matches a finite difference of h along a trajectory."""
+@pytest.mark.parametrize("omega", [2.0, 10.0])
+def test_degree_two_fourth_derivative_matches_finite_differences(omega: float) -> None:
+    """For v = 2, h⁽⁴⁾ = aᵀτ̈_c + b matches a finite difference of h along a trajectory,
+    also for a fast circling obstacle (its fourth derivative enters b)."""
     robot = invqp.RobotModel(URDF)
     q0 = np.array([0.3, -0.5, 0.2, 1.0, 0.4, -1.2, 0.5])
     dq0 = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.3, 0.1])
     ball = invqp.Obstacle(
-        "ball", invqp.Sphere(0.2), invqp.Circular(np.array([0.5, 0.2, 0.4]), 0.1, 2.0)
+        "ball", invqp.Sphere(0.2), invqp.Circular(np.array([0.5, 0.2, 0.4]), 0.1, omega)
     )
     ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1), offset=np.array([0.01, 0, 0.05]))
     sup = invqp.Supervisor(

@@ -39,7 +39,9 @@ def test_dynamics_are_consistent(robot):
     dyn = robot.dynamics(q, dq, tau)
     np.testing.assert_allclose(dyn.M @ dyn.Minv, np.eye(robot.n), atol=1e-9)
     np.testing.assert_allclose(dyn.ddq, robot.forward_dynamics(q, dq, tau), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(robot.dynamics(q, np.zeros(robot.n)).nle, dyn.g, atol=1e-12)
+    np.testing.assert_allclose(
+        robot.dynamics(q, np.zeros(robot.n)).nle, robot.gravity(q), atol=1e-12
+    )
 
 
 def test_locked_joints_reduce_the_model():

@@ -90,7 +90,7 @@ def test_mass_matrix_and_gravity_match_pinocchio(which: str, request: pytest.Fix
     for q in random_configurations(robot, 5, seed=1):
         dyn = robot.dynamics(q, np.zeros(robot.n))
         np.testing.assert_allclose(plant.mass_matrix(q), dyn.M, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(plant.gravity(q), dyn.g, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(plant.gravity(q), robot.gravity(q), rtol=0, atol=1e-8)
 
 
 @pytest.mark.parametrize("which", ["lwr", "panda"])
@@ -311,7 +311,7 @@ def test_mass_scale_scales_m_and_g(lwr: RobotModel):
     for q in random_configurations(lwr, 3, seed=4):
         dyn = lwr.dynamics(q, np.zeros(7))
         np.testing.assert_allclose(plant.mass_matrix(q), 1.2 * dyn.M, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(plant.gravity(q), 1.2 * dyn.g, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(plant.gravity(q), 1.2 * lwr.gravity(q), rtol=0, atol=1e-8)
 
 
 def test_joint_options_reach_mujoco(lwr: RobotModel):

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
+from invqp.invariance import validate_gamma
 from invqp.kinematics import FrameJets, JointJet
 from invqp.model import RobotModel
 
@@ -71,14 +72,20 @@ class Constraint(ABC):
     Args:
         name: name of the group (row names are derived from it).
         gamma: γ < 0 of every row [unit/sʳ]; None → the supervisor's default.
-        priority: rows with a higher priority are relaxed less when the set is infeasible.
+        priority: 0..5; rows with a higher priority are relaxed less when the set is
+            infeasible (each level weighs 1000× the one below).
     """
 
     base_degree: int = 2
 
     def __init__(self, name: str, gamma: float | None = None, priority: int = 0) -> None:
-        if gamma is not None and not (np.isfinite(gamma) and gamma < 0):
-            raise InvalidInput(f"{name}.gamma", gamma, "must be < 0 (a maximal deceleration)")
+        if gamma is not None:
+            try:
+                gamma = validate_gamma(gamma)
+            except InvalidInput as exc:
+                raise InvalidInput(f"{name}.gamma", gamma, exc.expected) from None
+        if isinstance(priority, bool) or int(priority) != priority or not 0 <= priority <= 5:
+            raise InvalidInput(f"{name}.priority", priority, "an integer in 0..5")
         self.name = name
         self.gamma = gamma
         self.priority = int(priority)

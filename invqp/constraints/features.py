@@ -43,7 +43,7 @@ class Features(NamedTuple):
         ref: (k, 3) a point of the feature [m] (moves with the obstacle).
         projector: (k, 3, 3) P (I for points, I − aaᵀ for lines, nnᵀ for planes).
         planar: (k,) True where the feature is a plane (signed distance nᵀ(x − ref)).
-        normal: (k, 3) plane normals (unused elsewhere).
+        normal: (k, 3) unit plane normals, pointing out of the obstacle (planes only).
         radius: (k,) radius of the obstacle around its feature [m].
     """
 
@@ -73,8 +73,12 @@ def _set_plane(f: Features, mask: NDArray[np.bool_], normal: Array) -> None:
     f.normal[mask] = n
 
 
-def closest_features(obstacle: Obstacle, center: Array, x: Array) -> Features:
-    """Closest features of `obstacle` (frame at `center`) to the points x (k, 3) [m]."""
+def closest_features(
+    obstacle: Obstacle, center: Array, x: Array, geometry: coal.CollisionGeometry | None = None
+) -> Features:
+    """Closest features of `obstacle` (frame at `center`) to the points x (k, 3) [m].
+
+    `geometry`: the obstacle's Coal geometry (meshes only; built here when None)."""
     shape, R = obstacle.shape, obstacle.rotation
     k = x.shape[0]
     f = _empty(k)
@@ -141,7 +145,7 @@ def closest_features(obstacle: Obstacle, center: Array, x: Array) -> Features:
         f.ref[:] = center + shape.offset * n
         _set_plane(f, np.ones(k, bool), n)
     elif isinstance(shape, ConvexMesh):
-        geom = _coal_cache(obstacle)
+        geom = obstacle.shape.to_coal() if geometry is None else geometry
         tf_o = coal.Transform3s(R, center)
         probe = coal.Sphere(1e-9)
         req = coal.DistanceRequest()
@@ -155,13 +159,3 @@ def closest_features(obstacle: Obstacle, center: Array, x: Array) -> Features:
     else:  # pragma: no cover - shapes are validated on construction
         raise TypeError(f"unsupported obstacle shape {type(shape).__name__}")
     return f
-
-
-_COAL: dict[int, coal.CollisionGeometry] = {}
-
-
-def _coal_cache(obstacle: Obstacle) -> coal.CollisionGeometry:
-    key = id(obstacle.shape)
-    if key not in _COAL:
-        _COAL[key] = obstacle.shape.to_coal()
-    return _COAL[key]

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.model import RobotModel
 
@@ -65,3 +65,13 @@ class JointBounds(Constraint):
         self.row_names = [f"{self.name}:{j}:upper" for j in names] + [
             f"{self.name}:{j}:lower" for j in names
         ]
+
+    def _joint_terms(self, ctx: CycleContext) -> ConstraintTerms:
+        """Terms of a bound on q⁽²⁻ᵇ⁾ (b = base_degree: 2 position, 1 velocity) from the
+        joint jet: h⁽ᵏ⁾ = ±q⁽ᵏ⁺²⁻ᵇ⁾, the top one ±(M⁻¹u + drift)."""
+        start, r = 2 - self.base_degree, ctx.degree + self.base_degree
+        jet = ctx.joints
+        derivs = (jet.lower[start : start + r, self.rows_index] * self.sign).T.copy()
+        derivs[:, 0] += self.offset
+        rows = jet.input_map[self.rows_index] * self.sign[:, None]
+        return ConstraintTerms(derivs, rows, jet.top_drift[self.rows_index] * self.sign)

@@ -41,9 +41,4 @@ class JointPositionLimits(JointBounds):
         self._bind_bounds(names, index, lo, hi)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
-        r = ctx.degree + 2
-        jet = ctx.joints
-        derivs = (jet.lower[:r, self.rows_index] * self.sign).T.copy()
-        derivs[:, 0] += self.offset
-        rows = jet.input_map[self.rows_index] * self.sign[:, None]
-        return ConstraintTerms(derivs, rows, jet.top_drift[self.rows_index] * self.sign)
+        return self._joint_terms(ctx)

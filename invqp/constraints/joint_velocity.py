@@ -43,9 +43,4 @@ class JointVelocityLimits(JointBounds):
         self._bind_bounds(names, index, -vmax, vmax)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
-        r = ctx.degree + 1
-        jet = ctx.joints
-        derivs = (jet.lower[1 : r + 1, self.rows_index] * self.sign).T.copy()
-        derivs[:, 0] += self.offset
-        rows = jet.input_map[self.rows_index] * self.sign[:, None]
-        return ConstraintTerms(derivs, rows, jet.top_drift[self.rows_index] * self.sign)
+        return self._joint_terms(ctx)

@@ -39,13 +39,11 @@ class DistanceJets(NamedTuple):
         derivs: (k, v + 3) d, ḋ, …, d⁽ᵛ⁺²⁾ (the last one: its drift, u = 0) [m/sᵏ].
         rows: (k, n) ∂d⁽ᵛ⁺²⁾/∂u.
         radius: (k,) sum of both radii around the cores [m]: surfaces touch at d = radius.
-        normal: (k, 3) unit direction from the obstacle feature to the robot point.
     """
 
     derivs: Array
     rows: Array
     radius: Array
-    normal: Array
 
 
 class PairConstraint(Constraint):
@@ -99,6 +97,13 @@ class PairSet:
         anchors = [robot.joint_anchor(b.frame, b.offset) for b in self.bodies]
         centre = [a[0] for a in anchors]
         self.body_local = np.array([a[1] for a in anchors])
+        # body orientation in its anchor (joint) frame: frame-in-joint times body-in-frame
+        self.body_rotation = np.array(
+            [
+                a[2] @ np.asarray(b.rotation, float)
+                for a, b in zip(anchors, self.bodies, strict=True)
+            ]
+        )
         self.frames = sorted(set(centre))
         pair_body, pair_obs = np.meshgrid(
             np.arange(len(self.bodies)), np.arange(len(self.obstacles)), indexing="ij"
@@ -108,7 +113,6 @@ class PairSet:
         self.pair_frame = np.array(centre)[self.pair_body]
         self.pair_local = self.body_local[self.pair_body]
         self.offset_free = not np.any(self.pair_local)
-        self.body_rotation = np.array([np.asarray(b.rotation, float) for b in self.bodies])
         self.body_radius = np.array(
             [b.shape.radius if isinstance(b.shape, Sphere | Capsule) else 0.0 for b in self.bodies]
         )
@@ -179,7 +183,9 @@ class PairSet:
         r_obs = self.obstacle_radius[self.pair_obstacle]
         planar = None
         for j, idx in self._featured:  # closest features of non-sphere obstacles
-            feat = closest_features(self.obstacles[j], obs[j, 0], pj.derivs[idx, 0])
+            feat = closest_features(
+                self.obstacles[j], obs[j, 0], pj.derivs[idx, 0], self._coal_obstacles[j]
+            )
             e[idx, 0] = pj.derivs[idx, 0] - feat.ref
             e[idx] = e[idx] @ feat.projector  # P symmetric: rows of P e
             r_obs[idx] = feat.radius
@@ -206,4 +212,4 @@ class PairSet:
             e1e2 = (e1 * e[:, 2]).sum(axis=1)
             dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
-        return DistanceJets(dd, input_rows, self.pair_radius_body + r_obs, normal)
+        return DistanceJets(dd, input_rows, self.pair_radius_body + r_obs)

@@ -13,6 +13,8 @@ from invqp.controllers.controller import Array, NominalController, gains
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel, symmetrised
 
+PROJECTOR_DAMPING = 1e-3  # [m] damping λ of the null-space projector's inverse
+
 
 class CartesianImpedance(NominalController):
     """Position impedance of one frame with gravity compensation (the paper's (28)).
@@ -24,9 +26,10 @@ class CartesianImpedance(NominalController):
     * joint damping −D_q q̇;
     * inertial damping −d_M M(q) q̇: slows every joint at the rate d_M whatever its
       inertia (at 500 Hz a plain −D_q q̇ must stay below 2 I_j/Δt on light wrist joints);
-    * null-space posture impedance N(−K_n(q − q_n) − D_n q̇), N = I − J⁺J with
-      J⁺ = Jᵀ(JJᵀ)⁻¹: a spring to the posture q_n in the joint motions that leave the
-      frame's position alone (the elbow's self-motion of a 7-DoF arm).
+    * null-space posture impedance N(−K_n(q − q_n) − D_n q̇), N = I − JᵀA⁻¹J with
+      A = JJᵀ + λ²I (λ = 1 mm, damped so that it stays finite at singularities): a spring
+      to the posture q_n in the joint motions that leave the frame's position alone (the
+      elbow's self-motion of a 7-DoF arm).
 
     Args:
         frame: controlled Pinocchio frame.
@@ -40,7 +43,7 @@ class CartesianImpedance(NominalController):
         posture: q_n [rad]; None → the configuration of the first call.
 
     Time derivative, with f = −K_C(p − p_d) − D_C ṗ, ḟ = −K_C ṗ − D_C p̈, p̈ = J q̈ + J̇ q̇,
-    w = −K_n(q − q_n) − D_n q̇, ẇ = −K_n q̇ − D_n q̈, Ṁ = C + Cᵀ, A = JJᵀ:
+    w = −K_n(q − q_n) − D_n q̇, ẇ = −K_n q̇ − D_n q̈, Ṁ = C + Cᵀ, A = JJᵀ + λ²I:
     τ̇_no = J̇ᵀf + Jᵀḟ + (∂g/∂q) q̇ − D_q q̈ − d_M(Ṁ q̇ + M q̈) + Ṅ w + N ẇ,
     Ṅ = −(J̇ᵀA⁻¹J + JᵀA⁻¹J̇ − JᵀA⁻¹ȦA⁻¹J), Ȧ = J̇Jᵀ + JJ̇ᵀ.
     """
@@ -99,9 +102,11 @@ class CartesianImpedance(NominalController):
 
     @staticmethod
     def _projector(J: Array) -> tuple[Array, Array]:
-        """N = I − Jᵀ(JJᵀ)⁻¹J and (JJᵀ)⁻¹ (3 × 3 inverse by cofactors: numpy's inv costs
-        ~10 µs of overhead on a 3 × 3)."""
-        (a, b, c), (_, e, f), (_, _, i) = (J @ J.T).tolist()
+        """N = I − JᵀA⁻¹J and A⁻¹ with A = JJᵀ + λ²I (λ = PROJECTOR_DAMPING: finite at a
+        kinematic singularity; N and Ṅ below are exact for this A). 3 × 3 inverse by
+        cofactors: numpy's inv costs ~10 µs of overhead on a 3 × 3."""
+        A = J @ J.T + PROJECTOR_DAMPING**2 * np.eye(3)
+        (a, b, c), (_, e, f), (_, _, i) = A.tolist()
         co = (e * i - f * f, c * f - b * i, b * f - c * e, a * i - c * c, b * c - a * f)
         det = a * co[0] + b * co[1] + c * co[2]
         A_inv = (

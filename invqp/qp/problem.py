@@ -119,7 +119,6 @@ class CorrectiveQP:
             raise InvalidInput("relax_weight", relax_weight, "a finite positive number")
         self.relax_weight = float(relax_weight)
         self.fast_path = bool(fast_path)
-        self.backend_name = backend
         self._backend: QPBackend = get_backend(backend)
         # own instance for relaxed problems, so they do not spoil the warm start
         self._relax_backend: QPBackend = get_backend(backend)
@@ -135,9 +134,9 @@ class CorrectiveQP:
         """Change the weight W (e.g. M⁻¹(q) every cycle); None → identity.
 
         W must be symmetric to 1e-10 (relative) and positive definite with a Cholesky
-        diagonal ratio above 1e-8 (condition number below ~1e16). Note that pinocchio's
-        computeMinverse fills only the upper triangle: symmetrise it first. W⁻¹ (needed
-        by the fast path only) is computed lazily from the Cholesky factor.
+        diagonal ratio above 1e-8 (condition number below ~1e16). Pinocchio's computeMinverse
+        filled only the upper triangle before 4.x: symmetrise it first. W⁻¹ (needed by the
+        fast path only) is computed lazily from the Cholesky factor.
 
         Raises:
             InvalidInput: wrong shape, non-finite, not symmetric or not positive definite.
