@@ -165,8 +165,8 @@ def frame_jets(
     jerk_local = c[:, 0] + body_acc_rate[:, :3] + c[:, 1] + c[:, 2]
     ang_jerk_local = c[:, 3] + body_acc_rate[:, 3:]
     # rotate the six local vectors to the world in one product: R @ [ν, …] (F, 3, 6)
-    local = np.array((nu, classical, jerk_local, om, a_om, ang_jerk_local)).transpose(1, 2, 0)
-    world = rotation @ local
+    body_vectors = np.array((nu, classical, jerk_local, om, a_om, ang_jerk_local))
+    world = rotation @ body_vectors.transpose(1, 2, 0)
     lin[:] = world[:, :, :3].transpose(0, 2, 1)
     ang[:] = world[:, :, 3:].transpose(0, 2, 1)
     input_lin = rotation @ (jac[:, :3] @ jet.input_map)
