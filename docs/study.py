@@ -20,11 +20,18 @@ compare() is made of, called directly so that the logs stay available for the
 diagnostics below (compare() with out=None returns the metrics only). The metrics are
 the library's (invqp/metrics.py); nothing here recomputes them.
 
-Diagnostics added per run (from the log, true plant state):
-* true_max_violation_m: max over cycles of r_eff + r_obs − ‖p − c‖ with p the true frame
-  position and c the ball centre. The library's max_violation_m uses the h the
-  supervisor computed from the *measured* state (noisy / delayed when those switches are
-  on), so the two differ exactly when the plant is not ideal.
+Runs stop at divergence (the runner's check: a non-finite state or a joint faster than
+50 rad/s): the metrics then report `diverged_at_s` and the log ends there, so every
+metric and diagnostic covers the run up to the divergence. The plant has MuJoCo's
+automatic reset disabled, so there are no state resets to detect any more; the script
+still records the largest one-cycle jump of q (`max_q_step_rad`) and warns if it exceeds
+0.5 rad (what a reset looked like).
+
+Diagnostics added per run (from the log):
+* measured_max_violation_m: max over cycles and distance rows of the h the supervisor
+  computed from the *measured* state (log key `h`). The library's max_violation_m is
+  the same maximum at the *true* plant state (log key `h_true`), so the two differ
+  exactly when noise or delay are on.
 * force split inside the activation window [first activation, last deactivation]:
   max |F_z| and ∫|F_z| dt over active and over inactive cycles, and ∫|F_z| dt outside the
   window.
@@ -57,8 +64,7 @@ FRICTION_S3 = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]  # [Nm] /work/shared/lwr4plus.
 VEL_EST = {"velocity_from_positions": True, "velocity_filter": 0.005}
 SENSING = {"position_noise": 2e-5, **VEL_EST, "delay_cycles": 1}
 ALL = {**SENSING, "mass_scale": 1.1}
-DIVERGED_DQ = 20.0  # [rad/s] a joint faster than this counts as diverged
-RESET_JUMP = 0.5  # [rad] a one-cycle jump of the true q: MuJoCo reset the unstable state
+RESET_JUMP = 0.5  # [rad] a one-cycle jump of the true q would mean the state was reset
 
 # name, group, what it is, plant overrides, scene edits (attribute path -> value), figure prefix
 VARIANTS: list[dict[str, Any]] = [
@@ -105,26 +111,27 @@ VARIANTS: list[dict[str, Any]] = [
 
 
 def _diagnostics(res: Any, scene: Any) -> dict[str, Any]:
-    """Extra figures from the log (true plant state); see the module docstring."""
+    """Extra figures from the log (up to the divergence, if any); see the module docstring."""
     L = res.log
     t, F, p, tgt = L["t"], L["F"], L["p"], L["target"]
-    dt = float(t[1] - t[0])
+    dt = 1.0 / scene.control_rate
     fz = np.abs(F[:, 2])
     active = L["active"].any(axis=1)
-    r_eff = scene.robot.bodies[0].shape.radius
-    r_obs = scene.obstacles[0].shape.radius
-    h_true = r_eff + r_obs - np.linalg.norm(p - L["obstacles"][:, 0], axis=1)
+    cols = [i for i, nm in enumerate(res.row_names) if nm.startswith("distance")]
+    h_meas = L["h"][:, cols]
     idx = np.flatnonzero(active)
-    dq_max = np.abs(L["dq"]).max(axis=1)
     jump = np.r_[0.0, np.abs(np.diff(L["q"], axis=0)).max(axis=1)]
-    bad = (~np.isfinite(dq_max)) | (dq_max > DIVERGED_DQ) | (jump > RESET_JUMP)
+    if (jump > RESET_JUMP).any():
+        print(f"warning: {res.supervisor}: one-cycle jump of q by {jump.max():.3g} rad",
+              file=sys.stderr)
     err = np.linalg.norm(p - tgt, axis=1)
     before = err[: idx[0]] if idx.size else err
     out: dict[str, Any] = {
-        "diverged_at_s": float(t[np.argmax(bad)]) if bad.any() else None,
-        "state_resets": int(np.count_nonzero(jump > RESET_JUMP)),
+        "diverged_at_s": res.metrics.get("diverged_at_s"),
+        "max_q_step_rad": float(jump.max()),
         "max_frame_error_before_activation_m": float(before.max()) if before.size else None,
-        "true_max_violation_m": float(np.nanmax(h_true)) if np.isfinite(h_true).any() else None,
+        "measured_max_violation_m": float(np.nanmax(h_meas)) if np.isfinite(h_meas).any()
+        else None,
         "nonfinite_cycles": int(np.count_nonzero(~np.isfinite(L["q"]).all(axis=1))),
         "max_abs_dq": float(np.nanmax(np.abs(L["dq"]))),
         "final_frame_error_m": float(np.linalg.norm(p[-1] - tgt[-1])),
@@ -217,12 +224,12 @@ def _zoom_figure(runs: dict[str, Any], path: Path, label: str) -> None:
         t = L["t"]
         cols = [i for i, nm in enumerate(r.row_names) if nm.startswith("distance")]
         axes[0].plot(t, L["F"][:, 2], color=colors[kind], lw=0.8, label=kind)
-        axes[1].plot(t, 1e3 * L["h"][:, cols].max(axis=1), color=colors[kind], lw=0.8)
+        axes[1].plot(t, 1e3 * L["h_true"][:, cols].max(axis=1), color=colors[kind], lw=0.8)
         off = 0.0 if kind == "plain" else 1.2
         axes[2].step(t, off + L["active"].any(axis=1), where="post", color=colors[kind], lw=0.8)
     axes[0].set(ylabel="F_z [N]", title=f"Sliding phase, {label}")
     axes[0].legend(loc="lower left", fontsize=8)
-    axes[1].set(ylabel="h [mm]", ylim=(-0.5, 0.1))
+    axes[1].set(ylabel="true h [mm]", ylim=(-0.5, 0.1))
     axes[1].axhline(0, color="k", lw=0.6, ls="--")
     axes[2].set(ylabel="active", yticks=[0, 1, 1.2, 2.2], yticklabels=["p 0", "p 1", "a 0", "a 1"],
                 xlabel="t [s]", xlim=(3.0, 9.0))
@@ -252,7 +259,7 @@ def tables(results: list[dict[str, Any]]) -> str:
     lines = [
         "| variant | supervisor | max viol. [mm] (measured / true) | ∫\\|F_z\\| [Ns] | "
         "max \\|F_z\\| [N] | chattering [Hz] (pulses) | 1st act. [s] | max Δτ [Nm] | "
-        "settle [s] | max \\|q̇\\| [rad/s] | diverged at [s] (resets) | "
+        "settle [s] | max \\|q̇\\| [rad/s] | diverged at [s] | "
         "max ‖p−p_d‖ before 1st act. [mm] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -264,34 +271,40 @@ def tables(results: list[dict[str, Any]]) -> str:
                 lines.append(f"| {res['name']} | {kind} | error: {res['errors'].get(kind)} |"
                              " | | | | | | | | |")
                 continue
-            mv = m["max_violation_m"]
-            tv = d.get("true_max_violation_m")
+            mv = d.get("measured_max_violation_m")
+            tv = m["max_violation_m"]
             lines.append(
                 f"| {res['name'] if kind == 'plain' else ''} | {kind} | "
-                f"{_f(None if mv is None else 1e3 * mv)} / {_f(None if tv is None else 1e3 * tv)} | "
+                f"{_f(None if mv is None else 1e3 * mv)} / "
+                f"{_f(None if tv is None else 1e3 * tv)} | "
                 f"{_f(m['integrated_abs_force_Ns'])} | {_f(m['max_abs_force_N'])} | "
                 f"{_f(m['chattering_hz'])} ({m['activation_pulses']}) | "
                 f"{_f(m['first_activation_s'])} | {_f(m['max_torque_step_Nm'])} | "
                 f"{_f(m['settle_time_s'])} | {_f(d.get('max_abs_dq'))} | "
-                f"{_f(d.get('diverged_at_s'))} ({d.get('state_resets')}) | "
+                f"{_f(m.get('diverged_at_s'))} | "
                 f"{_f(1e3 * d['max_frame_error_before_activation_m'])} |"
             )
     lines += [
         "",
+        "Reductions use the metrics up to the divergence when a run diverged (last column).",
+        "",
         "| variant | ∫\\|F_z\\| red. | max \\|F_z\\| red. | chattering change | "
-        "torque-step ratio | activation lead [s] |",
-        "|---|---|---|---|---|---|",
-        "| paper (real LWR4+) | −89.7 % | −92.6 % (43 → 3 N) | −70 % (13.20 → 3.95 Hz) | — | ≈ 0.2 |",
+        "torque-step ratio | activation lead [s] | diverged at [s] plain / aug. |",
+        "|---|---|---|---|---|---|---|",
+        "| paper (real LWR4+) | −89.7 % | −92.6 % (43 → 3 N) | −70 % (13.20 → 3.95 Hz) | — "
+        "| ≈ 0.2 | — |",
     ]
     for res in results:
         red = res["reduction"]
         if red is None:
-            lines.append(f"| {res['name']} | — | — | — | — | — |")
+            lines.append(f"| {res['name']} | — | — | — | — | — | — |")
             continue
+        div = " / ".join(_f(res["runs"][k].get("diverged_at_s")) for k in ("plain", "augmented"))
         lines.append(
             f"| {res['name']} | {_pct(red['integrated_abs_force'])} | "
             f"{_pct(red['max_abs_force'])} | {_pct(red['chattering'])} | "
-            f"{_f(red['max_torque_step_ratio'])}× | {_f(red['activation_lead_s'], '.3f')} |"
+            f"{_f(red['max_torque_step_ratio'])}× | {_f(red['activation_lead_s'], '.3f')} | "
+            f"{div} |"
         )
     lines += [
         "",
@@ -301,17 +314,19 @@ def tables(results: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for res in results:
+        named = False  # the variant's name on its first row (plain may never activate)
         for kind in ("plain", "augmented"):
             d = res["diagnostics"].get(kind)
             if not d or "window_s" not in d:
                 continue
             lines.append(
-                f"| {res['name'] if kind == 'plain' else ''} | {kind} | "
+                f"| {'' if named else res['name']} | {kind} | "
                 f"{_f(d['max_abs_fz_active_N'])} / {_f(d['max_abs_fz_inactive_in_window_N'])} | "
                 f"{_f(d['int_abs_fz_active_Ns'])} / {_f(d['int_abs_fz_inactive_in_window_Ns'])} / "
                 f"{_f(d['int_abs_fz_outside_window_Ns'])} | {d['inactive_cycles_in_window']} | "
                 f"{_f(d['spring_force_max_N'])} | {_f(d['max_posture_dev_rad'])} |"
             )
+            named = True
     lines += ["", "Variants:", ""]
     lines += [f"* `{r['name']}`: {r['label']}" for r in results]
     return "\n".join(lines) + "\n"
