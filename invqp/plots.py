@@ -26,9 +26,8 @@ def _pyplot() -> Any:
 
 def _distance_h(r: Result) -> np.ndarray:
     """Largest h of the distance rows at each cycle, at the true plant state."""
-    cols = [i for i, nm in enumerate(r.row_names) if nm.startswith("distance")]
     values = r.log["h_true"] if "h_true" in r.log else r.log["h"]
-    h = values[:, cols] if cols else values
+    h = values[:, r.distance_columns] if r.distance_columns else values
     return h.max(axis=1) if h.shape[1] else np.zeros(len(r.log["t"]))
 
 

@@ -31,6 +31,7 @@ class Result:
         metrics: the figures of INTERFACE.md ("Results").
         log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
         row_names: constraint row names (columns of h, phi, active).
+        distance_columns: the columns of the distance-constraint rows.
     """
 
     scene: str
@@ -38,6 +39,7 @@ class Result:
     metrics: dict[str, Any]
     log: dict[str, NDArray[Any]]
     row_names: list[str] = field(default_factory=list)
+    distance_columns: list[int] = field(default_factory=list)
 
     def save(self, out: str | Path, plots: bool = True) -> Path:
         """Write metrics.json, log.npz and (optionally) the PNG plots into `out`."""
@@ -182,7 +184,7 @@ def simulate(
         log["relaxed"],
     )
     metrics = {"scene": scene.name, "supervisor": kind, **metrics, "diverged_at_s": diverged_at}
-    return Result(scene.name, kind, metrics, log, list(monitor.row_names))
+    return Result(scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist())
 
 
 DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
