@@ -45,14 +45,17 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     fig.tight_layout()
     fig.savefig(out / f"force{suffix}.png", dpi=120)
     plt.close(fig)
-    # Fig. 5: constraint h
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    # Fig. 5: constraint h, whole run and a zoom on the boundary while constraints act
+    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
     for kind, r in runs.items():
         ax.plot(r.log["t"], 1e3 * _distance_h(r), color=COLORS.get(kind), lw=1, label=kind)
-    ax.axhline(0.0, color="k", lw=0.8, ls="--")
-    ax.set(xlabel="t [s]", ylabel="h [mm]", title="Distance constraint h (admissible: h ≤ 0)")
-    ax.grid(alpha=0.3)
+        zoom.plot(r.log["t"], 1e3 * _distance_h(r), color=COLORS.get(kind), lw=1)
+    for a in (ax, zoom):
+        a.axhline(0.0, color="k", lw=0.8, ls="--")
+        a.grid(alpha=0.3)
+    ax.set(ylabel="h [mm]", title="Distance constraint h (admissible: h ≤ 0)")
     ax.legend()
+    zoom.set(xlabel="t [s]", ylabel="h [mm] (zoom)", ylim=(-2.0, 0.5))
     fig.tight_layout()
     fig.savefig(out / f"h{suffix}.png", dpi=120)
     plt.close(fig)
