@@ -103,3 +103,38 @@ def test_degree_two_keeps_distance_with_continuous_torque_rate() -> None:
     assert active
     assert max(hs) <= 1e-3
     assert np.abs(np.diff(T, 2, axis=0)).max() < 1e-2
+
+
+def test_degree_three_agrees_with_degree_two() -> None:
+    """For v = 3 the fourth derivative column equals v = 2's h⁽⁴⁾ = aᵀτ̈_c + b (same state)."""
+    robot = invqp.RobotModel(URDF)
+    ball = invqp.Obstacle(
+        "ball", invqp.Sphere(0.2), invqp.Circular(np.array([0.5, 0.2, 0.4]), 0.1, 3.0)
+    )
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1), offset=np.array([0.01, 0, 0.05]))
+    sups = {
+        v: invqp.Supervisor(
+            robot,
+            invqp.JointImpedance(10.0, 1.0),
+            [invqp.DistanceConstraint([ee])],
+            [ball],
+            degree=v,
+            backend="analytic",
+        )  # fmt: skip
+        for v in (2, 3)
+    }
+    rng = np.random.default_rng(5)
+    q, dq = Q0 + 0.1 * rng.normal(size=7), 0.3 * rng.normal(size=7)
+    tau, dtau, ddtau = robot.gravity(q), rng.normal(size=7), 5 * rng.normal(size=7)
+    dyn = robot.dynamics(q, dq, tau, derivatives=True)
+    t2 = sups[2]._higher_degree(0.4, q, dq, dyn, np.array([tau, dtau]), ball_state(sups[2]))[1][0]
+    chain3 = np.array([tau, dtau, ddtau])
+    t3 = sups[3]._higher_degree(0.4, q, dq, dyn, chain3, ball_state(sups[3]))[1][0]
+    assert t3.derivatives.shape == (1, 5)
+    np.testing.assert_allclose(t3.derivatives[:, :4], t2.derivatives, rtol=1e-6)
+    h4 = t2.rows @ ddtau + t2.drifts
+    np.testing.assert_allclose(t3.derivatives[:, 4], h4, rtol=1e-5)
+
+
+def ball_state(sup: invqp.Supervisor) -> dict:
+    return sup.obstacle_states(0.4)
