@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from invqp.checks import gains
 from invqp.exceptions import InvalidInput, UnknownName
 
 Array = NDArray[np.float64]
@@ -128,11 +129,7 @@ class RobotModel:
         self.upper = np.array(full.upperPositionLimit, dtype=float)
         self.velocity_limit = np.array(full.velocityLimit, dtype=float)
         self.effort_limit = np.array(full.effortLimit, dtype=float)
-        damping = np.asarray(joint_damping, dtype=float)
-        damping = np.broadcast_to(damping, (self.n,)).copy() if damping.ndim == 0 else damping
-        if damping.shape != (self.n,) or not np.isfinite(damping).all() or np.any(damping < 0):
-            raise InvalidInput("joint_damping", joint_damping, f"a value >= 0 or {self.n} of them")
-        self.joint_damping = damping
+        self.joint_damping = gains(joint_damping, self.n, "joint_damping", allow_zero=True)
 
     # -- names -------------------------------------------------------------------------
     @property

@@ -181,7 +181,11 @@ class Supervisor:
         self._states_from_models = True
         self._eye = np.eye(robot.n)
         if self.degree >= 2:
-            self._stencil_points, self._stencil_weights = _stencil(self.degree - 1, FLOW_STEP)
+            points, weights = _stencil(self.degree - 1, FLOW_STEP)
+            # the centre last: the controller's cached terms are then those of (q, q̇)
+            order = sorted(range(len(points)), key=lambda i: points[i] == 0.0)
+            self._stencil_points = [points[i] for i in order]
+            self._stencil_weights = weights[:, order]
         self._taylor = np.array([self.dt**i / math.factorial(i) for i in range(8)])
         self.controller = controller
         controller.bind(robot)

@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from invqp.controllers.controller import Array, NominalController, gains
+from invqp.checks import gains
+from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel, symmetrised
 

@@ -7,7 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from invqp.controllers.controller import Array, NominalController, gains
+from invqp.checks import gains
+from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel
 
