@@ -49,3 +49,17 @@ class BackendUnavailable(InvqpError, RuntimeError):
         self.name = name
         self.reason = reason
         super().__init__(f"QP backend {name!r} is not available: {reason}")
+
+
+class RenderingUnavailable(InvqpError, RuntimeError):
+    """Offscreen rendering or video encoding cannot work here (a library is missing).
+
+    Attributes:
+        part: what is missing ("OpenGL", "ffmpeg").
+        reason: why, and what to install.
+    """
+
+    def __init__(self, part: str, reason: str) -> None:
+        self.part = part
+        self.reason = reason
+        super().__init__(f"cannot render ({part}): {reason}")

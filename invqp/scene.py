@@ -1114,18 +1114,24 @@ def _parse(path: Path, file: str) -> dict[str, Any]:
         raise SceneError(file, f"line {line}", f"invalid TOML: {msg}") from exc
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, data: dict[str, Any] | None = None) -> Scene:
     """Parse and validate a scene file (see the module docstring for the schema).
 
     Relative paths inside the file (urdf, package_dirs, mesh files) are relative to the
     scene file. The URDF is loaded once here; `Scene.build_robot` reuses it.
+
+    Args:
+        path: the scene file.
+        data: the file's TOML tables, already parsed and possibly modified (e.g. by a
+            sweep): validated instead of reading `path`, whose folder still anchors the
+            relative paths and whose name is used in the messages.
 
     Raises:
         SceneError: any problem, with the file, the key path and what was expected.
     """
     file = str(path)
     p = Path(path)
-    data = _parse(p, file)
+    data = _parse(p, file) if data is None else data
     r = _Reader(file)
     base = p.resolve().parent
     r.keys(data, "", _TOP_KEYS)

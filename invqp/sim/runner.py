@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,9 +19,14 @@ from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
 from invqp.scene import Scene
 from invqp.sim.plant import MujocoPlant, PlantOptions
-from invqp.supervisor import Supervisor
+from invqp.supervisor import StepReport, Supervisor
 
 SUPERVISORS = ("augmented", "plain", "none")
+
+#: called once per control cycle k at time t [s], before the torque is applied: the plant
+#: holds the state at t and `report` is that cycle's supervisor report (for an unsupervised
+#: run, the report of the plain monitor, whose correction is not applied)
+OnCycle = Callable[[int, float, MujocoPlant, StepReport], None]
 
 
 @dataclass
@@ -81,6 +88,8 @@ def simulate(
     backend: str | None = None,
     progress: bool = True,
     plant_overrides: dict[str, Any] | None = None,
+    duration: float | None = None,
+    on_cycle: OnCycle | None = None,
 ) -> Result:
     """Run `scene` with the chosen supervisor ("augmented", "plain", "none").
 
@@ -90,10 +99,16 @@ def simulate(
         backend: overrides the scene's QP backend.
         progress: show a progress bar when stderr is a terminal.
         plant_overrides: plant switches replacing the scene's [plant] values.
+        duration: simulated time [s] (> 0) replacing the scene's `duration`.
+        on_cycle: called as on_cycle(k, t, plant, report) every control cycle, before the
+            torque is applied (see `OnCycle`); e.g. `invqp.sim.render.VideoRecorder`.
     """
     kind = supervisor or scene.supervisor.type
     if kind not in SUPERVISORS:
         raise InvalidInput("supervisor", kind, f"one of {', '.join(SUPERVISORS)}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise InvalidInput("duration", duration, "a simulated time > 0 [s]")
+    run_time = scene.duration if duration is None else float(duration)
     robot = scene.build_robot()
     sup: Supervisor | None = scene.build_supervisor(kind, backend)
     # the unsupervised run is still monitored: same constraints, plain, torque discarded
@@ -106,7 +121,7 @@ def simulate(
         robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0, options
     )
     dt = 1.0 / scene.control_rate
-    N = int(round(scene.duration * scene.control_rate))
+    N = max(1, int(round(run_time * scene.control_rate)))
     n, K = robot.n, monitor.rows
     frame = controller.frame if isinstance(controller, CartesianImpedance) else None
     frame = frame or robot.frame_names[-1]
@@ -149,6 +164,8 @@ def simulate(
         else:
             rate = rep.tau_rate
             log["active"][k] = rep.active
+        if on_cycle is not None:
+            on_cycle(k, t, plant, rep)
         plant.apply(tau, rate)
         g = robot.gravity(q)
         J = robot.frame_jacobian(q, fid)[:3]
