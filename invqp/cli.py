@@ -1,13 +1,15 @@
-"""The `invqp` command: run, compare, scenes, backends (INTERFACE.md)."""
+"""The `invqp` command: run, compare, sweep, scenes, backends (INTERFACE.md)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
+from typing import Any
 
-from invqp.exceptions import BackendUnavailable, InvalidInput, UnknownName
+from invqp.exceptions import BackendUnavailable, InvalidInput, RenderingUnavailable, UnknownName
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 BAD_INPUT = 2
@@ -38,13 +40,86 @@ def _check_backend(name: str | None) -> None:
         raise InvalidInput("--backend", name, f"one of {', '.join(available_backends())}")
 
 
+def _check_duration(value: float | None) -> None:
+    """--duration must be a simulated time > 0 (exit 2 otherwise)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InvalidInput("--duration", value, "a simulated time > 0 [s]")
+
+
+def _check_out(value: str | None) -> None:
+    """--out must be a folder, not an existing file (exit 2 otherwise)."""
+    if value is not None and Path(value).exists() and not Path(value).is_dir():
+        raise InvalidInput("--out", value, "a folder (this is an existing file)")
+
+
+def _recorders(args: argparse.Namespace, scene: Any, kind: str) -> tuple[list[Any], Any, Any]:
+    """The on_cycle recorders asked by --video / --snapshot (checked before any run):
+    (recorders, the chained callback or None, the snapshot recorder or None)."""
+    video = getattr(args, "video", None)
+    snapshot = getattr(args, "snapshot", None)
+    if not video and not snapshot:
+        return [], None, None
+    from invqp.sim import render
+
+    if video:
+        render.check_output(video, render.VIDEO_SUFFIXES, "--video")
+    if snapshot:
+        render.check_output(snapshot, (".png",), "--snapshot")
+    render.check_rendering(video=bool(video))
+    robot = scene.build_robot(fresh=True)
+    recorders: list[Any] = []
+    snap = None
+    if video:
+        recorders.append(
+            render.VideoRecorder(
+                video, robot, scene.bodies, fps=args.fps, label=kind, supervised=kind != "none"
+            )
+        )
+    if snapshot:
+        snap = render.SnapshotRecorder(
+            snapshot,
+            robot,
+            scene.bodies,
+            at=args.snapshot_at,
+            label=kind,
+            supervised=kind != "none",
+        )
+        recorders.append(snap)
+
+    def on_cycle(*cycle: Any) -> None:
+        for r in recorders:
+            r(*cycle)
+
+    return recorders, on_cycle, snap
+
+
+def _finish_recorders(recorders: list[Any], snap: Any) -> None:
+    for r in recorders:
+        if r is snap:
+            path = r.save()
+            if path is not None:
+                print(f"wrote {path} (t = {r.time:.3f} s)", file=sys.stderr)
+        else:
+            r.close()
+            print(f"wrote {r.path} ({r.frames} frames at {r.fps:g} fps)", file=sys.stderr)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from invqp.scene import load_scene
     from invqp.sim.runner import simulate
 
     _check_backend(args.backend)
+    _check_duration(args.duration)
+    _check_out(args.out)
     scene = load_scene(args.scene)
-    result = simulate(scene, args.supervisor, args.backend)
+    kind = args.supervisor or scene.supervisor.type
+    recorders, on_cycle, snap = _recorders(args, scene, kind)
+    try:
+        result = simulate(
+            scene, args.supervisor, args.backend, duration=args.duration, on_cycle=on_cycle
+        )
+    finally:
+        _finish_recorders(recorders, snap)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
     result.save(out)
     print(json.dumps(result.metrics, indent=2))
@@ -57,13 +132,165 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from invqp.sim.compare import compare, table
 
     _check_backend(args.backend)
+    _check_duration(args.duration)
+    _check_out(args.out)
+    video_dir = Path(args.video) if args.video else None
+    if video_dir is not None and video_dir.exists() and not video_dir.is_dir():
+        raise InvalidInput("--video", args.video, "a folder for the videos (an existing file)")
     scene = load_scene(args.scene)
     out = Path(args.out) if args.out else Path("results") / scene.name
-    report = compare(scene, out, args.backend)
+    callbacks: dict[str, Any] = {}
+    recorders: list[Any] = []
+    if video_dir is not None:
+        from invqp.sim import render
+
+        render.check_rendering(video=True)
+        robot = scene.build_robot(fresh=True)
+        for kind in ("plain", "augmented"):
+            rec = render.VideoRecorder(
+                video_dir / f"{kind}.mp4", robot, scene.bodies, fps=args.fps, label=kind
+            )
+            callbacks[kind] = rec
+            recorders.append(rec)
+    try:
+        report = compare(scene, out, args.backend, duration=args.duration, on_cycle=callbacks)
+    finally:
+        _finish_recorders(recorders, None)
+    if video_dir is not None:
+        from invqp.sim.render import side_by_side
+
+        both = video_dir / "side_by_side.mp4"
+        frames = side_by_side([r.path for r in recorders], both, args.fps)
+        print(f"wrote {both} ({frames} frames, plain | augmented)", file=sys.stderr)
     print(f"scene {scene.name}: plain vs augmented invariance control")
     print(table(report))
     print(f"wrote {out}/compare.json and figures", file=sys.stderr)
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    if args.rerun is not None:
+        return _rerun(args)
+    from invqp.sim import sweep as sw
+
+    if args.samples is None:
+        raise InvalidInput("--samples", None, "the number of samples N (or --rerun FILE --index I)")
+    if args.index is not None or args.video or args.snapshot:
+        raise InvalidInput("--index/--video/--snapshot", "given", "used with --rerun only")
+    _check_backend(args.backend)
+    _check_duration(args.duration)
+    _check_out(args.out)
+    report = sw.sweep(
+        args.scene,
+        args.samples,
+        args.vary,
+        seed=args.seed,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        supervisor=args.supervisor,
+        backend=args.backend,
+        duration=args.duration,
+    )
+    out = Path(args.out) if args.out else Path("results") / f"{report['scene']}_sweep"
+    path = sw.write(report, out)
+    print(sweep_table(report))
+    if report["diverged"]:
+        print(
+            f"invqp: warning: {len(report['diverged'])} of {len(report['samples'])} samples "
+            f"diverged: {report['diverged']}",
+            file=sys.stderr,
+        )
+    for r in report["samples"]:
+        if "error" in r:
+            print(f"invqp: warning: sample {r['index']} failed: {r['error']}", file=sys.stderr)
+    print(f"wrote {path} and {out / 'sweep.png'}", file=sys.stderr)
+    return 0
+
+
+def sweep_table(report: dict[str, Any]) -> str:
+    """The worst case of each metric of a sweep, with the command that reruns it."""
+    lines = [
+        f"sweep {report['scene']} [{report['supervisor']}]: {len(report['samples'])} samples, "
+        f"engine {report['engine']} ({report['workers']} workers), {report['wall_time_s']:.1f} s"
+    ]
+    width = max((len(k) for k in report["worst"]), default=10)
+    for key, w in report["worst"].items():
+        med = report["summary"].get(key, {}).get("median")
+        lines.append(
+            f"  worst {key:<{width}} {w['value']:<12.4g} sample {w['index']:<5}"
+            + (f" (median {med:.4g})" if med is not None else "")
+        )
+    return "\n".join(lines)
+
+
+def _rerun(args: argparse.Namespace) -> int:
+    from invqp.sim import sweep as sw
+    from invqp.sim.runner import simulate
+
+    if args.index is None:
+        raise InvalidInput("--index", None, "the index of the sample to rerun")
+    if args.samples is not None or args.vary:
+        raise InvalidInput(
+            "--samples/--vary", "given", "not with --rerun (the sweep.json has them)"
+        )
+    _check_out(args.out)
+    report = sw.load_report(args.rerun)
+    task = sw.rerun_task(report, args.index, args.scene)
+    _, _, digest = sw.scene_tables(args.scene)
+    if report.get("scene_sha256") not in (None, digest):
+        print(
+            f"invqp: warning: {args.scene} changed since the sweep was run; the rerun uses it",
+            file=sys.stderr,
+        )
+    scene = sw.load_sample(task)
+    kind = task.supervisor or scene.supervisor.type
+    recorders, on_cycle, snap = _recorders(args, scene, kind)
+    try:
+        result = simulate(
+            scene, task.supervisor, task.backend, duration=task.duration, on_cycle=on_cycle
+        )
+    finally:
+        _finish_recorders(recorders, snap)
+    out = Path(args.out) if args.out else Path(args.rerun).parent / f"sample_{args.index}"
+    result.save(out)
+    recorded = next(r for r in report["samples"] if r["index"] == args.index)
+    print(json.dumps({"index": task.index, "params": task.params, **result.metrics}, indent=2))
+    print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
+    if "metrics" not in recorded:
+        return 0
+    diff = sw.differences(recorded["metrics"], result.metrics)
+    if diff:
+        print(
+            f"invqp: warning: sample {args.index} rerun differs from {args.rerun}: {diff}",
+            file=sys.stderr,
+        )
+        return 1
+    print(f"sample {args.index}: metrics identical to {args.rerun}", file=sys.stderr)
+    return 0
+
+
+def _duration_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated time [s] (> 0)"
+    )
+
+
+def _video_options(p: argparse.ArgumentParser, metavar: str, text: str) -> None:
+    p.add_argument("--video", default=None, metavar=metavar, help=text)
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate [1/s] (default 30)")
+
+
+def _snapshot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--snapshot",
+        default=None,
+        metavar="FILE.png",
+        help="a still of the run (the closest approach, or --snapshot-at)",
+    )
+    p.add_argument(
+        "--snapshot-at", type=float, default=None, metavar="T", help="time of the still [s]"
+    )
 
 
 def parser() -> argparse.ArgumentParser:
@@ -77,12 +304,47 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
     run.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     run.add_argument("--out", default=None, help="output folder")
+    _duration_option(run)
+    _video_options(run, "FILE.mp4", "write a video of the run (offscreen rendering)")
+    _snapshot_options(run)
     run.set_defaults(func=_cmd_run)
     cmp_ = sub.add_parser("compare", help="plain vs augmented on one scene")
     cmp_.add_argument("scene", help="scene file (TOML)")
     cmp_.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     cmp_.add_argument("--out", default=None, help="output folder")
+    _duration_option(cmp_)
+    _video_options(cmp_, "DIR", "write DIR/plain.mp4, DIR/augmented.mp4 and DIR/side_by_side.mp4")
     cmp_.set_defaults(func=_cmd_compare)
+    sw = sub.add_parser(
+        "sweep",
+        help="Monte-Carlo campaign: N simulations with scene keys drawn per sample",
+        description="Run N simulations of SCENE with the --vary keys drawn per sample and "
+        "write DIR/sweep.json and DIR/sweep.png; or rerun one sample of a sweep exactly "
+        "(--rerun DIR/sweep.json --index I, optionally with --video).",
+    )
+    sw.add_argument("scene", help="scene file (TOML)")
+    sw.add_argument("--samples", type=int, default=None, help="number of samples N")
+    sw.add_argument("--seed", type=int, default=0, help="seed S of the sweep (default 0)")
+    sw.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="a scene key drawn per sample, e.g. obstacles[0].motion.velocity[1]=uniform(0.05,0.3);"
+        " DIST: uniform(a,b), normal(mean,std), choice(v1,v2,...); repeatable",
+    )
+    sw.add_argument("--engine", choices=["local", "ray"], default="local")
+    sw.add_argument("--address", default=None, help="Ray cluster address (--engine ray)")
+    sw.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    sw.add_argument("--out", default=None, help="output folder (default results/NAME_sweep)")
+    sw.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
+    sw.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
+    _duration_option(sw)
+    sw.add_argument("--rerun", default=None, metavar="SWEEP.json", help="rerun one sample")
+    sw.add_argument("--index", type=int, default=None, help="the sample to rerun")
+    _video_options(sw, "FILE.mp4", "with --rerun: a video of the rerun sample")
+    _snapshot_options(sw)
+    sw.set_defaults(func=_cmd_sweep)
     sc = sub.add_parser("scenes", help="list bundled scenes")
     sc.add_argument("--dir", default=None, help="folder of scenes (default: bundled)")
     sc.set_defaults(func=_cmd_scenes)
@@ -99,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
     except (InvalidInput, UnknownName, BackendUnavailable) as exc:
         print(f"invqp: error: {exc}", file=sys.stderr)
         return BAD_INPUT
+    except RenderingUnavailable as exc:
+        print(f"invqp: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("invqp: interrupted", file=sys.stderr)
         return 1

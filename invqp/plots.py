@@ -105,3 +105,42 @@ def plot_run(result: Result, out: str | Path) -> None:
 def plot_comparison(runs: Mapping[str, Result], out: str | Path) -> None:
     """The same figures with both supervisors overlaid."""
     _figures(runs, Path(out))
+
+
+def plot_sweep(report: Mapping[str, Any], path: str | Path, max_keys: int = 4) -> Path:
+    """The summary figure of a sweep (sweep.json content): a histogram of the max violation
+    [mm] and, for each numeric varied key (up to `max_keys`), its value against the max
+    violation; diverged samples are crosses, samples that failed are left out."""
+    plt = _pyplot()
+    rows = [r for r in report["samples"] if r.get("metrics")]
+    viol = np.array([1e3 * (r["metrics"].get("max_violation_m") or 0.0) for r in rows])
+    diverged = np.array([r["metrics"].get("diverged_at_s") is not None for r in rows], bool)
+    keys = [
+        k
+        for k in (rows[0]["params"] if rows else {})
+        if all(isinstance(r["params"].get(k), int | float) for r in rows)
+        and not all(isinstance(r["params"].get(k), bool) for r in rows)
+    ][:max_keys]
+    fig, axes = plt.subplots(1, 1 + len(keys), figsize=(3.6 * (1 + len(keys)), 3.2), squeeze=False)
+    color = COLORS.get(str(report.get("supervisor")), "tab:green")
+    ax = axes[0, 0]
+    if viol.size:
+        ax.hist(viol[~diverged], bins=min(30, max(5, viol.size // 3)), color=color, alpha=0.8)
+    ax.set(xlabel="max violation [mm]", ylabel="samples")
+    title = f"{report.get('scene')} [{report.get('supervisor')}]: {len(rows)} samples"
+    if diverged.any():
+        title += f", {int(diverged.sum())} diverged (not in the histogram)"
+    ax.set_title(title, fontsize=9, loc="left")
+    for ax, key in zip(axes[0, 1:], keys, strict=True):
+        x = np.array([float(r["params"][key]) for r in rows])
+        ax.scatter(x[~diverged], viol[~diverged], s=12, color=color, label="kept")
+        if diverged.any():
+            ax.scatter(x[diverged], viol[diverged], s=24, marker="x", color="k", label="diverged")
+            ax.legend(fontsize=7)
+        ax.set(xlabel=key, ylabel="max violation [mm]")
+        ax.xaxis.label.set_fontsize(8)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

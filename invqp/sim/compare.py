@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from invqp.scene import Scene
-from invqp.sim.runner import Result, simulate
+from invqp.sim.runner import OnCycle, Result, simulate
 
 # Section 4.2 of the paper (real KUKA LWR4+): augmented vs non-augmented.
 PAPER: dict[str, Any] = {
@@ -57,10 +58,25 @@ def compare(
     backend: str | None = None,
     progress: bool = True,
     plant_overrides: dict[str, Any] | None = None,
+    duration: float | None = None,
+    on_cycle: Mapping[str, OnCycle] | None = None,
 ) -> dict[str, Any]:
-    """Run plain and augmented on `scene`; write compare.json and figures into `out`."""
+    """Run plain and augmented on `scene`; write compare.json and figures into `out`.
+
+    `duration` [s] replaces the scene's; `on_cycle` maps "plain" / "augmented" to the
+    callback of that run (see `invqp.simulate`).
+    """
+    callbacks = on_cycle or {}
     runs: dict[str, Result] = {
-        kind: simulate(scene, kind, backend, progress, plant_overrides)
+        kind: simulate(
+            scene,
+            kind,
+            backend,
+            progress,
+            plant_overrides,
+            duration=duration,
+            on_cycle=callbacks.get(kind),
+        )
         for kind in ("plain", "augmented")
     }
     report = {

@@ -23,7 +23,7 @@ context and the ffmpeg encoder) and raises `RenderingUnavailable` naming what is
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,12 +32,13 @@ from numpy.typing import NDArray
 
 from invqp.sim.plant import MujocoPlant  # first: it chooses MUJOCO_GL before mujoco loads
 
-import mujoco  # noqa: E402, I001
+# isort: split
+import mujoco
 
-from invqp.exceptions import InvalidInput, RenderingUnavailable  # noqa: E402
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, RobotBody, Sphere  # noqa: E402
-from invqp.model import RobotModel  # noqa: E402
-from invqp.supervisor import StepReport  # noqa: E402
+from invqp.exceptions import InvalidInput, RenderingUnavailable
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, RobotBody, Sphere
+from invqp.model import RobotModel
+from invqp.supervisor import StepReport
 
 Image = NDArray[np.uint8]
 
@@ -147,9 +148,7 @@ class SceneRenderer:
         self._obstacle_geoms = {
             g
             for g in range(model.ngeom)
-            if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(
-                "obstacle:"
-            )
+            if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith("obstacle:")
         }
         self._rows: list[int] | None = None  # report row -> body index (-1: not a body row)
         self._font = _font(max(12, height // 28))
@@ -271,12 +270,17 @@ def _caption(image: Image, lines: Sequence[str], font: Any) -> Image:
 
     pil = PILImage.fromarray(image)
     draw = ImageDraw.Draw(pil, "RGBA")
-    pad, y = 6, 6
+    pad, y = 6, 6.0
     for text in lines:
         box = draw.textbbox((pad, y), text, font=font)
         draw.rectangle((box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 2), fill=(0, 0, 0, 150))
-        draw.text((pad, y), text, font=font, fill=(255, 90, 90) if text.startswith(_ALERTS) else (255, 255, 255))
-        y = box[3] + 6
+        draw.text(
+            (pad, y),
+            text,
+            font=font,
+            fill=(255, 90, 90) if text.startswith(_ALERTS) else (255, 255, 255),
+        )
+        y = float(box[3]) + 6
     return np.asarray(pil, dtype=np.uint8)
 
 
@@ -462,13 +466,13 @@ def side_by_side(videos: Sequence[str | Path], path: str | Path, fps: float) -> 
     import imageio.v2 as imageio
 
     out = check_output(path, VIDEO_SUFFIXES, "video")
-    readers = [imageio.get_reader(str(v)) for v in videos]
+    readers: list[Any] = [imageio.get_reader(str(v)) for v in videos]
     writer = imageio.get_writer(
         str(out), fps=fps, codec="libx264", quality=7, macro_block_size=8, ffmpeg_log_level="error"
     )
     count = 0
     try:
-        iterators = [iter(r) for r in readers]
+        iterators: list[Iterator[Any]] = [iter(r) for r in readers]
         last: list[Image | None] = [None] * len(readers)
         while True:
             frames: list[Image | None] = []
