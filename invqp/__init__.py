@@ -37,7 +37,14 @@ from invqp.geometry import (
 )
 from invqp.invariance import invariance_function, invariance_functions
 from invqp.model import RobotModel
+from invqp.observers import (
+    DisturbanceEstimate,
+    DisturbanceEstimator,
+    ExternalEstimate,
+    MomentumObserver,
+)
 from invqp.qp import CorrectiveQP, available_backends, get_backend
+from invqp.sensing import Sensing
 from invqp.supervisor import (
     AugmentedInvarianceControl,
     PlainInvarianceControl,
@@ -85,6 +92,9 @@ __all__ = [
     "CycleContext",
     "Cylinder",
     "DistanceConstraint",
+    "DisturbanceEstimate",
+    "DisturbanceEstimator",
+    "ExternalEstimate",
     "HalfSpace",
     "InvalidInput",
     "InvqpError",
@@ -92,12 +102,14 @@ __all__ = [
     "JointPositionLimits",
     "JointVelocityLimits",
     "Linear",
+    "MomentumObserver",
     "NominalController",
     "Obstacle",
     "ObstacleState",
     "PlainInvarianceControl",
     "RobotBody",
     "RobotModel",
+    "Sensing",
     "Sphere",
     "StepReport",
     "Static",

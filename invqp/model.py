@@ -32,10 +32,12 @@ class Dynamics(NamedTuple):
     Attributes:
         M: mass matrix (n, n) [kg m²].
         Minv: its inverse (n, n).
-        nle: nonlinear effects C q̇ + g + D q̇ (n,) [Nm].
+        nle: every torque but the input, C q̇ + g + D q̇ − τ̂_d (n,) [Nm] (τ̂_d: the
+            disturbance estimate, 0 without one), so that q̈ = M⁻¹(τ_c − nle).
         ddq: joint acceleration at the given torque (n,) [rad/s²], or q̈₀ = −M⁻¹ nle.
         ddq_dq: ∂q̈/∂q (n, n) [1/s²], only with derivatives=True.
         ddq_dv: ∂q̈/∂q̇ (n, n) [1/s], only with derivatives=True.
+        disturbance_rate: dτ̂_d/dt (n,) [Nm/s]: it enters the joint jerk as M⁻¹ dτ̂_d/dt.
     """
 
     M: Array
@@ -44,6 +46,7 @@ class Dynamics(NamedTuple):
     ddq: Array
     ddq_dq: Array | None
     ddq_dv: Array | None
+    disturbance_rate: Array | None = None
 
 
 _MASKS: dict[int, tuple[Array, Array]] = {}
@@ -168,40 +171,57 @@ class RobotModel:
 
     # -- dynamics ------------------------------------------------------------------------
     def dynamics(
-        self, q: Array, dq: Array, tau: Array | None = None, derivatives: bool = False
+        self,
+        q: Array,
+        dq: Array,
+        tau: Array | None = None,
+        derivatives: bool = False,
+        disturbance: Array | None = None,
+        disturbance_rate: Array | None = None,
     ) -> Dynamics:
-        """Dynamics of (1) at (q, q̇): M, M⁻¹, C q̇ + g and q̈.
+        """Dynamics of (1) at (q, q̇): M, M⁻¹, the non-input torques and q̈.
+
+        The one place where the supervisor predicts q̈: every row drift, Φ, τ̇_no and the
+        v ≥ 2 stencil read it from here, so a disturbance estimate given here reaches all of
+        them: q̈ = M⁻¹(τ + τ̂_d − C q̇ − g − D q̇).
 
         Args:
             q: joint positions (n,) [rad].
             dq: joint velocities (n,) [rad/s].
-            tau: joint torque (n,) [Nm]; None → q̈ is the drift q̈₀ = −M⁻¹(C q̇ + g).
+            tau: joint torque (n,) [Nm]; None → q̈ is the drift q̈₀ = −M⁻¹ nle.
             derivatives: also return ∂q̈/∂q and ∂q̈/∂q̇ (ABA derivatives; needs tau).
+            disturbance: τ̂_d (n,) [Nm], the estimated joint torque the model lacks
+                (`invqp.MomentumObserver`, or the arm's own estimate); held constant in the
+                partial derivatives. None: 0.
+            disturbance_rate: dτ̂_d/dt (n,) [Nm/s] (None: 0), added to the jerk drift.
         """
         m, d = self.model, self.data
+        extra = self.joint_damping * dq
+        if disturbance is not None:
+            extra = extra - disturbance
         if derivatives:
             if tau is None:
                 raise InvalidInput("tau", None, "a torque when ABA derivatives are asked for")
-            # q̈ = ABA(q, q̇, τ − D q̇): ∂q̈/∂q̇ gains −M⁻¹D
-            pin.computeABADerivatives(m, d, q, dq, tau - self.joint_damping * dq)
+            # q̈ = ABA(q, q̇, τ − D q̇ + τ̂_d): ∂q̈/∂q̇ gains −M⁻¹D
+            pin.computeABADerivatives(m, d, q, dq, tau - extra)
             Minv = symmetrised(d.Minv)
             ddq = d.ddq.copy()
             ddq_dq, ddq_dv = d.ddq_dq.copy(), d.ddq_dv - Minv * self.joint_damping
             pin.crba(m, d, q)
             M = symmetrised(d.M)
-            nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
+            nle = pin.nonLinearEffects(m, d, q, dq) + extra
         else:
             pin.crba(m, d, q)
             M = symmetrised(d.M)
-            nle = pin.nonLinearEffects(m, d, q, dq) + self.joint_damping * dq
+            nle = pin.nonLinearEffects(m, d, q, dq) + extra
             pin.computeMinverse(m, d, q)
             Minv = symmetrised(d.Minv)
             ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
-        return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv)
+        return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv, disturbance_rate)
 
     def forward_dynamics(self, q: Array, dq: Array, tau: Array) -> Array:
-        """q̈ = ABA(q, q̇, τ − D q̇) [rad/s²]."""
+        """q̈ = ABA(q, q̇, τ − D q̇) [rad/s²] (τ may include a disturbance estimate)."""
         return np.array(pin.aba(self.model, self.data, q, dq, tau - self.joint_damping * dq))
 
     def gravity(self, q: Array) -> Array:

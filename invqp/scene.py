@@ -53,7 +53,7 @@ import json
 import math
 import re
 import tomllib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,7 +93,9 @@ from invqp.geometry import (
 )
 from invqp.kinematics import MAX_DEGREE
 from invqp.model import RobotModel
+from invqp.observers import MomentumObserver
 from invqp.qp.registry import available_backends
+from invqp.sensing import Sensing
 from invqp.supervisor import Supervisor
 
 Array = NDArray[np.float64]
@@ -102,6 +104,7 @@ SUPERVISOR_TYPES = ("augmented", "plain", "none")
 CONTROLLER_TYPES = ("cartesian_impedance", "joint_impedance")
 COLLISION_MODES = ("bodies", "urdf")
 NOMINAL_RATES = ("model", "measured")
+OBSERVERS = ("none", "momentum")
 WEIGHTS = ("inverse_inertia", "euclidean")
 BODY_SHAPES = ("sphere", "capsule", "box", "cylinder", "mesh")
 OBSTACLE_SHAPES = (*BODY_SHAPES, "halfspace")
@@ -167,6 +170,10 @@ _SUPERVISOR_KEYS = (
     "weight",
     "lookahead",
     "nominal_rate",
+    "observer",
+    "observer_gain",
+    "disturbance_rate",
+    "compensate_sensing",
 )
 _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "distance": ("bodies", "obstacles", "margin"),
@@ -507,6 +514,10 @@ class SupervisorSettings:
     weight: str = "inverse_inertia"
     lookahead: bool = True
     nominal_rate: str = "model"
+    observer: str = "none"
+    observer_gain: float = 100.0
+    disturbance_rate: bool = True
+    compensate_sensing: bool = True
 
 
 @dataclass
@@ -618,13 +629,19 @@ class Scene:
         return out
 
     def build_supervisor(
-        self, kind: str | None = None, backend: str | None = None
+        self,
+        kind: str | None = None,
+        backend: str | None = None,
+        plant: Mapping[str, Any] | None = None,
     ) -> Supervisor | None:
         """The supervisor of `kind` (default [supervisor].type); None for "none".
 
         Args:
             kind: "augmented", "plain" or "none" (the nominal controller alone).
             backend: QP backend name overriding [supervisor].backend.
+            plant: the plant switches in effect (default [plant]); their sensing part
+                (delay_cycles, velocity_filter, velocity_from_positions) is what the
+                supervisor is told about its measurements: a user knows their own pipeline.
 
         Raises:
             InvalidInput: unknown kind. UnknownName: backend not usable here.
@@ -640,6 +657,7 @@ class Scene:
             raise UnknownName("backend", backend, available_backends())
         robot = self.build_robot()
         augmented = kind == "augmented"
+        sensed = {**PLANT_DEFAULTS, **self.plant, **(plant or {})}
         return Supervisor(
             robot,
             self.build_controller(),
@@ -653,6 +671,14 @@ class Scene:
             weight=None if s.weight == "euclidean" else s.weight,
             lookahead=s.lookahead,
             nominal_rate=s.nominal_rate,
+            observer=MomentumObserver(robot, s.observer_gain) if s.observer == "momentum" else None,
+            disturbance_rate=s.disturbance_rate,
+            sensing=Sensing(
+                delay_cycles=int(sensed["delay_cycles"]),
+                velocity_filter=float(sensed["velocity_filter"]),
+                velocity_from_positions=bool(sensed["velocity_from_positions"]),
+            ),
+            compensate_sensing=s.compensate_sensing,
         )
 
 
@@ -936,7 +962,24 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     weight = r.choice(t.get("weight", "inverse_inertia"), "supervisor.weight", WEIGHTS)
     lookahead = r.boolean(t.get("lookahead", True), "supervisor.lookahead")
     rate = r.choice(t.get("nominal_rate", "model"), "supervisor.nominal_rate", NOMINAL_RATES)
-    return SupervisorSettings(kind, degree, gains, backend, gamma, weight, lookahead, rate)
+    observer = r.choice(t.get("observer", "none"), "supervisor.observer", OBSERVERS)
+    observer_gain = r.number(t.get("observer_gain", 100.0), "supervisor.observer_gain", gt=0)
+    feed_rate = r.boolean(t.get("disturbance_rate", True), "supervisor.disturbance_rate")
+    compensate = r.boolean(t.get("compensate_sensing", True), "supervisor.compensate_sensing")
+    return SupervisorSettings(
+        kind,
+        degree,
+        gains,
+        backend,
+        gamma,
+        weight,
+        lookahead,
+        rate,
+        observer,
+        observer_gain,
+        feed_rate,
+        compensate,
+    )
 
 
 def _read_plant(r: _Reader, value: Any, n: int) -> dict[str, Any]:

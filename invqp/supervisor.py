@@ -25,7 +25,9 @@ from invqp.geometry import Obstacle, ObstacleState
 from invqp.invariance import phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import Dynamics, RobotModel
+from invqp.observers import DisturbanceEstimate, DisturbanceEstimator
 from invqp.qp import CorrectiveQP
+from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 
 Array = NDArray[np.float64]
 
@@ -66,7 +68,14 @@ class StepReport:
         t: time of the cycle [s].
         tau_c: torque applied at the start of the cycle [Nm].
         tau_rate: τ̇_c over the cycle [Nm/s] (augmented; zeros for plain).
+        torque_coefficients: (v + 1, n) c_j of the torque over the cycle,
+            τ(t + s) = Σ_j c_j s^j / j! for 0 ≤ s ≤ Δt [Nm/sʲ]: (τ_c) plain, (τ_c, τ̇_c)
+            for v = 1, the exact Taylor polynomial of the integrator chain for v ≥ 2.
         tau_no: nominal torque [Nm].
+        disturbance, disturbance_rate: τ̂_d [Nm] and dτ̂_d/dt [Nm/s] the prediction used
+            (zeros without an estimator).
+        q, dq: the state the cycle was computed at [rad, rad/s]: the measurement, or its
+            prediction to the current time (`Sensing`).
         u, u_no: corrected and nominal input (τ_c for plain, τ_c⁽ᵛ⁾ augmented).
         h: (K,) constraint values [unit] (input rows, r = 0: their nominal value aᵀu_no + b);
             phi: (K,) invariance functions Φ(t).
@@ -81,7 +90,12 @@ class StepReport:
     t: float
     tau_c: Array
     tau_rate: Array
+    torque_coefficients: Array
     tau_no: Array
+    disturbance: Array
+    disturbance_rate: Array
+    q: Array
+    dq: Array
     u: Array
     u_no: Array
     h: Array
@@ -124,18 +138,33 @@ class Supervisor:
         lookahead: also activate a constraint whose Φ would reach 0 by the end of the cycle
             if the nominal input were applied over it (see below); False is the paper's
             policy (26) evaluated at the sampling instants only.
+        observer: a disturbance estimator (`invqp.MomentumObserver`, `invqp.ExternalEstimate`)
+            or None. Its τ̂_d enters every prediction of q̈ = M⁻¹(τ_c + τ̂_d − n) — row drifts,
+            Φ, τ̇_no, the v ≥ 2 stencil, the delay prediction — for plain and augmented.
+        disturbance_rate: also feed dτ̂_d/dt forward into the joint jerk (augmented).
+        sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
+        compensate_sensing: pair the observer with torques of the measurements' age and
+            filtering, and predict the state to the current time (see `invqp.sensing`).
+            False: use the measurement as if it were the current state.
 
     Sampled data: (26) switches when Φ ≥ 0 at a sample, but between samples the nominal
     input acts for a whole cycle: at the boundary an impedance spring can build up ḣ for
     2 ms and the recovery at γ then overshoots. With lookahead the derivatives are shifted
-    one period ahead, h⁽ʲ⁾(t + Δt) = Σ_{i≥j} h⁽ⁱ⁾Δtⁱ⁻ʲ/(i−j)! with h⁽ʳ⁾ = z_no, and a row
-    is active when Φ(t) ≥ 0 or Φ(t + Δt) ≥ 0; z_c still follows (26) at t.
+    one period ahead, h⁽ʲ⁾(t + Δt) = Σ_{i≥j} h⁽ⁱ⁾Δtⁱ⁻ʲ/(i−j)! with h⁽ʳ⁾ = z_no, and the
+    policy (26) is evaluated with Φ_s = max(Φ(t), Φ(t + Δt)) in place of Φ(t) and the
+    derivatives at t: a row is active when Φ_s ≥ 0, its bound is min(z_no, γ) while a lower
+    derivative at t points outward (set IV), else min(z_no, 0). `StepReport.phi` is Φ(t).
 
     Discrete time (augmented): with damping in the nominal controller, τ̇_no depends on q̈
     and so on τ_c: u_no = c − S τ_c with S = k₀I − (∂τ̇_no/∂q̈) M⁻¹, a fast stable pole
     (D_C/Λ ≈ 10³ 1/s for the LWR4+ wrist) that explicit integration at 500 Hz makes
     unstable. With implicit_nominal, u_no ← (I + Δt S)⁻¹ u_no: the implicit-Euler step of
-    (27), which tends to (27) as Δt → 0 (v = 1; for v > 1 the last gain is used).
+    (27), which tends to (27) as Δt → 0 (v = 1; for v > 1 the last gain is used). With
+    nominal_rate = "measured" τ̇_no does not depend on τ_c through the model: S = k I.
+
+    The chain (22) advances by its exact Taylor step under a constant u over the cycle, and
+    `StepReport.torque_coefficients` is the same polynomial: a plant that applies it (the
+    MuJoCo plant does, exactly on average over each substep) follows the chain.
     """
 
     def __init__(
@@ -153,6 +182,10 @@ class Supervisor:
         implicit_nominal: bool = True,
         lookahead: bool = True,
         nominal_rate: str = "model",
+        observer: DisturbanceEstimator | None = None,
+        disturbance_rate: bool = True,
+        sensing: Sensing | None = None,
+        compensate_sensing: bool = True,
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -177,6 +210,23 @@ class Supervisor:
                 "nominal_rate", nominal_rate, "'model', or 'measured' with augmentation degree 1"
             )
         self.nominal_rate = nominal_rate
+        if observer is not None and not isinstance(observer, DisturbanceEstimator):
+            raise InvalidInput(
+                "observer", type(observer).__name__, "None or an invqp DisturbanceEstimator"
+            )
+        self.observer = observer
+        self.disturbance_rate = bool(disturbance_rate)
+        sensing = Sensing() if sensing is None else sensing
+        if not isinstance(sensing, Sensing):
+            raise InvalidInput("sensing", type(sensing).__name__, "None or an invqp.Sensing")
+        self.sensing = sensing
+        self.compensate_sensing = bool(compensate_sensing)
+        self._compensator = SensingCompensator(
+            robot, sensing if self.compensate_sensing else Sensing(), self.dt
+        )
+        self._last_dyn: Dynamics | None = None
+        self._tau_d: Array | None = None  # this cycle's τ̂_d and dτ̂_d/dt (None: none)
+        self._tau_d_rate: Array | None = None
         self._prev_nominal: tuple[float, Array] | None = None
         self._states_from_models = True
         self._eye = np.eye(robot.n)
@@ -229,6 +279,10 @@ class Supervisor:
         """Forget the augmentation state; the next step starts from τ_c = τ_no (or tau_c)."""
         self._chain = None
         self._prev_nominal = None
+        self._compensator.reset()
+        self._last_dyn = None
+        if self.observer is not None:
+            self.observer.reset()
         if tau_c is not None:
             tau = self.robot.check_configuration(tau_c, "tau_c")
             self._chain = np.zeros((self.degree, self.robot.n))
@@ -265,12 +319,48 @@ class Supervisor:
         """Every obstacle's state at t from its motion model."""
         return {name: o.motion.state(t) for name, o in self.obstacles.items()}
 
+    def record_applied(self, coefficients: Array) -> None:
+        """The plant received another torque over the last cycle than the one `step`
+        returned (a monitoring run that applies τ_no, a drive that clipped): τ(s) =
+        Σ c_j s^j/j! [Nm/sʲ], (m, n). Keeps the observer and the delay prediction right."""
+        c = np.atleast_2d(np.asarray(coefficients, dtype=float))
+        if c.ndim != 2 or c.shape[1] != self.robot.n or not np.isfinite(c).all():
+            raise InvalidInput("coefficients", c.shape, f"finite (m, {self.robot.n}) torques")
+        if self._last_dyn is None:
+            raise InvalidInput("record_applied", None, "a call after step()")
+        self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+
+    def _acceleration(self, dyn: Dynamics, coefficients: Array) -> Array:
+        """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
+        return dyn.Minv @ (ramp_mean(coefficients, self.dt) - dyn.nle)
+
+    def _disturbance(
+        self, t: float, q: Array, dq: Array, given: Array | DisturbanceEstimate | None
+    ) -> DisturbanceEstimate | None:
+        """τ̂_d from the caller (this cycle), else from the observer, else None."""
+        n = self.robot.n
+        if given is not None:
+            if isinstance(given, DisturbanceEstimate):
+                tau_d, rate = given
+            else:
+                tau_d, rate = given, np.zeros(n)
+            tau_d = self.robot.check_configuration(tau_d, "disturbance")
+            rate = self.robot.check_configuration(rate, "disturbance rate")
+            return DisturbanceEstimate(tau_d, rate)
+        if self.observer is None:
+            return None
+        est = self.observer.update(t, q, dq, self._compensator.observer_torque())
+        if not (np.isfinite(est.torque).all() and np.isfinite(est.rate).all()):
+            raise InvalidInput("observer", est, "a finite disturbance estimate")
+        return est
+
     def step(
         self,
         t: float,
         q: Array,
         dq: Array,
         obstacles: Mapping[str, ObstacleState] | None = None,
+        disturbance: Array | DisturbanceEstimate | None = None,
     ) -> tuple[Array, StepReport]:
         """One control cycle: the torque to apply [Nm] and what the supervisor did.
 
@@ -278,9 +368,12 @@ class Supervisor:
             t: time [s].
             q, dq: measured joint positions [rad] and velocities [rad/s].
             obstacles: obstacle states (name → ObstacleState); None → motion models.
+            disturbance: τ̂_d [Nm] (or a DisturbanceEstimate with its rate) for this cycle,
+                e.g. the arm's own external-torque estimate; it replaces the observer's.
 
         For the augmented supervisor the returned τ_c is the value at the start of the
-        cycle; inside the cycle the plant should apply τ_c + (t' − t) · report.tau_rate.
+        cycle; inside the cycle the plant should apply the polynomial
+        report.torque_coefficients (for v = 1: τ_c + (t' − t) · report.tau_rate).
         """
         start = time.perf_counter()
         robot, v = self.robot, self.degree
@@ -288,8 +381,13 @@ class Supervisor:
         dq = robot.check_configuration(dq, "dq")
         self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        est = self._disturbance(t, q, dq, disturbance)
+        tau_d = None if est is None else est.torque
+        self._tau_d = tau_d
+        self._tau_d_rate = None if est is None or not self.disturbance_rate else est.rate
+        q, dq = self._compensator.predict(q, dq, tau_d)
         if v == 0:
-            dyn = robot.dynamics(q, dq)
+            dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)
             chain = np.zeros((0, robot.n))
             all_terms = self._terms(t, q, dq, dyn, chain, states, 0)
@@ -298,7 +396,9 @@ class Supervisor:
                 self._chain = np.zeros((v, robot.n))
                 self._chain[0] = self.controller.torques(t, q, dq, None, 0)[0]
             chain = self._chain
-            dyn = robot.dynamics(q, dq, chain[0], derivatives=True)
+            dyn = robot.dynamics(
+                q, dq, chain[0], True, disturbance=tau_d, disturbance_rate=self._tau_d_rate
+            )
             if v == 1:
                 nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
                 if self.nominal_rate == "measured":
@@ -309,7 +409,9 @@ class Supervisor:
         u_no = nominal[v] if v else nominal[0]
         if v:
             u_no = u_no - self.gains @ (chain - nominal[:v])  # (12)
-            if self.implicit_nominal:
+            if self.implicit_nominal and self.nominal_rate == "measured":
+                u_no = u_no / (1.0 + self.dt * self.gains[-1])  # S = k I
+            elif self.implicit_nominal:
                 gain = self.controller.acceleration_gain(q, dq)
                 # I + Δt S = (1 + Δt k) I − Δt (∂τ̇_no/∂q̈) M⁻¹
                 step = (1.0 + self.dt * self.gains[-1]) * self._eye - self.dt * (gain @ dyn.Minv)
@@ -352,19 +454,27 @@ class Supervisor:
         corrected = active & (z_nom > z_pol + 1e-12)
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
+            coefficients = u[None].copy()
         else:
             tau_c = chain[0].copy()
             tau_rate = chain[1] if v > 1 else u
-            # integrator chain (22): τ_c⁽ʲ⁾ ← τ_c⁽ʲ⁾ + Δt τ_c⁽ʲ⁺¹⁾, τ_c⁽ᵛ⁾ = u
-            nxt = chain.copy()
-            nxt[:-1] += self.dt * chain[1:]
-            nxt[-1] += self.dt * u
-            self._chain = nxt
+            # integrator chain (22) under u held over the cycle, exactly:
+            # τ_c⁽ʲ⁾ ← Σ_i τ_c⁽ʲ⁺ⁱ⁾ Δtⁱ/i!, with τ_c⁽ᵛ⁾ = u
+            coefficients = np.vstack((chain, u))
+            self._chain = np.array([self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)])
+        self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
+        self._last_dyn = dyn
+        zeros = np.zeros(n)
         report = StepReport(
             t=t,
             tau_c=tau_c,
             tau_rate=np.array(tau_rate),
+            torque_coefficients=coefficients,
             tau_no=nominal[0],
+            disturbance=zeros if tau_d is None else tau_d,
+            disturbance_rate=zeros if est is None else est.rate,
+            q=q,
+            dq=dq,
             u=u,
             u_no=u_no,
             h=h,
@@ -435,7 +545,10 @@ class Supervisor:
                         for j in range(v)
                     ]
                 )
-                dyn_s = self.robot.dynamics(qs, dqs, chs[0], derivatives=True)
+                tau_d = None if self._tau_d is None else self._tau_d + s * self._rate_or_zero()
+                dyn_s = self.robot.dynamics(
+                    qs, dqs, chs[0], True, disturbance=tau_d, disturbance_rate=self._tau_d_rate
+                )
                 st = self._states_at(t, s, states)
             terms = self._terms(t + s, qs, dqs, dyn_s, chs, st, 1)
             nom = self.controller.torques(t + s, qs, dqs, dyn_s.ddq, 1)
@@ -455,6 +568,9 @@ class Supervisor:
             derivs = np.column_stack((tm.derivatives, dH[: v - 1].T))
             out.append(ConstraintTerms(derivs, tm.rows, dH[v - 1]))
         return nominal, out
+
+    def _rate_or_zero(self) -> Array:
+        return np.zeros(self.robot.n) if self._tau_d_rate is None else self._tau_d_rate
 
     def _states_at(
         self, t: float, s: float, states: Mapping[str, ObstacleState]

@@ -40,6 +40,7 @@ reason (never raises) when no GL context can be made.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import sys
 from collections import deque
@@ -562,29 +563,45 @@ class MujocoPlant:
             d.mocap_pos[mid] = obs.motion.state(t).position
 
     # -- stepping --------------------------------------------------------------------------
-    def apply(self, tau_c: NDArray, tau_rate: NDArray | None = None) -> None:
+    def apply(
+        self,
+        tau_c: NDArray,
+        tau_rate: NDArray | None = None,
+        coefficients: NDArray | None = None,
+    ) -> None:
         """Run one control cycle from t_k to t_k + 1/control_rate under torque τ_c [Nm].
 
-        With `tau_rate` τ̇_c [Nm/s] the torque is the ramp τ_c + (t − t_k) τ̇_c; each of the
-        ``physics_substeps`` MuJoCo steps holds the ramp's value at its midpoint (recorded in
-        `applied_ctrl`). Obstacles are moved to motion.state(t) at the start of every substep
-        and to the end time after the last one; the data is then made consistent
-        (mj_forward) and a new measurement is sampled.
+        With `tau_rate` τ̇_c [Nm/s] the torque is the ramp τ_c + (t − t_k) τ̇_c; with
+        `coefficients` c (m, n) [Nm/sʲ] (`StepReport.torque_coefficients`, whose first row is
+        τ_c) it is the polynomial Σ_j c_j (t − t_k)ʲ/j! and `tau_rate` is ignored. Each of the
+        ``physics_substeps`` MuJoCo steps holds the torque's exact mean over the substep (for
+        a ramp, its midpoint value; recorded in `applied_ctrl`). Obstacles are moved to
+        motion.state(t) at the start of every substep and to the end time after the last
+        one; the data is then made consistent (mj_forward) and a new measurement is sampled.
         """
         n = self.n
         tau = np.asarray(tau_c, dtype=float)
         if tau.shape != (n,) or not np.isfinite(tau).all():
             raise InvalidInput("tau_c", tau, f"{n} finite torques [Nm]")
-        if tau_rate is None:
-            rate = np.zeros(n)
+        if coefficients is not None:
+            c = np.asarray(coefficients, dtype=float)
+            if c.ndim != 2 or c.shape[1] != n or not np.isfinite(c).all():
+                raise InvalidInput("coefficients", c, f"finite (m, {n}) torque coefficients")
+        elif tau_rate is None:
+            c = tau[None]
         else:
             rate = np.asarray(tau_rate, dtype=float)
             if rate.shape != (n,) or not np.isfinite(rate).all():
                 raise InvalidInput("tau_rate", rate, f"{n} finite torque rates [Nm/s]")
+            c = np.array((tau, rate))
         m, d, h = self._model, self._data, self.timestep
+        # mean of s^j/j! over substep i: ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)!
+        j = np.arange(c.shape[0])
+        fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
         t0 = self.time
         for i in range(self.substeps):
-            d.ctrl[:] = tau + ((i + 0.5) * h) * rate
+            w = ((i + 1.0) ** (j + 1) - float(i) ** (j + 1)) * h**j / fact
+            d.ctrl[:] = w @ c
             self.applied_ctrl[i] = d.ctrl
             self._set_mocap(t0 + i * h)
             mujoco.mj_step(m, d)

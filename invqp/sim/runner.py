@@ -95,12 +95,13 @@ def simulate(
     if kind not in SUPERVISORS:
         raise InvalidInput("supervisor", kind, f"one of {', '.join(SUPERVISORS)}")
     robot = scene.build_robot()
-    sup: Supervisor | None = scene.build_supervisor(kind, backend)
+    plant_opts = {**scene.plant, **(plant_overrides or {})}
+    sup: Supervisor | None = scene.build_supervisor(kind, backend, plant_opts)
     # the unsupervised run is still monitored: same constraints, plain, torque discarded
-    monitor = sup if sup is not None else scene.build_supervisor("plain", backend)
+    # (its state estimate, observer and prediction, is what the nominal controller runs on)
+    monitor = sup if sup is not None else scene.build_supervisor("plain", backend, plant_opts)
     assert monitor is not None
     controller = monitor.controller
-    plant_opts = {**scene.plant, **(plant_overrides or {})}
     options = PlantOptions(physics_substeps=scene.physics_substeps, **plant_opts)
     plant = MujocoPlant(
         robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0, options
@@ -127,6 +128,8 @@ def simulate(
         "cycle_time_s": np.empty(N),
         "fallback": np.zeros(N, bool),
         "relaxed": np.zeros(N, bool),
+        "disturbance": np.empty((N, n)),
+        "disturbance_rate": np.empty((N, n)),
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
@@ -144,12 +147,13 @@ def simulate(
         tau, rep = monitor.step(t, q_meas, dq_meas)
         if sup is None:
             tau = rep.tau_no
-            rate = None
+            coefficients = tau[None]
+            monitor.record_applied(coefficients)
             log["active"][k] = False
         else:
-            rate = rep.tau_rate
+            coefficients = rep.torque_coefficients
             log["active"][k] = rep.active
-        plant.apply(tau, rate)
+        plant.apply(tau, coefficients=coefficients)
         g = robot.gravity(q)
         J = robot.frame_jacobian(q, fid)[:3]
         log["F"][k] = np.linalg.lstsq(J.T, tau - g, rcond=None)[0]
@@ -162,6 +166,7 @@ def simulate(
         log["h_true"][k] = monitor.values(t, q, dq) if noisy else rep.h
         log["cycle_time_s"][k] = rep.cycle_time_s
         log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
+        log["disturbance"][k], log["disturbance_rate"][k] = rep.disturbance, rep.disturbance_rate
         for j, name in enumerate(obstacle_names):
             log["obstacles"][k, j] = monitor.obstacles[name].motion.state(t).position
         if k % 50 == 0:
