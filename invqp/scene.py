@@ -93,7 +93,7 @@ from invqp.geometry import (
 )
 from invqp.kinematics import MAX_DEGREE
 from invqp.model import RobotModel
-from invqp.observers import MomentumObserver
+from invqp.observers import DisturbanceEstimator, ExtendedStateObserver, MomentumObserver
 from invqp.qp.registry import available_backends
 from invqp.sensing import Sensing
 from invqp.supervisor import Supervisor
@@ -104,7 +104,7 @@ SUPERVISOR_TYPES = ("augmented", "plain", "none")
 CONTROLLER_TYPES = ("cartesian_impedance", "joint_impedance")
 COLLISION_MODES = ("bodies", "urdf")
 NOMINAL_RATES = ("model", "measured")
-OBSERVERS = ("none", "momentum")
+OBSERVERS = ("none", "momentum", "extended_state")
 WEIGHTS = ("inverse_inertia", "euclidean")
 BODY_SHAPES = ("sphere", "capsule", "box", "cylinder", "mesh")
 OBSTACLE_SHAPES = (*BODY_SHAPES, "halfspace")
@@ -628,6 +628,16 @@ class Scene:
                 out.append(_make_constraint(spec, bodies))
         return out
 
+    def _observer(self, robot: RobotModel) -> DisturbanceEstimator | None:
+        """[supervisor].observer: none, a momentum observer or an extended-state observer
+        (gain K_O [1/s] or bandwidth ω [rad/s] = observer_gain)."""
+        s = self.supervisor
+        if s.observer == "momentum":
+            return MomentumObserver(robot, s.observer_gain)
+        if s.observer == "extended_state":
+            return ExtendedStateObserver(robot, s.observer_gain, self.dt)
+        return None
+
     def build_supervisor(
         self,
         kind: str | None = None,
@@ -671,7 +681,7 @@ class Scene:
             weight=None if s.weight == "euclidean" else s.weight,
             lookahead=s.lookahead,
             nominal_rate=s.nominal_rate,
-            observer=MomentumObserver(robot, s.observer_gain) if s.observer == "momentum" else None,
+            observer=self._observer(robot),
             disturbance_rate=s.disturbance_rate,
             sensing=Sensing(
                 delay_cycles=int(sensed["delay_cycles"]),

@@ -141,13 +141,20 @@ class SensingCompensator:
             self._tau_filtered = self._tau_filtered + self._alpha * (tau - self._tau_filtered)
         return self._tau_filtered
 
-    def predict(self, q: Array, dq: Array, disturbance: Array | None) -> tuple[Array, Array]:
+    def applied_torque(self) -> Array | None:
+        """The mean torque over the cycle that ended at the newest measurement's time."""
+        return self._back(self._means, self.sensing.delay_cycles)
+
+    def predict(
+        self, q: Array, dq: Array, disturbance: Array | None, velocity_lag: bool = True
+    ) -> tuple[Array, Array]:
         """(q, q̇) at the current time from a measurement `delay_cycles` old.
 
         The velocity lag e = q̇ − q̇_measured follows, per sample and exactly for an
         acceleration a held over each cycle, e ← (1 − α)(e + Δt a) + α c a with α the
-        filter's factor and c = Δt/2 for a backward difference (else 0). The delay is then
-        bridged by two midpoint steps per cycle of the model under the applied torques."""
+        filter's factor and c = Δt/2 for a backward difference (else 0); velocity_lag=False
+        skips it (a q̇ that has no lag, e.g. an observer's). The delay is then bridged by two
+        midpoint steps per cycle of the model under the applied torques."""
         if self.sensing.ideal:
             return q, dq
         D = self.sensing.delay_cycles
@@ -157,7 +164,8 @@ class SensingCompensator:
                 alpha = self._alpha
                 self._lag = (1.0 - alpha) * (self._lag + self.dt * a) + alpha * self._half * a
             self._pending = False
-        dq = dq + self._lag
+        if velocity_lag:
+            dq = dq + self._lag
         tau_d = np.zeros(self.robot.n) if disturbance is None else disturbance
         h = 0.5 * self.dt
         for age in range(D - 1, -1, -1):

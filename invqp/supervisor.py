@@ -349,7 +349,9 @@ class Supervisor:
             return DisturbanceEstimate(tau_d, rate)
         if self.observer is None:
             return None
-        est = self.observer.update(t, q, dq, self._compensator.observer_torque())
+        comp = self._compensator
+        tau = comp.applied_torque() if self.observer.estimates_state else comp.observer_torque()
+        est = self.observer.update(t, q, dq, tau)
         if not (np.isfinite(est.torque).all() and np.isfinite(est.rate).all()):
             raise InvalidInput("observer", est, "a finite disturbance estimate")
         return est
@@ -385,7 +387,10 @@ class Supervisor:
         tau_d = None if est is None else est.torque
         self._tau_d = tau_d
         self._tau_d_rate = None if est is None or not self.disturbance_rate else est.rate
-        q, dq = self._compensator.predict(q, dq, tau_d)
+        observed = self.observer is not None and self.observer.estimates_state
+        if observed:
+            q, dq = self.observer.state  # type: ignore[union-attr]
+        q, dq = self._compensator.predict(q, dq, tau_d, velocity_lag=not observed)
         if v == 0:
             dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)

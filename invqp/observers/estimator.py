@@ -31,7 +31,15 @@ class DisturbanceEstimate(NamedTuple):
 
 
 class DisturbanceEstimator(ABC):
-    """Estimates τ_d each control cycle from the measured state and the applied torque."""
+    """Estimates τ_d each control cycle from the measured state and the applied torque.
+
+    Attributes:
+        estimates_state: the estimator also gives (q, q̇) (`state`), which the supervisor
+            then uses in place of the measured state; it is given the raw mean torque of
+            the cycle (not shaped like a filtered velocity).
+    """
+
+    estimates_state: bool = False
 
     @abstractmethod
     def update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:

@@ -35,7 +35,8 @@ class MomentumObserver(DisturbanceEstimator):
             measurement noise and react to sensing lag).
     """
 
-    def __init__(self, robot: RobotModel, gain: float = 100.0) -> None:
+    def __init__(self, robot: RobotModel, gain: float = 100.0, order: int = 1) -> None:
+        self.order = order
         if not isinstance(robot, RobotModel):
             raise InvalidInput("robot", type(robot).__name__, "an invqp.RobotModel")
         if not (isinstance(gain, int | float) and math.isfinite(gain) and gain > 0):
@@ -48,6 +49,7 @@ class MomentumObserver(DisturbanceEstimator):
     def reset(self) -> None:
         n = self.robot.n
         self._r = np.zeros(n)
+        self._raw = np.zeros(n)
         self._rate = np.zeros(n)
         self._prev: tuple[float, Array, Array] | None = None  # (t, p, β)
 
@@ -77,7 +79,9 @@ class MomentumObserver(DisturbanceEstimator):
             raise InvalidInput("t", t, f"a time after the previous update ({prev[0]} s)")
         tau = self.robot.check_configuration(tau, "tau")
         y = (p - prev[1]) / dt - tau - 0.5 * (beta + prev[2])
-        step = -math.expm1(-self.gain * dt) * (y - self._r)
-        self._r = self._r + step
-        self._rate = step / dt
+        a = -math.expm1(-self.gain * dt)
+        self._raw = self._raw + a * (y - self._raw)
+        old = self._r
+        self._r = self._raw if self.order == 1 else old + a * (self._raw - old)
+        self._rate = (self._r - old) / dt
         return self.estimate
