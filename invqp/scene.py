@@ -174,6 +174,7 @@ _SUPERVISOR_KEYS = (
     "observer_gain",
     "disturbance_rate",
     "compensate_sensing",
+    "disturbance_margin",
 )
 _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "distance": ("bodies", "obstacles", "margin"),
@@ -518,6 +519,7 @@ class SupervisorSettings:
     observer_gain: float = 100.0
     disturbance_rate: bool = True
     compensate_sensing: bool = True
+    disturbance_margin: float | list[float] = 0.0
 
 
 @dataclass
@@ -689,6 +691,7 @@ class Scene:
                 velocity_from_positions=bool(sensed["velocity_from_positions"]),
             ),
             compensate_sensing=s.compensate_sensing,
+            disturbance_margin=s.disturbance_margin,
         )
 
 
@@ -976,6 +979,9 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     observer_gain = r.number(t.get("observer_gain", 100.0), "supervisor.observer_gain", gt=0)
     feed_rate = r.boolean(t.get("disturbance_rate", True), "supervisor.disturbance_rate")
     compensate = r.boolean(t.get("compensate_sensing", True), "supervisor.compensate_sensing")
+    margin: Any = t.get("disturbance_margin", 0.0)  # its length is checked with the robot
+    if not isinstance(margin, list):
+        margin = r.number(margin, "supervisor.disturbance_margin", ge=0)
     return SupervisorSettings(
         kind,
         degree,
@@ -989,6 +995,7 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
         observer_gain,
         feed_rate,
         compensate,
+        margin,
     )
 
 
@@ -1190,6 +1197,14 @@ def load_scene(path: str | Path) -> Scene:
     # independent of the URDF: checked first
     supervisor = _read_supervisor(r, data.get("supervisor", {}))
     robot, model = _read_robot(r, r.get(data, "", "robot"), base)
+    if isinstance(supervisor.disturbance_margin, list):
+        supervisor.disturbance_margin = r.numbers(
+            supervisor.disturbance_margin,
+            "supervisor.disturbance_margin",
+            length=model.n,
+            what=" (one per joint)",
+            ge=0,
+        )
     plant = _read_plant(r, data.get("plant", {}), model.n)
     controller = _read_controller(r, r.get(data, "", "controller"), model)
     obstacles = _read_obstacles(r, data.get("obstacles", []), base)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv
 
+from invqp.checks import gains as check_gains
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
@@ -142,6 +143,11 @@ class Supervisor:
             or None. Its τ̂_d enters every prediction of q̈ = M⁻¹(τ_c + τ̂_d − n) — row drifts,
             Φ, τ̇_no, the v ≥ 2 stencil, the delay prediction — for plain and augmented.
         disturbance_rate: also feed dτ̂_d/dt forward into the joint jerk (augmented).
+        disturbance_margin: bound on the estimate's error |τ_d − τ̂_d| per joint [Nm]
+            (scalar or n; None/0: none), e.g. the Coulomb friction the observer cannot
+            follow through a stick-slip or a reversal. A row's h⁽ᵇ⁾ (b = r − v, where the
+            torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
+            asks h⁽ʳ⁾ ≤ bound − ε_i, the augmented one computes Φ and (26) with h⁽ᵇ⁾ + ε_i.
         sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (see `invqp.sensing`).
@@ -184,6 +190,7 @@ class Supervisor:
         nominal_rate: str = "model",
         observer: DisturbanceEstimator | None = None,
         disturbance_rate: bool = True,
+        disturbance_margin: float | Sequence[float] | None = None,
         sensing: Sensing | None = None,
         compensate_sensing: bool = True,
     ) -> None:
@@ -216,6 +223,13 @@ class Supervisor:
             )
         self.observer = observer
         self.disturbance_rate = bool(disturbance_rate)
+        self.disturbance_margin = (
+            None
+            if disturbance_margin is None
+            else check_gains(disturbance_margin, robot.n, "disturbance_margin", allow_zero=True)
+        )
+        if self.disturbance_margin is not None and not self.disturbance_margin.any():
+            self.disturbance_margin = None
         sensing = Sensing() if sensing is None else sensing
         if not isinstance(sensing, Sensing):
             raise InvalidInput("sensing", type(sensing).__name__, "None or an invqp.Sensing")
@@ -430,23 +444,33 @@ class Supervisor:
         active = np.empty(K, bool)
         z_c = np.empty(K)
         z_pol = np.empty(K)  # z_c of (26)
+        margin = self.disturbance_margin
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
             A[sl] = tm.rows
             z_no = z_nom[sl] = tm.rows @ u_no + tm.drifts
             g = self._gamma_rows[sl]
+            d = tm.derivatives
+            # worst effect of a τ_d error within ±margin on h^(b), b = r − v (b = 0: torque
+            # rows, which no disturbance reaches); the torque enters h^(b) through a_i
+            eps = np.abs(tm.rows) @ margin if margin is not None and r > v else None
             if r == 0:
                 h[sl] = phi[sl] = z_no
             else:
-                d = tm.derivatives
                 if not np.isfinite(d).all():
                     raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
                 h[sl] = d[:, 0]
+                if eps is not None and v:
+                    d = d.copy()
+                    d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
                 phi[sl] = phi_rows(d, g)
             switch = phi[sl]
             if self.lookahead and r > 0 and (switch < 0.0).any():
                 switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
-            res = policy_rows(tm.derivatives, switch, z_no, g)
+            res = policy_rows(d, switch, z_no, g)
+            if eps is not None and not v:  # plain: the bound on h^(r) itself tightens
+                bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
+                res = res._replace(z_c=np.where(res.active, np.minimum(z_no, bound_r - eps), z_no))
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
