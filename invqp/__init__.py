@@ -40,6 +40,7 @@ from invqp.model import RobotModel
 from invqp.observers import (
     DisturbanceEstimate,
     DisturbanceEstimator,
+    ExtendedStateObserver,
     ExternalEstimate,
     MomentumObserver,
 )
@@ -94,6 +95,7 @@ __all__ = [
     "DistanceConstraint",
     "DisturbanceEstimate",
     "DisturbanceEstimator",
+    "ExtendedStateObserver",
     "ExternalEstimate",
     "HalfSpace",
     "InvalidInput",

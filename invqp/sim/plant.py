@@ -43,7 +43,6 @@ import logging
 import math
 import os
 import sys
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +72,7 @@ from invqp.geometry import (  # noqa: E402
     Sphere,
 )
 from invqp.model import RobotModel  # noqa: E402
+from invqp.sim.sensors import JointSensor  # noqa: E402
 
 Array = NDArray[np.float64]
 
@@ -516,13 +516,17 @@ class MujocoPlant:
         d.time = 0.0
         self._set_mocap(0.0)
         mujoco.mj_forward(m, d)
-        self._rng = np.random.default_rng(self.options.seed)
-        self._q_prev: Array | None = None
-        self._dq_filt: Array | None = None
-        self._buffer: deque[tuple[Array, Array]] = deque(maxlen=self.options.delay_cycles + 1)
+        o = self.options
+        self.sensor = JointSensor(
+            self.n,
+            self.control_period,
+            o.position_noise,
+            o.velocity_from_positions,
+            o.velocity_filter,
+            o.delay_cycles,
+            o.seed,
+        )
         self._sample()
-        while len(self._buffer) < self._buffer.maxlen:  # type: ignore[operator]
-            self._buffer.appendleft(self._buffer[0])
         self.applied_ctrl[:] = 0.0
 
     def true_state(self) -> tuple[float, Array, Array]:
@@ -538,24 +542,12 @@ class MujocoPlant:
         before t (t itself is the controller's clock, not delayed). Before ``delay_cycles``
         cycles have run, the first sample is repeated.
         """
-        q, dq = self._buffer[0]
-        return self.time, q.copy(), dq.copy()
+        q, dq = self.sensor.read()
+        return self.time, q, dq
 
     def _sample(self) -> None:
-        opts, d = self.options, self._data
-        q = d.qpos[self._qidx].copy()
-        if opts.position_noise > 0:
-            q += self._rng.normal(0.0, opts.position_noise, self.n)
-        if opts.velocity_from_positions and self._q_prev is not None:
-            dq = (q - self._q_prev) / self.control_period
-        else:
-            dq = d.qvel[self._didx].copy()
-        self._q_prev = q
-        if opts.velocity_filter > 0 and self._dq_filt is not None:
-            alpha = -np.expm1(-self.control_period / opts.velocity_filter)
-            dq = self._dq_filt + alpha * (dq - self._dq_filt)
-        self._dq_filt = dq
-        self._buffer.append((q, dq.copy()))
+        d = self._data
+        self.sensor.sample(d.qpos[self._qidx], d.qvel[self._didx])
 
     def _set_mocap(self, t: float) -> None:
         d = self._data

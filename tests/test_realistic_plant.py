@@ -1,0 +1,167 @@
+"""Closed loop at 500 Hz against a Pinocchio plant that is not the supervisor's model
+(masses ×1.1, joint friction), and the sensing compensation (delay, q̇ from positions)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import invqp
+from invqp.sensing import ramp_mean, ramp_value
+from invqp.sim.pinocchio_plant import PinocchioPlant, scaled_masses
+
+URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
+Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
+DT = 0.002
+HOLD = {
+    "inertial_damping": 2.0,
+    "nullspace_stiffness": [50.0] * 6 + [1.0],
+    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
+}
+FRICTION = [0.02, 0.02, 0.02, 0.02, 0.0, 0.0, 0.0]  # [Nm] smoothed Coulomb (see docs)
+DAMPING = [0.5, 0.5, 0.5, 0.5, 0.05, 0.01, 0.0]  # [Nms/rad] viscous, unknown to the model
+
+
+def supervisor(robot: invqp.RobotModel, degree: int, **kw: object) -> invqp.Supervisor:
+    """The paper's set-up: ee sphere 0.1 m, ball 0.2 m at 0.1 m/s passing 0.156 m below."""
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    start = p0 + np.array([0.0, -0.35, -0.156])
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Linear(start, [0.0, 0.1, 0.0]))
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    return invqp.Supervisor(
+        robot,
+        invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
+        [invqp.DistanceConstraint([ee])],
+        [ball],
+        degree=degree,
+        dt=DT,
+        weight="inverse_inertia",
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def run(sup: invqp.Supervisor, plant: PinocchioPlant, duration: float) -> dict[str, float]:
+    """Closed loop; the largest true h [m] and the worst predicted-state error."""
+    worst, state_err = -np.inf, 0.0
+    for k in range(int(round(duration / DT))):
+        t, q_m, dq_m = plant.measure()
+        _, q, dq = plant.true_state()
+        tau, rep = sup.step(t, q_m, dq_m)
+        worst = max(worst, float(sup.values(t, q, dq)[0]))
+        state_err = max(state_err, float(np.abs(rep.q - q).max()))
+        assert np.isfinite(tau).all() and np.abs(dq).max() < 20.0
+        plant.apply(tau, coefficients=rep.torque_coefficients)
+    return {"h": worst, "q_err": state_err}
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_observer_keeps_both_supervisors_safe_on_a_wrong_model(degree: int) -> None:
+    """Masses ×1.1, viscous and Coulomb joint friction the model lacks: with the momentum
+    observer both
+    supervisors keep h ≤ 1 mm; without it the same run breaks the constraint more."""
+    robot = invqp.RobotModel(URDF)
+    results = {}
+    for observer in (True, False):
+        true = scaled_masses(robot, 1.1, DAMPING)
+        plant = PinocchioPlant(true, Q0, friction=FRICTION, substeps=4)
+        obs = invqp.MomentumObserver(robot, 100.0) if observer else None
+        results[observer] = run(supervisor(robot, degree, observer=obs), plant, 3.2)["h"]
+    assert results[True] <= 1e-3
+    assert results[False] > results[True] + 1e-4
+
+
+@pytest.mark.parametrize("sensing", ["delay", "positions"])
+def test_prediction_recovers_the_current_state(sensing: str) -> None:
+    """Two cycles of delay, or q̇ from positions through a 5 ms filter: the supervisor's
+    predicted state is far closer to the true one than the raw reading."""
+    robot = invqp.RobotModel(URDF)
+    kw = (
+        {"delay_cycles": 2}
+        if sensing == "delay"
+        else {"velocity_from_positions": True, "velocity_filter": 0.005}
+    )
+    plant = PinocchioPlant(robot, Q0, substeps=4, **kw)  # type: ignore[arg-type]
+    sup = supervisor(robot, 1, sensing=invqp.Sensing(**kw))  # type: ignore[arg-type]
+    raw_err = pred_err = 0.0
+    for _ in range(int(1.6 / DT)):
+        t, q_m, dq_m = plant.measure()
+        _, q, dq = plant.true_state()
+        _, rep = sup.step(t, q_m, dq_m)
+        raw_err = max(raw_err, float(np.abs(np.concatenate((q_m - q, dq_m - dq))).max()))
+        pred_err = max(pred_err, float(np.abs(np.concatenate((rep.q - q, rep.dq - dq))).max()))
+        plant.apply(rep.tau_c, coefficients=rep.torque_coefficients)
+    assert raw_err > 1e-3
+    assert pred_err < 0.1 * raw_err
+
+
+def test_observer_pairs_with_filtered_velocity() -> None:
+    """On a matched model with q̇ from filtered positions, the momentum observer paired with
+    torques of the same age and filtering sees (almost) no disturbance; unpaired it does."""
+    robot = invqp.RobotModel(URDF)
+    kw = {"velocity_from_positions": True, "velocity_filter": 0.005}
+    peaks = {}
+    for paired in (True, False):
+        plant = PinocchioPlant(robot, Q0, substeps=4, **kw)  # type: ignore[arg-type]
+        sup = supervisor(
+            robot,
+            0,
+            observer=invqp.MomentumObserver(robot, 100.0),
+            sensing=invqp.Sensing(**kw),  # type: ignore[arg-type]
+            compensate_sensing=paired,
+        )
+        peak = 0.0
+        for _ in range(int(2.4 / DT)):  # the plain supervisor's torque jumps at contact
+            t, q_m, dq_m = plant.measure()
+            tau, rep = sup.step(t, q_m, dq_m)
+            peak = max(peak, float(np.abs(rep.disturbance).max()))
+            plant.apply(tau, coefficients=rep.torque_coefficients)
+        peaks[paired] = peak
+    assert peaks[True] < 0.3 * peaks[False]
+
+
+def test_measured_rate_uses_k_identity_in_the_implicit_step() -> None:
+    """nominal_rate="measured": u_no = (Δτ_no/Δt − k(τ_c − τ_no)) / (1 + Δt k)."""
+    robot = invqp.RobotModel(URDF)
+    sup = supervisor(robot, 1, nominal_rate="measured", gains=[3.0])
+    plant = PinocchioPlant(robot, Q0 + 0.05, substeps=4)
+    reps = []
+    for _ in range(3):
+        t, q, dq = plant.measure()
+        _, rep = sup.step(t, q, dq)
+        reps.append(rep)
+        plant.apply(rep.tau_c, coefficients=rep.torque_coefficients)
+    a, b = reps[1], reps[2]
+    rate = (b.tau_no - a.tau_no) / DT
+    expected = (rate - 3.0 * (b.tau_c - b.tau_no)) / (1.0 + DT * 3.0)
+    np.testing.assert_allclose(b.u_no, expected, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+def test_chain_takes_the_exact_taylor_step_the_plant_applies(degree: int) -> None:
+    """v ≥ 2: the next τ_c, τ̇_c, … are the derivatives of this cycle's torque polynomial at
+    Δt, and the plant's substep torques are that polynomial's exact means."""
+    robot = invqp.RobotModel(URDF)
+    sup = supervisor(robot, degree)
+    plant = PinocchioPlant(robot, Q0 + 0.05, substeps=4)
+    prev = None
+    for _ in range(4):
+        t, q, dq = plant.measure()
+        _, rep = sup.step(t, q, dq)
+        if prev is not None:
+            c = prev.torque_coefficients
+            np.testing.assert_allclose(rep.tau_c, ramp_value(c, DT), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(rep.tau_rate, ramp_value(c[1:], DT), rtol=1e-12, atol=1e-9)
+        plant.apply(rep.tau_c, coefficients=rep.torque_coefficients)
+        prev = rep
+    c = prev.torque_coefficients  # type: ignore[union-attr]
+    assert c.shape == (degree + 1, 7)
+    # the mean over the cycle of the polynomial equals the mean of 4 substep means
+    h = DT / 4
+    sub = [
+        ramp_mean(np.array([ramp_value(c[j:], i * h) for j in range(len(c))]), h) for i in range(4)
+    ]
+    np.testing.assert_allclose(np.mean(sub, axis=0), ramp_mean(c, DT), rtol=1e-12)
+    assert math.isfinite(float(np.abs(c).max()))
