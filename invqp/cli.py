@@ -54,7 +54,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from invqp.scene import load_scene
-    from invqp.sim.compare import compare, table
+    from invqp.sim.compare import compare, departures_text, table
 
     _check_backend(args.backend)
     scene = load_scene(args.scene)
@@ -62,6 +62,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     report = compare(scene, out, args.backend)
     print(f"scene {scene.name}: plain vs augmented invariance control")
     print(table(report))
+    print(departures_text(report))
     print(f"wrote {out}/compare.json and figures", file=sys.stderr)
     return 0
 

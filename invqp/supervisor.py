@@ -147,7 +147,8 @@ class Supervisor:
             (scalar or n; None/0: none), e.g. the Coulomb friction the observer cannot
             follow through a stick-slip or a reversal. A row's h⁽ᵇ⁾ (b = r − v, where the
             torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
-            asks h⁽ʳ⁾ ≤ bound − ε_i, the augmented one computes Φ and (26) with h⁽ᵇ⁾ + ε_i.
+            asks h⁽ʳ⁾ ≤ γ − ε_i where (26) asks γ, the augmented one computes Φ with the
+            worst case h⁽ᵇ⁾ + ε_i (activation; the bounds of (26) are unchanged).
         sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (see `invqp.sensing`).
@@ -285,6 +286,26 @@ class Supervisor:
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
 
     # ------------------------------------------------------------------------------------
+    def departures(self) -> list[str]:
+        """Which of this supervisor's settings depart from the paper's method (one line each;
+        empty: the paper's (7), (23)-(26), (27) as printed, with the corrected set (II))."""
+        out = []
+        if self.lookahead:
+            out.append("lookahead: a row is also activated when Φ(t + Δt) ≥ 0 (sampled data)")
+        if self.augmented and self.implicit_nominal:
+            out.append("implicit_nominal: implicit-Euler step of (27) (stiff damping terms)")
+        if self.augmented and self.nominal_rate == "measured":
+            out.append("nominal_rate = measured: τ̇_no as a backward difference")
+        if self.weight == "inverse_inertia":
+            out.append("weight = inverse_inertia: the QP norm of (7) is weighted by M⁻¹")
+        if self.observer is not None:
+            out.append(f"observer: {type(self.observer).__name__} (τ̂_d in every q̈ prediction)")
+        if self.compensate_sensing and not self.sensing.ideal:
+            out.append(f"sensing compensated: {self.sensing}")
+        if self.disturbance_margin is not None:
+            out.append(f"disturbance_margin [Nm]: {self.disturbance_margin.tolist()}")
+        return out
+
     @property
     def augmented(self) -> bool:
         return self.degree > 0
@@ -467,10 +488,11 @@ class Supervisor:
             switch = phi[sl]
             if self.lookahead and r > 0 and (switch < 0.0).any():
                 switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
-            res = policy_rows(d, switch, z_no, g)
-            if eps is not None and not v:  # plain: the bound on h^(r) itself tightens
+            res = policy_rows(tm.derivatives, switch, z_no, g)
+            if eps is not None and not v:  # plain: the deceleration γ is asked with margin
                 bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
-                res = res._replace(z_c=np.where(res.active, np.minimum(z_no, bound_r - eps), z_no))
+                in_iv = res.active & (bound_r == g)
+                res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu

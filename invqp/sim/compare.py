@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from invqp.scene import Scene
+from invqp.scene import PLANT_DEFAULTS, Scene
 from invqp.sim.runner import Result, simulate
 
 # Section 4.2 of the paper (real KUKA LWR4+): augmented vs non-augmented.
@@ -68,6 +68,7 @@ def compare(
         "runs": {k: r.metrics for k, r in runs.items()},
         "reduction": reductions(runs["plain"].metrics, runs["augmented"].metrics),
         "paper": PAPER,
+        "departures": departures(scene, plant_overrides),
     }
     if out is not None:
         out = Path(out)
@@ -78,6 +79,45 @@ def compare(
 
         plot_comparison(runs, out)
     return report
+
+
+def departures(scene: Scene, plant_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What departs from the paper's method and set-up, per supervisor and for both."""
+    plant = {**scene.plant, **(plant_overrides or {})}
+    common = []
+    c = scene.controller
+    extras = {
+        "joint_damping": c.joint_damping,
+        "inertial_damping": c.inertial_damping,
+        "nullspace_stiffness": c.nullspace_stiffness,
+        "nullspace_damping": c.nullspace_damping,
+    }
+    for key, value in extras.items():
+        if value not in (None, 0, 0.0) and (not isinstance(value, list) or any(value)):
+            common.append(f"controller.{key} = {value} (beyond (28))")
+    s = scene.supervisor
+    if s.gamma != -1.0:
+        common.append(f"gamma = {s.gamma} (Table 1: -1.0)")
+    real = {k: v for k, v in plant.items() if v != PLANT_DEFAULTS.get(k) and k != "seed"}
+    if real:
+        common.append(f"plant: {real}")
+    out: dict[str, Any] = {"both": common}
+    for kind in ("plain", "augmented"):
+        sup = scene.build_supervisor(kind, plant=plant)
+        assert sup is not None
+        out[kind] = sup.departures()
+    if s.gains != [1.0]:
+        out["augmented"].append(f"gains = {s.gains} (Table 1: k0 = 1.0)")
+    return out
+
+
+def departures_text(report: dict[str, Any]) -> str:
+    """The departures of a compare report, one line each."""
+    dep = report.get("departures") or {}
+    lines = ["departures from the paper that are on:"]
+    for who in ("both", "plain", "augmented"):
+        lines += [f"  [{who}] {item}" for item in dep.get(who, [])]
+    return "\n".join(lines)
 
 
 def _fmt(x: Any, spec: str = ".3g") -> str:
