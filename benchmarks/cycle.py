@@ -1,9 +1,11 @@
 """Supervisor cycle time on the LWR4+ with 1, 10 and 100 sphere-distance constraints.
 
-Each configuration runs a closed loop (Pinocchio forward dynamics as the plant, 500 Hz,
+Each configuration runs a closed loop (`invqp.sim.pinocchio_plant.PinocchioPlant`, 500 Hz,
 obstacles sweeping past the arm so constraints switch on and off) and times only
 `Supervisor.step`. `--json` prints a JSON list of records
-{"robot", "supervisor", "constraints", "backend", "median_us", "p99_us", ...}.
+{"robot", "supervisor", "constraints", "backend", "observer", "median_us", "p99_us", ...};
+the observer records ("momentum", "extended_state") repeat the 1- and 10-constraint
+layouts with disturbance estimation on (the realistic scene's setting).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import invqp
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -39,6 +42,7 @@ SPHERES = [
 # (robot spheres, obstacles): 10 constraints both as 10 arm spheres x 1 obstacle and as the
 # end effector x 10 obstacles (one frame to differentiate instead of six)
 LAYOUTS = [(1, 1), (10, 1), (1, 10), (10, 10)]
+OBSERVERS = ("momentum", "extended_state")
 # the paper scene's controller terms that hold the arm's free degrees of freedom
 HOLD = {
     "inertial_damping": 2.0,
@@ -48,7 +52,7 @@ HOLD = {
 
 
 def build(
-    spheres: int, obstacles: int, degree: int, backend: str
+    spheres: int, obstacles: int, degree: int, backend: str, observer: str = "none"
 ) -> tuple[invqp.Supervisor, invqp.RobotModel]:
     """A supervisor with spheres × obstacles sphere-distance rows."""
     robot = invqp.RobotModel(URDF)
@@ -69,6 +73,11 @@ def build(
         for j in range(obstacles)
     ]
     ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD)  # type: ignore[arg-type]
+    estimator: invqp.DisturbanceEstimator | None = None
+    if observer == "momentum":
+        estimator = invqp.MomentumObserver(robot, 100.0)
+    elif observer == "extended_state":
+        estimator = invqp.ExtendedStateObserver(robot, 60.0, DT)
     sup = invqp.Supervisor(
         robot,
         ctrl,
@@ -78,30 +87,33 @@ def build(
         dt=DT,
         backend=backend,
         weight="inverse_inertia",
+        observer=estimator,
     )
     return sup, robot
 
 
-def run(spheres: int, obstacles: int, degree: int, backend: str, cycles: int, warmup: int) -> dict:
+def run(
+    spheres: int,
+    obstacles: int,
+    degree: int,
+    backend: str,
+    cycles: int,
+    warmup: int,
+    observer: str = "none",
+) -> dict:
     """Closed loop for warmup + cycles steps; statistics of the timed cycles."""
-    sup, robot = build(spheres, obstacles, degree, backend)
-    plant = invqp.RobotModel(URDF)
-    q, dq = Q0.copy(), np.zeros(robot.n)
+    sup, robot = build(spheres, obstacles, degree, backend, observer)
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=4)
     times = np.empty(cycles)
     active = 0
-    sub = 4
-    h = DT / sub
     t0 = 2.5  # start when the first obstacle is about to reach the arm
     for k in range(warmup + cycles):
-        t = t0 + k * DT
-        tau, rep = sup.step(t, q, dq)
+        _, q, dq = plant.measure()
+        tau, rep = sup.step(t0 + k * DT, q, dq)
         if k >= warmup:
             times[k - warmup] = rep.cycle_time_s
             active += rep.any_active
-        for j in range(sub):
-            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
-            dq = dq + h * ddq
-            q = q + h * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)
     us = times * 1e6
     return {
         "robot": "lwr4plus",
@@ -109,6 +121,7 @@ def run(spheres: int, obstacles: int, degree: int, backend: str, cycles: int, wa
         "constraints": spheres * obstacles,
         "layout": f"{spheres} spheres x {obstacles} obstacles",
         "backend": backend,
+        "observer": observer,
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
         "cycles": cycles,
@@ -126,12 +139,18 @@ def main(argv: list[str] | None = None) -> int:
     records = []
     for backend in args.backends.split(","):
         for degree in (0, 1):
-            for spheres, obstacles in LAYOUTS:
-                records.append(run(spheres, obstacles, degree, backend, args.cycles, args.warmup))
+            layouts = [(*lay, "none") for lay in LAYOUTS]
+            if backend == "daqp":
+                layouts += [(s, o, obs) for obs in OBSERVERS for s, o in ((1, 1), (10, 1))]
+            for spheres, obstacles, observer in layouts:
+                records.append(
+                    run(spheres, obstacles, degree, backend, args.cycles, args.warmup, observer)
+                )
                 if not args.json:
                     r = records[-1]
                     print(
-                        f"{r['supervisor']:>9} {r['backend']:>9} {r['layout']:>24}: "
+                        f"{r['supervisor']:>9} {r['backend']:>9} {r['layout']:>24} "
+                        f"{r['observer']:>14}: "
                         f"median {r['median_us']:7.1f} µs  p99 {r['p99_us']:7.1f} µs  "
                         f"active {r['active_fraction']:.0%}",
                         file=sys.stderr,

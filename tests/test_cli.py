@@ -290,3 +290,5 @@ def test_compare_writes_report_and_prints_table(scenes, tmp_path, capsys):
     header = next(ln for ln in out.splitlines() if ln.startswith("metric"))
     assert [c.strip() for c in header.split("|")][:3] == ["metric", "plain", "augmented"]
     assert "max violation" in out and "chattering" in out
+    assert "departures from the paper" in out and "lookahead" in out
+    assert "lookahead: a row is also activated" in "".join(report["departures"]["augmented"])
