@@ -11,6 +11,7 @@ from invqp.exceptions import BackendUnavailable, InvalidInput, UnknownName
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 BAD_INPUT = 2
+DIVERGED = 3  # the run finished but diverged (its results are written)
 
 
 def _cmd_backends(args: argparse.Namespace) -> int:
@@ -49,7 +50,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result.save(out)
     print(json.dumps(result.metrics, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
-    return 0
+    _warn(scene.name, result.supervisor, result.metrics)
+    return DIVERGED if result.metrics["diverged_at_s"] is not None else 0
+
+
+def _warn(scene: str, kind: str, metrics: dict[str, object]) -> None:
+    """One line on stderr per warning of a run."""
+    for line in metrics.get("warnings") or []:  # type: ignore[attr-defined]
+        print(f"warning: {scene} [{kind}]: {line}", file=sys.stderr)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -64,7 +72,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     print(table(report))
     print(departures_text(report))
     print(f"wrote {out}/compare.json and figures", file=sys.stderr)
-    return 0
+    for kind, metrics in report["runs"].items():
+        _warn(scene.name, kind, metrics)
+    diverged = any(m["diverged_at_s"] is not None for m in report["runs"].values())
+    return DIVERGED if diverged else 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -93,7 +104,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 0 on success, 2 on bad input, 1 otherwise."""
+    """Entry point: exit 0 on success, 2 on bad input, 3 when a run diverged, 1 otherwise."""
     args = parser().parse_args(argv)
     try:
         return int(args.func(args))

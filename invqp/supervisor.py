@@ -85,6 +85,8 @@ class StepReport:
         backend: who solved: "nominal", "fast_path" or a QP backend name.
         fell_back: the fast path was rejected and a QP solved.
         relaxed, relaxation: the active set was infeasible; largest slack used.
+        slack: (K,) each row's slack in the relaxed problem [unit of h⁽ʳ⁾] (zeros when
+            nothing was relaxed).
         cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
     """
 
@@ -107,6 +109,7 @@ class StepReport:
     fell_back: bool
     relaxed: bool
     relaxation: float
+    slack: Array
     cycle_time_s: float
     qp_time_s: float
     row_names: list[str] = field(repr=False, default_factory=list)
@@ -307,6 +310,11 @@ class Supervisor:
         return out
 
     @property
+    def has_input_rows(self) -> bool:
+        """Some rows bound the torque itself (relative degree 0 for the plain supervisor)."""
+        return any(c.relative_degree(0) == 0 for c in self.constraints)
+
+    @property
     def augmented(self) -> bool:
         return self.degree > 0
 
@@ -325,21 +333,32 @@ class Supervisor:
                 self._chain[0] = tau
 
     def values(
-        self, t: float, q: Array, dq: Array, obstacles: Mapping[str, ObstacleState] | None = None
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        obstacles: Mapping[str, ObstacleState] | None = None,
+        tau: Array | None = None,
     ) -> Array:
-        """h of every row at (t, q, q̇) without supervising (NaN for input rows, r = 0):
-        e.g. the true constraint values of a simulation whose supervisor sees noisy data."""
+        """h of every row at (t, q, q̇) without supervising, in each row's unit: e.g. the
+        true constraint values of a simulation whose supervisor sees noisy data. Rows on
+        the torque itself (torque limits) need the applied torque `tau` [Nm] (else NaN)."""
         q = self.robot.check_configuration(q, "q")
         dq = self.robot.check_configuration(dq, "dq")
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
         dyn = self.robot.dynamics(q, dq)
         terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
-        return np.concatenate(
-            [
-                tm.derivatives[:, 0] if tm.derivatives.shape[1] else np.full(len(tm.drifts), np.nan)
-                for tm in terms
-            ]
-        )
+        if tau is not None:
+            tau = self.robot.check_configuration(tau, "tau")
+        out = []
+        for tm in terms:
+            if tm.derivatives.shape[1]:
+                out.append(tm.derivatives[:, 0])
+            elif tau is not None:
+                out.append(tm.rows @ tau + tm.drifts)
+            else:
+                out.append(np.full(len(tm.drifts), np.nan))
+        return np.concatenate(out) if out else np.zeros(0)
 
     def _measured_rate(self, t: float, tau_no: Array, model_rate: Array) -> Array:
         """τ̇_no as the backward difference of the nominal torque of the measured states
@@ -502,6 +521,9 @@ class Supervisor:
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
         u = sol.u
+        slack = np.zeros(K)
+        if sol.relaxed and sol.slack is not None:
+            slack[active] = sol.slack
         corrected = active & (z_nom > z_pol + 1e-12)
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
@@ -536,6 +558,7 @@ class Supervisor:
             fell_back=sol.fell_back,
             relaxed=sol.relaxed,
             relaxation=sol.relaxation,
+            slack=slack,
             cycle_time_s=time.perf_counter() - start,
             qp_time_s=sol.solve_time_s,
             row_names=self.row_names,

@@ -130,11 +130,15 @@ def simulate(
         "relaxed": np.zeros(N, bool),
         "disturbance": np.empty((N, n)),
         "disturbance_rate": np.empty((N, n)),
+        "slack": np.zeros((N, K)),
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
     # the supervisor sees measurements; the metrics judge the true state
     noisy = bool(options.position_noise or options.velocity_from_positions or options.delay_cycles)
+    # rows on the torque itself (plain: r = 0) are judged at the torque applied
+    true_values = noisy or (monitor.degree == 0 and monitor.has_input_rows)
+    start_phi: NDArray[np.float64] | None = None
     bar = _progress(N, f"{scene.name} [{kind}]")
     diverged_at: float | None = None
     for k in range(N):
@@ -163,7 +167,10 @@ def simulate(
         log["t"][k], log["q"][k], log["dq"][k] = t, q, dq
         log["tau_c"][k], log["tau_no"][k] = tau, rep.tau_no
         log["h"][k], log["phi"][k] = rep.h, rep.phi
-        log["h_true"][k] = monitor.values(t, q, dq) if noisy else rep.h
+        log["h_true"][k] = monitor.values(t, q, dq, tau=tau) if true_values else rep.h
+        log["slack"][k] = rep.slack
+        if k == 0:
+            start_phi = rep.phi.copy()
         log["cycle_time_s"][k] = rep.cycle_time_s
         log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
         log["disturbance"][k], log["disturbance_rate"][k] = rep.disturbance, rep.disturbance_rate
@@ -188,7 +195,16 @@ def simulate(
         log["fallback"],
         log["relaxed"],
     )
-    metrics = {"scene": scene.name, "supervisor": kind, **metrics, "diverged_at_s": diverged_at}
+    violations = constraint_violations(monitor, log["h_true"])
+    warnings = run_warnings(monitor, log, start_phi, diverged_at, kind)
+    metrics = {
+        "scene": scene.name,
+        "supervisor": kind,
+        **metrics,
+        "diverged_at_s": diverged_at,
+        "violations": violations,
+        "warnings": warnings,
+    }
     return Result(scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist())
 
 
@@ -200,6 +216,57 @@ def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
     return bool(
         np.isfinite(q).all() and np.isfinite(dq).all() and np.abs(dq).max() < DIVERGED_SPEED
     )
+
+
+def constraint_violations(sup: Supervisor, h: NDArray[np.float64]) -> dict[str, float]:
+    """{constraint name: its largest violation over the run, in its unit (0.0 if kept)},
+    from h (N, K) at the true state."""
+    out: dict[str, float] = {}
+    start = 0
+    for c in sup.constraints:
+        block = h[:, start : start + c.size]
+        start += c.size
+        worst = float(np.nanmax(block)) if block.size and np.isfinite(block).any() else 0.0
+        out[c.name] = max(0.0, worst)
+    return out
+
+
+def run_warnings(
+    sup: Supervisor,
+    log: dict[str, NDArray[Any]],
+    start_phi: NDArray[np.float64] | None,
+    diverged_at: float | None,
+    kind: str,
+) -> list[str]:
+    """One line each: a start outside the safe set, relaxed cycles, divergence, and every
+    constraint broken at the true state."""
+    out = []
+    names = sup.row_names
+    if kind != "none" and start_phi is not None and (start_phi > 0).any():
+        rows = np.nonzero(start_phi > 0)[0]
+        worst = int(rows[np.argmax(start_phi[rows])])
+        out.append(
+            f"start outside the safe set: {len(rows)} row(s) with Φ(0) > 0, worst "
+            f"{names[worst]} Φ(0) = {start_phi[worst]:.3g}"
+        )
+    relaxed = np.asarray(log["relaxed"], bool)
+    if relaxed.any():
+        slack = log["slack"]
+        k, j = np.unravel_index(int(np.argmax(slack)), slack.shape)
+        relaxed_rows = sorted({names[i] for i in np.nonzero(slack.max(axis=0) > 0)[0]})
+        out.append(
+            f"relaxed {int(relaxed.sum())} cycle(s): largest slack {slack[k, j]:.3g} on "
+            f"{names[j]} at t = {log['t'][k]:.3f} s; relaxed rows: {', '.join(relaxed_rows)}"
+        )
+    if diverged_at is not None:
+        out.append(
+            f"diverged at t = {diverged_at:.3f} s (a non-finite state or a joint faster than "
+            f"{DIVERGED_SPEED:g} rad/s): the results cover the run until then"
+        )
+    for name, value in constraint_violations(sup, log["h_true"]).items():
+        if value > 0 and kind != "none":
+            out.append(f"constraint {name} broken by {value:.3g} (its unit) at the true state")
+    return out
 
 
 def _distance_columns(sup: Supervisor) -> NDArray[np.int_]:
