@@ -33,6 +33,7 @@ from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 Array = NDArray[np.float64]
 
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
+RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
 
 
 def _stencil(order: int, step: float) -> tuple[list[float], Array]:
@@ -85,6 +86,7 @@ class StepReport:
         backend: who solved: "nominal", "fast_path" or a QP backend name.
         fell_back: the fast path was rejected and a QP solved.
         relaxed, relaxation: the active set was infeasible; largest slack used.
+        recovering: (K,) rows inside (h > 0) driven back out by the recovery law.
         slack: (K,) each row's slack in the relaxed problem [unit of h⁽ʳ⁾] (zeros when
             nothing was relaxed).
         cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
@@ -110,6 +112,7 @@ class StepReport:
     relaxed: bool
     relaxation: float
     slack: Array
+    recovering: NDArray[np.bool_]
     cycle_time_s: float
     qp_time_s: float
     row_names: list[str] = field(repr=False, default_factory=list)
@@ -152,6 +155,10 @@ class Supervisor:
             torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
             asks h⁽ʳ⁾ ≤ γ − ε_i where (26) asks γ, the augmented one computes Φ with the
             worst case h⁽ᵇ⁾ + ε_i (activation; the bounds of (26) are unchanged).
+        recovery_rate: λ [1/s] of the return from inside (h > 0), beyond (26) which only
+            stops h from growing: such a row also gets h⁽ʳ⁾ ≤ −Σ_k C(r,k) λ^(r−k) h̃⁽ᵏ⁾,
+            the critically damped return (s + λ)^r h̃ = 0 of h̃ = h + RECOVERY_DEPTH, so h
+            crosses back below 0 (from 5 cm inside, within 2 s at λ = 3 1/s). 0: off.
         sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (see `invqp.sensing`).
@@ -195,6 +202,7 @@ class Supervisor:
         observer: DisturbanceEstimator | None = None,
         disturbance_rate: bool = True,
         disturbance_margin: float | Sequence[float] | None = None,
+        recovery_rate: float = 3.0,
         sensing: Sensing | None = None,
         compensate_sensing: bool = True,
     ) -> None:
@@ -242,6 +250,14 @@ class Supervisor:
         self._compensator = SensingCompensator(
             robot, sensing if self.compensate_sensing else Sensing(), self.dt
         )
+        if not (np.isfinite(recovery_rate) and recovery_rate >= 0):
+            raise InvalidInput("recovery_rate", recovery_rate, "a rate >= 0 [1/s] (0: off)")
+        self.recovery_rate = float(recovery_rate)
+        lam = self.recovery_rate
+        # (s + λ)^r = Σ_k C(r, k) λ^(r−k) s^k: coefficients of h, …, h^(r−1) per degree r
+        self._recovery = {
+            r: np.array([math.comb(r, j) * lam ** (r - j) for j in range(r)]) for r in range(1, 8)
+        }
         self._last_dyn: Dynamics | None = None
         self._tau_d: Array | None = None  # this cycle's τ̂_d and dτ̂_d/dt (None: none)
         self._tau_d_rate: Array | None = None
@@ -287,6 +303,8 @@ class Supervisor:
         self.qp = CorrectiveQP(robot.n, backend=backend)
         self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
+        #: why the last (re)start of the chain could not be made safe (empty: it was)
+        self.start_warnings: list[str] = []
 
     # ------------------------------------------------------------------------------------
     def departures(self) -> list[str]:
@@ -305,6 +323,8 @@ class Supervisor:
             out.append(f"observer: {type(self.observer).__name__} (τ̂_d in every q̈ prediction)")
         if self.compensate_sensing and not self.sensing.ideal:
             out.append(f"sensing compensated: {self.sensing}")
+        if self.recovery_rate:
+            out.append(f"recovery_rate = {self.recovery_rate} 1/s: rows inside are driven out")
         if self.disturbance_margin is not None:
             out.append(f"disturbance_margin [Nm]: {self.disturbance_margin.tolist()}")
         return out
@@ -319,7 +339,9 @@ class Supervisor:
         return self.degree > 0
 
     def reset(self, tau_c: Array | None = None) -> None:
-        """Forget the augmentation state; the next step starts from τ_c = τ_no (or tau_c)."""
+        """Forget the augmentation state; the next step starts the chain inside the
+        augmented safe set (τ_c nearest τ_no with Φ(0) ≤ 0 for every row where a torque
+        can do it, see `start_warnings`), or from `tau_c` [Nm] as given."""
         self._chain = None
         self._prev_nominal = None
         self._compensator.reset()
@@ -383,6 +405,54 @@ class Supervisor:
         if self._last_dyn is None:
             raise InvalidInput("record_applied", None, "a call after step()")
         self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+
+    def _safe_start(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        states: Mapping[str, ObstacleState],
+        tau_d: Array | None,
+    ) -> Array:
+        """τ_c(0) for a new chain: the torque nearest τ_no (in the QP's norm) with every
+        row's Φ(0) ≤ 0 where a torque can achieve it.
+
+        At degree 0 each row's h⁽ᵇ⁾ (b = r − v, where the torque enters) is affine in τ_c,
+        h⁽ᵇ⁾ = aᵀτ_c + c, and Φ of the augmented row, with h⁽ᵇ⁾ as its last derivative, is
+        non-decreasing in it: bisection gives the largest admissible h⁽ᵇ⁾, and one QP on τ_c
+        meets all rows. Rows that no h⁽ᵇ⁾ can bring to Φ ≤ 0 (a start inside the set) are
+        left out and named in `start_warnings`."""
+        tau_no = self.controller.torques(t, q, dq, None, 0)[0]
+        self.start_warnings = []
+        if not self.rows:
+            return tau_no
+        dyn = self.robot.dynamics(q, dq, disturbance=tau_d)
+        terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
+        rows, bounds, prio, bad = [], [], [], []
+        for i, (tm, c) in enumerate(zip(terms, self.constraints, strict=True)):
+            d, g = tm.derivatives, self._gamma_rows[self._slices[i] : self._slices[i + 1]]
+            x = tm.rows @ tau_no + tm.drifts
+            top = _largest_admissible(d, x, g)
+            ok = np.isfinite(top)
+            for j in np.nonzero(~ok)[0]:
+                bad.append(c.row_names[j])
+            rows.append(tm.rows[ok])
+            bounds.append(top[ok] - tm.drifts[ok])
+            prio.append(np.full(int(ok.sum()), c.priority, dtype=int))
+        G = np.vstack(rows)
+        if self.weight == "inverse_inertia":
+            self.qp.set_inertia_weight(dyn.Minv, dyn.M)
+        sol = self.qp.solve(tau_no, G, np.concatenate(bounds), np.concatenate(prio))
+        if bad:
+            self.start_warnings.append(
+                f"start outside the augmented safe set: no torque gives Φ(0) ≤ 0 for "
+                f"{', '.join(bad)}"
+            )
+        if sol.relaxed:
+            self.start_warnings.append(
+                f"safe start relaxed (largest slack {sol.relaxation:.3g}): Φ(0) > 0 remains"
+            )
+        return np.asarray(sol.u, dtype=float)
 
     def _acceleration(self, dyn: Dynamics, coefficients: Array) -> Array:
         """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
@@ -453,7 +523,7 @@ class Supervisor:
         else:
             if self._chain is None:
                 self._chain = np.zeros((v, robot.n))
-                self._chain[0] = self.controller.torques(t, q, dq, None, 0)[0]
+                self._chain[0] = self._safe_start(t, q, dq, states, tau_d)
             chain = self._chain
             dyn = robot.dynamics(
                 q, dq, chain[0], True, disturbance=tau_d, disturbance_rate=self._tau_d_rate
@@ -484,6 +554,7 @@ class Supervisor:
         active = np.empty(K, bool)
         z_c = np.empty(K)
         z_pol = np.empty(K)  # z_c of (26)
+        recovering = np.zeros(K, bool)
         margin = self.disturbance_margin
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
@@ -512,6 +583,14 @@ class Supervisor:
                 bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
                 in_iv = res.active & (bound_r == g)
                 res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
+            if self.recovery_rate and r > 0:
+                inside = tm.derivatives[:, 0] > 0.0
+                if inside.any():  # (s + λ)^r h̃ = 0 with h̃ = h + RECOVERY_DEPTH
+                    shifted = tm.derivatives.copy()
+                    shifted[:, 0] += RECOVERY_DEPTH
+                    ret = -(shifted @ self._recovery[r])
+                    res = res._replace(z_c=np.where(inside, np.minimum(res.z_c, ret), res.z_c))
+                    recovering[sl] = inside
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
@@ -559,6 +638,7 @@ class Supervisor:
             relaxed=sol.relaxed,
             relaxation=sol.relaxation,
             slack=slack,
+            recovering=recovering,
             cycle_time_s=time.perf_counter() - start,
             qp_time_s=sol.solve_time_s,
             row_names=self.row_names,
@@ -675,6 +755,34 @@ class Supervisor:
             if not all(np.isfinite(np.asarray(x)).all() for x in s):
                 raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
         return states
+
+
+def _largest_admissible(d: Array, x: Array, g: Array) -> Array:
+    """Per row, the largest value X of the derivative appended to d with Φ([d, X]) ≤ 0,
+    found by bisection (Φ is non-decreasing in its last derivative); +inf when any X is,
+    NaN when none is (Φ > 0 however negative X)."""
+    k = len(x)
+    if d.shape[1] == 0:  # the row is the torque itself: Φ = X
+        return np.zeros(k)
+    scale = 1.0 + np.abs(x)
+    lo, hi = x - 1e6 * scale, x + 1e6 * scale
+
+    def phi(value: Array) -> Array:
+        return phi_rows(np.column_stack((d, value)), g)
+
+    out = np.full(k, np.nan)
+    feasible = phi(lo) <= 0.0
+    always = phi(hi) <= 0.0
+    out[always] = np.inf
+    todo = feasible & ~always
+    a, b = lo.copy(), hi.copy()
+    for _ in range(80):
+        mid = 0.5 * (a + b)
+        good = phi(mid) <= 0.0
+        a = np.where(good, mid, a)
+        b = np.where(good, b, mid)
+    out[todo] = a[todo]
+    return out
 
 
 def PlainInvarianceControl(

@@ -165,3 +165,70 @@ def test_chain_takes_the_exact_taylor_step_the_plant_applies(degree: int) -> Non
     ]
     np.testing.assert_allclose(np.mean(sub, axis=0), ramp_mean(c, DT), rtol=1e-12)
     assert math.isfinite(float(np.abs(c).max()))
+
+
+def downward_speed_run(degree: int, safe_start: bool) -> float:
+    """A target 0.2 m below the start and a 0.05 m/s downward speed limit from t = 0:
+    the largest downward speed [m/s] over 1 s (true state)."""
+    robot = invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    ctrl = invqp.CartesianImpedance(
+        "lwr_link_7",
+        300.0,
+        100.0,
+        target=p0 - [0.0, 0.0, 0.2],
+        **HOLD,  # type: ignore[arg-type]
+    )
+    limit = invqp.CartesianSpeedLimit("lwr_link_7", 0.05, directions=[[0.0, 0.0, -1.0]])
+    sup = invqp.Supervisor(robot, ctrl, [limit], degree=degree, dt=DT, weight="inverse_inertia")
+    plant = PinocchioPlant(robot, Q0, substeps=4)
+    if not safe_start and degree:
+        sup.reset(ctrl.torques(0.0, Q0, np.zeros(7), None, 0)[0])  # the paper's τ_c(0) = τ_no
+    fastest = 0.0
+    for _ in range(int(1.0 / DT)):
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
+        J = robot.frame_jacobian(q, "lwr_link_7")[:3]
+        fastest = max(fastest, float(-(J @ dq)[2]))
+        plant.apply(tau, coefficients=rep.torque_coefficients)
+    return fastest
+
+
+def test_safe_start_keeps_a_speed_limit_from_the_first_cycle() -> None:
+    """Augmented: τ_c(0) = τ_no starts outside the augmented safe set and the downward speed
+    overshoots its limit; the safe start keeps it, as the plain supervisor does."""
+    limit = 0.05
+    assert downward_speed_run(1, safe_start=False) > limit + 0.05
+    assert downward_speed_run(1, safe_start=True) <= limit + 1e-3
+    assert downward_speed_run(0, safe_start=True) <= limit + 1e-3
+
+
+def test_recovery_from_inside_within_two_seconds() -> None:
+    """Starting 5 cm inside a static ball, both supervisors bring h ≤ 0 within 2 s and
+    report the rows they are recovering."""
+    robot = invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static(p0 - [0.0, 0.0, 0.25]))
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    for degree in (0, 1):
+        sup = invqp.Supervisor(
+            robot,
+            invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
+            [invqp.DistanceConstraint([ee])],
+            [ball],
+            degree=degree,
+            dt=DT,
+            weight="inverse_inertia",
+        )
+        plant = PinocchioPlant(robot, Q0, substeps=4)
+        first_out, recovering = None, False
+        for k in range(int(2.0 / DT)):
+            t, q, dq = plant.measure()
+            tau, rep = sup.step(t, q, dq)
+            recovering |= bool(rep.recovering.any())
+            if first_out is None and sup.values(t, q, dq)[0] <= 0.0:
+                first_out = t
+            plant.apply(tau, coefficients=rep.torque_coefficients)
+        assert recovering and first_out is not None and first_out < 2.0
+        if degree:
+            assert any("start outside" in w for w in sup.start_warnings)

@@ -131,6 +131,7 @@ def simulate(
         "disturbance": np.empty((N, n)),
         "disturbance_rate": np.empty((N, n)),
         "slack": np.zeros((N, K)),
+        "recovering": np.zeros((N, K), bool),
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
@@ -169,6 +170,7 @@ def simulate(
         log["h"][k], log["phi"][k] = rep.h, rep.phi
         log["h_true"][k] = monitor.values(t, q, dq, tau=tau) if true_values else rep.h
         log["slack"][k] = rep.slack
+        log["recovering"][k] = rep.recovering
         if k == 0:
             start_phi = rep.phi.copy()
         log["cycle_time_s"][k] = rep.cycle_time_s
@@ -248,6 +250,15 @@ def run_warnings(
         out.append(
             f"start outside the safe set: {len(rows)} row(s) with Φ(0) > 0, worst "
             f"{names[worst]} Φ(0) = {start_phi[worst]:.3g}"
+        )
+    if kind == "augmented":
+        out += sup.start_warnings
+    recovering = np.asarray(log["recovering"], bool)
+    if kind != "none" and recovering.any():
+        inside = [names[i] for i in np.nonzero(recovering.any(axis=0))[0]]
+        out.append(
+            f"recovering from inside the set for {int(recovering.any(axis=1).sum())} cycle(s): "
+            f"{', '.join(inside)}"
         )
     relaxed = np.asarray(log["relaxed"], bool)
     if relaxed.any():
