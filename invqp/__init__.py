@@ -17,6 +17,7 @@ from invqp.constraints import (
     JointPositionLimits,
     JointVelocityLimits,
     TorqueLimits,
+    TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.exceptions import BackendUnavailable, InvalidInput, InvqpError, UnknownName
@@ -117,6 +118,7 @@ __all__ = [
     "Static",
     "Supervisor",
     "TorqueLimits",
+    "TorqueRateLimit",
     "UnknownName",
     "Waypoints",
     "__version__",

@@ -71,6 +71,7 @@ from invqp.constraints import (
     JointPositionLimits,
     JointVelocityLimits,
     TorqueLimits,
+    TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.exceptions import InvalidInput, InvqpError, UnknownName
@@ -116,6 +117,7 @@ CONSTRAINT_TYPES = (
     "cartesian_speed",
     "approach_speed",
     "torque",
+    "torque_rate",
 )
 
 _TOP_KEYS = (
@@ -182,6 +184,7 @@ _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "joint_position": ("joints", "lower", "upper"),
     "joint_velocity": ("joints", "max_velocity"),
     "torque": ("joints", "max_torque"),
+    "torque_rate": ("joints", "max_rate"),
     "cartesian_speed": ("frame", "max_speed", "offset", "directions"),
 }
 _CONSTRAINT_COMMON = ("type", "name", "gamma", "priority")
@@ -715,6 +718,8 @@ def _make_constraint(spec: ConstraintSpec, bodies: dict[str, RobotBody]) -> Cons
         return JointVelocityLimits(o["joints"], o["max_velocity"], **common)
     if t == "torque":
         return TorqueLimits(o["joints"], o["max_torque"], **common)
+    if t == "torque_rate":
+        return TorqueRateLimit(o["max_rate"], o["joints"], **common)
     return CartesianSpeedLimit(o["frame"], o["max_speed"], o["offset"], o["directions"], **common)
 
 
@@ -1101,7 +1106,7 @@ def _read_constraints(
                 o["max_speed"] = r.number(
                     r.get(t, prefix, "max_speed"), f"{prefix}.max_speed", gt=0
                 )
-        elif kind in ("joint_position", "joint_velocity", "torque"):
+        elif kind in ("joint_position", "joint_velocity", "torque", "torque_rate"):
             joints = _opt_names(r, t, prefix, "joints", model.joint_names, "joint")
             o["joints"] = joints
             idx = [model.joint_names.index(j) for j in (joints or model.joint_names)]
@@ -1123,6 +1128,10 @@ def _read_constraints(
                             f"must give lower < upper for {model.joint_names[idx[k]]}, "
                             f"got lower = {lo:g}, upper = {hi:g}",
                         )
+            elif kind == "torque_rate":
+                o["max_rate"] = r.scalar_or_list(
+                    r.get(t, prefix, "max_rate"), f"{prefix}.max_rate", count, gt=0, what=what
+                )
             else:
                 key = "max_velocity" if kind == "joint_velocity" else "max_torque"
                 o[key] = None

@@ -303,6 +303,7 @@ class Supervisor:
         self.qp = CorrectiveQP(robot.n, backend=backend)
         self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
+        self._previous_torque: Array | None = None  # plain: the last cycle's torque
         #: why the last (re)start of the chain could not be made safe (empty: it was)
         self.start_warnings: list[str] = []
 
@@ -346,6 +347,7 @@ class Supervisor:
         self._prev_nominal = None
         self._compensator.reset()
         self._last_dyn = None
+        self._previous_torque = None
         if self.observer is not None:
             self.observer.reset()
         if tau_c is not None:
@@ -405,6 +407,8 @@ class Supervisor:
         if self._last_dyn is None:
             raise InvalidInput("record_applied", None, "a call after step()")
         self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+        if self.degree == 0:
+            self._previous_torque = c[0].copy()
 
     def _safe_start(
         self,
@@ -555,6 +559,7 @@ class Supervisor:
         z_c = np.empty(K)
         z_pol = np.empty(K)  # z_c of (26)
         recovering = np.zeros(K, bool)
+        in_qp = np.zeros(K, bool)  # rows given to the QP: the active ones and input bounds
         margin = self.disturbance_margin
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
@@ -594,15 +599,19 @@ class Supervisor:
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
-        G = A[active]
-        bound = z_c[active]
+            if r == 0:  # a bound on the input itself holds whatever the other rows do
+                z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
+                in_qp[sl] = True
+        in_qp |= active
+        G = A[in_qp]
+        bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
+        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp])
         u = sol.u
         slack = np.zeros(K)
         if sol.relaxed and sol.slack is not None:
-            slack[active] = sol.slack
+            slack[in_qp] = sol.slack
         corrected = active & (z_nom > z_pol + 1e-12)
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
@@ -615,6 +624,7 @@ class Supervisor:
             coefficients = np.vstack((chain, u))
             self._chain = np.array([self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)])
         self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
+        self._previous_torque = coefficients[0] if v == 0 else None
         self._last_dyn = dyn
         zeros = np.zeros(n)
         report = StepReport(
@@ -659,7 +669,16 @@ class Supervisor:
         jet = joint_jet(q, dq, dyn, degree)
         frames = frame_jets(self.robot, self.frame_ids, jet, degree)
         ctx = CycleContext(
-            t, degree, self.robot, jet, chain[:degree], states, frames, self.frame_rows
+            t,
+            degree,
+            self.robot,
+            jet,
+            chain[:degree],
+            states,
+            frames,
+            self.frame_rows,
+            self.dt,
+            self._previous_torque,
         )
         return [c.terms(ctx) for c in self.constraints]
 

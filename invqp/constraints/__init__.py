@@ -7,6 +7,7 @@ from invqp.constraints.distance import DistanceConstraint
 from invqp.constraints.joint_position import JointPositionLimits
 from invqp.constraints.joint_velocity import JointVelocityLimits
 from invqp.constraints.torque import TorqueLimits
+from invqp.constraints.torque_rate import TorqueRateLimit
 
 __all__ = [
     "ApproachSpeedConstraint",
@@ -18,4 +19,5 @@ __all__ = [
     "JointPositionLimits",
     "JointVelocityLimits",
     "TorqueLimits",
+    "TorqueRateLimit",
 ]

@@ -30,7 +30,7 @@ class ApproachSpeedConstraint(PairConstraint):
         obstacles: Sequence[str] | None = None,
         name: str = "approach_speed",
         gamma: float | None = None,
-        priority: int = 0,
+        priority: int = 2,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority)
         self.max_speed = positive(max_speed, f"{name}.max_speed")

@@ -37,7 +37,7 @@ class CartesianSpeedLimit(Constraint):
         directions: Sequence[Sequence[float]] | None = None,
         name: str = "cartesian_speed",
         gamma: float | None = None,
-        priority: int = 0,
+        priority: int = 1,
     ) -> None:
         super().__init__(name, gamma, priority)
         self.frame = frame

@@ -51,6 +51,9 @@ class CycleContext:
         obstacles: obstacle name → state at t.
         frames: jets of every frame a constraint asked for.
         frame_rows: Pinocchio frame id → row in `frames`.
+        dt: control period [s].
+        previous_torque: the torque applied over the last cycle [Nm] (plain; None at the
+            first cycle and after a reset).
     """
 
     t: float
@@ -61,6 +64,8 @@ class CycleContext:
     obstacles: Mapping[str, ObstacleState]
     frames: FrameJets
     frame_rows: Mapping[int, int]
+    dt: float = 0.0
+    previous_torque: Array | None = None
 
 
 class Constraint(ABC):
@@ -73,7 +78,9 @@ class Constraint(ABC):
         name: name of the group (row names are derived from it).
         gamma: γ < 0 of every row [unit/sʳ]; None → the supervisor's default.
         priority: 0..5; rows with a higher priority are relaxed less when the set is
-            infeasible (each level weighs 1000× the one below).
+            infeasible (each level weighs 1000× the one below). Defaults by kind: torque and
+            torque-rate limits 5, distances (collision) 4, joint position limits 3, approach
+            speed 2, joint and Cartesian speed limits 1.
     """
 
     base_degree: int = 2

@@ -31,7 +31,7 @@ class DistanceConstraint(PairConstraint):
         margin: float = 0.0,
         name: str = "distance",
         gamma: float | None = None,
-        priority: int = 1,
+        priority: int = 4,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority)
         if not np.isfinite(margin) or margin < 0:

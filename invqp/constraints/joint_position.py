@@ -28,7 +28,7 @@ class JointPositionLimits(JointBounds):
         upper: Sequence[float] | None = None,
         name: str = "joint_position",
         gamma: float | None = None,
-        priority: int = 2,
+        priority: int = 3,
     ) -> None:
         super().__init__(joints, name, gamma, priority)
         self._lower = lower

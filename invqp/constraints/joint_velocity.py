@@ -30,7 +30,7 @@ class JointVelocityLimits(JointBounds):
         max_velocity: float | Sequence[float] | None = None,
         name: str = "joint_velocity",
         gamma: float | None = None,
-        priority: int = 0,
+        priority: int = 1,
     ) -> None:
         super().__init__(joints, name, gamma, priority)
         self._max = max_velocity

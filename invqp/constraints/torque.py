@@ -35,7 +35,7 @@ class TorqueLimits(JointBounds):
         max_torque: float | Sequence[float] | None = None,
         name: str = "torque",
         gamma: float | None = None,
-        priority: int = 3,
+        priority: int = 5,
     ) -> None:
         super().__init__(joints, name, gamma, priority)
         self._max = max_torque
