@@ -46,7 +46,7 @@ def supervisor(robot: invqp.RobotModel, degree: int, **kw: object) -> invqp.Supe
 def run(sup: invqp.Supervisor, plant: PinocchioPlant, duration: float) -> dict[str, float]:
     """Closed loop; the largest true h [m] and the worst predicted-state error."""
     worst, state_err = -np.inf, 0.0
-    for k in range(int(round(duration / DT))):
+    for _ in range(int(round(duration / DT))):
         t, q_m, dq_m = plant.measure()
         _, q, dq = plant.true_state()
         tau, rep = sup.step(t, q_m, dq_m)
@@ -222,7 +222,7 @@ def test_recovery_from_inside_within_two_seconds() -> None:
         )
         plant = PinocchioPlant(robot, Q0, substeps=4)
         first_out, recovering = None, False
-        for k in range(int(2.0 / DT)):
+        for _ in range(int(2.0 / DT)):
             t, q, dq = plant.measure()
             tau, rep = sup.step(t, q, dq)
             recovering |= bool(rep.recovering.any())
