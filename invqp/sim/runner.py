@@ -211,6 +211,7 @@ def simulate(
 
 
 DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
+WARN_TOLERANCE = 1e-6  # [unit of h] violations and recoveries below this are not warned of
 
 
 def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
@@ -253,7 +254,8 @@ def run_warnings(
         )
     if kind == "augmented":
         out += sup.start_warnings
-    recovering = np.asarray(log["recovering"], bool)
+    # recovery worth a warning: deeper than WARN_TOLERANCE inside
+    recovering = np.asarray(log["recovering"], bool) & (log["h_true"] > WARN_TOLERANCE)
     if kind != "none" and recovering.any():
         inside = [names[i] for i in np.nonzero(recovering.any(axis=0))[0]]
         out.append(
@@ -275,7 +277,7 @@ def run_warnings(
             f"{DIVERGED_SPEED:g} rad/s): the results cover the run until then"
         )
     for name, value in constraint_violations(sup, log["h_true"]).items():
-        if value > 0 and kind != "none":
+        if value > WARN_TOLERANCE and kind != "none":
             out.append(f"constraint {name} broken by {value:.3g} (its unit) at the true state")
     return out
 
