@@ -4,12 +4,13 @@ Runs scenes/paper_lwr4.toml with each plant switch alone, the realistic combinat
 scenes/paper_lwr4_real.toml, and harsher plants, for both supervisors under three
 supervisor settings:
 
-* ``paper``: Table 1's supervisor as in paper_lwr4.toml (no estimation);
+* ``paper``: Table 1's supervisor as in paper_lwr4.toml (no estimation, the measured
+  state taken as the current one);
 * ``observer``: the same plus disturbance estimation and sensing compensation — a
   `MomentumObserver` (K_O = 100 1/s) when q̇ is measured, an `ExtendedStateObserver`
   (ω = 60 rad/s) when q̇ comes from positions;
-* ``real``: the supervisor of paper_lwr4_real.toml (observer as above, γ = −10, a
-  0.3 Nm disturbance margin on joints 1–4).
+* ``real``: the supervisor of paper_lwr4_real.toml (observer as above, γ = −10,
+  k₀ = 10 1/s, a 0.3 Nm disturbance margin on joints 1–4).
 
 Writes docs/realistic_results.json (every run's metrics) and docs/realistic_table.md.
 Usage: .venv/bin/python docs/realistic_study.py [--jobs 2]
@@ -69,7 +70,7 @@ KEYS = (
 def supervisor_settings(setting: str, plant: dict[str, Any]) -> dict[str, Any]:
     """[supervisor] overrides of a setting on a plant."""
     if setting == "paper":
-        return {}
+        return {"compensate_sensing": False}
     positions = bool(plant.get("velocity_from_positions"))
     out: dict[str, Any] = {
         "observer": "extended_state" if positions else "momentum",
@@ -77,7 +78,11 @@ def supervisor_settings(setting: str, plant: dict[str, Any]) -> dict[str, Any]:
         "compensate_sensing": True,
     }
     if setting == "real":
-        out |= {"gamma": -10.0, "disturbance_margin": [0.3, 0.3, 0.3, 0.3, 0.0, 0.0, 0.0]}
+        out |= {
+            "gamma": -10.0,
+            "gains": [10.0],
+            "disturbance_margin": [0.3, 0.3, 0.3, 0.3, 0.0, 0.0, 0.0],
+        }
     return out
 
 
@@ -126,10 +131,15 @@ def table(rows: list[dict[str, Any]]) -> str:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--settings", default=",".join(SETTINGS), help="rerun only these")
     args = p.parse_args()
-    jobs = [(sw, s, k) for sw in SWITCHES for s in SETTINGS for k in ("plain", "augmented")]
+    wanted = args.settings.split(",")
+    jobs = [(sw, s, k) for sw in SWITCHES for s in wanted for k in ("plain", "augmented")]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(one, jobs))
+    old = DOCS / "realistic_results.json"
+    if set(wanted) != set(SETTINGS) and old.exists():  # keep the other settings' runs
+        rows += [r for r in json.loads(old.read_text()) if r["setting"] not in wanted]
     (DOCS / "realistic_results.json").write_text(json.dumps(rows, indent=1) + "\n")
     text = (
         "Largest violation at the true state [mm] (bold: above 1 mm), "

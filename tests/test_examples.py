@@ -83,6 +83,16 @@ def test_several_obstacles_plain_and_augmented():
     assert aug_step < plain_step / 10
 
 
+def test_wrong_model_observer_keeps_the_task_and_the_ball_out():
+    """On a plant 10 % heavier than the model the augmented flange sags by > 0.3 m without
+    an observer; with the momentum observer it sags < 30 mm and h stays ≤ 1 mm."""
+    out = run_example("wrong_model.py")
+    off_h, off_sag = grab(rf"observer=False: max h = +{NUMBER} mm, flange sag +{NUMBER} mm", out)
+    on_h, on_sag = grab(rf"observer=True : max h = +{NUMBER} mm, flange sag +{NUMBER} mm", out)
+    assert off_sag > 300.0 and on_sag < 30.0
+    assert on_h <= 1.0 and "DIVERGED" not in out
+
+
 def test_scene_run_simulates_the_shortened_paper_scene():
     """The paper scene shortened to 5 s runs 2500 augmented cycles with no violation and the
     activation before the ball's contact time of about 3.4 s."""
