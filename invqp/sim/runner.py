@@ -140,6 +140,7 @@ def simulate(
     # rows on the torque itself (plain: r = 0) are judged at the torque applied
     true_values = noisy or (monitor.degree == 0 and monitor.has_input_rows)
     start_phi: NDArray[np.float64] | None = None
+    mismatched_gravity = options.mass_scale != 1.0
     bar = _progress(N, f"{scene.name} [{kind}]")
     diverged_at: float | None = None
     for k in range(N):
@@ -159,7 +160,8 @@ def simulate(
             coefficients = rep.torque_coefficients
             log["active"][k] = rep.active
         plant.apply(tau, coefficients=coefficients)
-        g = robot.gravity(q)
+        # "forces without gravity": the plant's own gravity (the model's may be wrong)
+        g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
         J = robot.frame_jacobian(q, fid)[:3]
         log["F"][k] = np.linalg.lstsq(J.T, tau - g, rcond=None)[0]
         log["p"][k] = robot.frame_placement(q, fid)[0]
