@@ -79,7 +79,8 @@ class StepReport:
         q, dq: the state the cycle was computed at [rad, rad/s]: the measurement, or its
             prediction to the current time (`Sensing`).
         u, u_no: corrected and nominal input (τ_c for plain, τ_c⁽ᵛ⁾ augmented).
-        h: (K,) constraint values [unit] (input rows, r = 0: their nominal value aᵀu_no + b);
+        h: (K,) constraint values [unit] (input rows, r = 0: their value aᵀu + b at the
+            input applied);
             phi: (K,) invariance functions Φ(t).
         active: (K,) rows with Φ(t) ≥ 0 or, with lookahead, Φ(t + Δt) ≥ 0;
             corrected: active rows whose bound the nominal input broke.
@@ -560,6 +561,7 @@ class Supervisor:
         z_pol = np.empty(K)  # z_c of (26)
         recovering = np.zeros(K, bool)
         in_qp = np.zeros(K, bool)  # rows given to the QP: the active ones and input bounds
+        input_rows = np.zeros(K, bool)  # bounds on u itself: hard, never relaxed
         margin = self.disturbance_margin
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
@@ -602,13 +604,16 @@ class Supervisor:
             if r == 0:  # a bound on the input itself holds whatever the other rows do
                 z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
                 in_qp[sl] = True
+                input_rows[sl] = True
         in_qp |= active
         G = A[in_qp]
         bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp])
+        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=input_rows[in_qp])
         u = sol.u
+        # rows on the input itself: report their value at the input applied
+        h[input_rows] = z_nom[input_rows] + A[input_rows] @ (u - u_no)
         slack = np.zeros(K)
         if sol.relaxed and sol.slack is not None:
             slack[in_qp] = sol.slack

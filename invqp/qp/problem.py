@@ -13,11 +13,12 @@ at u (these are the KKT conditions with active set K); otherwise the backend sol
 QP ("fell back"). If the backend reports infeasible/failed, or returns a non-finite x or
 one violating G x ≤ h by more than 1e-6, the relaxed problem
 
-    min ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i s_i²   s.t.   G u − s ≤ h,
-    ρ_i = relax_weight · 1000**priority_i
+    min ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i s_i²   s.t.   G u − s ≤ h,  s_hard = 0,
+    ρ_i = relax_weight · 100**(priority_i − lowest priority present)
 
-(always feasible; higher-priority rows relax less) is solved with the same backend, then
-with the analytic solver. The returned u is always finite.
+(feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
+limits — are; higher-priority rows relax less) is solved with the same backend, then with
+the analytic solver. The returned u is always finite.
 """
 
 from __future__ import annotations
@@ -190,8 +191,12 @@ class CorrectiveQP:
         G: NDArray[np.float64],
         h: NDArray[np.float64],
         priority: NDArray[np.integer] | None = None,
+        hard: NDArray[np.bool_] | None = None,
     ) -> QPSolution:
         """Corrected input closest to u_no (in W) with G u ≤ h; see the module docstring.
+
+        Args:
+            hard: (k,) rows that are never relaxed (they must be feasible together).
 
         Raises:
             InvalidInput: an argument has the wrong shape or a NaN/inf entry.
@@ -252,7 +257,9 @@ class CorrectiveQP:
             )  # fmt: skip
         # priorities matter (and are checked) only when the set must be relaxed
         prio = None if priority is None else self._check_priority(priority, k)
-        return self._relaxed(u_no, G, h, prio, fell_back, t0)
+        if hard is not None and np.shape(hard) != (k,):
+            raise InvalidInput("hard", np.shape(hard), f"shape ({k},) (one per row)")
+        return self._relaxed(u_no, G, h, prio, fell_back, t0, hard)
 
     # ------------------------------------------------------------------ pieces
     def _nominal(self, u_no: Array, t0: float, viol: float = 0.0) -> QPSolution:
@@ -333,13 +340,14 @@ class CorrectiveQP:
         priority: NDArray[np.float64] | None,
         fell_back: bool,
         t0: float,
+        hard: NDArray[np.bool_] | None = None,
     ) -> QPSolution:
         n = self.n
         k = G.shape[0]
         N = n + k
         rho = np.full(k, self.relax_weight)
         if priority is not None:
-            rho *= 1000.0**priority
+            rho *= 100.0 ** (priority - priority.min())
         # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
         # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
         # clarabel, return a feasible but wrong point)
@@ -351,6 +359,14 @@ class CorrectiveQP:
         Gr = np.zeros((k, N))
         Gr[:, :n] = G
         Gr[np.arange(k), np.arange(n, N)] = -sigma
+        if hard is not None and np.any(hard):  # no slack on them: t_i ≤ 0 and −t_i ≤ 0
+            idx = np.nonzero(hard)[0]
+            Gr[idx, n + idx] = 0.0
+            pin_t = np.zeros((2 * len(idx), N))
+            pin_t[np.arange(len(idx)), n + idx] = 1.0
+            pin_t[len(idx) + np.arange(len(idx)), n + idx] = -1.0
+            Gr = np.vstack((Gr, pin_t))
+            h = np.concatenate((h, np.zeros(2 * len(idx))))
         used = self._relax_backend.name
         acc = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
         if acc is None and self._relax_backend.name != "analytic":
@@ -362,7 +378,7 @@ class CorrectiveQP:
         else:
             u = acc[0][:n].copy()
             status = "relaxed"
-        slack = np.maximum(G @ u - h, 0.0)
+        slack = np.maximum(G @ u - h[:k], 0.0)
         worst = float(slack.max())
         return QPSolution(
             u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status

@@ -268,7 +268,7 @@ def run_warnings(
     if relaxed.any():
         slack = log["slack"]
         k, j = np.unravel_index(int(np.argmax(slack)), slack.shape)
-        relaxed_rows = sorted({names[i] for i in np.nonzero(slack.max(axis=0) > 0)[0]})
+        relaxed_rows = sorted({names[i] for i in np.nonzero(slack.max(axis=0) > 1e-9)[0]})
         out.append(
             f"relaxed {int(relaxed.sum())} cycle(s): largest slack {slack[k, j]:.3g} on "
             f"{names[j]} at t = {log['t'][k]:.3f} s; relaxed rows: {', '.join(relaxed_rows)}"
