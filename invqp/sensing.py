@@ -20,7 +20,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel
@@ -71,6 +71,43 @@ def ramp_mean(coefficients: Array, duration: float) -> Array:
 def ramp_value(coefficients: Array, s: float) -> Array:
     """τ(s) = Σ_j c_j s^j / j! [Nm]."""
     return sum(c * s**j / math.factorial(j) for j, c in enumerate(coefficients))  # type: ignore[return-value]
+
+
+def substep_torques(
+    tau_c: ArrayLike,
+    tau_rate: ArrayLike | None,
+    coefficients: ArrayLike | None,
+    n: int,
+    period: float,
+    substeps: int,
+) -> Array:
+    """(substeps, n) the exact mean torque [Nm] over each of `substeps` equal parts of a
+    cycle of `period` [s], for τ_c held, its ramp τ_c + s τ̇_c, or the polynomial
+    Σ_j c_j s^j/j! (`StepReport.torque_coefficients`, which then replaces both).
+
+    Raises:
+        InvalidInput: non-finite or wrongly shaped torques."""
+    tau = np.asarray(tau_c, dtype=float)
+    if tau.shape != (n,) or not np.isfinite(tau).all():
+        raise InvalidInput("tau_c", tau, f"{n} finite torques [Nm]")
+    if coefficients is not None:
+        c = np.atleast_2d(np.asarray(coefficients, dtype=float))
+        if c.ndim != 2 or c.shape[1] != n or not np.isfinite(c).all():
+            raise InvalidInput("coefficients", c, f"finite (m, {n}) torque coefficients")
+    elif tau_rate is None:
+        c = tau[None]
+    else:
+        rate = np.asarray(tau_rate, dtype=float)
+        if rate.shape != (n,) or not np.isfinite(rate).all():
+            raise InvalidInput("tau_rate", rate, f"{n} finite torque rates [Nm/s]")
+        c = np.array((tau, rate))
+    h = period / substeps
+    j = np.arange(c.shape[0])
+    fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
+    i = np.arange(substeps, dtype=float)[:, None]
+    # mean of s^j/j! over [i h, (i + 1) h]: ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)!
+    weights = ((i + 1.0) ** (j + 1) - i ** (j + 1)) * h**j / fact
+    return weights @ c
 
 
 class SensingCompensator:

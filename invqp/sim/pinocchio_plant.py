@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from invqp.checks import gains
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel
+from invqp.sensing import substep_torques
 from invqp.sim.sensors import JointSensor
 
 Array = NDArray[np.float64]
@@ -130,21 +131,10 @@ class PinocchioPlant:
     ) -> None:
         """One control cycle under τ_c [Nm] (held), its ramp, or the polynomial
         Σ c_j sʲ/j! (`StepReport.torque_coefficients`); then a new reading."""
-        tau = np.asarray(tau_c, dtype=float)
-        if coefficients is not None:
-            c = np.atleast_2d(np.asarray(coefficients, dtype=float))
-        elif tau_rate is not None:
-            c = np.array((tau, np.asarray(tau_rate, dtype=float)))
-        else:
-            c = tau[None]
-        if c.ndim != 2 or c.shape[1] != self.n or not np.isfinite(c).all():
-            raise InvalidInput("torque", c, f"finite torques of {self.n} joints")
+        torques = substep_torques(tau_c, tau_rate, coefficients, self.n, self.period, self.substeps)
         h = self.period / self.substeps
-        j = np.arange(c.shape[0])
-        fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
         robot, F, vs = self.robot, self.friction, self.friction_speed
-        for i in range(self.substeps):
-            torque = (((i + 1.0) ** (j + 1) - float(i) ** (j + 1)) * h**j / fact) @ c
+        for torque in torques:
             th = np.tanh(self.dq / vs)
             ddq = robot.forward_dynamics(self.q, self.dq, torque - F * th)
             if F.any():  # linearly implicit in the friction: (I + h M⁻¹ ∂τ_f/∂q̇) Δv = h q̈

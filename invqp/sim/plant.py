@@ -40,7 +40,6 @@ reason (never raises) when no GL context can be made.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import sys
 from collections.abc import Mapping, Sequence
@@ -72,6 +71,7 @@ from invqp.geometry import (  # noqa: E402
     Sphere,
 )
 from invqp.model import RobotModel  # noqa: E402
+from invqp.sensing import substep_torques  # noqa: E402
 from invqp.sim.sensors import JointSensor  # noqa: E402
 
 Array = NDArray[np.float64]
@@ -571,29 +571,13 @@ class MujocoPlant:
         motion.state(t) at the start of every substep and to the end time after the last
         one; the data is then made consistent (mj_forward) and a new measurement is sampled.
         """
-        n = self.n
-        tau = np.asarray(tau_c, dtype=float)
-        if tau.shape != (n,) or not np.isfinite(tau).all():
-            raise InvalidInput("tau_c", tau, f"{n} finite torques [Nm]")
-        if coefficients is not None:
-            c = np.asarray(coefficients, dtype=float)
-            if c.ndim != 2 or c.shape[1] != n or not np.isfinite(c).all():
-                raise InvalidInput("coefficients", c, f"finite (m, {n}) torque coefficients")
-        elif tau_rate is None:
-            c = tau[None]
-        else:
-            rate = np.asarray(tau_rate, dtype=float)
-            if rate.shape != (n,) or not np.isfinite(rate).all():
-                raise InvalidInput("tau_rate", rate, f"{n} finite torque rates [Nm/s]")
-            c = np.array((tau, rate))
+        torques = substep_torques(
+            tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
+        )
         m, d, h = self._model, self._data, self.timestep
-        # mean of s^j/j! over substep i: ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)!
-        j = np.arange(c.shape[0])
-        fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
         t0 = self.time
         for i in range(self.substeps):
-            w = ((i + 1.0) ** (j + 1) - float(i) ** (j + 1)) * h**j / fact
-            d.ctrl[:] = w @ c
+            d.ctrl[:] = torques[i]
             self.applied_ctrl[i] = d.ctrl
             self._set_mocap(t0 + i * h)
             mujoco.mj_step(m, d)
