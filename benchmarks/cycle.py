@@ -105,6 +105,7 @@ def run(
     sup, robot = build(spheres, obstacles, degree, backend, observer)
     plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=4)
     times = np.empty(cycles)
+    estimation = np.empty(cycles)
     active = 0
     t0 = 2.5  # start when the first obstacle is about to reach the arm
     for k in range(warmup + cycles):
@@ -112,6 +113,7 @@ def run(
         tau, rep = sup.step(t0 + k * DT, q, dq)
         if k >= warmup:
             times[k - warmup] = rep.cycle_time_s
+            estimation[k - warmup] = rep.estimation_time_s
             active += rep.any_active
         plant.apply(tau, coefficients=rep.torque_coefficients)
     us = times * 1e6
@@ -125,6 +127,9 @@ def run(
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
         "cycles": cycles,
+        # the observer's share of the same cycles (robust to the machine's load)
+        "estimation_fraction": round(float(np.sum(estimation) / np.sum(times)), 4),
+        "estimation_median_us": round(float(np.median(estimation) * 1e6), 2),
         "active_fraction": round(active / cycles, 3),
     }
 

@@ -91,6 +91,7 @@ class StepReport:
         slack: (K,) each row's slack in the relaxed problem [unit of h⁽ʳ⁾] (zeros when
             nothing was relaxed).
         cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
+        estimation_time_s: of which the disturbance estimate and the state prediction [s].
     """
 
     t: float
@@ -116,6 +117,7 @@ class StepReport:
     recovering: NDArray[np.bool_]
     cycle_time_s: float
     qp_time_s: float
+    estimation_time_s: float = 0.0
     row_names: list[str] = field(repr=False, default_factory=list)
 
     @property
@@ -512,6 +514,7 @@ class Supervisor:
         dq = robot.check_configuration(dq, "dq")
         self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        t_est = time.perf_counter()
         est = self._disturbance(t, q, dq, disturbance)
         tau_d = None if est is None else est.torque
         self._tau_d = tau_d
@@ -520,6 +523,7 @@ class Supervisor:
         if observed:
             q, dq = self.observer.state  # type: ignore[union-attr]
         q, dq = self._compensator.predict(q, dq, tau_d, velocity_lag=not observed)
+        estimation_time = time.perf_counter() - t_est
         if v == 0:
             dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)
@@ -655,6 +659,7 @@ class Supervisor:
             slack=slack,
             recovering=recovering,
             cycle_time_s=time.perf_counter() - start,
+            estimation_time_s=estimation_time,
             qp_time_s=sol.solve_time_s,
             row_names=self.row_names,
         )

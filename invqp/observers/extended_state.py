@@ -91,13 +91,11 @@ class ExtendedStateObserver(DisturbanceEstimator):
         m, d, robot = self.robot.model, self.data, self.robot
         x = self._x
         qh, vh, wh = x
-        M = symmetrised(pin.crba(m, d, qh))
-        nle = pin.nonLinearEffects(m, d, qh, vh) + robot.joint_damping * vh
-        a = np.linalg.solve(M, tau - nle)
+        a = pin.aba(m, d, qh, vh, tau - robot.joint_damping * vh)  # M⁻¹(τ − n)
         pred = self._A @ x + np.outer(self._B, a)
         new = pred + np.outer(self.gains, q - pred[0])
         self._x = new
-        torque = M @ new[2]
+        torque = symmetrised(pin.crba(m, d, new[0])) @ new[2]
         self._rate = (torque - self._torque) / self.dt
         self._torque = torque
         return DisturbanceEstimate(torque.copy(), self._rate.copy())
