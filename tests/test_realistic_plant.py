@@ -232,3 +232,22 @@ def test_recovery_from_inside_within_two_seconds() -> None:
         assert recovering and first_out is not None and first_out < 2.0
         if degree:
             assert any("start outside" in w for w in sup.start_warnings)
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_margin_covers_coulomb_friction_the_observer_cannot_follow(degree: int) -> None:
+    """Masses ×1.1 and Coulomb friction [1, 1, 1, 1, 0.4, 0.1, 0.1] Nm: the observer alone
+    lets the ball in by more than 1 mm; with the realistic scene's settings (0.3 Nm margin on
+    joints 1–4, γ = −10, augmented k₀ = 10) both supervisors keep h ≤ 1 mm."""
+    robot = invqp.RobotModel(URDF)
+    friction = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]
+    real = {"gamma": -10.0, "disturbance_margin": [0.3] * 4 + [0.0] * 3}
+    if degree:
+        real["gains"] = [10.0]
+    worst = {}
+    for name, kw in (("observer", {}), ("real", real)):
+        plant = PinocchioPlant(scaled_masses(robot, 1.1, DAMPING), Q0, friction=friction)
+        obs = invqp.MomentumObserver(robot, 100.0)
+        worst[name] = run(supervisor(robot, degree, observer=obs, **kw), plant, 3.2)["h"]
+    assert worst["observer"] > 1e-3
+    assert worst["real"] <= 1e-3
