@@ -14,7 +14,7 @@ QP ("fell back"). If the backend reports infeasible/failed, or returns a non-fin
 one violating G x ≤ h by more than 1e-6, the relaxed problem
 
     min ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i s_i²   s.t.   G u − s ≤ h,  s_hard = 0,
-    ρ_i = relax_weight · 100**(priority_i − lowest priority present)
+    ρ_i = relax_weight · 1000**(priority_i − lowest priority present)
 
 (feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
 limits — are; higher-priority rows relax less) is solved with the same backend, then with
@@ -347,7 +347,7 @@ class CorrectiveQP:
         N = n + k
         rho = np.full(k, self.relax_weight)
         if priority is not None:
-            rho *= 100.0 ** (priority - priority.min())
+            rho *= 1000.0 ** (priority - priority.min())
         # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
         # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
         # clarabel, return a feasible but wrong point)
