@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import DistanceConstraint
+from invqp.constraints import DistanceConstraint, TorqueRateLimit
 from invqp.controllers import CartesianImpedance
 from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
@@ -199,6 +199,7 @@ def simulate(
         log["fallback"],
         log["relaxed"],
     )
+    _torque_rates_from_log(monitor, log, dt)
     violations = constraint_violations(monitor, log["h_true"])
     warnings = run_warnings(monitor, log, start_phi, diverged_at, kind)
     metrics = {
@@ -221,6 +222,19 @@ def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
     return bool(
         np.isfinite(q).all() and np.isfinite(dq).all() and np.abs(dq).max() < DIVERGED_SPEED
     )
+
+
+def _torque_rates_from_log(sup: Supervisor, log: dict[str, NDArray[Any]], dt: float) -> None:
+    """Torque-rate rows judged at the torque applied: the mean rate of each cycle,
+    (τ_c,k+1 − τ_c,k)/Δt, written into h_true (NaN for the last cycle)."""
+    start = 0
+    rates = np.diff(log["tau_c"], axis=0) / dt
+    for c in sup.constraints:
+        if isinstance(c, TorqueRateLimit):
+            block = np.full((len(log["t"]), c.size), np.nan)
+            block[:-1] = rates[:, c.rows_index] * c.sign + c.offset
+            log["h_true"][:, start : start + c.size] = block
+        start += c.size
 
 
 def constraint_violations(sup: Supervisor, h: NDArray[np.float64]) -> dict[str, float]:
