@@ -17,6 +17,7 @@ from invqp.constraints import (
     JointPositionLimits,
     JointVelocityLimits,
     TorqueLimits,
+    TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.exceptions import BackendUnavailable, InvalidInput, InvqpError, UnknownName
@@ -40,6 +41,7 @@ from invqp.model import RobotModel
 from invqp.observers import (
     DisturbanceEstimate,
     DisturbanceEstimator,
+    ExtendedStateObserver,
     ExternalEstimate,
     MomentumObserver,
 )
@@ -94,6 +96,7 @@ __all__ = [
     "DistanceConstraint",
     "DisturbanceEstimate",
     "DisturbanceEstimator",
+    "ExtendedStateObserver",
     "ExternalEstimate",
     "HalfSpace",
     "InvalidInput",
@@ -115,6 +118,7 @@ __all__ = [
     "Static",
     "Supervisor",
     "TorqueLimits",
+    "TorqueRateLimit",
     "UnknownName",
     "Waypoints",
     "__version__",

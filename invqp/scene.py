@@ -71,6 +71,7 @@ from invqp.constraints import (
     JointPositionLimits,
     JointVelocityLimits,
     TorqueLimits,
+    TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.exceptions import InvalidInput, InvqpError, UnknownName
@@ -116,6 +117,7 @@ CONSTRAINT_TYPES = (
     "cartesian_speed",
     "approach_speed",
     "torque",
+    "torque_rate",
 )
 
 _TOP_KEYS = (
@@ -174,6 +176,7 @@ _SUPERVISOR_KEYS = (
     "observer_gain",
     "disturbance_rate",
     "compensate_sensing",
+    "disturbance_margin",
 )
 _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "distance": ("bodies", "obstacles", "margin"),
@@ -181,6 +184,7 @@ _CONSTRAINT_KEYS: dict[str, tuple[str, ...]] = {
     "joint_position": ("joints", "lower", "upper"),
     "joint_velocity": ("joints", "max_velocity"),
     "torque": ("joints", "max_torque"),
+    "torque_rate": ("joints", "max_rate"),
     "cartesian_speed": ("frame", "max_speed", "offset", "directions"),
 }
 _CONSTRAINT_COMMON = ("type", "name", "gamma", "priority")
@@ -518,6 +522,7 @@ class SupervisorSettings:
     observer_gain: float = 100.0
     disturbance_rate: bool = True
     compensate_sensing: bool = True
+    disturbance_margin: float | list[float] = 0.0
 
 
 @dataclass
@@ -689,6 +694,7 @@ class Scene:
                 velocity_from_positions=bool(sensed["velocity_from_positions"]),
             ),
             compensate_sensing=s.compensate_sensing,
+            disturbance_margin=s.disturbance_margin,
         )
 
 
@@ -712,6 +718,8 @@ def _make_constraint(spec: ConstraintSpec, bodies: dict[str, RobotBody]) -> Cons
         return JointVelocityLimits(o["joints"], o["max_velocity"], **common)
     if t == "torque":
         return TorqueLimits(o["joints"], o["max_torque"], **common)
+    if t == "torque_rate":
+        return TorqueRateLimit(o["max_rate"], o["joints"], **common)
     return CartesianSpeedLimit(o["frame"], o["max_speed"], o["offset"], o["directions"], **common)
 
 
@@ -976,6 +984,9 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
     observer_gain = r.number(t.get("observer_gain", 100.0), "supervisor.observer_gain", gt=0)
     feed_rate = r.boolean(t.get("disturbance_rate", True), "supervisor.disturbance_rate")
     compensate = r.boolean(t.get("compensate_sensing", True), "supervisor.compensate_sensing")
+    margin: Any = t.get("disturbance_margin", 0.0)  # its length is checked with the robot
+    if not isinstance(margin, list):
+        margin = r.number(margin, "supervisor.disturbance_margin", ge=0)
     return SupervisorSettings(
         kind,
         degree,
@@ -989,6 +1000,7 @@ def _read_supervisor(r: _Reader, value: Any) -> SupervisorSettings:
         observer_gain,
         feed_rate,
         compensate,
+        margin,
     )
 
 
@@ -1094,7 +1106,7 @@ def _read_constraints(
                 o["max_speed"] = r.number(
                     r.get(t, prefix, "max_speed"), f"{prefix}.max_speed", gt=0
                 )
-        elif kind in ("joint_position", "joint_velocity", "torque"):
+        elif kind in ("joint_position", "joint_velocity", "torque", "torque_rate"):
             joints = _opt_names(r, t, prefix, "joints", model.joint_names, "joint")
             o["joints"] = joints
             idx = [model.joint_names.index(j) for j in (joints or model.joint_names)]
@@ -1116,6 +1128,10 @@ def _read_constraints(
                             f"must give lower < upper for {model.joint_names[idx[k]]}, "
                             f"got lower = {lo:g}, upper = {hi:g}",
                         )
+            elif kind == "torque_rate":
+                o["max_rate"] = r.scalar_or_list(
+                    r.get(t, prefix, "max_rate"), f"{prefix}.max_rate", count, gt=0, what=what
+                )
             else:
                 key = "max_velocity" if kind == "joint_velocity" else "max_torque"
                 o[key] = None
@@ -1196,6 +1212,14 @@ def load_scene(path: str | Path, data: dict[str, Any] | None = None) -> Scene:
     # independent of the URDF: checked first
     supervisor = _read_supervisor(r, data.get("supervisor", {}))
     robot, model = _read_robot(r, r.get(data, "", "robot"), base)
+    if isinstance(supervisor.disturbance_margin, list):
+        supervisor.disturbance_margin = r.numbers(
+            supervisor.disturbance_margin,
+            "supervisor.disturbance_margin",
+            length=model.n,
+            what=" (one per joint)",
+            ge=0,
+        )
     plant = _read_plant(r, data.get("plant", {}), model.n)
     controller = _read_controller(r, r.get(data, "", "controller"), model)
     obstacles = _read_obstacles(r, data.get("obstacles", []), base)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv
 
+from invqp.checks import gains as check_gains
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
@@ -32,6 +33,7 @@ from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 Array = NDArray[np.float64]
 
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
+RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
 
 
 def _stencil(order: int, step: float) -> tuple[list[float], Array]:
@@ -77,14 +79,19 @@ class StepReport:
         q, dq: the state the cycle was computed at [rad, rad/s]: the measurement, or its
             prediction to the current time (`Sensing`).
         u, u_no: corrected and nominal input (τ_c for plain, τ_c⁽ᵛ⁾ augmented).
-        h: (K,) constraint values [unit] (input rows, r = 0: their nominal value aᵀu_no + b);
+        h: (K,) constraint values [unit] (input rows, r = 0: their value aᵀu + b at the
+            input applied);
             phi: (K,) invariance functions Φ(t).
         active: (K,) rows with Φ(t) ≥ 0 or, with lookahead, Φ(t + Δt) ≥ 0;
             corrected: active rows whose bound the nominal input broke.
         backend: who solved: "nominal", "fast_path" or a QP backend name.
         fell_back: the fast path was rejected and a QP solved.
         relaxed, relaxation: the active set was infeasible; largest slack used.
+        recovering: (K,) rows inside (h > 0) driven back out by the recovery law.
+        slack: (K,) each row's slack in the relaxed problem [unit of h⁽ʳ⁾] (zeros when
+            nothing was relaxed).
         cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
+        estimation_time_s: of which the disturbance estimate and the state prediction [s].
     """
 
     t: float
@@ -106,8 +113,11 @@ class StepReport:
     fell_back: bool
     relaxed: bool
     relaxation: float
+    slack: Array
+    recovering: NDArray[np.bool_]
     cycle_time_s: float
     qp_time_s: float
+    estimation_time_s: float = 0.0
     row_names: list[str] = field(repr=False, default_factory=list)
 
     @property
@@ -142,6 +152,16 @@ class Supervisor:
             or None. Its τ̂_d enters every prediction of q̈ = M⁻¹(τ_c + τ̂_d − n) — row drifts,
             Φ, τ̇_no, the v ≥ 2 stencil, the delay prediction — for plain and augmented.
         disturbance_rate: also feed dτ̂_d/dt forward into the joint jerk (augmented).
+        disturbance_margin: bound on the estimate's error |τ_d − τ̂_d| per joint [Nm]
+            (scalar or n; None/0: none), e.g. the Coulomb friction the observer cannot
+            follow through a stick-slip or a reversal. A row's h⁽ᵇ⁾ (b = r − v, where the
+            torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
+            asks h⁽ʳ⁾ ≤ γ − ε_i where (26) asks γ, the augmented one computes Φ with the
+            worst case h⁽ᵇ⁾ + ε_i (activation; the bounds of (26) are unchanged).
+        recovery_rate: λ [1/s] of the return from inside (h > 0), beyond (26) which only
+            stops h from growing: such a row also gets h⁽ʳ⁾ ≤ −Σ_k C(r,k) λ^(r−k) h̃⁽ᵏ⁾,
+            the critically damped return (s + λ)^r h̃ = 0 of h̃ = h + RECOVERY_DEPTH, so h
+            crosses back below 0 (from 5 cm inside, within 2 s at λ = 3 1/s). 0: off.
         sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (see `invqp.sensing`).
@@ -184,6 +204,8 @@ class Supervisor:
         nominal_rate: str = "model",
         observer: DisturbanceEstimator | None = None,
         disturbance_rate: bool = True,
+        disturbance_margin: float | Sequence[float] | None = None,
+        recovery_rate: float = 3.0,
         sensing: Sensing | None = None,
         compensate_sensing: bool = True,
     ) -> None:
@@ -216,6 +238,13 @@ class Supervisor:
             )
         self.observer = observer
         self.disturbance_rate = bool(disturbance_rate)
+        self.disturbance_margin = (
+            None
+            if disturbance_margin is None
+            else check_gains(disturbance_margin, robot.n, "disturbance_margin", allow_zero=True)
+        )
+        if self.disturbance_margin is not None and not self.disturbance_margin.any():
+            self.disturbance_margin = None
         sensing = Sensing() if sensing is None else sensing
         if not isinstance(sensing, Sensing):
             raise InvalidInput("sensing", type(sensing).__name__, "None or an invqp.Sensing")
@@ -224,6 +253,14 @@ class Supervisor:
         self._compensator = SensingCompensator(
             robot, sensing if self.compensate_sensing else Sensing(), self.dt
         )
+        if not (np.isfinite(recovery_rate) and recovery_rate >= 0):
+            raise InvalidInput("recovery_rate", recovery_rate, "a rate >= 0 [1/s] (0: off)")
+        self.recovery_rate = float(recovery_rate)
+        lam = self.recovery_rate
+        # (s + λ)^r = Σ_k C(r, k) λ^(r−k) s^k: coefficients of h, …, h^(r−1) per degree r
+        self._recovery = {
+            r: np.array([math.comb(r, j) * lam ** (r - j) for j in range(r)]) for r in range(1, 8)
+        }
         self._last_dyn: Dynamics | None = None
         self._tau_d: Array | None = None  # this cycle's τ̂_d and dτ̂_d/dt (None: none)
         self._tau_d_rate: Array | None = None
@@ -269,18 +306,51 @@ class Supervisor:
         self.qp = CorrectiveQP(robot.n, backend=backend)
         self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
+        self._previous_torque: Array | None = None  # plain: the last cycle's torque
+        #: why the last (re)start of the chain could not be made safe (empty: it was)
+        self.start_warnings: list[str] = []
 
     # ------------------------------------------------------------------------------------
+    def departures(self) -> list[str]:
+        """Which of this supervisor's settings depart from the paper's method (one line each;
+        empty: the paper's (7), (23)-(26), (27) as printed, with the corrected set (II))."""
+        out = []
+        if self.lookahead:
+            out.append("lookahead: a row is also activated when Φ(t + Δt) ≥ 0 (sampled data)")
+        if self.augmented and self.implicit_nominal:
+            out.append("implicit_nominal: implicit-Euler step of (27) (stiff damping terms)")
+        if self.augmented and self.nominal_rate == "measured":
+            out.append("nominal_rate = measured: τ̇_no as a backward difference")
+        if self.weight == "inverse_inertia":
+            out.append("weight = inverse_inertia: the QP norm of (7) is weighted by M⁻¹")
+        if self.observer is not None:
+            out.append(f"observer: {type(self.observer).__name__} (τ̂_d in every q̈ prediction)")
+        if self.compensate_sensing and not self.sensing.ideal:
+            out.append(f"sensing compensated: {self.sensing}")
+        if self.recovery_rate:
+            out.append(f"recovery_rate = {self.recovery_rate} 1/s: rows inside are driven out")
+        if self.disturbance_margin is not None:
+            out.append(f"disturbance_margin [Nm]: {self.disturbance_margin.tolist()}")
+        return out
+
+    @property
+    def has_input_rows(self) -> bool:
+        """Some rows bound the torque itself (relative degree 0 for the plain supervisor)."""
+        return any(c.relative_degree(0) == 0 for c in self.constraints)
+
     @property
     def augmented(self) -> bool:
         return self.degree > 0
 
     def reset(self, tau_c: Array | None = None) -> None:
-        """Forget the augmentation state; the next step starts from τ_c = τ_no (or tau_c)."""
+        """Forget the augmentation state; the next step starts the chain inside the
+        augmented safe set (τ_c nearest τ_no with Φ(0) ≤ 0 for every row where a torque
+        can do it, see `start_warnings`), or from `tau_c` [Nm] as given."""
         self._chain = None
         self._prev_nominal = None
         self._compensator.reset()
         self._last_dyn = None
+        self._previous_torque = None
         if self.observer is not None:
             self.observer.reset()
         if tau_c is not None:
@@ -290,21 +360,32 @@ class Supervisor:
                 self._chain[0] = tau
 
     def values(
-        self, t: float, q: Array, dq: Array, obstacles: Mapping[str, ObstacleState] | None = None
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        obstacles: Mapping[str, ObstacleState] | None = None,
+        tau: Array | None = None,
     ) -> Array:
-        """h of every row at (t, q, q̇) without supervising (NaN for input rows, r = 0):
-        e.g. the true constraint values of a simulation whose supervisor sees noisy data."""
+        """h of every row at (t, q, q̇) without supervising, in each row's unit: e.g. the
+        true constraint values of a simulation whose supervisor sees noisy data. Rows on
+        the torque itself (torque limits) need the applied torque `tau` [Nm] (else NaN)."""
         q = self.robot.check_configuration(q, "q")
         dq = self.robot.check_configuration(dq, "dq")
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
         dyn = self.robot.dynamics(q, dq)
         terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
-        return np.concatenate(
-            [
-                tm.derivatives[:, 0] if tm.derivatives.shape[1] else np.full(len(tm.drifts), np.nan)
-                for tm in terms
-            ]
-        )
+        if tau is not None:
+            tau = self.robot.check_configuration(tau, "tau")
+        out = []
+        for tm in terms:
+            if tm.derivatives.shape[1]:
+                out.append(tm.derivatives[:, 0])
+            elif tau is not None:
+                out.append(tm.rows @ tau + tm.drifts)
+            else:
+                out.append(np.full(len(tm.drifts), np.nan))
+        return np.concatenate(out) if out else np.zeros(0)
 
     def _measured_rate(self, t: float, tau_no: Array, model_rate: Array) -> Array:
         """τ̇_no as the backward difference of the nominal torque of the measured states
@@ -329,6 +410,56 @@ class Supervisor:
         if self._last_dyn is None:
             raise InvalidInput("record_applied", None, "a call after step()")
         self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+        if self.degree == 0:
+            self._previous_torque = c[0].copy()
+
+    def _safe_start(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        states: Mapping[str, ObstacleState],
+        tau_d: Array | None,
+    ) -> Array:
+        """τ_c(0) for a new chain: the torque nearest τ_no (in the QP's norm) with every
+        row's Φ(0) ≤ 0 where a torque can achieve it.
+
+        At degree 0 each row's h⁽ᵇ⁾ (b = r − v, where the torque enters) is affine in τ_c,
+        h⁽ᵇ⁾ = aᵀτ_c + c, and Φ of the augmented row, with h⁽ᵇ⁾ as its last derivative, is
+        non-decreasing in it: bisection gives the largest admissible h⁽ᵇ⁾, and one QP on τ_c
+        meets all rows. Rows that no h⁽ᵇ⁾ can bring to Φ ≤ 0 (a start inside the set) are
+        left out and named in `start_warnings`."""
+        tau_no = self.controller.torques(t, q, dq, None, 0)[0]
+        self.start_warnings = []
+        if not self.rows:
+            return tau_no
+        dyn = self.robot.dynamics(q, dq, disturbance=tau_d)
+        terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
+        rows, bounds, prio, bad = [], [], [], []
+        for i, (tm, c) in enumerate(zip(terms, self.constraints, strict=True)):
+            d, g = tm.derivatives, self._gamma_rows[self._slices[i] : self._slices[i + 1]]
+            x = tm.rows @ tau_no + tm.drifts
+            top = _largest_admissible(d, x, g)
+            ok = np.isfinite(top)
+            for j in np.nonzero(~ok)[0]:
+                bad.append(c.row_names[j])
+            rows.append(tm.rows[ok])
+            bounds.append(top[ok] - tm.drifts[ok])
+            prio.append(np.full(int(ok.sum()), c.priority, dtype=int))
+        G = np.vstack(rows)
+        if self.weight == "inverse_inertia":
+            self.qp.set_inertia_weight(dyn.Minv, dyn.M)
+        sol = self.qp.solve(tau_no, G, np.concatenate(bounds), np.concatenate(prio))
+        if bad:
+            self.start_warnings.append(
+                f"start outside the augmented safe set: no torque gives Φ(0) ≤ 0 for "
+                f"{', '.join(bad)}"
+            )
+        if sol.relaxed:
+            self.start_warnings.append(
+                f"safe start relaxed (largest slack {sol.relaxation:.3g}): Φ(0) > 0 remains"
+            )
+        return np.asarray(sol.u, dtype=float)
 
     def _acceleration(self, dyn: Dynamics, coefficients: Array) -> Array:
         """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
@@ -383,6 +514,7 @@ class Supervisor:
         dq = robot.check_configuration(dq, "dq")
         self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        t_est = time.perf_counter()
         est = self._disturbance(t, q, dq, disturbance)
         tau_d = None if est is None else est.torque
         self._tau_d = tau_d
@@ -391,6 +523,7 @@ class Supervisor:
         if observed:
             q, dq = self.observer.state  # type: ignore[union-attr]
         q, dq = self._compensator.predict(q, dq, tau_d, velocity_lag=not observed)
+        estimation_time = time.perf_counter() - t_est
         if v == 0:
             dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)
@@ -399,7 +532,7 @@ class Supervisor:
         else:
             if self._chain is None:
                 self._chain = np.zeros((v, robot.n))
-                self._chain[0] = self.controller.torques(t, q, dq, None, 0)[0]
+                self._chain[0] = self._safe_start(t, q, dq, states, tau_d)
             chain = self._chain
             dyn = robot.dynamics(
                 q, dq, chain[0], True, disturbance=tau_d, disturbance_rate=self._tau_d_rate
@@ -430,32 +563,64 @@ class Supervisor:
         active = np.empty(K, bool)
         z_c = np.empty(K)
         z_pol = np.empty(K)  # z_c of (26)
+        recovering = np.zeros(K, bool)
+        in_qp = np.zeros(K, bool)  # rows given to the QP: the active ones and input bounds
+        input_rows = np.zeros(K, bool)  # bounds on u itself: hard, never relaxed
+        margin = self.disturbance_margin
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
             A[sl] = tm.rows
             z_no = z_nom[sl] = tm.rows @ u_no + tm.drifts
             g = self._gamma_rows[sl]
+            d = tm.derivatives
+            # worst effect of a τ_d error within ±margin on h^(b), b = r − v (b = 0: torque
+            # rows, which no disturbance reaches); the torque enters h^(b) through a_i
+            eps = np.abs(tm.rows) @ margin if margin is not None and r > v else None
             if r == 0:
                 h[sl] = phi[sl] = z_no
             else:
-                d = tm.derivatives
                 if not np.isfinite(d).all():
                     raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
                 h[sl] = d[:, 0]
+                if eps is not None and v:
+                    d = d.copy()
+                    d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
                 phi[sl] = phi_rows(d, g)
             switch = phi[sl]
             if self.lookahead and r > 0 and (switch < 0.0).any():
                 switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
             res = policy_rows(tm.derivatives, switch, z_no, g)
+            if eps is not None and not v:  # plain: the deceleration γ is asked with margin
+                bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
+                in_iv = res.active & (bound_r == g)
+                res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
+            if self.recovery_rate and r > 0:
+                inside = tm.derivatives[:, 0] > 0.0
+                if inside.any():  # (s + λ)^r h̃ = 0 with h̃ = h + RECOVERY_DEPTH
+                    shifted = tm.derivatives.copy()
+                    shifted[:, 0] += RECOVERY_DEPTH
+                    ret = -(shifted @ self._recovery[r])
+                    res = res._replace(z_c=np.where(inside, np.minimum(res.z_c, ret), res.z_c))
+                    recovering[sl] = inside
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
-        G = A[active]
-        bound = z_c[active]
+            if r == 0:  # a bound on the input itself holds whatever the other rows do
+                z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
+                in_qp[sl] = True
+                input_rows[sl] = True
+        in_qp |= active
+        G = A[in_qp]
+        bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        sol = self.qp.solve(u_no, G, bound, self._priority_rows[active])
+        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=input_rows[in_qp])
         u = sol.u
+        # rows on the input itself: report their value at the input applied
+        h[input_rows] = z_nom[input_rows] + A[input_rows] @ (u - u_no)
+        slack = np.zeros(K)
+        if sol.relaxed and sol.slack is not None:
+            slack[in_qp] = sol.slack
         corrected = active & (z_nom > z_pol + 1e-12)
         if v == 0:
             tau_c, tau_rate = u, np.zeros(n)
@@ -468,6 +633,7 @@ class Supervisor:
             coefficients = np.vstack((chain, u))
             self._chain = np.array([self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)])
         self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
+        self._previous_torque = coefficients[0] if v == 0 else None
         self._last_dyn = dyn
         zeros = np.zeros(n)
         report = StepReport(
@@ -490,7 +656,10 @@ class Supervisor:
             fell_back=sol.fell_back,
             relaxed=sol.relaxed,
             relaxation=sol.relaxation,
+            slack=slack,
+            recovering=recovering,
             cycle_time_s=time.perf_counter() - start,
+            estimation_time_s=estimation_time,
             qp_time_s=sol.solve_time_s,
             row_names=self.row_names,
         )
@@ -510,7 +679,16 @@ class Supervisor:
         jet = joint_jet(q, dq, dyn, degree)
         frames = frame_jets(self.robot, self.frame_ids, jet, degree)
         ctx = CycleContext(
-            t, degree, self.robot, jet, chain[:degree], states, frames, self.frame_rows
+            t,
+            degree,
+            self.robot,
+            jet,
+            chain[:degree],
+            states,
+            frames,
+            self.frame_rows,
+            self.dt,
+            self._previous_torque,
         )
         return [c.terms(ctx) for c in self.constraints]
 
@@ -606,6 +784,34 @@ class Supervisor:
             if not all(np.isfinite(np.asarray(x)).all() for x in s):
                 raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
         return states
+
+
+def _largest_admissible(d: Array, x: Array, g: Array) -> Array:
+    """Per row, the largest value X of the derivative appended to d with Φ([d, X]) ≤ 0,
+    found by bisection (Φ is non-decreasing in its last derivative); +inf when any X is,
+    NaN when none is (Φ > 0 however negative X)."""
+    k = len(x)
+    if d.shape[1] == 0:  # the row is the torque itself: Φ = X
+        return np.zeros(k)
+    scale = 1.0 + np.abs(x)
+    lo, hi = x - 1e6 * scale, x + 1e6 * scale
+
+    def phi(value: Array) -> Array:
+        return phi_rows(np.column_stack((d, value)), g)
+
+    out = np.full(k, np.nan)
+    feasible = phi(lo) <= 0.0
+    always = phi(hi) <= 0.0
+    out[always] = np.inf
+    todo = feasible & ~always
+    a, b = lo.copy(), hi.copy()
+    for _ in range(80):
+        mid = 0.5 * (a + b)
+        good = phi(mid) <= 0.0
+        a = np.where(good, mid, a)
+        b = np.where(good, b, mid)
+    out[todo] = a[todo]
+    return out
 
 
 def PlainInvarianceControl(

@@ -40,10 +40,8 @@ reason (never raises) when no GL context can be made.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import sys
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +71,8 @@ from invqp.geometry import (  # noqa: E402
     Sphere,
 )
 from invqp.model import RobotModel  # noqa: E402
+from invqp.sensing import substep_torques  # noqa: E402
+from invqp.sim.sensors import JointSensor  # noqa: E402
 
 Array = NDArray[np.float64]
 
@@ -516,13 +516,17 @@ class MujocoPlant:
         d.time = 0.0
         self._set_mocap(0.0)
         mujoco.mj_forward(m, d)
-        self._rng = np.random.default_rng(self.options.seed)
-        self._q_prev: Array | None = None
-        self._dq_filt: Array | None = None
-        self._buffer: deque[tuple[Array, Array]] = deque(maxlen=self.options.delay_cycles + 1)
+        o = self.options
+        self.sensor = JointSensor(
+            self.n,
+            self.control_period,
+            o.position_noise,
+            o.velocity_from_positions,
+            o.velocity_filter,
+            o.delay_cycles,
+            o.seed,
+        )
         self._sample()
-        while len(self._buffer) < self._buffer.maxlen:  # type: ignore[operator]
-            self._buffer.appendleft(self._buffer[0])
         self.applied_ctrl[:] = 0.0
 
     def true_state(self) -> tuple[float, Array, Array]:
@@ -538,24 +542,12 @@ class MujocoPlant:
         before t (t itself is the controller's clock, not delayed). Before ``delay_cycles``
         cycles have run, the first sample is repeated.
         """
-        q, dq = self._buffer[0]
-        return self.time, q.copy(), dq.copy()
+        q, dq = self.sensor.read()
+        return self.time, q, dq
 
     def _sample(self) -> None:
-        opts, d = self.options, self._data
-        q = d.qpos[self._qidx].copy()
-        if opts.position_noise > 0:
-            q += self._rng.normal(0.0, opts.position_noise, self.n)
-        if opts.velocity_from_positions and self._q_prev is not None:
-            dq = (q - self._q_prev) / self.control_period
-        else:
-            dq = d.qvel[self._didx].copy()
-        self._q_prev = q
-        if opts.velocity_filter > 0 and self._dq_filt is not None:
-            alpha = -np.expm1(-self.control_period / opts.velocity_filter)
-            dq = self._dq_filt + alpha * (dq - self._dq_filt)
-        self._dq_filt = dq
-        self._buffer.append((q, dq.copy()))
+        d = self._data
+        self.sensor.sample(d.qpos[self._qidx], d.qvel[self._didx])
 
     def _set_mocap(self, t: float) -> None:
         d = self._data
@@ -579,29 +571,13 @@ class MujocoPlant:
         motion.state(t) at the start of every substep and to the end time after the last
         one; the data is then made consistent (mj_forward) and a new measurement is sampled.
         """
-        n = self.n
-        tau = np.asarray(tau_c, dtype=float)
-        if tau.shape != (n,) or not np.isfinite(tau).all():
-            raise InvalidInput("tau_c", tau, f"{n} finite torques [Nm]")
-        if coefficients is not None:
-            c = np.asarray(coefficients, dtype=float)
-            if c.ndim != 2 or c.shape[1] != n or not np.isfinite(c).all():
-                raise InvalidInput("coefficients", c, f"finite (m, {n}) torque coefficients")
-        elif tau_rate is None:
-            c = tau[None]
-        else:
-            rate = np.asarray(tau_rate, dtype=float)
-            if rate.shape != (n,) or not np.isfinite(rate).all():
-                raise InvalidInput("tau_rate", rate, f"{n} finite torque rates [Nm/s]")
-            c = np.array((tau, rate))
+        torques = substep_torques(
+            tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
+        )
         m, d, h = self._model, self._data, self.timestep
-        # mean of s^j/j! over substep i: ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)!
-        j = np.arange(c.shape[0])
-        fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
         t0 = self.time
         for i in range(self.substeps):
-            w = ((i + 1.0) ** (j + 1) - float(i) ** (j + 1)) * h**j / fact
-            d.ctrl[:] = w @ c
+            d.ctrl[:] = torques[i]
             self.applied_ctrl[i] = d.ctrl
             self._set_mocap(t0 + i * h)
             mujoco.mj_step(m, d)
