@@ -311,7 +311,9 @@ def test_distance_derivatives_match_fd(robot, traj, case, motion, v):
     for body in BODIES:
         obs = obstacle_for(robot, traj, body, case, motion)
         obstacles = {obs.name: obs}
-        c = invqp.DistanceConstraint([body], obstacles=[obs.name], margin=margin)
+        c = invqp.DistanceConstraint(
+            [body], obstacles=[obs.name], margin=margin, switch_safe=False
+        )
         c.bind(robot, obstacles)
         pred, _ = check_against_fd(c, robot, traj, v, obstacles, 0.01, f"distance/{case}")
         # h itself against Coal's distance between the full shapes
@@ -336,7 +338,7 @@ def test_approach_speed_derivatives_match_fd(robot, traj, case, motion, v):
     for body in BODIES:
         obs = obstacle_for(robot, traj, body, case, motion)
         obstacles = {obs.name: obs}
-        c = invqp.ApproachSpeedConstraint([body], vmax, obstacles=[obs.name])
+        c = invqp.ApproachSpeedConstraint([body], vmax, obstacles=[obs.name], switch_safe=False)
         c.bind(robot, obstacles)
         pred, _ = check_against_fd(c, robot, traj, v, obstacles, 0.1, f"approach/{case}")
         # h = −ḋ − v_max against FD of the distance constraint's h = const − d
@@ -375,7 +377,7 @@ def test_distance_with_joint_damping_matches_fd(damped, v):
     body = BODIES[1]
     obs = obstacle_for(robot, traj, body, "box-edge", "circular")
     obstacles = {obs.name: obs}
-    c = invqp.DistanceConstraint([body])
+    c = invqp.DistanceConstraint([body], switch_safe=False)
     c.bind(robot, obstacles)
     check_against_fd(c, robot, traj, v, obstacles, 0.01, "distance/damped")
 

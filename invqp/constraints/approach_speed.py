@@ -19,6 +19,7 @@ class ApproachSpeedConstraint(PairConstraint):
         max_speed: largest closing speed −ḋ [m/s], > 0.
         obstacles: names of the obstacles; None → every obstacle.
         name, gamma, priority: see Constraint; γ in [m/s^(r+1)].
+        switch_safe: as in DistanceConstraint (the augmented ḣ = −d̈′).
     """
 
     base_degree = 1
@@ -31,8 +32,9 @@ class ApproachSpeedConstraint(PairConstraint):
         name: str = "approach_speed",
         gamma: float | None = None,
         priority: int = 0,
+        switch_safe: bool = True,
     ) -> None:
-        super().__init__(bodies, obstacles, name, gamma, priority)
+        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)
         self.max_speed = positive(max_speed, f"{name}.max_speed")
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:

@@ -20,6 +20,10 @@ class DistanceConstraint(PairConstraint):
         obstacles: names of the obstacles; None → every obstacle of the supervisor.
         margin: extra clearance between the surfaces [m], ≥ 0.
         name, gamma, priority: see Constraint; γ in [m/sʳ].
+        switch_safe: robot spheres against obstacles whose nearest feature can change
+            (capsule, box, cylinder, mesh) give the augmented supervisor the curvature-free
+            d̈′ = nᵀë ≤ d̈, continuous where the feature changes (`pairs.py`,
+            docs/geometry.md); False: the exact d̈, which jumps there.
     """
 
     base_degree = 2
@@ -32,8 +36,9 @@ class DistanceConstraint(PairConstraint):
         name: str = "distance",
         gamma: float | None = None,
         priority: int = 1,
+        switch_safe: bool = True,
     ) -> None:
-        super().__init__(bodies, obstacles, name, gamma, priority)
+        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)
         if not np.isfinite(margin) or margin < 0:
             raise InvalidInput(f"{name}.margin", margin, "must be >= 0")
         self.margin = float(margin)

@@ -9,8 +9,8 @@ the obstacle. What is exact and what is approximated, per shape:
 * sphere, capsule, half-space, box (face, edge, vertex), cylinder side and caps: exact.
 * cylinder rim (a circle): treated as its closest point, fixed on the obstacle; the rim's
   curvature is neglected in the second and third derivatives.
-* convex mesh: treated as the plane through Coal's witness point with Coal's normal;
-  exact on faces, approximate at edges and vertices.
+* convex mesh: Coal's witness point names a face (plane), edge (line) or vertex (point)
+  of the hull (`shape_features.MeshPlanes`): exact.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.constraints.shape_features import LINE, PLANE, MeshPlanes
 from invqp.geometry import (
     Box,
     Capsule,
@@ -74,11 +75,16 @@ def _set_plane(f: Features, mask: NDArray[np.bool_], normal: Array) -> None:
 
 
 def closest_features(
-    obstacle: Obstacle, center: Array, x: Array, geometry: coal.CollisionGeometry | None = None
+    obstacle: Obstacle,
+    center: Array,
+    x: Array,
+    geometry: coal.CollisionGeometry | None = None,
+    planes: MeshPlanes | None = None,
 ) -> Features:
     """Closest features of `obstacle` (frame at `center`) to the points x (k, 3) [m].
 
-    `geometry`: the obstacle's Coal geometry (meshes only; built here when None)."""
+    `geometry`, `planes`: the obstacle's Coal geometry and hull planes (meshes only; built
+    here when None)."""
     shape, R = obstacle.shape, obstacle.rotation
     k = x.shape[0]
     f = _empty(k)
@@ -145,17 +151,22 @@ def closest_features(
         f.ref[:] = center + shape.offset * n
         _set_plane(f, np.ones(k, bool), n)
     elif isinstance(shape, ConvexMesh):
-        geom = obstacle.shape.to_coal() if geometry is None else geometry
+        geom = shape.to_coal() if geometry is None else geometry
+        hull = MeshPlanes(shape) if planes is None else planes
         tf_o = coal.Transform3s(R, center)
         probe = coal.Sphere(1e-9)
         req = coal.DistanceRequest()
-        normals = np.empty((k, 3))
         for i in range(k):
             res = coal.DistanceResult()
             coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
-            f.ref[i] = res.getNearestPoint1()
-            normals[i] = res.normal  # from the obstacle towards the point
-        _set_plane(f, np.ones(k, bool), normals)
+            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
+            feat = hull.classify(local_w)
+            f.ref[i] = center + R @ feat.point
+            row = np.arange(k) == i
+            if feat.kind == PLANE:
+                _set_plane(f, row, R @ feat.direction)
+            elif feat.kind == LINE:
+                _set_line(f, row, R @ feat.direction)
     else:  # pragma: no cover - shapes are validated on construction
         raise TypeError(f"unsupported obstacle shape {type(shape).__name__}")
     return f

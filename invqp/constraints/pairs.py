@@ -1,16 +1,29 @@
 """Distances between robot bodies and obstacles, with their time derivatives (batched).
 
-For a robot core point p(q) and the closest obstacle feature, e = p − ref and ê = P e
-(`features.py`); the centre distance is d = ‖ê‖ (point, line) or nᵀe (plane) and, with
-n = ê/d and κ = 0 for planes, 1 otherwise (DESIGN §3):
+Robot spheres (the point path). For the sphere centre p(q) and the closest obstacle
+feature, e = p − ref and ê = P e (`features.py`); the centre distance is d = ‖ê‖ (point,
+line) or nᵀe (plane) and, with n = ê/d and κ = 0 for planes, 1 otherwise (DESIGN §3):
 
     ḋ = nᵀê̇,   d̈ = nᵀë̂ + κ(ê̇ᵀê̇ − ḋ²)/d,   d⃛ = nᵀê⃛ + 3κ(ê̇ᵀë̂ − ḋ d̈)/d.
 
-The top derivative d⁽ᵛ⁺²⁾ is affine in the input: d⁽ᵛ⁺²⁾ = (nᵀB) u + drift, with B the
-point's input map. Robot spheres are exact; for other robot shapes the core point is Coal's
-witness point (minus the capsule radius along the normal), held fixed on the link for the
-derivatives: exact at capsule end caps and box/mesh vertices, approximate where the closest
-point slides along the body.
+Other robot bodies (the feature path). Coal's closest points name one feature on each
+shape (`shape_features.py`: a capsule's core line or end point, a box face, edge or vertex,
+a cylinder's side, cap or rim, a mesh face, edge or vertex); the robot feature turns and
+moves with its link (ω, ω̇, ω̈ from the frame jets), the obstacle feature translates, and
+`feature_distance.py` differentiates their distance exactly: the closest points slide.
+
+The top derivative d⁽ᵛ⁺²⁾ is affine in the input: d⁽ᵛ⁺²⁾ = (row) u + drift.
+
+Feature switches (docs/geometry.md). Where the nearest feature changes (a box's face →
+edge → vertex, a capsule's core → end), d is C¹ but d̈ jumps by the change of the
+curvature term (≥ 0 for a point against a convex obstacle), and the augmented invariance
+function, which uses ḧ, jumps with it. For robot spheres against obstacles that have such
+switches (capsule, box, cylinder, mesh) the augmented supervisor (v ≥ 1) is given, when
+`switch_safe`, the curvature-free second derivative d̈′ = nᵀë ≤ d̈, continuous across
+switches, and its exact time derivative d⃛′ = nᵀe⃛ + ṅᵀë as the top one: h̄ = h, ḣ and
+ḧ′ = −d̈′ ≥ ḧ. Since ∂Φ/∂ḣ ≥ 0, Φ(h, ḣ, ḧ′) ≥ Φ(h, ḣ, ḧ) decreases along the real motion
+whenever the QP makes it decrease along the model, so invariance holds with no jump. The
+plain supervisor (v = 0) uses the exact d̈ (its invariance function does not contain it).
 """
 
 from __future__ import annotations
@@ -22,14 +35,21 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
+from invqp.constraints.feature_distance import feature_distance, line_line_sign, reduce_pair
 from invqp.constraints.features import closest_features
+from invqp.constraints.jets import Jet
+from invqp.constraints.shape_features import POINT, LocalFeature, classify, core_point, mesh_planes
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Obstacle, RobotBody, Sphere
 from invqp.kinematics import frame_points, point_jets
 from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
+
+#: obstacle shapes whose nearest feature to a point can change (feature switches)
+SWITCHING = (Capsule, Box, Cylinder, ConvexMesh)
 
 
 class DistanceJets(NamedTuple):
@@ -57,9 +77,10 @@ class PairConstraint(Constraint):
         name: str,
         gamma: float | None,
         priority: int,
+        switch_safe: bool = True,
     ) -> None:
         super().__init__(name, gamma, priority)
-        self.pairs = PairSet(bodies, obstacles)
+        self.pairs = PairSet(bodies, obstacles, switch_safe)
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
         self.pairs.bind(robot, obstacles)
@@ -73,9 +94,17 @@ class PairSet:
     Args:
         bodies: robot bodies.
         obstacle_names: obstacles paired with every body; None → all obstacles.
+        switch_safe: give the augmented supervisor the curvature-free d̈′ of robot spheres
+            against obstacles with feature switches (module docstring).
     """
 
-    def __init__(self, bodies: Sequence[RobotBody], obstacle_names: Sequence[str] | None) -> None:
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        obstacle_names: Sequence[str] | None,
+        switch_safe: bool = True,
+    ) -> None:
+        self.switch_safe = bool(switch_safe)
         if not bodies:
             raise InvalidInput("bodies", list(bodies), "at least one robot body")
         self.bodies = list(bodies)
@@ -140,51 +169,70 @@ class PairSet:
         self._rows: Array | None = None
         self._rows_key: int | None = None
 
-    def _core_offsets(self, ctx: CycleContext, rows: Array) -> Array:
-        """Offsets (k, 3) [m], in the world, of each pair's robot core point from its anchor
-        frame: the body centre for spheres; from Coal's witness point for other shapes."""
-        rot = ctx.frames.rotation[rows]
-        offsets = (rot @ self.pair_local[:, :, None])[:, :, 0]
-        if self.all_spheres:
-            return offsets
-        pos = ctx.frames.position[rows] + offsets
-        req = coal.DistanceRequest()
-        for k in np.nonzero(~self.pair_sphere)[0]:
-            bi, oi = self.pair_body[k], self.pair_obstacle[k]
-            obst = self.obstacles[oi]
-            tf_b = coal.Transform3s(rot[k] @ self.body_rotation[bi], pos[k])
-            tf_o = coal.Transform3s(obst.rotation, ctx.obstacles[obst.name].position)
-            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
-            coal.distance(self._coal_bodies[bi], tf_b, self._coal_obstacles[oi], tf_o, req, res)
-            # Coal's normal points from the body to the obstacle; step back to the core
-            core = res.getNearestPoint1() - self.body_radius[bi] * np.asarray(res.normal)
-            offsets[k] = core - ctx.frames.position[rows[k]]
-        return offsets
+        # robot spheres take the point path, every other body the feature path
+        self.sphere_pairs = np.nonzero(self.pair_sphere)[0]
+        self.feature_pairs = np.nonzero(~self.pair_sphere)[0]
+        sphere_obs = self.pair_obstacle[self.sphere_pairs]
+        self._featured = [(j, np.nonzero(sphere_obs == j)[0]) for j, _ in self._featured]
+        self._featured = [(j, idx) for j, idx in self._featured if len(idx)]
+        switching = np.array([isinstance(o.shape, SWITCHING) for o in self.obstacles])
+        self._switching = switching[sphere_obs] if len(sphere_obs) else np.zeros(0, bool)
+        self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
+        self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
 
-    def jets(self, ctx: CycleContext) -> DistanceJets:
-        """Centre distances and derivatives of every pair (DESIGN §3)."""
+    def _obstacle_jets(self, ctx: CycleContext) -> Array:
+        """Obstacle translations and derivatives (O, v + 3, 3)."""
         v = ctx.degree
-        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
-            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
-            self._rows_key = id(ctx.frame_rows)
-        rows = self._rows
-        if self.all_spheres and self.offset_free:
-            pj = frame_points(ctx.frames, rows)
-        else:
-            pj = point_jets(ctx.frames, rows, self._core_offsets(ctx, rows))
-        # obstacle translation and derivatives (O, v + 3, 3)
         obs = np.zeros((len(self.obstacles), v + 3, 3))
         for j, o in enumerate(self.obstacles):
             st = ctx.obstacles[o.name]
             obs[j, 0], obs[j, 1], obs[j, 2] = st.position, st.velocity, st.acceleration
             if v >= 1:
                 obs[j, 3] = st.jerk
-        e = pj.derivs - obs[self.pair_obstacle]
-        r_obs = self.obstacle_radius[self.pair_obstacle]
+        return obs
+
+    def jets(self, ctx: CycleContext) -> DistanceJets:
+        """Centre distances and derivatives of every pair (DESIGN §3)."""
+        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
+            self._rows_key = id(ctx.frame_rows)
+        rows = self._rows
+        obs = self._obstacle_jets(ctx)
+        if self.all_spheres:
+            return self._sphere_jets(ctx, rows, obs)
+        k, n = len(rows), ctx.robot.n
+        derivs = np.empty((k, ctx.degree + 3))
+        input_rows = np.empty((k, n))
+        radius = np.empty(k)
+        for sel, part in (
+            (self.sphere_pairs, self._sphere_jets),
+            (self.feature_pairs, self._feature_jets),
+        ):
+            if len(sel):
+                out = part(ctx, rows[sel], obs)
+                derivs[sel], input_rows[sel], radius[sel] = out
+        return DistanceJets(derivs, input_rows, radius)
+
+    def _sphere_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """Robot spheres: the centre against the obstacle's closest feature (`features.py`)."""
+        v = ctx.degree
+        sel = self.sphere_pairs
+        pair_obstacle = self.pair_obstacle[sel]
+        if self.offset_free:
+            pj = frame_points(ctx.frames, rows)
+        else:
+            offsets = (ctx.frames.rotation[rows] @ self.pair_local[sel][:, :, None])[:, :, 0]
+            pj = point_jets(ctx.frames, rows, offsets)
+        e = pj.derivs - obs[pair_obstacle]
+        r_obs = self.obstacle_radius[pair_obstacle]
         planar = None
         for j, idx in self._featured:  # closest features of non-sphere obstacles
             feat = closest_features(
-                self.obstacles[j], obs[j, 0], pj.derivs[idx, 0], self._coal_obstacles[j]
+                self.obstacles[j],
+                obs[j, 0],
+                pj.derivs[idx, 0],
+                self._coal_obstacles[j],
+                self._obstacle_planes[j],
             )
             e[idx, 0] = pj.derivs[idx, 0] - feat.ref
             e[idx] = e[idx] @ feat.projector  # P symmetric: rows of P e
@@ -211,5 +259,86 @@ class PairSet:
         if v >= 1:
             e1e2 = (e1 * e[:, 2]).sum(axis=1)
             dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
+            if self.switch_safe and self._switching.any():
+                # curvature-free d̈ = nᵀë (≤ the true d̈) and its derivative (module doc)
+                s = self._switching
+                dd[s, 2] = dots[s, 2]
+                dd[s, 3] = dots[s, 3] + (e1e2[s] - dd[s, 1] * dots[s, 2]) * inv_d[s]
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
-        return DistanceJets(dd, input_rows, self.pair_radius_body + r_obs)
+        return DistanceJets(dd, input_rows, self.pair_radius_body[sel] + r_obs)
+
+    def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """Other robot bodies: the pair of features holding Coal's closest points, both
+        moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row."""
+        frames, n = ctx.frames, ctx.robot.n
+        sel = self.feature_pairs
+        k = len(sel)
+        kind = np.empty((k, 2), int)
+        offset_a, dir_a = np.empty((k, 3)), np.zeros((k, 3))
+        point_b, dir_b = np.empty((k, 3)), np.zeros((k, 3))
+        circle = np.zeros((k, 2))
+        radius = np.empty(k)
+        normal = np.empty((k, 3))
+        req = coal.DistanceRequest()
+        for i, p in enumerate(sel):
+            bi, oi = self.pair_body[p], self.pair_obstacle[p]
+            obst = self.obstacles[oi]
+            R_f, o_f = frames.rotation[rows[i]], frames.position[rows[i]]
+            R_b = R_f @ self.body_rotation[bi]
+            c_b = o_f + R_f @ self.body_local[bi]
+            c_o = obs[oi, 0]
+            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
+            coal.distance(
+                self._coal_bodies[bi],
+                coal.Transform3s(R_b, c_b),
+                self._coal_obstacles[oi],
+                coal.Transform3s(obst.rotation, c_o),
+                req,
+                res,
+            )
+            x_a = R_b.T @ (res.getNearestPoint1() - c_b)
+            x_b = obst.rotation.T @ (res.getNearestPoint2() - c_o)
+            fa = classify(self.bodies[bi].shape, x_a, self._body_planes[bi])
+            fb = classify(obst.shape, x_b, self._obstacle_planes[oi])
+            red_a, red_b = reduce_pair(
+                fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction
+            )
+            if red_a:
+                fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
+            if red_b:
+                fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
+            kind[i] = fa.kind, fb.kind
+            offset_a[i] = R_f @ (self.body_local[bi] + self.body_rotation[bi] @ fa.point)
+            point_b[i] = c_o + obst.rotation @ fb.point
+            if fa.kind != POINT:
+                dir_a[i] = R_b @ fa.direction
+            if fb.kind != POINT:
+                dir_b[i] = obst.rotation @ fb.direction
+            circle[i] = fa.circle_radius, fb.circle_radius
+            radius[i] = fa.radius + fb.radius
+            normal[i] = res.normal
+        pj = point_jets(frames, rows, offset_a)
+        pa = Jet(pj.derivs, pj.input_map)
+        origin = frame_points(frames, rows)
+        dj = point_jets(frames, rows, dir_a)
+        da = Jet(dj.derivs - origin.derivs, dj.input_map - origin.input_map)
+        pb = jets.translating(point_b, obs[self.pair_obstacle[sel], 1:], n)
+        db = jets.constant(dir_b, ctx.degree + 2, n)
+        sign = line_line_sign(dir_a, dir_b, normal)
+        derivs = np.empty((k, ctx.degree + 3))
+        input_rows = np.empty((k, n))
+        for ka, kb in {tuple(x) for x in kind.tolist()}:
+            idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
+            d = feature_distance(
+                ka,
+                kb,
+                pa.take(idx),
+                da.take(idx),
+                pb.take(idx),
+                db.take(idx),
+                circle[idx, 0],
+                circle[idx, 1],
+                sign[idx],
+            )
+            derivs[idx], input_rows[idx] = d.d, d.u
+        return DistanceJets(derivs, input_rows, radius)

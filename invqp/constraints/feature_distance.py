@@ -1,0 +1,132 @@
+"""Distances between moving features (point, line, plane, circle) as exact time jets.
+
+Each feature is given by world jets of a point and a unit direction (line direction, plane
+normal, circle axis), so rotating robot features (a capsule's core, a box face or edge) and
+translating obstacle features are treated alike; the formulas are written with the jet
+operations of `jets.py`, which makes every derivative and the input row exact:
+
+* point–point: d = ‖x − y‖;
+* point–line: d = ‖c − (aᵀc) a‖, c = x − y (the foot of the perpendicular moves along the
+  line and the line turns);
+* point–plane: d = nᵀ(x − y) (signed; n the plane's outward normal);
+* line–line: d = s mᵀc, m = a×b/‖a×b‖ (the common normal of two moving lines; s = ±1
+  makes d the separation);
+* point–circle: d = √((ρ − R)² + z²), z = aᵀc, ρ = ‖c − z a‖.
+
+Pairs not in this list are parallel (line–plane, plane–plane, parallel lines: the closest
+points are not unique and d has a kink where they stop being parallel) or have no closed
+form (circle–line, circle–plane, circle–circle); `reduce_pair` replaces the feature of
+higher dimension by its closest point, held fixed on its body (exact d and ḋ).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.constraints import jets
+from invqp.constraints.jets import Jet
+from invqp.constraints.shape_features import CIRCLE, LINE, PLANE, POINT
+
+Array = NDArray[np.float64]
+
+#: (kind a, kind b) with an exact closed form
+EXACT_PAIRS = {
+    (POINT, POINT),
+    (POINT, LINE),
+    (LINE, POINT),
+    (POINT, PLANE),
+    (PLANE, POINT),
+    (LINE, LINE),
+    (POINT, CIRCLE),
+    (CIRCLE, POINT),
+}
+
+_DIM = {POINT: 0, LINE: 1, PLANE: 2, CIRCLE: 3}
+
+#: |a × b| below this: two lines are treated as parallel
+PARALLEL = 1e-6
+
+
+def reduce_pair(kind_a: int, kind_b: int, dir_a: Array, dir_b: Array) -> tuple[bool, bool]:
+    """Which of the two features to replace by a point: (reduce a, reduce b).
+
+    Lines are parallel when |a × b| < PARALLEL; the feature of higher dimension is
+    reduced (a when both are lines or planes)."""
+    pair = (kind_a, kind_b)
+    if pair == (LINE, LINE):
+        return bool(np.linalg.norm(np.cross(dir_a, dir_b)) < PARALLEL), False
+    if pair in EXACT_PAIRS:
+        return False, False
+    if _DIM[kind_a] >= _DIM[kind_b]:
+        return True, (kind_b != POINT and (POINT, kind_b) not in EXACT_PAIRS)
+    return False, True
+
+
+def point_point(x: Jet, y: Jet) -> Jet:
+    return jets.norm(jets.sub(x, y))
+
+
+def point_line(x: Jet, y: Jet, a: Jet) -> Jet:
+    c = jets.sub(x, y)
+    perp = jets.sub(c, jets.mul(jets.dot(a, c), a))
+    return jets.norm(perp)
+
+
+def point_plane(x: Jet, y: Jet, n: Jet) -> Jet:
+    return jets.dot(n, jets.sub(x, y))
+
+
+def line_line(x: Jet, a: Jet, y: Jet, b: Jet, sign: Array) -> Jet:
+    w = jets.cross(a, b)
+    m = jets.mul(jets.reciprocal(jets.norm(w)), w)
+    return jets.scale(sign, jets.dot(m, jets.sub(x, y)))
+
+
+def point_circle(x: Jet, centre: Jet, axis: Jet, radius: Array) -> Jet:
+    c = jets.sub(x, centre)
+    z = jets.dot(axis, c)
+    rho = jets.norm(jets.sub(c, jets.mul(z, axis)))
+    rho.d[:, 0] -= radius  # ρ − R: a constant shift
+    return jets.sqrt(jets.add(jets.mul(rho, rho), jets.mul(z, z)))
+
+
+def line_line_sign(a: Array, b: Array, normal: Array) -> Array:
+    """s (k,) of `line_line` for lines of directions a, b (k, 3): s m points from the
+    second line towards the first, `normal` (k, 3) from the first towards the second."""
+    m = np.cross(a, b)
+    return np.where((m * normal).sum(axis=1) <= 0.0, 1.0, -1.0)
+
+
+def feature_distance(
+    kind_a: int,
+    kind_b: int,
+    point_a: Jet,
+    dir_a: Jet,
+    point_b: Jet,
+    dir_b: Jet,
+    circle_a: Array,
+    circle_b: Array,
+    sign: Array,
+) -> Jet:
+    """Core distance jets of k pairs that all have the kinds (kind_a, kind_b).
+
+    `sign`: line–line orientation (`line_line_sign`); `circle_a`, `circle_b`: circle radii."""
+    pair = (kind_a, kind_b)
+    if pair == (POINT, POINT):
+        return point_point(point_a, point_b)
+    if pair == (POINT, LINE):
+        return point_line(point_a, point_b, dir_b)
+    if pair == (LINE, POINT):
+        return point_line(point_b, point_a, dir_a)
+    if pair == (POINT, PLANE):
+        return point_plane(point_a, point_b, dir_b)
+    if pair == (PLANE, POINT):
+        return point_plane(point_b, point_a, dir_a)
+    if pair == (LINE, LINE):
+        return line_line(point_a, dir_a, point_b, dir_b, sign)
+    if pair == (POINT, CIRCLE):
+        return point_circle(point_a, point_b, dir_b, circle_b)
+    if pair == (CIRCLE, POINT):
+        return point_circle(point_b, point_a, dir_a, circle_a)
+    raise ValueError(f"no closed form for the feature pair {pair}")  # pragma: no cover

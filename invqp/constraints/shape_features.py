@@ -1,0 +1,168 @@
+"""The feature of a shape that holds a closest point: point, line, plane or circle.
+
+A closest point between two convex shapes lies, for a short while, on one feature of each
+shape, and the distance is then the distance between those features as they move (a
+capsule's core segment is a line while the point is inside it and an end point beyond, a
+box has faces, edges and vertices, a cylinder a side (its axis, with the radius), two caps
+and two rims, a convex mesh faces, edges and vertices). `classify` names that feature from
+a point on the shape's surface, in the shape's own frame; the caller moves it with the
+body or the obstacle.
+
+Every feature has a *core* and a radius: the surface is the set of points at `radius` from
+the core (radius 0 except for spheres, capsules and a cylinder's side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull
+
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, Sphere
+
+Array = NDArray[np.float64]
+
+POINT, LINE, PLANE, CIRCLE = 0, 1, 2, 3
+KIND_NAMES = ("point", "line", "plane", "circle")
+
+#: a surface point within this distance [m] of a face boundary is on the boundary
+TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class LocalFeature:
+    """A feature in its shape's frame.
+
+    Attributes:
+        kind: POINT, LINE, PLANE or CIRCLE.
+        point: (3,) a point of the core: the point itself, a point of the line, of the
+            plane, or the circle's centre [m].
+        direction: (3,) unit line direction, outward plane normal or circle axis.
+        radius: radius around the core [m] (sphere, capsule, cylinder side).
+        circle_radius: the circle's radius [m] (circles only).
+    """
+
+    kind: int
+    point: Array
+    direction: Array
+    radius: float = 0.0
+    circle_radius: float = 0.0
+
+
+_Z = np.array([0.0, 0.0, 1.0])
+_O = np.zeros(3)
+
+
+class MeshPlanes:
+    """Face planes {x : nᵢᵀx = bᵢ} (outward nᵢ) and vertices of a convex mesh's hull."""
+
+    def __init__(self, mesh: ConvexMesh) -> None:
+        hull = ConvexHull(np.asarray(mesh.vertices, float))
+        eq = hull.equations  # nᵀx + c ≤ 0 inside
+        keys = np.round(eq, 9)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        eq = eq[np.sort(first)]
+        self.normals = eq[:, :3] / np.linalg.norm(eq[:, :3], axis=1)[:, None]
+        self.offsets = -eq[:, 3] / np.linalg.norm(eq[:, :3], axis=1)
+        self.vertices = np.asarray(mesh.vertices, float)[hull.vertices]
+
+    def classify(self, x: Array, tol: float = TOLERANCE) -> LocalFeature:
+        """Feature of the hull holding the surface point x (3,) [m]."""
+        gap = self.normals @ x - self.offsets
+        active = np.nonzero(np.abs(gap) < tol)[0]
+        if len(active) == 0:  # not on the surface (inside): the nearest face
+            active = np.array([int(np.argmax(gap))])
+        if len(active) == 1:
+            n = self.normals[active[0]]
+            return LocalFeature(PLANE, x - n * gap[active[0]], n)
+        if len(active) == 2:
+            a = np.cross(self.normals[active[0]], self.normals[active[1]])
+            a /= np.linalg.norm(a)
+            # the point of the edge line nearest x
+            A = self.normals[active]
+            base = np.linalg.lstsq(A, self.offsets[active], rcond=None)[0]
+            base = base + a * (a @ (x - base))
+            return LocalFeature(LINE, base, a)
+        v = self.vertices[np.argmin(np.linalg.norm(self.vertices - x, axis=1))]
+        return LocalFeature(POINT, v, _O)
+
+
+def mesh_planes(shape: Shape) -> MeshPlanes | None:
+    """Hull planes of a convex mesh (None for other shapes)."""
+    return MeshPlanes(shape) if isinstance(shape, ConvexMesh) else None
+
+
+def classify(
+    shape: Shape, x: Array, planes: MeshPlanes | None = None, tol: float = TOLERANCE
+) -> LocalFeature:
+    """The feature of `shape` whose surface holds x (3,) [m] (shape frame).
+
+    `planes`: the hull planes of a convex mesh (from `mesh_planes`)."""
+    if isinstance(shape, Sphere):
+        return LocalFeature(POINT, _O, _O, shape.radius)
+    if isinstance(shape, Capsule):
+        half = 0.5 * shape.length
+        if abs(x[2]) < half - tol:
+            return LocalFeature(LINE, _O, _Z, shape.radius)
+        return LocalFeature(POINT, np.copysign(half, x[2]) * _Z, _O, shape.radius)
+    if isinstance(shape, Box):
+        h = shape.half
+        on = np.abs(x) >= h - tol
+        if not on.any():  # inside (penetration): the nearest face
+            on[int(np.argmin(h - np.abs(x)))] = True
+        sign = np.where(x >= 0.0, 1.0, -1.0)
+        snapped = np.where(on, sign * h, 0.0)
+        count = int(on.sum())
+        if count == 1:
+            i = int(np.argmax(on))
+            normal = np.zeros(3)
+            normal[i] = sign[i]
+            return LocalFeature(PLANE, snapped, normal)
+        if count == 2:
+            j = int(np.argmin(on))
+            a = np.zeros(3)
+            a[j] = 1.0
+            return LocalFeature(LINE, snapped, a)
+        return LocalFeature(POINT, snapped, _O)
+    if isinstance(shape, Cylinder):
+        half, R = 0.5 * shape.length, shape.radius
+        rho = float(np.hypot(x[0], x[1]))
+        side = rho >= R - tol
+        cap = abs(x[2]) >= half - tol
+        if not side and not cap:  # inside: the nearer of side and caps
+            side, cap = (R - rho) < (half - abs(x[2])), (R - rho) >= (half - abs(x[2]))
+        zc = np.copysign(half, x[2]) * _Z
+        if side and cap:
+            return LocalFeature(CIRCLE, zc, _Z, 0.0, R)
+        if side:
+            return LocalFeature(LINE, _O, _Z, R)
+        return LocalFeature(PLANE, zc, np.copysign(1.0, x[2]) * _Z)
+    if isinstance(shape, HalfSpace):
+        n = shape.unit_normal
+        return LocalFeature(PLANE, shape.offset * n, n)
+    if isinstance(shape, ConvexMesh):
+        assert planes is not None, "convex meshes need their hull planes"
+        return planes.classify(x, tol)
+    raise TypeError(f"unsupported shape {type(shape).__name__}")  # pragma: no cover
+
+
+def core_point(feature: LocalFeature, x: Array) -> Array:
+    """The point of the feature's core nearest the local point x (3,) [m]."""
+    f = feature
+    if f.kind == POINT:
+        return f.point
+    if f.kind == LINE:
+        return f.point + f.direction * (f.direction @ (x - f.point))
+    if f.kind == PLANE:
+        return x - f.direction * (f.direction @ (x - f.point))
+    rel = x - f.point
+    radial = rel - f.direction * (f.direction @ rel)
+    nr = np.linalg.norm(radial)
+    if nr < 1e-12:  # on the axis: any rim point is nearest
+        radial = np.cross(f.direction, [1.0, 0.0, 0.0])
+        if np.linalg.norm(radial) < 1e-6:
+            radial = np.cross(f.direction, [0.0, 1.0, 0.0])
+        nr = np.linalg.norm(radial)
+    return f.point + radial / nr * f.circle_radius
