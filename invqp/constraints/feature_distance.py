@@ -42,25 +42,25 @@ EXACT_PAIRS = {
     (CIRCLE, POINT),
 }
 
-_DIM = {POINT: 0, LINE: 1, PLANE: 2, CIRCLE: 3}
-
 #: |a × b| below this: two lines are treated as parallel
 PARALLEL = 1e-6
 
 
 def reduce_pair(kind_a: int, kind_b: int, dir_a: Array, dir_b: Array) -> tuple[bool, bool]:
-    """Which of the two features to replace by a point: (reduce a, reduce b).
+    """Which of the two features to replace by its closest point: (reduce a, reduce b).
 
-    Lines are parallel when |a × b| < PARALLEL; the feature of higher dimension is
-    reduced (a when both are lines or planes)."""
+    Lines are parallel when |a × b| < PARALLEL (a is reduced). Against a plane the other
+    feature is reduced (a point against the plane keeps its normal); otherwise the circle."""
     pair = (kind_a, kind_b)
     if pair == (LINE, LINE):
         return bool(np.linalg.norm(np.cross(dir_a, dir_b)) < PARALLEL), False
     if pair in EXACT_PAIRS:
         return False, False
-    if _DIM[kind_a] >= _DIM[kind_b]:
-        return True, (kind_b != POINT and (POINT, kind_b) not in EXACT_PAIRS)
-    return False, True
+    if kind_a == PLANE:
+        return kind_b == PLANE, kind_b != PLANE
+    if kind_b == PLANE:
+        return True, False
+    return kind_a == CIRCLE, kind_a != CIRCLE
 
 
 def point_point(x: Jet, y: Jet) -> Jet:

@@ -7,8 +7,8 @@ or nᵀ(x − ref) (plane), and all its time derivatives follow exactly from tho
 the obstacle. What is exact and what is approximated, per shape:
 
 * sphere, capsule, half-space, box (face, edge, vertex), cylinder side and caps: exact.
-* cylinder rim (a circle): treated as its closest point, fixed on the obstacle; the rim's
-  curvature is neglected in the second and third derivatives.
+* cylinder rim (a circle): the closest point (exact h and ḣ) and, in `circle`, the circle
+  itself, whose distance the caller differentiates exactly (`feature_distance.py`).
 * convex mesh: Coal's witness point names a face (plane), edge (line) or vertex (point)
   of the hull (`shape_features.MeshPlanes`): exact.
 """
@@ -46,6 +46,8 @@ class Features(NamedTuple):
         planar: (k,) True where the feature is a plane (signed distance nᵀ(x − ref)).
         normal: (k, 3) unit plane normals, pointing out of the obstacle (planes only).
         radius: (k,) radius of the obstacle around its feature [m].
+        circle: (k,) True where the feature is a cylinder's rim: a circle of centre
+            `circle_center` (k, 3) [m], axis `normal` and radius `circle_radius` (k,) [m].
     """
 
     ref: Array
@@ -53,11 +55,21 @@ class Features(NamedTuple):
     planar: NDArray[np.bool_]
     normal: Array
     radius: Array
+    circle: NDArray[np.bool_]
+    circle_center: Array
+    circle_radius: Array
 
 
 def _empty(k: int) -> Features:
     return Features(
-        np.zeros((k, 3)), np.tile(_EYE, (k, 1, 1)), np.zeros(k, bool), np.zeros((k, 3)), np.zeros(k)
+        np.zeros((k, 3)),
+        np.tile(_EYE, (k, 1, 1)),
+        np.zeros(k, bool),
+        np.zeros((k, 3)),
+        np.zeros(k),
+        np.zeros(k, bool),
+        np.zeros((k, 3)),
+        np.zeros(k),
     )
 
 
@@ -146,6 +158,10 @@ def closest_features(
             radial = local[rim, :2] / rho[rim, None] * shape.radius
             pts = np.column_stack((radial, sign[rim] * half))
             f.ref[rim] = center + pts @ R.T
+            f.circle[rim] = True
+            f.circle_center[rim] = center + (sign[rim] * half)[:, None] * R[:, 2]
+            f.normal[rim] = R[:, 2]
+            f.circle_radius[rim] = shape.radius
     elif isinstance(shape, HalfSpace):
         n = R @ shape.unit_normal
         f.ref[:] = center + shape.offset * n

@@ -37,13 +37,18 @@ from numpy.typing import NDArray
 
 from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
-from invqp.constraints.feature_distance import feature_distance, line_line_sign, reduce_pair
-from invqp.constraints.features import closest_features
+from invqp.constraints.feature_distance import (
+    feature_distance,
+    line_line_sign,
+    point_circle,
+    reduce_pair,
+)
+from invqp.constraints.features import Features, closest_features
 from invqp.constraints.jets import Jet
 from invqp.constraints.shape_features import POINT, LocalFeature, classify, core_point, mesh_planes
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Obstacle, RobotBody, Sphere
-from invqp.kinematics import frame_points, point_jets
+from invqp.kinematics import PointJets, frame_points, point_jets
 from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -226,6 +231,7 @@ class PairSet:
         e = pj.derivs - obs[pair_obstacle]
         r_obs = self.obstacle_radius[pair_obstacle]
         planar = None
+        circles = []
         for j, idx in self._featured:  # closest features of non-sphere obstacles
             feat = closest_features(
                 self.obstacles[j],
@@ -237,6 +243,8 @@ class PairSet:
             e[idx, 0] = pj.derivs[idx, 0] - feat.ref
             e[idx] = e[idx] @ feat.projector  # P symmetric: rows of P e
             r_obs[idx] = feat.radius
+            if feat.circle.any():
+                circles.append((idx[feat.circle], feat, feat.circle))
             if feat.planar.any():
                 if planar is None:
                     planar, plane_n = np.zeros(len(rows), bool), np.zeros((len(rows), 3))
@@ -265,7 +273,40 @@ class PairSet:
                 dd[s, 2] = dots[s, 2]
                 dd[s, 3] = dots[s, 3] + (e1e2[s] - dd[s, 1] * dots[s, 2]) * inv_d[s]
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
+        for idx, feat, mask in circles:  # cylinder rims: the exact point–circle distance
+            self._rim_jets(ctx, pj, obs[pair_obstacle[idx]], idx, feat, mask, dd, input_rows)
         return DistanceJets(dd, input_rows, self.pair_radius_body[sel] + r_obs)
+
+    def _rim_jets(
+        self,
+        ctx: CycleContext,
+        pj: PointJets,
+        motion: Array,
+        idx: Array,
+        feat: Features,
+        mask: Array,
+        dd: Array,
+        input_rows: Array,
+    ) -> None:
+        """Overwrite the rows idx (sphere centres nearest a cylinder's rim) with the exact
+        point–circle distance jets (switch_safe: its curvature-free d̈′ and d⃛′)."""
+        n = ctx.robot.n
+        x = Jet(pj.derivs[idx], pj.input_map[idx])
+        centre = jets.translating(feat.circle_center[mask], motion[:, 1:], n)
+        axis = jets.constant(feat.normal[mask], ctx.degree + 2, n)
+        d = point_circle(x, centre, axis, feat.circle_radius[mask])
+        dd[idx], input_rows[idx] = d.d, d.u
+        if ctx.degree >= 1 and self.switch_safe:
+            # the gradient n = q/d, q = c − (R/ρ)·(c − z a): d̈′ = nᵀc̈, d⃛′ = ṅᵀc̈ + nᵀc⃛
+            c = jets.sub(x, centre)
+            z = jets.dot(axis, c)
+            radial = jets.sub(c, jets.mul(z, axis))
+            shrink = jets.scale(feat.circle_radius[mask], jets.reciprocal(jets.norm(radial)))
+            q = jets.sub(c, jets.mul(shrink, radial))
+            nrm = jets.mul(jets.reciprocal(d), q)
+            n0, n1 = nrm.d[:, 0], nrm.d[:, 1]
+            dd[idx, 2] = (n0 * c.d[:, 2]).sum(axis=1)
+            dd[idx, 3] = (n1 * c.d[:, 2] + n0 * c.d[:, 3]).sum(axis=1)
 
     def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
         """Other robot bodies: the pair of features holding Coal's closest points, both
@@ -296,10 +337,22 @@ class PairSet:
                 req,
                 res,
             )
-            x_a = R_b.T @ (res.getNearestPoint1() - c_b)
-            x_b = obst.rotation.T @ (res.getNearestPoint2() - c_o)
-            fa = classify(self.bodies[bi].shape, x_a, self._body_planes[bi])
-            fb = classify(obst.shape, x_b, self._obstacle_planes[oi])
+            w_a, w_b = res.getNearestPoint1(), res.getNearestPoint2()
+            x_a = R_b.T @ (w_a - c_b)
+            x_b = obst.rotation.T @ (w_b - c_o)
+            apart = res.min_distance > 0.0  # then each point's Voronoi region names the other's
+            fa = classify(
+                self.bodies[bi].shape,
+                x_a,
+                self._body_planes[bi],
+                R_b.T @ (w_b - c_b) if apart else None,
+            )
+            fb = classify(
+                obst.shape,
+                x_b,
+                self._obstacle_planes[oi],
+                obst.rotation.T @ (w_a - c_o) if apart else None,
+            )
             red_a, red_b = reduce_pair(
                 fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction
             )
@@ -341,4 +394,5 @@ class PairSet:
                 sign[idx],
             )
             derivs[idx], input_rows[idx] = d.d, d.u
+        self.feature_kinds = kind  # of the last cycle (diagnostics)
         return DistanceJets(derivs, input_rows, radius)

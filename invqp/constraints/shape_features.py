@@ -95,11 +95,22 @@ def mesh_planes(shape: Shape) -> MeshPlanes | None:
 
 
 def classify(
-    shape: Shape, x: Array, planes: MeshPlanes | None = None, tol: float = TOLERANCE
+    shape: Shape,
+    x: Array,
+    planes: MeshPlanes | None = None,
+    outside: Array | None = None,
+    tol: float = TOLERANCE,
 ) -> LocalFeature:
     """The feature of `shape` whose surface holds x (3,) [m] (shape frame).
 
-    `planes`: the hull planes of a convex mesh (from `mesh_planes`)."""
+    `outside`: a point (3,) [m] whose closest point on the shape is x (e.g. the other
+    shape's closest point); when given and outside the shape, boxes, capsules and cylinders
+    are classified by its Voronoi region, exactly (a witness point on a curved surface is
+    only as accurate as GJK's tolerance). `planes`: the hull planes of a convex mesh."""
+    if outside is not None and not isinstance(shape, ConvexMesh | HalfSpace | Sphere):
+        region = _voronoi(shape, outside)
+        if region is not None:
+            x = region
     if isinstance(shape, Sphere):
         return LocalFeature(POINT, _O, _O, shape.radius)
     if isinstance(shape, Capsule):
@@ -146,6 +157,30 @@ def classify(
         assert planes is not None, "convex meshes need their hull planes"
         return planes.classify(x, tol)
     raise TypeError(f"unsupported shape {type(shape).__name__}")  # pragma: no cover
+
+
+def _voronoi(shape: Shape, y: Array) -> Array | None:
+    """The closest point of a box, capsule or cylinder to y (None if y is inside)."""
+    if isinstance(shape, Box):
+        h = shape.half
+        if np.all(np.abs(y) <= h):
+            return None
+        return np.clip(y, -h, h)
+    if isinstance(shape, Capsule):
+        half = 0.5 * shape.length
+        core = np.array([0.0, 0.0, np.clip(y[2], -half, half)])
+        gap = np.linalg.norm(y - core)
+        if gap <= shape.radius:
+            return None
+        return core + (y - core) * (shape.radius / gap)
+    if isinstance(shape, Cylinder):
+        half, R = 0.5 * shape.length, shape.radius
+        rho = float(np.hypot(y[0], y[1]))
+        if rho <= R and abs(y[2]) <= half:
+            return None
+        scale = min(1.0, R / rho) if rho > 0.0 else 1.0
+        return np.array([y[0] * scale, y[1] * scale, np.clip(y[2], -half, half)])
+    return None
 
 
 def core_point(feature: LocalFeature, x: Array) -> Array:
