@@ -311,9 +311,7 @@ def test_distance_derivatives_match_fd(robot, traj, case, motion, v):
     for body in BODIES:
         obs = obstacle_for(robot, traj, body, case, motion)
         obstacles = {obs.name: obs}
-        c = invqp.DistanceConstraint(
-            [body], obstacles=[obs.name], margin=margin, switch_safe=False
-        )
+        c = invqp.DistanceConstraint([body], obstacles=[obs.name], margin=margin, switch_safe=False)
         c.bind(robot, obstacles)
         pred, _ = check_against_fd(c, robot, traj, v, obstacles, 0.01, f"distance/{case}")
         # h itself against Coal's distance between the full shapes

@@ -208,7 +208,12 @@ def test_robot_feature_distance_matches_fd(robot, traj, case, motion, v):
     q = traj.state(T0)[0]
     o, R = robot.frame_placement(q, BODY_FRAME)
     dist = coal_distance(
-        body.shape, R @ BODY_ROT, o + R @ BODY_OFFSET, obs.shape, obs.rotation, obs.motion.state(T0).position
+        body.shape,
+        R @ BODY_ROT,
+        o + R @ BODY_OFFSET,
+        obs.shape,
+        obs.rotation,
+        obs.motion.state(T0).position,
     )
     assert abs(dist - GAP) < 1e-6  # the placement is what the case says
     assert abs(pred[0, 0] - (0.01 - dist)) < 1e-6

@@ -130,3 +130,34 @@ def feature_distance(
     if pair == (CIRCLE, POINT):
         return point_circle(point_b, point_a, dir_a, circle_a)
     raise ValueError(f"no closed form for the feature pair {pair}")  # pragma: no cover
+
+
+def normal_to_point(kind_a: int, point_a: Jet, dir_a: Jet, circle_a: Array, b: Jet) -> Jet:
+    """Unit normal jets from the features (kind_a) of k pairs to points b: the gradient of
+    their distance with respect to b."""
+    if kind_a == PLANE:
+        return dir_a
+    c = jets.sub(b, point_a)
+    if kind_a == LINE:
+        c = jets.sub(c, jets.mul(jets.dot(dir_a, c), dir_a))
+    elif kind_a == CIRCLE:
+        z = jets.dot(dir_a, c)
+        radial = jets.sub(c, jets.mul(z, dir_a))
+        shrink = jets.scale(circle_a, jets.reciprocal(jets.norm(radial)))
+        c = jets.sub(c, jets.mul(shrink, radial))
+    return jets.mul(jets.reciprocal(jets.norm(c)), c)
+
+
+def body_frame_curvature_free(normal: Jet, b: Jet, origin: Jet, axes: list[Jet]) -> Array:
+    """d̈′ and d⃛′ (k, 2) of a point b against a moving convex body: with y the point in the
+    body's frame (y_i = r_iᵀ(b − o), r_i the body's axes) and n the unit normal,
+    d̈′ = Σ (r_iᵀn) ÿ_i and d⃛′ its time derivative (the curvature term ẏᵀ∇²φẏ ≥ 0 of
+    d̈ = ∇φᵀÿ + ẏᵀ∇²φẏ left out)."""
+    rel = jets.sub(b, origin)
+    out = np.zeros((b.d.shape[0], 2))
+    for r in axes:
+        y = jets.dot(r, rel)
+        nb = jets.dot(r, normal)
+        out[:, 0] += nb.d[:, 0] * y.d[:, 2]
+        out[:, 1] += nb.d[:, 1] * y.d[:, 2] + nb.d[:, 0] * y.d[:, 3]
+    return out

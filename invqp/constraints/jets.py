@@ -37,7 +37,7 @@ class Jet(NamedTuple):
     def order(self) -> int:
         return self.d.shape[1] - 1
 
-    def take(self, index: NDArray[np.int_]) -> Jet:
+    def take(self, index: NDArray[np.int_] | NDArray[np.float64]) -> Jet:
         """The rows `index`."""
         return Jet(self.d[index], self.u[index])
 

@@ -38,8 +38,10 @@ from numpy.typing import NDArray
 from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.constraints.feature_distance import (
+    body_frame_curvature_free,
     feature_distance,
     line_line_sign,
+    normal_to_point,
     point_circle,
     reduce_pair,
 )
@@ -182,6 +184,7 @@ class PairSet:
         self._featured = [(j, idx) for j, idx in self._featured if len(idx)]
         switching = np.array([isinstance(o.shape, SWITCHING) for o in self.obstacles])
         self._switching = switching[sphere_obs] if len(sphere_obs) else np.zeros(0, bool)
+        self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
         self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
         self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
 
@@ -282,9 +285,9 @@ class PairSet:
         ctx: CycleContext,
         pj: PointJets,
         motion: Array,
-        idx: Array,
+        idx: NDArray[np.int_],
         feat: Features,
-        mask: Array,
+        mask: NDArray[np.bool_],
         dd: Array,
         input_rows: Array,
     ) -> None:
@@ -307,6 +310,36 @@ class PairSet:
             n0, n1 = nrm.d[:, 0], nrm.d[:, 1]
             dd[idx, 2] = (n0 * c.d[:, 2]).sum(axis=1)
             dd[idx, 3] = (n1 * c.d[:, 2] + n0 * c.d[:, 3]).sum(axis=1)
+
+    def _body_frame_bound(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        kind_a: int,
+        idx: Array,
+        pa: Jet,
+        da: Jet,
+        pb: Jet,
+        circle: Array,
+        derivs: Array,
+    ) -> None:
+        """Curvature-free d̈′, d⃛′ of the rows idx (a ball's centre against the robot body's
+        feature kind_a), in the body's frame (module docstring)."""
+        frames = ctx.frames
+        sel = self.feature_pairs[idx]
+        rot = frames.rotation[rows[idx]]
+        r_fb = rot @ self.body_rotation[self.pair_body[sel]]
+        origin_off = (rot @ self.body_local[self.pair_body[sel]][:, :, None])[:, :, 0]
+        pj = point_jets(frames, rows[idx], origin_off)
+        origin = Jet(pj.derivs, pj.input_map)
+        base = frame_points(frames, rows[idx])
+        axes = []
+        for i in range(3):
+            aj = point_jets(frames, rows[idx], r_fb[:, :, i])
+            axes.append(Jet(aj.derivs - base.derivs, aj.input_map - base.input_map))
+        b = pb.take(idx)
+        normal = normal_to_point(kind_a, pa.take(idx), da.take(idx), circle[idx, 0], b)
+        derivs[idx, 2:4] = body_frame_curvature_free(normal, b, origin, axes)
 
     def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
         """Other robot bodies: the pair of features holding Coal's closest points, both
@@ -394,5 +427,9 @@ class PairSet:
                 sign[idx],
             )
             derivs[idx], input_rows[idx] = d.d, d.u
+            if kb == POINT and ctx.degree >= 1 and self.switch_safe:
+                ball = idx[self._sphere_obstacle_pair[sel[idx]]]
+                if len(ball):  # a ball against a body with feature switches: body frame
+                    self._body_frame_bound(ctx, rows, ka, ball, pa, da, pb, circle, derivs)
         self.feature_kinds = kind  # of the last cycle (diagnostics)
         return DistanceJets(derivs, input_rows, radius)
