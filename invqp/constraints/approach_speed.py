@@ -31,7 +31,7 @@ class ApproachSpeedConstraint(PairConstraint):
         obstacles: Sequence[str] | None = None,
         name: str = "approach_speed",
         gamma: float | None = None,
-        priority: int = 0,
+        priority: int = 2,
         switch_safe: bool = True,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)

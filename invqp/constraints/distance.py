@@ -35,7 +35,7 @@ class DistanceConstraint(PairConstraint):
         margin: float = 0.0,
         name: str = "distance",
         gamma: float | None = None,
-        priority: int = 1,
+        priority: int = 4,
         switch_safe: bool = True,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)
