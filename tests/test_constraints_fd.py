@@ -393,7 +393,7 @@ def test_cylinder_rim_first_derivative_matches_fd(robot, traj, v):
     check_against_fd(c, robot, traj, v, obstacles, 0.01, "distance/cylinder-rim", lambda r: [0, 1])
 
 
-# robot capsule bodies: exact ḣ anywhere, exact higher derivatives at the end cap
+# robot capsule bodies: exact derivatives on the core (sliding) and at the end cap
 
 CAPSULE_BODY = invqp.RobotBody(
     "cap",
@@ -416,7 +416,8 @@ def _capsule_axis(robot: invqp.RobotModel, q: Array) -> tuple[Array, Array, Arra
 @pytest.mark.parametrize("motion", ["static", "linear", "waypoints"])
 @pytest.mark.parametrize("where", ["interior", "end-cap", "halfspace"])
 def test_robot_capsule_distance_matches_fd(robot, traj, where, motion, v):
-    """Robot capsule: ḣ exact where the witness slides; every derivative exact at the end cap."""
+    """Robot capsule: every derivative exact where the closest point slides along the core
+    (a rotating line) and at the end cap (exact curvature: switch_safe=False)."""
     centre, axis, perp = _capsule_axis(robot, traj.state(T0)[0])
     if where == "interior":
         obs_pos = centre + 0.03 * axis + 0.25 * perp
@@ -431,12 +432,9 @@ def test_robot_capsule_distance_matches_fd(robot, traj, where, motion, v):
         shape = invqp.HalfSpace(tuple(-normal), 0.0)
     obs = invqp.Obstacle("o", shape, motion_at(motion, obs_pos))
     obstacles = {"o": obs}
-    c = invqp.DistanceConstraint([CAPSULE_BODY])
+    c = invqp.DistanceConstraint([CAPSULE_BODY], switch_safe=False)
     c.bind(robot, obstacles)
-    orders = (lambda r: [0, 1]) if where == "interior" else None
-    pred, _ = check_against_fd(
-        c, robot, traj, v, obstacles, 0.01, f"capsule-body/{where}", orders=orders
-    )
+    pred, _ = check_against_fd(c, robot, traj, v, obstacles, 0.01, f"capsule-body/{where}")
     # h against Coal's capsule–obstacle distance
     q = traj.state(T0)[0]
     o, R = robot.frame_placement(q, CAPSULE_BODY.frame)
