@@ -73,7 +73,7 @@ def test_switch_safe_second_derivative_is_continuous_where_exact_jumps(robot, tr
     body, obs = _placed(robot, traj, name, motion)
     obstacles = {"obs": obs}
     exact = invqp.DistanceConstraint([body], switch_safe=False)
-    safe = invqp.DistanceConstraint([body])
+    safe = invqp.DistanceConstraint([body], switch_safe=True)
     for c in (exact, safe):
         c.bind(robot, obstacles)
     before_e, after_e = (_terms(exact, robot, traj, T0 + s * EPS, obstacles) for s in (-1, 1))
@@ -101,7 +101,8 @@ def test_both_sides_of_a_switch_match_fd(robot, traj, name, motion, side):
     obstacles = {"obs": obs}
     t0 = T0 + side * 0.03
     exact = invqp.DistanceConstraint([body], switch_safe=False)
-    safe = invqp.DistanceConstraint([body])
+    # a band wider than the stencil's reach: κ is smooth over it (its edge is only C³)
+    safe = invqp.DistanceConstraint([body], switch_safe=True, switch_band=0.2)
     for c in (exact, safe):
         c.bind(robot, obstacles)
     E = np.array([_terms(exact, robot, traj, t, obstacles) for t in grid(t0)])
@@ -128,7 +129,7 @@ def test_switch_safe_terms_are_consistent_in_every_region(robot, traj, case, mot
     body, obs = F.placed(robot, traj, case, motion)
     obstacles = {"obs": obs}
     exact = invqp.DistanceConstraint([body], switch_safe=False)
-    safe = invqp.DistanceConstraint([body])
+    safe = invqp.DistanceConstraint([body], switch_safe=True)
     for c in (exact, safe):
         c.bind(robot, obstacles)
     S = np.array([_terms(safe, robot, traj, t, obstacles) for t in grid()])
@@ -139,3 +140,21 @@ def test_switch_safe_terms_are_consistent_in_every_region(robot, traj, case, mot
     err = rel_err(S[mid, 3], fd(S[:, 2], 1), 0.01 * 10.0**3)
     note("switch-safe h⃛′ vs FD of ḧ′", err)
     assert err <= TOL, err
+
+
+FAR = [c for c in F.CASES if "mesh" not in (c[0], c[2]) and "sphere" in (c[0], c[2])]
+
+
+@pytest.mark.parametrize("case", FAR, ids=["-".join(c) for c in FAR])
+def test_switch_safe_terms_are_exact_beyond_the_band(robot, traj, case):
+    """More than the band away from every region boundary, switch-safe ḧ′, h⃛′ = exact ones."""
+    body, obs = F.placed(robot, traj, case, "waypoints")
+    obstacles = {"obs": obs}
+    exact = invqp.DistanceConstraint([body], switch_safe=False)
+    safe = invqp.DistanceConstraint([body], switch_safe=True, switch_band=1e-3)
+    wide = invqp.DistanceConstraint([body], switch_safe=True, switch_band=1.0)
+    for c in (exact, safe, wide):
+        c.bind(robot, obstacles)
+    e, s, w = (_terms(c, robot, traj, T0, obstacles) for c in (exact, safe, wide))
+    np.testing.assert_allclose(s, e, rtol=1e-12, atol=1e-12)
+    assert w[2] >= e[2] - 1e-12  # a band wider than the shape: curvature faded, ḧ′ ≥ ḧ

@@ -19,7 +19,7 @@ class ApproachSpeedConstraint(PairConstraint):
         max_speed: largest closing speed −ḋ [m/s], > 0.
         obstacles: names of the obstacles; None → every obstacle.
         name, gamma, priority: see Constraint; γ in [m/s^(r+1)].
-        switch_safe: as in DistanceConstraint (the augmented ḣ = −d̈′).
+        switch_safe, switch_band: as in DistanceConstraint (the augmented ḣ = −d̈′).
     """
 
     base_degree = 1
@@ -32,9 +32,10 @@ class ApproachSpeedConstraint(PairConstraint):
         name: str = "approach_speed",
         gamma: float | None = None,
         priority: int = 2,
-        switch_safe: bool = True,
+        switch_safe: bool = False,
+        switch_band: float = 0.03,
     ) -> None:
-        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)
+        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe, switch_band)
         self.max_speed = positive(max_speed, f"{name}.max_speed")
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:

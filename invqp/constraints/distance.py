@@ -21,9 +21,13 @@ class DistanceConstraint(PairConstraint):
         margin: extra clearance between the surfaces [m], ≥ 0.
         name, gamma, priority: see Constraint; γ in [m/sʳ].
         switch_safe: robot spheres against obstacles whose nearest feature can change
-            (capsule, box, cylinder, mesh) give the augmented supervisor the curvature-free
-            d̈′ = nᵀë ≤ d̈, continuous where the feature changes (`pairs.py`,
-            docs/geometry.md); False: the exact d̈, which jumps there.
+            (capsule, box, cylinder, mesh), and balls against robot bodies other than
+            spheres, give the augmented supervisor the curvature-free d̈′ = nᵀë ≤ d̈,
+            continuous where the feature changes (`pairs.py`, docs/geometry.md): no jump
+            of Φ. False (default): the exact d̈, which jumps there.
+        switch_band: width [m] of the band along the boundaries of a feature's region
+            where the curvature term of d̈ is faded out (switch_safe only); beyond it
+            d̈′ = d̈.
     """
 
     base_degree = 2
@@ -36,9 +40,10 @@ class DistanceConstraint(PairConstraint):
         name: str = "distance",
         gamma: float | None = None,
         priority: int = 4,
-        switch_safe: bool = True,
+        switch_safe: bool = False,
+        switch_band: float = 0.03,
     ) -> None:
-        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe)
+        super().__init__(bodies, obstacles, name, gamma, priority, switch_safe, switch_band)
         if not np.isfinite(margin) or margin < 0:
             raise InvalidInput(f"{name}.margin", margin, "must be >= 0")
         self.margin = float(margin)

@@ -148,16 +148,20 @@ def normal_to_point(kind_a: int, point_a: Jet, dir_a: Jet, circle_a: Array, b: J
     return jets.mul(jets.reciprocal(jets.norm(c)), c)
 
 
-def body_frame_curvature_free(normal: Jet, b: Jet, origin: Jet, axes: list[Jet]) -> Array:
-    """d̈′ and d⃛′ (k, 2) of a point b against a moving convex body: with y the point in the
-    body's frame (y_i = r_iᵀ(b − o), r_i the body's axes) and n the unit normal,
-    d̈′ = Σ (r_iᵀn) ÿ_i and d⃛′ its time derivative (the curvature term ẏᵀ∇²φẏ ≥ 0 of
-    d̈ = ∇φᵀÿ + ẏᵀ∇²φẏ left out)."""
+def body_frame_curvature_free(
+    normal: Jet, b: Jet, origin: Jet, axes: list[Jet]
+) -> tuple[Array, Array]:
+    """d̈′ and d⃛′ (k, 2) of a point b against a moving convex body, and the point's
+    coordinates y (k, N + 1, 3) in the body's frame (y_i = r_iᵀ(b − o), r_i the body's
+    axes): with n the unit normal, d̈′ = Σ (r_iᵀn) ÿ_i and d⃛′ its time derivative (the
+    curvature term ẏᵀ∇²φẏ ≥ 0 of d̈ = ∇φᵀÿ + ẏᵀ∇²φẏ left out)."""
     rel = jets.sub(b, origin)
     out = np.zeros((b.d.shape[0], 2))
-    for r in axes:
-        y = jets.dot(r, rel)
+    y = np.empty(b.d.shape)
+    for i, r in enumerate(axes):
+        yi = jets.dot(r, rel)
         nb = jets.dot(r, normal)
-        out[:, 0] += nb.d[:, 0] * y.d[:, 2]
-        out[:, 1] += nb.d[:, 1] * y.d[:, 2] + nb.d[:, 0] * y.d[:, 3]
-    return out
+        y[:, :, i] = yi.d
+        out[:, 0] += nb.d[:, 0] * yi.d[:, 2]
+        out[:, 1] += nb.d[:, 1] * yi.d[:, 2] + nb.d[:, 0] * yi.d[:, 3]
+    return out, y

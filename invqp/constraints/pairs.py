@@ -18,8 +18,9 @@ Feature switches (docs/geometry.md). Where the nearest feature changes (a box's 
 edge → vertex, a capsule's core → end), d is C¹ but d̈ jumps by the change of the
 curvature term (≥ 0 for a point against a convex obstacle), and the augmented invariance
 function, which uses ḧ, jumps with it. For robot spheres against obstacles that have such
-switches (capsule, box, cylinder, mesh) the augmented supervisor (v ≥ 1) is given, when
-`switch_safe`, the curvature-free second derivative d̈′ = nᵀë ≤ d̈, continuous across
+switches (capsule, box, cylinder, mesh), and balls against other robot bodies (in the
+body's frame), the augmented supervisor (v ≥ 1) is given, when `switch_safe` (opt-in),
+the curvature-free second derivative d̈′ = nᵀë ≤ d̈, continuous across
 switches, and its exact time derivative d⃛′ = nᵀe⃛ + ṅᵀë as the top one: h̄ = h, ḣ and
 ḧ′ = −d̈′ ≥ ḧ. Since ∂Φ/∂ḣ ≥ 0, Φ(h, ḣ, ḧ′) ≥ Φ(h, ḣ, ḧ) decreases along the real motion
 whenever the QP makes it decrease along the model, so invariance holds with no jump. The
@@ -47,7 +48,15 @@ from invqp.constraints.feature_distance import (
 )
 from invqp.constraints.features import Features, closest_features
 from invqp.constraints.jets import Jet
-from invqp.constraints.shape_features import POINT, LocalFeature, classify, core_point, mesh_planes
+from invqp.constraints.shape_features import (
+    CIRCLE,
+    POINT,
+    LocalFeature,
+    classify,
+    core_point,
+    mesh_planes,
+)
+from invqp.constraints.switch_band import keep_weight
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Obstacle, RobotBody, Sphere
 from invqp.kinematics import PointJets, frame_points, point_jets
@@ -84,10 +93,13 @@ class PairConstraint(Constraint):
         name: str,
         gamma: float | None,
         priority: int,
-        switch_safe: bool = True,
+        switch_safe: bool = False,
+        switch_band: float = 0.03,
     ) -> None:
         super().__init__(name, gamma, priority)
-        self.pairs = PairSet(bodies, obstacles, switch_safe)
+        if not np.isfinite(switch_band) or switch_band < 0:
+            raise InvalidInput(f"{name}.switch_band", switch_band, "a width >= 0 [m]")
+        self.pairs = PairSet(bodies, obstacles, switch_safe, switch_band)
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
         self.pairs.bind(robot, obstacles)
@@ -101,17 +113,21 @@ class PairSet:
     Args:
         bodies: robot bodies.
         obstacle_names: obstacles paired with every body; None → all obstacles.
-        switch_safe: give the augmented supervisor the curvature-free d̈′ of robot spheres
-            against obstacles with feature switches (module docstring).
+        switch_safe: give the augmented supervisor the switch-safe d̈′ where features
+            switch (module docstring).
+        band: width [m] of the band along region boundaries where the curvature term
+            is faded out (`switch_band.py`).
     """
 
     def __init__(
         self,
         bodies: Sequence[RobotBody],
         obstacle_names: Sequence[str] | None,
-        switch_safe: bool = True,
+        switch_safe: bool = False,
+        band: float = 0.03,
     ) -> None:
         self.switch_safe = bool(switch_safe)
+        self.band = float(band)
         if not bodies:
             raise InvalidInput("bodies", list(bodies), "at least one robot body")
         self.bodies = list(bodies)
@@ -270,15 +286,38 @@ class PairSet:
         if v >= 1:
             e1e2 = (e1 * e[:, 2]).sum(axis=1)
             dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
-            if self.switch_safe and self._switching.any():
-                # curvature-free d̈ = nᵀë (≤ the true d̈) and its derivative (module doc)
-                s = self._switching
-                dd[s, 2] = dots[s, 2]
-                dd[s, 3] = dots[s, 3] + (e1e2[s] - dd[s, 1] * dots[s, 2]) * inv_d[s]
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
+        safe = v >= 1 and self.switch_safe and self._switching.any()
+        if safe:  # curvature-free d̈′ = nᵀë (≤ the true d̈) and its derivative
+            flat = np.column_stack(
+                (dots[:, 2], dots[:, 3] + (e1e2 - dd[:, 1] * dots[:, 2]) * inv_d)
+            )
+        kinds = np.zeros(len(rows), int)
         for idx, feat, mask in circles:  # cylinder rims: the exact point–circle distance
-            self._rim_jets(ctx, pj, obs[pair_obstacle[idx]], idx, feat, mask, dd, input_rows)
+            rim_flat = self._rim_jets(
+                ctx, pj, obs[pair_obstacle[idx]], idx, feat, mask, dd, input_rows
+            )
+            kinds[idx] = CIRCLE
+            if safe:
+                flat[idx] = rim_flat
+        if safe:
+            for j, idx in self._featured:
+                sw = idx[self._switching[idx]]
+                if not len(sw):
+                    continue
+                obst = self.obstacles[j]
+                rel = (pj.derivs[sw, :2] - obs[j, None, :2]) @ obst.rotation  # Rᵀ(p − c)
+                keep, rate = keep_weight(obst.shape, kinds[sw], rel[:, 0], rel[:, 1], self.band)
+                self._blend(dd, sw, flat[sw], keep, rate)
         return DistanceJets(dd, input_rows, self.pair_radius_body[sel] + r_obs)
+
+    @staticmethod
+    def _blend(dd: Array, idx: Array, flat: Array, keep: Array, rate: Array) -> None:
+        """d̈′ = flat + κK, K = d̈ − flat ≥ 0, and d⃛′ its derivative, into dd[idx, 2:4]."""
+        curvature = dd[idx, 2] - flat[:, 0]
+        curvature_rate = dd[idx, 3] - flat[:, 1]  # no input: K̇ has no u-term
+        dd[idx, 2] = flat[:, 0] + keep * curvature
+        dd[idx, 3] = flat[:, 1] + keep * curvature_rate + rate * curvature
 
     def _rim_jets(
         self,
@@ -290,16 +329,17 @@ class PairSet:
         mask: NDArray[np.bool_],
         dd: Array,
         input_rows: Array,
-    ) -> None:
+    ) -> Array:
         """Overwrite the rows idx (sphere centres nearest a cylinder's rim) with the exact
-        point–circle distance jets (switch_safe: its curvature-free d̈′ and d⃛′)."""
+        point–circle distance jets; returns the curvature-free d̈′, d⃛′ (k, 2) (degree ≥ 1)."""
         n = ctx.robot.n
         x = Jet(pj.derivs[idx], pj.input_map[idx])
         centre = jets.translating(feat.circle_center[mask], motion[:, 1:], n)
         axis = jets.constant(feat.normal[mask], ctx.degree + 2, n)
         d = point_circle(x, centre, axis, feat.circle_radius[mask])
         dd[idx], input_rows[idx] = d.d, d.u
-        if ctx.degree >= 1 and self.switch_safe:
+        flat = np.zeros((len(idx), 2))
+        if ctx.degree >= 1:
             # the gradient n = q/d, q = c − (R/ρ)·(c − z a): d̈′ = nᵀc̈, d⃛′ = ṅᵀc̈ + nᵀc⃛
             c = jets.sub(x, centre)
             z = jets.dot(axis, c)
@@ -308,8 +348,9 @@ class PairSet:
             q = jets.sub(c, jets.mul(shrink, radial))
             nrm = jets.mul(jets.reciprocal(d), q)
             n0, n1 = nrm.d[:, 0], nrm.d[:, 1]
-            dd[idx, 2] = (n0 * c.d[:, 2]).sum(axis=1)
-            dd[idx, 3] = (n1 * c.d[:, 2] + n0 * c.d[:, 3]).sum(axis=1)
+            flat[:, 0] = (n0 * c.d[:, 2]).sum(axis=1)
+            flat[:, 1] = (n1 * c.d[:, 2] + n0 * c.d[:, 3]).sum(axis=1)
+        return flat
 
     def _body_frame_bound(
         self,
@@ -339,7 +380,13 @@ class PairSet:
             axes.append(Jet(aj.derivs - base.derivs, aj.input_map - base.input_map))
         b = pb.take(idx)
         normal = normal_to_point(kind_a, pa.take(idx), da.take(idx), circle[idx, 0], b)
-        derivs[idx, 2:4] = body_frame_curvature_free(normal, b, origin, axes)
+        flat, y = body_frame_curvature_free(normal, b, origin, axes)
+        for bi in np.unique(self.pair_body[sel]):
+            m = self.pair_body[sel] == bi
+            keep, rate = keep_weight(
+                self.bodies[bi].shape, np.full(int(m.sum()), kind_a), y[m, 0], y[m, 1], self.band
+            )
+            self._blend(derivs, idx[m], flat[m], keep, rate)
 
     def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
         """Other robot bodies: the pair of features holding Coal's closest points, both
