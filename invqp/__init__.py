@@ -16,6 +16,7 @@ from invqp.constraints import (
     DistanceConstraint,
     JointPositionLimits,
     JointVelocityLimits,
+    SelfCollision,
     TorqueLimits,
     TorqueRateLimit,
 )
@@ -112,6 +113,7 @@ __all__ = [
     "PlainInvarianceControl",
     "RobotBody",
     "RobotModel",
+    "SelfCollision",
     "Sensing",
     "Sphere",
     "StepReport",

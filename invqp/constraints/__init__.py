@@ -6,6 +6,7 @@ from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleConte
 from invqp.constraints.distance import DistanceConstraint
 from invqp.constraints.joint_position import JointPositionLimits
 from invqp.constraints.joint_velocity import JointVelocityLimits
+from invqp.constraints.self_collision import SelfCollision
 from invqp.constraints.torque import TorqueLimits
 from invqp.constraints.torque_rate import TorqueRateLimit
 
@@ -18,6 +19,7 @@ __all__ = [
     "DistanceConstraint",
     "JointPositionLimits",
     "JointVelocityLimits",
+    "SelfCollision",
     "TorqueLimits",
     "TorqueRateLimit",
 ]

@@ -1,0 +1,189 @@
+"""Self-collision: pairs of robot bodies kept apart, h = r_a + r_b + margin − d ≤ 0.
+
+Both bodies move with their links, so both features of a pair are robot features
+(`feature_distance.py`, as for a robot body against an obstacle, docs/geometry.md): the
+derivatives are exact and the row ∂d⁽ʳ⁾/∂u carries both Jacobians (the input maps of both
+features' jets). The default pairs are every pair of bodies on links that are neither the
+same nor adjacent in the kinematic tree (parent and child overlap at their joint).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import coal
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.feature_distance import feature_distance, line_line_sign, reduce_pair
+from invqp.constraints.jets import Jet
+from invqp.constraints.shape_features import (
+    POINT,
+    LocalFeature,
+    classify,
+    core_point,
+    mesh_planes,
+)
+from invqp.exceptions import InvalidInput, UnknownName
+from invqp.geometry import Obstacle, RobotBody
+from invqp.kinematics import frame_points, point_jets
+from invqp.model import RobotModel
+
+Array = NDArray[np.float64]
+
+
+class SelfCollision(Constraint):
+    """Keep pairs of robot bodies at least `margin` [m] apart (relative degree 2).
+
+    Args:
+        bodies: the robot bodies.
+        pairs: (name_a, name_b) body pairs; None → every pair on links that are neither
+            the same nor adjacent in the kinematic tree.
+        margin: clearance between the surfaces [m], ≥ 0.
+        name, gamma, priority: see Constraint; γ in [m/sʳ].
+    """
+
+    base_degree = 2
+
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        pairs: Sequence[tuple[str, str]] | None = None,
+        margin: float = 0.0,
+        name: str = "self_collision",
+        gamma: float | None = None,
+        priority: int = 4,
+    ) -> None:
+        super().__init__(name, gamma, priority)
+        if len(bodies) < 2:
+            raise InvalidInput(f"{name}.bodies", len(bodies), "at least two robot bodies")
+        if not np.isfinite(margin) or margin < 0:
+            raise InvalidInput(f"{name}.margin", margin, "must be >= 0")
+        self.bodies = list(bodies)
+        self.margin = float(margin)
+        self._pair_names = None if pairs is None else [tuple(p) for p in pairs]
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        index = {b.name: i for i, b in enumerate(self.bodies)}
+        anchors = [robot.joint_anchor(b.frame, b.offset) for b in self.bodies]
+        joint = [robot.model.frames[a[0]].parentJoint for a in anchors]
+        parents = robot.model.parents
+        if self._pair_names is None:
+            pairs = [
+                (i, j)
+                for i in range(len(self.bodies))
+                for j in range(i + 1, len(self.bodies))
+                if joint[i] != joint[j]
+                and parents[joint[i]] != joint[j]
+                and parents[joint[j]] != joint[i]
+            ]
+        else:
+            pairs = []
+            for a, b in self._pair_names:
+                for nm in (a, b):
+                    if nm not in index:
+                        raise UnknownName("robot body", nm, list(index))
+                if a == b:
+                    raise InvalidInput(f"{self.name}.pairs", [a, b], "two different bodies")
+                pairs.append((index[a], index[b]))
+        if not pairs:
+            raise InvalidInput(f"{self.name}.pairs", [], "at least one pair of bodies")
+        self.pair_a = np.array([p[0] for p in pairs])
+        self.pair_b = np.array([p[1] for p in pairs])
+        self.anchor = np.array([a[0] for a in anchors])
+        self.local = np.array([a[1] for a in anchors])
+        self.rotation = np.array(
+            [
+                a[2] @ np.asarray(b.rotation, float)
+                for a, b in zip(anchors, self.bodies, strict=True)
+            ]
+        )
+        used = set(self.anchor[self.pair_a].tolist()) | set(self.anchor[self.pair_b].tolist())
+        self.frames = sorted(int(f) for f in used)
+        self.row_names = [
+            f"{self.name}:{self.bodies[i].name}|{self.bodies[j].name}" for i, j in pairs
+        ]
+        self._coal = [b.shape.to_coal() for b in self.bodies]
+        self._planes = [mesh_planes(b.shape) for b in self.bodies]
+
+    def _feature(self, i: int, x: Array, other: Array | None) -> LocalFeature:
+        return classify(self.bodies[i].shape, x, self._planes[i], other)
+
+    def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
+        k = len(self.pair_a)
+        row = np.array([ctx.frame_rows[int(f)] for f in self.anchor])
+        rot, pos = frames.rotation[row], frames.position[row]
+        world_rot = rot @ self.rotation  # (bodies, 3, 3)
+        centre = pos + (rot @ self.local[:, :, None])[:, :, 0]
+        kind = np.empty((k, 2), int)
+        offset = np.empty((2, k, 3))
+        direction = np.zeros((2, k, 3))
+        circle = np.zeros((2, k))
+        radius = np.empty(k)
+        normal = np.empty((k, 3))
+        req = coal.DistanceRequest()
+        for p, (a, b) in enumerate(zip(self.pair_a, self.pair_b, strict=True)):
+            res = coal.DistanceResult()
+            coal.distance(
+                self._coal[a],
+                coal.Transform3s(world_rot[a], centre[a]),
+                self._coal[b],
+                coal.Transform3s(world_rot[b], centre[b]),
+                req,
+                res,
+            )
+            w = (res.getNearestPoint1(), res.getNearestPoint2())
+            apart = res.min_distance > 0.0
+            feats = []
+            for s, i in enumerate((a, b)):
+                x = world_rot[i].T @ (w[s] - centre[i])
+                other = world_rot[i].T @ (w[1 - s] - centre[i]) if apart else None
+                feats.append((x, self._feature(i, x, other)))
+            (xa, fa), (xb, fb) = feats
+            red = reduce_pair(
+                fa.kind, fb.kind, world_rot[a] @ fa.direction, world_rot[b] @ fb.direction
+            )
+            if red[0]:
+                fa = LocalFeature(POINT, core_point(fa, xa), fa.direction, fa.radius)
+            if red[1]:
+                fb = LocalFeature(POINT, core_point(fb, xb), fb.direction, fb.radius)
+            for s, (i, f) in enumerate(((a, fa), (b, fb))):
+                kind[p, s] = f.kind
+                offset[s, p] = rot[i] @ (self.local[i] + self.rotation[i] @ f.point)
+                if f.kind != POINT:
+                    direction[s, p] = world_rot[i] @ f.direction
+                circle[s, p] = f.circle_radius
+            radius[p] = fa.radius + fb.radius
+            normal[p] = res.normal
+        point, axis = [], []
+        for s, bodies in enumerate((self.pair_a, self.pair_b)):
+            rows = row[bodies]
+            pj = point_jets(frames, rows, offset[s])
+            point.append(Jet(pj.derivs, pj.input_map))
+            origin = frame_points(frames, rows)
+            dj = point_jets(frames, rows, direction[s])
+            axis.append(Jet(dj.derivs - origin.derivs, dj.input_map - origin.input_map))
+        sign = line_line_sign(direction[0], direction[1], normal)
+        d = np.empty((k, v + 3))
+        u = np.empty((k, n))
+        for ka, kb in {tuple(x) for x in kind.tolist()}:
+            idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
+            dist = feature_distance(
+                ka,
+                kb,
+                point[0].take(idx),
+                axis[0].take(idx),
+                point[1].take(idx),
+                axis[1].take(idx),
+                circle[0, idx],
+                circle[1, idx],
+                sign[idx],
+            )
+            d[idx], u[idx] = dist.d, dist.u
+        self.feature_kinds = kind  # of the last cycle (diagnostics)
+        r = v + 2
+        derivs = -d[:, :r]
+        derivs[:, 0] += radius + self.margin
+        return ConstraintTerms(derivs, -u, -d[:, r])
