@@ -163,6 +163,55 @@ class ConvexMesh(Shape):
 
 
 @dataclass(frozen=True)
+class Mesh(Shape):
+    """Triangle mesh, convex or not (e.g. a shelf read from an STL or OBJ file).
+
+    Args:
+        vertices: (k, 3) [m] in the shape frame.
+        triangles: (m, 3) vertex indices of each triangle.
+
+    Distances go through Coal's BVH; the nearest triangle's face, edge or vertex is the
+    feature (docs/geometry.md). Where another triangle becomes the nearest, d is
+    continuous but its derivatives may jump (non-convex: the witness point can jump).
+    """
+
+    vertices: Array = field(repr=False)
+    triangles: Array = field(repr=False)
+    kind = "trimesh"
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices, dtype=float)
+        t = np.asarray(self.triangles)
+        if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 3 or not np.isfinite(v).all():
+            raise InvalidInput("vertices", v.shape, "at least 3 finite 3-D points")
+        if t.ndim != 2 or t.shape[1] != 3 or t.shape[0] < 1:
+            raise InvalidInput("triangles", t.shape, "(m, 3) vertex indices, m >= 1")
+        if not np.issubdtype(t.dtype, np.integer) or t.min() < 0 or t.max() >= len(v):
+            raise InvalidInput("triangles", "indices", f"integers in 0..{len(v) - 1}")
+
+    @classmethod
+    def from_file(cls, path: str | Path, scale: float = 1.0) -> Mesh:
+        """Triangles of a mesh file (STL, OBJ, … through Coal's assimp loader) [m]."""
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInput("file", str(p), "an existing mesh file")
+        bvh = coal.MeshLoader().load(str(p), np.full(3, float(scale)))
+        tris = [bvh.tri_indices(i) for i in range(bvh.num_tris)]
+        triangles = np.array([[t[0], t[1], t[2]] for t in tris], dtype=int)
+        return cls(np.array(bvh.vertices()), triangles)
+
+    def to_coal(self) -> coal.CollisionGeometry:
+        bvh = coal.BVHModelOBBRSS()
+        verts = np.asarray(self.vertices, dtype=float)
+        tris = np.asarray(self.triangles, dtype=int)
+        bvh.beginModel(len(tris), len(verts))
+        bvh.addVertices(verts)
+        bvh.addTriangles(tris)
+        bvh.endModel()
+        return bvh
+
+
+@dataclass(frozen=True)
 class HalfSpace(Shape):
     """Half-space {x : normalᵀx ≤ offset} in the obstacle frame (normal points out) [m]."""
 

@@ -9,6 +9,8 @@ the obstacle. What is exact and what is approximated, per shape:
 * sphere, capsule, half-space, box (face, edge, vertex), cylinder side and caps: exact.
 * cylinder rim (a circle): the closest point (exact h and ḣ) and, in `circle`, the circle
   itself, whose distance the caller differentiates exactly (`feature_distance.py`).
+* triangle mesh (non-convex): the nearest triangle's face, edge or vertex: exact while
+  that triangle stays the nearest.
 * convex mesh: Coal's witness point names a face (plane), edge (line) or vertex (point)
   of the hull (`shape_features.MeshPlanes`): exact.
 """
@@ -21,13 +23,14 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.shape_features import LINE, PLANE, MeshPlanes
+from invqp.constraints.shape_features import LINE, PLANE, MeshPlanes, triangle_feature
 from invqp.geometry import (
     Box,
     Capsule,
     ConvexMesh,
     Cylinder,
     HalfSpace,
+    Mesh,
     Obstacle,
     Sphere,
 )
@@ -177,6 +180,22 @@ def closest_features(
             coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
             local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
             feat = hull.classify(local_w)
+            f.ref[i] = center + R @ feat.point
+            row = np.arange(k) == i
+            if feat.kind == PLANE:
+                _set_plane(f, row, R @ feat.direction)
+            elif feat.kind == LINE:
+                _set_line(f, row, R @ feat.direction)
+    elif isinstance(shape, Mesh):  # the nearest triangle's face, edge or vertex
+        geom = shape.to_coal() if geometry is None else geometry
+        tf_o = coal.Transform3s(R, center)
+        probe = coal.Sphere(1e-9)
+        req = coal.DistanceRequest()
+        for i in range(k):
+            res = coal.DistanceResult()
+            coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
+            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
+            feat = triangle_feature(shape, res.b1, local_w, local[i])
             f.ref[i] = center + R @ feat.point
             row = np.arange(k) == i
             if feat.kind == PLANE:

@@ -58,14 +58,14 @@ from invqp.constraints.shape_features import (
 )
 from invqp.constraints.switch_band import keep_weight
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Obstacle, RobotBody, Sphere
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Mesh, Obstacle, RobotBody, Sphere
 from invqp.kinematics import PointJets, frame_points, point_jets
 from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
 
 #: obstacle shapes whose nearest feature to a point can change (feature switches)
-SWITCHING = (Capsule, Box, Cylinder, ConvexMesh)
+SWITCHING = (Capsule, Box, Cylinder, ConvexMesh, Mesh)
 
 
 class DistanceJets(NamedTuple):
@@ -426,12 +426,15 @@ class PairSet:
                 x_a,
                 self._body_planes[bi],
                 R_b.T @ (w_b - c_b) if apart else None,
+                triangle=res.b1,
             )
             fb = classify(
                 obst.shape,
                 x_b,
                 self._obstacle_planes[oi],
                 obst.rotation.T @ (w_a - c_o) if apart else None,
+                # Coal reports one BVH's triangle in b1, wherever it sits
+                triangle=res.b2 if isinstance(self.bodies[bi].shape, Mesh) else res.b1,
             )
             red_a, red_b = reduce_pair(
                 fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction

@@ -26,7 +26,7 @@ from invqp.constraints.shape_features import (
     mesh_planes,
 )
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Obstacle, RobotBody
+from invqp.geometry import Mesh, Obstacle, RobotBody
 from invqp.kinematics import frame_points, point_jets
 from invqp.model import RobotModel
 
@@ -107,8 +107,8 @@ class SelfCollision(Constraint):
         self._coal = [b.shape.to_coal() for b in self.bodies]
         self._planes = [mesh_planes(b.shape) for b in self.bodies]
 
-    def _feature(self, i: int, x: Array, other: Array | None) -> LocalFeature:
-        return classify(self.bodies[i].shape, x, self._planes[i], other)
+    def _feature(self, i: int, x: Array, other: Array | None, triangle: int) -> LocalFeature:
+        return classify(self.bodies[i].shape, x, self._planes[i], other, triangle=triangle)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
@@ -137,10 +137,12 @@ class SelfCollision(Constraint):
             w = (res.getNearestPoint1(), res.getNearestPoint2())
             apart = res.min_distance > 0.0
             feats = []
+            # Coal reports one BVH's triangle in b1, wherever it sits
+            tri = (res.b1, res.b2 if isinstance(self.bodies[a].shape, Mesh) else res.b1)
             for s, i in enumerate((a, b)):
                 x = world_rot[i].T @ (w[s] - centre[i])
                 other = world_rot[i].T @ (w[1 - s] - centre[i]) if apart else None
-                feats.append((x, self._feature(i, x, other)))
+                feats.append((x, self._feature(i, x, other, tri[s])))
             (xa, fa), (xb, fb) = feats
             red = reduce_pair(
                 fa.kind, fb.kind, world_rot[a] @ fa.direction, world_rot[b] @ fb.direction

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, Sphere
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Mesh, Shape, Sphere
 
 Array = NDArray[np.float64]
 
@@ -89,6 +89,39 @@ class MeshPlanes:
         return LocalFeature(POINT, v, _O)
 
 
+def triangle_feature(
+    mesh: Mesh, triangle: int, x: Array, toward: Array | None, tol: float = TOLERANCE
+) -> LocalFeature:
+    """Feature of a mesh's `triangle` holding the point x (3,) [m] (shape frame): its
+    plane where the direction to `toward` (the other closest point) is the triangle's
+    normal (this covers edges shared by coplanar triangles), else the edge or vertex x
+    lies on."""
+    tri = np.asarray(mesh.triangles)[triangle]
+    a, b, c = np.asarray(mesh.vertices, float)[tri]
+    normal = np.cross(b - a, c - a)
+    normal /= np.linalg.norm(normal)
+    if toward is not None:
+        gap = toward - x
+        g = np.linalg.norm(gap)
+        if g > 1e-12 and abs(normal @ gap) >= (1.0 - 1e-6) * g:
+            return LocalFeature(PLANE, x, np.copysign(1.0, normal @ gap) * normal)
+    # barycentric coordinates of x
+    T = np.column_stack((b - a, c - a))
+    uv = np.linalg.lstsq(T, x - a, rcond=None)[0]
+    bary = np.array([1.0 - uv.sum(), uv[0], uv[1]])
+    scale = max(np.linalg.norm(b - a), np.linalg.norm(c - a), 1e-12)
+    zero = np.abs(bary) * scale < tol
+    corners = (a, b, c)
+    if zero.sum() >= 2:
+        return LocalFeature(POINT, corners[int(np.argmax(bary))], _O)
+    if zero.sum() == 1:
+        i = int(np.argmax(zero))
+        p, q = corners[(i + 1) % 3], corners[(i + 2) % 3]
+        return LocalFeature(LINE, p, (q - p) / np.linalg.norm(q - p))
+    sign = 1.0 if toward is None else np.copysign(1.0, normal @ (toward - x))
+    return LocalFeature(PLANE, x, sign * normal)
+
+
 def mesh_planes(shape: Shape) -> MeshPlanes | None:
     """Hull planes of a convex mesh (None for other shapes)."""
     return MeshPlanes(shape) if isinstance(shape, ConvexMesh) else None
@@ -100,13 +133,17 @@ def classify(
     planes: MeshPlanes | None = None,
     outside: Array | None = None,
     tol: float = TOLERANCE,
+    triangle: int = -1,
 ) -> LocalFeature:
     """The feature of `shape` whose surface holds x (3,) [m] (shape frame).
 
     `outside`: a point (3,) [m] whose closest point on the shape is x (e.g. the other
     shape's closest point); when given and outside the shape, boxes, capsules and cylinders
     are classified by its Voronoi region, exactly (a witness point on a curved surface is
-    only as accurate as GJK's tolerance). `planes`: the hull planes of a convex mesh."""
+    only as accurate as GJK's tolerance). `planes`: the hull planes of a convex mesh;
+    `triangle`: the nearest triangle of a triangle mesh (Coal's b1 / b2)."""
+    if isinstance(shape, Mesh):
+        return triangle_feature(shape, triangle, x, outside, tol)
     if outside is not None and not isinstance(shape, ConvexMesh | HalfSpace | Sphere):
         region = _voronoi(shape, outside)
         if region is not None:

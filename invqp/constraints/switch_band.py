@@ -13,7 +13,7 @@ Regions and their boundaries (only those with K ≠ 0 matter):
 * box edge (free axis j) and vertex: δᵢ = ||yᵢ| − hᵢ| for every axis;
 * capsule core and end: δ = ||z| − L/2|;
 * cylinder side: δ = ||z| − L/2|; rim: that and |ρ − R|;
-* convex mesh: κ = 0 everywhere (the curvature term is always left out).
+* convex and triangle meshes: κ = 0 everywhere (the curvature term is always left out).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.shape_features import CIRCLE
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Shape
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Mesh, Shape
 
 Array = NDArray[np.float64]
 
@@ -45,7 +45,7 @@ def keep_weight(
     """κ (k,) and κ̇ (k,) [1/s] for points y (k, 3) [m] with velocities dy (k, 3) [m/s] in
     the shape's frame, nearest features of the given kinds (shape_features)."""
     k = y.shape[0]
-    if isinstance(shape, ConvexMesh) or band <= 0.0:
+    if isinstance(shape, ConvexMesh | Mesh) or band <= 0.0:
         return np.zeros(k), np.zeros(k)
     deltas: list[tuple[Array, Array]] = []
     if isinstance(shape, Box):
