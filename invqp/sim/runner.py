@@ -140,6 +140,7 @@ def simulate(
     # rows on the torque itself (plain: r = 0) are judged at the torque applied
     true_values = noisy or (monitor.degree == 0 and monitor.has_input_rows)
     start_phi: NDArray[np.float64] | None = None
+    mismatched_gravity = options.mass_scale != 1.0
     bar = _progress(N, f"{scene.name} [{kind}]")
     diverged_at: float | None = None
     for k in range(N):
@@ -159,7 +160,8 @@ def simulate(
             coefficients = rep.torque_coefficients
             log["active"][k] = rep.active
         plant.apply(tau, coefficients=coefficients)
-        g = robot.gravity(q)
+        # "forces without gravity": the plant's own gravity (the model's may be wrong)
+        g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
         J = robot.frame_jacobian(q, fid)[:3]
         log["F"][k] = np.linalg.lstsq(J.T, tau - g, rcond=None)[0]
         log["p"][k] = robot.frame_placement(q, fid)[0]
@@ -211,6 +213,7 @@ def simulate(
 
 
 DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
+WARN_TOLERANCE = 1e-6  # [unit of h] violations and recoveries below this are not warned of
 
 
 def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
@@ -253,7 +256,8 @@ def run_warnings(
         )
     if kind == "augmented":
         out += sup.start_warnings
-    recovering = np.asarray(log["recovering"], bool)
+    # recovery worth a warning: deeper than WARN_TOLERANCE inside
+    recovering = np.asarray(log["recovering"], bool) & (log["h_true"] > WARN_TOLERANCE)
     if kind != "none" and recovering.any():
         inside = [names[i] for i in np.nonzero(recovering.any(axis=0))[0]]
         out.append(
@@ -264,7 +268,7 @@ def run_warnings(
     if relaxed.any():
         slack = log["slack"]
         k, j = np.unravel_index(int(np.argmax(slack)), slack.shape)
-        relaxed_rows = sorted({names[i] for i in np.nonzero(slack.max(axis=0) > 0)[0]})
+        relaxed_rows = sorted({names[i] for i in np.nonzero(slack.max(axis=0) > 1e-9)[0]})
         out.append(
             f"relaxed {int(relaxed.sum())} cycle(s): largest slack {slack[k, j]:.3g} on "
             f"{names[j]} at t = {log['t'][k]:.3f} s; relaxed rows: {', '.join(relaxed_rows)}"
@@ -275,7 +279,7 @@ def run_warnings(
             f"{DIVERGED_SPEED:g} rad/s): the results cover the run until then"
         )
     for name, value in constraint_violations(sup, log["h_true"]).items():
-        if value > 0 and kind != "none":
+        if value > WARN_TOLERANCE and kind != "none":
             out.append(f"constraint {name} broken by {value:.3g} (its unit) at the true state")
     return out
 
