@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from invqp.constraints import jets
 from invqp.constraints.jets import Jet
 from invqp.constraints.shape_features import CIRCLE, LINE, PLANE, POINT
+from invqp.kinematics import _cross
 
 Array = NDArray[np.float64]
 
@@ -53,7 +54,7 @@ def reduce_pair(kind_a: int, kind_b: int, dir_a: Array, dir_b: Array) -> tuple[b
     feature is reduced (a point against the plane keeps its normal); otherwise the circle."""
     pair = (kind_a, kind_b)
     if pair == (LINE, LINE):
-        return bool(np.linalg.norm(np.cross(dir_a, dir_b)) < PARALLEL), False
+        return bool(np.linalg.norm(_cross(dir_a, dir_b)) < PARALLEL), False
     if pair in EXACT_PAIRS:
         return False, False
     if kind_a == PLANE:
@@ -94,7 +95,7 @@ def point_circle(x: Jet, centre: Jet, axis: Jet, radius: Array) -> Jet:
 def line_line_sign(a: Array, b: Array, normal: Array) -> Array:
     """s (k,) of `line_line` for lines of directions a, b (k, 3): s m points from the
     second line towards the first, `normal` (k, 3) from the first towards the second."""
-    m = np.cross(a, b)
+    m = _cross(a, b)
     return np.where((m * normal).sum(axis=1) <= 0.0, 1.0, -1.0)
 
 

@@ -82,53 +82,51 @@ def scale(c: Array | float, a: Jet) -> Jet:
     return Jet(cd * a.d, cu * a.u)
 
 
+_LEIBNIZ: dict[int, Array] = {}
+
+
+def _leibniz(order: int) -> Array:
+    """W (N + 1, N + 1, N + 1): W[m, i, j] = C(m, i) where i + j = m (Leibniz' rule)."""
+    w = _LEIBNIZ.get(order)
+    if w is None:
+        w = np.zeros((order + 1,) * 3)
+        for m in range(order + 1):
+            for i in range(m + 1):
+                w[m, i, m - i] = comb(m, i)
+        _LEIBNIZ[order] = w
+    return w
+
+
 def dot(a: Jet, b: Jet) -> Jet:
     """aᵀb of vector jets: a scalar jet."""
-    N = a.order
-    d = np.zeros(a.d.shape[:2])
-    for m in range(N + 1):
-        for j in range(m + 1):
-            d[:, m] += comb(m, j) * (a.d[:, j] * b.d[:, m - j]).sum(axis=1)
+    pairs = np.einsum("kid,kjd->kij", a.d, b.d)  # every a⁽ⁱ⁾ᵀb⁽ʲ⁾
+    d = np.einsum("mij,kij->km", _leibniz(a.order), pairs)
     u = np.einsum("ki,kin->kn", a.d[:, 0], b.u) + np.einsum("ki,kin->kn", b.d[:, 0], a.u)
     return Jet(d, u)
 
 
-def _skew(x: Array) -> Array:
-    """[x]× of (k, 3) vectors: (k, 3, 3)."""
-    z = np.zeros(x.shape[0])
-    return np.stack(
-        (
-            np.stack((z, -x[:, 2], x[:, 1]), axis=1),
-            np.stack((x[:, 2], z, -x[:, 0]), axis=1),
-            np.stack((-x[:, 1], x[:, 0], z), axis=1),
-        ),
-        axis=1,
-    )
+def _cross_map(x: Array, m: Array) -> Array:
+    """x × (each column of m): x (k, 3), m (k, 3, n) → (k, 3, n)."""
+    return np.swapaxes(_cross(x[:, None, :], np.swapaxes(m, 1, 2)), 1, 2)
 
 
 def cross(a: Jet, b: Jet) -> Jet:
     """a × b of vector jets."""
-    N = a.order
-    d = np.zeros(a.d.shape)
-    for m in range(N + 1):
-        for j in range(m + 1):
-            d[:, m] += comb(m, j) * _cross(a.d[:, j], b.d[:, m - j])
-    u = _skew(a.d[:, 0]) @ b.u - _skew(b.d[:, 0]) @ a.u
+    pairs = _cross(a.d[:, :, None, :], b.d[:, None, :, :])  # every a⁽ⁱ⁾ × b⁽ʲ⁾
+    d = np.einsum("mij,kijd->kmd", _leibniz(a.order), pairs)
+    u = _cross_map(a.d[:, 0], b.u) - _cross_map(b.d[:, 0], a.u)
     return Jet(d, u)
 
 
 def mul(s: Jet, x: Jet) -> Jet:
     """s·x with s a scalar jet and x a scalar or vector jet."""
-    N = s.order
-    vec = x.d.ndim == 3
-    sd = s.d[:, :, None] if vec else s.d
-    d = np.zeros(x.d.shape)
-    for m in range(N + 1):
-        for j in range(m + 1):
-            d[:, m] += comb(m, j) * sd[:, j] * x.d[:, m - j]
-    if vec:
+    w = _leibniz(s.order)
+    if x.d.ndim == 3:
+        pairs = s.d[:, :, None, None] * x.d[:, None, :, :]
+        d = np.einsum("mij,kijd->kmd", w, pairs)
         u = s.d[:, 0, None, None] * x.u + x.d[:, 0, :, None] * s.u[:, None, :]
     else:
+        d = np.einsum("mij,kij->km", w, s.d[:, :, None] * x.d[:, None, :])
         u = s.d[:, 0, None] * x.u + x.d[:, 0, None] * s.u
     return Jet(d, u)
 

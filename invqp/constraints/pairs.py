@@ -453,11 +453,12 @@ class PairSet:
             circle[i] = fa.circle_radius, fb.circle_radius
             radius[i] = fa.radius + fb.radius
             normal[i] = res.normal
-        pj = point_jets(frames, rows, offset_a)
-        pa = Jet(pj.derivs, pj.input_map)
+        # the feature's point and (as a point at the direction's tip minus the origin) its
+        # direction, in one pass
+        both = point_jets(frames, np.concatenate((rows, rows)), np.vstack((offset_a, dir_a)))
         origin = frame_points(frames, rows)
-        dj = point_jets(frames, rows, dir_a)
-        da = Jet(dj.derivs - origin.derivs, dj.input_map - origin.input_map)
+        pa = Jet(both.derivs[:k], both.input_map[:k])
+        da = Jet(both.derivs[k:] - origin.derivs, both.input_map[k:] - origin.input_map)
         pb = jets.translating(point_b, obs[self.pair_obstacle[sel], 1:], n)
         db = jets.constant(dir_b, ctx.degree + 2, n)
         sign = line_line_sign(dir_a, dir_b, normal)
