@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.constraints.feature_distance import (
+    EXACT_PAIRS,
     body_frame_curvature_free,
     feature_distance,
     line_line_sign,
@@ -50,6 +51,7 @@ from invqp.constraints.features import Features, closest_features
 from invqp.constraints.jets import Jet
 from invqp.constraints.shape_features import (
     CIRCLE,
+    LINE,
     POINT,
     LocalFeature,
     classify,
@@ -202,6 +204,7 @@ class PairSet:
         self._switching = switching[sphere_obs] if len(sphere_obs) else np.zeros(0, bool)
         self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
         self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
+        self._body_is_mesh = [isinstance(b.shape, Mesh) for b in self.bodies]
         self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
@@ -401,44 +404,53 @@ class PairSet:
         radius = np.empty(k)
         normal = np.empty((k, 3))
         req = coal.DistanceRequest()
+        # body poses of every pair and obstacle transforms, batched before the Coal loop
+        rot = frames.rotation[rows]
+        body_rot = rot @ self.body_rotation[self.pair_body[sel]]
+        body_centre = frames.position[rows] + (rot @ self.pair_local[sel][:, :, None])[:, :, 0]
+        obstacle_tf = [
+            coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
+        ]
         for i, p in enumerate(sel):
             bi, oi = self.pair_body[p], self.pair_obstacle[p]
             obst = self.obstacles[oi]
-            R_f, o_f = frames.rotation[rows[i]], frames.position[rows[i]]
-            R_b = R_f @ self.body_rotation[bi]
-            c_b = o_f + R_f @ self.body_local[bi]
+            R_f = rot[i]
+            R_b, c_b = body_rot[i], body_centre[i]
             c_o = obs[oi, 0]
             res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
             coal.distance(
                 self._coal_bodies[bi],
                 coal.Transform3s(R_b, c_b),
                 self._coal_obstacles[oi],
-                coal.Transform3s(obst.rotation, c_o),
+                obstacle_tf[oi],
                 req,
                 res,
             )
             w_a, w_b = res.getNearestPoint1(), res.getNearestPoint2()
-            x_a = R_b.T @ (w_a - c_b)
-            x_b = obst.rotation.T @ (w_b - c_o)
+            x_a = (w_a - c_b) @ R_b
+            x_b = (w_b - c_o) @ obst.rotation
             apart = res.min_distance > 0.0  # then each point's Voronoi region names the other's
             fa = classify(
                 self.bodies[bi].shape,
                 x_a,
                 self._body_planes[bi],
-                R_b.T @ (w_b - c_b) if apart else None,
+                (w_b - c_b) @ R_b if apart else None,
                 triangle=res.b1,
             )
             fb = classify(
                 obst.shape,
                 x_b,
                 self._obstacle_planes[oi],
-                obst.rotation.T @ (w_a - c_o) if apart else None,
+                (w_a - c_o) @ obst.rotation if apart else None,
                 # Coal reports one BVH's triangle in b1, wherever it sits
-                triangle=res.b2 if isinstance(self.bodies[bi].shape, Mesh) else res.b1,
+                triangle=res.b2 if self._body_is_mesh[bi] else res.b1,
             )
-            red_a, red_b = reduce_pair(
-                fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction
-            )
+            if (fa.kind, fb.kind) in EXACT_PAIRS and fa.kind != LINE:
+                red_a = red_b = False
+            else:
+                red_a, red_b = reduce_pair(
+                    fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction
+                )
             if red_a:
                 fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
             if red_b:
