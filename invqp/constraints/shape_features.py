@@ -14,6 +14,7 @@ the core (radius 0 except for spheres, capsules and a cylinder's side).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,79 +145,84 @@ def classify(
     `triangle`: the nearest triangle of a triangle mesh (Coal's b1 / b2)."""
     if isinstance(shape, Mesh):
         return triangle_feature(shape, triangle, x, outside, tol)
-    if outside is not None and not isinstance(shape, ConvexMesh | HalfSpace | Sphere):
-        region = _voronoi(shape, outside)
-        if region is not None:
-            x = region
     if isinstance(shape, Sphere):
         return LocalFeature(POINT, _O, _O, shape.radius)
-    if isinstance(shape, Capsule):
-        half = 0.5 * shape.length
-        if abs(x[2]) < half - tol:
-            return LocalFeature(LINE, _O, _Z, shape.radius)
-        return LocalFeature(POINT, np.copysign(half, x[2]) * _Z, _O, shape.radius)
-    if isinstance(shape, Box):
-        h = shape.half
-        on = np.abs(x) >= h - tol
-        if not on.any():  # inside (penetration): the nearest face
-            on[int(np.argmin(h - np.abs(x)))] = True
-        sign = np.where(x >= 0.0, 1.0, -1.0)
-        snapped = np.where(on, sign * h, 0.0)
-        count = int(on.sum())
-        if count == 1:
-            i = int(np.argmax(on))
-            normal = np.zeros(3)
-            normal[i] = sign[i]
-            return LocalFeature(PLANE, snapped, normal)
-        if count == 2:
-            j = int(np.argmin(on))
-            a = np.zeros(3)
-            a[j] = 1.0
-            return LocalFeature(LINE, snapped, a)
-        return LocalFeature(POINT, snapped, _O)
-    if isinstance(shape, Cylinder):
-        half, R = 0.5 * shape.length, shape.radius
-        rho = float(np.hypot(x[0], x[1]))
-        side = rho >= R - tol
-        cap = abs(x[2]) >= half - tol
-        if not side and not cap:  # inside: the nearer of side and caps
-            side, cap = (R - rho) < (half - abs(x[2])), (R - rho) >= (half - abs(x[2]))
-        zc = np.copysign(half, x[2]) * _Z
-        if side and cap:
-            return LocalFeature(CIRCLE, zc, _Z, 0.0, R)
-        if side:
-            return LocalFeature(LINE, _O, _Z, R)
-        return LocalFeature(PLANE, zc, np.copysign(1.0, x[2]) * _Z)
     if isinstance(shape, HalfSpace):
         n = shape.unit_normal
         return LocalFeature(PLANE, shape.offset * n, n)
     if isinstance(shape, ConvexMesh):
         assert planes is not None, "convex meshes need their hull planes"
         return planes.classify(x, tol)
+    # boxes, capsules, cylinders: plain floats (this runs once per pair and cycle)
+    px, py, pz = x.tolist()
+    if outside is not None:
+        region = _voronoi(shape, outside.tolist())
+        if region is not None:
+            px, py, pz = region
+    if isinstance(shape, Capsule):
+        half = 0.5 * shape.length
+        if abs(pz) < half - tol:
+            return LocalFeature(LINE, _O, _Z, shape.radius)
+        return LocalFeature(POINT, np.array([0.0, 0.0, math.copysign(half, pz)]), _O, shape.radius)
+    if isinstance(shape, Box):
+        h = [0.5 * float(v) for v in shape.size]
+        p = (px, py, pz)
+        on = [abs(p[i]) >= h[i] - tol for i in range(3)]
+        if not any(on):  # inside (penetration): the nearest face
+            depth = [h[i] - abs(p[i]) for i in range(3)]
+            on[depth.index(min(depth))] = True
+        sign = [1.0 if p[i] >= 0.0 else -1.0 for i in range(3)]
+        snapped = np.array([sign[i] * h[i] if on[i] else 0.0 for i in range(3)])
+        count = sum(on)
+        if count == 1:
+            normal = np.zeros(3)
+            i = on.index(True)
+            normal[i] = sign[i]
+            return LocalFeature(PLANE, snapped, normal)
+        if count == 2:
+            a = np.zeros(3)
+            a[on.index(False)] = 1.0
+            return LocalFeature(LINE, snapped, a)
+        return LocalFeature(POINT, snapped, _O)
+    if isinstance(shape, Cylinder):
+        half, R = 0.5 * shape.length, shape.radius
+        rho = math.hypot(px, py)
+        side = rho >= R - tol
+        cap = abs(pz) >= half - tol
+        if not side and not cap:  # inside: the nearer of side and caps
+            side, cap = (R - rho) < (half - abs(pz)), (R - rho) >= (half - abs(pz))
+        zc = np.array([0.0, 0.0, math.copysign(half, pz)])
+        if side and cap:
+            return LocalFeature(CIRCLE, zc, _Z, 0.0, R)
+        if side:
+            return LocalFeature(LINE, _O, _Z, R)
+        return LocalFeature(PLANE, zc, np.array([0.0, 0.0, math.copysign(1.0, pz)]))
     raise TypeError(f"unsupported shape {type(shape).__name__}")  # pragma: no cover
 
 
-def _voronoi(shape: Shape, y: Array) -> Array | None:
+def _voronoi(shape: Shape, y: list[float]) -> tuple[float, float, float] | None:
     """The closest point of a box, capsule or cylinder to y (None if y is inside)."""
+    yx, yy, yz = y
     if isinstance(shape, Box):
-        h = shape.half
-        if np.all(np.abs(y) <= h):
+        hx, hy, hz = (0.5 * float(v) for v in shape.size)
+        if abs(yx) <= hx and abs(yy) <= hy and abs(yz) <= hz:
             return None
-        return np.clip(y, -h, h)
+        return (min(max(yx, -hx), hx), min(max(yy, -hy), hy), min(max(yz, -hz), hz))
     if isinstance(shape, Capsule):
         half = 0.5 * shape.length
-        core = np.array([0.0, 0.0, np.clip(y[2], -half, half)])
-        gap = np.linalg.norm(y - core)
+        cz = min(max(yz, -half), half)
+        gap = math.sqrt(yx * yx + yy * yy + (yz - cz) ** 2)
         if gap <= shape.radius:
             return None
-        return core + (y - core) * (shape.radius / gap)
+        f = shape.radius / gap
+        return (yx * f, yy * f, cz + (yz - cz) * f)
     if isinstance(shape, Cylinder):
         half, R = 0.5 * shape.length, shape.radius
-        rho = float(np.hypot(y[0], y[1]))
-        if rho <= R and abs(y[2]) <= half:
+        rho = math.hypot(yx, yy)
+        if rho <= R and abs(yz) <= half:
             return None
-        scale = min(1.0, R / rho) if rho > 0.0 else 1.0
-        return np.array([y[0] * scale, y[1] * scale, np.clip(y[2], -half, half)])
+        f = min(1.0, R / rho) if rho > 0.0 else 1.0
+        return (yx * f, yy * f, min(max(yz, -half), half))
     return None
 
 
