@@ -205,6 +205,7 @@ class PairSet:
         self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
         self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
         self._body_is_mesh = [isinstance(b.shape, Mesh) for b in self.bodies]
+        self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
         self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
@@ -398,8 +399,6 @@ class PairSet:
         sel = self.feature_pairs
         k = len(sel)
         kind = np.empty((k, 2), int)
-        offset_a, dir_a = np.empty((k, 3)), np.zeros((k, 3))
-        point_b, dir_b = np.empty((k, 3)), np.zeros((k, 3))
         circle = np.zeros((k, 2))
         radius = np.empty(k)
         normal = np.empty((k, 3))
@@ -411,60 +410,73 @@ class PairSet:
         obstacle_tf = [
             coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
         ]
-        for i, p in enumerate(sel):
-            bi, oi = self.pair_body[p], self.pair_obstacle[p]
-            obst = self.obstacles[oi]
-            R_f = rot[i]
-            R_b, c_b = body_rot[i], body_centre[i]
-            c_o = obs[oi, 0]
+        pb_idx, po_idx = self.pair_body[sel], self.pair_obstacle[sel]
+        witness = np.empty((k, 2, 3))
+        apart = np.empty(k, bool)
+        triangles = np.empty((k, 2), int)
+        for i in range(k):  # Coal only: the closest points of every pair
+            bi, oi = pb_idx[i], po_idx[i]
             res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
             coal.distance(
                 self._coal_bodies[bi],
-                coal.Transform3s(R_b, c_b),
+                coal.Transform3s(body_rot[i], body_centre[i]),
                 self._coal_obstacles[oi],
                 obstacle_tf[oi],
                 req,
                 res,
             )
-            w_a, w_b = res.getNearestPoint1(), res.getNearestPoint2()
-            x_a = (w_a - c_b) @ R_b
-            x_b = (w_b - c_o) @ obst.rotation
-            apart = res.min_distance > 0.0  # then each point's Voronoi region names the other's
+            witness[i, 0], witness[i, 1] = res.getNearestPoint1(), res.getNearestPoint2()
+            normal[i] = res.normal
+            apart[i] = res.min_distance > 0.0  # then each point's Voronoi region names the other's
+            # Coal reports one BVH's triangle in b1, wherever it sits
+            triangles[i] = res.b1, res.b2 if self._body_is_mesh[bi] else res.b1
+        # both witnesses in the body's and in the obstacle's frame (k, 2, 3)
+        obst_rot = self._obstacle_rotation[po_idx]
+        in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
+        in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
+        local_a, local_b = np.empty((k, 3)), np.empty((k, 3))
+        ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
+        for i in range(k):  # the feature of each side
+            bi, oi = pb_idx[i], po_idx[i]
+            x_a, x_b = in_body[i, 0], in_obst[i, 1]
             fa = classify(
                 self.bodies[bi].shape,
                 x_a,
                 self._body_planes[bi],
-                (w_b - c_b) @ R_b if apart else None,
-                triangle=res.b1,
+                in_body[i, 1] if apart[i] else None,
+                triangle=triangles[i, 0],
             )
             fb = classify(
-                obst.shape,
+                self.obstacles[oi].shape,
                 x_b,
                 self._obstacle_planes[oi],
-                (w_a - c_o) @ obst.rotation if apart else None,
-                # Coal reports one BVH's triangle in b1, wherever it sits
-                triangle=res.b2 if self._body_is_mesh[bi] else res.b1,
+                in_obst[i, 0] if apart[i] else None,
+                triangle=triangles[i, 1],
             )
-            if (fa.kind, fb.kind) in EXACT_PAIRS and fa.kind != LINE:
-                red_a = red_b = False
-            else:
+            if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
                 red_a, red_b = reduce_pair(
-                    fa.kind, fb.kind, R_b @ fa.direction, obst.rotation @ fb.direction
+                    fa.kind, fb.kind, body_rot[i] @ fa.direction, obst_rot[i] @ fb.direction
                 )
-            if red_a:
-                fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
-            if red_b:
-                fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
+                if red_a:
+                    fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
+                if red_b:
+                    fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
             kind[i] = fa.kind, fb.kind
-            offset_a[i] = R_f @ (self.body_local[bi] + self.body_rotation[bi] @ fa.point)
-            point_b[i] = c_o + obst.rotation @ fb.point
+            local_a[i], local_b[i] = fa.point, fb.point
             if fa.kind != POINT:
-                dir_a[i] = R_b @ fa.direction
+                ldir_a[i] = fa.direction
             if fb.kind != POINT:
-                dir_b[i] = obst.rotation @ fb.direction
+                ldir_b[i] = fb.direction
             circle[i] = fa.circle_radius, fb.circle_radius
             radius[i] = fa.radius + fb.radius
-            normal[i] = res.normal
+        # features in the world: robot offsets from the anchor frame, obstacle points
+        in_anchor = self.pair_local[sel] + np.einsum(
+            "kij,kj->ki", self.body_rotation[pb_idx], local_a
+        )
+        offset_a = np.einsum("kij,kj->ki", rot, in_anchor)
+        dir_a = np.einsum("kij,kj->ki", body_rot, ldir_a)
+        point_b = obs[po_idx, 0] + np.einsum("kij,kj->ki", obst_rot, local_b)
+        dir_b = np.einsum("kij,kj->ki", obst_rot, ldir_b)
         # the feature's point and (as a point at the direction's tip minus the origin) its
         # direction, in one pass
         both = point_jets(frames, np.concatenate((rows, rows)), np.vstack((offset_a, dir_a)))
