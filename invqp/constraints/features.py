@@ -7,10 +7,12 @@ or nᵀ(x − ref) (plane), and all its time derivatives follow exactly from tho
 the obstacle. What is exact and what is approximated, per shape:
 
 * sphere, capsule, half-space, box (face, edge, vertex), cylinder side and caps: exact.
-* cylinder rim (a circle): treated as its closest point, fixed on the obstacle; the rim's
-  curvature is neglected in the second and third derivatives.
-* convex mesh: treated as the plane through Coal's witness point with Coal's normal;
-  exact on faces, approximate at edges and vertices.
+* cylinder rim (a circle): the closest point (exact h and ḣ) and, in `circle`, the circle
+  itself, whose distance the caller differentiates exactly (`feature_distance.py`).
+* triangle mesh (non-convex): the nearest triangle's face, edge or vertex: exact while
+  that triangle stays the nearest.
+* convex mesh: Coal's witness point names a face (plane), edge (line) or vertex (point)
+  of the hull (`shape_features.MeshPlanes`): exact.
 """
 
 from __future__ import annotations
@@ -21,12 +23,14 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.constraints.shape_features import LINE, PLANE, MeshPlanes, triangle_feature
 from invqp.geometry import (
     Box,
     Capsule,
     ConvexMesh,
     Cylinder,
     HalfSpace,
+    Mesh,
     Obstacle,
     Sphere,
 )
@@ -45,6 +49,8 @@ class Features(NamedTuple):
         planar: (k,) True where the feature is a plane (signed distance nᵀ(x − ref)).
         normal: (k, 3) unit plane normals, pointing out of the obstacle (planes only).
         radius: (k,) radius of the obstacle around its feature [m].
+        circle: (k,) True where the feature is a cylinder's rim: a circle of centre
+            `circle_center` (k, 3) [m], axis `normal` and radius `circle_radius` (k,) [m].
     """
 
     ref: Array
@@ -52,11 +58,21 @@ class Features(NamedTuple):
     planar: NDArray[np.bool_]
     normal: Array
     radius: Array
+    circle: NDArray[np.bool_]
+    circle_center: Array
+    circle_radius: Array
 
 
 def _empty(k: int) -> Features:
     return Features(
-        np.zeros((k, 3)), np.tile(_EYE, (k, 1, 1)), np.zeros(k, bool), np.zeros((k, 3)), np.zeros(k)
+        np.zeros((k, 3)),
+        np.tile(_EYE, (k, 1, 1)),
+        np.zeros(k, bool),
+        np.zeros((k, 3)),
+        np.zeros(k),
+        np.zeros(k, bool),
+        np.zeros((k, 3)),
+        np.zeros(k),
     )
 
 
@@ -74,11 +90,16 @@ def _set_plane(f: Features, mask: NDArray[np.bool_], normal: Array) -> None:
 
 
 def closest_features(
-    obstacle: Obstacle, center: Array, x: Array, geometry: coal.CollisionGeometry | None = None
+    obstacle: Obstacle,
+    center: Array,
+    x: Array,
+    geometry: coal.CollisionGeometry | None = None,
+    planes: MeshPlanes | None = None,
 ) -> Features:
     """Closest features of `obstacle` (frame at `center`) to the points x (k, 3) [m].
 
-    `geometry`: the obstacle's Coal geometry (meshes only; built here when None)."""
+    `geometry`, `planes`: the obstacle's Coal geometry and hull planes (meshes only; built
+    here when None)."""
     shape, R = obstacle.shape, obstacle.rotation
     k = x.shape[0]
     f = _empty(k)
@@ -140,22 +161,47 @@ def closest_features(
             radial = local[rim, :2] / rho[rim, None] * shape.radius
             pts = np.column_stack((radial, sign[rim] * half))
             f.ref[rim] = center + pts @ R.T
+            f.circle[rim] = True
+            f.circle_center[rim] = center + (sign[rim] * half)[:, None] * R[:, 2]
+            f.normal[rim] = R[:, 2]
+            f.circle_radius[rim] = shape.radius
     elif isinstance(shape, HalfSpace):
         n = R @ shape.unit_normal
         f.ref[:] = center + shape.offset * n
         _set_plane(f, np.ones(k, bool), n)
     elif isinstance(shape, ConvexMesh):
-        geom = obstacle.shape.to_coal() if geometry is None else geometry
+        geom = shape.to_coal() if geometry is None else geometry
+        hull = MeshPlanes(shape) if planes is None else planes
         tf_o = coal.Transform3s(R, center)
         probe = coal.Sphere(1e-9)
         req = coal.DistanceRequest()
-        normals = np.empty((k, 3))
         for i in range(k):
             res = coal.DistanceResult()
             coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
-            f.ref[i] = res.getNearestPoint1()
-            normals[i] = res.normal  # from the obstacle towards the point
-        _set_plane(f, np.ones(k, bool), normals)
+            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
+            feat = hull.classify(local_w)
+            f.ref[i] = center + R @ feat.point
+            row = np.arange(k) == i
+            if feat.kind == PLANE:
+                _set_plane(f, row, R @ feat.direction)
+            elif feat.kind == LINE:
+                _set_line(f, row, R @ feat.direction)
+    elif isinstance(shape, Mesh):  # the nearest triangle's face, edge or vertex
+        geom = shape.to_coal() if geometry is None else geometry
+        tf_o = coal.Transform3s(R, center)
+        probe = coal.Sphere(1e-9)
+        req = coal.DistanceRequest()
+        for i in range(k):
+            res = coal.DistanceResult()
+            coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
+            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
+            feat = triangle_feature(shape, res.b1, local_w, local[i])
+            f.ref[i] = center + R @ feat.point
+            row = np.arange(k) == i
+            if feat.kind == PLANE:
+                _set_plane(f, row, R @ feat.direction)
+            elif feat.kind == LINE:
+                _set_line(f, row, R @ feat.direction)
     else:  # pragma: no cover - shapes are validated on construction
         raise TypeError(f"unsupported obstacle shape {type(shape).__name__}")
     return f

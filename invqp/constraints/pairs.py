@@ -1,16 +1,30 @@
 """Distances between robot bodies and obstacles, with their time derivatives (batched).
 
-For a robot core point p(q) and the closest obstacle feature, e = p − ref and ê = P e
-(`features.py`); the centre distance is d = ‖ê‖ (point, line) or nᵀe (plane) and, with
-n = ê/d and κ = 0 for planes, 1 otherwise (DESIGN §3):
+Robot spheres (the point path). For the sphere centre p(q) and the closest obstacle
+feature, e = p − ref and ê = P e (`features.py`); the centre distance is d = ‖ê‖ (point,
+line) or nᵀe (plane) and, with n = ê/d and κ = 0 for planes, 1 otherwise (DESIGN §3):
 
     ḋ = nᵀê̇,   d̈ = nᵀë̂ + κ(ê̇ᵀê̇ − ḋ²)/d,   d⃛ = nᵀê⃛ + 3κ(ê̇ᵀë̂ − ḋ d̈)/d.
 
-The top derivative d⁽ᵛ⁺²⁾ is affine in the input: d⁽ᵛ⁺²⁾ = (nᵀB) u + drift, with B the
-point's input map. Robot spheres are exact; for other robot shapes the core point is Coal's
-witness point (minus the capsule radius along the normal), held fixed on the link for the
-derivatives: exact at capsule end caps and box/mesh vertices, approximate where the closest
-point slides along the body.
+Other robot bodies (the feature path). Coal's closest points name one feature on each
+shape (`shape_features.py`: a capsule's core line or end point, a box face, edge or vertex,
+a cylinder's side, cap or rim, a mesh face, edge or vertex); the robot feature turns and
+moves with its link (ω, ω̇, ω̈ from the frame jets), the obstacle feature translates, and
+`feature_distance.py` differentiates their distance exactly: the closest points slide.
+
+The top derivative d⁽ᵛ⁺²⁾ is affine in the input: d⁽ᵛ⁺²⁾ = (row) u + drift.
+
+Feature switches (docs/geometry.md). Where the nearest feature changes (a box's face →
+edge → vertex, a capsule's core → end), d is C¹ but d̈ jumps by the change of the
+curvature term (≥ 0 for a point against a convex obstacle), and the augmented invariance
+function, which uses ḧ, jumps with it. For robot spheres against obstacles that have such
+switches (capsule, box, cylinder, mesh), and balls against other robot bodies (in the
+body's frame), the augmented supervisor (v ≥ 1) is given, when `switch_safe` (opt-in),
+the curvature-free second derivative d̈′ = nᵀë ≤ d̈, continuous across
+switches, and its exact time derivative d⃛′ = nᵀe⃛ + ṅᵀë as the top one: h̄ = h, ḣ and
+ḧ′ = −d̈′ ≥ ḧ. Since ∂Φ/∂ḣ ≥ 0, Φ(h, ḣ, ḧ′) ≥ Φ(h, ḣ, ḧ) decreases along the real motion
+whenever the QP makes it decrease along the model, so invariance holds with no jump. The
+plain supervisor (v = 0) uses the exact d̈ (its invariance function does not contain it).
 """
 
 from __future__ import annotations
@@ -22,14 +36,38 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
-from invqp.constraints.features import closest_features
+from invqp.constraints.feature_distance import (
+    EXACT_PAIRS,
+    body_frame_curvature_free,
+    feature_distance,
+    line_line_sign,
+    normal_to_point,
+    point_circle,
+    reduce_pair,
+)
+from invqp.constraints.features import Features, closest_features
+from invqp.constraints.jets import Jet
+from invqp.constraints.shape_features import (
+    CIRCLE,
+    LINE,
+    POINT,
+    LocalFeature,
+    classify,
+    core_point,
+    mesh_planes,
+)
+from invqp.constraints.switch_band import keep_weight
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
-from invqp.kinematics import frame_points, point_jets
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Mesh, Obstacle, RobotBody, Sphere
+from invqp.kinematics import PointJets, frame_points, point_jets
 from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
+
+#: obstacle shapes whose nearest feature to a point can change (feature switches)
+SWITCHING = (Capsule, Box, Cylinder, ConvexMesh, Mesh)
 
 
 class DistanceJets(NamedTuple):
@@ -57,9 +95,13 @@ class PairConstraint(Constraint):
         name: str,
         gamma: float | None,
         priority: int,
+        switch_safe: bool = False,
+        switch_band: float = 0.03,
     ) -> None:
         super().__init__(name, gamma, priority)
-        self.pairs = PairSet(bodies, obstacles)
+        if not np.isfinite(switch_band) or switch_band < 0:
+            raise InvalidInput(f"{name}.switch_band", switch_band, "a width >= 0 [m]")
+        self.pairs = PairSet(bodies, obstacles, switch_safe, switch_band)
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
         self.pairs.bind(robot, obstacles)
@@ -73,9 +115,21 @@ class PairSet:
     Args:
         bodies: robot bodies.
         obstacle_names: obstacles paired with every body; None → all obstacles.
+        switch_safe: give the augmented supervisor the switch-safe d̈′ where features
+            switch (module docstring).
+        band: width [m] of the band along region boundaries where the curvature term
+            is faded out (`switch_band.py`).
     """
 
-    def __init__(self, bodies: Sequence[RobotBody], obstacle_names: Sequence[str] | None) -> None:
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        obstacle_names: Sequence[str] | None,
+        switch_safe: bool = False,
+        band: float = 0.03,
+    ) -> None:
+        self.switch_safe = bool(switch_safe)
+        self.band = float(band)
         if not bodies:
             raise InvalidInput("bodies", list(bodies), "at least one robot body")
         self.bodies = list(bodies)
@@ -140,55 +194,80 @@ class PairSet:
         self._rows: Array | None = None
         self._rows_key: int | None = None
 
-    def _core_offsets(self, ctx: CycleContext, rows: Array) -> Array:
-        """Offsets (k, 3) [m], in the world, of each pair's robot core point from its anchor
-        frame: the body centre for spheres; from Coal's witness point for other shapes."""
-        rot = ctx.frames.rotation[rows]
-        offsets = (rot @ self.pair_local[:, :, None])[:, :, 0]
-        if self.all_spheres:
-            return offsets
-        pos = ctx.frames.position[rows] + offsets
-        req = coal.DistanceRequest()
-        for k in np.nonzero(~self.pair_sphere)[0]:
-            bi, oi = self.pair_body[k], self.pair_obstacle[k]
-            obst = self.obstacles[oi]
-            tf_b = coal.Transform3s(rot[k] @ self.body_rotation[bi], pos[k])
-            tf_o = coal.Transform3s(obst.rotation, ctx.obstacles[obst.name].position)
-            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
-            coal.distance(self._coal_bodies[bi], tf_b, self._coal_obstacles[oi], tf_o, req, res)
-            # Coal's normal points from the body to the obstacle; step back to the core
-            core = res.getNearestPoint1() - self.body_radius[bi] * np.asarray(res.normal)
-            offsets[k] = core - ctx.frames.position[rows[k]]
-        return offsets
+        # robot spheres take the point path, every other body the feature path
+        self.sphere_pairs = np.nonzero(self.pair_sphere)[0]
+        self.feature_pairs = np.nonzero(~self.pair_sphere)[0]
+        sphere_obs = self.pair_obstacle[self.sphere_pairs]
+        self._featured = [(j, np.nonzero(sphere_obs == j)[0]) for j, _ in self._featured]
+        self._featured = [(j, idx) for j, idx in self._featured if len(idx)]
+        switching = np.array([isinstance(o.shape, SWITCHING) for o in self.obstacles])
+        self._switching = switching[sphere_obs] if len(sphere_obs) else np.zeros(0, bool)
+        self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
+        self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
+        self._body_is_mesh = [isinstance(b.shape, Mesh) for b in self.bodies]
+        self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
+        self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
 
-    def jets(self, ctx: CycleContext) -> DistanceJets:
-        """Centre distances and derivatives of every pair (DESIGN §3)."""
+    def _obstacle_jets(self, ctx: CycleContext) -> Array:
+        """Obstacle translations and derivatives (O, v + 3, 3)."""
         v = ctx.degree
-        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
-            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
-            self._rows_key = id(ctx.frame_rows)
-        rows = self._rows
-        if self.all_spheres and self.offset_free:
-            pj = frame_points(ctx.frames, rows)
-        else:
-            pj = point_jets(ctx.frames, rows, self._core_offsets(ctx, rows))
-        # obstacle translation and derivatives (O, v + 3, 3)
         obs = np.zeros((len(self.obstacles), v + 3, 3))
         for j, o in enumerate(self.obstacles):
             st = ctx.obstacles[o.name]
             obs[j, 0], obs[j, 1], obs[j, 2] = st.position, st.velocity, st.acceleration
             if v >= 1:
                 obs[j, 3] = st.jerk
-        e = pj.derivs - obs[self.pair_obstacle]
-        r_obs = self.obstacle_radius[self.pair_obstacle]
+        return obs
+
+    def jets(self, ctx: CycleContext) -> DistanceJets:
+        """Centre distances and derivatives of every pair (DESIGN §3)."""
+        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
+            self._rows_key = id(ctx.frame_rows)
+        rows = self._rows
+        obs = self._obstacle_jets(ctx)
+        if self.all_spheres:
+            return self._sphere_jets(ctx, rows, obs)
+        k, n = len(rows), ctx.robot.n
+        derivs = np.empty((k, ctx.degree + 3))
+        input_rows = np.empty((k, n))
+        radius = np.empty(k)
+        for sel, part in (
+            (self.sphere_pairs, self._sphere_jets),
+            (self.feature_pairs, self._feature_jets),
+        ):
+            if len(sel):
+                out = part(ctx, rows[sel], obs)
+                derivs[sel], input_rows[sel], radius[sel] = out
+        return DistanceJets(derivs, input_rows, radius)
+
+    def _sphere_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """Robot spheres: the centre against the obstacle's closest feature (`features.py`)."""
+        v = ctx.degree
+        sel = self.sphere_pairs
+        pair_obstacle = self.pair_obstacle[sel]
+        if self.offset_free:
+            pj = frame_points(ctx.frames, rows)
+        else:
+            offsets = (ctx.frames.rotation[rows] @ self.pair_local[sel][:, :, None])[:, :, 0]
+            pj = point_jets(ctx.frames, rows, offsets)
+        e = pj.derivs - obs[pair_obstacle]
+        r_obs = self.obstacle_radius[pair_obstacle]
         planar = None
+        circles = []
         for j, idx in self._featured:  # closest features of non-sphere obstacles
             feat = closest_features(
-                self.obstacles[j], obs[j, 0], pj.derivs[idx, 0], self._coal_obstacles[j]
+                self.obstacles[j],
+                obs[j, 0],
+                pj.derivs[idx, 0],
+                self._coal_obstacles[j],
+                self._obstacle_planes[j],
             )
             e[idx, 0] = pj.derivs[idx, 0] - feat.ref
             e[idx] = e[idx] @ feat.projector  # P symmetric: rows of P e
             r_obs[idx] = feat.radius
+            if feat.circle.any():
+                circles.append((idx[feat.circle], feat, feat.circle))
             if feat.planar.any():
                 if planar is None:
                     planar, plane_n = np.zeros(len(rows), bool), np.zeros((len(rows), 3))
@@ -212,4 +291,220 @@ class PairSet:
             e1e2 = (e1 * e[:, 2]).sum(axis=1)
             dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
-        return DistanceJets(dd, input_rows, self.pair_radius_body + r_obs)
+        safe = v >= 1 and self.switch_safe and self._switching.any()
+        if safe:  # curvature-free d̈′ = nᵀë (≤ the true d̈) and its derivative
+            flat = np.column_stack(
+                (dots[:, 2], dots[:, 3] + (e1e2 - dd[:, 1] * dots[:, 2]) * inv_d)
+            )
+        kinds = np.zeros(len(rows), int)
+        for idx, feat, mask in circles:  # cylinder rims: the exact point–circle distance
+            rim_flat = self._rim_jets(
+                ctx, pj, obs[pair_obstacle[idx]], idx, feat, mask, dd, input_rows
+            )
+            kinds[idx] = CIRCLE
+            if safe:
+                flat[idx] = rim_flat
+        if safe:
+            for j, idx in self._featured:
+                sw = idx[self._switching[idx]]
+                if not len(sw):
+                    continue
+                obst = self.obstacles[j]
+                rel = (pj.derivs[sw, :2] - obs[j, None, :2]) @ obst.rotation  # Rᵀ(p − c)
+                keep, rate = keep_weight(obst.shape, kinds[sw], rel[:, 0], rel[:, 1], self.band)
+                self._blend(dd, sw, flat[sw], keep, rate)
+        return DistanceJets(dd, input_rows, self.pair_radius_body[sel] + r_obs)
+
+    @staticmethod
+    def _blend(dd: Array, idx: Array, flat: Array, keep: Array, rate: Array) -> None:
+        """d̈′ = flat + κK, K = d̈ − flat ≥ 0, and d⃛′ its derivative, into dd[idx, 2:4]."""
+        curvature = dd[idx, 2] - flat[:, 0]
+        curvature_rate = dd[idx, 3] - flat[:, 1]  # no input: K̇ has no u-term
+        dd[idx, 2] = flat[:, 0] + keep * curvature
+        dd[idx, 3] = flat[:, 1] + keep * curvature_rate + rate * curvature
+
+    def _rim_jets(
+        self,
+        ctx: CycleContext,
+        pj: PointJets,
+        motion: Array,
+        idx: NDArray[np.int_],
+        feat: Features,
+        mask: NDArray[np.bool_],
+        dd: Array,
+        input_rows: Array,
+    ) -> Array:
+        """Overwrite the rows idx (sphere centres nearest a cylinder's rim) with the exact
+        point–circle distance jets; returns the curvature-free d̈′, d⃛′ (k, 2) (degree ≥ 1)."""
+        n = ctx.robot.n
+        x = Jet(pj.derivs[idx], pj.input_map[idx])
+        centre = jets.translating(feat.circle_center[mask], motion[:, 1:], n)
+        axis = jets.constant(feat.normal[mask], ctx.degree + 2, n)
+        d = point_circle(x, centre, axis, feat.circle_radius[mask])
+        dd[idx], input_rows[idx] = d.d, d.u
+        flat = np.zeros((len(idx), 2))
+        if ctx.degree >= 1:
+            # the gradient n = q/d, q = c − (R/ρ)·(c − z a): d̈′ = nᵀc̈, d⃛′ = ṅᵀc̈ + nᵀc⃛
+            c = jets.sub(x, centre)
+            z = jets.dot(axis, c)
+            radial = jets.sub(c, jets.mul(z, axis))
+            shrink = jets.scale(feat.circle_radius[mask], jets.reciprocal(jets.norm(radial)))
+            q = jets.sub(c, jets.mul(shrink, radial))
+            nrm = jets.mul(jets.reciprocal(d), q)
+            n0, n1 = nrm.d[:, 0], nrm.d[:, 1]
+            flat[:, 0] = (n0 * c.d[:, 2]).sum(axis=1)
+            flat[:, 1] = (n1 * c.d[:, 2] + n0 * c.d[:, 3]).sum(axis=1)
+        return flat
+
+    def _body_frame_bound(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        kind_a: int,
+        idx: Array,
+        pa: Jet,
+        da: Jet,
+        pb: Jet,
+        circle: Array,
+        derivs: Array,
+    ) -> None:
+        """Curvature-free d̈′, d⃛′ of the rows idx (a ball's centre against the robot body's
+        feature kind_a), in the body's frame (module docstring)."""
+        frames = ctx.frames
+        sel = self.feature_pairs[idx]
+        rot = frames.rotation[rows[idx]]
+        r_fb = rot @ self.body_rotation[self.pair_body[sel]]
+        origin_off = (rot @ self.body_local[self.pair_body[sel]][:, :, None])[:, :, 0]
+        pj = point_jets(frames, rows[idx], origin_off)
+        origin = Jet(pj.derivs, pj.input_map)
+        base = frame_points(frames, rows[idx])
+        axes = []
+        for i in range(3):
+            aj = point_jets(frames, rows[idx], r_fb[:, :, i])
+            axes.append(Jet(aj.derivs - base.derivs, aj.input_map - base.input_map))
+        b = pb.take(idx)
+        normal = normal_to_point(kind_a, pa.take(idx), da.take(idx), circle[idx, 0], b)
+        flat, y = body_frame_curvature_free(normal, b, origin, axes)
+        for bi in np.unique(self.pair_body[sel]):
+            m = self.pair_body[sel] == bi
+            keep, rate = keep_weight(
+                self.bodies[bi].shape, np.full(int(m.sum()), kind_a), y[m, 0], y[m, 1], self.band
+            )
+            self._blend(derivs, idx[m], flat[m], keep, rate)
+
+    def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """Other robot bodies: the pair of features holding Coal's closest points, both
+        moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row."""
+        frames, n = ctx.frames, ctx.robot.n
+        sel = self.feature_pairs
+        k = len(sel)
+        kind = np.empty((k, 2), int)
+        circle = np.zeros((k, 2))
+        radius = np.empty(k)
+        normal = np.empty((k, 3))
+        req = coal.DistanceRequest()
+        # body poses of every pair and obstacle transforms, batched before the Coal loop
+        rot = frames.rotation[rows]
+        body_rot = rot @ self.body_rotation[self.pair_body[sel]]
+        body_centre = frames.position[rows] + (rot @ self.pair_local[sel][:, :, None])[:, :, 0]
+        obstacle_tf = [
+            coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
+        ]
+        pb_idx, po_idx = self.pair_body[sel], self.pair_obstacle[sel]
+        witness = np.empty((k, 2, 3))
+        apart = np.empty(k, bool)
+        triangles = np.empty((k, 2), int)
+        for i in range(k):  # Coal only: the closest points of every pair
+            bi, oi = pb_idx[i], po_idx[i]
+            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
+            coal.distance(
+                self._coal_bodies[bi],
+                coal.Transform3s(body_rot[i], body_centre[i]),
+                self._coal_obstacles[oi],
+                obstacle_tf[oi],
+                req,
+                res,
+            )
+            witness[i, 0], witness[i, 1] = res.getNearestPoint1(), res.getNearestPoint2()
+            normal[i] = res.normal
+            apart[i] = res.min_distance > 0.0  # then each point's Voronoi region names the other's
+            # Coal reports one BVH's triangle in b1, wherever it sits
+            triangles[i] = res.b1, res.b2 if self._body_is_mesh[bi] else res.b1
+        # both witnesses in the body's and in the obstacle's frame (k, 2, 3)
+        obst_rot = self._obstacle_rotation[po_idx]
+        in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
+        in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
+        local_a, local_b = np.empty((k, 3)), np.empty((k, 3))
+        ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
+        for i in range(k):  # the feature of each side
+            bi, oi = pb_idx[i], po_idx[i]
+            x_a, x_b = in_body[i, 0], in_obst[i, 1]
+            fa = classify(
+                self.bodies[bi].shape,
+                x_a,
+                self._body_planes[bi],
+                in_body[i, 1] if apart[i] else None,
+                triangle=triangles[i, 0],
+            )
+            fb = classify(
+                self.obstacles[oi].shape,
+                x_b,
+                self._obstacle_planes[oi],
+                in_obst[i, 0] if apart[i] else None,
+                triangle=triangles[i, 1],
+            )
+            if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
+                red_a, red_b = reduce_pair(
+                    fa.kind, fb.kind, body_rot[i] @ fa.direction, obst_rot[i] @ fb.direction
+                )
+                if red_a:
+                    fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
+                if red_b:
+                    fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
+            kind[i] = fa.kind, fb.kind
+            local_a[i], local_b[i] = fa.point, fb.point
+            if fa.kind != POINT:
+                ldir_a[i] = fa.direction
+            if fb.kind != POINT:
+                ldir_b[i] = fb.direction
+            circle[i] = fa.circle_radius, fb.circle_radius
+            radius[i] = fa.radius + fb.radius
+        # features in the world: robot offsets from the anchor frame, obstacle points
+        in_anchor = self.pair_local[sel] + np.einsum(
+            "kij,kj->ki", self.body_rotation[pb_idx], local_a
+        )
+        offset_a = np.einsum("kij,kj->ki", rot, in_anchor)
+        dir_a = np.einsum("kij,kj->ki", body_rot, ldir_a)
+        point_b = obs[po_idx, 0] + np.einsum("kij,kj->ki", obst_rot, local_b)
+        dir_b = np.einsum("kij,kj->ki", obst_rot, ldir_b)
+        # the feature's point and (as a point at the direction's tip minus the origin) its
+        # direction, in one pass
+        both = point_jets(frames, np.concatenate((rows, rows)), np.vstack((offset_a, dir_a)))
+        origin = frame_points(frames, rows)
+        pa = Jet(both.derivs[:k], both.input_map[:k])
+        da = Jet(both.derivs[k:] - origin.derivs, both.input_map[k:] - origin.input_map)
+        pb = jets.translating(point_b, obs[self.pair_obstacle[sel], 1:], n)
+        db = jets.constant(dir_b, ctx.degree + 2, n)
+        sign = line_line_sign(dir_a, dir_b, normal)
+        derivs = np.empty((k, ctx.degree + 3))
+        input_rows = np.empty((k, n))
+        for ka, kb in {tuple(x) for x in kind.tolist()}:
+            idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
+            d = feature_distance(
+                ka,
+                kb,
+                pa.take(idx),
+                da.take(idx),
+                pb.take(idx),
+                db.take(idx),
+                circle[idx, 0],
+                circle[idx, 1],
+                sign[idx],
+            )
+            derivs[idx], input_rows[idx] = d.d, d.u
+            if kb == POINT and ctx.degree >= 1 and self.switch_safe:
+                ball = idx[self._sphere_obstacle_pair[sel[idx]]]
+                if len(ball):  # a ball against a body with feature switches: body frame
+                    self._body_frame_bound(ctx, rows, ka, ball, pa, da, pb, circle, derivs)
+        self.feature_kinds = kind  # of the last cycle (diagnostics)
+        return DistanceJets(derivs, input_rows, radius)
