@@ -1,4 +1,4 @@
-"""The `invqp` command: run, compare, scenes, backends (INTERFACE.md)."""
+"""The `invqp` command: run, compare, scenes, backends, schema (README.md, docs/scenes.md)."""
 
 from __future__ import annotations
 
@@ -6,11 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from invqp.exceptions import BackendUnavailable, InvalidInput, UnknownName
 
-SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+if TYPE_CHECKING:
+    from invqp.scene import Scene
+
 BAD_INPUT = 2
+SCENE_HELP = "scene file (TOML) or the name of a bundled scene (`invqp scenes`)"
 
 
 def _cmd_backends(args: argparse.Namespace) -> int:
@@ -22,12 +26,46 @@ def _cmd_backends(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from invqp.scene import list_scenes
+    from invqp.scene import BUNDLED_SCENES, list_scenes
 
-    directory = Path(args.dir) if args.dir else SCENES_DIR
+    directory = Path(args.dir) if args.dir else BUNDLED_SCENES
     for name, description in list_scenes(directory):
         print(f"{name:<24} {description}")
     return 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from invqp.scene_models import scene_json_schema
+
+    print(json.dumps(scene_json_schema(), indent=2, ensure_ascii=False))
+    return 0
+
+
+def _check_out(out: str | None) -> None:
+    """--out must be a folder (or not exist yet): an existing file is refused (exit 2)."""
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise InvalidInput("--out", out, "an output folder, not an existing file")
+
+
+def _positive_seconds(text: str) -> float:
+    """--duration: a number of seconds > 0 (argparse reports anything else, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return value
+
+
+def _load(args: argparse.Namespace) -> Scene:
+    """The scene of args.scene (a path or a bundled scene's name), --duration applied."""
+    from invqp.scene import find_scene, load_scene
+
+    scene = load_scene(find_scene(args.scene))
+    if args.duration is not None:
+        scene.duration = args.duration
+    return scene
 
 
 def _check_backend(name: str | None) -> None:
@@ -39,11 +77,11 @@ def _check_backend(name: str | None) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from invqp.scene import load_scene
     from invqp.sim.runner import simulate
 
+    _check_out(args.out)
     _check_backend(args.backend)
-    scene = load_scene(args.scene)
+    scene = _load(args)
     result = simulate(scene, args.supervisor, args.backend)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
     result.save(out)
@@ -53,11 +91,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from invqp.scene import load_scene
     from invqp.sim.compare import compare, table
 
+    _check_out(args.out)
     _check_backend(args.backend)
-    scene = load_scene(args.scene)
+    scene = _load(args)
     out = Path(args.out) if args.out else Path("results") / scene.name
     report = compare(scene, out, args.backend)
     print(f"scene {scene.name}: plain vs augmented invariance control")
@@ -73,21 +111,37 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate one scene")
-    run.add_argument("scene", help="scene file (TOML)")
+    run.add_argument("scene", help=SCENE_HELP)
     run.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
     run.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     run.add_argument("--out", default=None, help="output folder")
+    run.add_argument(
+        "--duration",
+        type=_positive_seconds,
+        default=None,
+        metavar="S",
+        help="simulated time [s] (overrides the scene's duration)",
+    )
     run.set_defaults(func=_cmd_run)
     cmp_ = sub.add_parser("compare", help="plain vs augmented on one scene")
-    cmp_.add_argument("scene", help="scene file (TOML)")
+    cmp_.add_argument("scene", help=SCENE_HELP)
     cmp_.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     cmp_.add_argument("--out", default=None, help="output folder")
+    cmp_.add_argument(
+        "--duration",
+        type=_positive_seconds,
+        default=None,
+        metavar="S",
+        help="simulated time [s] (overrides the scene's duration)",
+    )
     cmp_.set_defaults(func=_cmd_compare)
     sc = sub.add_parser("scenes", help="list bundled scenes")
     sc.add_argument("--dir", default=None, help="folder of scenes (default: bundled)")
     sc.set_defaults(func=_cmd_scenes)
     be = sub.add_parser("backends", help="list QP backends usable here")
     be.set_defaults(func=_cmd_backends)
+    sch = sub.add_parser("schema", help="print the JSON Schema of scene files")
+    sch.set_defaults(func=_cmd_schema)
     return p
 
 
@@ -97,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except (InvalidInput, UnknownName, BackendUnavailable) as exc:
-        print(f"invqp: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():  # a scene file: one line per problem
+            print(f"invqp: error: {line}", file=sys.stderr)
         return BAD_INPUT
     except KeyboardInterrupt:
         print("invqp: interrupted", file=sys.stderr)

@@ -23,16 +23,40 @@ from invqp.exceptions import InvalidInput
 Array = NDArray[np.float64]
 
 
+def numeric_array(value: object, what: str, expected: str) -> Array:
+    """`value` as a float array if it holds numbers only (no strings, booleans, None),
+    or InvalidInput naming `what` and `expected`."""
+    try:
+        raw = np.asarray(value)
+    except (ValueError, TypeError):  # ragged nesting
+        raise InvalidInput(what, value, expected) from None
+    if raw.dtype.kind not in "iuf":
+        raise InvalidInput(what, value, expected)
+    return raw.astype(float)
+
+
 def vector3(value: Sequence[float] | Array, what: str) -> Array:
     """A finite 3-vector, or InvalidInput naming `what`."""
-    arr = np.asarray(value, dtype=float)
+    arr = numeric_array(value, what, "three finite numbers")
     if arr.shape != (3,) or not np.isfinite(arr).all():
         raise InvalidInput(what, value, "three finite numbers")
     return arr
 
 
+def real(value: object, what: str) -> float:
+    """A finite number (an int or float, not a string or a boolean), or InvalidInput."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        raise InvalidInput(what, value, "a finite number")
+    x = float(value)
+    if not np.isfinite(x):
+        raise InvalidInput(what, value, "a finite number")
+    return x
+
+
 def positive(value: float, what: str) -> float:
     """A finite number > 0, or InvalidInput naming `what`."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        raise InvalidInput(what, value, "a number > 0")
     x = float(value)
     if not np.isfinite(x) or x <= 0.0:
         raise InvalidInput(what, value, "must be > 0")
@@ -138,7 +162,7 @@ class ConvexMesh(Shape):
     kind = "mesh"
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.vertices, dtype=float)
+        v = numeric_array(self.vertices, "vertices", "at least 4 finite 3-D points")
         if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4 or not np.isfinite(v).all():
             raise InvalidInput("vertices", v.shape, "at least 4 finite 3-D points")
 
@@ -174,6 +198,7 @@ class HalfSpace(Shape):
         nrm = float(np.linalg.norm(vector3(self.normal, "normal")))
         if nrm < 1e-12:
             raise InvalidInput("normal", self.normal, "a non-zero vector")
+        real(self.offset, "offset")
 
     @property
     def unit_normal(self) -> Array:
@@ -259,6 +284,14 @@ class Circular(Motion):
     axis: ArrayLike = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     phase: float = 0.0
 
+    def __post_init__(self) -> None:
+        vector3(self.center, "center")  # type: ignore[arg-type]
+        positive(self.radius, "radius")
+        real(self.angular_velocity, "angular_velocity")
+        if np.linalg.norm(vector3(self.axis, "axis")) < 1e-12:  # type: ignore[arg-type]
+            raise InvalidInput("axis", self.axis, "a non-zero vector")
+        real(self.phase, "phase")
+
     def state(self, t: float) -> ObstacleState:
         axis = np.asarray(self.axis, float)
         axis = axis / np.linalg.norm(axis)
@@ -285,10 +318,11 @@ class Waypoints(Motion):
     times: ArrayLike
 
     def __post_init__(self) -> None:
-        p, t = np.asarray(self.points, float), np.asarray(self.times, float)
-        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2:
+        p = numeric_array(self.points, "points", "at least two 3-D points")
+        t = numeric_array(self.times, "times", "increasing times, one per point")
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or not np.isfinite(p).all():
             raise InvalidInput("points", p.shape, "at least two 3-D points")
-        if t.shape != (p.shape[0],) or np.any(np.diff(t) <= 0):
+        if t.shape != (p.shape[0],) or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
             raise InvalidInput("times", self.times, "increasing times, one per point")
 
     def state(self, t: float) -> ObstacleState:
@@ -326,9 +360,15 @@ class Obstacle:
     rotation: Array = field(default_factory=lambda: np.eye(3))
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise InvalidInput("name", self.name, "a non-empty obstacle name")
+        if not isinstance(self.shape, Shape):
+            raise InvalidInput(
+                f"{self.name}.shape", self.shape, "an invqp shape (invqp.Sphere, ...)"
+            )
         if not isinstance(self.motion, Motion):
             self.motion = Static(vector3(self.motion, f"{self.name}.position"))  # type: ignore[arg-type]
-        R = np.asarray(self.rotation, dtype=float)
+        R = numeric_array(self.rotation, f"{self.name}.rotation", "a 3x3 rotation matrix")
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
             raise InvalidInput(f"{self.name}.rotation", R, "a 3x3 rotation matrix")
         self.rotation = R
@@ -353,5 +393,17 @@ class RobotBody:
     rotation: Array = field(default_factory=lambda: np.eye(3))
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise InvalidInput("name", self.name, "a non-empty body name")
+        if not isinstance(self.frame, str) or not self.frame.strip():
+            raise InvalidInput(f"{self.name}.frame", self.frame, "a frame name")
+        if not isinstance(self.shape, Shape):
+            raise InvalidInput(
+                f"{self.name}.shape", self.shape, "an invqp shape (invqp.Sphere, ...)"
+            )
         if isinstance(self.shape, HalfSpace):
             raise InvalidInput(f"{self.name}.shape", "halfspace", "a bounded robot shape")
+        vector3(self.offset, f"{self.name}.offset")
+        R = numeric_array(self.rotation, f"{self.name}.rotation", "a 3x3 rotation matrix")
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
+            raise InvalidInput(f"{self.name}.rotation", R, "a 3x3 rotation matrix")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import DistanceConstraint
+from invqp.constraints import Constraint, DistanceConstraint
 from invqp.controllers import CartesianImpedance
 from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
@@ -81,6 +82,7 @@ def simulate(
     backend: str | None = None,
     progress: bool = True,
     plant_overrides: dict[str, Any] | None = None,
+    constraints: Sequence[Constraint] = (),
 ) -> Result:
     """Run `scene` with the chosen supervisor ("augmented", "plain", "none").
 
@@ -90,14 +92,15 @@ def simulate(
         backend: overrides the scene's QP backend.
         progress: show a progress bar when stderr is a terminal.
         plant_overrides: plant switches replacing the scene's [plant] values.
+        constraints: constraint objects (invqp.Constraint) enforced besides the scene's.
     """
     kind = supervisor or scene.supervisor.type
     if kind not in SUPERVISORS:
         raise InvalidInput("supervisor", kind, f"one of {', '.join(SUPERVISORS)}")
     robot = scene.build_robot()
-    sup: Supervisor | None = scene.build_supervisor(kind, backend)
+    sup: Supervisor | None = scene.build_supervisor(kind, backend, constraints)
     # the unsupervised run is still monitored: same constraints, plain, torque discarded
-    monitor = sup if sup is not None else scene.build_supervisor("plain", backend)
+    monitor = sup if sup is not None else scene.build_supervisor("plain", backend, constraints)
     assert monitor is not None
     controller = monitor.controller
     plant_opts = {**scene.plant, **(plant_overrides or {})}
