@@ -578,6 +578,8 @@ class PythonController(_CustomPart, ControllerModel):
     """[controller] type = "python": your own invqp.NominalController subclass; the other
     keys of the table are passed to its constructor."""
 
+    model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
+
     type: Literal["python"]
     class_: str = Field(
         alias="class",
@@ -600,6 +602,8 @@ class PythonController(_CustomPart, ControllerModel):
 class RegisteredController(_CustomPart, ControllerModel):
     """[controller] type = <a name registered by a package> (entry-point group
     "invqp.controllers"); the other keys are passed to the class's constructor."""
+
+    model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
 
     type: str = Field(description="a name of the invqp.controllers entry points")
 
@@ -1023,6 +1027,8 @@ class CartesianSpeedConstraintTable(ConstraintModel):
 class PythonConstraint(_CustomPart, ConstraintModel):
     """[[constraints]] type = "python": your own invqp.Constraint subclass. Its constructor
     gets `name` (and `gamma`, `priority` when set) and the table's other keys."""
+
+    model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
 
     type: Literal["python"]  # type: ignore[assignment]
     class_: str = Field(

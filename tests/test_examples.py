@@ -94,3 +94,15 @@ def test_scene_run_simulates_the_shortened_paper_scene():
     (first,) = grab(rf"first activation: {NUMBER} s", out)
     assert 2.5 < first < 3.5
     assert "logged series:" in out and "tau_c" in out
+
+
+def test_custom_constraint_from_toml_is_enforced_in_closed_loop():
+    """MinHeight named in a scene's [[constraints]] type = "python" table, and passed as an
+    object to invqp.simulate, holds the flange above each z_min in MuJoCo (within 1 mm)."""
+    out = run_example("custom_constraint_toml.py")
+    assert "constraints from the scene: ['python']" in out
+    z_toml, low_toml = grab(rf"from TOML: z_min {NUMBER} m, lowest height {NUMBER} m", out)
+    z_obj, low_obj = grab(rf"constraints=\[\.\.\.\]: z_min {NUMBER} m, lowest height {NUMBER}", out)
+    assert z_toml - 1e-3 <= low_toml < z_toml + 0.01  # pressed down onto the limit, not past
+    assert z_obj - 1e-3 <= low_obj < z_obj + 0.01
+    assert "python:lwr_link_7" in out and "above_0_47:lwr_link_7" in out
