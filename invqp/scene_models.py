@@ -173,7 +173,11 @@ SHAPE_FIELDS: dict[str, dict[str, Any]] = {
         ),
         "offset": (
             Real,
-            Field(0.0, description="solid where normal·x <= offset (unit normal) [m]"),
+            Field(
+                0.0,
+                description="the boundary's offset along the unit normal n̂ from the obstacle "
+                "frame's origin c: solid where n̂·(x − c) ≤ offset [m]",
+            ),
         ),
     },
 }
@@ -786,7 +790,7 @@ PLANT_DEFAULTS: dict[str, Any] = {k: f.default for k, f in PlantSection.model_fi
 class ConstraintModel(SceneModel):
     """Base of the [[constraints]] tables: the keys every constraint takes."""
 
-    type: str = Field(description="constraint type")
+    type: str = Field(description="the constraint type (one of the kinds below)")
     name: Name | None = Field(
         None, description="unique name (default: the type; <type>_<index> when it repeats)"
     )
@@ -794,7 +798,9 @@ class ConstraintModel(SceneModel):
         None, description="γ < 0 of its rows (default: [supervisor].gamma) [unit/sʳ]"
     )
     priority: Int | None = Field(
-        None, description="0..5: rows with a higher priority are relaxed less (default 0)"
+        None,
+        description="0..5: when the set must be relaxed, rows of a higher priority are "
+        "relaxed less (default: torque 3, joint_position 2, distance 1, others 0)",
     )
 
     @field_validator("name")
@@ -983,16 +989,18 @@ class TorqueConstraintTable(_JointConstraint):
             return self
         idx = self.indices(robot)
         limits = np.broadcast_to(np.asarray(self.max_torque, float), (len(idx),))
-        for k, j in enumerate(idx):
-            effort = robot.effort_limit[j]
-            if np.isfinite(effort) and effort > 0 and limits[k] > effort:
-                warnings.warn(
-                    f"{context(info).file}: max_torque {limits[k]:g} Nm of "
-                    f"{robot.joint_names[j]} is above the URDF's effort limit {effort:g} Nm: "
-                    "the plant cannot deliver it",
-                    SceneWarning,
-                    stacklevel=2,
-                )
+        over = [
+            f"{robot.joint_names[j]} ({limits[k]:g} > {robot.effort_limit[j]:g} Nm)"
+            for k, j in enumerate(idx)
+            if 0 < robot.effort_limit[j] < limits[k]
+        ]
+        if over:
+            warnings.warn(
+                f"{context(info).file}: constraint {self.name!r}: max_torque is above the "
+                f"URDF's effort limit: {', '.join(over)}; the robot cannot deliver it",
+                SceneWarning,
+                stacklevel=2,
+            )
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
@@ -1000,15 +1008,16 @@ class TorqueConstraintTable(_JointConstraint):
 
 
 class CartesianSpeedConstraintTable(ConstraintModel):
-    """[[constraints]] type = "cartesian_speed": the speed of a point of `frame` (along
-    `directions`, or its norm) is at most `max_speed`."""
+    """[[constraints]] type = "cartesian_speed": the speed of a point of `frame` along each
+    of `directions` (world frame) is at most `max_speed`: wᵀṗ ≤ v_max."""
 
     type: Literal["cartesian_speed"]  # type: ignore[assignment]
     frame: Frame = Field(description="robot frame")
     max_speed: Positive = Field(description="largest speed [m/s]")
     offset: Vec3 = Field(_ZERO3, description="the point in the frame [m]")
     directions: list[NonZeroVec3] | None = Field(
-        None, description="world directions [x, y, z] bounded one by one (default: the norm)"
+        None,
+        description="world directions [x, y, z], normalised (default: ±x, ±y, ±z, a box)",
     )
 
     @field_validator("directions")
