@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +32,7 @@ from invqp.controllers import NominalController
 from invqp.exceptions import InvalidInput, InvqpError, UnknownName
 from invqp.geometry import Box, Capsule, Cylinder, Obstacle, RobotBody, Shape, Sphere
 from invqp.model import RobotModel
+from invqp.observers import DisturbanceEstimator, ExtendedStateObserver, MomentumObserver
 from invqp.qp.registry import available_backends
 from invqp.scene_errors import located_errors
 from invqp.scene_fields import SceneContext, fmt
@@ -45,6 +46,7 @@ from invqp.scene_models import (
     SupervisorSection,
     one_line,
 )
+from invqp.sensing import Sensing
 from invqp.supervisor import Supervisor
 
 Array = NDArray[np.float64]
@@ -213,10 +215,21 @@ class Scene:
                 out.append(spec.build(bodies, self.folder))
         return out
 
+    def _observer(self, robot: RobotModel) -> DisturbanceEstimator | None:
+        """[supervisor].observer: none, a momentum observer or an extended-state observer
+        (gain K_O [1/s] or bandwidth ω [rad/s] = observer_gain)."""
+        s = self.supervisor
+        if s.observer == "momentum":
+            return MomentumObserver(robot, s.observer_gain)
+        if s.observer == "extended_state":
+            return ExtendedStateObserver(robot, s.observer_gain, self.dt)
+        return None
+
     def build_supervisor(
         self,
         kind: str | None = None,
         backend: str | None = None,
+        plant: Mapping[str, Any] | None = None,
         extra_constraints: Sequence[Constraint] = (),
     ) -> Supervisor | None:
         """The supervisor of `kind` (default [supervisor].type); None for "none".
@@ -224,6 +237,9 @@ class Scene:
         Args:
             kind: "augmented", "plain" or "none" (the nominal controller alone).
             backend: QP backend name overriding [supervisor].backend.
+            plant: the plant switches in effect (default [plant]); their sensing part
+                (delay_cycles, velocity_filter, velocity_from_positions) is what the
+                supervisor is told about its measurements: a user knows their own pipeline.
             extra_constraints: constraint objects enforced besides the scene's.
 
         Raises:
@@ -241,6 +257,7 @@ class Scene:
             raise UnknownName("backend", backend, available_backends())
         robot = self.build_robot()
         augmented = kind == "augmented"
+        sensed = {**PLANT_DEFAULTS, **self.plant, **(plant or {})}
         return Supervisor(
             robot,
             self.build_controller(),
@@ -250,6 +267,12 @@ class Scene:
             gains=s.gains if augmented else None,
             dt=self.dt,
             backend=backend,
+            observer=self._observer(robot),
+            sensing=Sensing(
+                delay_cycles=int(sensed["delay_cycles"]),
+                velocity_filter=float(sensed["velocity_filter"]),
+                velocity_from_positions=bool(sensed["velocity_from_positions"]),
+            ),
             **supervisor_options(s),
         )
 
@@ -263,6 +286,8 @@ def supervisor_options(s: SupervisorSection) -> dict[str, Any]:
         "lookahead": s.lookahead,
         "nominal_rate": s.nominal_rate,
         "implicit_nominal": s.implicit_nominal,
+        "disturbance_rate": s.disturbance_rate,
+        "compensate_sensing": s.compensate_sensing,
     }
 
 

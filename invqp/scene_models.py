@@ -100,6 +100,7 @@ from invqp.scene_fields import Names as Names
 SUPERVISOR_TYPES = ("augmented", "plain", "none")
 COLLISION_MODES = ("bodies", "urdf")
 NOMINAL_RATES = ("model", "measured")
+OBSERVERS = ("none", "momentum", "extended_state")
 WEIGHTS = ("inverse_inertia", "euclidean")
 BODY_SHAPES = ("sphere", "capsule", "box", "cylinder", "mesh")
 OBSTACLE_SHAPES = (*BODY_SHAPES, "halfspace")
@@ -122,11 +123,13 @@ if TYPE_CHECKING:
     SupervisorType: TypeAlias = str
     Collision: TypeAlias = str
     NominalRate: TypeAlias = str
+    Observer: TypeAlias = str
     Weight: TypeAlias = str
 else:
     SupervisorType = Choice(*SUPERVISOR_TYPES)
     Collision = Choice(*COLLISION_MODES)
     NominalRate = Choice(*NOMINAL_RATES)
+    Observer = Choice(*OBSERVERS)
     Weight = Choice(*WEIGHTS)
 
 
@@ -704,6 +707,25 @@ class SupervisorSection(SceneModel):
         True,
         description="implicit-Euler step of the augmented nominal input (27) (without it the "
         "damping terms of τ̇_no can make the loop unstable at 500 Hz)",
+    )
+    observer: Observer = Field(
+        "none",
+        description='disturbance estimate τ̂_d fed into every prediction of q̈: "none", '
+        '"momentum" (momentum observer, gain K_O) or "extended_state" (velocity and '
+        "disturbance from encoder positions, bandwidth ω)",
+    )
+    observer_gain: Positive = Field(
+        100.0,
+        description="the observer's K_O [1/s] (momentum) or bandwidth ω [rad/s] (extended_state)",
+    )
+    disturbance_rate: Bool = Field(
+        True, description="also feed dτ̂_d/dt forward into the joint jerk (augmented)"
+    )
+    compensate_sensing: Bool = Field(
+        True,
+        description="pair the observer with torques of the measurements' age and filtering "
+        "and predict the state to the current time ([plant] delay_cycles, velocity_filter, "
+        "velocity_from_positions); false: use each measurement as the current state",
     )
 
     @field_validator("degree")
