@@ -60,7 +60,7 @@ SCENE = ROOT / "scenes" / "paper_lwr4.toml"
 DOCS = ROOT / "docs"
 FIGURES = DOCS / "figures"
 
-FRICTION_S3 = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]  # [Nm] /work/shared/lwr4plus.yaml, S3 hint
+FRICTION_S3 = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]  # [Nm] source S3 of robots/lwr4plus/README.md
 VEL_EST = {"velocity_from_positions": True, "velocity_filter": 0.005}
 SENSING = {"position_noise": 2e-5, **VEL_EST, "delay_cycles": 1}
 ALL = {**SENSING, "mass_scale": 1.1}

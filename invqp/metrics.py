@@ -1,4 +1,4 @@
-"""The figures of merit of a run (INTERFACE.md, "Results"), from its logged time series."""
+"""The figures of merit of a run (docs/reproduction.md, section 7), from its logged time series."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def compute_metrics(
     fallbacks: NDArray[np.bool_],
     relaxed: NDArray[np.bool_],
 ) -> dict[str, Any]:
-    """The metrics of INTERFACE.md.
+    """The metrics of docs/reproduction.md, section 7.
 
     Args:
         t: (N,) cycle times [s] (uniform period).

@@ -1,6 +1,6 @@
-"""Checks of the KUKA LWR 4+ URDF (robots/lwr4plus/lwr4plus.urdf) against its source yaml.
+"""Checks of the KUKA LWR 4+ URDF (robots/lwr4plus/lwr4plus.urdf) against its sources.
 
-Expected values are copied from /work/shared/lwr4plus.yaml (PyYAML is not a dependency).
+Expected values are copied from the sources S1–S6 of robots/lwr4plus/README.md.
 """
 
 from pathlib import Path

@@ -29,7 +29,7 @@ class Result:
 
     Attributes:
         scene: scene name; supervisor: "augmented", "plain" or "none".
-        metrics: the figures of INTERFACE.md ("Results").
+        metrics: the figures of docs/reproduction.md (section 7).
         log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
         row_names: constraint row names (columns of h, phi, active).
         distance_columns: the columns of the distance-constraint rows.

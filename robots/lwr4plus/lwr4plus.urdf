@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- KUKA LWR 4+ robot description for invqp. Generated from /work/shared/lwr4plus.yaml.
+<!-- KUKA LWR 4+ robot description for invqp. Written from the sources of robots/lwr4plus/README.md.
      Kinematics and limits: S1 = CentroEPiaggio/kuka-lwr @ f9b638a3, lwr_description/model/kuka_lwr.urdf.xacro.
      Inertials: S3 = kuka-isir/rtt_lwr @ b832697b, lwr_description/urdf/lwr.urdf.xacro, corrected (see README.md).
      Collision/visual: S1 primitives; each link capsule written as cylinder + two end spheres (no meshes).
