@@ -200,7 +200,7 @@ def test_unknown_backend_names_the_option(capsys):
 
 
 def test_run_writes_metrics_with_every_interface_key(run_dir):
-    """metrics.json of a 4 s run holds every documented metric (docs/reproduction.md), consistently."""
+    """metrics.json of a 4 s run holds every documented metric (docs/reproduction.md §7)."""
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert not METRIC_KEYS - set(metrics)
     assert metrics["supervisor"] == "augmented"

@@ -1,4 +1,4 @@
-"""compute_metrics on synthetic series whose every figure is known by hand (docs/reproduction.md §7)."""
+"""compute_metrics on synthetic series whose every figure is known by hand (reproduction.md §7)."""
 
 from __future__ import annotations
 
