@@ -388,6 +388,7 @@ if TYPE_CHECKING:
     Negative: TypeAlias = float
     Real: TypeAlias = float
     Count: TypeAlias = int
+    Priority: TypeAlias = int
     NaturalInt: TypeAlias = int
     Int: TypeAlias = int
     Vec3: TypeAlias = list[float]
@@ -415,6 +416,7 @@ else:
     Negative = Number(lt=0)
     Real = Number()
     Count = Integer(ge=1)
+    Priority = Integer(ge=0, le=5)
     NaturalInt = Integer(ge=0)
     Int = Integer()
     Vec3 = Vector3()

@@ -81,6 +81,7 @@ from invqp.scene_fields import (
     PerJointPositive,
     Positive,
     PositiveVec3,
+    Priority,
     Real,
     ScalarOrListPositive,
     Text,
@@ -819,7 +820,7 @@ class ConstraintModel(SceneModel):
     gamma: Negative | None = Field(
         None, description="γ < 0 of its rows (default: [supervisor].gamma) [unit/sʳ]"
     )
-    priority: Int | None = Field(
+    priority: Priority | None = Field(
         None,
         description="0..5: when the set must be relaxed, rows of a higher priority are "
         "relaxed less (default: torque 3, joint_position 2, distance 1, others 0)",
