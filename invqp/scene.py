@@ -288,6 +288,7 @@ def supervisor_options(s: SupervisorSection) -> dict[str, Any]:
         "implicit_nominal": s.implicit_nominal,
         "disturbance_rate": s.disturbance_rate,
         "compensate_sensing": s.compensate_sensing,
+        "disturbance_margin": s.disturbance_margin,
     }
 
 

@@ -13,6 +13,7 @@ from invqp.scene_fields import (
     Bool,
     Count,
     Negative,
+    PerJointNonNegative,
     Positive,
     check_numbers,
     check_string,
@@ -83,6 +84,12 @@ class SupervisorSection(SceneModel):
         description="pair the observer with torques of the measurements' age and filtering "
         "and predict the state to the current time ([plant] delay_cycles, velocity_filter, "
         "velocity_from_positions); false: use each measurement as the current state",
+    )
+    disturbance_margin: PerJointNonNegative = Field(
+        0.0,
+        description="bound on the disturbance estimate's error |τ_d − τ̂_d|, scalar or per "
+        "joint [Nm] (0: none): tightens the plain supervisor's bounds and worsens the "
+        "augmented Φ by |a_i|ᵀ margin",
     )
 
     @field_validator("degree")
