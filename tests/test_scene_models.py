@@ -436,3 +436,29 @@ def test_the_examples_of_scenes_md_make_a_valid_scene(tmp_path: Path) -> None:
     assert [o.name for o in scene.obstacles] == ["ball", "floor", "crate"]
     assert [c.name for c in scene.constraints] == ["distance", "joint_velocity", "torque"]
     assert [b.name for b in scene.robot.bodies] == ["ee", "forearm"]
+
+
+def test_every_supervisor_key_reaches_the_supervisor(tmp_path: Path) -> None:
+    """Each [supervisor] key is a Supervisor argument (or builds one), and non-default values
+    in a file arrive in the built supervisor."""
+    import inspect
+
+    from invqp.scene import supervisor_options
+    from invqp.scene_models import SupervisorSection
+
+    params = set(inspect.signature(invqp.Supervisor.__init__).parameters)
+    options = supervisor_options(SupervisorSection.model_validate({}))
+    assert set(options) <= params
+    built_elsewhere = {"type", "degree", "gains", "backend", "observer", "observer_gain"}
+    assert set(SupervisorSection.model_fields) == set(options) | built_elsewhere
+    text = MINIMAL + (
+        '\n[supervisor]\nobserver = "momentum"\nobserver_gain = 50.0\nlookahead = false\n'
+        "disturbance_rate = false\ncompensate_sensing = false\ndisturbance_margin = 0.5\n"
+        'nominal_rate = "measured"\nimplicit_nominal = false\n'
+    )
+    sup = load_scene(write(tmp_path, text)).build_supervisor()
+    assert sup is not None
+    assert sup.lookahead is False and sup.implicit_nominal is False
+    assert sup.disturbance_rate is False and sup.compensate_sensing is False
+    np.testing.assert_allclose(sup.disturbance_margin, 0.5)
+    assert type(sup.observer).__name__ == "MomentumObserver"
