@@ -317,7 +317,7 @@ def _parse(path: Path, file: str) -> dict[str, Any]:
         raw = path.read_bytes()
     except FileNotFoundError as exc:
         hint = ""
-        if BUNDLED_SCENES.is_dir() and not path.suffix and "/" not in file:
+        if BUNDLED_SCENES.is_dir() and len(Path(file).parts) == 1:
             hint = f" (bundled scenes: {', '.join(bundled_scene_names())})"
         raise SceneError(file, "", f"no such scene file{hint}") from exc
     except OSError as exc:
@@ -570,14 +570,14 @@ def bundled_scene_names() -> list[str]:
 def find_scene(scene: str | Path) -> Path:
     """A scene file from a path or the name of a bundled scene.
 
-    An existing file wins; otherwise a bare name (no folder, no suffix) is looked up among
-    the bundled scenes (file stem or `name` key). Anything else is returned as given, so
-    that `load_scene` reports it.
+    An existing file wins. Otherwise a bare name (no folder) is looked up among the
+    bundled scenes: "paper_lwr4" (file stem or `name` key) or "paper_lwr4.toml". Anything
+    else is returned as given, so that `load_scene` reports it.
     """
     p = Path(scene)
-    if p.is_file() or p.suffix or len(p.parts) != 1 or not BUNDLED_SCENES.is_dir():
+    if p.is_file() or len(p.parts) != 1 or not BUNDLED_SCENES.is_dir():
         return p
-    direct = BUNDLED_SCENES / f"{p.name}.toml"
+    direct = BUNDLED_SCENES / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
     if direct.is_file():
         return direct
     for f in sorted(BUNDLED_SCENES.glob("*.toml")):

@@ -166,8 +166,11 @@ def test_find_scene_by_name_stem_or_path(tmp_path: Path) -> None:
     """A bundled scene is found by name; a path is returned as given."""
     assert find_scene("paper_lwr4") == BUNDLED_SCENES / "paper_lwr4.toml"
     assert find_scene("two_obstacles") == BUNDLED_SCENES / "two_obstacles.toml"
+    assert find_scene("two_obstacles.toml") == BUNDLED_SCENES / "two_obstacles.toml"
     assert find_scene(tmp_path / "x.toml") == tmp_path / "x.toml"
     assert find_scene("nothing_like_it") == Path("nothing_like_it")
+    with pytest.raises(SceneError, match="bundled scenes: paper_lwr4"):
+        load_scene(find_scene("nothing_like_it"))
 
 
 def test_run_bundled_scene_by_name_from_any_directory(tmp_path: Path) -> None:
