@@ -188,7 +188,8 @@ class ConvexMesh(Shape):
 
 @dataclass(frozen=True)
 class HalfSpace(Shape):
-    """Half-space {x : normalᵀx ≤ offset} in the obstacle frame (normal points out) [m]."""
+    """Half-space {x : n̂ᵀx ≤ offset} in the obstacle frame, n̂ = normal / ‖normal‖: the
+    solid side; the normal points out of the solid, into free space; offset [m] along n̂."""
 
     normal: tuple[float, float, float]
     offset: float = 0.0

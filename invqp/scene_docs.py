@@ -87,7 +87,7 @@ array with one number per actuated joint of the URDF, in the URDF's order.
   * `sphere`: `radius`.
   * `capsule`: the segment of `length` along the shape's **z axis**, centred, swept by a
     sphere of `radius`. `length` **excludes the caps**: the capsule is `length + 2 radius`
-    long from tip to tip (Coal's and the URDF's convention).
+    long from tip to tip (Coal's convention).
   * `cylinder`: `radius`, `length` along the shape's **z axis** (flat ends, full length),
     centred.
   * `box`: `size = [x, y, z]`, the **full** side lengths, centred.
@@ -104,12 +104,13 @@ array with one number per actuated joint of the URDF, in the URDF's order.
 * **Obstacles translate**: `motion` moves the obstacle frame's origin; its orientation is
   the fixed `rpy`. Positions, velocities, accelerations and jerks of the motion enter the
   constraints exactly.
-* **Distance.** The distance d between a robot body and an obstacle is measured between
-  their *cores*, minus their radii: for a sphere the core is its centre and the radius its
-  radius, for a capsule the segment and its radius; the other shapes are their own core
-  (radius 0). `distance` constraints keep h = r_body + r_obstacle + margin − d ≤ 0. Robot
-  spheres are exact against every obstacle shape; for other robot shapes the closest point
-  is held fixed on the link for the derivatives (prefer spheres on the robot side).
+* **Distance.** A `distance` constraint keeps the surfaces of every body–obstacle pair
+  at least `margin` apart: h = r_body + r_obstacle + margin − d ≤ 0, with d the distance
+  between the shapes' *cores* and r their radii (a sphere: its centre and radius; a
+  capsule: its segment and radius; boxes, meshes and half-spaces: the shape itself,
+  radius 0). Robot spheres are exact against every obstacle shape; for other robot shapes
+  the closest point is held fixed on the link for the derivatives, which is exact only
+  where it does not slide (prefer spheres on the robot side).
 * **Constraint rows** are named `<constraint name>:<detail>` (a body–obstacle pair, a
   joint…) in the logs and reports.
 """
