@@ -69,10 +69,11 @@ against its URDF, which is loaded first. Relative paths (`urdf`, `package_dirs`,
 be moved as a whole; a bundled scene copied elsewhere needs its `urdf` made absolute (the
 error message gives the path of the bundled robot) or can be run by name.
 
-**Editors.** `invqp schema` prints the JSON Schema (draft 2020-12) of scene files. With a
-TOML language server (Taplo, "Even Better TOML" in VS Code), put
-`#:schema ./scene.schema.json` as the first line of a scene file, or associate the schema
-with `scenes/*.toml` in `.taplo.toml`, to get completion and checks while typing.
+**Editors.** `invqp schema` prints the JSON Schema (draft 2020-12) of scene files; the
+same is committed as docs/scene.schema.json. With a TOML language server (Taplo, "Even
+Better TOML" in VS Code) a first line `#:schema <path to scene.schema.json>` gives
+completion, descriptions and checks while typing, as in the bundled scenes
+(`#:schema ../docs/scene.schema.json`).
 
 Units are SI: m, s, rad, N, Nm, kg. Types below: *number* is a TOML integer or float,
 *[x, y, z]* an array of three numbers, *scalar or per joint* a number (every joint) or an

@@ -151,6 +151,18 @@ def test_schema_command_prints_the_schema(capsys: pytest.CaptureFixture) -> None
     assert json.loads(capsys.readouterr().out) == scene_json_schema()
 
 
+def test_committed_schema_is_the_printed_one() -> None:
+    """docs/scene.schema.json (for editors, named by the #:schema line of the bundled
+    scenes) is what `invqp schema` prints."""
+    committed = (ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8")
+    assert json.loads(committed) == scene_json_schema(), (
+        "run: invqp schema > docs/scene.schema.json"
+    )
+    for name in ("paper_lwr4", "two_obstacles"):
+        text = (BUNDLED_SCENES / f"{name}.toml").read_text(encoding="utf-8")
+        assert text.startswith("#:schema ../docs/scene.schema.json\n")
+
+
 def test_committed_scenes_md_is_generated_from_the_models() -> None:
     """docs/scenes.md is exactly what `python -m invqp.scene_docs` generates."""
     from invqp.scene_docs import scenes_markdown
