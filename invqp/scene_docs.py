@@ -287,8 +287,10 @@ Your own constraint (a subclass of `invqp.Constraint`, see examples/custom_const
 or nominal controller (a subclass of `invqp.NominalController`) is used from a scene with
 `type = "python"` and `class = "package.module:ClassName"`; every other key of the table
 is passed to the class's constructor as a keyword argument (a constraint also gets `name`,
-and `gamma` and `priority` when they are set). The module is imported from the scene
-file's folder first, then from `sys.path`:
+and `gamma` and `priority` when they are set, if its constructor takes them). The keys are
+checked against the constructor's signature with the rest of the file: an argument it
+does not take is an unknown key, one it needs a missing key. The module is imported from
+the scene file's folder first, then from `sys.path`:
 
 ```toml
 [[constraints]]

@@ -363,18 +363,25 @@ def test_custom_controller_from_toml(user_module, tmp_path) -> None:
         ('class = "user_limits:FloorAt"', "constraints[0].class", "user_limits:Nope"),
         ('class = "user_limits:FloorAt"', "constraints[0].class", "no_such_module:X"),
         ('class = "user_limits:FloorAt"', "constraints[0].class", "numpy:ndarray"),
-        ("z_min = 0.46", "constraints[0]", "z_max = 0.46"),
+        ("z_min = 0.46", "constraints[0].z_max", "z_max = 0.46"),
+        ("z_min = 0.46", "constraints[0].z_min", "# no z_min"),
     ],
-    ids=["missing-class", "missing-module", "not-a-constraint", "wrong-keyword"],
+    ids=["missing-class", "missing-module", "not-a-constraint", "unknown-keyword", "missing-arg"],
 )
 def test_bad_custom_constraint_names_the_key(user_module, tmp_path, line, key, text) -> None:
-    """A class that does not exist, import or derive from Constraint, or a keyword its
-    constructor does not take, is a SceneError at the entry's key."""
+    """A class that does not exist, import or derive from Constraint, a key its constructor
+    does not take or an argument it needs missing is a SceneError at that key."""
     new = f'class = "{text}"' if ":" in text else text
     with pytest.raises(SceneError) as info:
         load_scene(write(tmp_path, CUSTOM_SCENE.replace(line, new)))
-    assert info.value.key == key
-    assert (":" in text and text in info.value.message) or "z_max" in info.value.message
+    assert info.value.key == key and len(info.value.errors) == 1
+    message = info.value.message
+    if ":" in text:
+        assert text in message
+    elif "z_max" in text:
+        assert message.startswith("unknown key; allowed keys: type, class, frame, z_min, name")
+    else:
+        assert message == "missing required key (an argument of user_limits:FloorAt)"
 
 
 def test_entry_point_names_a_constraint_type(user_module, tmp_path, monkeypatch) -> None:

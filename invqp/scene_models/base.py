@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, TypeAlias
 
-from pydantic import BaseModel, ConfigDict, Discriminator, ValidationInfo
+from pydantic import BaseModel, ConfigDict, Discriminator, ValidationInfo, model_validator
 
 from invqp.exceptions import InvalidInput
 from invqp.plugins import load_class, registered
@@ -78,14 +80,77 @@ def _union(members: list[Any], discriminator: Callable[[Any], str | None]) -> An
     return Annotated[Union[tuple(members)], Discriminator(discriminator)]  # noqa: UP007
 
 
+def signature_keys(cls: type) -> tuple[list[str], list[str], bool]:
+    """A constructor's keyword arguments: (accepted, required, takes **kwargs)."""
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):  # no introspectable signature: accept anything
+        return [], [], True
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    params = [p for p in sig.parameters.values() if p.kind in named]
+    required = [p.name for p in params if p.default is inspect.Parameter.empty]
+    var_kw = any(p.kind == inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
+    return [p.name for p in params], required, var_kw
+
+
+#: a class (for annotations inside models that have a field named `type`)
+AnyClass: TypeAlias = type
+
+
 class _CustomPart(BaseModel):
-    """A custom class: every key but the ones of the model goes to its constructor."""
+    """A custom class: every key but the model's own goes to its constructor, checked
+    against the constructor's signature."""
 
     model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
+    #: the class the custom class must derive from
+    base_class: ClassVar[AnyClass] = object
+    #: keys of the table that are not constructor arguments
+    own_keys: ClassVar[tuple[str, ...]] = ("type", "class")
+
+    def spec(self) -> str:
+        """ "module:Class" of the custom class."""
+        raise NotImplementedError
 
     def kwargs(self) -> dict[str, Any]:
-        """The constructor's keyword arguments (the table's other keys)."""
+        """The table's other keys."""
         return dict(self.model_extra or {})
+
+    def implicit(self) -> dict[str, Any]:
+        """Arguments invqp adds (a constraint's name, gamma, priority)."""
+        return {}
+
+    def arguments(self, cls: type) -> dict[str, Any]:
+        """The constructor's keyword arguments: the other keys, and of the implicit ones
+        those it accepts."""
+        accepted, _, var_kw = signature_keys(cls)
+        implicit = {k: v for k, v in self.implicit().items() if var_kw or k in accepted}
+        return {**self.kwargs(), **implicit}
+
+    def make(self, search: Path | None = None) -> Any:
+        """A new instance of the custom class."""
+        cls = load_class(self.spec(), self.base_class, search)
+        return construct(cls, self.arguments(cls))
+
+    @model_validator(mode="after")
+    def _fits_the_constructor(self, info: ValidationInfo) -> _CustomPart:
+        spec = self.spec()
+        try:
+            cls = load_class(spec, self.base_class, context(info).base)
+        except InvalidInput as exc:  # a "class" key is checked by its own validator
+            if "class" in self.own_keys:
+                return self
+            fail(f"registered as {spec}: must be {exc.expected}", "type")
+        accepted, required, var_kw = signature_keys(cls)
+        allowed = ", ".join([*self.own_keys, *accepted])
+        given = {**self.kwargs(), **{k: v for k, v in self.implicit().items() if k != "name"}}
+        for key in given:
+            if not var_kw and key not in accepted:
+                fail(f"unknown key; allowed keys: {allowed} (the arguments of {spec})", key)
+        passed = self.arguments(cls)
+        for key in required:
+            if key not in passed:
+                fail(f"missing required key (an argument of {spec})", key)
+        return self
 
 
 def _check_spec(spec: Any, base: type, info: ValidationInfo) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator, model_validator
@@ -20,7 +20,7 @@ from invqp.constraints import (
 )
 from invqp.geometry import RobotBody
 from invqp.model import RobotModel
-from invqp.plugins import load_class, registered
+from invqp.plugins import registered
 from invqp.scene_fields import (
     AnyNumbers,
     Frame,
@@ -42,6 +42,7 @@ from invqp.scene_models.base import (
     CONSTRAINT_TYPES,
     PLUGIN,
     PYTHON,
+    AnyClass,
     SceneModel,
     _check_spec,
     _classify,
@@ -49,7 +50,6 @@ from invqp.scene_models.base import (
     _tag,
     _union,
     _unique,
-    construct,
 )
 from invqp.scene_models.shapes import ZERO3
 
@@ -317,10 +317,13 @@ class PythonConstraint(_CustomPart, ConstraintModel):
     def _importable(cls, spec: Any, info: ValidationInfo) -> str:
         return _check_spec(spec, Constraint, info)
 
+    base_class: ClassVar[AnyClass] = Constraint
+    own_keys: ClassVar[tuple[str, ...]] = ("type", "class")
+
     def spec(self) -> str:
         return self.class_
 
-    def common(self) -> dict[str, Any]:
+    def implicit(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name}
         if self.gamma is not None:
             out["gamma"] = self.gamma
@@ -329,8 +332,7 @@ class PythonConstraint(_CustomPart, ConstraintModel):
         return out
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        cls = load_class(self.spec(), Constraint, search)
-        return construct(cls, {**self.kwargs(), **self.common()})  # type: ignore[no-any-return]
+        return self.make(search)  # type: ignore[no-any-return]
 
 
 class RegisteredConstraint(PythonConstraint):
@@ -344,6 +346,8 @@ class RegisteredConstraint(PythonConstraint):
     @classmethod
     def _importable(cls, spec: Any, info: ValidationInfo) -> str:
         fail('not a key of a registered constraint (only of type = "python")')
+
+    own_keys: ClassVar[tuple[str, ...]] = ("type",)
 
     def spec(self) -> str:
         return registered("constraint")[self.type]

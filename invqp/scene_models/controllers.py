@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator
 
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.model import RobotModel
-from invqp.plugins import load_class, registered
+from invqp.plugins import registered
 from invqp.scene_fields import (
     Frame,
     JointVector,
@@ -23,13 +23,13 @@ from invqp.scene_models.base import (
     CONTROLLER_TYPES,
     PLUGIN,
     PYTHON,
+    AnyClass,
     SceneModel,
     _check_spec,
     _classify,
     _CustomPart,
     _tag,
     _union,
-    construct,
 )
 
 
@@ -117,12 +117,13 @@ class PythonController(_CustomPart, ControllerModel):
     def _importable(cls, spec: Any, info: ValidationInfo) -> str:
         return _check_spec(spec, NominalController, info)
 
+    base_class: ClassVar[AnyClass] = NominalController
+
     def spec(self) -> str:
         return self.class_
 
     def build(self, robot: RobotModel, q0: Any, search: Path | None = None) -> NominalController:
-        cls = load_class(self.spec(), NominalController, search)
-        return construct(cls, self.kwargs())  # type: ignore[no-any-return]
+        return self.make(search)  # type: ignore[no-any-return]
 
 
 class RegisteredController(_CustomPart, ControllerModel):
@@ -133,12 +134,14 @@ class RegisteredController(_CustomPart, ControllerModel):
 
     type: str = Field(description="a name of the invqp.controllers entry points")
 
+    base_class: ClassVar[AnyClass] = NominalController
+    own_keys: ClassVar[tuple[str, ...]] = ("type",)
+
     def spec(self) -> str:
         return registered("controller")[self.type]
 
     def build(self, robot: RobotModel, q0: Any, search: Path | None = None) -> NominalController:
-        cls = load_class(self.spec(), NominalController, search)
-        return construct(cls, self.kwargs())  # type: ignore[no-any-return]
+        return self.make(search)  # type: ignore[no-any-return]
 
 
 ControllerTable = _union(
