@@ -158,7 +158,7 @@ def test_committed_schema_is_the_printed_one() -> None:
     assert json.loads(committed) == scene_json_schema(), (
         "run: invqp schema > docs/scene.schema.json"
     )
-    for name in ("paper_lwr4", "two_obstacles"):
+    for name in ("paper_lwr4", "paper_lwr4_real", "two_obstacles"):
         text = (BUNDLED_SCENES / f"{name}.toml").read_text(encoding="utf-8")
         assert text.startswith("#:schema ../docs/scene.schema.json\n")
 
