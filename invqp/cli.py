@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -145,11 +148,27 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Python warnings (a scene's questionable values, ...) as one `invqp: warning:` line."""
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *args: object, **kw: object) -> None:
+        print(f"invqp: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 0 on success, 2 on bad input, 1 otherwise."""
     args = parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        with _one_line_warnings():
+            return int(args.func(args))
     except (InvalidInput, UnknownName, BackendUnavailable) as exc:
         for line in str(exc).splitlines():  # a scene file: one line per problem
             print(f"invqp: error: {line}", file=sys.stderr)

@@ -484,3 +484,15 @@ def test_every_supervisor_key_reaches_the_supervisor(tmp_path: Path) -> None:
     assert sup.disturbance_rate is False and sup.compensate_sensing is False
     np.testing.assert_allclose(sup.disturbance_margin, 0.5)
     assert type(sup.observer).__name__ == "MomentumObserver"
+
+
+def test_cli_prints_a_scene_warning_on_one_line(tmp_path: Path, capsys) -> None:
+    """`invqp run` shows the effort-limit warning as one `invqp: warning:` line and runs."""
+    effort = invqp.RobotModel(URDF).effort_limit
+    text = MINIMAL.replace("duration = 1.0", "duration = 0.02")
+    text += f'\n[[constraints]]\ntype = "torque"\nmax_torque = {effort.max() * 2}\n'
+    code = main(["run", str(write(tmp_path, text)), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "effort limit" in ln]
+    assert code == 0 and len(lines) == 1
+    assert lines[0].startswith("invqp: warning: ") and "lwr_joint_1 (" in lines[0]
