@@ -9,7 +9,7 @@ and by ``h^(r) = a^T u + b``.  The invariance function Phi is the worst-case max
     Phi = max_{s >= 0} p(s),   p(s) = sum_{k<r} h^(k) s^k / k!  +  gamma s^r / r!   (23)
 
 Closed forms are used for ``r <= 3`` (r = 3: the paper's (24)/(25) with the corrected set
-(II), see DESIGN.md section 4); for ``r >= 4`` the real non-negative roots of ``p'`` are
+(II), see docs/paper.md); for ``r >= 4`` the real non-negative roots of ``p'`` are
 found as eigenvalues of stacked companion matrices.  Everything is vectorised over rows.
 
 A safety layer fails safe: non-finite inputs and ``gamma >= 0`` raise

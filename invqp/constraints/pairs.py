@@ -2,7 +2,7 @@
 
 For a robot core point p(q) and the closest obstacle feature, e = p − ref and ê = P e
 (`features.py`); the centre distance is d = ‖ê‖ (point, line) or nᵀe (plane) and, with
-n = ê/d and κ = 0 for planes, 1 otherwise (DESIGN §3):
+n = ê/d and κ = 0 for planes, 1 otherwise (docs/paper.md, (5)):
 
     ḋ = nᵀê̇,   d̈ = nᵀë̂ + κ(ê̇ᵀê̇ − ḋ²)/d,   d⃛ = nᵀê⃛ + 3κ(ê̇ᵀë̂ − ḋ d̈)/d.
 
@@ -162,7 +162,7 @@ class PairSet:
         return offsets
 
     def jets(self, ctx: CycleContext) -> DistanceJets:
-        """Centre distances and derivatives of every pair (DESIGN §3)."""
+        """Centre distances and derivatives of every pair (docs/paper.md, (5))."""
         v = ctx.degree
         if self._rows_key != id(ctx.frame_rows) or self._rows is None:
             self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)

@@ -21,7 +21,7 @@ class CartesianImpedance(NominalController):
     """Position impedance of one frame with gravity compensation (the paper's (28)).
 
     (28) controls the position only: the other degrees of freedom of a redundant arm are
-    left free, and on the real arm joint friction holds them (DESIGN §7). Three optional
+    left free, and on the real arm joint friction holds them (docs/reproduction.md). Three optional
     terms (all 0 by default, giving exactly (28)) hold them in simulation:
 
     * joint damping −D_q q̇;

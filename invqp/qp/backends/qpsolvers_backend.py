@@ -1,7 +1,7 @@
 """Any qpsolvers solver behind the QPBackend interface.
 
 One class, ``QpsolversBackend(solver, settings=None)``. Per-solver default settings are
-chosen so that answers are correct to the tolerances the tests check (DESIGN §9):
+chosen so that answers are correct to the tolerances the tests check (tests/test_qp.py):
 
 * proxqp: check_duality_gap=True (default ProxQP can report SOLVED with a wrong answer on
   dense problems with many rows) with eps_abs = eps_duality_gap_abs = 1e-12 (at 1e-10 the
