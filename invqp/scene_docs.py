@@ -57,10 +57,13 @@ The whole file is checked before anything runs. Every problem is reported, one l
 with the file, the key path and what was expected, and `invqp` exits with status 2:
 
 ```text
-invqp: error: my_scene.toml: controller.stifness: unknown key; allowed keys: type, frame, ...
+invqp: error: my_scene.toml: controller.stifness: unknown key; allowed keys: type, frame, …
+  (did you mean "stiffness"?)
 invqp: error: my_scene.toml: controller.stiffness: missing required key
 invqp: error: my_scene.toml: obstacles[1].radius: must be > 0, got -0.2
 ```
+
+(one line each; the first is wrapped here).
 
 Array indices in key paths count from 0 (`obstacles[1]` is the second `[[obstacles]]`).
 Keys that depend on the robot (joint counts, frames, joint names, joint limits) are checked

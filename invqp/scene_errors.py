@@ -13,7 +13,7 @@ from typing import Annotated, Any, Union, get_args, get_origin
 from pydantic import BaseModel, Discriminator, Tag, ValidationError
 from pydantic.fields import FieldInfo
 
-from invqp.scene_fields import ERROR_TYPE, fmt
+from invqp.scene_fields import ERROR_TYPE, did_you_mean, fmt
 
 # what a location points at: ("model", cls) | ("list", item) | ("dict", value) |
 # ("union", {tag: model}) | ("scalar", None)
@@ -124,7 +124,8 @@ def _union_problem(parts: list[str | int], members: dict[str, Any], value: Any) 
     path = key_path([*parts, key])
     if key not in value:
         return path, "missing required key"
-    return path, f"must be one of {', '.join(valid)}, got {fmt(value[key])}"
+    hint = did_you_mean(value[key], valid)
+    return path, f"must be one of {', '.join(valid)}, got {fmt(value[key])}{hint}"
 
 
 def located_errors(
@@ -154,6 +155,7 @@ def located_errors(
             _, (owner, cls) = locate(root, loc[:-1])
             allowed = allowed_keys(cls) if owner == "model" else []
             message = f"unknown key; allowed keys: {', '.join(allowed)}"
+            message += did_you_mean(loc[-1], allowed)
         elif kind in ("union_tag_invalid", "union_tag_not_found") and what == "union":
             out.append(_union_problem(parts, arg, value))
             continue

@@ -9,6 +9,7 @@ without one (the URDF could not be loaded) only what does not depend on it is ch
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -80,6 +81,14 @@ def fmt(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def did_you_mean(value: Any, options: Sequence[str]) -> str:
+    """' (did you mean "x"?)' for a close option, else ''."""
+    if not isinstance(value, str):
+        return ""
+    close = difflib.get_close_matches(value, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {fmt(close[0])}?)" if close else ""
+
+
 # -- checks ---------------------------------------------------------------------------------
 
 
@@ -135,7 +144,7 @@ def check_bool(value: Any) -> bool:
 def check_choice(value: Any, options: Sequence[str]) -> str:
     text = check_string(value)
     if text not in options:
-        fail(f"must be one of {', '.join(options)}, got {fmt(value)}")
+        fail(f"must be one of {', '.join(options)}, got {fmt(value)}{did_you_mean(text, options)}")
     return text
 
 
@@ -219,14 +228,16 @@ def check_existing(names: Sequence[str], valid: Sequence[str], kind: str) -> Non
     listed = ", ".join(dict.fromkeys(valid)) or "(none)"
     for i, nm in enumerate(names):
         if nm not in valid:
-            fail(f"unknown {kind} {fmt(nm)}; valid {plural}: {listed}", i)
+            hint = did_you_mean(nm, valid)
+            fail(f"unknown {kind} {fmt(nm)}; valid {plural}: {listed}{hint}", i)
 
 
 def check_frame(value: Any, robot: RobotModel | None) -> str:
     """A frame of the robot."""
     name = check_name(value)
     if robot is not None and not robot.model.existFrame(name):
-        fail(f"unknown frame {fmt(name)}; valid frames: {', '.join(robot.frame_names)}")
+        hint = did_you_mean(name, robot.frame_names)
+        fail(f"unknown frame {fmt(name)}; valid frames: {', '.join(robot.frame_names)}{hint}")
     return name
 
 

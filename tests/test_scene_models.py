@@ -83,6 +83,23 @@ def test_misspelt_key_comes_before_what_it_leaves_missing(tmp_path: Path) -> Non
     assert [e.key for e in info.value.errors] == ["obstacles[0].raduis", "obstacles[0].radius"]
 
 
+@pytest.mark.parametrize(
+    "old, new, key, hint",
+    [
+        ("margin = 0.02", "margni = 0.02", "constraints[0].margni", '"margin"'),
+        ('type = "linear"', 'type = "linaer"', "obstacles[0].motion.type", '"linear"'),
+        ('frame = "lwr_link_5"', 'frame = "lwr_lnk_5"', "robot.bodies[1].frame", '"lwr_link_5"'),
+        ('weight = "euclidean"', 'weight = "euclidian"', "supervisor.weight", '"euclidean"'),
+    ],
+)
+def test_close_names_are_suggested(tmp_path: Path, old, new, key, hint) -> None:
+    """A misspelt key, type, frame or choice names the closest valid one."""
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, FULL.replace(old, new, 1)))
+    assert info.value.key == key
+    assert info.value.message.endswith(f"(did you mean {hint}?)")
+
+
 def test_without_the_urdf_the_rest_is_still_checked(tmp_path: Path) -> None:
     """A missing URDF is reported together with the errors that do not depend on it."""
     text = FULL.replace(f'urdf = "{URDF}"', 'urdf = "missing/robot.urdf"')

@@ -11,7 +11,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, ValidationInfo, model
 
 from invqp.exceptions import InvalidInput
 from invqp.plugins import load_class, registered
-from invqp.scene_fields import Choice, check_string, context, fail, fmt
+from invqp.scene_fields import Choice, check_string, context, did_you_mean, fail, fmt
 
 SUPERVISOR_TYPES = ("augmented", "plain", "none")
 COLLISION_MODES = ("bodies", "urdf")
@@ -145,7 +145,8 @@ class _CustomPart(BaseModel):
         given = {**self.kwargs(), **{k: v for k, v in self.implicit().items() if k != "name"}}
         for key in given:
             if not var_kw and key not in accepted:
-                fail(f"unknown key; allowed keys: {allowed} (the arguments of {spec})", key)
+                hint = did_you_mean(key, [*self.own_keys, *accepted])
+                fail(f"unknown key; allowed keys: {allowed} (the arguments of {spec}){hint}", key)
         passed = self.arguments(cls)
         for key in required:
             if key not in passed:
