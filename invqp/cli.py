@@ -94,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from invqp.sim.compare import compare, table
+    from invqp.sim.compare import compare, departures_text, table
 
     _check_out(args.out)
     _check_backend(args.backend)
@@ -103,6 +103,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     report = compare(scene, out, args.backend)
     print(f"scene {scene.name}: plain vs augmented invariance control")
     print(table(report))
+    print(departures_text(report))
     print(f"wrote {out}/compare.json and figures", file=sys.stderr)
     return 0
 
