@@ -89,7 +89,7 @@ def one(job: tuple[str, str, str]) -> dict[str, Any]:
     switch, setting, kind = job
     scene = invqp.load_scene(ROOT / "scenes" / "paper_lwr4.toml")
     plant = SWITCHES[switch]
-    sup = dataclasses.replace(scene.supervisor, **supervisor_settings(setting, plant))
+    sup = scene.supervisor.model_copy(update=supervisor_settings(setting, plant))
     scene = dataclasses.replace(scene, supervisor=sup)
     start = time.perf_counter()
     result = simulate(scene, kind, progress=False, plant_overrides=plant)

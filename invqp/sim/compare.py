@@ -86,11 +86,9 @@ def departures(scene: Scene, plant_overrides: dict[str, Any] | None = None) -> d
     plant = {**scene.plant, **(plant_overrides or {})}
     common = []
     c = scene.controller
-    extras = {
-        "joint_damping": c.joint_damping,
-        "inertial_damping": c.inertial_damping,
-        "nullspace_stiffness": c.nullspace_stiffness,
-        "nullspace_damping": c.nullspace_damping,
+    extras = {  # keys of the cartesian controller (absent from other types)
+        key: getattr(c, key, None)
+        for key in ("joint_damping", "inertial_damping", "nullspace_stiffness", "nullspace_damping")
     }
     for key, value in extras.items():
         if value not in (None, 0, 0.0) and (not isinstance(value, list) or any(value)):
