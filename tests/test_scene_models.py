@@ -75,6 +75,17 @@ def test_every_error_of_a_file_is_reported_at_once(tmp_path: Path) -> None:
     assert lines == [f"{path}: {e.key}: {e.message}" for e in errors]
 
 
+def test_scene_error_with_several_problems_pickles(tmp_path: Path) -> None:
+    """A SceneError holding several problems survives pickling with all of them."""
+    import pickle
+
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, broken(SEVERAL)))
+    again = pickle.loads(pickle.dumps(info.value))
+    assert [e.key for e in again.errors] == [e.key for e in info.value.errors]
+    assert str(again) == str(info.value)
+
+
 def test_misspelt_key_comes_before_what_it_leaves_missing(tmp_path: Path) -> None:
     """A misspelt required key reports the unknown key first, then the missing one."""
     path = write(tmp_path, FULL.replace("radius = 0.2", "raduis = 0.2", 1))
