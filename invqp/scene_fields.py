@@ -405,7 +405,6 @@ if TYPE_CHECKING:
     Vec3: TypeAlias = list[float]
     NonZeroVec3: TypeAlias = list[float]
     PositiveVec3: TypeAlias = list[float]
-    PositiveNumbers: TypeAlias = list[float]
     AnyNumbers: TypeAlias = list[float]
     PerJointPositive: TypeAlias = float | list[float]
     PerJointNonNegative: TypeAlias = float | list[float]
@@ -433,7 +432,6 @@ else:
     Vec3 = Vector3()
     NonZeroVec3 = Vector3(nonzero=True)
     PositiveVec3 = Vector3(gt=0)
-    PositiveNumbers = Numbers(gt=0)
     AnyNumbers = Numbers()
     PerJointPositive = PerJoint(gt=0)
     PerJointNonNegative = PerJoint(ge=0)
