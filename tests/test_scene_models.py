@@ -515,7 +515,7 @@ def test_every_supervisor_key_reaches_the_supervisor(tmp_path: Path) -> None:
 
 
 def test_cli_prints_a_scene_warning_on_one_line(tmp_path: Path, capsys) -> None:
-    """`invqp run` shows the effort-limit warning as one `invqp: warning:` line and runs."""
+    """`invqp run` shows the effort-limit warning as one `warning:` line and runs."""
     effort = invqp.RobotModel(URDF).effort_limit
     text = MINIMAL.replace("duration = 1.0", "duration = 0.02")
     text += f'\n[[constraints]]\ntype = "torque"\nmax_torque = {effort.max() * 2}\n'
@@ -523,4 +523,4 @@ def test_cli_prints_a_scene_warning_on_one_line(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if "effort limit" in ln]
     assert code == 0 and len(lines) == 1
-    assert lines[0].startswith("invqp: warning: ") and "lwr_joint_1 (" in lines[0]
+    assert lines[0].startswith("warning: ") and "lwr_joint_1 (" in lines[0]
