@@ -46,7 +46,7 @@ def supervisor(robot: invqp.RobotModel, degree: int, **kw: object) -> invqp.Supe
 def run(sup: invqp.Supervisor, plant: PinocchioPlant, duration: float) -> dict[str, float]:
     """Closed loop; the largest true h [m] and the worst predicted-state error."""
     worst, state_err = -np.inf, 0.0
-    for k in range(int(round(duration / DT))):
+    for _k in range(int(round(duration / DT))):
         t, q_m, dq_m = plant.measure()
         _, q, dq = plant.true_state()
         tau, rep = sup.step(t, q_m, dq_m)
