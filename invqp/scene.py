@@ -445,18 +445,24 @@ def _top_index(key: str) -> int:
     return keys.index(head) if head in keys else -1
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, data: dict[str, Any] | None = None) -> Scene:
     """Parse and validate a scene file (schema: docs/scenes.md).
 
     Relative paths inside the file (urdf, package_dirs, mesh files) are relative to the
     scene file. The URDF is loaded once here; `Scene.build_robot` reuses it.
+
+    Args:
+        path: the scene file.
+        data: the file's TOML tables, already parsed and possibly modified (e.g. by a
+            sweep): validated instead of reading `path`, whose folder still anchors the
+            relative paths and whose name is used in the messages.
 
     Raises:
         SceneError: every problem of the file, each with the key path and what was expected.
     """
     file = str(path)
     p = Path(path)
-    data = _parse(p, file)
+    data = _parse(p, file) if data is None else data
     base = p.resolve().parent
     ctx = SceneContext(file=file, base=base)
     model, extra_bodies, problems = _load_robot(data.get("robot"), ctx)

@@ -111,6 +111,18 @@ def test_close_names_are_suggested(tmp_path: Path, old, new, key, hint) -> None:
     assert info.value.message.endswith(f"(did you mean {hint}?)")
 
 
+def test_load_scene_validates_given_tables(tmp_path: Path) -> None:
+    """load_scene(path, data) validates the given (modified) tables, with paths relative to
+    path's folder and path in the messages."""
+    path = write(tmp_path, FULL)
+    data = tomllib.loads(FULL)
+    data["obstacles"][0]["radius"] = 0.3
+    assert load_scene(path, data).obstacles[0].shape.radius == 0.3
+    data["obstacles"][0]["radius"] = -0.3
+    with pytest.raises(SceneError, match=rf"^{path}: obstacles\[0\]\.radius: must be > 0"):
+        load_scene(path, data)
+
+
 def test_without_the_urdf_the_rest_is_still_checked(tmp_path: Path) -> None:
     """A missing URDF is reported together with the errors that do not depend on it."""
     text = FULL.replace(f'urdf = "{URDF}"', 'urdf = "missing/robot.urdf"')
