@@ -536,3 +536,17 @@ def test_cli_prints_a_scene_warning_on_one_line(tmp_path: Path, capsys) -> None:
     lines = [ln for ln in err.splitlines() if "effort limit" in ln]
     assert code == 0 and len(lines) == 1
     assert lines[0].startswith("warning: ") and "lwr_joint_1 (" in lines[0]
+
+
+@pytest.mark.parametrize("old, new, key, text", BROKEN, ids=[b[2] for b in BROKEN])
+def test_every_broken_scene_exits_2_naming_its_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture, old: str, new: str, key: str, text: str
+) -> None:
+    """`invqp run` on each malformed scene of test_scene.py exits 2 before running, and its
+    first error line names the file, the key path and the reason."""
+    path = write(tmp_path, FULL.replace(old, new, 1), "broken.toml")
+    code = main(["run", str(path), "--out", str(tmp_path / "out")])
+    first = capsys.readouterr().err.splitlines()[0]
+    assert code == 2 and not (tmp_path / "out").exists()
+    prefix = f"invqp: error: {path}: {key}" if key != "line" else f"invqp: error: {path}: line "
+    assert first.startswith(prefix) and text in first
