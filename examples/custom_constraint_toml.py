@@ -17,7 +17,7 @@ import invqp
 ROBOT = (Path(__file__).resolve().parents[1] / "robots/lwr4plus/lwr4plus.urdf").as_posix()
 SCENE = f"""
 name = "custom_min_height"
-duration = 1.5
+duration = 3.0
 [robot]
 urdf = "{ROBOT}"
 q0 = [0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0]

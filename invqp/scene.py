@@ -289,6 +289,7 @@ def supervisor_options(s: SupervisorSection) -> dict[str, Any]:
         "disturbance_rate": s.disturbance_rate,
         "compensate_sensing": s.compensate_sensing,
         "disturbance_margin": s.disturbance_margin,
+        "recovery_rate": s.recovery_rate,
     }
 
 

@@ -222,7 +222,7 @@ def test_recovery_from_inside_within_two_seconds() -> None:
         )
         plant = PinocchioPlant(robot, Q0, substeps=4)
         first_out, recovering = None, False
-        for k in range(int(2.0 / DT)):
+        for _k in range(int(2.0 / DT)):
             t, q, dq = plant.measure()
             tau, rep = sup.step(t, q, dq)
             recovering |= bool(rep.recovering.any())

@@ -322,7 +322,7 @@ class Hold(invqp.JointImpedance):
 '''
 
 CUSTOM_SCENE = f"""
-duration = 1.2
+duration = 2.5
 [robot]
 urdf = "{URDF}"
 q0 = [0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0]
@@ -516,14 +516,14 @@ def test_every_supervisor_key_reaches_the_supervisor(tmp_path: Path) -> None:
     text = MINIMAL + (
         '\n[supervisor]\nobserver = "momentum"\nobserver_gain = 50.0\nlookahead = false\n'
         "disturbance_rate = false\ncompensate_sensing = false\ndisturbance_margin = 0.5\n"
-        'nominal_rate = "measured"\nimplicit_nominal = false\n'
+        'nominal_rate = "measured"\nimplicit_nominal = false\nrecovery_rate = 1.5\n'
     )
     sup = load_scene(write(tmp_path, text)).build_supervisor()
     assert sup is not None
     assert sup.lookahead is False and sup.implicit_nominal is False
     assert sup.disturbance_rate is False and sup.compensate_sensing is False
     np.testing.assert_allclose(sup.disturbance_margin, 0.5)
-    assert type(sup.observer).__name__ == "MomentumObserver"
+    assert type(sup.observer).__name__ == "MomentumObserver" and sup.recovery_rate == 1.5
 
 
 def test_cli_prints_a_scene_warning_on_one_line(tmp_path: Path, capsys) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
@@ -13,6 +14,7 @@ from invqp.scene_fields import (
     Bool,
     Count,
     Negative,
+    NonNegative,
     PerJointNonNegative,
     Positive,
     check_numbers,
@@ -21,6 +23,12 @@ from invqp.scene_fields import (
     fmt,
 )
 from invqp.scene_models.base import NominalRate, Observer, SceneModel, SupervisorType, Weight
+from invqp.supervisor import Supervisor
+
+
+def _supervisor_default(name: str) -> Any:
+    """The default of a keyword argument of invqp.Supervisor (one source of truth)."""
+    return inspect.signature(Supervisor.__init__).parameters[name].default
 
 
 def _default_backend() -> str:
@@ -90,6 +98,12 @@ class SupervisorSection(SceneModel):
         description="bound on the disturbance estimate's error |τ_d − τ̂_d|, scalar or per "
         "joint [Nm] (0: none): tightens the plain supervisor's bounds and worsens the "
         "augmented Φ by |a_i|ᵀ margin",
+    )
+    recovery_rate: NonNegative = Field(
+        _supervisor_default("recovery_rate"),
+        description="λ of the return from inside a constraint (h > 0): such a row also gets "
+        "the critically damped return (s + λ)^r h̃ = 0, beyond (26) which only stops h from "
+        "growing (0: off) [1/s]",
     )
 
     @field_validator("degree")
