@@ -195,9 +195,7 @@ def test_committed_schema_is_the_printed_one() -> None:
     """docs/scene.schema.json (for editors, named by the #:schema line of the bundled
     scenes) is what `invqp schema` prints."""
     committed = (ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8")
-    assert json.loads(committed) == scene_json_schema(), (
-        "run: invqp schema > docs/scene.schema.json"
-    )
+    assert json.loads(committed) == scene_json_schema(), "run: python -m invqp.scene_docs --write"
     for name in ("paper_lwr4", "paper_lwr4_real", "two_obstacles"):
         text = (BUNDLED_SCENES / f"{name}.toml").read_text(encoding="utf-8")
         assert text.startswith("#:schema ../docs/scene.schema.json\n")
@@ -208,7 +206,7 @@ def test_committed_scenes_md_is_generated_from_the_models() -> None:
     from invqp.scene_docs import scenes_markdown
 
     committed = (ROOT / "docs" / "scenes.md").read_text(encoding="utf-8")
-    assert committed == scenes_markdown(), "run: python -m invqp.scene_docs > docs/scenes.md"
+    assert committed == scenes_markdown(), "run: python -m invqp.scene_docs --write"
 
 
 # -- CLI: scenes by name, --duration, --out ---------------------------------------------------
