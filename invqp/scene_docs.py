@@ -35,6 +35,7 @@ from invqp.scene_models import (
     StaticMotion,
     SupervisorSection,
     TorqueConstraintTable,
+    TorqueRateConstraintTable,
     WaypointsMotion,
 )
 
@@ -258,6 +259,7 @@ motion = { type = "waypoints", points = [[0.8, -0.5, 0.2], [0.8, 0.5, 0.2]], tim
             JointPositionConstraintTable,
             JointVelocityConstraintTable,
             TorqueConstraintTable,
+            TorqueRateConstraintTable,
             CartesianSpeedConstraintTable,
             PythonConstraint,
         ],

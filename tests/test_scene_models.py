@@ -196,7 +196,7 @@ def test_committed_schema_is_the_printed_one() -> None:
     scenes) is what `invqp schema` prints."""
     committed = (ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8")
     assert json.loads(committed) == scene_json_schema(), "run: python -m invqp.scene_docs --write"
-    for name in ("paper_lwr4", "paper_lwr4_real", "two_obstacles"):
+    for name in ("multi_obstacle_lwr4", "paper_lwr4", "paper_lwr4_real", "two_obstacles"):
         text = (BUNDLED_SCENES / f"{name}.toml").read_text(encoding="utf-8")
         assert text.startswith("#:schema ../docs/scene.schema.json\n")
 
@@ -219,7 +219,7 @@ def test_find_scene_by_name_stem_or_path(tmp_path: Path) -> None:
     assert find_scene("two_obstacles.toml") == BUNDLED_SCENES / "two_obstacles.toml"
     assert find_scene(tmp_path / "x.toml") == tmp_path / "x.toml"
     assert find_scene("nothing_like_it") == Path("nothing_like_it")
-    with pytest.raises(SceneError, match="bundled scenes: paper_lwr4"):
+    with pytest.raises(SceneError, match=r"bundled scenes: .*paper_lwr4, "):
         load_scene(find_scene("nothing_like_it"))
 
 

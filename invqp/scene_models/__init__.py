@@ -41,6 +41,7 @@ from invqp.scene_models.constraints import (
     RegisteredConstraint,
     SceneWarning,
     TorqueConstraintTable,
+    TorqueRateConstraintTable,
 )
 from invqp.scene_models.controllers import (
     CartesianImpedanceController,
@@ -117,6 +118,7 @@ __all__ = [
     "StaticMotion",
     "SupervisorSection",
     "TorqueConstraintTable",
+    "TorqueRateConstraintTable",
     "WaypointsMotion",
     "constraint_types",
     "controller_types",

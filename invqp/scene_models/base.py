@@ -29,6 +29,7 @@ CONSTRAINT_TYPES = (
     "cartesian_speed",
     "approach_speed",
     "torque",
+    "torque_rate",
 )
 #: the type of custom (Python) constraints and controllers
 PYTHON = "python"

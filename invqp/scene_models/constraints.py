@@ -17,6 +17,7 @@ from invqp.constraints import (
     JointPositionLimits,
     JointVelocityLimits,
     TorqueLimits,
+    TorqueRateLimit,
 )
 from invqp.geometry import RobotBody
 from invqp.model import RobotModel
@@ -67,7 +68,8 @@ class ConstraintModel(SceneModel):
     priority: Priority | None = Field(
         None,
         description="0..5: when the set must be relaxed, rows of a higher priority are "
-        "relaxed less (default: torque 3, joint_position 2, distance 1, others 0)",
+        "relaxed less (default by kind: torque and torque_rate 5, distance 4, "
+        "joint_position 3, approach_speed 2, speeds 1)",
     )
 
     @field_validator("name")
@@ -274,6 +276,24 @@ class TorqueConstraintTable(_JointConstraint):
         return TorqueLimits(self.joints, self.max_torque, **self.common())
 
 
+class TorqueRateConstraintTable(_JointConstraint):
+    """[[constraints]] type = "torque_rate": |τ̇_c| ≤ max_rate, how fast the commanded torque
+    may change (plain: a bound on the step of each cycle, |Δτ_c| ≤ max_rate Δt)."""
+
+    type: Literal["torque_rate"]  # type: ignore[assignment]
+    max_rate: ScalarOrListPositive = Field(
+        description="scalar or one per joint of the constraint [Nm/s]"
+    )
+
+    @model_validator(mode="after")
+    def _count(self, info: ValidationInfo) -> TorqueRateConstraintTable:
+        self._per_constraint_joint("max_rate", info, gt=0)
+        return self
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return TorqueRateLimit(self.max_rate, self.joints, **self.common())
+
+
 class CartesianSpeedConstraintTable(ConstraintModel):
     """[[constraints]] type = "cartesian_speed": the speed of a point of `frame` along each
     of `directions` (world frame) is at most `max_speed`: wᵀṗ ≤ v_max."""
@@ -361,6 +381,7 @@ ConstraintTable = _union(
         Annotated[CartesianSpeedConstraintTable, Tag("cartesian_speed")],
         Annotated[ApproachSpeedConstraintTable, Tag("approach_speed")],
         Annotated[TorqueConstraintTable, Tag("torque")],
+        Annotated[TorqueRateConstraintTable, Tag("torque_rate")],
         Annotated[PythonConstraint, Tag(PYTHON)],
         Annotated[RegisteredConstraint, Tag(PLUGIN)],
     ],
