@@ -196,7 +196,13 @@ def test_committed_schema_is_the_printed_one() -> None:
     scenes) is what `invqp schema` prints."""
     committed = (ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8")
     assert json.loads(committed) == scene_json_schema(), "run: python -m invqp.scene_docs --write"
-    for name in ("multi_obstacle_lwr4", "paper_lwr4", "paper_lwr4_real", "two_obstacles"):
+    for name in (
+        "multi_obstacle_lwr4",
+        "paper_lwr4",
+        "paper_lwr4_real",
+        "squeeze_lwr4",
+        "two_obstacles",
+    ):
         text = (BUNDLED_SCENES / f"{name}.toml").read_text(encoding="utf-8")
         assert text.startswith("#:schema ../docs/scene.schema.json\n")
 
