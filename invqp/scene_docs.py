@@ -99,6 +99,10 @@ array with one number per actuated joint of the URDF, in the URDF's order.
   * `box`: `size = [x, y, z]`, the **full** side lengths, centred.
   * `mesh`: the **convex hull** of the vertices of `file` (STL, OBJ, … read by Coal),
     multiplied by `scale`, in the shape frame (a concave mesh is treated as its hull).
+  * `trimesh` (obstacles only): the triangles of `file` as they are, convex or not (a
+    shelf, a table with legs), multiplied by `scale`; the distance to the nearest
+    triangle's face, edge or vertex is exact, its derivatives may jump where another
+    triangle becomes the nearest (docs/geometry.md).
   * `halfspace` (obstacles only): the **solid side is {x : n̂ᵀ(x − c) ≤ offset}** with
     n̂ = normal / ‖normal‖ rotated by `rpy`, and c the obstacle frame's position (its
     `motion`, the origin without one). The normal points **out of the solid**, into free
@@ -489,8 +493,8 @@ def scenes_markdown() -> str:
         if heading == "[[robot.bodies]]":
             out.append("## Shape keys\n")
             out.append(
-                "The keys of each `shape`, for robot bodies and obstacles alike (`halfspace`: "
-                "obstacles only). Conventions: see above.\n"
+                "The keys of each `shape`, for robot bodies and obstacles alike (`halfspace` and "
+                "`trimesh`: obstacles only). Conventions: see above.\n"
             )
             out.append(_shape_table() + "\n")
     out.append(CUSTOM)

@@ -567,3 +567,23 @@ def test_torque_rate_constraint_from_toml(tmp_path: Path) -> None:
         with pytest.raises(SceneError) as info:
             load_scene(write(tmp_path, MINIMAL + entry + extra))
         assert info.value.key == "constraints[0].max_rate" and message in info.value.message
+
+
+def test_trimesh_obstacle_from_toml(tmp_path: Path) -> None:
+    """shape = "trimesh" reads a triangle mesh (relative to the scene) as an invqp.Mesh
+    obstacle that a distance constraint binds to; a robot body cannot be one."""
+    obstacle = (
+        '\n[[robot.bodies]]\nname = "ee"\nframe = "lwr_link_7"\nshape = "sphere"\nradius = 0.1\n'
+        '\n[[obstacles]]\nname = "shelf"\nshape = "trimesh"\nfile = "tet.stl"\nscale = 2.0\n'
+        'motion = { type = "static", position = [0.6, 0.0, 0.0] }\n'
+        '\n[[constraints]]\ntype = "distance"\n'
+    )
+    scene = load_scene(write(tmp_path, MINIMAL + obstacle))
+    (shelf,) = scene.obstacles
+    assert isinstance(shelf.shape, invqp.Mesh)
+    assert np.asarray(shelf.shape.vertices).max() == pytest.approx(0.2)
+    assert scene.build_supervisor("plain") is not None
+    body = obstacle.replace('shape = "sphere"\nradius = 0.1', 'shape = "trimesh"\nfile = "tet.stl"')
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, MINIMAL + body))
+    assert info.value.key == "robot.bodies[0].shape" and "trimesh" in info.value.message

@@ -23,6 +23,7 @@ from invqp.geometry import (
     ConvexMesh,
     Cylinder,
     HalfSpace,
+    Mesh,
     Obstacle,
     RobotBody,
     Shape,
@@ -73,6 +74,13 @@ SHAPE_FIELDS: dict[str, dict[str, Any]] = {
         ),
         "scale": (Positive, Field(1.0, description="scale of the mesh's coordinates")),
     },
+    "trimesh": {
+        "file": (
+            FilePath,
+            Field(description="triangle mesh file (STL, OBJ, ...), relative to the scene file"),
+        ),
+        "scale": (Positive, Field(1.0, description="scale of the mesh's coordinates")),
+    },
     "halfspace": {
         "normal": (
             NonZeroVec3,
@@ -93,14 +101,16 @@ SHAPE_FIELDS: dict[str, dict[str, Any]] = {
 class ShapedModel(SceneModel):
     """A table with a `shape` and its keys (robot body or obstacle)."""
 
-    _mesh: ConvexMesh | None = PrivateAttr(default=None)
+    _mesh: ConvexMesh | Mesh | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _load_mesh(self) -> ShapedModel:
-        if getattr(self, "shape", None) == "mesh":
+        kind = getattr(self, "shape", None)
+        if kind in ("mesh", "trimesh"):
             file: Path = self.file  # type: ignore[attr-defined]
+            loader = ConvexMesh if kind == "mesh" else Mesh
             try:
-                self._mesh = ConvexMesh.from_file(file, self.scale)  # type: ignore[attr-defined]
+                self._mesh = loader.from_file(file, self.scale)  # type: ignore[attr-defined]
             except InvalidInput as exc:
                 fail(f"{exc.expected}, got {fmt(exc.value)}", "file")
             except (ValueError, RuntimeError, OSError) as exc:
@@ -119,7 +129,7 @@ class ShapedModel(SceneModel):
             return Cylinder(d["radius"], d["length"])
         if kind == "box":
             return Box(tuple(d["size"]))
-        if kind == "mesh":
+        if kind in ("mesh", "trimesh"):
             assert self._mesh is not None
             return self._mesh
         return HalfSpace(tuple(d["normal"]), d["offset"])
