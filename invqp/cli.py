@@ -1,4 +1,5 @@
-"""The `invqp` command: run, compare, sweep, scenes, backends (INTERFACE.md)."""
+"""The `invqp` command: run, compare, sweep, scenes, backends, schema (README.md,
+docs/scenes.md, docs/videos_and_sweeps.md)."""
 
 from __future__ import annotations
 
@@ -6,14 +7,20 @@ import argparse
 import json
 import math
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from invqp.exceptions import BackendUnavailable, InvalidInput, RenderingUnavailable, UnknownName
 
-SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+if TYPE_CHECKING:
+    from invqp.scene import Scene
+
 BAD_INPUT = 2
 DIVERGED = 3  # the run finished but diverged (its results are written)
+SCENE_HELP = "scene file (TOML) or the name of a bundled scene (`invqp scenes`)"
 
 
 def _cmd_backends(args: argparse.Namespace) -> int:
@@ -25,12 +32,46 @@ def _cmd_backends(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from invqp.scene import list_scenes
+    from invqp.scene import BUNDLED_SCENES, list_scenes
 
-    directory = Path(args.dir) if args.dir else SCENES_DIR
+    directory = Path(args.dir) if args.dir else BUNDLED_SCENES
     for name, description in list_scenes(directory):
         print(f"{name:<24} {description}")
     return 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from invqp.scene_models import scene_json_schema
+
+    print(json.dumps(scene_json_schema(), indent=2, ensure_ascii=False))
+    return 0
+
+
+def _check_out(out: str | None) -> None:
+    """--out must be a folder (or not exist yet): an existing file is refused (exit 2)."""
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise InvalidInput("--out", out, "an output folder, not an existing file")
+
+
+def _positive_seconds(text: str) -> float:
+    """--duration: a number of seconds > 0 (argparse reports anything else, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return value
+
+
+def _load(args: argparse.Namespace) -> Scene:
+    """The scene of args.scene (a path or a bundled scene's name), --duration applied."""
+    from invqp.scene import find_scene, load_scene
+
+    scene = load_scene(find_scene(args.scene))
+    if args.duration is not None:
+        scene.duration = args.duration
+    return scene
 
 
 def _check_backend(name: str | None) -> None:
@@ -45,12 +86,6 @@ def _check_duration(value: float | None) -> None:
     """--duration must be a simulated time > 0 (exit 2 otherwise)."""
     if value is not None and not (math.isfinite(value) and value > 0):
         raise InvalidInput("--duration", value, "a simulated time > 0 [s]")
-
-
-def _check_out(value: str | None) -> None:
-    """--out must be a folder, not an existing file (exit 2 otherwise)."""
-    if value is not None and Path(value).exists() and not Path(value).is_dir():
-        raise InvalidInput("--out", value, "a folder (this is an existing file)")
 
 
 def _recorders(args: argparse.Namespace, scene: Any, kind: str) -> tuple[list[Any], Any, Any]:
@@ -106,13 +141,12 @@ def _finish_recorders(recorders: list[Any], snap: Any) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from invqp.scene import load_scene
     from invqp.sim.runner import simulate
 
+    _check_out(args.out)
     _check_backend(args.backend)
     _check_duration(args.duration)
-    _check_out(args.out)
-    scene = load_scene(args.scene)
+    scene = _load(args)
     kind = args.supervisor or scene.supervisor.type
     recorders, on_cycle, snap = _recorders(args, scene, kind)
     try:
@@ -136,16 +170,15 @@ def _warn(scene: str, kind: str, metrics: dict[str, object]) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from invqp.scene import load_scene
     from invqp.sim.compare import compare, departures_text, table
 
+    _check_out(args.out)
     _check_backend(args.backend)
     _check_duration(args.duration)
-    _check_out(args.out)
     video_dir = Path(args.video) if args.video else None
     if video_dir is not None and video_dir.exists() and not video_dir.is_dir():
         raise InvalidInput("--video", args.video, "a folder for the videos (an existing file)")
-    scene = load_scene(args.scene)
+    scene = _load(args)
     out = Path(args.out) if args.out else Path("results") / scene.name
     callbacks: dict[str, Any] = {}
     recorders: list[Any] = []
@@ -181,6 +214,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from invqp.scene import find_scene
+
+    args.scene = str(find_scene(args.scene))  # a path or a bundled scene's name
     if args.rerun is not None:
         return _rerun(args)
     from invqp.sim import sweep as sw
@@ -284,7 +320,11 @@ def _rerun(args: argparse.Namespace) -> int:
 
 def _duration_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated time [s] (> 0)"
+        "--duration",
+        type=_positive_seconds,
+        default=None,
+        metavar="S",
+        help="simulated time [s] (> 0; overrides the scene's duration)",
     )
 
 
@@ -312,7 +352,7 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate one scene")
-    run.add_argument("scene", help="scene file (TOML)")
+    run.add_argument("scene", help=SCENE_HELP)
     run.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
     run.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     run.add_argument("--out", default=None, help="output folder")
@@ -321,7 +361,7 @@ def parser() -> argparse.ArgumentParser:
     _snapshot_options(run)
     run.set_defaults(func=_cmd_run)
     cmp_ = sub.add_parser("compare", help="plain vs augmented on one scene")
-    cmp_.add_argument("scene", help="scene file (TOML)")
+    cmp_.add_argument("scene", help=SCENE_HELP)
     cmp_.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
     cmp_.add_argument("--out", default=None, help="output folder")
     _duration_option(cmp_)
@@ -334,7 +374,7 @@ def parser() -> argparse.ArgumentParser:
         "write DIR/sweep.json and DIR/sweep.png; or rerun one sample of a sweep exactly "
         "(--rerun DIR/sweep.json --index I, optionally with --video).",
     )
-    sw.add_argument("scene", help="scene file (TOML)")
+    sw.add_argument("scene", help=SCENE_HELP)
     sw.add_argument("--samples", type=int, default=None, help="number of samples N")
     sw.add_argument("--seed", type=int, default=0, help="seed S of the sweep (default 0)")
     sw.add_argument(
@@ -362,16 +402,35 @@ def parser() -> argparse.ArgumentParser:
     sc.set_defaults(func=_cmd_scenes)
     be = sub.add_parser("backends", help="list QP backends usable here")
     be.set_defaults(func=_cmd_backends)
+    sch = sub.add_parser("schema", help="print the JSON Schema of scene files")
+    sch.set_defaults(func=_cmd_schema)
     return p
+
+
+@contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Python warnings (a scene's questionable values, ...) as one `warning:` line each."""
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *args: object, **kw: object) -> None:
+        print(f"warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 0 on success, 2 on bad input, 3 when a run diverged, 1 otherwise."""
     args = parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        with _one_line_warnings():
+            return int(args.func(args))
     except (InvalidInput, UnknownName, BackendUnavailable) as exc:
-        print(f"invqp: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():  # a scene file: one line per problem
+            print(f"invqp: error: {line}", file=sys.stderr)
         return BAD_INPUT
     except RenderingUnavailable as exc:
         print(f"invqp: error: {exc}", file=sys.stderr)

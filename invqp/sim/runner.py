@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import DistanceConstraint, TorqueRateLimit
+from invqp.constraints import Constraint, DistanceConstraint, TorqueRateLimit
 from invqp.controllers import CartesianImpedance
 from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
@@ -35,7 +35,7 @@ class Result:
 
     Attributes:
         scene: scene name; supervisor: "augmented", "plain" or "none".
-        metrics: the figures of INTERFACE.md ("Results").
+        metrics: the figures of docs/reproduction.md (section 7).
         log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
         row_names: constraint row names (columns of h, phi, active).
         distance_columns: the columns of the distance-constraint rows.
@@ -90,6 +90,7 @@ def simulate(
     plant_overrides: dict[str, Any] | None = None,
     duration: float | None = None,
     on_cycle: OnCycle | None = None,
+    constraints: Sequence[Constraint] = (),
 ) -> Result:
     """Run `scene` with the chosen supervisor ("augmented", "plain", "none").
 
@@ -102,6 +103,7 @@ def simulate(
         duration: simulated time [s] (> 0) replacing the scene's `duration`.
         on_cycle: called as on_cycle(k, t, plant, report) every control cycle, before the
             torque is applied (see `OnCycle`); e.g. `invqp.sim.render.VideoRecorder`.
+        constraints: constraint objects (invqp.Constraint) enforced besides the scene's.
     """
     kind = supervisor or scene.supervisor.type
     if kind not in SUPERVISORS:
@@ -111,10 +113,14 @@ def simulate(
     run_time = scene.duration if duration is None else float(duration)
     robot = scene.build_robot()
     plant_opts = {**scene.plant, **(plant_overrides or {})}
-    sup: Supervisor | None = scene.build_supervisor(kind, backend, plant_opts)
+    sup: Supervisor | None = scene.build_supervisor(kind, backend, plant_opts, constraints)
     # the unsupervised run is still monitored: same constraints, plain, torque discarded
     # (its state estimate, observer and prediction, is what the nominal controller runs on)
-    monitor = sup if sup is not None else scene.build_supervisor("plain", backend, plant_opts)
+    monitor = (
+        sup
+        if sup is not None
+        else scene.build_supervisor("plain", backend, plant_opts, constraints)
+    )
     assert monitor is not None
     controller = monitor.controller
     options = PlantOptions(physics_substeps=scene.physics_substeps, **plant_opts)
