@@ -244,6 +244,16 @@ def check_frame(value: Any, robot: RobotModel | None) -> str:
 def check_path(value: Any, base: Path, *, directory: bool = False) -> Path:
     """An existing file (folder) given absolute or relative to `base`; the absolute path."""
     text = check_name(value)
+    if text.startswith("package://") and not directory:
+        from invqp.model import package_roots, resolve_package_uri
+
+        found = resolve_package_uri(text)
+        if found is None:
+            roots = (
+                ", ".join(map(str, package_roots())) or "none (is example-robot-data installed?)"
+            )
+            fail(f"file not found: {fmt(text)} (looked up under: {roots})")
+        return found
     p = Path(text).expanduser()
     p = (p if p.is_absolute() else base / p).resolve()
     if directory and not p.is_dir():

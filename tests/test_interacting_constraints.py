@@ -48,3 +48,34 @@ def test_squeeze_relaxes_reports_and_does_not_diverge(kind: str) -> None:
     assert m["violations"]["torque"] <= 0.5
     assert m["max_torque_step_Nm"] <= 2000.0 * scene.dt + 1e-6
     assert np.isfinite(result.log["tau_c"]).all()
+
+
+@pytest.mark.parametrize("kind", ["plain", "augmented"])
+def test_third_party_panda_scene_keeps_the_ball_out(kind: str) -> None:
+    """scenes/panda_ball.toml (example-robot-data's Panda through package://): the ball is
+    kept out within 1 mm, torque limits hold, no divergence; unsupervised it hits."""
+    scene = invqp.load_scene(SCENES / "panda_ball.toml")
+    assert scene.robot.urdf.name == "panda.urdf" and scene.robot.urdf.is_file()
+    m = simulate(scene, kind, progress=False).metrics
+    assert m["diverged_at_s"] is None and m["first_activation_s"] is not None
+    assert m["violations"]["collision"] <= 1e-3 and m["violations"]["torque"] <= 0.5
+
+
+def test_panda_scene_unsupervised_hits_the_ball() -> None:
+    """Without a supervisor the Panda's hand is hit: the scene is not trivially safe."""
+    scene = invqp.load_scene(SCENES / "panda_ball.toml")
+    m = simulate(scene, "none", progress=False).metrics
+    assert m["violations"]["collision"] > 0.05
+
+
+@pytest.mark.parametrize("kind", ["plain", "augmented"])
+def test_wrist_folding_stops_at_the_self_collision_margin(kind: str) -> None:
+    """scenes/self_collision_lwr4.toml: the nominal target puts the tool 9.6 mm into the
+    forearm's margin; both supervisors stop it within 1 mm of the margin."""
+    scene = invqp.load_scene(SCENES / "self_collision_lwr4.toml")
+    free = simulate(scene, "none", progress=False).metrics
+    assert free["violations"]["self_collision"] > 5e-3
+    m = simulate(scene, kind, progress=False).metrics
+    assert m["diverged_at_s"] is None
+    assert m["violations"]["self_collision"] <= 1e-3
+    assert m["max_violation_m"] <= 1e-3  # self-collision rows count as distances

@@ -30,6 +30,7 @@ CONSTRAINT_TYPES = (
     "approach_speed",
     "torque",
     "torque_rate",
+    "self_collision",
 )
 #: the type of custom (Python) constraints and controllers
 PYTHON = "python"

@@ -16,6 +16,7 @@ from invqp.constraints import (
     DistanceConstraint,
     JointPositionLimits,
     JointVelocityLimits,
+    SelfCollision,
     TorqueLimits,
     TorqueRateLimit,
 )
@@ -124,8 +125,20 @@ class _PairConstraint(ConstraintModel):
             fail("the scene has no obstacles", "obstacles")
         return self
 
+    switch_safe: bool = Field(
+        False,
+        description="fade the curvature term of d̈ out near a change of the nearest feature "
+        "(box face/edge/vertex...), so that ḧ stays continuous (docs/geometry.md)",
+    )
+    switch_band: Positive = Field(
+        0.03, description="width of that band around each feature boundary [m]"
+    )
+
     def chosen(self, bodies: dict[str, RobotBody]) -> list[RobotBody]:
         return [bodies[b] for b in (self.bodies or list(bodies))]
+
+    def switch(self) -> dict[str, Any]:
+        return {"switch_safe": self.switch_safe, "switch_band": self.switch_band}
 
 
 class DistanceConstraintTable(_PairConstraint):
@@ -137,7 +150,11 @@ class DistanceConstraintTable(_PairConstraint):
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
         return DistanceConstraint(
-            self.chosen(bodies), self.obstacles, margin=self.margin, **self.common()
+            self.chosen(bodies),
+            self.obstacles,
+            margin=self.margin,
+            **self.common(),
+            **self.switch(),
         )
 
 
@@ -150,8 +167,47 @@ class ApproachSpeedConstraintTable(_PairConstraint):
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
         return ApproachSpeedConstraint(
-            self.chosen(bodies), self.max_speed, self.obstacles, **self.common()
+            self.chosen(bodies), self.max_speed, self.obstacles, **self.common(), **self.switch()
         )
+
+
+class SelfCollisionConstraintTable(ConstraintModel):
+    """[[constraints]] type = "self_collision": h = r_a + r_b + margin − d ≤ 0 between
+    robot bodies on different links (both move: the rows use both Jacobians)."""
+
+    type: Literal["self_collision"]  # type: ignore[assignment]
+    bodies: Names | None = Field(None, description="robot bodies (default: every body)")
+    pairs: list[list[Name]] | None = Field(
+        None,
+        description="[[body_a, body_b], …] (default: every pair of the bodies on links that "
+        "are neither the same nor parent and child)",
+    )
+    margin: NonNegative = Field(0.0, description="safety margin added to the distance [m]")
+
+    @field_validator("bodies")
+    @classmethod
+    def _bodies_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
+        return _existing(names, context(info).body_names, "body")
+
+    @field_validator("pairs")
+    @classmethod
+    def _pairs_exist(cls, pairs: list[list[str]], info: ValidationInfo) -> list[list[str]]:
+        valid = context(info).body_names
+        for i, pair in enumerate(pairs):
+            if len(pair) != 2 or pair[0] == pair[1]:
+                fail(f"must name two different bodies, got {pair}", i)
+            for j, name in enumerate(pair):
+                if valid and name not in valid:
+                    fail(f"unknown body {name!r}; valid bodies: {', '.join(valid)}", i, j)
+        return pairs
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        chosen = [bodies[b] for b in (self.bodies or list(bodies))]
+        if self.pairs is not None:  # the bodies of the pairs, even if `bodies` omits them
+            names = {n for pair in self.pairs for n in pair}
+            chosen += [bodies[n] for n in sorted(names) if bodies[n] not in chosen]
+        pairs = None if self.pairs is None else [(a, b) for a, b in self.pairs]
+        return SelfCollision(chosen, pairs, margin=self.margin, **self.common())
 
 
 class _JointConstraint(ConstraintModel):
@@ -382,6 +438,7 @@ ConstraintTable = _union(
         Annotated[ApproachSpeedConstraintTable, Tag("approach_speed")],
         Annotated[TorqueConstraintTable, Tag("torque")],
         Annotated[TorqueRateConstraintTable, Tag("torque_rate")],
+        Annotated[SelfCollisionConstraintTable, Tag("self_collision")],
         Annotated[PythonConstraint, Tag(PYTHON)],
         Annotated[RegisteredConstraint, Tag(PLUGIN)],
     ],

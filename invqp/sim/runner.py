@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import Constraint, DistanceConstraint, TorqueRateLimit
+from invqp.constraints import Constraint, DistanceConstraint, SelfCollision, TorqueRateLimit
 from invqp.controllers import CartesianImpedance
 from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
@@ -326,7 +326,7 @@ def _distance_columns(sup: Supervisor) -> NDArray[np.int_]:
     cols: list[int] = []
     start = 0
     for c in sup.constraints:
-        if isinstance(c, DistanceConstraint):
+        if isinstance(c, DistanceConstraint | SelfCollision):
             cols.extend(range(start, start + c.size))
         start += c.size
     return np.array(cols, dtype=int)
