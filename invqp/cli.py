@@ -53,17 +53,6 @@ def _check_out(out: str | None) -> None:
         raise InvalidInput("--out", out, "an output folder, not an existing file")
 
 
-def _positive_seconds(text: str) -> float:
-    """--duration: a number of seconds > 0 (argparse reports anything else, exit 2)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
-    return value
-
-
 def _load(args: argparse.Namespace) -> Scene:
     """The scene of args.scene (a path or a bundled scene's name), --duration applied."""
     from invqp.scene import find_scene, load_scene
@@ -321,7 +310,7 @@ def _rerun(args: argparse.Namespace) -> int:
 def _duration_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration",
-        type=_positive_seconds,
+        type=float,
         default=None,
         metavar="S",
         help="simulated time [s] (> 0; overrides the scene's duration)",

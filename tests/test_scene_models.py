@@ -249,9 +249,11 @@ def test_run_bundled_scene_by_name_from_any_directory(tmp_path: Path) -> None:
 @pytest.mark.parametrize("value", ["0", "-1", "abc", "inf"])
 def test_bad_duration_exits_2(value: str, capsys: pytest.CaptureFixture) -> None:
     """--duration must be a number of seconds > 0: anything else exits 2 naming the option."""
-    with pytest.raises(SystemExit) as info:
-        main(["run", "paper_lwr4", "--duration", value])
-    assert info.value.code == 2 and "--duration" in capsys.readouterr().err
+    try:
+        code = main(["run", "paper_lwr4", "--duration", value])
+    except SystemExit as exc:  # argparse: not a number at all
+        code = exc.code  # type: ignore[assignment]
+    assert code == 2 and "--duration" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("command", ["run", "compare"])
