@@ -25,11 +25,15 @@ FRICTION = [0.02, 0.02, 0.02, 0.02, 0.0, 0.0, 0.0]  # [Nm] smoothed Coulomb (see
 DAMPING = [0.5, 0.5, 0.5, 0.5, 0.05, 0.01, 0.0]  # [Nms/rad] viscous, unknown to the model
 
 
-def supervisor(robot: invqp.RobotModel, degree: int, **kw: object) -> invqp.Supervisor:
-    """The paper's set-up: ee sphere 0.1 m, ball 0.2 m at 0.1 m/s passing 0.156 m below."""
+def supervisor(
+    robot: invqp.RobotModel, degree: int, motion: invqp.geometry.Motion | None = None, **kw: object
+) -> invqp.Supervisor:
+    """The paper's set-up: ee sphere 0.1 m, ball 0.2 m at 0.1 m/s passing 0.156 m below
+    (or moving as `motion`)."""
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     start = p0 + np.array([0.0, -0.35, -0.156])
-    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Linear(start, [0.0, 0.1, 0.0]))
+    motion = invqp.Linear(start, [0.0, 0.1, 0.0]) if motion is None else motion
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), motion)
     ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
     return invqp.Supervisor(
         robot,
@@ -208,18 +212,9 @@ def test_recovery_from_inside_within_two_seconds() -> None:
     report the rows they are recovering."""
     robot = invqp.RobotModel(URDF)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
-    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static(p0 - [0.0, 0.0, 0.25]))
-    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    inside = invqp.Static(p0 - [0.0, 0.0, 0.25])  # 5 cm inside the 0.3 m safety distance
     for degree in (0, 1):
-        sup = invqp.Supervisor(
-            robot,
-            invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
-            [invqp.DistanceConstraint([ee])],
-            [ball],
-            degree=degree,
-            dt=DT,
-            weight="inverse_inertia",
-        )
+        sup = supervisor(robot, degree, inside)
         plant = PinocchioPlant(robot, Q0, substeps=4)
         first_out, recovering = None, False
         for _ in range(int(2.0 / DT)):
