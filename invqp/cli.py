@@ -129,21 +129,31 @@ def _finish_recorders(recorders: list[Any], snap: Any) -> None:
             print(f"wrote {r.path} ({r.frames} frames at {r.fps:g} fps)", file=sys.stderr)
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+def _simulate_recorded(
+    args: argparse.Namespace,
+    scene: Scene,
+    supervisor: str | None,
+    backend: str | None,
+    duration: float | None,
+) -> Any:
+    """`simulate` with the --video / --snapshot recorders of args, closed whatever happens."""
     from invqp.sim.runner import simulate
+
+    kind = supervisor or scene.supervisor.type
+    recorders, on_cycle, snap = _recorders(args, scene, kind)
+    try:
+        return simulate(scene, supervisor, backend, duration=duration, on_cycle=on_cycle)
+    finally:
+        _finish_recorders(recorders, snap)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
 
     _check_out(args.out)
     _check_backend(args.backend)
     _check_duration(args.duration)
     scene = _load(args)
-    kind = args.supervisor or scene.supervisor.type
-    recorders, on_cycle, snap = _recorders(args, scene, kind)
-    try:
-        result = simulate(
-            scene, args.supervisor, args.backend, duration=args.duration, on_cycle=on_cycle
-        )
-    finally:
-        _finish_recorders(recorders, snap)
+    result = _simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
     result.save(out)
     print(json.dumps(result.metrics, indent=2))
@@ -263,7 +273,6 @@ def sweep_table(report: dict[str, Any]) -> str:
 
 def _rerun(args: argparse.Namespace) -> int:
     from invqp.sim import sweep as sw
-    from invqp.sim.runner import simulate
 
     if args.index is None:
         raise InvalidInput("--index", None, "the index of the sample to rerun")
@@ -281,14 +290,7 @@ def _rerun(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     scene = sw.load_sample(task)
-    kind = task.supervisor or scene.supervisor.type
-    recorders, on_cycle, snap = _recorders(args, scene, kind)
-    try:
-        result = simulate(
-            scene, task.supervisor, task.backend, duration=task.duration, on_cycle=on_cycle
-        )
-    finally:
-        _finish_recorders(recorders, snap)
+    result = _simulate_recorded(args, scene, task.supervisor, task.backend, task.duration)
     out = Path(args.out) if args.out else Path(args.rerun).parent / f"sample_{args.index}"
     result.save(out)
     recorded = next(r for r in report["samples"] if r["index"] == args.index)

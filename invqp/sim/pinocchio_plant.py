@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from invqp.checks import gains
 from invqp.exceptions import InvalidInput
-from invqp.model import RobotModel
+from invqp.model import RobotModel, symmetrised
 from invqp.sensing import substep_torques
 from invqp.sim.sensors import JointSensor
 
@@ -139,8 +139,7 @@ class PinocchioPlant:
             ddq = robot.forward_dynamics(self.q, self.dq, torque - F * th)
             if F.any():  # linearly implicit in the friction: (I + h M⁻¹ ∂τ_f/∂q̇) Δv = h q̈
                 slope = F * (1.0 - th * th) / vs
-                Minv = pin.computeMinverse(robot.model, robot.data, self.q)
-                Minv = np.triu(Minv) + np.triu(Minv, 1).T
+                Minv = symmetrised(pin.computeMinverse(robot.model, robot.data, self.q))
                 dv = np.linalg.solve(np.eye(self.n) + h * Minv * slope, h * ddq)
             else:
                 dv = h * ddq
