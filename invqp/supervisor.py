@@ -366,15 +366,18 @@ class Supervisor:
         dq: Array,
         obstacles: Mapping[str, ObstacleState] | None = None,
         tau: Array | None = None,
+        previous_tau: Array | None = None,
     ) -> Array:
         """h of every row at (t, q, q̇) without supervising, in each row's unit: e.g. the
         true constraint values of a simulation whose supervisor sees noisy data. Rows on
-        the torque itself (torque limits) need the applied torque `tau` [Nm] (else NaN)."""
+        the torque itself (torque limits) need the applied torque `tau` [Nm] (else NaN);
+        torque-rate rows also the torque applied one cycle before, `previous_tau` [Nm]
+        (else they bound nothing)."""
         q = self.robot.check_configuration(q, "q")
         dq = self.robot.check_configuration(dq, "dq")
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
         dyn = self.robot.dynamics(q, dq)
-        terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0)
+        terms = self._terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0, previous_tau)
         if tau is not None:
             tau = self.robot.check_configuration(tau, "tau")
         out = []
@@ -528,7 +531,7 @@ class Supervisor:
             dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)
             chain = np.zeros((0, robot.n))
-            all_terms = self._terms(t, q, dq, dyn, chain, states, 0)
+            all_terms = self._terms(t, q, dq, dyn, chain, states, 0, self._previous_torque)
         else:
             if self._chain is None:
                 self._chain = np.zeros((v, robot.n))
@@ -674,8 +677,10 @@ class Supervisor:
         chain: Array,
         states: Mapping[str, ObstacleState],
         degree: int,
+        previous_torque: Array | None = None,
     ) -> list[ConstraintTerms]:
-        """Every constraint's terms at augmentation degree 0 or 1 (exact)."""
+        """Every constraint's terms at augmentation degree 0 or 1 (exact); `previous_torque`:
+        the torque applied over the last cycle (plain torque-rate rows)."""
         jet = joint_jet(q, dq, dyn, degree)
         frames = frame_jets(self.robot, self.frame_ids, jet, degree)
         ctx = CycleContext(
@@ -688,7 +693,7 @@ class Supervisor:
             frames,
             self.frame_rows,
             self.dt,
-            self._previous_torque,
+            previous_torque,
         )
         return [c.terms(ctx) for c in self.constraints]
 

@@ -97,3 +97,26 @@ def test_start_inside_the_ball_warns(tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert any(w.startswith("start outside the safe set") for w in metrics["warnings"])
     assert sum("start outside the safe set" in ln for ln in err.splitlines()) == 1
+
+
+def test_torque_rate_violation_is_judged_at_the_torques_applied():
+    """An unsupervised run that breaks a torque-rate limit reports, in Nm/s, exactly the
+    largest rate of the applied torques over the limit."""
+    import dataclasses
+
+    import numpy as np
+
+    import invqp
+    from invqp.sim.runner import simulate
+
+    scene = dataclasses.replace(invqp.load_scene(PAPER), duration=1.0)
+    result = simulate(
+        scene,
+        "none",
+        progress=False,
+        plant_overrides={"mass_scale": 0.9},
+        constraints=[invqp.TorqueRateLimit(0.1)],
+    )
+    rates = np.abs(np.diff(result.log["tau_c"], axis=0)).max() / scene.dt
+    assert rates > 1.0
+    assert result.metrics["violations"]["torque_rate"] == pytest.approx(rates - 0.1, rel=1e-9)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import Constraint, DistanceConstraint, SelfCollision, TorqueRateLimit
+from invqp.constraints import Constraint, DistanceConstraint, SelfCollision
 from invqp.controllers import CartesianImpedance
 from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
@@ -193,7 +193,11 @@ def simulate(
         log["t"][k], log["q"][k], log["dq"][k] = t, q, dq
         log["tau_c"][k], log["tau_no"][k] = tau, rep.tau_no
         log["h"][k], log["phi"][k] = rep.h, rep.phi
-        log["h_true"][k] = monitor.values(t, q, dq, tau=tau) if true_values else rep.h
+        if true_values:  # rows on the torque at the torque applied (rates: since the last)
+            previous = log["tau_c"][k - 1] if k else None
+            log["h_true"][k] = monitor.values(t, q, dq, tau=tau, previous_tau=previous)
+        else:
+            log["h_true"][k] = rep.h
         log["slack"][k] = rep.slack
         log["recovering"][k] = rep.recovering
         if k == 0:
@@ -222,7 +226,6 @@ def simulate(
         log["fallback"],
         log["relaxed"],
     )
-    _torque_rates_from_log(monitor, log, dt)
     violations = constraint_violations(monitor, log["h_true"])
     warnings = run_warnings(monitor, log, start_phi, diverged_at, kind)
     metrics = {
@@ -245,19 +248,6 @@ def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
     return bool(
         np.isfinite(q).all() and np.isfinite(dq).all() and np.abs(dq).max() < DIVERGED_SPEED
     )
-
-
-def _torque_rates_from_log(sup: Supervisor, log: dict[str, NDArray[Any]], dt: float) -> None:
-    """Torque-rate rows judged at the torque applied: the mean rate of each cycle,
-    (τ_c,k+1 − τ_c,k)/Δt, written into h_true (NaN for the last cycle)."""
-    start = 0
-    rates = np.diff(log["tau_c"], axis=0) / dt
-    for c in sup.constraints:
-        if isinstance(c, TorqueRateLimit):
-            block = np.full((len(log["t"]), c.size), np.nan)
-            block[:-1] = rates[:, c.rows_index] * c.sign + c.offset
-            log["h_true"][:, start : start + c.size] = block
-        start += c.size
 
 
 def constraint_violations(sup: Supervisor, h: NDArray[np.float64]) -> dict[str, float]:
