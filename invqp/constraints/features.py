@@ -17,13 +17,20 @@ the obstacle. What is exact and what is approximated, per shape:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import NamedTuple
 
 import coal
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.shape_features import LINE, PLANE, MeshPlanes, triangle_feature
+from invqp.constraints.shape_features import (
+    LINE,
+    PLANE,
+    LocalFeature,
+    MeshPlanes,
+    triangle_feature,
+)
 from invqp.geometry import (
     Box,
     Capsule,
@@ -87,6 +94,30 @@ def _set_plane(f: Features, mask: NDArray[np.bool_], normal: Array) -> None:
     f.projector[mask] = n[:, :, None] * n[:, None, :]
     f.planar[mask] = True
     f.normal[mask] = n
+
+
+def _nearest_on(
+    geom: coal.CollisionGeometry, R: Array, center: Array, x: Array
+) -> Iterator[tuple[int, Array, int]]:
+    """For each point x[i]: (i, the nearest point of the mesh `geom` placed at (R, center),
+    in the mesh's frame [m], the index of the nearest triangle), by one Coal query each."""
+    tf_o = coal.Transform3s(R, center)
+    probe = coal.Sphere(1e-9)
+    req = coal.DistanceRequest()
+    for i in range(len(x)):
+        res = coal.DistanceResult()  # a fresh result: Coal prunes with a reused one
+        coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
+        yield i, R.T @ (np.asarray(res.getNearestPoint1()) - center), int(res.b1)
+
+
+def _set_feature(f: Features, i: int, R: Array, center: Array, feat: LocalFeature) -> None:
+    """Row i of f from a feature given in the mesh's frame (point, line or plane)."""
+    f.ref[i] = center + R @ feat.point
+    row = np.arange(len(f.ref)) == i
+    if feat.kind == PLANE:
+        _set_plane(f, row, R @ feat.direction)
+    elif feat.kind == LINE:
+        _set_line(f, row, R @ feat.direction)
 
 
 def closest_features(
@@ -172,36 +203,12 @@ def closest_features(
     elif isinstance(shape, ConvexMesh):
         geom = shape.to_coal() if geometry is None else geometry
         hull = MeshPlanes(shape) if planes is None else planes
-        tf_o = coal.Transform3s(R, center)
-        probe = coal.Sphere(1e-9)
-        req = coal.DistanceRequest()
-        for i in range(k):
-            res = coal.DistanceResult()
-            coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
-            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
-            feat = hull.classify(local_w)
-            f.ref[i] = center + R @ feat.point
-            row = np.arange(k) == i
-            if feat.kind == PLANE:
-                _set_plane(f, row, R @ feat.direction)
-            elif feat.kind == LINE:
-                _set_line(f, row, R @ feat.direction)
+        for i, local_w, _ in _nearest_on(geom, R, center, x):
+            _set_feature(f, i, R, center, hull.classify(local_w))
     elif isinstance(shape, Mesh):  # the nearest triangle's face, edge or vertex
         geom = shape.to_coal() if geometry is None else geometry
-        tf_o = coal.Transform3s(R, center)
-        probe = coal.Sphere(1e-9)
-        req = coal.DistanceRequest()
-        for i in range(k):
-            res = coal.DistanceResult()
-            coal.distance(geom, tf_o, probe, coal.Transform3s(_EYE, x[i]), req, res)
-            local_w = R.T @ (np.asarray(res.getNearestPoint1()) - center)
-            feat = triangle_feature(shape, res.b1, local_w, local[i])
-            f.ref[i] = center + R @ feat.point
-            row = np.arange(k) == i
-            if feat.kind == PLANE:
-                _set_plane(f, row, R @ feat.direction)
-            elif feat.kind == LINE:
-                _set_line(f, row, R @ feat.direction)
+        for i, local_w, triangle in _nearest_on(geom, R, center, x):
+            _set_feature(f, i, R, center, triangle_feature(shape, triangle, local_w, local[i]))
     else:  # pragma: no cover - shapes are validated on construction
         raise TypeError(f"unsupported obstacle shape {type(shape).__name__}")
     return f
