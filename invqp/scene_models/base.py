@@ -7,7 +7,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, TypeAlias
 
-from pydantic import BaseModel, ConfigDict, Discriminator, ValidationInfo, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from invqp.exceptions import InvalidInput
 from invqp.plugins import load_class, registered
@@ -163,6 +171,24 @@ def _check_spec(spec: Any, base: type, info: ValidationInfo) -> str:
     except InvalidInput as exc:
         fail(f"must be {exc.expected}, got {fmt(text)}")
     return text
+
+
+class _ClassSpec(_CustomPart):
+    """A custom part named by `class = "module:Name"` (type = "python"), which must derive
+    from `base_class`."""
+
+    class_: str = Field(
+        alias="class",
+        description='"package.module:ClassName" (a module next to the scene file is found too)',
+    )
+
+    @field_validator("class_")
+    @classmethod
+    def _importable(cls, spec: Any, info: ValidationInfo) -> str:
+        return _check_spec(spec, cls.base_class, info)
+
+    def spec(self) -> str:
+        return self.class_
 
 
 def construct(cls: type, kwargs: dict[str, Any]) -> Any:

@@ -46,9 +46,8 @@ from invqp.scene_models.base import (
     PYTHON,
     AnyClass,
     SceneModel,
-    _check_spec,
     _classify,
-    _CustomPart,
+    _ClassSpec,
     _tag,
     _union,
     _unique,
@@ -376,28 +375,16 @@ class CartesianSpeedConstraintTable(ConstraintModel):
         )
 
 
-class PythonConstraint(_CustomPart, ConstraintModel):
+class PythonConstraint(_ClassSpec, ConstraintModel):
     """[[constraints]] type = "python": your own invqp.Constraint subclass. Its constructor
     gets `name` (and `gamma`, `priority` when set) and the table's other keys."""
 
     model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
 
     type: Literal["python"]  # type: ignore[assignment]
-    class_: str = Field(
-        alias="class",
-        description='"package.module:ClassName" (a module next to the scene file is found too)',
-    )
-
-    @field_validator("class_")
-    @classmethod
-    def _importable(cls, spec: Any, info: ValidationInfo) -> str:
-        return _check_spec(spec, Constraint, info)
 
     base_class: ClassVar[AnyClass] = Constraint
     own_keys: ClassVar[tuple[str, ...]] = ("type", "class")
-
-    def spec(self) -> str:
-        return self.class_
 
     def implicit(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name}

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator
+from pydantic import ConfigDict, Field, Tag
 
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.model import RobotModel
@@ -25,8 +25,8 @@ from invqp.scene_models.base import (
     PYTHON,
     AnyClass,
     SceneModel,
-    _check_spec,
     _classify,
+    _ClassSpec,
     _CustomPart,
     _tag,
     _union,
@@ -100,27 +100,15 @@ class JointImpedanceController(ControllerModel):
         return JointImpedance(self.stiffness, self.damping, target=list(map(float, target)))
 
 
-class PythonController(_CustomPart, ControllerModel):
+class PythonController(_ClassSpec, ControllerModel):
     """[controller] type = "python": your own invqp.NominalController subclass; the other
     keys of the table are passed to its constructor."""
 
     model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
 
     type: Literal["python"]
-    class_: str = Field(
-        alias="class",
-        description='"package.module:ClassName" (a module next to the scene file is found too)',
-    )
-
-    @field_validator("class_")
-    @classmethod
-    def _importable(cls, spec: Any, info: ValidationInfo) -> str:
-        return _check_spec(spec, NominalController, info)
 
     base_class: ClassVar[AnyClass] = NominalController
-
-    def spec(self) -> str:
-        return self.class_
 
     def build(self, robot: RobotModel, q0: Any, search: Path | None = None) -> NominalController:
         return self.make(search)  # type: ignore[no-any-return]
