@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from invqp import kernels
 from invqp.exceptions import InvalidInput
 from invqp.model import Dynamics, RobotModel
 
@@ -103,80 +104,161 @@ def _cross(a: Array, b: Array) -> Array:
     return a.take(_I1, -1) * b.take(_I2, -1) - a.take(_I2, -1) * b.take(_I1, -1)
 
 
+class FrameTable:
+    """Frames compiled once for the batched kernel of `frame_jets` (bind time).
+
+    Attributes:
+        joint_rows: (F,) row of each frame's parent joint in the per-joint arrays (0: the
+            universe, a zero row; joint with velocity index k: row k + 1).
+        joints: the distinct parent joints whose placements are read each cycle.
+        placement_rotation: (F, 3, 3) frame orientation in its joint frame.
+        placement_translation: (F, 3) frame origin in its joint frame [m].
+        support: (F, n) 1 where a joint moves the frame's link.
+        joint_support: (n, n) the same for each joint's own link.
+    """
+
+    def __init__(self, robot: RobotModel, frame_ids: Sequence[int]) -> None:
+        m, n = robot.model, robot.n
+        self.frame_ids = tuple(int(f) for f in frame_ids)
+        column = {j: int(m.joints[j].idx_v) for j in range(1, m.njoints)}
+        self.joint_support = np.zeros((n, n))
+        for j, k in column.items():
+            for anc in m.supports[j]:
+                if anc > 0:
+                    self.joint_support[k, column[anc]] = 1.0
+        parents = [int(m.frames[f].parentJoint) for f in self.frame_ids]
+        self.joint_rows = np.array([0 if j == 0 else column[j] + 1 for j in parents], dtype=int)
+        self.joints = sorted(set(parents))
+        self.joint_slot = np.array([self.joints.index(j) for j in parents], dtype=int)
+        placements = [m.frames[f].placement for f in self.frame_ids]
+        self.placement_rotation = np.array([pl.rotation for pl in placements])
+        self.placement_translation = np.array([pl.translation for pl in placements])
+        padded = np.vstack((np.zeros((1, n)), self.joint_support))
+        self.support = padded[self.joint_rows]
+
+
+def _motion_cross(x: Array, y: Array) -> Array:
+    """Spatial motion cross product x ×ₘ y of stacked (..., 6) twists (linear; angular):
+    (v, ω) ×ₘ (v′, ω′) = (ω × v′ + v × ω′, ω × ω′), three 3-D products in one call."""
+    c = _cross(
+        np.stack((x[..., 3:], x[..., :3], x[..., 3:])), np.stack((y[..., :3], y[..., 3:], y[..., 3:]))
+    )
+    return np.concatenate((c[0] + c[1], c[2]), axis=-1)
+
+
 def frame_jets(
     robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
 ) -> FrameJets:
-    """Frame jets for the given frames at the joint jet (one Pinocchio pass for all).
+    """Frame jets for the given frames at the joint jet: one Pinocchio pass (the world
+    joint Jacobian and the joint placements), then one batched kernel over joints and
+    frames (compiled, `invqp.kernels`; its NumPy reference is `frame_jets_reference`).
 
-    degree 0: ö and ω̇ come from the classical acceleration at q̈ = q̈₀.
-    degree 1: o⃛ and ω̈ from the frame acceleration derivatives (LOCAL frame):
-    with body twist (ν, ω_l) and body acceleration (a_ν, a_ω) = d/dt(ν, ω_l),
-    ȧ = ∂a/∂q q̇ + ∂a/∂q̇ q̈ + J q⃛, and
-    o⃛ = R(ω_l×(a_ν + ω_l×ν) + ȧ_ν + a_ω×ν + ω_l×a_ν),  ω̈ = R(ω_l×a_ω + ȧ_ω).
+    World (spatial) twists at the world origin, Pinocchio's convention: joint column
+    S_k = J[:, k]; link velocity V = Σ_supp S_k q̇_k; Ṡ_k = V_k ×ₘ S_k (V_k: the velocity of
+    joint k's link); S̈_k = A_k ×ₘ S_k + V_k ×ₘ Ṡ_k, with the link acceleration
+    A = Σ_supp (S_k q̈_k + Ṡ_k q̇_k) and its rate Ȧ = Σ_supp (S_k q⃛_k + 2Ṡ_k q̈_k + S̈_k q̇_k).
+    A frame origin o on a link (spatial twist (v, ω), its rates (a, α), (ȧ, α̇)):
+    ȯ = v + ω×o, ö = a + α×o + ω×ȯ, o⃛ = ȧ + α̇×o + 2α×ȯ + ω×ö. The top derivative is taken
+    at the drift (q̈₀ for degree 0, q⃛₀ for degree 1); its input map is J_o M⁻¹, with the
+    frame's point Jacobian J_o = J_lin + J_ang × o on the link's support.
     """
+    table = robot.frame_table(frame_ids)
     m, d = robot.model, robot.data
-    F, n = len(frame_ids), robot.n
-    position = np.empty((F, 3))
-    rotation = np.empty((F, 3, 3))
-    lin = np.empty((F, degree + 2, 3))
-    ang = np.empty((F, degree + 2, 3))
-    jac = np.empty((F, 6, n))
+    kernel = kernels.fast()
+    if kernel is None:
+        return frame_jets_reference(robot, frame_ids, jet, degree)
     q, dq = jet.lower[0], jet.lower[1]
-    if degree == 0:
-        pin.forwardKinematics(m, d, q, dq, jet.top_drift)
-        pin.computeJointJacobians(m, d)  # from the placements just computed
-        pin.updateFramePlacements(m, d)
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        for i, fid in enumerate(frame_ids):
-            oMf = d.oMf[fid]
-            position[i] = oMf.translation
-            rotation[i] = oMf.rotation
-            vel = pin.getFrameVelocity(m, d, fid, lwa)
-            lin[i, 0] = vel.linear
-            ang[i, 0] = vel.angular
-            lin[i, 1] = pin.getFrameClassicalAcceleration(m, d, fid, lwa).linear
-            ang[i, 1] = pin.getFrameAcceleration(m, d, fid, lwa).angular
-            jac[i] = pin.getFrameJacobian(m, d, fid, lwa)
-        return FrameJets(
-            position, rotation, lin, ang, jac[:, :3] @ jet.input_map, jac[:, 3:] @ jet.input_map
-        )
-    ddq = jet.lower[2]
-    pin.computeForwardKinematicsDerivatives(m, d, q, dq, ddq)
-    pin.updateFramePlacements(m, d)
-    local = pin.LOCAL
-    body_vel = np.empty((F, 6))
-    body_acc = np.empty((F, 6))
-    partials = np.empty((F, 6, 3 * n))  # [∂a/∂q, ∂a/∂q̇, ∂a/∂q̈] side by side
-    for i, fid in enumerate(frame_ids):
-        oMf = d.oMf[fid]
-        position[i] = oMf.translation
-        rotation[i] = oMf.rotation
-        body_vel[i] = pin.getFrameVelocity(m, d, fid, local).vector
-        body_acc[i] = pin.getFrameAcceleration(m, d, fid, local).vector
-        _, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(m, d, fid, local)
-        partials[i, :, :n], partials[i, :, n : 2 * n], partials[i, :, 2 * n :] = a_dq, a_dv, a_da
-    jac[:] = partials[:, :, 2 * n :]
-    # ȧ = ∂a/∂q q̇ + ∂a/∂q̇ q̈ + J q⃛₀ for every frame in one product
-    body_acc_rate = partials @ np.concatenate((dq, ddq, jet.top_drift))
-    nu, om = body_vel[:, :3], body_vel[:, 3:]
-    a_nu, a_om = body_acc[:, :3], body_acc[:, 3:]
-    om_nu = _cross(om, nu)
-    classical = a_nu + om_nu
-    # one stacked call: ω×classical, a_ω×ν, ω×a_ν, ω×a_ω
-    c = _cross(
-        np.array((om, a_om, om, om)).transpose(1, 0, 2),
-        np.array((classical, nu, a_nu, a_om)).transpose(1, 0, 2),
+    pin.computeJointJacobians(m, d, q)
+    placements = [d.oMi[j] for j in table.joints]
+    R_joint = np.array([pl.rotation for pl in placements])
+    t_joint = np.array([pl.translation for pl in placements])
+    F, n = len(table.frame_ids), robot.n
+    out = FrameJets(
+        np.empty((F, 3)),
+        np.empty((F, 3, 3)),
+        np.empty((F, degree + 2, 3)),
+        np.empty((F, degree + 2, 3)),
+        np.empty((F, 3, n)),
+        np.empty((F, 3, n)),
     )
-    jerk_local = c[:, 0] + body_acc_rate[:, :3] + c[:, 1] + c[:, 2]
-    ang_jerk_local = c[:, 3] + body_acc_rate[:, 3:]
-    # rotate the six local vectors to the world in one product: R @ [ν, …] (F, 3, 6)
-    body_vectors = np.array((nu, classical, jerk_local, om, a_om, ang_jerk_local))
-    world = rotation @ body_vectors.transpose(1, 2, 0)
-    lin[:] = world[:, :, :3].transpose(0, 2, 1)
-    ang[:] = world[:, :, 3:].transpose(0, 2, 1)
-    input_lin = rotation @ (jac[:, :3] @ jet.input_map)
-    input_ang = rotation @ (jac[:, 3:] @ jet.input_map)
-    return FrameJets(position, rotation, lin, ang, input_lin, input_ang)
+    ddq = jet.top_drift if degree == 0 else jet.lower[2]
+    kernel.frame_jets(
+        n,
+        F,
+        np.ascontiguousarray(d.J.T),
+        table.joint_support,
+        dq,
+        ddq,
+        jet.top_drift,
+        degree,
+        table.joint_rows,
+        table.joint_slot,
+        R_joint,
+        t_joint,
+        table.placement_rotation,
+        table.placement_translation,
+        table.support,
+        np.ascontiguousarray(jet.input_map),
+        *out,
+    )
+    return out
+
+
+def frame_jets_reference(
+    robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
+) -> FrameJets:
+    """NumPy reference of `frame_jets` (the same equations, batched over frames)."""
+    table = robot.frame_table(frame_ids)
+    m, d = robot.model, robot.data
+    q, dq = jet.lower[0], jet.lower[1]
+    pin.computeJointJacobians(m, d, q)
+    S = d.J.T  # (n, 6) joint columns
+    W = table.joint_support
+    dq_supp = W * dq
+    V = dq_supp @ S
+    dS = _motion_cross(V, S)
+    ddq = jet.top_drift if degree == 0 else jet.lower[2]
+    ddq_supp = W * ddq
+    A = ddq_supp @ S + dq_supp @ dS
+    n = robot.n
+    twists = np.zeros((degree + 2, n + 1, 6))  # V, A(, Ȧ) per joint link, row 0 the universe
+    twists[0, 1:] = V
+    twists[1, 1:] = A
+    if degree >= 1:
+        ddS = _motion_cross(np.stack((A, V)), np.stack((S, dS)))
+        twists[2, 1:] = (W * jet.top_drift) @ S + 2.0 * (ddq_supp @ dS) + dq_supp @ (ddS[0] + ddS[1])
+    rows = table.joint_rows
+    placements = [d.oMi[j] for j in table.joints]
+    R_joint = np.array([pl.rotation for pl in placements])[table.joint_slot]
+    t_joint = np.array([pl.translation for pl in placements])[table.joint_slot]
+    rotation = R_joint @ table.placement_rotation
+    position = t_joint + (R_joint @ table.placement_translation[:, :, None])[:, :, 0]
+    tw = twists[:, rows]  # (v + 2, F, 6)
+    lin_s, ang = tw[:, :, :3], tw[:, :, 3:]
+    F = len(rows)
+    lin = np.empty((degree + 2, F, 3))
+    # ω×o, α×o (, α̇×o) in one call, then the chain of rates
+    w_o = _cross(ang, position[None])
+    lin[0] = lin_s[0] + w_o[0]
+    w_1, a_1 = _cross(np.stack((ang[0], ang[1])), lin[0][None])
+    lin[1] = lin_s[1] + w_o[1] + w_1
+    if degree >= 1:
+        lin[2] = lin_s[2] + w_o[2] + 2.0 * a_1 + _cross(ang[0], lin[1])
+    Jl, Ja = d.J[:3].T, d.J[3:].T  # (n, 3)
+    support = table.support[:, :, None]
+    point_cols = (Jl[None] + _cross(Ja[None], position[:, None])) * support  # (F, n, 3)
+    ang_cols = Ja[None] * support
+    Minv = jet.input_map
+    input_lin = point_cols.transpose(0, 2, 1) @ Minv
+    input_ang = ang_cols.transpose(0, 2, 1) @ Minv
+    return FrameJets(
+        position,
+        rotation,
+        lin.transpose(1, 0, 2),
+        ang.transpose(1, 0, 2),
+        input_lin,
+        input_ang,
+    )
 
 
 def frame_points(frames: FrameJets, frame_index: NDArray[np.int_] | Array) -> PointJets:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -22,6 +22,9 @@ from numpy.typing import NDArray
 
 from invqp.checks import gains
 from invqp.exceptions import InvalidInput, UnknownName
+
+if TYPE_CHECKING:
+    from invqp.kinematics import FrameTable
 
 Array = NDArray[np.float64]
 
@@ -159,6 +162,7 @@ class RobotModel:
         self.velocity_limit = np.array(full.velocityLimit, dtype=float)
         self.effort_limit = np.array(full.effortLimit, dtype=float)
         self.joint_damping = gains(joint_damping, self.n, "joint_damping", allow_zero=True)
+        self._frame_tables: dict[tuple[int, ...], FrameTable] = {}
 
     # -- names -------------------------------------------------------------------------
     @property
@@ -194,6 +198,16 @@ class RobotModel:
         if not math.isfinite(arr.dot(arr)):  # one call; NaN, inf (and |q| > 1e154) fail
             raise InvalidInput(what, arr, "finite values")
         return arr
+
+    def frame_table(self, frame_ids: Sequence[int]) -> FrameTable:
+        """The compiled table of these frames for the batched frame kernel (built once)."""
+        key = tuple(int(f) for f in frame_ids)
+        table = self._frame_tables.get(key)
+        if table is None:
+            from invqp.kinematics import FrameTable
+
+            table = self._frame_tables[key] = FrameTable(self, key)
+        return table
 
     # -- dynamics ------------------------------------------------------------------------
     def dynamics(

@@ -1,0 +1,387 @@
+/* invqp._kernel: the compiled cycle kernels (frame jets, robot-sphere distance jets,
+ * invariance functions with the switching policy). Plain C over the buffer protocol: every
+ * argument is a C-contiguous float64 (or int64) NumPy array that the Python wrappers in
+ * invqp/kernels.py allocate and check; outputs are written in place. Each kernel has a
+ * NumPy reference (invqp/kernels.py) that the tests compare it with.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+typedef struct {
+    Py_buffer b[40];
+    int n;
+} Buffers;
+
+static void release(Buffers *bs) {
+    for (int i = 0; i < bs->n; i++) PyBuffer_Release(&bs->b[i]);
+    bs->n = 0;
+}
+
+/* the buffer of argument i, writable or not, C-contiguous, of `count` items of `size` */
+static void *arg(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t count, int size,
+                 int writable) {
+    PyObject *o = PyTuple_GET_ITEM(args, i);
+    Py_buffer *b = &bs->b[bs->n];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, b, flags) < 0) return NULL;
+    bs->n++;
+    if (b->itemsize != size || b->len != count * size) {
+        PyErr_Format(PyExc_ValueError,
+                     "invqp._kernel: argument %zd holds %zd bytes, expected %zd items of %d",
+                     i, b->len, count, size);
+        return NULL;
+    }
+    return b->buf;
+}
+
+static inline void cross(const double *a, const double *b, double *out) {
+    double x = a[1] * b[2] - a[2] * b[1];
+    double y = a[2] * b[0] - a[0] * b[2];
+    double z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+
+/* spatial motion cross product (v, w) x (v', w') = (w x v' + v x w', w x w') */
+static inline void mcross(const double *x, const double *y, double *out) {
+    double a[3], b[3], c[3];
+    cross(x + 3, y, a);
+    cross(x, y + 3, b);
+    cross(x + 3, y + 3, c);
+    for (int i = 0; i < 3; i++) { out[i] = a[i] + b[i]; out[3 + i] = c[i]; }
+}
+
+/* frame_jets(n, F, J, W, dq, ddq, dddq, degree, rows, slot, Rj, tj, PR, Pt, support, Minv,
+ *            position, rotation, lin, ang, input_lin, input_ang)
+ * J: (n, 6) joint columns S_k (world, linear; angular); W: (n, n) joint supports;
+ * rows: (F,) 0 = universe, k + 1 = joint column k; slot: (F,) row of Rj (·, 3, 3), tj (·, 3);
+ * PR (F, 3, 3), Pt (F, 3): frame placement in its joint; support (F, n); Minv (n, n);
+ * outputs: position (F, 3), rotation (F, 3, 3), lin and ang (F, degree + 2, 3),
+ * input_lin and input_ang (F, 3, n). See invqp/kinematics.py for the equations. */
+static PyObject *frame_jets(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 22) {
+        PyErr_SetString(PyExc_TypeError, "frame_jets takes 22 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    Py_ssize_t F = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
+    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 7));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || F < 0 || degree < 0 || degree > 1) {
+        PyErr_SetString(PyExc_ValueError, "frame_jets: 0 < n <= 64, F >= 0, degree 0 or 1");
+        return NULL;
+    }
+    Py_ssize_t nj = PyObject_Length(PyTuple_GET_ITEM(args, 10)); /* first dimension */
+    if (nj < 0) return NULL;
+    int o = (int)degree + 2;
+    const double *J = arg(&bs, args, 2, n * 6, 8, 0);
+    const double *W = J ? arg(&bs, args, 3, n * n, 8, 0) : NULL;
+    const double *dq = W ? arg(&bs, args, 4, n, 8, 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 5, n, 8, 0) : NULL;
+    const double *dddq = ddq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    const long long *rows = dddq ? arg(&bs, args, 8, F, 8, 0) : NULL;
+    const long long *slot = rows ? arg(&bs, args, 9, F, 8, 0) : NULL;
+    const double *Rj = slot ? arg(&bs, args, 10, nj * 9, 8, 0) : NULL;
+    const double *tj = Rj ? arg(&bs, args, 11, nj * 3, 8, 0) : NULL;
+    const double *PR = tj ? arg(&bs, args, 12, F * 9, 8, 0) : NULL;
+    const double *Pt = PR ? arg(&bs, args, 13, F * 3, 8, 0) : NULL;
+    const double *sup = Pt ? arg(&bs, args, 14, F * n, 8, 0) : NULL;
+    const double *Minv = sup ? arg(&bs, args, 15, n * n, 8, 0) : NULL;
+    double *pos = Minv ? arg(&bs, args, 16, F * 3, 8, 1) : NULL;
+    double *rot = pos ? arg(&bs, args, 17, F * 9, 8, 1) : NULL;
+    double *lin = rot ? arg(&bs, args, 18, F * o * 3, 8, 1) : NULL;
+    double *ang = lin ? arg(&bs, args, 19, F * o * 3, 8, 1) : NULL;
+    double *ilin = ang ? arg(&bs, args, 20, F * 3 * n, 8, 1) : NULL;
+    double *iang = ilin ? arg(&bs, args, 21, F * 3 * n, 8, 1) : NULL;
+    if (!iang) { release(&bs); return NULL; }
+    for (Py_ssize_t f = 0; f < F; f++) {
+        if (rows[f] < 0 || rows[f] > n || slot[f] < 0 || slot[f] >= nj) {
+            release(&bs);
+            PyErr_SetString(PyExc_IndexError, "frame_jets: frame row or slot out of range");
+            return NULL;
+        }
+    }
+    double V[64][6], dS[64][6], A[64][6], ddS[64][6], dA[64][6];
+    for (Py_ssize_t k = 0; k < n; k++) {
+        for (int i = 0; i < 6; i++) V[k][i] = 0.0;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            double w = W[k * n + m] * dq[m];
+            if (w != 0.0) for (int i = 0; i < 6; i++) V[k][i] += w * J[m * 6 + i];
+        }
+        mcross(V[k], J + k * 6, dS[k]);
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        for (int i = 0; i < 6; i++) A[k][i] = 0.0;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            if (W[k * n + m] == 0.0) continue;
+            for (int i = 0; i < 6; i++) A[k][i] += ddq[m] * J[m * 6 + i] + dq[m] * dS[m][i];
+        }
+    }
+    if (degree >= 1) {
+        for (Py_ssize_t k = 0; k < n; k++) {
+            double a[6], b[6];
+            mcross(A[k], J + k * 6, a);
+            mcross(V[k], dS[k], b);
+            for (int i = 0; i < 6; i++) ddS[k][i] = a[i] + b[i];
+        }
+        for (Py_ssize_t k = 0; k < n; k++) {
+            for (int i = 0; i < 6; i++) dA[k][i] = 0.0;
+            for (Py_ssize_t m = 0; m < n; m++) {
+                if (W[k * n + m] == 0.0) continue;
+                for (int i = 0; i < 6; i++)
+                    dA[k][i] += dddq[m] * J[m * 6 + i] + 2.0 * ddq[m] * dS[m][i] +
+                                dq[m] * ddS[m][i];
+            }
+        }
+    }
+    static const double zero[6] = {0, 0, 0, 0, 0, 0};
+    for (Py_ssize_t f = 0; f < F; f++) {
+        const double *R = Rj + slot[f] * 9, *t = tj + slot[f] * 3;
+        const double *pr = PR + f * 9, *pt = Pt + f * 3;
+        double *p = pos + f * 3, *Rf = rot + f * 9;
+        for (int i = 0; i < 3; i++) {
+            p[i] = t[i];
+            for (int j = 0; j < 3; j++) {
+                p[i] += R[i * 3 + j] * pt[j];
+                double s = 0.0;
+                for (int l = 0; l < 3; l++) s += R[i * 3 + l] * pr[l * 3 + j];
+                Rf[i * 3 + j] = s;
+            }
+        }
+        long long r = rows[f];
+        const double *v = r ? V[r - 1] : zero, *a = r ? A[r - 1] : zero;
+        const double *da = (r && degree >= 1) ? dA[r - 1] : zero;
+        double *L = lin + f * o * 3, *G = ang + f * o * 3, c1[3], c2[3], c3[3];
+        /* o' = v + w x o */
+        cross(v + 3, p, c1);
+        for (int i = 0; i < 3; i++) L[i] = v[i] + c1[i];
+        /* o'' = a + alpha x o + w x o' */
+        cross(a + 3, p, c1);
+        cross(v + 3, L, c2);
+        for (int i = 0; i < 3; i++) L[3 + i] = a[i] + c1[i] + c2[i];
+        for (int i = 0; i < 3; i++) { G[i] = v[3 + i]; G[3 + i] = a[3 + i]; }
+        if (degree >= 1) { /* o''' = da + dalpha x o + 2 alpha x o' + w x o'' */
+            cross(da + 3, p, c1);
+            cross(a + 3, L, c2);
+            cross(v + 3, L + 3, c3);
+            for (int i = 0; i < 3; i++) {
+                L[6 + i] = da[i] + c1[i] + 2.0 * c2[i] + c3[i];
+                G[6 + i] = da[3 + i];
+            }
+        }
+        /* input maps: (J_lin + J_ang x o) and J_ang on the support, times M^-1 */
+        double cl[3][64], ca[3][64];
+        const double *sf = sup + f * n;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const double *S = J + j * 6;
+            double c[3];
+            cross(S + 3, p, c);
+            for (int i = 0; i < 3; i++) {
+                cl[i][j] = sf[j] * (S[i] + c[i]);
+                ca[i][j] = sf[j] * S[3 + i];
+            }
+        }
+        double *IL = ilin + f * 3 * n, *IA = iang + f * 3 * n;
+        for (int i = 0; i < 3; i++) {
+            for (Py_ssize_t c = 0; c < n; c++) { IL[i * n + c] = 0.0; IA[i * n + c] = 0.0; }
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double x = cl[i][j], y = ca[i][j];
+                if (x == 0.0 && y == 0.0) continue;
+                const double *mrow = Minv + j * n;
+                for (Py_ssize_t c = 0; c < n; c++) {
+                    IL[i * n + c] += x * mrow[c];
+                    IA[i * n + c] += y * mrow[c];
+                }
+            }
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* sphere_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
+ *              dd, input_rows)
+ * Robot spheres (centre: `local` (k, 3) in the frame `rows[i]`) against obstacle points
+ * (obs (O, degree + 3, 3): position and derivatives; pair_obs (k,)): centre distance d and
+ * its derivatives up to order degree + 2, the last one its drift, into dd (k, degree + 3),
+ * and the input row into input_rows (k, n). Frame arrays as frame_jets writes them. */
+static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 15) {
+        PyErr_SetString(PyExc_TypeError, "sphere_pairs takes 15 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
+    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || k < 0 || degree < 0 || degree > 1) {
+        PyErr_SetString(PyExc_ValueError, "sphere_pairs: n > 0, k >= 0, degree 0 or 1");
+        return NULL;
+    }
+    Py_ssize_t F = PyObject_Length(PyTuple_GET_ITEM(args, 3));
+    Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 11));
+    if (F < 0 || O < 0) return NULL;
+    int o = (int)degree + 2, od = (int)degree + 3;
+    const double *pos = arg(&bs, args, 3, F * 3, 8, 0);
+    const double *rot = pos ? arg(&bs, args, 4, F * 9, 8, 0) : NULL;
+    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 8, 0) : NULL;
+    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 8, 0) : NULL;
+    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 8, 0) : NULL;
+    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 8, 0) : NULL;
+    const long long *rows = iang ? arg(&bs, args, 9, k, 8, 0) : NULL;
+    const double *local = rows ? arg(&bs, args, 10, k * 3, 8, 0) : NULL;
+    const double *obs = local ? arg(&bs, args, 11, O * od * 3, 8, 0) : NULL;
+    const long long *pobs = obs ? arg(&bs, args, 12, k, 8, 0) : NULL;
+    double *dd = pobs ? arg(&bs, args, 13, k * od, 8, 1) : NULL;
+    double *irow = dd ? arg(&bs, args, 14, k * n, 8, 1) : NULL;
+    if (!irow) { release(&bs); return NULL; }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
+            release(&bs);
+            PyErr_SetString(PyExc_IndexError, "sphere_pairs: frame or obstacle out of range");
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = rows[i];
+        const double *R = rot + f * 9, *L = lin + f * o * 3, *G = ang + f * o * 3;
+        const double *loc = local + i * 3, *ob = obs + pobs[i] * od * 3;
+        double s[3], e[4][3], ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
+        for (int a = 0; a < 3; a++)
+            s[a] = R[a * 3] * loc[0] + R[a * 3 + 1] * loc[1] + R[a * 3 + 2] * loc[2];
+        const double *w = G, *dw = G + 3;
+        cross(w, s, ws);
+        cross(dw, s, dws);
+        cross(w, ws, wws);
+        for (int a = 0; a < 3; a++) {
+            e[0][a] = pos[f * 3 + a] + s[a] - ob[a];
+            e[1][a] = L[a] + ws[a] - ob[3 + a];
+            e[2][a] = L[3 + a] + dws[a] + wws[a] - ob[6 + a];
+        }
+        if (degree >= 1) { /* o''' + ddw x s + 2 dw x (w x s) + w x (dw x s) + w x (w x (w x s)) */
+            cross(G + 6, s, t1);
+            cross(dw, ws, t2);
+            cross(w, dws, t3);
+            cross(w, wws, t4);
+            for (int a = 0; a < 3; a++)
+                e[3][a] = L[6 + a] + t1[a] + 2.0 * t2[a] + t3[a] + t4[a] - ob[9 + a];
+        }
+        double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
+        double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
+        double nrm[3] = {e[0][0] / dn, e[0][1] / dn, e[0][2] / dn};
+        double dots[4];
+        for (int m = 0; m < od; m++)
+            dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
+        double *out = dd + i * od;
+        double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
+        out[0] = d;
+        out[1] = dots[1];
+        out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+        if (degree >= 1) {
+            double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
+            out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
+        }
+        /* row: n^T (B_lin + B_ang x s) = n^T B_lin + (s x n)^T B_ang */
+        double sn[3];
+        cross(s, nrm, sn);
+        const double *BL = ilin + f * 3 * n, *BA = iang + f * 3 * n;
+        double *row = irow + i * n;
+        for (Py_ssize_t c = 0; c < n; c++)
+            row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
+                     sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
+static inline double phi_row(const double *d, int r, double g) {
+    if (r == 1) return d[0];
+    if (r == 2) return d[1] > 0.0 ? d[0] - d[1] * d[1] / (2.0 * g) : d[0];
+    double h = d[0], hd = d[1], hdd = d[2];
+    double disc = hdd * hdd - 2.0 * g * hd;
+    if ((hd <= 0.0 && hdd <= 0.0) || disc < 0.0) return h;
+    double sq = sqrt(disc);
+    double t = hdd < 0.0 ? 2.0 * hd / (sq - hdd) : (hdd + sq) / (-g);
+    if (t < 0.0) t = 0.0;
+    double p = h + t * (hd + t * (0.5 * hdd + t * (g / 6.0)));
+    return p > h ? p : h;
+}
+
+/* invariance_rows(k, r, lookahead, d_phi, d_policy, z_no, gamma, taylor, phi, active, z_c)
+ * Per row of relative degree r (1..3): Phi of d_phi (k, r); when `lookahead` and Phi < 0,
+ * the switch value max(Phi, Phi one period ahead under z_no (Taylor coefficients
+ * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
+ * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,). */
+static PyObject *invariance_rows(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 11) {
+        PyErr_SetString(PyExc_TypeError, "invariance_rows takes 11 arguments");
+        return NULL;
+    }
+    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    long r = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
+    int look = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
+    if (PyErr_Occurred()) return NULL;
+    if (k < 0 || r < 1 || r > 3) {
+        PyErr_SetString(PyExc_ValueError, "invariance_rows: k >= 0 and r in 1..3");
+        return NULL;
+    }
+    const double *dp = arg(&bs, args, 3, k * r, 8, 0);
+    const double *dpol = dp ? arg(&bs, args, 4, k * r, 8, 0) : NULL;
+    const double *z = dpol ? arg(&bs, args, 5, k, 8, 0) : NULL;
+    const double *g = z ? arg(&bs, args, 6, k, 8, 0) : NULL;
+    const double *tay = g ? arg(&bs, args, 7, r + 1, 8, 0) : NULL;
+    double *phi = tay ? arg(&bs, args, 8, k, 8, 1) : NULL;
+    unsigned char *act = phi ? arg(&bs, args, 9, k, 1, 1) : NULL;
+    double *zc = act ? arg(&bs, args, 10, k, 8, 1) : NULL;
+    if (!zc) { release(&bs); return NULL; }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *d = dp + i * r;
+        double ph = phi_row(d, (int)r, g[i]), sw = ph;
+        phi[i] = ph;
+        if (look && ph < 0.0) {
+            double full[4], ahead[3];
+            for (int j = 0; j < r; j++) full[j] = d[j];
+            full[r] = z[i];
+            for (int j = 0; j < r; j++) {
+                double s = 0.0;
+                for (int l = 0; l <= r - j; l++) s += full[j + l] * tay[l];
+                ahead[j] = s;
+            }
+            double pa = phi_row(ahead, (int)r, g[i]);
+            if (pa > sw) sw = pa;
+        }
+        const double *q = dpol + i * r;
+        int active = sw >= 0.0, some_pos = 0, all_zero = 1;
+        for (int j = 1; j < r; j++) {
+            if (q[j] > 0.0) some_pos = 1;
+            if (q[j] != 0.0) all_zero = 0;
+        }
+        int in_iv = (active && some_pos) || (sw > 0.0 && all_zero);
+        act[i] = (unsigned char)active;
+        if (active) {
+            double cap = in_iv ? g[i] : 0.0;
+            zc[i] = z[i] < cap ? z[i] : cap;
+        } else {
+            zc[i] = z[i];
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the world joint Jacobian."},
+    {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
+    {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",
+                                    "invqp's compiled cycle kernels", -1, methods};
+
+PyMODINIT_FUNC PyInit__kernel(void) { return PyModule_Create(&module); }
