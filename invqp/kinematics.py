@@ -141,7 +141,8 @@ def _motion_cross(x: Array, y: Array) -> Array:
     """Spatial motion cross product x ×ₘ y of stacked (..., 6) twists (linear; angular):
     (v, ω) ×ₘ (v′, ω′) = (ω × v′ + v × ω′, ω × ω′), three 3-D products in one call."""
     c = _cross(
-        np.stack((x[..., 3:], x[..., :3], x[..., 3:])), np.stack((y[..., :3], y[..., 3:], y[..., 3:]))
+        np.stack((x[..., 3:], x[..., :3], x[..., 3:])),
+        np.stack((y[..., :3], y[..., 3:], y[..., 3:])),
     )
     return np.concatenate((c[0] + c[1], c[2]), axis=-1)
 
@@ -226,7 +227,9 @@ def frame_jets_reference(
     twists[1, 1:] = A
     if degree >= 1:
         ddS = _motion_cross(np.stack((A, V)), np.stack((S, dS)))
-        twists[2, 1:] = (W * jet.top_drift) @ S + 2.0 * (ddq_supp @ dS) + dq_supp @ (ddS[0] + ddS[1])
+        twists[2, 1:] = (
+            (W * jet.top_drift) @ S + 2.0 * (ddq_supp @ dS) + dq_supp @ (ddS[0] + ddS[1])
+        )
     rows = table.joint_rows
     placements = [d.oMi[j] for j in table.joints]
     R_joint = np.array([pl.rotation for pl in placements])[table.joint_slot]

@@ -13,17 +13,19 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv
 
+from invqp import kernels
 from invqp.checks import gains as check_gains
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
-from invqp.invariance import phi_rows, policy_rows, validate_gamma
+from invqp.invariance import PolicyResult, phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import Dynamics, RobotModel
 from invqp.observers import DisturbanceEstimate, DisturbanceEstimator
@@ -570,6 +572,7 @@ class Supervisor:
         in_qp = np.zeros(K, bool)  # rows given to the QP: the active ones and input bounds
         input_rows = np.zeros(K, bool)  # bounds on u itself: hard, never relaxed
         margin = self.disturbance_margin
+        kernel = kernels.fast()
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
             A[sl] = tm.rows
@@ -582,18 +585,24 @@ class Supervisor:
             if r == 0:
                 h[sl] = phi[sl] = z_no
             else:
-                if not np.isfinite(d).all():
+                if not math.isfinite(d.sum()):
                     raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
                 h[sl] = d[:, 0]
                 if eps is not None and v:
                     d = d.copy()
                     d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
+            plain_margin = eps is not None and not v
+            if r == 0:
+                res = policy_rows(d, phi[sl], z_no, g)
+            elif kernel is not None and r <= 3 and not plain_margin:
+                res = self._invariance_kernel(kernel, d, tm.derivatives, z_no, g, phi[sl])
+            else:
                 phi[sl] = phi_rows(d, g)
-            switch = phi[sl]
-            if self.lookahead and r > 0 and (switch < 0.0).any():
-                switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
-            res = policy_rows(tm.derivatives, switch, z_no, g)
-            if eps is not None and not v:  # plain: the deceleration γ is asked with margin
+                switch = phi[sl]
+                if self.lookahead and (switch < 0.0).any():
+                    switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
+                res = policy_rows(tm.derivatives, switch, z_no, g)
+            if plain_margin:  # plain: the deceleration γ is asked with margin
                 bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
                 in_iv = res.active & (bound_r == g)
                 res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
@@ -768,6 +777,32 @@ class Supervisor:
         if self._states_from_models:
             return self.obstacle_states(t + s)
         return _shifted_states(states, s)
+
+    def _invariance_kernel(
+        self, kernel: ModuleType, d: Array, d_policy: Array, z_no: Array, g: Array, phi: Array
+    ) -> PolicyResult:
+        """Φ into `phi`, the lookahead and the policy (26) of rows of degree r ≤ 3 in one
+        compiled call; the NumPy reference is the branch of `step` that calls `phi_rows`,
+        `_shift` and `policy_rows`."""
+        k, r = d.shape
+        out = np.empty(k)
+        active = np.empty(k, bool)
+        z_c = np.empty(k)
+        kernel.invariance_rows(
+            k,
+            r,
+            self.lookahead,
+            np.ascontiguousarray(d),
+            np.ascontiguousarray(d_policy),
+            np.ascontiguousarray(z_no),
+            np.ascontiguousarray(g, dtype=float),
+            self._taylor[: r + 1],
+            out,
+            active,
+            z_c,
+        )
+        phi[:] = out
+        return PolicyResult(active, z_c)
 
     def _shift(self, d: Array, z_no: Array) -> Array:
         """Derivatives one period ahead under the nominal input (Taylor, exact for a

@@ -30,12 +30,14 @@ plain supervisor (v = 0) uses the exact d̈ (its invariance function does not co
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from types import ModuleType
 from typing import NamedTuple
 
 import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp import kernels
 from invqp.constraints import jets
 from invqp.constraints.constraint import Constraint, CycleContext
 from invqp.constraints.feature_distance import (
@@ -207,6 +209,14 @@ class PairSet:
         self._body_is_mesh = [isinstance(b.shape, Mesh) for b in self.bodies]
         self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
         self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
+        # the compiled sphere kernel's constant tables
+        self._sphere_local = np.ascontiguousarray(self.pair_local[self.sphere_pairs])
+        self._sphere_obstacle = np.ascontiguousarray(
+            self.pair_obstacle[self.sphere_pairs], dtype=np.int64
+        )
+        self._sphere_radius = (
+            self.pair_radius_body[self.sphere_pairs] + self.obstacle_radius[self._sphere_obstacle]
+        )
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
         """Obstacle translations and derivatives (O, v + 3, 3)."""
@@ -242,7 +252,38 @@ class PairSet:
         return DistanceJets(derivs, input_rows, radius)
 
     def _sphere_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
-        """Robot spheres: the centre against the obstacle's closest feature (`features.py`)."""
+        """Robot spheres: the centre against the obstacle's closest feature (`features.py`).
+
+        Against sphere obstacles only (no feature to find), one compiled kernel
+        (`invqp.kernels`) computes every pair; the code below is its NumPy reference."""
+        kernel = kernels.fast()
+        if kernel is not None and not self._featured and ctx.degree <= 1:
+            return self._sphere_point_kernel(kernel, ctx, rows, obs)
+        return self._sphere_jets_reference(ctx, rows, obs)
+
+    def _sphere_point_kernel(
+        self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
+    ) -> DistanceJets:
+        """The compiled sphere–point kernel (`_kernel.c`, `sphere_pairs`)."""
+        sel, frames, n = self.sphere_pairs, ctx.frames, ctx.robot.n
+        k, v = len(sel), ctx.degree
+        dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
+        kernel.sphere_pairs(
+            n,
+            k,
+            v,
+            *frames,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            self._sphere_local,
+            obs,
+            self._sphere_obstacle,
+            dd,
+            input_rows,
+        )
+        return DistanceJets(dd, input_rows, self._sphere_radius)
+
+    def _sphere_jets_reference(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """NumPy reference of the sphere path (and the path for featured obstacles)."""
         v = ctx.degree
         sel = self.sphere_pairs
         pair_obstacle = self.pair_obstacle[sel]
