@@ -374,10 +374,170 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* impedance(n, order, nullspace, dm, q, dq, ddq, p, target, J, dJ, g, dg, M, C, posture,
+ *           K, D, Dq, Kn, Dn, out, N)
+ * The Cartesian impedance law (28) with joint, inertial and null-space terms and its time
+ * derivative (invqp/controllers/cartesian_impedance.py states the equations; its NumPy
+ * code is the reference). J, dJ: (3, n) position Jacobian of the frame and its rate;
+ * M, C: (n, n) inertia and Coriolis matrices (read only when dm != 0 and, for C, order 1);
+ * out: (order + 1, n); N: (n, n) the null-space projector (identity without null space);
+ * gain: (n, n) the acceleration gain -J^T D J - D_q - d_M M - N D_n of the rate. */
+static PyObject *impedance(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 24) {
+        PyErr_SetString(PyExc_TypeError, "impedance takes 24 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
+    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
+    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || order < 0 || order > 1) {
+        PyErr_SetString(PyExc_ValueError, "impedance: 0 < n <= 64, order 0 or 1");
+        return NULL;
+    }
+    const double *q = arg(&bs, args, 4, n, 8, 0);
+    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    const double *p = ddq ? arg(&bs, args, 7, 3, 8, 0) : NULL;
+    const double *pd = p ? arg(&bs, args, 8, 3, 8, 0) : NULL;
+    const double *J = pd ? arg(&bs, args, 9, 3 * n, 8, 0) : NULL;
+    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 8, 0) : NULL;
+    const double *g = dJ ? arg(&bs, args, 11, n, 8, 0) : NULL;
+    const double *dg = g ? arg(&bs, args, 12, n, 8, 0) : NULL;
+    const double *M = dg ? arg(&bs, args, 13, n * n, 8, 0) : NULL;
+    const double *C = M ? arg(&bs, args, 14, n * n, 8, 0) : NULL;
+    const double *qn = C ? arg(&bs, args, 15, n, 8, 0) : NULL;
+    const double *K = qn ? arg(&bs, args, 16, 3, 8, 0) : NULL;
+    const double *D = K ? arg(&bs, args, 17, 3, 8, 0) : NULL;
+    const double *Dq = D ? arg(&bs, args, 18, n, 8, 0) : NULL;
+    const double *Kn = Dq ? arg(&bs, args, 19, n, 8, 0) : NULL;
+    const double *Dn = Kn ? arg(&bs, args, 20, n, 8, 0) : NULL;
+    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 8, 1) : NULL;
+    double *N = out ? arg(&bs, args, 22, n * n, 8, 1) : NULL;
+    double *gain = N ? arg(&bs, args, 23, n * n, 8, 1) : NULL;
+    if (!gain) { release(&bs); return NULL; }
+    double dp[3], f[3], w[64], Jw[3], AJw[3];
+    for (int i = 0; i < 3; i++) {
+        dp[i] = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) dp[i] += J[i * n + j] * dq[j];
+        f[i] = -K[i] * (p[i] - pd[i]) - D[i] * dp[i];
+    }
+    double Ai[3][3] = {{0}};
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double s = g[j] - Dq[j] * dq[j];
+        for (int i = 0; i < 3; i++) s += J[i * n + j] * f[i];
+        out[j] = s;
+    }
+    if (dm != 0.0)
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += M[j * n + l] * dq[l];
+            out[j] -= dm * s;
+        }
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < n; b++) N[a * n + b] = a == b ? 1.0 : 0.0;
+    if (ns) { /* A = J J^T + lambda^2 I, its inverse by cofactors; N = I - J^T A^-1 J */
+        double A[3][3];
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++) {
+                double s = i == k ? 1e-6 : 0.0; /* PROJECTOR_DAMPING^2, (1 mm)^2 */
+                for (Py_ssize_t j = 0; j < n; j++) s += J[i * n + j] * J[k * n + j];
+                A[i][k] = s;
+            }
+        double c00 = A[1][1] * A[2][2] - A[1][2] * A[2][1];
+        double c01 = A[0][2] * A[2][1] - A[0][1] * A[2][2];
+        double c02 = A[0][1] * A[1][2] - A[0][2] * A[1][1];
+        double det = A[0][0] * c00 + A[1][0] * c01 + A[2][0] * c02;
+        Ai[0][0] = c00 / det; Ai[0][1] = c01 / det; Ai[0][2] = c02 / det;
+        Ai[1][0] = (A[1][2] * A[2][0] - A[1][0] * A[2][2]) / det;
+        Ai[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) / det;
+        Ai[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) / det;
+        Ai[2][0] = (A[1][0] * A[2][1] - A[1][1] * A[2][0]) / det;
+        Ai[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) / det;
+        Ai[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
+        double AiJ[3][64];
+        for (int i = 0; i < 3; i++)
+            for (Py_ssize_t j = 0; j < n; j++)
+                AiJ[i][j] = Ai[i][0] * J[j] + Ai[i][1] * J[n + j] + Ai[i][2] * J[2 * n + j];
+        for (Py_ssize_t a = 0; a < n; a++)
+            for (Py_ssize_t b = 0; b < n; b++)
+                N[a * n + b] -= J[a] * AiJ[0][b] + J[n + a] * AiJ[1][b] + J[2 * n + a] * AiJ[2][b];
+        for (Py_ssize_t j = 0; j < n; j++) w[j] = -Kn[j] * (q[j] - qn[j]) - Dn[j] * dq[j];
+        for (Py_ssize_t a = 0; a < n; a++) {
+            double s = 0.0;
+            for (Py_ssize_t b = 0; b < n; b++) s += N[a * n + b] * w[b];
+            out[a] += s;
+        }
+    }
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < n; b++) {
+            double s = -(J[a] * D[0] * J[b] + J[n + a] * D[1] * J[n + b] +
+                         J[2 * n + a] * D[2] * J[2 * n + b]);
+            if (a == b) s -= Dq[a];
+            if (dm != 0.0) s -= dm * M[a * n + b];
+            if (ns) s -= N[a * n + b] * Dn[b];
+            gain[a * n + b] = s;
+        }
+    if (order >= 1) {
+        double *o1 = out + n, ddp[3], df[3];
+        for (int i = 0; i < 3; i++) {
+            ddp[i] = 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) ddp[i] += J[i * n + j] * ddq[j] + dJ[i * n + j] * dq[j];
+            df[i] = -K[i] * dp[i] - D[i] * ddp[i];
+        }
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = dg[j] - Dq[j] * ddq[j];
+            for (int i = 0; i < 3; i++) s += dJ[i * n + j] * f[i] + J[i * n + j] * df[i];
+            o1[j] = s;
+        }
+        if (dm != 0.0)
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double s = 0.0;
+                for (Py_ssize_t l = 0; l < n; l++)
+                    s += (C[j * n + l] + C[l * n + j]) * dq[l] + M[j * n + l] * ddq[l];
+                o1[j] -= dm * s;
+            }
+        if (ns) { /* N' w + N w', N' = -(dJ^T A^-1 J + J^T A^-1 dJ - J^T A^-1 A' A^-1 J) */
+            double dw[64], dJw[3], x[3], y[3], Jtw[3], dA[3][3];
+            for (Py_ssize_t j = 0; j < n; j++) dw[j] = -Kn[j] * dq[j] - Dn[j] * ddq[j];
+            for (int i = 0; i < 3; i++) {
+                Jw[i] = dJw[i] = 0.0;
+                for (Py_ssize_t j = 0; j < n; j++) {
+                    Jw[i] += J[i * n + j] * w[j];
+                    dJw[i] += dJ[i * n + j] * w[j];
+                }
+                for (int k = 0; k < 3; k++) {
+                    double s = 0.0;
+                    for (Py_ssize_t j = 0; j < n; j++)
+                        s += dJ[i * n + j] * J[k * n + j] + J[i * n + j] * dJ[k * n + j];
+                    dA[i][k] = s;
+                }
+            }
+            for (int i = 0; i < 3; i++) AJw[i] = Ai[i][0] * Jw[0] + Ai[i][1] * Jw[1] + Ai[i][2] * Jw[2];
+            /* x = A^-1 dJ w - A^-1 dA A^-1 J w; N' w = -(dJ^T A^-1 J w + J^T x) */
+            for (int i = 0; i < 3; i++) Jtw[i] = dA[i][0] * AJw[0] + dA[i][1] * AJw[1] + dA[i][2] * AJw[2];
+            for (int i = 0; i < 3; i++) y[i] = dJw[i] - Jtw[i];
+            for (int i = 0; i < 3; i++) x[i] = Ai[i][0] * y[0] + Ai[i][1] * y[1] + Ai[i][2] * y[2];
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double s = 0.0;
+                for (int i = 0; i < 3; i++) s += dJ[i * n + j] * AJw[i] + J[i * n + j] * x[i];
+                double t = 0.0;
+                for (Py_ssize_t b = 0; b < n; b++) t += N[j * n + b] * dw[b];
+                o1[j] += -s + t;
+            }
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the world joint Jacobian."},
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
+    {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
     {NULL, NULL, 0, NULL},
 };
 

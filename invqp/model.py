@@ -81,10 +81,32 @@ class Dynamics(NamedTuple):
 _MASKS: dict[int, tuple[Array, Array]] = {}
 
 
+def _fills_full_matrices() -> bool:
+    """Whether this Pinocchio fills M (crba) and M⁻¹ (computeMinverse, ABA derivatives)
+    completely, checked once on a 3-link chain at a generic configuration."""
+    model = pin.buildSampleModelManipulator()
+    data = model.createData()
+    q = np.linspace(0.3, 1.1, model.nq)
+    v = np.linspace(-0.5, 0.7, model.nv)
+    matrices = [np.array(pin.crba(model, data, q)), np.array(pin.computeMinverse(model, data, q))]
+    pin.computeABADerivatives(model, data, q, v, v)
+    matrices.append(np.array(data.Minv))
+    return all(
+        np.tril(M, -1).any() and np.abs(M - M.T).max() < 1e-9 * (1.0 + np.abs(M).max())
+        for M in matrices
+    )
+
+
+FULL_MATRICES = _fills_full_matrices()
+
+
 def symmetrised(upper: Array) -> Array:
-    """Full symmetric matrix from one whose upper triangle is valid. Pinocchio 4.1 returns
-    M and M⁻¹ already full, older releases only their upper triangle: this keeps both
-    right. Cached triangle masks: np.triu costs ~10 µs per call, this ~2 µs."""
+    """Full symmetric matrix (a copy) from one whose upper triangle is valid. Pinocchio 4.1
+    returns M and M⁻¹ already full (`FULL_MATRICES`, checked at import: then a plain
+    copy), older releases only their upper triangle. Cached triangle masks: np.triu costs
+    ~10 µs per call, this ~2 µs."""
+    if FULL_MATRICES:
+        return upper.copy()
     n = upper.shape[0]
     if n not in _MASKS:
         _MASKS[n] = (np.triu(np.ones((n, n))), np.triu(np.ones((n, n)), 1))

@@ -255,6 +255,8 @@ class Supervisor:
         self._compensator = SensingCompensator(
             robot, sensing if self.compensate_sensing else Sensing(), self.dt
         )
+        # the torque history is read by an observer or a non-ideal sensing compensation only
+        self._keeps_history = observer is not None or not self._compensator.sensing.ideal
         if not (np.isfinite(recovery_rate) and recovery_rate >= 0):
             raise InvalidInput("recovery_rate", recovery_rate, "a rate >= 0 [1/s] (0: off)")
         self.recovery_rate = float(recovery_rate)
@@ -414,7 +416,8 @@ class Supervisor:
             raise InvalidInput("coefficients", c.shape, f"finite (m, {self.robot.n}) torques")
         if self._last_dyn is None:
             raise InvalidInput("record_applied", None, "a call after step()")
-        self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+        if self._keeps_history:
+            self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
         if self.degree == 0:
             self._previous_torque = c[0].copy()
 
@@ -642,9 +645,17 @@ class Supervisor:
             tau_rate = chain[1] if v > 1 else u
             # integrator chain (22) under u held over the cycle, exactly:
             # τ_c⁽ʲ⁾ ← Σ_i τ_c⁽ʲ⁺ⁱ⁾ Δtⁱ/i!, with τ_c⁽ᵛ⁾ = u
-            coefficients = np.vstack((chain, u))
-            self._chain = np.array([self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)])
-        self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
+            coefficients = np.empty((v + 1, n))
+            coefficients[:v] = chain
+            coefficients[v] = u
+            if v == 1:
+                self._chain = (chain[0] + self.dt * u)[None]
+            else:
+                self._chain = np.array(
+                    [self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)]
+                )
+        if self._keeps_history:
+            self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
         self._previous_torque = coefficients[0] if v == 0 else None
         self._last_dyn = dyn
         zeros = np.zeros(n)

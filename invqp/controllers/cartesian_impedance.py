@@ -4,11 +4,13 @@ damping and a null-space posture impedance for redundant arms."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from invqp import kernels
 from invqp.checks import gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
@@ -74,6 +76,7 @@ class CartesianImpedance(NominalController):
         self.posture = None if posture is None else np.asarray(posture, dtype=float)
         # (q, J, M, N) of the last `torques` call, for `acceleration_gain`
         self._last: tuple[Array, Array, Array | None, Array | None] | None = None
+        self._last_gain: Array | None = None
 
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
@@ -85,6 +88,7 @@ class CartesianImpedance(NominalController):
         self.Kn = gains(np.asarray(self._ns_stiffness), n, "nullspace_stiffness", True)
         self.Dn = gains(np.asarray(self._ns_damping), n, "nullspace_damping", True)
         self.nullspace = bool(self.Kn.any() or self.Dn.any())
+        self._zeros = np.zeros((n, n))
         if self.target is not None and self.target.shape != (3,):
             raise InvalidInput("target", self.target, "a 3-D position [m]")
         if self.posture is not None and self.posture.shape != (n,):
@@ -123,6 +127,8 @@ class CartesianImpedance(NominalController):
         if self._last is None or self._last[0] is not q:
             self.torques(0.0, q, dq, None, 0)
         assert self._last is not None
+        if self._last_gain is not None:  # the compiled kernel's, of the same call
+            return self._last_gain
         _, J, M, N = self._last
         gain = -(J.T * self.D) @ J - np.diag(self.Dq)
         if M is not None:
@@ -133,13 +139,88 @@ class CartesianImpedance(NominalController):
 
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
-        m, d = self.robot.model, self.data
         p, dp, J, dJ = self.frame_state(q, dq)
         if self.target is None:
             self.target = p.copy()
         if self.posture is None:
             self.posture = q.copy()
         g, dg = self._gravity(q, dq, order)
+        kernel = kernels.fast()
+        if kernel is not None:
+            return self._torques_kernel(kernel, q, dq, ddq, order, p, J, dJ, g, dg)
+        return self._torques_reference(q, dq, ddq, order, p, dp, J, dJ, g, dg)
+
+    def _torques_kernel(
+        self,
+        kernel: ModuleType,
+        q: Array,
+        dq: Array,
+        ddq: Array | None,
+        order: int,
+        p: Array,
+        J: Array,
+        dJ: Array,
+        g: Array,
+        dg: Array | None,
+    ) -> Array:
+        """(28) and its rate in one compiled call (`_kernel.c`, `impedance`)."""
+        m, d, n = self.robot.model, self.data, len(q)
+        dm = self.inertial_damping
+        M = C = self._zeros
+        if dm:
+            M = symmetrised(pin.crba(m, d, q))
+            if order >= 1:
+                C = np.ascontiguousarray(pin.computeCoriolisMatrix(m, d, q, dq))
+        out = np.empty((order + 1, n))
+        N = np.empty((n, n))
+        gain = np.empty((n, n))
+        assert self.target is not None and self.posture is not None
+        kernel.impedance(
+            n,
+            order,
+            self.nullspace,
+            dm,
+            q,
+            dq,
+            dq if ddq is None else ddq,
+            p,
+            self.target,
+            np.ascontiguousarray(J),
+            np.ascontiguousarray(dJ),
+            g,
+            g if dg is None else dg,
+            M,
+            C,
+            self.posture,
+            self.K,
+            self.D,
+            self.Dq,
+            self.Kn,
+            self.Dn,
+            out,
+            N,
+            gain,
+        )
+        self._last = (q, J, M if dm else None, N if self.nullspace else None)
+        self._last_gain = gain
+        return out
+
+    def _torques_reference(
+        self,
+        q: Array,
+        dq: Array,
+        ddq: Array | None,
+        order: int,
+        p: Array,
+        dp: Array,
+        J: Array,
+        dJ: Array,
+        g: Array,
+        dg: Array | None,
+    ) -> Array:
+        """NumPy reference of (28) and its rate (the compiled kernel's)."""
+        m, d = self.robot.model, self.data
+        assert self.target is not None and self.posture is not None
         f = -self.K * (p - self.target) - self.D * dp
         out = np.empty((order + 1, len(q)))
         out[0] = J.T @ f + g - self.Dq * dq
@@ -153,6 +234,7 @@ class CartesianImpedance(NominalController):
             w = -self.Kn * (q - self.posture) - self.Dn * dq
             out[0] += N @ w
         self._last = (q, J, M, N)
+        self._last_gain = None
         if order >= 1:
             assert ddq is not None and dg is not None
             ddp = J @ ddq + dJ @ dq
