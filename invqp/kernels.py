@@ -12,6 +12,7 @@ A missing build is not silent: importing invqp then warns once and runs the refe
 
 from __future__ import annotations
 
+import importlib
 import os
 import warnings
 from collections.abc import Iterator
@@ -24,7 +25,7 @@ IMPLEMENTATIONS = ("compiled", "numpy")
 
 compiled: ModuleType | None
 try:
-    from invqp import _kernel as compiled
+    compiled = importlib.import_module("invqp._kernel")
 except ImportError as exc:  # a source tree without `pip install -e .`
     compiled = None
     _why = str(exc)
