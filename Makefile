@@ -6,8 +6,9 @@ BIN := $(VENV)/bin
 .PHONY: demo test lint typecheck unit bench clean
 
 # The virtual environment with everything installed (all extras, test tools included).
-# Up to date while pyproject.toml is unchanged.
-$(VENV): pyproject.toml
+# Up to date while pyproject.toml, setup.py and the compiled kernel (invqp/_kernel.c) are
+# unchanged: `pip install -e` builds the kernel in place.
+$(VENV): pyproject.toml setup.py invqp/_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[all]'

@@ -312,8 +312,8 @@ static inline double phi_row(const double *d, int r, double g) {
 }
 
 /* invariance_rows(k, r, lookahead, d_phi, d_policy, z_no, gamma, taylor, phi, active, z_c)
- * Per row of relative degree r (1..3): Phi of d_phi (k, r); when `lookahead` and Phi < 0,
- * the switch value max(Phi, Phi one period ahead under z_no (Taylor coefficients
+ * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
+ * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
  * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
  * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,). */
 static PyObject *invariance_rows(PyObject *self, PyObject *args) {
@@ -343,7 +343,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         const double *d = dp + i * r;
         double ph = phi_row(d, (int)r, g[i]), sw = ph;
         phi[i] = ph;
-        if (look && ph < 0.0) {
+        if (look) {
             double full[4], ahead[3];
             for (int j = 0; j < r; j++) full[j] = d[j];
             full[r] = z[i];

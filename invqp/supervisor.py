@@ -602,7 +602,7 @@ class Supervisor:
             else:
                 phi[sl] = phi_rows(d, g)
                 switch = phi[sl]
-                if self.lookahead and (switch < 0.0).any():
+                if self.lookahead:
                     switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
                 res = policy_rows(tm.derivatives, switch, z_no, g)
             if plain_margin:  # plain: the deceleration γ is asked with margin

@@ -1,0 +1,205 @@
+"""The compiled cycle kernels (invqp/_kernel.c) against their NumPy references, on random
+states, and the whole supervisor step under both implementations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import invqp
+from invqp import kernels
+from invqp.constraints.constraint import CycleContext
+from invqp.exceptions import UnknownName
+from invqp.kinematics import frame_jets, frame_jets_reference, joint_jet
+from invqp.sim.pinocchio_plant import PinocchioPlant
+
+URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
+Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
+HOLD = {
+    "inertial_damping": 2.0,
+    "nullspace_stiffness": [50.0] * 6 + [1.0],
+    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
+}
+RNG = np.random.default_rng(7)
+
+
+def random_state(robot: invqp.RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A generic configuration, velocity and torque of the LWR4+."""
+    q = Q0 + 0.6 * RNG.standard_normal(robot.n)
+    return q, 0.8 * RNG.standard_normal(robot.n), 20.0 * RNG.standard_normal(robot.n)
+
+
+def test_the_compiled_kernels_are_built_and_in_use() -> None:
+    """`make .venv` builds the extension, and invqp runs it by default."""
+    assert kernels.compiled is not None
+    assert kernels.current() == "compiled"
+
+
+def test_an_unknown_implementation_is_refused_with_the_valid_names() -> None:
+    """use() names the implementations that exist."""
+    with pytest.raises(UnknownName) as err:
+        kernels.use("fortran")
+    assert err.value.valid == ["compiled", "numpy"]
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_frame_jets_match_the_numpy_reference(degree: int) -> None:
+    """Every frame of the robot (joint, link and fixed frames, the universe): positions,
+    rotations, all derivatives and input maps agree with the reference to 1e-12."""
+    robot = invqp.RobotModel(URDF)
+    frames = list(range(len(robot.model.frames)))
+    for _ in range(5):
+        q, dq, tau = random_state(robot)
+        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+        jet = joint_jet(q, dq, dyn, degree)
+        fast = frame_jets(robot, frames, jet, degree)
+        ref = frame_jets_reference(robot, frames, jet, degree)
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            scale = 1.0 + np.abs(b).max()
+            assert np.abs(a - b).max() <= 1e-12 * scale, name
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
+    """Robot spheres with offsets on several links against moving sphere obstacles: the
+    distances, their derivatives and the input rows agree with the reference path."""
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody("a", "lwr_link_7", invqp.Sphere(0.1)),
+        invqp.RobotBody("b", "lwr_link_5", invqp.Sphere(0.07), offset=np.array([0.0, 0.02, 0.1])),
+        invqp.RobotBody("c", "lwr_link_3", invqp.Sphere(0.07), offset=np.array([0.03, 0.0, 0.1])),
+    ]
+    obstacles = {
+        f"o{j}": invqp.Obstacle(
+            f"o{j}",
+            invqp.Sphere(0.1 + 0.05 * j),
+            invqp.Linear(np.array([0.4, 0.1 * j, 0.6]), np.array([0.0, 0.2, -0.1 * j])),
+        )
+        for j in range(2)
+    }
+    constraint = invqp.DistanceConstraint(bodies)
+    constraint.bind(robot, obstacles)
+    pairs = constraint.pairs
+    frame_ids = sorted(set(pairs.frames))
+    frame_rows = {f: i for i, f in enumerate(frame_ids)}
+    q, dq, tau = random_state(robot)
+    dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+    jet = joint_jet(q, dq, dyn, degree)
+    frames = frame_jets(robot, frame_ids, jet, degree)
+    states = {nm: o.motion.state(0.3) for nm, o in obstacles.items()}
+    ctx = CycleContext(
+        0.3, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
+    )
+    rows = np.array([frame_rows[f] for f in pairs.pair_frame])
+    obs = pairs._obstacle_jets(ctx)
+    assert kernels.compiled is not None
+    fast = pairs._sphere_point_kernel(kernels.compiled, ctx, rows, obs)
+    ref = pairs._sphere_jets_reference(ctx, rows, obs)
+    assert fast.derivs.shape == (6, degree + 3)
+    for name, a, b in zip(fast._fields, fast, ref, strict=True):
+        assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), name
+
+
+def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
+    """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
+    the borders of (I), (II) and zero derivatives, agree with `phi_rows`, `_shift` and
+    `policy_rows`."""
+    from invqp.invariance import phi_rows, policy_rows
+
+    sup, _ = build_supervisor(1)
+    assert kernels.compiled is not None
+    for r in (1, 2, 3):
+        for lookahead in (False, True):
+            sup.lookahead = lookahead
+            k = 400
+            d = RNG.standard_normal((k, r)) * np.array([0.01, 0.1, 1.0][:r])
+            d[::7, 1:] = 0.0  # all lower derivatives zero
+            d[::11, 0] = 0.0
+            z = RNG.standard_normal(k)
+            g = -RNG.uniform(0.5, 20.0, k)
+            policy_d = d + 1e-3 * RNG.standard_normal((k, r))
+            phi = np.empty(k)
+            res = sup._invariance_kernel(kernels.compiled, d, policy_d, z, g, phi)
+            ref_phi = phi_rows(d, g)
+            switch = ref_phi
+            if lookahead:
+                switch = np.maximum(switch, phi_rows(sup._shift(d, z), g))
+            ref = policy_rows(policy_d, switch, z, g)
+            assert np.abs(phi - ref_phi).max() <= 1e-13
+            assert (res.active == ref.active).all()
+            assert np.abs(res.z_c - ref.z_c).max() <= 1e-13
+            assert res.active.any() and not res.active.all()
+
+
+@pytest.mark.parametrize("hold", [False, True])
+def test_impedance_kernel_matches_the_numpy_reference(hold: bool) -> None:
+    """τ_no, τ̇_no and ∂τ̇_no/∂q̈ of the Cartesian impedance, with and without the inertial
+    and null-space terms, agree with the reference to 1e-10."""
+    robot = invqp.RobotModel(URDF)
+    extra = HOLD if hold else {"joint_damping": 0.3}
+    ctrl = invqp.CartesianImpedance(
+        "lwr_link_7", [300.0, 250.0, 200.0], 100.0, target=[0.3, 0.1, 0.7], **extra
+    )  # type: ignore[arg-type]
+    ctrl.bind(robot)
+    for _ in range(5):
+        q, dq, _ = random_state(robot)
+        ddq = 3.0 * RNG.standard_normal(robot.n)
+        fast = ctrl.torques(0.0, q, dq, ddq, 1)
+        gain_fast = ctrl.acceleration_gain(q, dq).copy()
+        with kernels.using("numpy"):
+            ref = ctrl.torques(0.0, q, dq, ddq, 1)
+            gain_ref = ctrl.acceleration_gain(q, dq)
+        assert np.abs(fast - ref).max() <= 1e-10 * (1.0 + np.abs(ref).max())
+        assert np.abs(gain_fast - gain_ref).max() <= 1e-10 * (1.0 + np.abs(gain_ref).max())
+
+
+def build_supervisor(degree: int) -> tuple[invqp.Supervisor, invqp.RobotModel]:
+    """The paper scene's controller, three robot spheres and a ball crossing the arm."""
+    robot = invqp.RobotModel(URDF)
+    p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+    bodies = [
+        invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1)),
+        invqp.RobotBody("wrist", "lwr_link_5", invqp.Sphere(0.07), offset=np.array([0, 0.02, 0.1])),
+        invqp.RobotBody("elbow", "lwr_link_4", invqp.Sphere(0.07)),
+    ]
+    ball = invqp.Obstacle(
+        "ball",
+        invqp.Sphere(0.15),
+        invqp.Linear(p0 + np.array([0.0, -0.32, -0.16]), np.array([0.0, 0.2, 0.0])),
+    )
+    sup = invqp.Supervisor(
+        robot,
+        invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
+        [invqp.DistanceConstraint(bodies), invqp.JointVelocityLimits(max_velocity=1.0)],
+        [ball],
+        degree=degree,
+        dt=0.002,
+        backend="daqp",
+        weight="inverse_inertia",
+    )
+    return sup, robot
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_a_closed_loop_gives_the_same_torques_with_either_implementation(degree: int) -> None:
+    """1.5 s of closed loop in which the ball activates the rows: the compiled and the
+    NumPy runs apply the same torques (1e-8 Nm) and activate the same rows."""
+    runs = []
+    for name in ("compiled", "numpy"):
+        with kernels.using(name):
+            sup, robot = build_supervisor(degree)
+            plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 500.0, substeps=2)
+            taus, active = [], []
+            for k in range(750):
+                _, q, dq = plant.measure()
+                tau, rep = sup.step(k * 0.002, q, dq)
+                taus.append(tau)
+                active.append(rep.active.copy())
+                plant.apply(tau, coefficients=rep.torque_coefficients)
+            runs.append((np.array(taus), np.array(active)))
+    (t_fast, a_fast), (t_ref, a_ref) = runs
+    assert a_fast.any(axis=1).mean() > 0.1  # the rows did act
+    assert (a_fast == a_ref).all()
+    assert np.abs(t_fast - t_ref).max() <= 1e-8
