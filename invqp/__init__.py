@@ -62,7 +62,7 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from invqp.scene import Scene
-    from invqp.sim.runner import Result
+    from invqp.sim.result import Result
 
 
 def load_scene(path: "str | Path") -> "Scene":

@@ -17,6 +17,7 @@ from invqp.exceptions import BackendUnavailable, InvalidInput, RenderingUnavaila
 
 if TYPE_CHECKING:
     from invqp.scene import Scene
+    from invqp.sim.result import Result
 
 BAD_INPUT = 2
 DIVERGED = 3  # the run finished but diverged (its results are written)
@@ -147,15 +148,23 @@ def _simulate_recorded(
         _finish_recorders(recorders, snap)
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+def _save_with_plots(result: Result, out: Path) -> None:
+    """metrics.json and log.npz of `result` and its PNG plots (`invqp.plots.plot_run`)
+    into the folder `out`."""
+    from invqp.plots import plot_run
 
+    result.save(out)
+    plot_run(result, out)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     _check_out(args.out)
     _check_backend(args.backend)
     _check_duration(args.duration)
     scene = _load(args)
     result = _simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
-    result.save(out)
+    _save_with_plots(result, out)
     print(json.dumps(result.metrics, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
     _warn(scene.name, result.supervisor, result.metrics)
@@ -292,7 +301,7 @@ def _rerun(args: argparse.Namespace) -> int:
     scene = sw.load_sample(task)
     result = _simulate_recorded(args, scene, task.supervisor, task.backend, task.duration)
     out = Path(args.out) if args.out else Path(args.rerun).parent / f"sample_{args.index}"
-    result.save(out)
+    _save_with_plots(result, out)
     recorded = next(r for r in report["samples"] if r["index"] == args.index)
     print(json.dumps({"index": task.index, "params": task.params, **result.metrics}, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)

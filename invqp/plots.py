@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from invqp.sim.runner import Result
+    from invqp.sim.result import Result
 
 COLORS = {"augmented": "tab:red", "plain": "tab:blue", "none": "tab:gray"}
 
@@ -98,7 +98,8 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
 
 
 def plot_run(result: Result, out: str | Path) -> None:
-    """force.png, h.png, activation.png, path.png of one run."""
+    """force.png, h.png, activation.png, path.png of one run (a `Result` from
+    `invqp.simulate` or `Result.load`) into the existing folder `out`."""
     _figures({result.supervisor: result}, Path(out))
 
 

@@ -43,3 +43,29 @@ def test_only_the_sim_package_imports_mujoco() -> None:
         and ("import mujoco" in p.read_text() or "from mujoco" in p.read_text())
     ]
     assert offenders == []
+
+
+RUN_SCRIPT = f"""
+import sys, tempfile
+import invqp
+from invqp.sim.result import Result
+from invqp.sim.runner import simulate
+scene = invqp.load_scene({str(ROOT / "scenes/paper_lwr4.toml")!r})
+result = simulate(scene, "augmented", progress=False, duration=0.02)
+with tempfile.TemporaryDirectory() as tmp:
+    again = Result.load(result.save(tmp))
+assert again.metrics == result.metrics and again.row_names == result.row_names
+assert again.distance_columns == result.distance_columns
+assert (again.log["q"] == result.log["q"]).all() and len(result.log["t"]) == 10
+print(sorted(m for m in sys.modules if m == "invqp.plots" or m.split(".")[0] == "matplotlib"))
+"""
+
+
+def test_runner_never_reaches_the_plots() -> None:
+    """Simulating, saving and loading a run imports neither invqp.plots nor matplotlib,
+    and the loaded run equals the saved one."""
+    out = subprocess.run(
+        [sys.executable, "-c", RUN_SCRIPT], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"

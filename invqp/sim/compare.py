@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from invqp.scene import PLANT_DEFAULTS, Scene
-from invqp.sim.runner import OnCycle, Result, simulate
+from invqp.sim.result import Result
+from invqp.sim.runner import OnCycle, simulate
 
 # Section 4.2 of the paper (real KUKA LWR4+): augmented vs non-augmented.
 PAPER: dict[str, Any] = {
@@ -87,12 +88,13 @@ def compare(
         "departures": departures(scene, plant_overrides),
     }
     if out is not None:
+        from invqp.plots import plot_comparison, plot_run
+
         out = Path(out)
         for kind, r in runs.items():
-            r.save(out / kind, plots=True)
+            r.save(out / kind)
+            plot_run(r, out / kind)
         (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
-        from invqp.plots import plot_comparison
-
         plot_comparison(runs, out)
     return report
 

@@ -1,13 +1,14 @@
-"""Simulate a scene: the supervisor in closed loop with the MuJoCo plant, logged."""
+"""Simulate a scene: the supervisor in closed loop with the MuJoCo plant, logged.
+
+Its `Result` (`invqp.sim.result`, re-exported here) is plotted by `invqp.plots`, which
+the runner never imports.
+"""
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ from invqp.exceptions import InvalidInput
 from invqp.metrics import compute_metrics
 from invqp.scene import Scene
 from invqp.sim.plant import MujocoPlant, PlantOptions
+from invqp.sim.result import Result
 from invqp.supervisor import StepReport, Supervisor
 
 SUPERVISORS = ("augmented", "plain", "none")
@@ -27,39 +29,6 @@ SUPERVISORS = ("augmented", "plain", "none")
 #: holds the state at t and `report` is that cycle's supervisor report (for an unsupervised
 #: run, the report of the plain monitor, whose correction is not applied)
 OnCycle = Callable[[int, float, MujocoPlant, StepReport], None]
-
-
-@dataclass
-class Result:
-    """One simulated run.
-
-    Attributes:
-        scene: scene name; supervisor: "augmented", "plain" or "none".
-        metrics: the figures of docs/reproduction.md (section 7).
-        log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
-        row_names: constraint row names (columns of h, phi, active).
-        distance_columns: the columns of the distance-constraint rows.
-    """
-
-    scene: str
-    supervisor: str
-    metrics: dict[str, Any]
-    log: dict[str, NDArray[Any]]
-    row_names: list[str] = field(default_factory=list)
-    distance_columns: list[int] = field(default_factory=list)
-
-    def save(self, out: str | Path, plots: bool = True) -> Path:
-        """Write metrics.json, log.npz and (optionally) the PNG plots into `out`."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(self.metrics, indent=2) + "\n")
-        arrays: dict[str, Any] = {"row_names": np.array(self.row_names), **self.log}
-        np.savez_compressed(out / "log.npz", **arrays)
-        if plots:
-            from invqp.plots import plot_run
-
-            plot_run(self, out)
-        return out
 
 
 def _progress(total: int, label: str) -> Any:

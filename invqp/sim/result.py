@@ -1,0 +1,81 @@
+"""The record of one simulated run: metrics and time series, saved and loaded as files.
+
+Plotting is not done here: `invqp.plots.plot_run(result, out)` draws a saved or loaded
+run (the `invqp` command calls it), so a run and its files need neither the plots module
+nor matplotlib.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.exceptions import InvalidInput
+
+METRICS_FILE = "metrics.json"
+LOG_FILE = "log.npz"
+#: the keys of log.npz that are not time series of the log
+ROW_NAMES_KEY = "row_names"
+DISTANCE_COLUMNS_KEY = "distance_columns"
+
+
+@dataclass
+class Result:
+    """One simulated run.
+
+    Attributes:
+        scene: scene name; supervisor: "augmented", "plain" or "none".
+        metrics: the figures of docs/reproduction.md (section 7).
+        log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
+        row_names: constraint row names (columns of h, phi, active).
+        distance_columns: the columns of the distance-constraint rows.
+    """
+
+    scene: str
+    supervisor: str
+    metrics: dict[str, Any]
+    log: dict[str, NDArray[Any]]
+    row_names: list[str] = field(default_factory=list)
+    distance_columns: list[int] = field(default_factory=list)
+
+    def save(self, out: str | Path) -> Path:
+        """Write metrics.json and log.npz (the log, row_names and distance_columns) into
+        the folder `out` (made if missing); returns it. Plots: `invqp.plots.plot_run`."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2) + "\n")
+        arrays: dict[str, Any] = {
+            ROW_NAMES_KEY: np.array(self.row_names),
+            DISTANCE_COLUMNS_KEY: np.array(self.distance_columns, dtype=int),
+            **self.log,
+        }
+        np.savez_compressed(out / LOG_FILE, **arrays)
+        return out
+
+    @classmethod
+    def load(cls, folder: str | Path) -> Result:
+        """The run saved by `save` into `folder` (its metrics.json and log.npz)."""
+        folder = Path(folder)
+        for name in (METRICS_FILE, LOG_FILE):
+            if not (folder / name).is_file():
+                raise InvalidInput(
+                    "folder", str(folder), f"a folder of a saved run (holding {name})"
+                )
+        metrics = json.loads((folder / METRICS_FILE).read_text())
+        with np.load(folder / LOG_FILE) as data:
+            arrays = {key: data[key] for key in data.files}
+        row_names = [str(s) for s in arrays.pop(ROW_NAMES_KEY, np.array([]))]
+        columns = [int(c) for c in arrays.pop(DISTANCE_COLUMNS_KEY, np.array([], dtype=int))]
+        return cls(
+            str(metrics.get("scene", "")),
+            str(metrics.get("supervisor", "")),
+            metrics,
+            arrays,
+            row_names,
+            columns,
+        )
