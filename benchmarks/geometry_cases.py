@@ -1,4 +1,4 @@
-"""Closed-loop geometry cases of issue 10 (ideal plant: the model itself, 500 Hz), as JSON.
+"""Closed-loop geometry cases of issue 10 (ideal plant: `PinocchioPlant` of the model, 500 Hz).
 
 * forearm_slide: a ball (r = 0.1 m) moving at 0.4 m/s along the LWR4+ forearm capsule
   (r = 0.07 m on lwr_link_5, elbow to wrist), 2 cm inside the safe distance of the held
@@ -8,8 +8,8 @@
 
 For each case and supervisor (plain, augmented): the largest violation max(h) [m] (h is
 the exact surface distance deficit), the largest jump of Φ between cycles, and the largest
-torque step [Nm]. Run: `python benchmarks/geometry_cases.py` (`--exact` turns the
-switch-safe second derivative off, where the installed invqp has it).
+torque step [Nm], printed as JSON by `python benchmarks/geometry_cases.py` (`--exact`
+turns the switch-safe second derivative off, where the installed invqp has it).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import invqp
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -79,21 +80,19 @@ def run(name: str, degree: int, exact: bool) -> dict[str, float]:
         backend="daqp",
         weight="inverse_inertia",
     )
-    q, dq = Q0.copy(), np.zeros(7)
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=SUBSTEPS)
     worst, phi_jump, tau_step = -np.inf, 0.0, 0.0
     prev_phi, prev_tau = None, None
-    h = DT / SUBSTEPS
     for k in range(int(duration / DT)):
-        tau, rep = sup.step(k * DT, q, dq)
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
         worst = max(worst, float(rep.h[0]))
         if prev_phi is not None:
             phi_jump = max(phi_jump, abs(float(rep.phi[0]) - prev_phi))
             tau_step = max(tau_step, float(np.abs(tau - prev_tau).max()))
         prev_phi, prev_tau = float(rep.phi[0]), tau.copy()
-        for j in range(SUBSTEPS):
-            ddq = robot.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
-            dq = dq + h * ddq
-            q = q + h * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)
+        _, q, dq = plant.true_state()
         if not np.all(np.isfinite(q)) or np.abs(dq).max() > 50.0:
             return {"violation_m": float("nan"), "diverged_at_s": k * DT}
     return {

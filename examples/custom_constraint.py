@@ -12,6 +12,7 @@ import numpy as np
 
 import invqp
 from invqp.kinematics import point_jets
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots/lwr4plus/lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -53,15 +54,14 @@ def main() -> None:
         robot, controller, [MinHeight("lwr_link_7", z_min)], gains=[1.0], dt=0.002,
         backend="analytic", weight="inverse_inertia",
     )  # fmt: skip
-    q, dq, dt, sub = Q0.copy(), np.zeros(7), 0.002, 8
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 500.0, substeps=8)  # the ideal arm
     lowest, active = np.inf, 0
-    for k in range(1500):  # 3 s
-        tau, rep = sup.step(k * dt, q, dq)
+    for _ in range(1500):  # 3 s
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
         active += rep.any_active
-        for i in range(sub):  # semi-implicit Euler, τ ramped by τ̇_c inside the cycle
-            ddq = robot.forward_dynamics(q, dq, tau + i * dt / sub * rep.tau_rate)
-            dq = dq + dt / sub * ddq
-            q = q + dt / sub * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)  # τ_c + s τ̇_c in the cycle
+        _, q, _ = plant.true_state()
         lowest = min(lowest, robot.frame_placement(q, "lwr_link_7")[0][2])
     print(f"z_min: {z_min:.3f} m, target height: {target[2]:.3f} m")
     print(f"lowest height reached: {lowest:.4f} m ({active} active cycles)")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 import invqp
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots/lwr4plus/lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -39,18 +40,17 @@ def run(robot: invqp.RobotModel, degree: int, seconds: float = 3.5) -> tuple[flo
         robot, controller, [invqp.DistanceConstraint(bodies)], obstacles, degree=degree,
         dt=0.002, backend="daqp", weight="inverse_inertia",
     )  # fmt: skip
-    q, dq, dt, sub = Q0.copy(), np.zeros(robot.n), 0.002, 8
+    dt = 0.002
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / dt, substeps=8)  # the ideal arm
     max_h, max_step, prev = -np.inf, 0.0, None
-    for k in range(int(seconds / dt)):
-        tau, rep = sup.step(k * dt, q, dq)
+    for _ in range(int(seconds / dt)):
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
         max_h = max(max_h, rep.h.max())
         if prev is not None:
             max_step = max(max_step, np.abs(tau - prev).max())
         prev = tau
-        for i in range(sub):  # semi-implicit Euler, τ ramped by τ̇_c (0 for plain)
-            ddq = robot.forward_dynamics(q, dq, tau + i * dt / sub * rep.tau_rate)
-            dq = dq + dt / sub * ddq
-            q = q + dt / sub * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)  # τ_c (+ s τ̇_c augmented)
     return max_h, max_step
 
 

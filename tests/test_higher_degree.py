@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import invqp
+from invqp.sim.pinocchio_plant import PinocchioPlant
 from invqp.supervisor import _stencil
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -75,30 +76,27 @@ def test_degree_two_fourth_derivative_matches_finite_differences(omega: float) -
 
 def test_degree_two_keeps_distance_with_continuous_torque_rate() -> None:
     """v = 2 at 2 kHz keeps h ≤ 1 mm with a C¹ torque (tiny second differences)."""
-    robot, plant = invqp.RobotModel(URDF), invqp.RobotModel(URDF)
+    robot = invqp.RobotModel(URDF)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     ball = invqp.Obstacle(
         "ball", invqp.Sphere(0.2), invqp.Linear(p0 + [0.0, -0.35, -0.156], [0.0, 0.1, 0.0])
     )
     ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
     dt, sub = 0.0005, 2
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / dt, substeps=sub)
     sup = invqp.Supervisor(
         robot, invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
         [invqp.DistanceConstraint([ee])], [ball], degree=2, gains=[4.0, 4.0], dt=dt,
         weight="inverse_inertia",
     )  # fmt: skip
-    q, dq = Q0.copy(), np.zeros(7)
     hs, taus, active = [], [], False
-    for k in range(int(3.0 / dt)):
-        tau, rep = sup.step(k * dt, q, dq)
+    for _ in range(int(3.0 / dt)):
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
         hs.append(rep.h[0])
         taus.append(tau)
         active |= rep.any_active
-        h = dt / sub
-        for j in range(sub):
-            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
-            dq = dq + h * ddq
-            q = q + h * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)
     T = np.array(taus)
     assert active
     assert max(hs) <= 1e-3

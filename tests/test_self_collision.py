@@ -16,6 +16,7 @@ from test_constraints_fd import (  # the FD machinery (trajectory, stencils, tol
 
 import invqp
 from invqp.geometry import rpy_matrix
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 __all__ = ["robot", "traj"]  # fixtures
 
@@ -120,15 +121,14 @@ def test_wrist_folding_onto_the_forearm_stops_at_the_margin(degree):
         backend="daqp",
         weight="inverse_inertia",
     )
-    q, dq = Q_READY.copy(), np.zeros(7)
-    dt, sub = 0.002, 8
+    dt = 0.002
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q_READY, 1.0 / dt, substeps=8)
     worst = -np.inf
-    for k in range(int(1.5 / dt)):
-        tau, rep = sup.step(k * dt, q, dq)
-        for j in range(sub):
-            ddq = robot.forward_dynamics(q, dq, tau + (j + 0.5) * dt / sub * rep.tau_rate)
-            dq = dq + dt / sub * ddq
-            q = q + dt / sub * dq
+    for _ in range(int(1.5 / dt)):
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
+        plant.apply(tau, coefficients=rep.torque_coefficients)
+        _, q, _ = plant.true_state()
         worst = max(worst, margin - _clearance(robot, q))
     assert worst <= 1e-3, worst
     assert q[5] < -1.7  # it did fold as far as the margin lets it

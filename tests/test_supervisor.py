@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import invqp
+from invqp.sim.pinocchio_plant import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -30,7 +31,7 @@ def closed_loop(
 ) -> dict[str, np.ndarray]:
     """Simulate the ee sphere (r = 0.1 m) and a ball (r = 0.2 m) at 0.1 m/s; log h, τ_c."""
     robot = invqp.RobotModel(URDF)
-    plant = invqp.RobotModel(URDF)
+    plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=SUBSTEPS)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     start = p0 + offset - 0.6 * direction
     ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Linear(start, 0.1 * direction))
@@ -45,17 +46,13 @@ def closed_loop(
         backend="daqp",
         weight=weight,
     )
-    q, dq = Q0.copy(), np.zeros(7)
     N = int(duration / DT)
     hs, taus, active = np.empty(N), np.empty((N, 7)), np.zeros(N, bool)
-    h = DT / SUBSTEPS
     for k in range(N):
-        tau, rep = sup.step(k * DT, q, dq)
+        t, q, dq = plant.measure()
+        tau, rep = sup.step(t, q, dq)
         hs[k], taus[k], active[k] = rep.h[0], tau, rep.any_active
-        for j in range(SUBSTEPS):
-            ddq = plant.forward_dynamics(q, dq, tau + (j + 0.5) * h * rep.tau_rate)
-            dq = dq + h * ddq
-            q = q + h * dq
+        plant.apply(tau, coefficients=rep.torque_coefficients)
     return {"h": hs, "tau": taus, "active": active}
 
 
