@@ -52,57 +52,126 @@ static inline void mcross(const double *x, const double *y, double *out) {
     for (int i = 0; i < 3; i++) { out[i] = a[i] + b[i]; out[3 + i] = c[i]; }
 }
 
-/* frame_jets(n, F, J, W, dq, ddq, dddq, degree, rows, slot, Rj, tj, PR, Pt, support, Minv,
- *            position, rotation, lin, ang, input_lin, input_ang)
- * J: (n, 6) joint columns S_k (world, linear; angular); W: (n, n) joint supports;
- * rows: (F,) 0 = universe, k + 1 = joint column k; slot: (F,) row of Rj (·, 3, 3), tj (·, 3);
- * PR (F, 3, 3), Pt (F, 3): frame placement in its joint; support (F, n); Minv (n, n);
- * outputs: position (F, 3), rotation (F, 3, 3), lin and ang (F, degree + 2, 3),
- * input_lin and input_ang (F, 3, n). See invqp/kinematics.py for the equations. */
+/* Forward kinematics of a chain or tree of 1-dof joints, in velocity-index order (parents
+ * first): joint k has parent column parent[k] (-1: the universe), a placement (jR, jt) in
+ * its parent's frame, and moves about (kind 0, revolute) or along (kind 1, prismatic) the
+ * unit axis[k] of its own frame. Writes the world placements (R (n, 3, 3), t (n, 3)) and
+ * the world joint columns S (n, 6) = (t x a, a) or (a, 0), a = R axis (Pinocchio's WORLD
+ * Jacobian). */
+static void fk(Py_ssize_t n, const double *q, const long long *parent, const long long *kind,
+               const double *jR, const double *jt, const double *axis, double *R, double *t,
+               double *S) {
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const double *a = axis + 3 * k, *Rp = jR + 9 * k, *tp = jt + 3 * k;
+        double B[9], P[3]; /* parent placement times the joint placement */
+        if (parent[k] < 0) {
+            memcpy(B, Rp, sizeof B);
+            memcpy(P, tp, sizeof P);
+        } else {
+            const double *R0 = R + 9 * parent[k], *t0 = t + 3 * parent[k];
+            for (int i = 0; i < 3; i++) {
+                P[i] = t0[i];
+                for (int j = 0; j < 3; j++) {
+                    P[i] += R0[3 * i + j] * tp[j];
+                    B[3 * i + j] = R0[3 * i] * Rp[j] + R0[3 * i + 1] * Rp[3 + j] +
+                                   R0[3 * i + 2] * Rp[6 + j];
+                }
+            }
+        }
+        double aw[3];
+        for (int i = 0; i < 3; i++) aw[i] = B[3 * i] * a[0] + B[3 * i + 1] * a[1] + B[3 * i + 2] * a[2];
+        double *Rk = R + 9 * k, *tk = t + 3 * k, *Sk = S + 6 * k;
+        if (kind[k] == 0) { /* Rodrigues: Rot(a, q) = c I + s [a]x + (1 - c) a a^T */
+            double c = cos(q[k]), sn = sin(q[k]), v = 1.0 - c;
+            double X[9] = {c + v * a[0] * a[0], v * a[0] * a[1] - sn * a[2], v * a[0] * a[2] + sn * a[1],
+                           v * a[1] * a[0] + sn * a[2], c + v * a[1] * a[1], v * a[1] * a[2] - sn * a[0],
+                           v * a[2] * a[0] - sn * a[1], v * a[2] * a[1] + sn * a[0], c + v * a[2] * a[2]};
+            for (int i = 0; i < 3; i++)
+                for (int j = 0; j < 3; j++)
+                    Rk[3 * i + j] = B[3 * i] * X[j] + B[3 * i + 1] * X[3 + j] + B[3 * i + 2] * X[6 + j];
+            memcpy(tk, P, 3 * sizeof(double));
+            cross(tk, aw, Sk);
+            memcpy(Sk + 3, aw, 3 * sizeof(double));
+        } else {
+            memcpy(Rk, B, 9 * sizeof(double));
+            for (int i = 0; i < 3; i++) { tk[i] = P[i] + aw[i] * q[k]; Sk[i] = aw[i]; Sk[3 + i] = 0.0; }
+        }
+    }
+}
+
+/* The chain tables of fk from the arguments i .. i + 4 (parent, kind, jR, jt, axis). */
+typedef struct {
+    const long long *parent, *kind;
+    const double *jR, *jt, *axis;
+} Chain;
+
+static int chain_args(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t n, Chain *c) {
+    c->parent = arg(bs, args, i, n, 8, 0);
+    c->kind = c->parent ? arg(bs, args, i + 1, n, 8, 0) : NULL;
+    c->jR = c->kind ? arg(bs, args, i + 2, n * 9, 8, 0) : NULL;
+    c->jt = c->jR ? arg(bs, args, i + 3, n * 3, 8, 0) : NULL;
+    c->axis = c->jt ? arg(bs, args, i + 4, n * 3, 8, 0) : NULL;
+    if (!c->axis) return -1;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        if (c->parent[k] >= k || c->parent[k] < -1 || c->kind[k] < 0 || c->kind[k] > 1) {
+            PyErr_SetString(PyExc_ValueError, "invqp._kernel: joints not in parent-first order");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* frame_jets(n, F, degree, q, dq, ddq, dddq, parent, kind, jR, jt, axis, W, rows, PR, Pt,
+ *            support, Minv, position, rotation, lin, ang, input_lin, input_ang)
+ * Chain tables as fk; W: (n, n) joint supports; rows: (F,) 0 = universe, k + 1 = joint
+ * column k; PR (F, 3, 3), Pt (F, 3): frame placement in its joint; support (F, n);
+ * Minv (n, n); outputs: position (F, 3), rotation (F, 3, 3), lin and ang
+ * (F, degree + 2, 3), input_lin and input_ang (F, 3, n). The equations are those of
+ * invqp/kinematics.py (frame_jets). */
 static PyObject *frame_jets(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 22) {
-        PyErr_SetString(PyExc_TypeError, "frame_jets takes 22 arguments");
+    if (PyTuple_GET_SIZE(args) != 24) {
+        PyErr_SetString(PyExc_TypeError, "frame_jets takes 24 arguments");
         return NULL;
     }
     Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
     Py_ssize_t F = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 7));
+    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
     if (PyErr_Occurred()) return NULL;
     if (n <= 0 || n > 64 || F < 0 || degree < 0 || degree > 1) {
         PyErr_SetString(PyExc_ValueError, "frame_jets: 0 < n <= 64, F >= 0, degree 0 or 1");
         return NULL;
     }
-    Py_ssize_t nj = PyObject_Length(PyTuple_GET_ITEM(args, 10)); /* first dimension */
-    if (nj < 0) return NULL;
     int o = (int)degree + 2;
-    const double *J = arg(&bs, args, 2, n * 6, 8, 0);
-    const double *W = J ? arg(&bs, args, 3, n * n, 8, 0) : NULL;
-    const double *dq = W ? arg(&bs, args, 4, n, 8, 0) : NULL;
+    Chain ch;
+    const double *q = arg(&bs, args, 3, n, 8, 0);
+    const double *dq = q ? arg(&bs, args, 4, n, 8, 0) : NULL;
     const double *ddq = dq ? arg(&bs, args, 5, n, 8, 0) : NULL;
     const double *dddq = ddq ? arg(&bs, args, 6, n, 8, 0) : NULL;
-    const long long *rows = dddq ? arg(&bs, args, 8, F, 8, 0) : NULL;
-    const long long *slot = rows ? arg(&bs, args, 9, F, 8, 0) : NULL;
-    const double *Rj = slot ? arg(&bs, args, 10, nj * 9, 8, 0) : NULL;
-    const double *tj = Rj ? arg(&bs, args, 11, nj * 3, 8, 0) : NULL;
-    const double *PR = tj ? arg(&bs, args, 12, F * 9, 8, 0) : NULL;
-    const double *Pt = PR ? arg(&bs, args, 13, F * 3, 8, 0) : NULL;
-    const double *sup = Pt ? arg(&bs, args, 14, F * n, 8, 0) : NULL;
-    const double *Minv = sup ? arg(&bs, args, 15, n * n, 8, 0) : NULL;
-    double *pos = Minv ? arg(&bs, args, 16, F * 3, 8, 1) : NULL;
-    double *rot = pos ? arg(&bs, args, 17, F * 9, 8, 1) : NULL;
-    double *lin = rot ? arg(&bs, args, 18, F * o * 3, 8, 1) : NULL;
-    double *ang = lin ? arg(&bs, args, 19, F * o * 3, 8, 1) : NULL;
-    double *ilin = ang ? arg(&bs, args, 20, F * 3 * n, 8, 1) : NULL;
-    double *iang = ilin ? arg(&bs, args, 21, F * 3 * n, 8, 1) : NULL;
+    if (!dddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
+    const double *W = arg(&bs, args, 12, n * n, 8, 0);
+    const long long *rows = W ? arg(&bs, args, 13, F, 8, 0) : NULL;
+    const double *PR = rows ? arg(&bs, args, 14, F * 9, 8, 0) : NULL;
+    const double *Pt = PR ? arg(&bs, args, 15, F * 3, 8, 0) : NULL;
+    const double *sup = Pt ? arg(&bs, args, 16, F * n, 8, 0) : NULL;
+    const double *Minv = sup ? arg(&bs, args, 17, n * n, 8, 0) : NULL;
+    double *pos = Minv ? arg(&bs, args, 18, F * 3, 8, 1) : NULL;
+    double *rot = pos ? arg(&bs, args, 19, F * 9, 8, 1) : NULL;
+    double *lin = rot ? arg(&bs, args, 20, F * o * 3, 8, 1) : NULL;
+    double *ang = lin ? arg(&bs, args, 21, F * o * 3, 8, 1) : NULL;
+    double *ilin = ang ? arg(&bs, args, 22, F * 3 * n, 8, 1) : NULL;
+    double *iang = ilin ? arg(&bs, args, 23, F * 3 * n, 8, 1) : NULL;
     if (!iang) { release(&bs); return NULL; }
     for (Py_ssize_t f = 0; f < F; f++) {
-        if (rows[f] < 0 || rows[f] > n || slot[f] < 0 || slot[f] >= nj) {
+        if (rows[f] < 0 || rows[f] > n) {
             release(&bs);
-            PyErr_SetString(PyExc_IndexError, "frame_jets: frame row or slot out of range");
+            PyErr_SetString(PyExc_IndexError, "frame_jets: frame row out of range");
             return NULL;
         }
     }
+    double Rj[64 * 9], tj[64 * 3], Jc[64 * 6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, Jc);
+    const double *J = Jc;
     double V[64][6], dS[64][6], A[64][6], ddS[64][6], dA[64][6];
     for (Py_ssize_t k = 0; k < n; k++) {
         for (int i = 0; i < 6; i++) V[k][i] = 0.0;
@@ -137,8 +206,11 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
         }
     }
     static const double zero[6] = {0, 0, 0, 0, 0, 0};
+    static const double eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const double origin[3] = {0, 0, 0};
     for (Py_ssize_t f = 0; f < F; f++) {
-        const double *R = Rj + slot[f] * 9, *t = tj + slot[f] * 3;
+        long long r = rows[f];
+        const double *R = r ? Rj + (r - 1) * 9 : eye, *t = r ? tj + (r - 1) * 3 : origin;
         const double *pr = PR + f * 9, *pt = Pt + f * 3;
         double *p = pos + f * 3, *Rf = rot + f * 9;
         for (int i = 0; i < 3; i++) {
@@ -150,7 +222,6 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
                 Rf[i * 3 + j] = s;
             }
         }
-        long long r = rows[f];
         const double *v = r ? V[r - 1] : zero, *a = r ? A[r - 1] : zero;
         const double *da = (r && degree >= 1) ? dA[r - 1] : zero;
         double *L = lin + f * o * 3, *G = ang + f * o * 3, c1[3], c2[3], c3[3];
@@ -195,6 +266,79 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
                     IA[i * n + c] += y * mrow[c];
                 }
             }
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* frame_motion(n, F, q, dq, parent, kind, jR, jt, axis, rows, PR, Pt, support, position,
+ *              jacobian, jacobian_rate)
+ * For F frames: the origin o (F, 3) [m], its Jacobian J_o = J_lin + J_ang x o on the
+ * link's support (F, 3, n) and the rate dJ_o/dt (F, 3, n), d/dt of each column:
+ * dS_lin + dS_ang x o + S_ang x do/dt with dS_k = V_k x_m S_k. Tables as frame_jets. */
+static PyObject *frame_motion(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 16) {
+        PyErr_SetString(PyExc_TypeError, "frame_motion takes 16 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    Py_ssize_t F = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || F < 0) {
+        PyErr_SetString(PyExc_ValueError, "frame_motion: 0 < n <= 64, F >= 0");
+        return NULL;
+    }
+    Chain ch;
+    const double *q = arg(&bs, args, 2, n, 8, 0);
+    const double *dq = q ? arg(&bs, args, 3, n, 8, 0) : NULL;
+    if (!dq || chain_args(&bs, args, 4, n, &ch) < 0) { release(&bs); return NULL; }
+    const long long *rows = arg(&bs, args, 9, F, 8, 0);
+    const double *PR = rows ? arg(&bs, args, 10, F * 9, 8, 0) : NULL;
+    const double *Pt = PR ? arg(&bs, args, 11, F * 3, 8, 0) : NULL;
+    const double *sup = Pt ? arg(&bs, args, 12, F * n, 8, 0) : NULL;
+    double *pos = sup ? arg(&bs, args, 13, F * 3, 8, 1) : NULL;
+    double *jac = pos ? arg(&bs, args, 14, F * 3 * n, 8, 1) : NULL;
+    double *djac = jac ? arg(&bs, args, 15, F * 3 * n, 8, 1) : NULL;
+    if (!djac) { release(&bs); return NULL; }
+    for (Py_ssize_t f = 0; f < F; f++) {
+        if (rows[f] < 0 || rows[f] > n) {
+            release(&bs);
+            PyErr_SetString(PyExc_IndexError, "frame_motion: frame row out of range");
+            return NULL;
+        }
+    }
+    double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
+    for (Py_ssize_t k = 0; k < n; k++) { /* link velocities: parent's plus own column */
+        const double *Vp = ch.parent[k] < 0 ? NULL : V[ch.parent[k]];
+        for (int i = 0; i < 6; i++) V[k][i] = (Vp ? Vp[i] : 0.0) + J[6 * k + i] * dq[k];
+        mcross(V[k], J + 6 * k, dS[k]);
+    }
+    for (Py_ssize_t f = 0; f < F; f++) {
+        long long r = rows[f];
+        const double *pt = Pt + 3 * f;
+        double *p = pos + 3 * f, v[6] = {0, 0, 0, 0, 0, 0}, dp[3], c[3], c2[3];
+        if (r) {
+            const double *R = Rj + 9 * (r - 1), *t = tj + 3 * (r - 1);
+            for (int i = 0; i < 3; i++)
+                p[i] = t[i] + R[3 * i] * pt[0] + R[3 * i + 1] * pt[1] + R[3 * i + 2] * pt[2];
+            memcpy(v, V[r - 1], sizeof v);
+        } else {
+            memcpy(p, pt, 3 * sizeof(double));
+        }
+        cross(v + 3, p, c);
+        for (int i = 0; i < 3; i++) dp[i] = v[i] + c[i];
+        const double *sf = sup + f * n;
+        double *Jo = jac + f * 3 * n, *dJo = djac + f * 3 * n;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const double *S = J + 6 * j, *D = dS[j];
+            cross(S + 3, p, c);
+            for (int i = 0; i < 3; i++) Jo[i * n + j] = sf[j] * (S[i] + c[i]);
+            cross(D + 3, p, c);
+            cross(S + 3, dp, c2);
+            for (int i = 0; i < 3; i++) dJo[i * n + j] = sf[j] * (D[i] + c[i] + c2[i]);
         }
     }
     release(&bs);
@@ -534,7 +678,8 @@ static PyObject *impedance(PyObject *self, PyObject *args) {
 }
 
 static PyMethodDef methods[] = {
-    {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the world joint Jacobian."},
+    {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
+    {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},

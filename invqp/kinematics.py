@@ -135,6 +135,44 @@ class FrameTable:
         self.placement_translation = np.array([pl.translation for pl in placements])
         padded = np.vstack((np.zeros((1, n)), self.joint_support))
         self.support = padded[self.joint_rows]
+        self.chain = chain_table(robot)
+
+
+def chain_table(robot: RobotModel) -> tuple[Array, ...] | None:
+    """The joints as the compiled forward kinematics reads them, in velocity-index order:
+    parent column (−1: the universe), kind (0 revolute, 1 prismatic), joint placement
+    (rotation, translation [m]) in the parent frame, unit axis in the joint frame. None when
+    a joint is of another type, or out of parent-first order: then the NumPy reference runs.
+    """
+    m = robot.model
+    axes = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+    order = sorted(range(1, m.njoints), key=lambda j: m.joints[j].idx_v)
+    column = {j: i for i, j in enumerate(order)}
+    parent, kind, rot, trans, axis = [], [], [], [], []
+    for j in order:
+        joint = m.joints[j]
+        name = joint.shortname().removeprefix("JointModel")
+        if name in ("RX", "RY", "RZ", "PX", "PY", "PZ"):
+            a = np.array(axes[name[1]])
+        elif name in ("RevoluteUnaligned", "PrismaticUnaligned"):
+            a = np.asarray(joint.extract().axis, dtype=float)
+        else:
+            return None
+        up = int(m.parents[j])
+        if up and column[up] >= column[j]:
+            return None
+        parent.append(column[up] if up else -1)
+        kind.append(0 if name.startswith("R") else 1)
+        rot.append(m.jointPlacements[j].rotation)
+        trans.append(m.jointPlacements[j].translation)
+        axis.append(a / np.linalg.norm(a))
+    return (
+        np.array(parent, dtype=np.int64),
+        np.array(kind, dtype=np.int64),
+        np.ascontiguousarray(rot, dtype=float),
+        np.ascontiguousarray(trans, dtype=float),
+        np.ascontiguousarray(axis, dtype=float),
+    )
 
 
 def _motion_cross(x: Array, y: Array) -> Array:
@@ -150,9 +188,9 @@ def _motion_cross(x: Array, y: Array) -> Array:
 def frame_jets(
     robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
 ) -> FrameJets:
-    """Frame jets for the given frames at the joint jet: one Pinocchio pass (the world
-    joint Jacobian and the joint placements), then one batched kernel over joints and
-    frames (compiled, `invqp.kernels`; its NumPy reference is `frame_jets_reference`).
+    """Frame jets for the given frames at the joint jet, in one compiled kernel (forward
+    kinematics from q, then batched over joints and frames; `invqp.kernels`). Its NumPy
+    reference `frame_jets_reference` reads Pinocchio's world Jacobian and placements.
 
     World (spatial) twists at the world origin, Pinocchio's convention: joint column
     S_k = J[:, k]; link velocity V = Σ_supp S_k q̇_k; Ṡ_k = V_k ×ₘ S_k (V_k: the velocity of
@@ -164,15 +202,10 @@ def frame_jets(
     frame's point Jacobian J_o = J_lin + J_ang × o on the link's support.
     """
     table = robot.frame_table(frame_ids)
-    m, d = robot.model, robot.data
     kernel = kernels.fast()
-    if kernel is None:
+    if kernel is None or table.chain is None:
         return frame_jets_reference(robot, frame_ids, jet, degree)
     q, dq = jet.lower[0], jet.lower[1]
-    pin.computeJointJacobians(m, d, q)
-    placements = [d.oMi[j] for j in table.joints]
-    R_joint = np.array([pl.rotation for pl in placements])
-    t_joint = np.array([pl.translation for pl in placements])
     F, n = len(table.frame_ids), robot.n
     out = FrameJets(
         np.empty((F, 3)),
@@ -186,16 +219,14 @@ def frame_jets(
     kernel.frame_jets(
         n,
         F,
-        np.ascontiguousarray(d.J.T),
-        table.joint_support,
+        degree,
+        q,
         dq,
         ddq,
         jet.top_drift,
-        degree,
+        *table.chain,
+        table.joint_support,
         table.joint_rows,
-        table.joint_slot,
-        R_joint,
-        t_joint,
         table.placement_rotation,
         table.placement_translation,
         table.support,
@@ -261,6 +292,64 @@ def frame_jets_reference(
         ang.transpose(1, 0, 2),
         input_lin,
         input_ang,
+    )
+
+
+class FrameMotion(NamedTuple):
+    """Origins of F frames with their position Jacobians and the Jacobians' rates.
+
+    Attributes:
+        position: (F, 3) [m].
+        jacobian: (F, 3, n) ∂ȯ/∂q̇ (world-aligned) [m/rad].
+        jacobian_rate: (F, 3, n) dJ/dt [m/(rad s)].
+    """
+
+    position: Array
+    jacobian: Array
+    jacobian_rate: Array
+
+
+def frame_motion(
+    robot: RobotModel, frame_ids: Sequence[int], q: Array, dq: Array, data: pin.Data | None = None
+) -> FrameMotion:
+    """Frame origins, their Jacobians J_o and rates J̇_o at (q, q̇), compiled (forward
+    kinematics from q; `invqp.kernels`); the reference, `frame_motion_reference`, reads
+    Pinocchio (on `data`, default the robot's)."""
+    table = robot.frame_table(frame_ids)
+    kernel = kernels.fast()
+    if kernel is None or table.chain is None:
+        return frame_motion_reference(robot, frame_ids, q, dq, data)
+    F, n = len(table.frame_ids), robot.n
+    out = FrameMotion(np.empty((F, 3)), np.empty((F, 3, n)), np.empty((F, 3, n)))
+    kernel.frame_motion(
+        n,
+        F,
+        q,
+        dq,
+        *table.chain,
+        table.joint_rows,
+        table.placement_rotation,
+        table.placement_translation,
+        table.support,
+        *out,
+    )
+    return out
+
+
+def frame_motion_reference(
+    robot: RobotModel, frame_ids: Sequence[int], q: Array, dq: Array, data: pin.Data | None = None
+) -> FrameMotion:
+    """`frame_motion` from Pinocchio's frame Jacobians and their time variation."""
+    m = robot.model
+    d = robot.data if data is None else data
+    pin.computeJointJacobiansTimeVariation(m, d, q, dq)
+    pin.updateFramePlacements(m, d)
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    ids = list(frame_ids)
+    return FrameMotion(
+        np.array([d.oMf[f].translation for f in ids]),
+        np.array([pin.getFrameJacobian(m, d, f, lwa)[:3] for f in ids]),
+        np.array([pin.getFrameJacobianTimeVariation(m, d, f, lwa)[:3] for f in ids]),
     )
 
 

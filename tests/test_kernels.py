@@ -12,7 +12,13 @@ import invqp
 from invqp import kernels
 from invqp.constraints.constraint import CycleContext
 from invqp.exceptions import UnknownName
-from invqp.kinematics import frame_jets, frame_jets_reference, joint_jet
+from invqp.kinematics import (
+    frame_jets,
+    frame_jets_reference,
+    frame_motion,
+    frame_motion_reference,
+    joint_jet,
+)
 from invqp.sim.pinocchio_plant import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -59,6 +65,33 @@ def test_frame_jets_match_the_numpy_reference(degree: int) -> None:
         for name, a, b in zip(fast._fields, fast, ref, strict=True):
             scale = 1.0 + np.abs(b).max()
             assert np.abs(a - b).max() <= 1e-12 * scale, name
+
+
+def test_frame_motion_matches_pinocchio_frame_jacobians_and_their_rates() -> None:
+    """Origins, position Jacobians and their time variation of every frame, from the
+    compiled forward kinematics, agree with Pinocchio's getters to 1e-12."""
+    robot = invqp.RobotModel(URDF)
+    frames = list(range(len(robot.model.frames)))
+    for _ in range(5):
+        q, dq, _ = random_state(robot)
+        fast = frame_motion(robot, frames, q, dq)
+        ref = frame_motion_reference(robot, frames, q, dq)
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            assert np.abs(a - b).max() <= 1e-12 * (1.0 + np.abs(b).max()), name
+
+
+def test_a_joint_the_compiled_kinematics_does_not_know_runs_the_reference() -> None:
+    """A robot whose chain table cannot be built (here: forced to None) still gets exact
+    frame jets, from the reference path."""
+    robot = invqp.RobotModel(URDF)
+    frames = [robot.frame_id("lwr_link_7")]
+    robot.frame_table(frames).chain = None
+    q, dq, tau = random_state(robot)
+    dyn = robot.dynamics(q, dq, tau, derivatives=True)
+    jet = joint_jet(q, dq, dyn, 1)
+    got = frame_jets(robot, frames, jet, 1)
+    ref = frame_jets_reference(robot, frames, jet, 1)
+    assert np.array_equal(got.lin, ref.lin)
 
 
 @pytest.mark.parametrize("degree", [0, 1])

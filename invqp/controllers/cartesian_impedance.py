@@ -14,6 +14,7 @@ from invqp import kernels
 from invqp.checks import gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
+from invqp.kinematics import frame_motion
 from invqp.model import RobotModel, symmetrised
 
 PROJECTOR_DAMPING = 1e-3  # [m] damping λ of the null-space projector's inverse
@@ -82,6 +83,7 @@ class CartesianImpedance(NominalController):
         super().bind(robot)
         n = robot.n
         self.frame_id = robot.frame_id(self.frame)
+        self._frames = (self.frame_id,)
         self.K = gains(np.asarray(self._stiffness), 3, "stiffness")
         self.D = gains(np.asarray(self._damping), 3, "damping")
         self.Dq = gains(np.asarray(self._joint_damping), n, "joint_damping", True)
@@ -96,14 +98,9 @@ class CartesianImpedance(NominalController):
 
     def frame_state(self, q: Array, dq: Array) -> tuple[Array, Array, Array, Array]:
         """p [m], ṗ [m/s], J (3, n) and J̇ (3, n) of the controlled frame (world-aligned)."""
-        m, d, fid = self.robot.model, self.data, self.frame_id
-        pin.computeJointJacobiansTimeVariation(m, d, q, dq)
-        pin.updateFramePlacements(m, d)
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        J = pin.getFrameJacobian(m, d, fid, lwa)[:3]
-        dJ = pin.getFrameJacobianTimeVariation(m, d, fid, lwa)[:3]
-        p = np.array(d.oMf[fid].translation)
-        return p, J @ dq, J, dJ
+        motion = frame_motion(self.robot, self._frames, q, dq, self.data)
+        J = motion.jacobian[0]
+        return motion.position[0], J @ dq, J, motion.jacobian_rate[0]
 
     @staticmethod
     def _projector(J: Array) -> tuple[Array, Array]:
