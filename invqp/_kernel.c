@@ -346,15 +346,17 @@ static PyObject *frame_motion(PyObject *self, PyObject *args) {
 }
 
 /* sphere_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
- *              dd, input_rows)
+ *              dd, input_rows, offset)
  * Robot spheres (centre: `local` (k, 3) in the frame `rows[i]`) against obstacle points
  * (obs (O, degree + 3, 3): position and derivatives; pair_obs (k,)): centre distance d and
  * its derivatives up to order degree + 2, the last one its drift, into dd (k, degree + 3),
- * and the input row into input_rows (k, n). Frame arrays as frame_jets writes them. */
+ * and the input row into input_rows (k, n). Frame arrays as frame_jets writes them.
+ * With `offset` (k,) (None: the distances themselves) it writes the constraint
+ * h = offset - d instead: every derivative and the row change sign. */
 static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 15) {
-        PyErr_SetString(PyExc_TypeError, "sphere_pairs takes 15 arguments");
+    if (PyTuple_GET_SIZE(args) != 16) {
+        PyErr_SetString(PyExc_TypeError, "sphere_pairs takes 16 arguments");
         return NULL;
     }
     Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
@@ -382,6 +384,12 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     double *dd = pobs ? arg(&bs, args, 13, k * od, 8, 1) : NULL;
     double *irow = dd ? arg(&bs, args, 14, k * n, 8, 1) : NULL;
     if (!irow) { release(&bs); return NULL; }
+    const double *offset = NULL;
+    if (PyTuple_GET_ITEM(args, 15) != Py_None) {
+        offset = arg(&bs, args, 15, k, 8, 0);
+        if (!offset) { release(&bs); return NULL; }
+    }
+    double sign = offset ? -1.0 : 1.0;
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
             release(&bs);
@@ -434,8 +442,12 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
         const double *BL = ilin + f * 3 * n, *BA = iang + f * 3 * n;
         double *row = irow + i * n;
         for (Py_ssize_t c = 0; c < n; c++)
-            row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
-                     sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+            row[c] = sign * (nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
+                             sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c]);
+        if (offset) {
+            for (int m = 0; m < od; m++) out[m] = -out[m];
+            out[0] += offset[i];
+        }
     }
     release(&bs);
     Py_RETURN_NONE;

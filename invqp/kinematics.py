@@ -175,6 +175,11 @@ def chain_table(robot: RobotModel) -> tuple[Array, ...] | None:
     )
 
 
+def _table(robot: RobotModel, frame_ids: Sequence[int] | FrameTable) -> FrameTable:
+    """The compiled table of the frames (given as one, or as frame indices)."""
+    return frame_ids if isinstance(frame_ids, FrameTable) else robot.frame_table(frame_ids)
+
+
 def _motion_cross(x: Array, y: Array) -> Array:
     """Spatial motion cross product x ×ₘ y of stacked (..., 6) twists (linear; angular):
     (v, ω) ×ₘ (v′, ω′) = (ω × v′ + v × ω′, ω × ω′), three 3-D products in one call."""
@@ -186,7 +191,7 @@ def _motion_cross(x: Array, y: Array) -> Array:
 
 
 def frame_jets(
-    robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
+    robot: RobotModel, frame_ids: Sequence[int] | FrameTable, jet: JointJet, degree: int
 ) -> FrameJets:
     """Frame jets for the given frames at the joint jet, in one compiled kernel (forward
     kinematics from q, then batched over joints and frames; `invqp.kernels`). Its NumPy
@@ -201,7 +206,7 @@ def frame_jets(
     at the drift (q̈₀ for degree 0, q⃛₀ for degree 1); its input map is J_o M⁻¹, with the
     frame's point Jacobian J_o = J_lin + J_ang × o on the link's support.
     """
-    table = robot.frame_table(frame_ids)
+    table = _table(robot, frame_ids)
     kernel = kernels.fast()
     if kernel is None or table.chain is None:
         return frame_jets_reference(robot, frame_ids, jet, degree)
@@ -237,10 +242,10 @@ def frame_jets(
 
 
 def frame_jets_reference(
-    robot: RobotModel, frame_ids: Sequence[int], jet: JointJet, degree: int
+    robot: RobotModel, frame_ids: Sequence[int] | FrameTable, jet: JointJet, degree: int
 ) -> FrameJets:
     """NumPy reference of `frame_jets` (the same equations, batched over frames)."""
-    table = robot.frame_table(frame_ids)
+    table = _table(robot, frame_ids)
     m, d = robot.model, robot.data
     q, dq = jet.lower[0], jet.lower[1]
     pin.computeJointJacobians(m, d, q)
@@ -310,12 +315,16 @@ class FrameMotion(NamedTuple):
 
 
 def frame_motion(
-    robot: RobotModel, frame_ids: Sequence[int], q: Array, dq: Array, data: pin.Data | None = None
+    robot: RobotModel,
+    frame_ids: Sequence[int] | FrameTable,
+    q: Array,
+    dq: Array,
+    data: pin.Data | None = None,
 ) -> FrameMotion:
     """Frame origins, their Jacobians J_o and rates J̇_o at (q, q̇), compiled (forward
     kinematics from q; `invqp.kernels`); the reference, `frame_motion_reference`, reads
     Pinocchio (on `data`, default the robot's)."""
-    table = robot.frame_table(frame_ids)
+    table = _table(robot, frame_ids)
     kernel = kernels.fast()
     if kernel is None or table.chain is None:
         return frame_motion_reference(robot, frame_ids, q, dq, data)
@@ -337,7 +346,11 @@ def frame_motion(
 
 
 def frame_motion_reference(
-    robot: RobotModel, frame_ids: Sequence[int], q: Array, dq: Array, data: pin.Data | None = None
+    robot: RobotModel,
+    frame_ids: Sequence[int] | FrameTable,
+    q: Array,
+    dq: Array,
+    data: pin.Data | None = None,
 ) -> FrameMotion:
     """`frame_motion` from Pinocchio's frame Jacobians and their time variation."""
     m = robot.model
@@ -345,7 +358,7 @@ def frame_motion_reference(
     pin.computeJointJacobiansTimeVariation(m, d, q, dq)
     pin.updateFramePlacements(m, d)
     lwa = pin.LOCAL_WORLD_ALIGNED
-    ids = list(frame_ids)
+    ids = list(_table(robot, frame_ids).frame_ids)
     return FrameMotion(
         np.array([d.oMf[f].translation for f in ids]),
         np.array([pin.getFrameJacobian(m, d, f, lwa)[:3] for f in ids]),

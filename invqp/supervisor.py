@@ -291,6 +291,7 @@ class Supervisor:
             c.bind(robot, self.obstacles)
         self.frame_ids = sorted({f for c in self.constraints for f in c.frames})
         self.frame_rows = {f: i for i, f in enumerate(self.frame_ids)}
+        self._frame_table = robot.frame_table(self.frame_ids)
         self.row_names = [nm for c in self.constraints for nm in c.row_names]
         sizes = [c.size for c in self.constraints]
         self.rows = len(self.row_names)
@@ -702,7 +703,7 @@ class Supervisor:
         """Every constraint's terms at augmentation degree 0 or 1 (exact); `previous_torque`:
         the torque applied over the last cycle (plain torque-rate rows)."""
         jet = joint_jet(q, dq, dyn, degree)
-        frames = frame_jets(self.robot, self.frame_ids, jet, degree)
+        frames = frame_jets(self.robot, self._frame_table, jet, degree)
         ctx = CycleContext(
             t,
             degree,

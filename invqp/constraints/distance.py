@@ -49,6 +49,9 @@ class DistanceConstraint(PairConstraint):
         self.margin = float(margin)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        compiled = self.pairs.clearance_terms(ctx, self.margin)
+        if compiled is not None:
+            return compiled
         jets = self.pairs.jets(ctx)
         r = ctx.degree + 2
         derivs = -jets.derivs[:, :r]

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.constraints import jets
-from invqp.constraints.constraint import Constraint, CycleContext
+from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.constraints.feature_distance import (
     EXACT_PAIRS,
     body_frame_curvature_free,
@@ -214,6 +214,8 @@ class PairSet:
         self._sphere_obstacle = np.ascontiguousarray(
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
+        self._clearance_margin: float | None = None
+        self._clearance_offset = np.zeros(0)
         self._sphere_radius = (
             self.pair_radius_body[self.sphere_pairs] + self.obstacle_radius[self._sphere_obstacle]
         )
@@ -261,10 +263,35 @@ class PairSet:
             return self._sphere_point_kernel(kernel, ctx, rows, obs)
         return self._sphere_jets_reference(ctx, rows, obs)
 
+    def clearance_terms(self, ctx: CycleContext, margin: float) -> ConstraintTerms | None:
+        """h = radius + margin − d of every pair with its derivatives, row and drift in one
+        compiled call, when every pair is a robot sphere against a sphere obstacle (else
+        None: the caller negates `jets`)."""
+        kernel = kernels.fast()
+        if kernel is None or not self.all_spheres or self._featured or ctx.degree > 1:
+            return None
+        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=np.int64)
+            self._rows_key = id(ctx.frame_rows)
+        if self._clearance_margin != margin:
+            self._clearance_offset = self._sphere_radius + margin
+            self._clearance_margin = margin
+        out = self._sphere_point_kernel(
+            kernel, ctx, self._rows, self._obstacle_jets(ctx), self._clearance_offset
+        )
+        r = ctx.degree + 2
+        return ConstraintTerms(out.derivs[:, :r], out.rows, out.derivs[:, r])
+
     def _sphere_point_kernel(
-        self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
+        self,
+        kernel: ModuleType,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        offset: Array | None = None,
     ) -> DistanceJets:
-        """The compiled sphere–point kernel (`_kernel.c`, `sphere_pairs`)."""
+        """The compiled sphere–point kernel (`_kernel.c`, `sphere_pairs`); with `offset`,
+        the clearance offset − d instead of d."""
         sel, frames, n = self.sphere_pairs, ctx.frames, ctx.robot.n
         k, v = len(sel), ctx.degree
         dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
@@ -279,6 +306,7 @@ class PairSet:
             self._sphere_obstacle,
             dd,
             input_rows,
+            offset,
         )
         return DistanceJets(dd, input_rows, self._sphere_radius)
 

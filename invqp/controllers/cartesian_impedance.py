@@ -83,7 +83,7 @@ class CartesianImpedance(NominalController):
         super().bind(robot)
         n = robot.n
         self.frame_id = robot.frame_id(self.frame)
-        self._frames = (self.frame_id,)
+        self._frames = robot.frame_table((self.frame_id,))
         self.K = gains(np.asarray(self._stiffness), 3, "stiffness")
         self.D = gains(np.asarray(self._damping), 3, "damping")
         self.Dq = gains(np.asarray(self._joint_damping), n, "joint_damping", True)
@@ -182,8 +182,8 @@ class CartesianImpedance(NominalController):
             dq if ddq is None else ddq,
             p,
             self.target,
-            np.ascontiguousarray(J),
-            np.ascontiguousarray(dJ),
+            J if J.flags.c_contiguous else np.ascontiguousarray(J),
+            dJ if dJ.flags.c_contiguous else np.ascontiguousarray(dJ),
             g,
             g if dg is None else dg,
             M,
