@@ -183,8 +183,19 @@ class RobotModel:
         self.upper = np.array(full.upperPositionLimit, dtype=float)
         self.velocity_limit = np.array(full.velocityLimit, dtype=float)
         self.effort_limit = np.array(full.effortLimit, dtype=float)
+        self._zeros = np.zeros(self.n)
         self.joint_damping = gains(joint_damping, self.n, "joint_damping", allow_zero=True)
         self._frame_tables: dict[tuple[int, ...], FrameTable] = {}
+
+    @property
+    def joint_damping(self) -> Array:
+        """Viscous joint friction D known to the model (n,) [Nms/rad]."""
+        return self._joint_damping
+
+    @joint_damping.setter
+    def joint_damping(self, value: Array) -> None:
+        self._joint_damping = np.asarray(value, dtype=float)
+        self._damped = bool(self._joint_damping.any())
 
     # -- names -------------------------------------------------------------------------
     @property
@@ -258,7 +269,8 @@ class RobotModel:
             disturbance_rate: dτ̂_d/dt (n,) [Nm/s] (None: 0), added to the jerk drift.
         """
         m, d = self.model, self.data
-        extra = self.joint_damping * dq
+        damped = self._damped
+        extra = self.joint_damping * dq if damped else self._zeros
         if disturbance is not None:
             extra = extra - disturbance
         if derivatives:
@@ -268,7 +280,8 @@ class RobotModel:
             pin.computeABADerivatives(m, d, q, dq, tau - extra)
             Minv = symmetrised(d.Minv)
             ddq = d.ddq.copy()
-            ddq_dq, ddq_dv = d.ddq_dq.copy(), d.ddq_dv - Minv * self.joint_damping
+            ddq_dq = d.ddq_dq.copy()
+            ddq_dv = d.ddq_dv - Minv * self.joint_damping if damped else d.ddq_dv.copy()
             pin.crba(m, d, q)
             M = symmetrised(d.M)
             nle = pin.nonLinearEffects(m, d, q, dq) + extra

@@ -308,6 +308,7 @@ class Supervisor:
             (i, c.relative_degree(v), slice(int(self._slices[i]), int(self._slices[i + 1])))
             for i, c in enumerate(self.constraints)
         ]
+        self._input_rows = any(r == 0 for _, r, _ in self._rows_of)
         self.qp = CorrectiveQP(robot.n, backend=backend)
         self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
@@ -599,7 +600,9 @@ class Supervisor:
             if r == 0:
                 res = policy_rows(d, phi[sl], z_no, g)
             elif kernel is not None and r <= 3 and not plain_margin:
-                res = self._invariance_kernel(kernel, d, tm.derivatives, z_no, g, phi[sl])
+                res = self._invariance_kernel(
+                    kernel, d, tm.derivatives, z_no, g, phi[sl], active[sl], z_pol[sl]
+                )
             else:
                 phi[sl] = phi_rows(d, g)
                 switch = phi[sl]
@@ -633,7 +636,8 @@ class Supervisor:
         sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=input_rows[in_qp])
         u = sol.u
         # rows on the input itself: report their value at the input applied
-        h[input_rows] = z_nom[input_rows] + A[input_rows] @ (u - u_no)
+        if self._input_rows:
+            h[input_rows] = z_nom[input_rows] + A[input_rows] @ (u - u_no)
         slack = np.zeros(K)
         if sol.relaxed and sol.slack is not None:
             slack[in_qp] = sol.slack
@@ -791,29 +795,33 @@ class Supervisor:
         return _shifted_states(states, s)
 
     def _invariance_kernel(
-        self, kernel: ModuleType, d: Array, d_policy: Array, z_no: Array, g: Array, phi: Array
+        self,
+        kernel: ModuleType,
+        d: Array,
+        d_policy: Array,
+        z_no: Array,
+        g: Array,
+        phi: Array,
+        active: NDArray[np.bool_],
+        z_c: Array,
     ) -> PolicyResult:
-        """Φ into `phi`, the lookahead and the policy (26) of rows of degree r ≤ 3 in one
-        compiled call; the NumPy reference is the branch of `step` that calls `phi_rows`,
-        `_shift` and `policy_rows`."""
+        """Φ, the lookahead and the policy (26) of rows of degree r ≤ 3 in one compiled
+        call, written into `phi`, `active` and `z_c` (contiguous (k,) arrays); the NumPy
+        reference is the branch of `step` that calls `phi_rows`, `_shift`, `policy_rows`."""
         k, r = d.shape
-        out = np.empty(k)
-        active = np.empty(k, bool)
-        z_c = np.empty(k)
         kernel.invariance_rows(
             k,
             r,
             self.lookahead,
-            np.ascontiguousarray(d),
-            np.ascontiguousarray(d_policy),
-            np.ascontiguousarray(z_no),
-            np.ascontiguousarray(g, dtype=float),
+            d if d.flags.c_contiguous else np.ascontiguousarray(d),
+            d_policy if d_policy.flags.c_contiguous else np.ascontiguousarray(d_policy),
+            z_no if z_no.flags.c_contiguous else np.ascontiguousarray(z_no),
+            g,
             self._taylor[: r + 1],
-            out,
+            phi,
             active,
             z_c,
         )
-        phi[:] = out
         return PolicyResult(active, z_c)
 
     def _shift(self, d: Array, z_no: Array) -> Array:

@@ -153,8 +153,9 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
             z = RNG.standard_normal(k)
             g = -RNG.uniform(0.5, 20.0, k)
             policy_d = d + 1e-3 * RNG.standard_normal((k, r))
-            phi = np.empty(k)
-            res = sup._invariance_kernel(kernels.compiled, d, policy_d, z, g, phi)
+            phi, active, z_c = np.empty(k), np.empty(k, bool), np.empty(k)
+            res = sup._invariance_kernel(kernels.compiled, d, policy_d, z, g, phi, active, z_c)
+            assert res.active is active and res.z_c is z_c
             ref_phi = phi_rows(d, g)
             switch = ref_phi
             if lookahead:
