@@ -689,12 +689,69 @@ static PyObject *impedance(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* implicit_nominal(n, c, dt, gain, Minv, u, x): x solving (c I - dt gain Minv) x = u, the
+ * implicit step of the augmented nominal input, by Gaussian elimination with partial
+ * pivoting; raises ZeroDivisionError on a singular matrix. */
+static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 7) {
+        PyErr_SetString(PyExc_TypeError, "implicit_nominal takes 7 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    double c = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 1));
+    double dt = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 2));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64) {
+        PyErr_SetString(PyExc_ValueError, "implicit_nominal: 0 < n <= 64");
+        return NULL;
+    }
+    const double *G = arg(&bs, args, 3, n * n, 8, 0);
+    const double *Mi = G ? arg(&bs, args, 4, n * n, 8, 0) : NULL;
+    const double *u = Mi ? arg(&bs, args, 5, n, 8, 0) : NULL;
+    double *x = u ? arg(&bs, args, 6, n, 8, 1) : NULL;
+    if (!x) { release(&bs); return NULL; }
+    double S[64][65];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += G[i * n + l] * Mi[l * n + j];
+            S[i][j] = (i == j ? c : 0.0) - dt * s;
+        }
+        S[i][n] = u[i];
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        Py_ssize_t piv = k;
+        for (Py_ssize_t i = k + 1; i < n; i++)
+            if (fabs(S[i][k]) > fabs(S[piv][k])) piv = i;
+        if (!(fabs(S[piv][k]) > 0.0)) {
+            release(&bs);
+            PyErr_SetString(PyExc_ZeroDivisionError, "implicit_nominal: singular step matrix");
+            return NULL;
+        }
+        if (piv != k)
+            for (Py_ssize_t j = k; j <= n; j++) { double t = S[k][j]; S[k][j] = S[piv][j]; S[piv][j] = t; }
+        for (Py_ssize_t i = k + 1; i < n; i++) {
+            double f = S[i][k] / S[k][k];
+            if (f != 0.0) for (Py_ssize_t j = k; j <= n; j++) S[i][j] -= f * S[k][j];
+        }
+    }
+    for (Py_ssize_t i = n - 1; i >= 0; i--) {
+        double s = S[i][n];
+        for (Py_ssize_t j = i + 1; j < n; j++) s -= S[i][j] * x[j];
+        x[i] = s / S[i][i];
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
+    {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -562,8 +562,7 @@ class Supervisor:
             elif self.implicit_nominal:
                 gain = self.controller.acceleration_gain(q, dq)
                 # I + Δt S = (1 + Δt k) I − Δt (∂τ̇_no/∂q̈) M⁻¹
-                step = (1.0 + self.dt * self.gains[-1]) * self._eye - self.dt * (gain @ dyn.Minv)
-                u_no = dgesv(step, u_no)[2]
+                u_no = self._implicit_step(gain, dyn.Minv, u_no)
 
         K, n = self.rows, robot.n
         A = np.empty((K, n))
@@ -793,6 +792,20 @@ class Supervisor:
         if self._states_from_models:
             return self.obstacle_states(t + s)
         return _shifted_states(states, s)
+
+    def _implicit_step(self, gain: Array, Minv: Array, u_no: Array) -> Array:
+        """Solve ((1 + Δt k) I − Δt gain M⁻¹) x = u_no: compiled, or LAPACK's dgesv."""
+        c = 1.0 + self.dt * self.gains[-1]
+        kernel = kernels.fast()
+        if kernel is None:
+            x: Array = dgesv(c * self._eye - self.dt * (gain @ Minv), u_no)[2]
+            return x
+        x = np.empty(len(u_no))
+        contiguous = np.ascontiguousarray
+        kernel.implicit_nominal(
+            len(u_no), c, self.dt, contiguous(gain), contiguous(Minv), contiguous(u_no), x
+        )
+        return x
 
     def _invariance_kernel(
         self,

@@ -237,3 +237,19 @@ def test_a_closed_loop_gives_the_same_torques_with_either_implementation(degree:
     assert a_fast.any(axis=1).mean() > 0.1  # the rows did act
     assert (a_fast == a_ref).all()
     assert np.abs(t_fast - t_ref).max() <= 1e-8
+
+
+def test_implicit_nominal_step_matches_lapack() -> None:
+    """The compiled solve of ((1 + Δt k) I − Δt S M⁻¹) x = u agrees with LAPACK's dgesv."""
+    from scipy.linalg.lapack import dgesv
+
+    sup, robot = build_supervisor(1)
+    q, dq, _ = random_state(robot)
+    dyn = robot.dynamics(q, dq)
+    gain = sup.controller.acceleration_gain(q, dq)
+    u = 50.0 * RNG.standard_normal(robot.n)
+    fast = sup._implicit_step(gain, dyn.Minv, u)
+    c = 1.0 + sup.dt * sup.gains[-1]
+    ref = dgesv(c * np.eye(robot.n) - sup.dt * (gain @ dyn.Minv), u)[2]
+    assert np.abs(fast - ref).max() <= 1e-10 * np.abs(ref).max()
+    assert np.abs(fast - u / c).max() > 1e-3  # the gain term matters here
