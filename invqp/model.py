@@ -277,14 +277,16 @@ class RobotModel:
             if tau is None:
                 raise InvalidInput("tau", None, "a torque when ABA derivatives are asked for")
             # q̈ = ABA(q, q̇, τ − D q̇ + τ̂_d): ∂q̈/∂q̇ gains −M⁻¹D
-            pin.computeABADerivatives(m, d, q, dq, tau - extra)
+            effort = tau - extra
+            pin.computeABADerivatives(m, d, q, dq, effort)
             Minv = symmetrised(d.Minv)
             ddq = d.ddq.copy()
             ddq_dq = d.ddq_dq.copy()
             ddq_dv = d.ddq_dv - Minv * self.joint_damping if damped else d.ddq_dv.copy()
             pin.crba(m, d, q)
             M = symmetrised(d.M)
-            nle = pin.nonLinearEffects(m, d, q, dq) + extra
+            # M q̈ = τ − D q̇ + τ̂_d − (C q̇ + g): nle = τ − M q̈ without another RNEA pass
+            nle = tau - M @ ddq
         else:
             pin.crba(m, d, q)
             M = symmetrised(d.M)

@@ -253,3 +253,15 @@ def test_implicit_nominal_step_matches_lapack() -> None:
     ref = dgesv(c * np.eye(robot.n) - sup.dt * (gain @ dyn.Minv), u)[2]
     assert np.abs(fast - ref).max() <= 1e-10 * np.abs(ref).max()
     assert np.abs(fast - u / c).max() > 1e-3  # the gain term matters here
+
+
+def test_dynamics_with_derivatives_give_pinocchios_nonlinear_effects() -> None:
+    """nle = τ − M q̈ from the ABA pass equals Pinocchio's C q̇ + g (+ D q̇ − τ̂_d)."""
+    import pinocchio as pin
+
+    robot = invqp.RobotModel(URDF, joint_damping=0.4)
+    q, dq, tau = random_state(robot)
+    tau_d = RNG.standard_normal(robot.n)
+    dyn = robot.dynamics(q, dq, tau, derivatives=True, disturbance=tau_d)
+    ref = pin.nonLinearEffects(robot.model, robot.model.createData(), q, dq) + 0.4 * dq - tau_d
+    assert np.abs(dyn.nle - ref).max() <= 1e-10 * (1.0 + np.abs(ref).max())
