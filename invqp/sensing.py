@@ -15,6 +15,7 @@ knows every torque it applied, so it can
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -101,13 +102,20 @@ def substep_torques(
         if rate.shape != (n,) or not np.isfinite(rate).all():
             raise InvalidInput("tau_rate", rate, f"{n} finite torque rates [Nm/s]")
         c = np.array((tau, rate))
+    return _substep_weights(c.shape[0], float(period), int(substeps)) @ c
+
+
+@functools.lru_cache(maxsize=64)
+def _substep_weights(m: int, period: float, substeps: int) -> Array:
+    """(substeps, m) mean of s^j/j! over [i h, (i + 1) h], h = period / substeps:
+    ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)! (read-only, cached)."""
     h = period / substeps
-    j = np.arange(c.shape[0])
+    j = np.arange(m)
     fact = np.array([math.factorial(k + 1) for k in j], dtype=float)
     i = np.arange(substeps, dtype=float)[:, None]
-    # mean of s^j/j! over [i h, (i + 1) h]: ((i+1)^(j+1) − i^(j+1)) h^j / (j+1)!
     weights = ((i + 1.0) ** (j + 1) - i ** (j + 1)) * h**j / fact
-    return weights @ c
+    weights.setflags(write=False)
+    return weights
 
 
 class SensingCompensator:

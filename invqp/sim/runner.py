@@ -132,6 +132,7 @@ def simulate(
     start_phi: NDArray[np.float64] | None = None
     mismatched_gravity = options.mass_scale != 1.0
     bar = _progress(N, f"{scene.name} [{kind}]")
+    jac_t, effort = np.empty((N, n, 3)), np.empty((N, n))  # F = (Jᵀ)⁺ (τ − g), at the end
     diverged_at: float | None = None
     for k in range(N):
         t = k * dt
@@ -154,8 +155,8 @@ def simulate(
         plant.apply(tau, coefficients=coefficients)
         # "forces without gravity": the plant's own gravity (the model's may be wrong)
         g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
-        J = robot.frame_jacobian(q, fid)[:3]
-        log["F"][k] = np.linalg.lstsq(J.T, tau - g, rcond=None)[0]
+        jac_t[k] = robot.frame_jacobian(q, fid)[:3].T
+        effort[k] = tau - g
         log["p"][k] = robot.frame_placement(q, fid)[0]
         target = getattr(controller, "target", None)
         log["target"][k] = target if target is not None and np.shape(target) == (3,) else np.nan
@@ -179,9 +180,13 @@ def simulate(
         if k % 50 == 0:
             bar.update(min(50, N - k))
     bar.close()
+    ran = N if diverged_at is None else int(round(diverged_at / dt))
+    # least-squares end-effector force of every cycle in one batched pseudo-inverse (the
+    # cutoff of lstsq's rcond=None)
+    pinv = np.linalg.pinv(jac_t[:ran], rtol=np.finfo(float).eps * max(n, 3))
+    log["F"][:ran] = (pinv @ effort[:ran, :, None])[:, :, 0]
     if diverged_at is not None:  # keep what ran; the metrics say the run diverged
-        kept = int(round(diverged_at / dt))
-        log = {key: value[:kept] for key, value in log.items()}
+        log = {key: value[:ran] for key, value in log.items()}
     distance_cols = _distance_columns(monitor)
     err = np.linalg.norm(log["p"] - log["target"], axis=1)
     metrics = compute_metrics(
