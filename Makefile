@@ -28,8 +28,12 @@ unit: $(VENV)
 
 test: lint typecheck unit
 
+# cycle benchmark with the floor in the same process, then docs/performance.md and its plot
+# (startup.py > docs/startup.json and memory.py > docs/memory.json are run by hand: slow)
 bench: $(VENV)
-	$(BIN)/python benchmarks/cycle.py --json
+	$(BIN)/python benchmarks/cycle.py --json --floor > docs/cycle_benchmark.json.tmp
+	mv docs/cycle_benchmark.json.tmp docs/cycle_benchmark.json
+	$(BIN)/python benchmarks/report.py
 
 clean:
 	rm -rf $(VENV) results .mypy_cache .pytest_cache .ruff_cache

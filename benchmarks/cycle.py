@@ -1,29 +1,51 @@
-"""Supervisor cycle time on the LWR4+ with 1, 10 and 100 sphere-distance constraints.
+"""Supervisor cycle time on the LWR4+ with 1 to 1000 sphere-distance constraints.
 
 Each configuration runs a closed loop (`invqp.sim.pinocchio_plant.PinocchioPlant`, 500 Hz,
-obstacles sweeping past the arm so constraints switch on and off) and times only
-`Supervisor.step`. `--json` prints a JSON list of records
-{"robot", "supervisor", "constraints", "backend", "observer", "median_us", "p99_us", ...};
-the observer records ("momentum", "extended_state") repeat the 1- and 10-constraint
-layouts with disturbance estimation on (the realistic scene's setting).
+obstacles sweeping past the arm so constraints switch on and off) and times the whole
+`Supervisor.step` call with time.perf_counter around it (the garbage collector off while
+timing, as `floor.py` times the floor); `StepReport.cycle_time_s` is kept as
+`cycle_time_median_us` / `cycle_time_p99_us`.
+
+Layouts (robot spheres × obstacles): 1 × 1, 10 × 1, 1 × 10, 10 × 10, 42 × 10 (420 rows) and
+100 × 10 (1000 rows); the 42 and 100 spheres are spread along the seven links. Observer
+records ("momentum", "extended_state") repeat the 1 × 1, 10 × 1 and 42 × 10 layouts.
+
+`--floor` runs the lean plain floor (`floor.py`) in the same process, interleaved with each
+record in blocks of cycles/10, and adds `floor_median_us`, `floor_p99_us`, `ratio_median`
+and `ratio_p99` to each record, plus a record of kind "floor". When 100 and 1000 rows are
+run, a record of kind "linear_fit" per (supervisor, backend, observer) holds the least-
+squares line of the median against the row count (slope [µs/constraint], R²).
+
+    python benchmarks/cycle.py --json --floor > docs/cycle_benchmark.json
+    python benchmarks/cycle.py --constraints 10,420 --supervisors augmented --backends daqp
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-import invqp
-from invqp.sim.pinocchio_plant import PinocchioPlant
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import floor as floor_bench  # noqa: E402
+
+import invqp  # noqa: E402
+from invqp.sim.pinocchio_plant import PinocchioPlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
+ROUNDS = 10  # blocks per record when the floor is interleaved
+pc = time.perf_counter
 
 # ten robot spheres along the arm: (frame, offset [m], radius [m])
 SPHERES = [
@@ -38,17 +60,51 @@ SPHERES = [
     ("lwr_link_2", (0.0, -0.03, 0.1), 0.07),
     ("lwr_link_2", (0.0, 0.0, 0.0), 0.07),
 ]
+# sphere radius per link for the generated layouts [m]
+LINK_RADII = {1: 0.07, 2: 0.07, 3: 0.07, 4: 0.07, 5: 0.065, 6: 0.08, 7: 0.05}
+FLANGE_LENGTH = 0.06  # [m] link 7's extent along its z axis (its body has no child joint)
 
 # (robot spheres, obstacles): 10 constraints both as 10 arm spheres x 1 obstacle and as the
 # end effector x 10 obstacles (one frame to differentiate instead of six)
-LAYOUTS = [(1, 1), (10, 1), (1, 10), (10, 10)]
-OBSERVERS = ("momentum", "extended_state")
+LAYOUTS = [(1, 1), (10, 1), (1, 10), (10, 10), (42, 10), (100, 10)]
+OBSERVER_LAYOUTS = [(1, 1), (10, 1), (42, 10)]
+SUPERVISORS = {"plain": 0, "augmented": 1}
+BACKENDS = ("daqp", "analytic")
+OBSERVERS = ("none", "momentum", "extended_state")
+FIT_RANGE = (100, 1000)  # row counts of the linear fit [-]
 # the paper scene's controller terms that hold the arm's free degrees of freedom
 HOLD = {
     "inertial_damping": 2.0,
     "nullspace_stiffness": [50.0] * 6 + [1.0],
     "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
 }
+
+
+def arm_spheres(robot: invqp.RobotModel, count: int) -> list[tuple[str, tuple, float]]:
+    """`count` spheres (frame, offset [m], radius [m]) spread along the seven links: each
+    link's segment runs from its origin to the next joint (link 7: FLANGE_LENGTH along z),
+    links get spheres in proportion to their length (at least one each), evenly spaced."""
+    model = robot.model
+    n = model.njoints - 1
+    if count < n:
+        raise ValueError(f"arm_spheres: count {count}: expected at least one per link ({n})")
+    ends = [np.array(model.jointPlacements[j + 1].translation) for j in range(1, n)]
+    ends.append(np.array([0.0, 0.0, FLANGE_LENGTH]))
+    lengths = np.array([np.linalg.norm(e) for e in ends])
+    share = 1 + (count - n) * lengths / lengths.sum()
+    per = np.floor(share).astype(int)
+    for k in np.argsort(per - share)[: count - per.sum()]:  # largest remainders
+        per[k] += 1
+    out = []
+    for link, (end, k) in enumerate(zip(ends, per, strict=True), start=1):
+        for s in (np.arange(k) + 0.5) / k:
+            out.append((f"lwr_link_{link}", tuple(float(x) for x in s * end), LINK_RADII[link]))
+    return out
+
+
+def spheres_for(robot: invqp.RobotModel, count: int) -> list[tuple[str, tuple, float]]:
+    """The robot spheres of a layout: the hand-placed ten for up to 10, else generated."""
+    return SPHERES[:count] if count <= len(SPHERES) else arm_spheres(robot, count)
 
 
 def build(
@@ -59,7 +115,7 @@ def build(
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
     bodies = [
         invqp.RobotBody(f"s{i}", frame, invqp.Sphere(r), offset=np.array(off))
-        for i, (frame, off, r) in enumerate(SPHERES[:spheres])
+        for i, (frame, off, r) in enumerate(spheres_for(robot, spheres))
     ]
     obs = [
         invqp.Obstacle(
@@ -100,68 +156,213 @@ def run(
     cycles: int,
     warmup: int,
     observer: str = "none",
+    floor: Callable[[], Any] | None = None,
 ) -> dict:
-    """Closed loop for warmup + cycles steps; statistics of the timed cycles."""
+    """Closed loop for warmup + cycles steps; statistics of the timed cycles. With `floor`
+    (a zero-argument floor cycle), the floor is timed in blocks between the record's."""
     sup, robot = build(spheres, obstacles, degree, backend, observer)
     plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=4)
+    wall = np.empty(cycles)
     times = np.empty(cycles)
     estimation = np.empty(cycles)
+    floor_us: list[np.ndarray] = []
     active = 0
+    rows = 0
     t0 = 2.5  # start when the first obstacle is about to reach the arm
-    for k in range(warmup + cycles):
+    if floor is not None:
+        for _ in range(warmup):
+            floor()
+    bounds = np.linspace(0, cycles, ROUNDS + 1 if floor is not None else 2).astype(int)
+    for k in range(warmup):
         _, q, dq = plant.measure()
         tau, rep = sup.step(t0 + k * DT, q, dq)
-        if k >= warmup:
-            times[k - warmup] = rep.cycle_time_s
-            estimation[k - warmup] = rep.estimation_time_s
-            active += rep.any_active
         plant.apply(tau, coefficients=rep.torque_coefficients)
-    us = times * 1e6
-    return {
+    was = gc.isenabled()
+    try:
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            gc.collect()
+            gc.disable()
+            for i in range(a, b):
+                _, q, dq = plant.measure()
+                s = pc()
+                tau, rep = sup.step(t0 + (warmup + i) * DT, q, dq)
+                wall[i] = pc() - s
+                times[i] = rep.cycle_time_s
+                estimation[i] = rep.estimation_time_s
+                active += rep.any_active
+                rows = len(rep.h)
+                plant.apply(tau, coefficients=rep.torque_coefficients)
+            if floor is not None:
+                floor_us.append(floor_bench.time_calls(floor, int(b - a), warmup=0))
+    finally:
+        if was:
+            gc.enable()
+    us = wall * 1e6
+    record = {
+        "kind": "cycle",
         "robot": "lwr4plus",
         "supervisor": "augmented" if degree else "plain",
         "constraints": spheres * obstacles,
+        "rows": rows,
         "layout": f"{spheres} spheres x {obstacles} obstacles",
         "backend": backend,
         "observer": observer,
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
+        "cycle_time_median_us": round(float(np.median(times) * 1e6), 2),
+        "cycle_time_p99_us": round(float(np.percentile(times, 99) * 1e6), 2),
         "cycles": cycles,
         # the observer's share of the same cycles (robust to the machine's load)
         "estimation_fraction": round(float(np.sum(estimation) / np.sum(times)), 4),
         "estimation_median_us": round(float(np.median(estimation) * 1e6), 2),
         "active_fraction": round(active / cycles, 3),
+        "gc": "off while timing",
     }
+    if floor_us:
+        f = np.concatenate(floor_us)
+        fs = floor_bench.stats(f)
+        record["floor_median_us"] = fs["median_us"]
+        record["floor_p99_us"] = fs["p99_us"]
+        record["ratio_median"] = round(record["median_us"] / fs["median_us"], 3)
+        record["ratio_p99"] = round(record["p99_us"] / fs["p99_us"], 3)
+        record["_floor_samples"] = f  # pooled into the floor record, dropped from the output
+    return record
+
+
+def linear_fits(records: Sequence[dict]) -> list[dict]:
+    """Least-squares lines of median [µs] against rows, per (supervisor, backend, observer),
+    over the records with FIT_RANGE[0] ≤ rows ≤ FIT_RANGE[1] (both ends present)."""
+    lo, hi = FIT_RANGE
+    groups: dict[tuple[str, str, str], dict[int, list[float]]] = {}
+    for r in records:
+        if r.get("kind", "cycle") == "cycle" and lo <= r["constraints"] <= hi:
+            key = (r["supervisor"], r["backend"], r["observer"])
+            groups.setdefault(key, {}).setdefault(r["constraints"], []).append(r["median_us"])
+    out = []
+    for (sup, backend, observer), by_n in groups.items():
+        if lo not in by_n or hi not in by_n:
+            continue
+        n = np.array(sorted(by_n), dtype=float)
+        y = np.array([np.mean(by_n[int(k)]) for k in n])
+        slope, intercept = np.polyfit(n, y, 1)
+        residual = y - (slope * n + intercept)
+        spread = float(np.sum((y - y.mean()) ** 2))
+        r2 = 1.0 - float(np.sum(residual**2)) / spread if spread > 0 else 1.0
+        out.append(
+            {
+                "kind": "linear_fit",
+                "supervisor": sup,
+                "backend": backend,
+                "observer": observer,
+                "constraints": [int(k) for k in n],
+                "median_us": [round(float(v), 2) for v in y],
+                "slope_us_per_constraint": round(float(slope), 4),
+                "intercept_us": round(float(intercept), 2),
+                "r2": round(r2, 4),
+            }
+        )
+    return out
+
+
+def _choices(text: str, allowed: Sequence[Any], what: str, cast: Callable = str) -> list:
+    """The comma-separated values of a filter, each checked against `allowed`."""
+    try:
+        values = [cast(v.strip()) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"--{what}: {text!r}: expected a comma-separated list") from None
+    bad = [v for v in values if v not in allowed]
+    if bad or not values:
+        raise SystemExit(
+            f"--{what}: {', '.join(map(str, bad)) or 'empty'}: expected some of "
+            f"{', '.join(map(str, allowed))}"
+        )
+    return values
+
+
+def plan(
+    constraints: Sequence[int],
+    supervisors: Sequence[str],
+    backends: Sequence[str],
+    observers: Sequence[str],
+) -> list[tuple[int, int, int, str, str]]:
+    """The (spheres, obstacles, degree, backend, observer) configurations the filters keep."""
+    out = []
+    for backend in backends:
+        for sup in supervisors:
+            for observer in observers:
+                layouts = LAYOUTS if observer == "none" else OBSERVER_LAYOUTS
+                for s, o in layouts:
+                    if s * o in constraints:
+                        out.append((s, o, SUPERVISORS[sup], backend, observer))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter
+    )
+    sizes = sorted({s * o for s, o in LAYOUTS})
     parser.add_argument("--json", action="store_true", help="print a JSON list")
-    parser.add_argument("--cycles", type=int, default=3000)
+    parser.add_argument("--cycles", type=int, default=3000, help="timed cycles per record")
     parser.add_argument("--warmup", type=int, default=300)
-    parser.add_argument("--backends", default="daqp,analytic")
+    parser.add_argument("--floor", action="store_true", help="time the lean floor alongside")
+    parser.add_argument("--constraints", default=",".join(map(str, sizes)), help="row counts")
+    parser.add_argument("--supervisors", default="plain,augmented")
+    parser.add_argument("--backends", default=",".join(BACKENDS))
+    parser.add_argument("--observers", default=",".join(OBSERVERS))
     args = parser.parse_args(argv)
+    if args.cycles < ROUNDS or args.warmup < 0:
+        parser.error(f"--cycles ≥ {ROUNDS} and --warmup ≥ 0 expected")
+    configs = plan(
+        _choices(args.constraints, sizes, "constraints", int),
+        _choices(args.supervisors, list(SUPERVISORS), "supervisors"),
+        _choices(args.backends, BACKENDS, "backends"),
+        _choices(args.observers, OBSERVERS, "observers"),
+    )
+    if not configs:
+        parser.error("no layout matches the filters (observers run on 1, 10 and 420 rows)")
+    floor = None
+    floor_record: dict[str, Any] = {}
+    if args.floor:
+        f = floor_bench.Floor()
+        floor_record = {"kind": "floor", "floor": "lean plain cycle (benchmarks/floor.py)"}
+        floor_record["checks"] = f.checks()
+        floor = f.step
     records = []
-    for backend in args.backends.split(","):
-        for degree in (0, 1):
-            layouts = [(*lay, "none") for lay in LAYOUTS]
-            if backend == "daqp":
-                layouts += [(s, o, obs) for obs in OBSERVERS for s, o in ((1, 1), (10, 1))]
-            for spheres, obstacles, observer in layouts:
-                records.append(
-                    run(spheres, obstacles, degree, backend, args.cycles, args.warmup, observer)
-                )
-                if not args.json:
-                    r = records[-1]
-                    print(
-                        f"{r['supervisor']:>9} {r['backend']:>9} {r['layout']:>24} "
-                        f"{r['observer']:>14}: "
-                        f"median {r['median_us']:7.1f} µs  p99 {r['p99_us']:7.1f} µs  "
-                        f"active {r['active_fraction']:.0%}",
-                        file=sys.stderr,
-                    )
+    for spheres, obstacles, degree, backend, observer in configs:
+        r = run(spheres, obstacles, degree, backend, args.cycles, args.warmup, observer, floor)
+        records.append(r)
+        if not args.json:
+            ratio = f"  ×{r['ratio_median']:.2f} floor" if "ratio_median" in r else ""
+            print(
+                f"{r['supervisor']:>9} {r['backend']:>9} {r['layout']:>26} "
+                f"{r['observer']:>14}: median {r['median_us']:8.1f} µs  "
+                f"p99 {r['p99_us']:8.1f} µs  active {r['active_fraction']:.0%}{ratio}",
+                file=sys.stderr,
+            )
+    out: list[dict] = []
+    if floor is not None:
+        pooled = np.concatenate([r.pop("_floor_samples") for r in records])
+        floor_record.update(floor_bench.stats(pooled), cycles=int(pooled.size))
+        out.append(floor_record)
+        if not args.json:
+            print(
+                f"floor: median {floor_record['median_us']:.1f} µs  "
+                f"p99 {floor_record['p99_us']:.1f} µs",
+                file=sys.stderr,
+            )
+    out += records
+    fits = linear_fits(records)
+    out += fits
+    if not args.json:
+        for fit in fits:
+            print(
+                f"linear fit {fit['supervisor']} {fit['backend']} {fit['observer']}: "
+                f"{fit['slope_us_per_constraint']:.3f} µs/constraint, R² {fit['r2']:.3f}",
+                file=sys.stderr,
+            )
     if args.json:
-        print(json.dumps(records, indent=1))
+        print(json.dumps(out, indent=1))
     return 0
 
 
