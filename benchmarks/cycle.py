@@ -264,6 +264,30 @@ def linear_fits(records: Sequence[dict]) -> list[dict]:
     return out
 
 
+def run_info(argv: Sequence[str] | None) -> dict[str, Any]:
+    """A record of when, where and on which commit the benchmark ran."""
+    import datetime
+    import os
+    import platform
+    import subprocess
+
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    return {
+        "kind": "run",
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "commit": commit or "unknown",
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+        "argv": list(sys.argv[1:] if argv is None else argv),
+    }
+
+
 def _choices(text: str, allowed: Sequence[Any], what: str, cast: Callable = str) -> list:
     """The comma-separated values of a filter, each checked against `allowed`."""
     try:
@@ -340,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"p99 {r['p99_us']:8.1f} µs  active {r['active_fraction']:.0%}{ratio}",
                 file=sys.stderr,
             )
-    out: list[dict] = []
+    out: list[dict] = [run_info(argv)]
     if floor is not None:
         pooled = np.concatenate([r.pop("_floor_samples") for r in records])
         floor_record.update(floor_bench.stats(pooled), cycles=int(pooled.size))

@@ -12,7 +12,7 @@ the garbage collector tracks. Reported: start and end RSS [B], the least-squares
 RSS against the cycle count over the second half of the samples [B/cycle], and
 `flat` = |slope| × 10⁶ cycles < 1 MB. JSON on stdout.
 
-    python benchmarks/memory.py                  # 10⁶ cycles (≈ 10–20 min here)
+    python benchmarks/memory.py                  # 10⁶ cycles (≈ 25–50 min here)
     python benchmarks/memory.py --cycles 20000   # a smoke run
 """
 

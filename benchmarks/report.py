@@ -270,6 +270,14 @@ def render(
         "times are noise on this shared machine; compare ratios.",
         "",
     ]
+    info = next((r for r in records if r.get("kind") == "run"), None)
+    if info is not None:
+        parts += [
+            f"Run of {info['date']} on commit {info['commit']} (Python {info['python']}, "
+            f"{info['cpus']} CPUs, load average {info['load_average'][0]:.2f} at the start;"
+            f" `cycle.py {' '.join(info['argv'])}`).",
+            "",
+        ]
     if floor is not None:
         parts += [
             f"Floor of this run: median {floor['median_us']:.1f} µs, p99 "
