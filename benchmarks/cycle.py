@@ -4,16 +4,19 @@ Each configuration runs a closed loop (`invqp.sim.pinocchio_plant.PinocchioPlant
 obstacles sweeping past the arm so constraints switch on and off) and times the whole
 `Supervisor.step` call with time.perf_counter around it (the garbage collector off while
 timing, as `floor.py` times the floor); `StepReport.cycle_time_s` is kept as
-`cycle_time_median_us` / `cycle_time_p99_us`.
+`cycle_time_median_us` / `cycle_time_p99_us`, and the thread's CPU time per step as
+`cpu_median_us` / `cpu_p99_us` (the wall time less preemption: on a shared machine the
+wall-time p99 is often other processes' time slices).
 
 Layouts (robot spheres × obstacles): 1 × 1, 10 × 1, 1 × 10, 10 × 10, 42 × 10 (420 rows) and
 100 × 10 (1000 rows); the 42 and 100 spheres are spread along the seven links. Observer
 records ("momentum", "extended_state") repeat the 1 × 1, 10 × 1 and 42 × 10 layouts.
 
 `--floor` runs the lean plain floor (`floor.py`) in the same process, interleaved with each
-record in blocks of cycles/10, and adds `floor_median_us`, `floor_p99_us`, `ratio_median`
-and `ratio_p99` to each record, plus a record of kind "floor". When 100 and 1000 rows are
-run, a record of kind "linear_fit" per (supervisor, backend, observer) holds the least-
+record in blocks of cycles/10, and adds `floor_median_us`, `floor_p99_us`, `ratio_median`,
+`ratio_p99` and `ratio_cpu_p99` (of CPU times) to each record, plus a record of kind
+"floor". The first record (kind "run") says when and on which commit. When 100 and 1000
+rows are run, a record of kind "linear_fit" per (supervisor, backend, observer) holds the least-
 squares line of the median against the row count (slope [µs/constraint], R²).
 
     python benchmarks/cycle.py --json --floor > docs/cycle_benchmark.json
@@ -46,6 +49,7 @@ Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
 ROUNDS = 10  # blocks per record when the floor is interleaved
 pc = time.perf_counter
+tc = time.thread_time
 
 # ten robot spheres along the arm: (frame, offset [m], radius [m])
 SPHERES = [
@@ -165,7 +169,9 @@ def run(
     wall = np.empty(cycles)
     times = np.empty(cycles)
     estimation = np.empty(cycles)
+    cpu = np.empty(cycles)
     floor_us: list[np.ndarray] = []
+    floor_cpu: list[np.ndarray] = []
     active = 0
     rows = 0
     t0 = 2.5  # start when the first obstacle is about to reach the arm
@@ -184,16 +190,20 @@ def run(
             gc.disable()
             for i in range(a, b):
                 _, q, dq = plant.measure()
+                c = tc()
                 s = pc()
                 tau, rep = sup.step(t0 + (warmup + i) * DT, q, dq)
                 wall[i] = pc() - s
+                cpu[i] = tc() - c
                 times[i] = rep.cycle_time_s
                 estimation[i] = rep.estimation_time_s
                 active += rep.any_active
                 rows = len(rep.h)
                 plant.apply(tau, coefficients=rep.torque_coefficients)
             if floor is not None:
-                floor_us.append(floor_bench.time_calls(floor, int(b - a), warmup=0))
+                f_wall, f_cpu = floor_bench.time_calls_cpu(floor, int(b - a), warmup=0)
+                floor_us.append(f_wall)
+                floor_cpu.append(f_cpu)
     finally:
         if was:
             gc.enable()
@@ -209,6 +219,9 @@ def run(
         "observer": observer,
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
+        # the thread's CPU time of each step: the wall time less preemption by other processes
+        "cpu_median_us": round(float(np.median(cpu) * 1e6), 2),
+        "cpu_p99_us": round(float(np.percentile(cpu, 99) * 1e6), 2),
         "cycle_time_median_us": round(float(np.median(times) * 1e6), 2),
         "cycle_time_p99_us": round(float(np.percentile(times, 99) * 1e6), 2),
         "cycles": cycles,
@@ -225,7 +238,11 @@ def run(
         record["floor_p99_us"] = fs["p99_us"]
         record["ratio_median"] = round(record["median_us"] / fs["median_us"], 3)
         record["ratio_p99"] = round(record["p99_us"] / fs["p99_us"], 3)
+        fc = floor_bench.stats(np.concatenate(floor_cpu))
+        record["floor_cpu_p99_us"] = fc["p99_us"]
+        record["ratio_cpu_p99"] = round(record["cpu_p99_us"] / fc["p99_us"], 3)
         record["_floor_samples"] = f  # pooled into the floor record, dropped from the output
+        record["_floor_cpu"] = np.concatenate(floor_cpu)
     return record
 
 
@@ -367,7 +384,9 @@ def main(argv: list[str] | None = None) -> int:
     out: list[dict] = [run_info(argv)]
     if floor is not None:
         pooled = np.concatenate([r.pop("_floor_samples") for r in records])
+        pooled_cpu = np.concatenate([r.pop("_floor_cpu") for r in records])
         floor_record.update(floor_bench.stats(pooled), cycles=int(pooled.size))
+        floor_record.update({f"cpu_{k}": v for k, v in floor_bench.stats(pooled_cpu).items()})
         out.append(floor_record)
         if not args.json:
             print(

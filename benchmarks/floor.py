@@ -54,6 +54,7 @@ PAIRS = 10
 STATES = 64
 INF = 1e30
 pc = time.perf_counter
+tc = time.thread_time
 
 
 def panda_urdf() -> Path:
@@ -355,21 +356,33 @@ def floor_cycle(seed: int = 6) -> Callable[[], None]:
 def time_calls(fn: Callable[[], Any], cycles: int, warmup: int = 200) -> np.ndarray:
     """Per-call times [µs] of `cycles` calls of fn after `warmup` calls, each timed with
     time.perf_counter around the call, the garbage collector off while timing."""
+    return time_calls_cpu(fn, cycles, warmup)[0]
+
+
+def time_calls_cpu(
+    fn: Callable[[], Any], cycles: int, warmup: int = 200
+) -> tuple[np.ndarray, np.ndarray]:
+    """As `time_calls`, and the thread's CPU time of each call [µs] (time.thread_time,
+    read outside the perf_counter pair): unlike the wall time it leaves out the time the
+    thread was preempted, so it shows the cycle's own tail on a loaded machine."""
     for _ in range(warmup):
         fn()
-    out = np.empty(cycles)
+    wall = np.empty(cycles)
+    cpu = np.empty(cycles)
     was = gc.isenabled()
     gc.collect()
     gc.disable()
     try:
         for k in range(cycles):
+            c0 = tc()
             t0 = pc()
             fn()
-            out[k] = pc() - t0
+            wall[k] = pc() - t0
+            cpu[k] = tc() - c0
     finally:
         if was:
             gc.enable()
-    return out * 1e6
+    return wall * 1e6, cpu * 1e6
 
 
 def stats(us: np.ndarray) -> dict[str, float]:
@@ -391,10 +404,11 @@ def main(argv: list[str] | None = None) -> int:
     checks = floor.checks()
     for k, val in checks.items():
         print(f"check {k}: {val if val is None else format(val, '.3g')}")
-    us = time_calls(floor.step, args.cycles, args.warmup)
+    us, cpu = time_calls_cpu(floor.step, args.cycles, args.warmup)
     record = {
         "floor": "lean plain cycle, Panda 7 DoF, 10 capsule distance rows, daqp",
         **stats(us),
+        **{f"cpu_{k}": v for k, v in stats(cpu).items()},
         "cycles": args.cycles,
     }
     print(json.dumps(record))

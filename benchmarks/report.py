@@ -51,13 +51,18 @@ def _x(value: float | None) -> str:
     return "–" if value is None else f"{value:.2f}"
 
 
+def _us(value: float | None) -> str:
+    """A time [µs] as text ("–" when unknown)."""
+    return "–" if value is None else f"{value:.0f}"
+
+
 def ratio_table(records: Sequence[dict]) -> str:
     """The Markdown table of every cycle record with its ratios to the floor."""
     floor = floor_of(records)
     lines = [
         "| supervisor | backend | observer | constraints | layout | median [µs] | p99 [µs] "
-        "| × floor median | × floor p99 | active share |",
-        "|---|---|---|---:|---|---:|---:|---:|---:|---:|",
+        "| × floor median | × floor p99 | CPU p99 [µs] | × floor CPU p99 | active share |",
+        "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     order = {"plain": 0, "augmented": 1}
     rows = sorted(
@@ -76,7 +81,8 @@ def ratio_table(records: Sequence[dict]) -> str:
         lines.append(
             f"| {r['supervisor']} | {r['backend']} | {r['observer']} | {r['constraints']} "
             f"| {r.get('layout', '')} | {r['median_us']:.0f} | {r['p99_us']:.0f} "
-            f"| {_x(m)} | {_x(p)} | {r.get('active_fraction', float('nan')):.2f} |"
+            f"| {_x(m)} | {_x(p)} | {_us(r.get('cpu_p99_us'))} | {_x(r.get('ratio_cpu_p99'))} "
+            f"| {r.get('active_fraction', float('nan')):.2f} |"
         )
     return "\n".join(lines)
 
@@ -109,6 +115,14 @@ def targets(
     status, text = _judge(picked(10, 0), 1.5)
     out.append(("augmented, 10 constraints: median ≤ 1.5× the floor's", status, text))
     status, text = _judge(picked(10, 1), 2.0)
+    cpu = [
+        (f"{r['backend']} {r.get('layout', 10)}", r["ratio_cpu_p99"])
+        for r in aug
+        if r["constraints"] == 10 and "ratio_cpu_p99" in r
+    ]
+    if cpu:
+        cpu_status, cpu_text = _judge(cpu, 2.0)
+        text += f"; of CPU times (without preemption): {cpu_text} ({cpu_status})"
     out.append(("augmented, 10 constraints: p99 ≤ 2× the floor's p99", status, text))
     status, text = _judge(picked(420, 0), 7.0)
     out.append(("augmented, 420 constraints: median ≤ 7× the floor's", status, text))
@@ -267,7 +281,10 @@ def render(
         "cycle: example-robot-data's Panda (7 DoF), 10 capsule–sphere distances with rows and",
         "drifts, one daqp QP; it runs in the same process in blocks interleaved with each",
         "record, and the ratios are each record's to the floor blocks around it. Absolute",
-        "times are noise on this shared machine; compare ratios.",
+        "times are noise on this shared machine; compare ratios. On a loaded machine the",
+        "wall-time p99 is mostly other processes' time slices (a preempted step shows",
+        "2–5 ms of wall time and its usual CPU time): the CPU-time columns",
+        "(`time.thread_time` per step) leave that out.",
         "",
     ]
     info = next((r for r in records if r.get("kind") == "run"), None)

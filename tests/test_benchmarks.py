@@ -46,7 +46,8 @@ def test_cycle_run_420_layout_has_420_rows_and_floor_ratios() -> None:
     step = floor.floor_cycle()
     rec = cycle.run(42, 10, 1, "daqp", cycles=10, warmup=2, floor=step)
     assert rec["constraints"] == 420 and rec["rows"] == 420
-    for key in ("median_us", "p99_us", "cycle_time_median_us", "floor_median_us", "ratio_p99"):
+    keys = ("median_us", "p99_us", "cpu_p99_us", "floor_median_us", "ratio_p99", "ratio_cpu_p99")
+    for key in (*keys, "cycle_time_median_us"):
         assert np.isfinite(rec[key]) and rec[key] > 0, key
     assert rec["ratio_median"] == pytest.approx(rec["median_us"] / rec["floor_median_us"], 1e-2)
 
