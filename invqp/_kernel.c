@@ -272,6 +272,43 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* Origin o, Jacobian J_o (3, n) and its rate (3, n) of one frame (joint row `r`, origin
+ * `pt` in the joint frame, support `sf`), from the joint placements, columns and link
+ * twists of fk: see frame_motion. */
+static void motion_core(Py_ssize_t n, long long r, const double *pt, const double *sf,
+                        const double *Rj, const double *tj, const double *J, double V[][6],
+                        double dS[][6], double *p, double *Jo, double *dJo) {
+    double v[6] = {0, 0, 0, 0, 0, 0}, dp[3], c[3], c2[3];
+    if (r) {
+        const double *R = Rj + 9 * (r - 1), *t = tj + 3 * (r - 1);
+        for (int i = 0; i < 3; i++)
+            p[i] = t[i] + R[3 * i] * pt[0] + R[3 * i + 1] * pt[1] + R[3 * i + 2] * pt[2];
+        memcpy(v, V[r - 1], sizeof v);
+    } else {
+        memcpy(p, pt, 3 * sizeof(double));
+    }
+    cross(v + 3, p, c);
+    for (int i = 0; i < 3; i++) dp[i] = v[i] + c[i];
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const double *S = J + 6 * j, *Dj = dS[j];
+        cross(S + 3, p, c);
+        for (int i = 0; i < 3; i++) Jo[i * n + j] = sf[j] * (S[i] + c[i]);
+        cross(Dj + 3, p, c);
+        cross(S + 3, dp, c2);
+        for (int i = 0; i < 3; i++) dJo[i * n + j] = sf[j] * (Dj[i] + c[i] + c2[i]);
+    }
+}
+
+/* link twists V (n, 6) and column rates dS = V x_m S of a parent-first chain */
+static void twists(Py_ssize_t n, const double *dq, const long long *parent, const double *J,
+                   double V[][6], double dS[][6]) {
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const double *Vp = parent[k] < 0 ? NULL : V[parent[k]];
+        for (int i = 0; i < 6; i++) V[k][i] = (Vp ? Vp[i] : 0.0) + J[6 * k + i] * dq[k];
+        mcross(V[k], J + 6 * k, dS[k]);
+    }
+}
+
 /* frame_motion(n, F, q, dq, parent, kind, jR, jt, axis, rows, PR, Pt, support, position,
  *              jacobian, jacobian_rate)
  * For F frames: the origin o (F, 3) [m], its Jacobian J_o = J_lin + J_ang x o on the
@@ -311,36 +348,10 @@ static PyObject *frame_motion(PyObject *self, PyObject *args) {
     }
     double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
     fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
-    for (Py_ssize_t k = 0; k < n; k++) { /* link velocities: parent's plus own column */
-        const double *Vp = ch.parent[k] < 0 ? NULL : V[ch.parent[k]];
-        for (int i = 0; i < 6; i++) V[k][i] = (Vp ? Vp[i] : 0.0) + J[6 * k + i] * dq[k];
-        mcross(V[k], J + 6 * k, dS[k]);
-    }
-    for (Py_ssize_t f = 0; f < F; f++) {
-        long long r = rows[f];
-        const double *pt = Pt + 3 * f;
-        double *p = pos + 3 * f, v[6] = {0, 0, 0, 0, 0, 0}, dp[3], c[3], c2[3];
-        if (r) {
-            const double *R = Rj + 9 * (r - 1), *t = tj + 3 * (r - 1);
-            for (int i = 0; i < 3; i++)
-                p[i] = t[i] + R[3 * i] * pt[0] + R[3 * i + 1] * pt[1] + R[3 * i + 2] * pt[2];
-            memcpy(v, V[r - 1], sizeof v);
-        } else {
-            memcpy(p, pt, 3 * sizeof(double));
-        }
-        cross(v + 3, p, c);
-        for (int i = 0; i < 3; i++) dp[i] = v[i] + c[i];
-        const double *sf = sup + f * n;
-        double *Jo = jac + f * 3 * n, *dJo = djac + f * 3 * n;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            const double *S = J + 6 * j, *D = dS[j];
-            cross(S + 3, p, c);
-            for (int i = 0; i < 3; i++) Jo[i * n + j] = sf[j] * (S[i] + c[i]);
-            cross(D + 3, p, c);
-            cross(S + 3, dp, c2);
-            for (int i = 0; i < 3; i++) dJo[i * n + j] = sf[j] * (D[i] + c[i] + c2[i]);
-        }
-    }
+    twists(n, dq, ch.parent, J, V, dS);
+    for (Py_ssize_t f = 0; f < F; f++)
+        motion_core(n, rows[f], Pt + 3 * f, sup + f * n, Rj, tj, J, V, dS, pos + 3 * f,
+                    jac + f * 3 * n, djac + f * 3 * n);
     release(&bs);
     Py_RETURN_NONE;
 }
@@ -538,42 +549,13 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
  * M, C: (n, n) inertia and Coriolis matrices (read only when dm != 0 and, for C, order 1);
  * out: (order + 1, n); N: (n, n) the null-space projector (identity without null space);
  * gain: (n, n) the acceleration gain -J^T D J - D_q - d_M M - N D_n of the rate. */
-static PyObject *impedance(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 24) {
-        PyErr_SetString(PyExc_TypeError, "impedance takes 24 arguments");
-        return NULL;
-    }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
-    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
-    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || order < 0 || order > 1) {
-        PyErr_SetString(PyExc_ValueError, "impedance: 0 < n <= 64, order 0 or 1");
-        return NULL;
-    }
-    const double *q = arg(&bs, args, 4, n, 8, 0);
-    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
-    const double *p = ddq ? arg(&bs, args, 7, 3, 8, 0) : NULL;
-    const double *pd = p ? arg(&bs, args, 8, 3, 8, 0) : NULL;
-    const double *J = pd ? arg(&bs, args, 9, 3 * n, 8, 0) : NULL;
-    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 8, 0) : NULL;
-    const double *g = dJ ? arg(&bs, args, 11, n, 8, 0) : NULL;
-    const double *dg = g ? arg(&bs, args, 12, n, 8, 0) : NULL;
-    const double *M = dg ? arg(&bs, args, 13, n * n, 8, 0) : NULL;
-    const double *C = M ? arg(&bs, args, 14, n * n, 8, 0) : NULL;
-    const double *qn = C ? arg(&bs, args, 15, n, 8, 0) : NULL;
-    const double *K = qn ? arg(&bs, args, 16, 3, 8, 0) : NULL;
-    const double *D = K ? arg(&bs, args, 17, 3, 8, 0) : NULL;
-    const double *Dq = D ? arg(&bs, args, 18, n, 8, 0) : NULL;
-    const double *Kn = Dq ? arg(&bs, args, 19, n, 8, 0) : NULL;
-    const double *Dn = Kn ? arg(&bs, args, 20, n, 8, 0) : NULL;
-    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 8, 1) : NULL;
-    double *N = out ? arg(&bs, args, 22, n * n, 8, 1) : NULL;
-    double *gain = N ? arg(&bs, args, 23, n * n, 8, 1) : NULL;
-    if (!gain) { release(&bs); return NULL; }
+static void impedance_core(Py_ssize_t n, long order, int ns, double dm, const double *q,
+                           const double *dq, const double *ddq, const double *p,
+                           const double *pd, const double *J, const double *dJ,
+                           const double *g, const double *dg, const double *M,
+                           const double *C, const double *qn, const double *K,
+                           const double *D, const double *Dq, const double *Kn,
+                           const double *Dn, double *out, double *N, double *gain) {
     double dp[3], f[3], w[64], Jw[3], AJw[3];
     for (int i = 0; i < 3; i++) {
         dp[i] = 0.0;
@@ -685,6 +667,102 @@ static PyObject *impedance(PyObject *self, PyObject *args) {
             }
         }
     }
+}
+
+static PyObject *impedance(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 24) {
+        PyErr_SetString(PyExc_TypeError, "impedance takes 24 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
+    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
+    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || order < 0 || order > 1) {
+        PyErr_SetString(PyExc_ValueError, "impedance: 0 < n <= 64, order 0 or 1");
+        return NULL;
+    }
+    const double *q = arg(&bs, args, 4, n, 8, 0);
+    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    const double *p = ddq ? arg(&bs, args, 7, 3, 8, 0) : NULL;
+    const double *pd = p ? arg(&bs, args, 8, 3, 8, 0) : NULL;
+    const double *J = pd ? arg(&bs, args, 9, 3 * n, 8, 0) : NULL;
+    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 8, 0) : NULL;
+    const double *g = dJ ? arg(&bs, args, 11, n, 8, 0) : NULL;
+    const double *dg = g ? arg(&bs, args, 12, n, 8, 0) : NULL;
+    const double *M = dg ? arg(&bs, args, 13, n * n, 8, 0) : NULL;
+    const double *C = M ? arg(&bs, args, 14, n * n, 8, 0) : NULL;
+    const double *qn = C ? arg(&bs, args, 15, n, 8, 0) : NULL;
+    const double *K = qn ? arg(&bs, args, 16, 3, 8, 0) : NULL;
+    const double *D = K ? arg(&bs, args, 17, 3, 8, 0) : NULL;
+    const double *Dq = D ? arg(&bs, args, 18, n, 8, 0) : NULL;
+    const double *Kn = Dq ? arg(&bs, args, 19, n, 8, 0) : NULL;
+    const double *Dn = Kn ? arg(&bs, args, 20, n, 8, 0) : NULL;
+    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 8, 1) : NULL;
+    double *N = out ? arg(&bs, args, 22, n * n, 8, 1) : NULL;
+    double *gain = N ? arg(&bs, args, 23, n * n, 8, 1) : NULL;
+    if (!gain) { release(&bs); return NULL; }
+    impedance_core(n, order, ns, dm, q, dq, ddq, p, pd, J, dJ, g, dg, M, C, qn, K, D, Dq, Kn, Dn,
+                   out, N, gain);
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* impedance_at(n, order, nullspace, dm, q, dq, ddq, parent, kind, jR, jt, axis, row, Pt,
+ *              support, target, g, dg, M, C, posture, K, D, Dq, Kn, Dn, out, N, gain,
+ *              motion)
+ * impedance with the frame's origin, Jacobian and rate from the compiled kinematics of
+ * frame_motion (one frame: joint row, origin Pt (3,) in the joint, support (n,)), written
+ * to motion (6 n + 3,): o, J_o (3, n), dJ_o (3, n). */
+static PyObject *impedance_at(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 30) {
+        PyErr_SetString(PyExc_TypeError, "impedance_at takes 30 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
+    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
+    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
+    long long row = PyLong_AsLongLong(PyTuple_GET_ITEM(args, 12));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || order < 0 || order > 1 || row < 0 || row > n) {
+        PyErr_SetString(PyExc_ValueError, "impedance_at: 0 < n <= 64, order 0 or 1, 0 <= row <= n");
+        return NULL;
+    }
+    Chain ch;
+    const double *q = arg(&bs, args, 4, n, 8, 0);
+    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    if (!ddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
+    const double *Pt = arg(&bs, args, 13, 3, 8, 0);
+    const double *sf = Pt ? arg(&bs, args, 14, n, 8, 0) : NULL;
+    const double *pd = sf ? arg(&bs, args, 15, 3, 8, 0) : NULL;
+    const double *g = pd ? arg(&bs, args, 16, n, 8, 0) : NULL;
+    const double *dg = g ? arg(&bs, args, 17, n, 8, 0) : NULL;
+    const double *M = dg ? arg(&bs, args, 18, n * n, 8, 0) : NULL;
+    const double *C = M ? arg(&bs, args, 19, n * n, 8, 0) : NULL;
+    const double *qn = C ? arg(&bs, args, 20, n, 8, 0) : NULL;
+    const double *K = qn ? arg(&bs, args, 21, 3, 8, 0) : NULL;
+    const double *D = K ? arg(&bs, args, 22, 3, 8, 0) : NULL;
+    const double *Dq = D ? arg(&bs, args, 23, n, 8, 0) : NULL;
+    const double *Kn = Dq ? arg(&bs, args, 24, n, 8, 0) : NULL;
+    const double *Dn = Kn ? arg(&bs, args, 25, n, 8, 0) : NULL;
+    double *out = Dn ? arg(&bs, args, 26, (order + 1) * n, 8, 1) : NULL;
+    double *N = out ? arg(&bs, args, 27, n * n, 8, 1) : NULL;
+    double *gain = N ? arg(&bs, args, 28, n * n, 8, 1) : NULL;
+    double *mo = gain ? arg(&bs, args, 29, 6 * n + 3, 8, 1) : NULL;
+    if (!mo) { release(&bs); return NULL; }
+    double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
+    twists(n, dq, ch.parent, J, V, dS);
+    double *p = mo, *Jo = mo + 3, *dJo = mo + 3 + 3 * n;
+    motion_core(n, row, Pt, sf, Rj, tj, J, V, dS, p, Jo, dJo);
+    impedance_core(n, order, ns, dm, q, dq, ddq, p, pd, Jo, dJo, g, dg, M, C, qn, K, D, Dq, Kn,
+                   Dn, out, N, gain);
     release(&bs);
     Py_RETURN_NONE;
 }
@@ -751,6 +829,7 @@ static PyMethodDef methods[] = {
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
+    {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
     {NULL, NULL, 0, NULL},
 };

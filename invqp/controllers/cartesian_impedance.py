@@ -136,15 +136,15 @@ class CartesianImpedance(NominalController):
 
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:
         self._check_order(order, ddq)
-        p, dp, J, dJ = self.frame_state(q, dq)
-        if self.target is None:
-            self.target = p.copy()
-        if self.posture is None:
-            self.posture = q.copy()
+        if self.target is None or self.posture is None:
+            p = self.frame_state(q, dq)[0]
+            self.target = p.copy() if self.target is None else self.target
+            self.posture = q.copy() if self.posture is None else self.posture
         g, dg = self._gravity(q, dq, order)
         kernel = kernels.fast()
-        if kernel is not None:
-            return self._torques_kernel(kernel, q, dq, ddq, order, p, J, dJ, g, dg)
+        if kernel is not None and self._frames.chain is not None:
+            return self._torques_kernel(kernel, q, dq, ddq, order, g, dg)
+        p, dp, J, dJ = self.frame_state(q, dq)
         return self._torques_reference(q, dq, ddq, order, p, dp, J, dJ, g, dg)
 
     def _torques_kernel(
@@ -154,14 +154,14 @@ class CartesianImpedance(NominalController):
         dq: Array,
         ddq: Array | None,
         order: int,
-        p: Array,
-        J: Array,
-        dJ: Array,
         g: Array,
         dg: Array | None,
     ) -> Array:
-        """(28) and its rate in one compiled call (`_kernel.c`, `impedance`)."""
+        """(28) and its rate, with the frame's kinematics, in one compiled call
+        (`_kernel.c`, `impedance_at`)."""
         m, d, n = self.robot.model, self.data, len(q)
+        table = self._frames
+        assert table.chain is not None
         dm = self.inertial_damping
         M = C = self._zeros
         if dm:
@@ -172,7 +172,8 @@ class CartesianImpedance(NominalController):
         N = np.empty((n, n))
         gain = np.empty((n, n))
         assert self.target is not None and self.posture is not None
-        kernel.impedance(
+        motion = np.empty(6 * n + 3)  # o, J_o, J̇_o
+        kernel.impedance_at(
             n,
             order,
             self.nullspace,
@@ -180,10 +181,11 @@ class CartesianImpedance(NominalController):
             q,
             dq,
             dq if ddq is None else ddq,
-            p,
+            *table.chain,
+            int(table.joint_rows[0]),
+            table.placement_translation[0],
+            table.support[0],
             self.target,
-            J if J.flags.c_contiguous else np.ascontiguousarray(J),
-            dJ if dJ.flags.c_contiguous else np.ascontiguousarray(dJ),
             g,
             g if dg is None else dg,
             M,
@@ -197,7 +199,9 @@ class CartesianImpedance(NominalController):
             out,
             N,
             gain,
+            motion,
         )
+        J = motion[3 : 3 + 3 * n].reshape(3, n)
         self._last = (q, J, M if dm else None, N if self.nullspace else None)
         self._last_gain = gain
         return out
