@@ -482,7 +482,8 @@ static inline double phi_row(const double *d, int r, double g) {
  * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
  * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
  * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
- * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,). */
+ * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
+ * h = d_policy[:, 0] > 0 (inside the set). */
 static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
     if (PyTuple_GET_SIZE(args) != 11) {
@@ -506,6 +507,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     unsigned char *act = phi ? arg(&bs, args, 9, k, 1, 1) : NULL;
     double *zc = act ? arg(&bs, args, 10, k, 8, 1) : NULL;
     if (!zc) { release(&bs); return NULL; }
+    long inside = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         const double *d = dp + i * r;
         double ph = phi_row(d, (int)r, g[i]), sw = ph;
@@ -523,6 +525,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
             if (pa > sw) sw = pa;
         }
         const double *q = dpol + i * r;
+        inside += q[0] > 0.0;
         int active = sw >= 0.0, some_pos = 0, all_zero = 1;
         for (int j = 1; j < r; j++) {
             if (q[j] > 0.0) some_pos = 1;
@@ -538,7 +541,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         }
     }
     release(&bs);
-    Py_RETURN_NONE;
+    return PyLong_FromLong(inside);
 }
 
 /* impedance(n, order, nullspace, dm, q, dq, ddq, p, target, J, dJ, g, dg, M, C, posture,

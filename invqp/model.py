@@ -186,6 +186,7 @@ class RobotModel:
         self._zeros = np.zeros(self.n)
         self.joint_damping = gains(joint_damping, self.n, "joint_damping", allow_zero=True)
         self._frame_tables: dict[tuple[int, ...], FrameTable] = {}
+        self._inertia_at: tuple[Array, Array] | None = None  # (q, M) of the last dynamics
 
     @property
     def joint_damping(self) -> Array:
@@ -242,6 +243,27 @@ class RobotModel:
             table = self._frame_tables[key] = FrameTable(self, key)
         return table
 
+    def check_state(self, q: NDArray, dq: NDArray) -> tuple[Array, Array]:
+        """(q, q̇) as float arrays of length n, finite, or InvalidInput naming the bad one."""
+        q_arr = np.asarray(q, dtype=float)
+        dq_arr = np.asarray(dq, dtype=float)
+        shape = (self.n,)
+        if (
+            q_arr.shape != shape
+            or dq_arr.shape != shape
+            or not math.isfinite(q_arr.dot(q_arr) + dq_arr.dot(dq_arr))
+        ):
+            return self.check_configuration(q, "q"), self.check_configuration(dq, "dq")
+        return q_arr, dq_arr
+
+    def inertia(self, q: Array, data: pin.Data | None = None) -> Array:
+        """M(q) (n, n) [kg m²]: the one `dynamics` computed last when q is the same
+        configuration (the cycle's single crba), else crba on `data` (default the robot's)."""
+        cached = self._inertia_at
+        if cached is not None and np.array_equal(cached[0], q):
+            return cached[1]
+        return symmetrised(pin.crba(self.model, self.data if data is None else data, q))
+
     # -- dynamics ------------------------------------------------------------------------
     def dynamics(
         self,
@@ -295,6 +317,7 @@ class RobotModel:
             Minv = symmetrised(d.Minv)
             ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
+        self._inertia_at = (np.array(q, dtype=float), M)
         return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv, disturbance_rate)
 
     def forward_dynamics(self, q: Array, dq: Array, tau: Array) -> Array:

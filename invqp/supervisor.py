@@ -520,8 +520,7 @@ class Supervisor:
         """
         start = time.perf_counter()
         robot, v = self.robot, self.degree
-        q = robot.check_configuration(q, "q")
-        dq = robot.check_configuration(dq, "dq")
+        q, dq = robot.check_state(q, dq)
         self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
         t_est = time.perf_counter()
@@ -596,10 +595,11 @@ class Supervisor:
                     d = d.copy()
                     d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
             plain_margin = eps is not None and not v
+            n_inside = None  # rows with h > 0, when the kernel counted them
             if r == 0:
                 res = policy_rows(d, phi[sl], z_no, g)
             elif kernel is not None and r <= 3 and not plain_margin:
-                res = self._invariance_kernel(
+                res, n_inside = self._invariance_kernel(
                     kernel, d, tm.derivatives, z_no, g, phi[sl], active[sl], z_pol[sl]
                 )
             else:
@@ -612,7 +612,7 @@ class Supervisor:
                 bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
                 in_iv = res.active & (bound_r == g)
                 res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
-            if self.recovery_rate and r > 0:
+            if self.recovery_rate and r > 0 and n_inside != 0:
                 inside = tm.derivatives[:, 0] > 0.0
                 if inside.any():  # (s + λ)^r h̃ = 0 with h̃ = h + RECOVERY_DEPTH
                     shifted = tm.derivatives.copy()
@@ -817,12 +817,13 @@ class Supervisor:
         phi: Array,
         active: NDArray[np.bool_],
         z_c: Array,
-    ) -> PolicyResult:
+    ) -> tuple[PolicyResult, int]:
         """Φ, the lookahead and the policy (26) of rows of degree r ≤ 3 in one compiled
-        call, written into `phi`, `active` and `z_c` (contiguous (k,) arrays); the NumPy
-        reference is the branch of `step` that calls `phi_rows`, `_shift`, `policy_rows`."""
+        call, written into `phi`, `active` and `z_c` (contiguous (k,) arrays), and the
+        number of rows with h > 0; the NumPy reference is the branch of `step` that calls
+        `phi_rows`, `_shift`, `policy_rows`."""
         k, r = d.shape
-        kernel.invariance_rows(
+        inside: int = kernel.invariance_rows(
             k,
             r,
             self.lookahead,
@@ -835,7 +836,7 @@ class Supervisor:
             active,
             z_c,
         )
-        return PolicyResult(active, z_c)
+        return PolicyResult(active, z_c), inside
 
     def _shift(self, d: Array, z_no: Array) -> Array:
         """Derivatives one period ahead under the nominal input (Taylor, exact for a

@@ -154,8 +154,11 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
             g = -RNG.uniform(0.5, 20.0, k)
             policy_d = d + 1e-3 * RNG.standard_normal((k, r))
             phi, active, z_c = np.empty(k), np.empty(k, bool), np.empty(k)
-            res = sup._invariance_kernel(kernels.compiled, d, policy_d, z, g, phi, active, z_c)
+            res, inside = sup._invariance_kernel(
+                kernels.compiled, d, policy_d, z, g, phi, active, z_c
+            )
             assert res.active is active and res.z_c is z_c
+            assert inside == int((policy_d[:, 0] > 0.0).sum())
             ref_phi = phi_rows(d, g)
             switch = ref_phi
             if lookahead:
@@ -265,3 +268,27 @@ def test_dynamics_with_derivatives_give_pinocchios_nonlinear_effects() -> None:
     dyn = robot.dynamics(q, dq, tau, derivatives=True, disturbance=tau_d)
     ref = pin.nonLinearEffects(robot.model, robot.model.createData(), q, dq) + 0.4 * dq - tau_d
     assert np.abs(dyn.nle - ref).max() <= 1e-10 * (1.0 + np.abs(ref).max())
+
+
+def test_inertia_is_shared_only_at_the_same_configuration() -> None:
+    """`inertia(q)` gives the last dynamics' M at that q, and Pinocchio's crba at any other
+    q, even when the caller changed its array in place."""
+    import pinocchio as pin
+
+    robot = invqp.RobotModel(URDF)
+    q, dq, tau = random_state(robot)
+    dyn = robot.dynamics(q, dq, tau, derivatives=True)
+    assert robot.inertia(q.copy()) is dyn.M
+    q += 0.3  # the same array, another configuration
+    ref = pin.crba(robot.model, robot.model.createData(), q)
+    assert np.abs(robot.inertia(q) - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_a_bad_state_is_named() -> None:
+    """check_state names the argument that is not finite or has the wrong shape."""
+    robot = invqp.RobotModel(URDF)
+    q = Q0.copy()
+    with pytest.raises(invqp.InvalidInput, match="dq"):
+        robot.check_state(q, np.full(robot.n, np.nan))
+    with pytest.raises(invqp.InvalidInput, match="^q"):
+        robot.check_state(q[:3], np.zeros(robot.n))

@@ -165,7 +165,7 @@ class CartesianImpedance(NominalController):
         dm = self.inertial_damping
         M = C = self._zeros
         if dm:
-            M = symmetrised(pin.crba(m, d, q))
+            M = self.robot.inertia(q, d)
             if order >= 1:
                 C = np.ascontiguousarray(pin.computeCoriolisMatrix(m, d, q, dq))
         out = np.empty((order + 1, n))
