@@ -34,6 +34,8 @@ test: lint typecheck unit
 bench: $(VENV)
 	$(BIN)/python benchmarks/cycle.py --json --floor > docs/cycle_benchmark.json.tmp
 	mv docs/cycle_benchmark.json.tmp docs/cycle_benchmark.json
+	$(BIN)/python benchmarks/breakdown.py > docs/breakdown.json.tmp
+	mv docs/breakdown.json.tmp docs/breakdown.json
 	$(BIN)/python benchmarks/report.py
 
 clean:

@@ -258,12 +258,31 @@ def plot(records: Sequence[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def breakdown_table(breakdown: dict) -> str:
+    """Markdown table of benchmarks/breakdown.py's parts of one step."""
+    lines = [
+        f"`benchmarks/breakdown.py`: {breakdown['supervisor']}, {breakdown['layout']}, "
+        f"daqp; mean step {breakdown['step_mean_us']:.0f} µs (median "
+        f"{breakdown['step_median_us']:.0f} µs) with every part wrapped by a timer.",
+        "",
+        "| part | calls per cycle | µs per cycle | share |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {p['part']} | {p['calls_per_cycle']:g} | {p['mean_us_per_cycle']:.1f} "
+        f"| {100 * p['share']:.0f} % |"
+        for p in breakdown["parts"]
+    ]
+    return "\n".join(lines)
+
+
 def render(
     records: Sequence[dict],
     startup: Sequence[dict] | None = None,
     memory: dict | None = None,
     plot_name: str | None = "cycle_vs_constraints.png",
     history: str = "",
+    breakdown: dict | None = None,
 ) -> str:
     """The whole docs/performance.md text."""
     floor = floor_of(records)
@@ -319,6 +338,15 @@ def render(
         parts.append("")
     if plot_name:
         parts += [f"![median cycle time against constraints]({plot_name})", ""]
+    if breakdown is not None:
+        parts += [
+            "## Where the time goes",
+            "",
+            "What each pass computes and which parts are compiled: docs/kernel.md.",
+            "",
+            breakdown_table(breakdown),
+            "",
+        ]
     if startup:
         parts += [
             "## Start-up and real-time factor",
@@ -368,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cycle", type=Path, default=DOCS / "cycle_benchmark.json")
     parser.add_argument("--startup", type=Path, default=DOCS / "startup.json")
     parser.add_argument("--memory", type=Path, default=DOCS / "memory.json")
+    parser.add_argument("--breakdown", type=Path, default=DOCS / "breakdown.json")
     parser.add_argument("--out", type=Path, default=DOCS / "performance.md")
     parser.add_argument("--plot", type=Path, default=DOCS / "cycle_vs_constraints.png")
     args = parser.parse_args(argv)
@@ -382,7 +411,14 @@ def main(argv: list[str] | None = None) -> int:
         else str(args.plot)
     )
     args.out.write_text(
-        render(records, _load(args.startup), _load(args.memory), plot_name, history_of(old))
+        render(
+            records,
+            _load(args.startup),
+            _load(args.memory),
+            plot_name,
+            history_of(old),
+            _load(args.breakdown),
+        )
     )
     print(f"wrote {args.out} and {args.plot}")
     return 0

@@ -74,3 +74,21 @@ def test_report_renders_ratio_to_the_pooled_floor() -> None:
     assert "| augmented, 10 constraints: median ≤ 1.5× the floor's | **met** |" in text
     assert "| augmented, 10 constraints: p99 ≤ 2× the floor's p99 | **missed** |" in text
     assert text.rstrip().endswith("old notes")
+
+
+def test_breakdown_parts_add_up_to_the_step(capsys: pytest.CaptureFixture[str]) -> None:
+    """breakdown.py's parts and its remainder add up to the mean step, every timed part is
+    called each cycle, and report.py renders them as a table."""
+    import json
+
+    import breakdown
+
+    breakdown.main(["--cycles", "150", "--warmup", "20"])
+    out = json.loads(capsys.readouterr().out)
+    parts = {p["part"]: p for p in out["parts"]}
+    total = sum(p["mean_us_per_cycle"] for p in out["parts"])
+    assert total == pytest.approx(out["step_mean_us"], abs=0.05)
+    assert parts["dynamics pass (ABA derivatives, crba)"]["calls_per_cycle"] == 1.0
+    assert parts["frame jets (compiled kinematics)"]["mean_us_per_cycle"] > 0.0
+    table = report.breakdown_table(out)
+    assert "| frame jets (compiled kinematics) | 1 |" in table
