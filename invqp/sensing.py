@@ -64,9 +64,17 @@ class Sensing:
 
 def ramp_mean(coefficients: Array, duration: float) -> Array:
     """Mean over [0, T] of τ(s) = Σ_j c_j s^j / j! (c: (m, n) Taylor coefficients)."""
-    return sum(  # type: ignore[return-value]
-        c * duration**j / math.factorial(j + 1) for j, c in enumerate(coefficients)
-    )
+    c = np.asarray(coefficients, dtype=float)
+    mean: Array = _mean_weights(len(c), float(duration)) @ c
+    return mean
+
+
+@functools.lru_cache(maxsize=64)
+def _mean_weights(m: int, duration: float) -> Array:
+    """(m,) T^j / (j + 1)!: the mean of s^j / j! over [0, T] (read-only, cached)."""
+    w = np.array([duration**j / math.factorial(j + 1) for j in range(m)])
+    w.setflags(write=False)
+    return w
 
 
 def ramp_value(coefficients: Array, s: float) -> Array:
@@ -149,15 +157,26 @@ class SensingCompensator:
         self._lag = np.zeros(self.robot.n)  # true − measured velocity at the sample
         self._pending = False
 
-    def push(self, coefficients: Array, acceleration: Array) -> None:
-        """The torque τ(s) = Σ c_j s^j/j! [Nm] applied over the cycle just decided, and the
-        mean joint acceleration [rad/s²] the model predicts over it."""
+    @property
+    def needs_acceleration(self) -> bool:
+        """Whether `push` must be given the model's acceleration (non-ideal sensing only)."""
+        return not self.sensing.ideal
+
+    def push(
+        self, coefficients: Array, acceleration: Array | None, mean: Array | None = None
+    ) -> None:
+        """The torque τ(s) = Σ c_j s^j/j! [Nm] applied over the cycle just decided (and its
+        mean over the cycle, when known), and the mean joint acceleration [rad/s²] the model
+        predicts over it (None: not needed, ideal sensing)."""
         self._torques.append(np.array(coefficients, dtype=float))
-        self._means.append(ramp_mean(coefficients, self.dt))
-        self._accels.append(np.array(acceleration, dtype=float))
+        self._means.append(ramp_mean(coefficients, self.dt) if mean is None else mean)
+        if acceleration is None and self.needs_acceleration:
+            raise InvalidInput("acceleration", None, "the model's mean joint acceleration")
+        zero = acceleration is None
+        self._accels.append(np.zeros(self.robot.n) if zero else np.array(acceleration, float))
         self._pending = True
 
-    def replace_last(self, coefficients: Array, acceleration: Array) -> None:
+    def replace_last(self, coefficients: Array, acceleration: Array | None) -> None:
         """Correct the newest `push` (the plant received another torque)."""
         if not self._torques:
             raise InvalidInput("replace_last", None, "a torque pushed before")

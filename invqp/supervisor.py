@@ -475,6 +475,14 @@ class Supervisor:
         """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
         return dyn.Minv @ (ramp_mean(coefficients, self.dt) - dyn.nle)
 
+    def _push_applied(self, dyn: Dynamics, coefficients: Array) -> None:
+        """Record the torque polynomial of this cycle for the observer and the sensing
+        compensation; the mean torque is computed once, the acceleration only if read."""
+        comp = self._compensator
+        mean = ramp_mean(coefficients, self.dt)
+        accel = dyn.Minv @ (mean - dyn.nle) if comp.needs_acceleration else None
+        comp.push(coefficients, accel, mean)
+
     def _disturbance(
         self, t: float, q: Array, dq: Array, given: Array | DisturbanceEstimate | None
     ) -> DisturbanceEstimate | None:
@@ -493,7 +501,7 @@ class Supervisor:
         comp = self._compensator
         tau = comp.applied_torque() if self.observer.estimates_state else comp.observer_torque()
         est = self.observer.update(t, q, dq, tau)
-        if not (np.isfinite(est.torque).all() and np.isfinite(est.rate).all()):
+        if not math.isfinite(est.torque.dot(est.torque) + est.rate.dot(est.rate)):
             raise InvalidInput("observer", est, "a finite disturbance estimate")
         return est
 
@@ -659,7 +667,7 @@ class Supervisor:
                     [self._taylor[: v + 1 - j] @ coefficients[j:] for j in range(v)]
                 )
         if self._keeps_history:
-            self._compensator.push(coefficients, self._acceleration(dyn, coefficients))
+            self._push_applied(dyn, coefficients)
         self._previous_torque = coefficients[0] if v == 0 else None
         self._last_dyn = dyn
         zeros = np.zeros(n)
