@@ -826,6 +826,121 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* qp_fast(n, k, G, h, u_no, Winv, identity, detect_tol, rank_tol, feas_tol, viol, u)
+ * The analytic solution (8) of min (u - u_no)^T W (u - u_no) s.t. G u <= h from the rows
+ * violated at u_no (viol = G u_no - h > detect_tol, m of them): u = u_no - W^-1 G_K^T lam,
+ * (G_K W^-1 G_K^T) lam = viol_K, by Cholesky. Writes viol (k,) and u (n,). Returns
+ * (code, value): code 0 with value = max(viol, 0) when no row is violated (u = u_no);
+ * code 1 with value = max(G u - h) when (8) is the optimum (lam >= 0, the other rows hold
+ * to feas_tol); code 2 when it is not applicable (m >= n, rank below rank_tol, lam < 0,
+ * a row broken): the caller solves the QP; code 3 on a non-finite input or result. Winv
+ * (n, n) is read unless identity. See invqp/qp/problem.py (CorrectiveQP._fast), its
+ * reference. */
+static PyObject *qp_fast(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 12) {
+        PyErr_SetString(PyExc_TypeError, "qp_fast takes 12 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
+    int identity = PyObject_IsTrue(PyTuple_GET_ITEM(args, 6));
+    double dtol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 7));
+    double rtol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 8));
+    double ftol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 9));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || n > 64 || k < 0) {
+        PyErr_SetString(PyExc_ValueError, "qp_fast: 0 < n <= 64, k >= 0");
+        return NULL;
+    }
+    const double *G = arg(&bs, args, 2, k * n, 8, 0);
+    const double *h = G ? arg(&bs, args, 3, k, 8, 0) : NULL;
+    const double *u0 = h ? arg(&bs, args, 4, n, 8, 0) : NULL;
+    const double *Wi = NULL;
+    if (u0 && !identity) Wi = arg(&bs, args, 5, n * n, 8, 0);
+    double *viol = (u0 && (identity || Wi)) ? arg(&bs, args, 10, k, 8, 1) : NULL;
+    double *u = viol ? arg(&bs, args, 11, n, 8, 1) : NULL;
+    if (!u) { release(&bs); return NULL; }
+    int code;
+    double value = 0.0, vmax = -INFINITY, check = 0.0;
+    Py_ssize_t idx[64], m = 0;
+    memcpy(u, u0, n * sizeof(double));
+    for (Py_ssize_t j = 0; j < n; j++) check += u0[j] * u0[j];
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double s = -h[i];
+        for (Py_ssize_t j = 0; j < n; j++) s += G[i * n + j] * u0[j];
+        viol[i] = s;
+        check += s * s;
+        if (s > vmax) vmax = s;
+        if (s > dtol) {
+            if (m < n) idx[m] = i;
+            m++;
+        }
+    }
+    if (!isfinite(check)) { code = 3; goto done; }
+    if (!(vmax > dtol)) { code = 0; value = vmax > 0.0 ? vmax : 0.0; goto done; }
+    if (m >= n) { code = 2; goto done; }
+    double WG[64][64], S[64][64], lam[64];
+    for (Py_ssize_t a = 0; a < m; a++) { /* rows of (W^-1 g_i)^T */
+        const double *g = G + idx[a] * n;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            if (identity) { WG[a][j] = g[j]; continue; }
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += Wi[j * n + l] * g[l];
+            WG[a][j] = s;
+        }
+    }
+    for (Py_ssize_t a = 0; a < m; a++)
+        for (Py_ssize_t b = 0; b <= a; b++) {
+            double s = 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) s += WG[a][j] * G[idx[b] * n + j];
+            S[a][b] = s;
+        }
+    /* Cholesky S = L L^T in place (lower triangle) */
+    double dmin = INFINITY, dmaxv = 0.0;
+    for (Py_ssize_t a = 0; a < m; a++) {
+        for (Py_ssize_t b = 0; b <= a; b++) {
+            double s = S[a][b];
+            for (Py_ssize_t l = 0; l < b; l++) s -= S[a][l] * S[b][l];
+            if (a == b) {
+                if (!(s > 0.0)) { code = 2; goto done; }
+                S[a][a] = sqrt(s);
+                if (S[a][a] < dmin) dmin = S[a][a];
+                if (S[a][a] > dmaxv) dmaxv = S[a][a];
+            } else {
+                S[a][b] = s / S[b][b];
+            }
+        }
+    }
+    if (m > 1 && !(dmin > rtol * dmaxv)) { code = 2; goto done; }
+    for (Py_ssize_t a = 0; a < m; a++) { /* L y = viol_K, then L^T lam = y */
+        double s = viol[idx[a]];
+        for (Py_ssize_t l = 0; l < a; l++) s -= S[a][l] * lam[l];
+        lam[a] = s / S[a][a];
+    }
+    for (Py_ssize_t a = m - 1; a >= 0; a--) {
+        double s = lam[a];
+        for (Py_ssize_t l = a + 1; l < m; l++) s -= S[l][a] * lam[l];
+        lam[a] = s / S[a][a];
+        if (m > 1 && lam[a] < 0.0) { code = 2; goto done; }
+    }
+    for (Py_ssize_t a = 0; a < m; a++)
+        for (Py_ssize_t j = 0; j < n; j++) u[j] -= lam[a] * WG[a][j];
+    double worst = -INFINITY, unorm = 0.0;
+    for (Py_ssize_t j = 0; j < n; j++) unorm += u[j] * u[j];
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double s = -h[i];
+        for (Py_ssize_t j = 0; j < n; j++) s += G[i * n + j] * u[j];
+        if (s > worst) worst = s;
+    }
+    if (!(worst <= ftol) || !isfinite(unorm)) { code = 2; memcpy(u, u0, n * sizeof(double)); goto done; }
+    code = 1;
+    value = worst;
+done:
+    release(&bs);
+    return Py_BuildValue("(id)", code, value);
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
@@ -834,6 +949,7 @@ static PyMethodDef methods[] = {
     {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
+    {"qp_fast", qp_fast, METH_VARARGS, "Analytic QP solution (8) of the violated rows."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -292,3 +292,31 @@ def test_a_bad_state_is_named() -> None:
         robot.check_state(q, np.full(robot.n, np.nan))
     with pytest.raises(invqp.InvalidInput, match="^q"):
         robot.check_state(q[:3], np.zeros(robot.n))
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_qp_fast_path_matches_the_reference(weighted: bool) -> None:
+    """On random QPs with 0 to 6 violated rows (some where (8) is not the optimum), the
+    compiled fast path gives the reference's solution, backend and residual."""
+    from invqp.qp import CorrectiveQP
+
+    n = 7
+    qp = CorrectiveQP(n, backend="daqp")
+    seen = set()
+    for trial in range(300):
+        k = int(RNG.integers(0, 9))
+        G = RNG.standard_normal((k, n))
+        u_no = 10.0 * RNG.standard_normal(n)
+        h = G @ u_no + RNG.standard_normal(k) * (1.0 + trial % 3)
+        if weighted:
+            L = RNG.standard_normal((n, n))
+            M = L @ L.T + n * np.eye(n)
+            qp.set_inertia_weight(np.linalg.inv(M), M)
+        fast = qp.solve(u_no, G, h)
+        with kernels.using("numpy"):
+            ref = qp.solve(u_no, G, h)
+        seen.add(fast.backend)
+        assert fast.backend == ref.backend
+        assert np.abs(fast.u - ref.u).max() <= 1e-9 * (1.0 + np.abs(ref.u).max())
+        assert fast.max_violation == pytest.approx(ref.max_violation, abs=1e-9)
+    assert {"nominal", "fast_path", "daqp"} <= seen

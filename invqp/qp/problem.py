@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
 
+from .. import kernels
 from ..exceptions import InvalidInput
 from .backend import SOLVED, BackendResult, QPBackend
 from .backends.analytic import AnalyticBackend
@@ -219,6 +220,27 @@ class CorrectiveQP:
             if not math.isfinite(float(u_no @ u_no)):
                 _finite_array(u_no, "u_no", (n,), "an input vector")
             return self._nominal(u_no, t0)
+        kernel = kernels.fast()
+        if kernel is not None and self.fast_path:
+            G = G if G.flags.c_contiguous else np.ascontiguousarray(G)
+            h = h if h.flags.c_contiguous else np.ascontiguousarray(h)
+            u_no = u_no if u_no.flags.c_contiguous else np.ascontiguousarray(u_no)
+            viol, u = np.empty(k), np.empty(n)
+            winv = u_no if self._identity else self._weight_inverse()
+            code, value = kernel.qp_fast(
+                n, k, G, h, u_no, winv, self._identity, DETECT_TOL, RANK_TOL, FAST_FEAS_TOL,
+                viol, u,
+            )  # fmt: skip
+            if code == 0:
+                return self._nominal(u_no, t0, value)
+            if code == 1:
+                return QPSolution(
+                    u, "fast_path", False, False, 0.0, None, max(value, 0.0),
+                    time.perf_counter() - t0, SOLVED,
+                )  # fmt: skip
+            if code == 2:
+                return self._backend_solve(u_no, G, h, priority, hard, True, t0)
+        # the reference of the compiled fast path (and where non-finite input is named)
         # hot path: ndarray.dot / argmax are ~2x cheaper than @ / max on tiny arrays
         viol = G.dot(u_no)
         viol -= h
@@ -241,6 +263,20 @@ class CorrectiveQP:
                     time.perf_counter() - t0, SOLVED,
                 )  # fmt: skip
             fell_back = True
+        return self._backend_solve(u_no, G, h, priority, hard, fell_back, t0)
+
+    def _backend_solve(
+        self,
+        u_no: Array,
+        G: Array,
+        h: Array,
+        priority: NDArray[np.integer] | None,
+        hard: NDArray[np.bool_] | None,
+        fell_back: bool,
+        t0: float,
+    ) -> QPSolution:
+        """The QP by the backend (the fast path did not apply), relaxed if it must be."""
+        n, k = self.n, G.shape[0]
 
         f = self._f
         if self._identity:
