@@ -29,6 +29,7 @@ from invqp.invariance import PolicyResult, phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import Dynamics, RobotModel
 from invqp.observers import DisturbanceEstimate, DisturbanceEstimator
+from invqp.obstacle_table import ObstacleTable
 from invqp.qp import CorrectiveQP
 from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 
@@ -286,6 +287,7 @@ class Supervisor:
         if len(set(names)) != len(names):
             raise InvalidInput("obstacles", names, "unique obstacle names")
         self.obstacles = {o.name: o for o in obstacles}
+        self._obstacle_table = ObstacleTable(list(self.obstacles.values()))
         self.constraints = list(constraints)
         for c in self.constraints:
             c.bind(robot, self.obstacles)
@@ -405,9 +407,9 @@ class Supervisor:
             return model_rate
         return (tau_no - prev[1]) / (t - prev[0])
 
-    def obstacle_states(self, t: float) -> dict[str, ObstacleState]:
-        """Every obstacle's state at t from its motion model."""
-        return {name: o.motion.state(t) for name, o in self.obstacles.items()}
+    def obstacle_states(self, t: float) -> Mapping[str, ObstacleState]:
+        """Every obstacle's state at t from its motion model (batched by motion type)."""
+        return self._obstacle_table.at(t)
 
     def record_applied(self, coefficients: Array) -> None:
         """The plant received another torque over the last cycle than the one `step`
@@ -715,17 +717,20 @@ class Supervisor:
         the torque applied over the last cycle (plain torque-rate rows)."""
         jet = joint_jet(q, dq, dyn, degree)
         frames = frame_jets(self.robot, self._frame_table, jet, degree)
+        table = self._obstacle_table.of(states)
         ctx = CycleContext(
             t,
             degree,
             self.robot,
             jet,
             chain[:degree],
-            states,
+            table,
             frames,
             self.frame_rows,
             self.dt,
             previous_torque,
+            table.jets,
+            self._obstacle_table.rows,
         )
         return [c.terms(ctx) for c in self.constraints]
 

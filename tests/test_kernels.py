@@ -320,3 +320,35 @@ def test_qp_fast_path_matches_the_reference(weighted: bool) -> None:
         assert np.abs(fast.u - ref.u).max() <= 1e-9 * (1.0 + np.abs(ref.u).max())
         assert fast.max_violation == pytest.approx(ref.max_violation, abs=1e-9)
     assert {"nominal", "fast_path", "daqp"} <= seen
+
+
+def test_obstacle_table_gives_every_motion_models_state() -> None:
+    """The batched table equals each motion's own state (static, linear, circular,
+    waypoints, and a Linear subclass that moves otherwise), as array and as mapping."""
+    from invqp.obstacle_table import ObstacleTable
+
+    class Wobbly(invqp.Linear):
+        def state(self, t: float) -> invqp.ObstacleState:
+            st = super().state(t)
+            return st._replace(position=st.position + np.sin(t))
+
+    motions = [
+        invqp.Static(np.array([0.1, 0.2, 0.3])),
+        invqp.Linear(np.array([0.0, 1.0, 0.5]), np.array([0.2, -0.1, 0.05])),
+        invqp.Circular(np.array([0.4, 0.0, 0.6]), 0.2, 1.5),
+        invqp.Waypoints(np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.2]]), np.array([0.0, 2.0])),
+        Wobbly(np.array([0.5, 0.5, 0.5]), np.array([0.0, 0.1, 0.0])),
+        invqp.Linear(np.array([-0.2, 0.0, 0.9]), np.array([0.0, 0.0, -0.3])),
+    ]
+    obstacles = [invqp.Obstacle(f"o{i}", invqp.Sphere(0.1), m) for i, m in enumerate(motions)]
+    table = ObstacleTable(obstacles)
+    for t in (0.0, 0.7, 3.1):
+        states = table.at(t)
+        assert list(states) == [o.name for o in obstacles]
+        for i, o in enumerate(obstacles):
+            ref = o.motion.state(t)
+            for k in range(4):
+                assert np.allclose(states.jets[i, k], ref[k], atol=1e-15)
+                assert np.allclose(states[o.name][k], ref[k], atol=1e-15)
+        given = {o.name: o.motion.state(t) for o in obstacles}
+        assert np.array_equal(table.of(given).jets, states.jets)

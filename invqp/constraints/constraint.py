@@ -54,6 +54,9 @@ class CycleContext:
         dt: control period [s].
         previous_torque: the torque applied over the last cycle [Nm] (plain; None at the
             first cycle and after a reset).
+        obstacle_jets: (O, 4, 3) every obstacle's position [m], velocity, acceleration and
+            jerk, the same states as `obstacles` (None: read `obstacles`).
+        obstacle_rows: obstacle name → row of `obstacle_jets`.
     """
 
     t: float
@@ -66,6 +69,8 @@ class CycleContext:
     frame_rows: Mapping[int, int]
     dt: float = 0.0
     previous_torque: Array | None = None
+    obstacle_jets: Array | None = None
+    obstacle_rows: Mapping[str, int] | None = None
 
 
 class Constraint(ABC):

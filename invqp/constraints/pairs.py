@@ -215,14 +215,24 @@ class PairSet:
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
         self._clearance_margin: float | None = None
+        self._obstacle_key: int | None = None
+        self._obstacle_rows = np.zeros(0, dtype=int)
         self._clearance_offset = np.zeros(0)
         self._sphere_radius = (
             self.pair_radius_body[self.sphere_pairs] + self.obstacle_radius[self._sphere_obstacle]
         )
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
-        """Obstacle translations and derivatives (O, v + 3, 3)."""
+        """Obstacle translations and derivatives (O, v + 3, 3): rows of the cycle's
+        obstacle table when there is one (one indexing), else from the states."""
         v = ctx.degree
+        if ctx.obstacle_jets is not None and ctx.obstacle_rows is not None and v <= 1:
+            if self._obstacle_key != id(ctx.obstacle_rows):
+                self._obstacle_rows = np.array(
+                    [ctx.obstacle_rows[o.name] for o in self.obstacles], dtype=int
+                )
+                self._obstacle_key = id(ctx.obstacle_rows)
+            return ctx.obstacle_jets[self._obstacle_rows, : v + 3]
         obs = np.zeros((len(self.obstacles), v + 3, 3))
         for j, o in enumerate(self.obstacles):
             st = ctx.obstacles[o.name]
