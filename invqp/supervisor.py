@@ -29,7 +29,7 @@ from invqp.invariance import PolicyResult, phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import Dynamics, RobotModel
 from invqp.observers import DisturbanceEstimate, DisturbanceEstimator
-from invqp.obstacle_table import ObstacleTable
+from invqp.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.qp import CorrectiveQP
 from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 
@@ -407,7 +407,7 @@ class Supervisor:
             return model_rate
         return (tau_no - prev[1]) / (t - prev[0])
 
-    def obstacle_states(self, t: float) -> Mapping[str, ObstacleState]:
+    def obstacle_states(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t from its motion model (batched by motion type)."""
         return self._obstacle_table.at(t)
 

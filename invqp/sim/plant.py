@@ -71,6 +71,7 @@ from invqp.geometry import (  # noqa: E402
     Sphere,
 )
 from invqp.model import RobotModel  # noqa: E402
+from invqp.obstacle_table import ObstacleTable
 from invqp.sensing import substep_torques  # noqa: E402
 from invqp.sim.sensors import JointSensor  # noqa: E402
 
@@ -288,6 +289,7 @@ class MujocoPlant:
         self.substeps = int(opts.physics_substeps)
         self.timestep = 1.0 / (rate * self.substeps)
         self.obstacles = list(obstacles)
+        self._obstacle_table = ObstacleTable(self.obstacles)
         names = [o.name for o in self.obstacles]
         if len(set(names)) != len(names):
             raise InvalidInput("obstacles", names, "unique obstacle names")
@@ -550,9 +552,9 @@ class MujocoPlant:
         self.sensor.sample(d.qpos[self._qidx], d.qvel[self._didx])
 
     def _set_mocap(self, t: float) -> None:
-        d = self._data
-        for obs, mid in zip(self.obstacles, self._mocap, strict=True):
-            d.mocap_pos[mid] = obs.motion.state(t).position
+        """Move the obstacles' mocap bodies to their positions at t [s] (batched)."""
+        if len(self._mocap):
+            self._data.mocap_pos[self._mocap] = self._obstacle_table.at(t).jets[:, 0]
 
     # -- stepping --------------------------------------------------------------------------
     def apply(

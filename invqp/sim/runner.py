@@ -175,8 +175,7 @@ def simulate(
         log["cycle_time_s"][k] = rep.cycle_time_s
         log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
         log["disturbance"][k], log["disturbance_rate"][k] = rep.disturbance, rep.disturbance_rate
-        for j, name in enumerate(obstacle_names):
-            log["obstacles"][k, j] = monitor.obstacles[name].motion.state(t).position
+        log["obstacles"][k] = monitor.obstacle_states(t).jets[:, 0]
         if k % 50 == 0:
             bar.update(min(50, N - k))
     bar.close()
@@ -219,9 +218,7 @@ WARN_TOLERANCE = 1e-6  # [unit of h] violations and recoveries below this are no
 
 def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
     """Finite state and joint speeds below DIVERGED_SPEED."""
-    return bool(
-        np.isfinite(q).all() and np.isfinite(dq).all() and np.abs(dq).max() < DIVERGED_SPEED
-    )
+    return math.isfinite(q.dot(q) + dq.dot(dq)) and float(np.abs(dq).max()) < DIVERGED_SPEED
 
 
 def constraint_violations(sup: Supervisor, h: NDArray[np.float64]) -> dict[str, float]:
