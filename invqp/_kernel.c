@@ -19,18 +19,29 @@ static void release(Buffers *bs) {
     bs->n = 0;
 }
 
-/* the buffer of argument i, writable or not, C-contiguous, of `count` items of `size` */
-static void *arg(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t count, int size,
+/* the buffer of argument i, writable or not, C-contiguous, of `count` items of type
+ * `kind`: 'd' float64, 'q' int64, 'b' one-byte bool or uint8. Anything else (another
+ * dtype, a wrong size, a strided view) raises: a misread array must never become a
+ * torque. */
+static void *arg(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t count, char kind,
                  int writable) {
     PyObject *o = PyTuple_GET_ITEM(args, i);
     Py_buffer *b = &bs->b[bs->n];
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(o, b, flags) < 0) return NULL;
     bs->n++;
-    if (b->itemsize != size || b->len != count * size) {
+    const char *fmt = b->format ? b->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+    int size = kind == 'b' ? 1 : 8;
+    int ok = fmt[1] == '\0' && b->itemsize == size;
+    if (kind == 'd') ok = ok && fmt[0] == 'd';
+    else if (kind == 'q') ok = ok && (fmt[0] == 'q' || fmt[0] == 'l');
+    else ok = ok && (fmt[0] == '?' || fmt[0] == 'B');
+    if (!ok || b->len != count * size) {
         PyErr_Format(PyExc_ValueError,
-                     "invqp._kernel: argument %zd holds %zd bytes, expected %zd items of %d",
-                     i, b->len, count, size);
+                     "invqp._kernel: argument %zd is %zd bytes of format '%s', expected %zd "
+                     "items of type '%c'",
+                     i, b->len, b->format ? b->format : "B", count, kind);
         return NULL;
     }
     return b->buf;
@@ -106,11 +117,11 @@ typedef struct {
 } Chain;
 
 static int chain_args(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t n, Chain *c) {
-    c->parent = arg(bs, args, i, n, 8, 0);
-    c->kind = c->parent ? arg(bs, args, i + 1, n, 8, 0) : NULL;
-    c->jR = c->kind ? arg(bs, args, i + 2, n * 9, 8, 0) : NULL;
-    c->jt = c->jR ? arg(bs, args, i + 3, n * 3, 8, 0) : NULL;
-    c->axis = c->jt ? arg(bs, args, i + 4, n * 3, 8, 0) : NULL;
+    c->parent = arg(bs, args, i, n, 'q', 0);
+    c->kind = c->parent ? arg(bs, args, i + 1, n, 'q', 0) : NULL;
+    c->jR = c->kind ? arg(bs, args, i + 2, n * 9, 'd', 0) : NULL;
+    c->jt = c->jR ? arg(bs, args, i + 3, n * 3, 'd', 0) : NULL;
+    c->axis = c->jt ? arg(bs, args, i + 4, n * 3, 'd', 0) : NULL;
     if (!c->axis) return -1;
     for (Py_ssize_t k = 0; k < n; k++) {
         if (c->parent[k] >= k || c->parent[k] < -1 || c->kind[k] < 0 || c->kind[k] > 1) {
@@ -144,23 +155,23 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
     }
     int o = (int)degree + 2;
     Chain ch;
-    const double *q = arg(&bs, args, 3, n, 8, 0);
-    const double *dq = q ? arg(&bs, args, 4, n, 8, 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 5, n, 8, 0) : NULL;
-    const double *dddq = ddq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    const double *q = arg(&bs, args, 3, n, 'd', 0);
+    const double *dq = q ? arg(&bs, args, 4, n, 'd', 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 5, n, 'd', 0) : NULL;
+    const double *dddq = ddq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
     if (!dddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
-    const double *W = arg(&bs, args, 12, n * n, 8, 0);
-    const long long *rows = W ? arg(&bs, args, 13, F, 8, 0) : NULL;
-    const double *PR = rows ? arg(&bs, args, 14, F * 9, 8, 0) : NULL;
-    const double *Pt = PR ? arg(&bs, args, 15, F * 3, 8, 0) : NULL;
-    const double *sup = Pt ? arg(&bs, args, 16, F * n, 8, 0) : NULL;
-    const double *Minv = sup ? arg(&bs, args, 17, n * n, 8, 0) : NULL;
-    double *pos = Minv ? arg(&bs, args, 18, F * 3, 8, 1) : NULL;
-    double *rot = pos ? arg(&bs, args, 19, F * 9, 8, 1) : NULL;
-    double *lin = rot ? arg(&bs, args, 20, F * o * 3, 8, 1) : NULL;
-    double *ang = lin ? arg(&bs, args, 21, F * o * 3, 8, 1) : NULL;
-    double *ilin = ang ? arg(&bs, args, 22, F * 3 * n, 8, 1) : NULL;
-    double *iang = ilin ? arg(&bs, args, 23, F * 3 * n, 8, 1) : NULL;
+    const double *W = arg(&bs, args, 12, n * n, 'd', 0);
+    const long long *rows = W ? arg(&bs, args, 13, F, 'q', 0) : NULL;
+    const double *PR = rows ? arg(&bs, args, 14, F * 9, 'd', 0) : NULL;
+    const double *Pt = PR ? arg(&bs, args, 15, F * 3, 'd', 0) : NULL;
+    const double *sup = Pt ? arg(&bs, args, 16, F * n, 'd', 0) : NULL;
+    const double *Minv = sup ? arg(&bs, args, 17, n * n, 'd', 0) : NULL;
+    double *pos = Minv ? arg(&bs, args, 18, F * 3, 'd', 1) : NULL;
+    double *rot = pos ? arg(&bs, args, 19, F * 9, 'd', 1) : NULL;
+    double *lin = rot ? arg(&bs, args, 20, F * o * 3, 'd', 1) : NULL;
+    double *ang = lin ? arg(&bs, args, 21, F * o * 3, 'd', 1) : NULL;
+    double *ilin = ang ? arg(&bs, args, 22, F * 3 * n, 'd', 1) : NULL;
+    double *iang = ilin ? arg(&bs, args, 23, F * 3 * n, 'd', 1) : NULL;
     if (!iang) { release(&bs); return NULL; }
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
@@ -328,16 +339,16 @@ static PyObject *frame_motion(PyObject *self, PyObject *args) {
         return NULL;
     }
     Chain ch;
-    const double *q = arg(&bs, args, 2, n, 8, 0);
-    const double *dq = q ? arg(&bs, args, 3, n, 8, 0) : NULL;
+    const double *q = arg(&bs, args, 2, n, 'd', 0);
+    const double *dq = q ? arg(&bs, args, 3, n, 'd', 0) : NULL;
     if (!dq || chain_args(&bs, args, 4, n, &ch) < 0) { release(&bs); return NULL; }
-    const long long *rows = arg(&bs, args, 9, F, 8, 0);
-    const double *PR = rows ? arg(&bs, args, 10, F * 9, 8, 0) : NULL;
-    const double *Pt = PR ? arg(&bs, args, 11, F * 3, 8, 0) : NULL;
-    const double *sup = Pt ? arg(&bs, args, 12, F * n, 8, 0) : NULL;
-    double *pos = sup ? arg(&bs, args, 13, F * 3, 8, 1) : NULL;
-    double *jac = pos ? arg(&bs, args, 14, F * 3 * n, 8, 1) : NULL;
-    double *djac = jac ? arg(&bs, args, 15, F * 3 * n, 8, 1) : NULL;
+    const long long *rows = arg(&bs, args, 9, F, 'q', 0);
+    const double *PR = rows ? arg(&bs, args, 10, F * 9, 'd', 0) : NULL;
+    const double *Pt = PR ? arg(&bs, args, 11, F * 3, 'd', 0) : NULL;
+    const double *sup = Pt ? arg(&bs, args, 12, F * n, 'd', 0) : NULL;
+    double *pos = sup ? arg(&bs, args, 13, F * 3, 'd', 1) : NULL;
+    double *jac = pos ? arg(&bs, args, 14, F * 3 * n, 'd', 1) : NULL;
+    double *djac = jac ? arg(&bs, args, 15, F * 3 * n, 'd', 1) : NULL;
     if (!djac) { release(&bs); return NULL; }
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
@@ -382,22 +393,22 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 11));
     if (F < 0 || O < 0) return NULL;
     int o = (int)degree + 2, od = (int)degree + 3;
-    const double *pos = arg(&bs, args, 3, F * 3, 8, 0);
-    const double *rot = pos ? arg(&bs, args, 4, F * 9, 8, 0) : NULL;
-    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 8, 0) : NULL;
-    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 8, 0) : NULL;
-    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 8, 0) : NULL;
-    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 8, 0) : NULL;
-    const long long *rows = iang ? arg(&bs, args, 9, k, 8, 0) : NULL;
-    const double *local = rows ? arg(&bs, args, 10, k * 3, 8, 0) : NULL;
-    const double *obs = local ? arg(&bs, args, 11, O * od * 3, 8, 0) : NULL;
-    const long long *pobs = obs ? arg(&bs, args, 12, k, 8, 0) : NULL;
-    double *dd = pobs ? arg(&bs, args, 13, k * od, 8, 1) : NULL;
-    double *irow = dd ? arg(&bs, args, 14, k * n, 8, 1) : NULL;
+    const double *pos = arg(&bs, args, 3, F * 3, 'd', 0);
+    const double *rot = pos ? arg(&bs, args, 4, F * 9, 'd', 0) : NULL;
+    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 'd', 0) : NULL;
+    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 'd', 0) : NULL;
+    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 'd', 0) : NULL;
+    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 'd', 0) : NULL;
+    const long long *rows = iang ? arg(&bs, args, 9, k, 'q', 0) : NULL;
+    const double *local = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
+    const double *obs = local ? arg(&bs, args, 11, O * od * 3, 'd', 0) : NULL;
+    const long long *pobs = obs ? arg(&bs, args, 12, k, 'q', 0) : NULL;
+    double *dd = pobs ? arg(&bs, args, 13, k * od, 'd', 1) : NULL;
+    double *irow = dd ? arg(&bs, args, 14, k * n, 'd', 1) : NULL;
     if (!irow) { release(&bs); return NULL; }
     const double *offset = NULL;
     if (PyTuple_GET_ITEM(args, 15) != Py_None) {
-        offset = arg(&bs, args, 15, k, 8, 0);
+        offset = arg(&bs, args, 15, k, 'd', 0);
         if (!offset) { release(&bs); return NULL; }
     }
     double sign = offset ? -1.0 : 1.0;
@@ -498,14 +509,14 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "invariance_rows: k >= 0 and r in 1..3");
         return NULL;
     }
-    const double *dp = arg(&bs, args, 3, k * r, 8, 0);
-    const double *dpol = dp ? arg(&bs, args, 4, k * r, 8, 0) : NULL;
-    const double *z = dpol ? arg(&bs, args, 5, k, 8, 0) : NULL;
-    const double *g = z ? arg(&bs, args, 6, k, 8, 0) : NULL;
-    const double *tay = g ? arg(&bs, args, 7, r + 1, 8, 0) : NULL;
-    double *phi = tay ? arg(&bs, args, 8, k, 8, 1) : NULL;
-    unsigned char *act = phi ? arg(&bs, args, 9, k, 1, 1) : NULL;
-    double *zc = act ? arg(&bs, args, 10, k, 8, 1) : NULL;
+    const double *dp = arg(&bs, args, 3, k * r, 'd', 0);
+    const double *dpol = dp ? arg(&bs, args, 4, k * r, 'd', 0) : NULL;
+    const double *z = dpol ? arg(&bs, args, 5, k, 'd', 0) : NULL;
+    const double *g = z ? arg(&bs, args, 6, k, 'd', 0) : NULL;
+    const double *tay = g ? arg(&bs, args, 7, r + 1, 'd', 0) : NULL;
+    double *phi = tay ? arg(&bs, args, 8, k, 'd', 1) : NULL;
+    unsigned char *act = phi ? arg(&bs, args, 9, k, 'b', 1) : NULL;
+    double *zc = act ? arg(&bs, args, 10, k, 'd', 1) : NULL;
     if (!zc) { release(&bs); return NULL; }
     long inside = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
@@ -687,26 +698,26 @@ static PyObject *impedance(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "impedance: 0 < n <= 64, order 0 or 1");
         return NULL;
     }
-    const double *q = arg(&bs, args, 4, n, 8, 0);
-    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
-    const double *p = ddq ? arg(&bs, args, 7, 3, 8, 0) : NULL;
-    const double *pd = p ? arg(&bs, args, 8, 3, 8, 0) : NULL;
-    const double *J = pd ? arg(&bs, args, 9, 3 * n, 8, 0) : NULL;
-    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 8, 0) : NULL;
-    const double *g = dJ ? arg(&bs, args, 11, n, 8, 0) : NULL;
-    const double *dg = g ? arg(&bs, args, 12, n, 8, 0) : NULL;
-    const double *M = dg ? arg(&bs, args, 13, n * n, 8, 0) : NULL;
-    const double *C = M ? arg(&bs, args, 14, n * n, 8, 0) : NULL;
-    const double *qn = C ? arg(&bs, args, 15, n, 8, 0) : NULL;
-    const double *K = qn ? arg(&bs, args, 16, 3, 8, 0) : NULL;
-    const double *D = K ? arg(&bs, args, 17, 3, 8, 0) : NULL;
-    const double *Dq = D ? arg(&bs, args, 18, n, 8, 0) : NULL;
-    const double *Kn = Dq ? arg(&bs, args, 19, n, 8, 0) : NULL;
-    const double *Dn = Kn ? arg(&bs, args, 20, n, 8, 0) : NULL;
-    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 8, 1) : NULL;
-    double *N = out ? arg(&bs, args, 22, n * n, 8, 1) : NULL;
-    double *gain = N ? arg(&bs, args, 23, n * n, 8, 1) : NULL;
+    const double *q = arg(&bs, args, 4, n, 'd', 0);
+    const double *dq = q ? arg(&bs, args, 5, n, 'd', 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
+    const double *p = ddq ? arg(&bs, args, 7, 3, 'd', 0) : NULL;
+    const double *pd = p ? arg(&bs, args, 8, 3, 'd', 0) : NULL;
+    const double *J = pd ? arg(&bs, args, 9, 3 * n, 'd', 0) : NULL;
+    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 'd', 0) : NULL;
+    const double *g = dJ ? arg(&bs, args, 11, n, 'd', 0) : NULL;
+    const double *dg = g ? arg(&bs, args, 12, n, 'd', 0) : NULL;
+    const double *M = dg ? arg(&bs, args, 13, n * n, 'd', 0) : NULL;
+    const double *C = M ? arg(&bs, args, 14, n * n, 'd', 0) : NULL;
+    const double *qn = C ? arg(&bs, args, 15, n, 'd', 0) : NULL;
+    const double *K = qn ? arg(&bs, args, 16, 3, 'd', 0) : NULL;
+    const double *D = K ? arg(&bs, args, 17, 3, 'd', 0) : NULL;
+    const double *Dq = D ? arg(&bs, args, 18, n, 'd', 0) : NULL;
+    const double *Kn = Dq ? arg(&bs, args, 19, n, 'd', 0) : NULL;
+    const double *Dn = Kn ? arg(&bs, args, 20, n, 'd', 0) : NULL;
+    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 'd', 1) : NULL;
+    double *N = out ? arg(&bs, args, 22, n * n, 'd', 1) : NULL;
+    double *gain = N ? arg(&bs, args, 23, n * n, 'd', 1) : NULL;
     if (!gain) { release(&bs); return NULL; }
     impedance_core(n, order, ns, dm, q, dq, ddq, p, pd, J, dJ, g, dg, M, C, qn, K, D, Dq, Kn, Dn,
                    out, N, gain);
@@ -737,27 +748,27 @@ static PyObject *impedance_at(PyObject *self, PyObject *args) {
         return NULL;
     }
     Chain ch;
-    const double *q = arg(&bs, args, 4, n, 8, 0);
-    const double *dq = q ? arg(&bs, args, 5, n, 8, 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 6, n, 8, 0) : NULL;
+    const double *q = arg(&bs, args, 4, n, 'd', 0);
+    const double *dq = q ? arg(&bs, args, 5, n, 'd', 0) : NULL;
+    const double *ddq = dq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
     if (!ddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
-    const double *Pt = arg(&bs, args, 13, 3, 8, 0);
-    const double *sf = Pt ? arg(&bs, args, 14, n, 8, 0) : NULL;
-    const double *pd = sf ? arg(&bs, args, 15, 3, 8, 0) : NULL;
-    const double *g = pd ? arg(&bs, args, 16, n, 8, 0) : NULL;
-    const double *dg = g ? arg(&bs, args, 17, n, 8, 0) : NULL;
-    const double *M = dg ? arg(&bs, args, 18, n * n, 8, 0) : NULL;
-    const double *C = M ? arg(&bs, args, 19, n * n, 8, 0) : NULL;
-    const double *qn = C ? arg(&bs, args, 20, n, 8, 0) : NULL;
-    const double *K = qn ? arg(&bs, args, 21, 3, 8, 0) : NULL;
-    const double *D = K ? arg(&bs, args, 22, 3, 8, 0) : NULL;
-    const double *Dq = D ? arg(&bs, args, 23, n, 8, 0) : NULL;
-    const double *Kn = Dq ? arg(&bs, args, 24, n, 8, 0) : NULL;
-    const double *Dn = Kn ? arg(&bs, args, 25, n, 8, 0) : NULL;
-    double *out = Dn ? arg(&bs, args, 26, (order + 1) * n, 8, 1) : NULL;
-    double *N = out ? arg(&bs, args, 27, n * n, 8, 1) : NULL;
-    double *gain = N ? arg(&bs, args, 28, n * n, 8, 1) : NULL;
-    double *mo = gain ? arg(&bs, args, 29, 6 * n + 3, 8, 1) : NULL;
+    const double *Pt = arg(&bs, args, 13, 3, 'd', 0);
+    const double *sf = Pt ? arg(&bs, args, 14, n, 'd', 0) : NULL;
+    const double *pd = sf ? arg(&bs, args, 15, 3, 'd', 0) : NULL;
+    const double *g = pd ? arg(&bs, args, 16, n, 'd', 0) : NULL;
+    const double *dg = g ? arg(&bs, args, 17, n, 'd', 0) : NULL;
+    const double *M = dg ? arg(&bs, args, 18, n * n, 'd', 0) : NULL;
+    const double *C = M ? arg(&bs, args, 19, n * n, 'd', 0) : NULL;
+    const double *qn = C ? arg(&bs, args, 20, n, 'd', 0) : NULL;
+    const double *K = qn ? arg(&bs, args, 21, 3, 'd', 0) : NULL;
+    const double *D = K ? arg(&bs, args, 22, 3, 'd', 0) : NULL;
+    const double *Dq = D ? arg(&bs, args, 23, n, 'd', 0) : NULL;
+    const double *Kn = Dq ? arg(&bs, args, 24, n, 'd', 0) : NULL;
+    const double *Dn = Kn ? arg(&bs, args, 25, n, 'd', 0) : NULL;
+    double *out = Dn ? arg(&bs, args, 26, (order + 1) * n, 'd', 1) : NULL;
+    double *N = out ? arg(&bs, args, 27, n * n, 'd', 1) : NULL;
+    double *gain = N ? arg(&bs, args, 28, n * n, 'd', 1) : NULL;
+    double *mo = gain ? arg(&bs, args, 29, 6 * n + 3, 'd', 1) : NULL;
     if (!mo) { release(&bs); return NULL; }
     double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
     fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
@@ -787,10 +798,10 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "implicit_nominal: 0 < n <= 64");
         return NULL;
     }
-    const double *G = arg(&bs, args, 3, n * n, 8, 0);
-    const double *Mi = G ? arg(&bs, args, 4, n * n, 8, 0) : NULL;
-    const double *u = Mi ? arg(&bs, args, 5, n, 8, 0) : NULL;
-    double *x = u ? arg(&bs, args, 6, n, 8, 1) : NULL;
+    const double *G = arg(&bs, args, 3, n * n, 'd', 0);
+    const double *Mi = G ? arg(&bs, args, 4, n * n, 'd', 0) : NULL;
+    const double *u = Mi ? arg(&bs, args, 5, n, 'd', 0) : NULL;
+    double *x = u ? arg(&bs, args, 6, n, 'd', 1) : NULL;
     if (!x) { release(&bs); return NULL; }
     double S[64][65];
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -853,13 +864,13 @@ static PyObject *qp_fast(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "qp_fast: 0 < n <= 64, k >= 0");
         return NULL;
     }
-    const double *G = arg(&bs, args, 2, k * n, 8, 0);
-    const double *h = G ? arg(&bs, args, 3, k, 8, 0) : NULL;
-    const double *u0 = h ? arg(&bs, args, 4, n, 8, 0) : NULL;
+    const double *G = arg(&bs, args, 2, k * n, 'd', 0);
+    const double *h = G ? arg(&bs, args, 3, k, 'd', 0) : NULL;
+    const double *u0 = h ? arg(&bs, args, 4, n, 'd', 0) : NULL;
     const double *Wi = NULL;
-    if (u0 && !identity) Wi = arg(&bs, args, 5, n * n, 8, 0);
-    double *viol = (u0 && (identity || Wi)) ? arg(&bs, args, 10, k, 8, 1) : NULL;
-    double *u = viol ? arg(&bs, args, 11, n, 8, 1) : NULL;
+    if (u0 && !identity) Wi = arg(&bs, args, 5, n * n, 'd', 0);
+    double *viol = (u0 && (identity || Wi)) ? arg(&bs, args, 10, k, 'd', 1) : NULL;
+    double *u = viol ? arg(&bs, args, 11, n, 'd', 1) : NULL;
     if (!u) { release(&bs); return NULL; }
     int code;
     double value = 0.0, vmax = -INFINITY, check = 0.0;

@@ -352,3 +352,25 @@ def test_obstacle_table_gives_every_motion_models_state() -> None:
                 assert np.allclose(states[o.name][k], ref[k], atol=1e-15)
         given = {o.name: o.motion.state(t) for o in obstacles}
         assert np.array_equal(table.of(given).jets, states.jets)
+
+
+def test_the_kernels_refuse_arrays_of_another_type_size_or_layout() -> None:
+    """An int64 array where float64 is expected, float64 for an index array, a wrong length
+    or a strided view raises ValueError instead of being read as something else."""
+    k, r = 4, 3
+    d, z, g = np.zeros((k, r)), np.zeros(k), -np.ones(k)
+    taylor = np.ones(r + 1)
+    phi, active, z_c = np.empty(k), np.empty(k, bool), np.empty(k)
+    compiled = kernels.compiled
+    assert compiled is not None
+    compiled.invariance_rows(k, r, True, d, d, z, g, taylor, phi, active, z_c)  # accepted
+    bad = [
+        (d.astype(np.int64), z),  # another dtype
+        (np.zeros((k, r + 1))[:, :r], z),  # a strided view
+        (d, np.zeros(k + 1)),  # a wrong length
+    ]
+    for d_bad, z_bad in bad:  # (NumPy itself refuses to export the strided view)
+        with pytest.raises(ValueError, match="invqp._kernel|not C-contiguous"):
+            compiled.invariance_rows(k, r, True, d_bad, d, z_bad, g, taylor, phi, active, z_c)
+    with pytest.raises(ValueError, match="invqp._kernel"):  # bool output given as float
+        compiled.invariance_rows(k, r, True, d, d, z, g, taylor, phi, np.empty(k), z_c)
