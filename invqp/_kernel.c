@@ -494,7 +494,8 @@ static inline double phi_row(const double *d, int r, double g) {
  * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
  * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
  * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
- * h = d_policy[:, 0] > 0 (inside the set). */
+ * h = d_policy[:, 0] > 0 (inside the set), or -1 without writing anything when an entry of
+ * d_phi, d_policy or z_no is not finite. */
 static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
     if (PyTuple_GET_SIZE(args) != 11) {
@@ -518,6 +519,13 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     unsigned char *act = phi ? arg(&bs, args, 9, k, 'b', 1) : NULL;
     double *zc = act ? arg(&bs, args, 10, k, 'd', 1) : NULL;
     if (!zc) { release(&bs); return NULL; }
+    double check = 0.0;
+    for (Py_ssize_t i = 0; i < k * r; i++) check += dp[i] * 0.0 + dpol[i] * 0.0;
+    for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
+    if (!isfinite(check)) { /* a NaN or inf anywhere: the caller names the constraint */
+        release(&bs);
+        return PyLong_FromLong(-1);
+    }
     long inside = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         const double *d = dp + i * r;

@@ -131,8 +131,8 @@ class FrameTable:
         self.joints = sorted(set(parents))
         self.joint_slot = np.array([self.joints.index(j) for j in parents], dtype=int)
         placements = [m.frames[f].placement for f in self.frame_ids]
-        self.placement_rotation = np.array([pl.rotation for pl in placements])
-        self.placement_translation = np.array([pl.translation for pl in placements])
+        self.placement_rotation = np.array([pl.rotation for pl in placements]).reshape(-1, 3, 3)
+        self.placement_translation = np.array([pl.translation for pl in placements]).reshape(-1, 3)
         padded = np.vstack((np.zeros((1, n)), self.joint_support))
         self.support = padded[self.joint_rows]
         self.chain = chain_table(robot)
@@ -268,8 +268,8 @@ def frame_jets_reference(
         )
     rows = table.joint_rows
     placements = [d.oMi[j] for j in table.joints]
-    R_joint = np.array([pl.rotation for pl in placements])[table.joint_slot]
-    t_joint = np.array([pl.translation for pl in placements])[table.joint_slot]
+    R_joint = np.array([pl.rotation for pl in placements]).reshape(-1, 3, 3)[table.joint_slot]
+    t_joint = np.array([pl.translation for pl in placements]).reshape(-1, 3)[table.joint_slot]
     rotation = R_joint @ table.placement_rotation
     position = t_joint + (R_joint @ table.placement_translation[:, :, None])[:, :, 0]
     tw = twists[:, rows]  # (v + 2, F, 6)
@@ -359,10 +359,13 @@ def frame_motion_reference(
     pin.updateFramePlacements(m, d)
     lwa = pin.LOCAL_WORLD_ALIGNED
     ids = list(_table(robot, frame_ids).frame_ids)
+    n = robot.n
     return FrameMotion(
-        np.array([d.oMf[f].translation for f in ids]),
-        np.array([pin.getFrameJacobian(m, d, f, lwa)[:3] for f in ids]),
-        np.array([pin.getFrameJacobianTimeVariation(m, d, f, lwa)[:3] for f in ids]),
+        np.array([d.oMf[f].translation for f in ids]).reshape(-1, 3),
+        np.array([pin.getFrameJacobian(m, d, f, lwa)[:3] for f in ids]).reshape(-1, 3, n),
+        np.array([pin.getFrameJacobianTimeVariation(m, d, f, lwa)[:3] for f in ids]).reshape(
+            -1, 3, n
+        ),
     )
 
 

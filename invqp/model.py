@@ -186,7 +186,8 @@ class RobotModel:
         self._zeros = np.zeros(self.n)
         self.joint_damping = gains(joint_damping, self.n, "joint_damping", allow_zero=True)
         self._frame_tables: dict[tuple[int, ...], FrameTable] = {}
-        self._inertia_at: tuple[Array, Array] | None = None  # (q, M) of the last dynamics
+        # (the bytes of q, M) of the last dynamics: an exact comparison of the configuration
+        self._inertia_at: tuple[bytes, Array] | None = None
 
     @property
     def joint_damping(self) -> Array:
@@ -260,7 +261,7 @@ class RobotModel:
         """M(q) (n, n) [kg m²]: the one `dynamics` computed last when q is the same
         configuration (the cycle's single crba), else crba on `data` (default the robot's)."""
         cached = self._inertia_at
-        if cached is not None and np.array_equal(cached[0], q):
+        if cached is not None and cached[0] == np.asarray(q, dtype=np.float64).tobytes():
             return cached[1]
         return symmetrised(pin.crba(self.model, self.data if data is None else data, q))
 
@@ -317,7 +318,7 @@ class RobotModel:
             Minv = symmetrised(d.Minv)
             ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
-        self._inertia_at = (np.array(q, dtype=float), M)
+        self._inertia_at = (np.asarray(q, dtype=np.float64).tobytes(), M)
         return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv, disturbance_rate)
 
     def forward_dynamics(self, q: Array, dq: Array, tau: Array) -> Array:

@@ -450,6 +450,8 @@ class Supervisor:
         rows, bounds, prio, bad = [], [], [], []
         for i, (tm, c) in enumerate(zip(terms, self.constraints, strict=True)):
             d, g = tm.derivatives, self._gamma_rows[self._slices[i] : self._slices[i + 1]]
+            if not math.isfinite(d.sum() + tm.rows.sum() + tm.drifts.sum()):
+                raise InvalidInput(c.name, tm, "finite terms")
             x = tm.rows @ tau_no + tm.drifts
             top = _largest_admissible(d, x, g)
             ok = np.isfinite(top)
@@ -598,7 +600,7 @@ class Supervisor:
             if r == 0:
                 h[sl] = phi[sl] = z_no
             else:
-                if not math.isfinite(d.sum()):
+                if kernel is None and not math.isfinite(d.sum() + z_no.sum()):  # else: kernel
                     raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
                 h[sl] = d[:, 0]
                 if eps is not None and v:
@@ -612,7 +614,11 @@ class Supervisor:
                 res, n_inside = self._invariance_kernel(
                     kernel, d, tm.derivatives, z_no, g, phi[sl], active[sl], z_pol[sl]
                 )
+                if n_inside < 0:
+                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
             else:
+                if kernel is not None and r > 0 and not math.isfinite(d.sum() + z_no.sum()):
+                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
                 phi[sl] = phi_rows(d, g)
                 switch = phi[sl]
                 if self.lookahead:
@@ -642,7 +648,8 @@ class Supervisor:
         bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=input_rows[in_qp])
+        hard = input_rows[in_qp] if self._input_rows else None
+        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=hard)
         u = sol.u
         # rows on the input itself: report their value at the input applied
         if self._input_rows:
@@ -833,8 +840,9 @@ class Supervisor:
     ) -> tuple[PolicyResult, int]:
         """Φ, the lookahead and the policy (26) of rows of degree r ≤ 3 in one compiled
         call, written into `phi`, `active` and `z_c` (contiguous (k,) arrays), and the
-        number of rows with h > 0; the NumPy reference is the branch of `step` that calls
-        `phi_rows`, `_shift`, `policy_rows`."""
+        number of rows with h > 0 (−1 when a derivative or z_no is not finite: nothing is
+        written then); the NumPy reference is the branch of `step` that calls `phi_rows`,
+        `_shift`, `policy_rows`."""
         k, r = d.shape
         inside: int = kernel.invariance_rows(
             k,

@@ -374,3 +374,46 @@ def test_the_kernels_refuse_arrays_of_another_type_size_or_layout() -> None:
             compiled.invariance_rows(k, r, True, d_bad, d, z_bad, g, taylor, phi, active, z_c)
     with pytest.raises(ValueError, match="invqp._kernel"):  # bool output given as float
         compiled.invariance_rows(k, r, True, d, d, z, g, taylor, phi, np.empty(k), z_c)
+
+
+class _Broken(invqp.Constraint):
+    """h = NaN: a constraint whose terms are not finite (a bug in a user's subclass)."""
+
+    base_degree = 2
+
+    def __init__(self, bad: str) -> None:
+        super().__init__("broken")
+        self.bad = bad
+
+    def bind(self, robot: invqp.RobotModel, obstacles: object) -> None:
+        self.frames = []
+        self.row_names = ["broken:0"]
+        self.n = robot.n
+
+    def terms(self, ctx: CycleContext) -> invqp.ConstraintTerms:
+        r = self.relative_degree(ctx.degree)
+        derivs = np.full((1, r), -1.0)
+        drift = np.zeros(1)
+        if self.bad == "derivative":
+            derivs[0, -1] = np.nan
+        else:
+            drift[0] = np.inf
+        return invqp.ConstraintTerms(derivs, np.zeros((1, self.n)), drift)
+
+
+@pytest.mark.parametrize("implementation", ["compiled", "numpy"])
+@pytest.mark.parametrize("bad", ["derivative", "drift"])
+def test_non_finite_constraint_terms_are_named(implementation: str, bad: str) -> None:
+    """A NaN derivative or an infinite drift stops the step with InvalidInput naming the
+    constraint, whichever implementation runs (never a NaN torque)."""
+    robot = invqp.RobotModel(URDF)
+    with kernels.using(implementation):
+        sup = invqp.Supervisor(
+            robot,
+            invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0),
+            [_Broken(bad)],
+            degree=1,
+            dt=0.002,
+        )
+        with pytest.raises(invqp.InvalidInput, match="broken"):
+            sup.step(0.0, Q0, np.zeros(robot.n))
