@@ -21,6 +21,7 @@ from invqp.model import Dynamics, RobotModel
 
 Array = NDArray[np.float64]
 
+MAX_COMPILED_JOINTS = 64  # the compiled kernels' bound on n (their work arrays)
 EXACT_DEGREE = 1  # augmentation degrees with exact (analytic) third-order terms
 MAX_DEGREE = 3  # beyond EXACT_DEGREE: a flow stencil on the exact terms (supervisor.py)
 
@@ -142,9 +143,12 @@ def chain_table(robot: RobotModel) -> tuple[Array, ...] | None:
     """The joints as the compiled forward kinematics reads them, in velocity-index order:
     parent column (−1: the universe), kind (0 revolute, 1 prismatic), joint placement
     (rotation, translation [m]) in the parent frame, unit axis in the joint frame. None when
-    a joint is of another type, or out of parent-first order: then the NumPy reference runs.
+    a joint is of another type, out of parent-first order, or there are more than
+    MAX_COMPILED_JOINTS: then the NumPy reference runs.
     """
     m = robot.model
+    if robot.n > MAX_COMPILED_JOINTS:
+        return None
     axes = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
     order = sorted(range(1, m.njoints), key=lambda j: m.joints[j].idx_v)
     column = {j: i for i, j in enumerate(order)}
@@ -290,13 +294,14 @@ def frame_jets_reference(
     Minv = jet.input_map
     input_lin = point_cols.transpose(0, 2, 1) @ Minv
     input_ang = ang_cols.transpose(0, 2, 1) @ Minv
+    # C-contiguous like the compiled kernel's (the sphere kernel reads them as buffers)
     return FrameJets(
-        position,
-        rotation,
-        lin.transpose(1, 0, 2),
-        ang.transpose(1, 0, 2),
-        input_lin,
-        input_ang,
+        np.ascontiguousarray(position),
+        np.ascontiguousarray(rotation),
+        np.ascontiguousarray(lin.transpose(1, 0, 2)),
+        np.ascontiguousarray(ang.transpose(1, 0, 2)),
+        np.ascontiguousarray(input_lin),
+        np.ascontiguousarray(input_ang),
     )
 
 

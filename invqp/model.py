@@ -227,7 +227,7 @@ class RobotModel:
 
     def check_configuration(self, q: NDArray, what: str = "q") -> Array:
         """q as a float array of length n, finite, or InvalidInput."""
-        arr = np.asarray(q, dtype=float)
+        arr = np.ascontiguousarray(q, dtype=np.float64)
         if arr.shape != (self.n,):
             raise InvalidInput(what, arr.shape, f"an array of shape ({self.n},)")
         if not math.isfinite(arr.dot(arr)):  # one call; NaN, inf (and |q| > 1e154) fail
@@ -246,8 +246,8 @@ class RobotModel:
 
     def check_state(self, q: NDArray, dq: NDArray) -> tuple[Array, Array]:
         """(q, q̇) as float arrays of length n, finite, or InvalidInput naming the bad one."""
-        q_arr = np.asarray(q, dtype=float)
-        dq_arr = np.asarray(dq, dtype=float)
+        q_arr = np.ascontiguousarray(q, dtype=np.float64)  # the kernels read them as buffers
+        dq_arr = np.ascontiguousarray(dq, dtype=np.float64)
         shape = (self.n,)
         if (
             q_arr.shape != shape

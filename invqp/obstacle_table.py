@@ -26,10 +26,16 @@ class ObstacleTable:
     """
 
     def __init__(self, obstacles: Sequence[Obstacle]) -> None:
-        self.names = [o.name for o in obstacles]
+        self.obstacles = list(obstacles)
+        self.names = [o.name for o in self.obstacles]
         self.rows: dict[str, int] = {nm: i for i, nm in enumerate(self.names)}
-        O = len(obstacles)
-        self._base = np.zeros((O, 4, 3))  # the parts that do not change with time
+        self._compile()
+
+    def _compile(self) -> None:
+        """Group the motions by type; remembers which motion objects it read."""
+        obstacles = self.obstacles
+        self._motions = [o.motion for o in obstacles]
+        self._base = np.zeros((len(obstacles), 4, 3))  # the parts that do not change
         # exact types only: a subclass may move otherwise
         linear = [i for i, o in enumerate(obstacles) if type(o.motion) is Linear]
         self._linear = np.array(linear, dtype=int)
@@ -53,7 +59,10 @@ class ObstacleTable:
         ]
 
     def at(self, t: float) -> ObstacleStates:
-        """Every obstacle's state at t [s] from its motion model."""
+        """Every obstacle's state at t [s] from its motion model (an obstacle given a new
+        motion object since the last call is read anew)."""
+        if any(o.motion is not m for o, m in zip(self.obstacles, self._motions, strict=True)):
+            self._compile()
         jets = self._base.copy()
         if len(self._linear):
             jets[self._linear, 0] = self._start + t * self._velocity

@@ -256,8 +256,6 @@ class Supervisor:
         self._compensator = SensingCompensator(
             robot, sensing if self.compensate_sensing else Sensing(), self.dt
         )
-        # the torque history is read by an observer or a non-ideal sensing compensation only
-        self._keeps_history = observer is not None or not self._compensator.sensing.ideal
         if not (np.isfinite(recovery_rate) and recovery_rate >= 0):
             raise InvalidInput("recovery_rate", recovery_rate, "a rate >= 0 [1/s] (0: off)")
         self.recovery_rate = float(recovery_rate)
@@ -478,6 +476,11 @@ class Supervisor:
     def _acceleration(self, dyn: Dynamics, coefficients: Array) -> Array:
         """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
         return dyn.Minv @ (ramp_mean(coefficients, self.dt) - dyn.nle)
+
+    @property
+    def _keeps_history(self) -> bool:
+        """The torque history is read by an observer or a non-ideal sensing compensation."""
+        return self.observer is not None or not self._compensator.sensing.ideal
 
     def _push_applied(self, dyn: Dynamics, coefficients: Array) -> None:
         """Record the torque polynomial of this cycle for the observer and the sensing
@@ -817,14 +820,21 @@ class Supervisor:
         """Solve ((1 + Δt k) I − Δt gain M⁻¹) x = u_no: compiled, or LAPACK's dgesv."""
         c = 1.0 + self.dt * self.gains[-1]
         kernel = kernels.fast()
-        if kernel is None:
-            x: Array = dgesv(c * self._eye - self.dt * (gain @ Minv), u_no)[2]
-            return x
-        x = np.empty(len(u_no))
-        contiguous = np.ascontiguousarray
-        kernel.implicit_nominal(
-            len(u_no), c, self.dt, contiguous(gain), contiguous(Minv), contiguous(u_no), x
-        )
+        n = len(u_no)
+        if kernel is None or n > 64:
+            _, _, x, info = dgesv(c * self._eye - self.dt * (gain @ Minv), u_no)
+            if info != 0 or not math.isfinite(float(x.dot(x))):
+                raise InvalidInput("implicit nominal step", info, _SINGULAR_STEP)
+            return np.asarray(x)
+        x = np.empty(n)
+        try:
+            kernel.implicit_nominal(
+                n, c, self.dt, _as_doubles(gain), _as_doubles(Minv), _as_doubles(u_no), x
+            )
+        except ZeroDivisionError as exc:
+            raise InvalidInput("implicit nominal step", str(exc), _SINGULAR_STEP) from exc
+        if not math.isfinite(float(x.dot(x))):
+            raise InvalidInput("implicit nominal step", x, _SINGULAR_STEP)
         return x
 
     def _invariance_kernel(
@@ -848,9 +858,9 @@ class Supervisor:
             k,
             r,
             self.lookahead,
-            d if d.flags.c_contiguous else np.ascontiguousarray(d),
-            d_policy if d_policy.flags.c_contiguous else np.ascontiguousarray(d_policy),
-            z_no if z_no.flags.c_contiguous else np.ascontiguousarray(z_no),
+            _as_doubles(d),
+            _as_doubles(d_policy),
+            _as_doubles(z_no),
             g,
             self._taylor[: r + 1],
             phi,
@@ -879,6 +889,17 @@ class Supervisor:
             if not all(np.isfinite(np.asarray(x)).all() for x in s):
                 raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
         return states
+
+
+_SINGULAR_STEP = "a non-singular ((1 + Δt k) I − Δt ∂τ̇_no/∂q̈ M⁻¹): finite M⁻¹ and controller gain"
+
+
+def _as_doubles(x: Array) -> Array:
+    """x itself when it is a C-contiguous float64 array (the kernels' input), else a copy
+    that is (a user's constraint may return float32 or integer terms)."""
+    if x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def _largest_admissible(d: Array, x: Array, g: Array) -> Array:

@@ -417,3 +417,134 @@ def test_non_finite_constraint_terms_are_named(implementation: str, bad: str) ->
         )
         with pytest.raises(invqp.InvalidInput, match="broken"):
             sup.step(0.0, Q0, np.zeros(robot.n))
+
+
+def _link(name: str) -> str:
+    return (
+        f'<link name="{name}"><inertial><origin xyz="0.01 0.02 0.05" rpy="0.1 0.2 0.3"/>'
+        '<mass value="1.0"/><inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.02" iyz="0.002" '
+        'izz="0.015"/></inertial></link>'
+    )
+
+
+def _joint(name: str, parent: str, child: str, kind: str, axis: str, xyz: str, rpy: str) -> str:
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>'
+        '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>'
+    )
+
+
+def tree_urdf(path: Path) -> Path:
+    """A branched robot: revolute about z, prismatic and revolute about unaligned
+    (non-unit) axes, a branch from the first link, fixed frames on a leaf and the base."""
+    spec = [
+        ("j1", "base", "l1", "revolute", "0 0 1"),
+        ("j2", "l1", "l2", "prismatic", "0.3 0.4 0.866"),
+        ("j3", "l2", "l3", "revolute", "1 2 2"),
+        ("j4", "l1", "l4", "prismatic", "1 0 0"),
+        ("j5", "l4", "l5", "revolute", "0 1 0"),
+        ("j6", "l3", "l6", "revolute", "0.6 0 0.8"),
+    ]
+    parts = ['<robot name="tree">', _link("base")]
+    for j in spec:
+        parts += [_link(j[2]), _joint(*j, xyz="0.05 0.02 0.2", rpy="0.3 -0.2 0.5")]
+    parts += [
+        '<link name="tool"/><joint name="jt" type="fixed"><parent link="l6"/>'
+        '<child link="tool"/><origin xyz="0 0 0.1" rpy="0 0.4 0"/></joint>',
+        '<link name="fix"/><joint name="jf" type="fixed"><parent link="base"/>'
+        '<child link="fix"/><origin xyz="0.2 0 0.1"/></joint>',
+        "</robot>",
+    ]
+    path.write_text("\n".join(parts))
+    return path
+
+
+def chain_urdf(path: Path, joints: int) -> Path:
+    """A serial chain of `joints` revolute joints."""
+    parts = ['<robot name="chain">', _link("l0")]
+    for i in range(joints):
+        parts += [
+            _link(f"l{i + 1}"),
+            _joint(f"j{i}", f"l{i}", f"l{i + 1}", "revolute", "0 0 1", "0 0 0.02", "0.2 0.1 0"),
+        ]
+    path.write_text("\n".join([*parts, "</robot>"]))
+    return path
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_compiled_kinematics_of_a_tree_with_prismatic_and_unaligned_joints(
+    tmp_path: Path, degree: int
+) -> None:
+    """On a branched robot with prismatic and unaligned joints, the compiled frame jets and
+    frame motion of every frame equal Pinocchio's (the references) to 1e-12."""
+    robot = invqp.RobotModel(tree_urdf(tmp_path / "tree.urdf"))
+    frames = list(range(len(robot.model.frames)))
+    assert robot.frame_table(frames).chain is not None
+    q = 0.4 * RNG.standard_normal(robot.n)
+    dq = RNG.standard_normal(robot.n)
+    dyn = robot.dynamics(q, dq, RNG.standard_normal(robot.n), derivatives=degree == 1)
+    jet = joint_jet(q, dq, dyn, degree)
+    pairs = [
+        (frame_jets(robot, frames, jet, degree), frame_jets_reference(robot, frames, jet, degree)),
+        (frame_motion(robot, frames, q, dq), frame_motion_reference(robot, frames, q, dq)),
+    ]
+    for fast, ref in pairs:
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            assert np.abs(a - b).max() <= 1e-12 * (1.0 + np.abs(b).max()), name
+
+
+def test_a_robot_beyond_the_compiled_bound_runs_the_references(tmp_path: Path) -> None:
+    """With 70 joints (more than the kernels' 64) the supervisor still runs: frame jets,
+    the controller and the QP take their NumPy references."""
+    robot = invqp.RobotModel(chain_urdf(tmp_path / "chain.urdf", 70))
+    assert robot.frame_table([robot.frame_id("l70")]).chain is None
+    body = invqp.RobotBody("tip", "l70", invqp.Sphere(0.05))
+    p0, _ = robot.frame_placement(np.zeros(robot.n), "l70")
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.1), invqp.Static(p0 + np.array([0.0, 0.0, 0.2])))
+    sup = invqp.Supervisor(
+        robot,
+        invqp.CartesianImpedance("l70", 100.0, 20.0, target=p0 + np.array([0.0, 0.0, 0.3])),
+        [invqp.DistanceConstraint([body])],
+        [ball],
+        degree=1,
+        dt=0.002,
+    )
+    tau, rep = sup.step(0.0, np.zeros(robot.n), np.zeros(robot.n))
+    assert tau.shape == (70,) and np.isfinite(tau).all() and np.isfinite(rep.h).all()
+
+
+def test_user_inputs_of_other_layouts_and_types_are_accepted() -> None:
+    """A strided q, a list as the controller's target, float32 constraint terms and a
+    motion replaced after construction all work as before the kernels (and the new motion
+    is the one the supervisor sees)."""
+    robot = invqp.RobotModel(URDF)
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.1), invqp.Static(np.array([2.0, 0.0, 0.3])))
+
+    class Float32Distance(invqp.DistanceConstraint):
+        def terms(self, ctx: CycleContext) -> invqp.ConstraintTerms:
+            tm = super().terms(ctx)
+            return invqp.ConstraintTerms(*(np.asarray(x, np.float32) for x in tm))
+
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD)  # type: ignore[arg-type]
+    sup = invqp.Supervisor(robot, ctrl, [Float32Distance([ee])], [ball], degree=1, dt=0.002)
+    state = np.empty(2 * robot.n)
+    state[0::2], state[1::2] = Q0, 0.0
+    tau, _ = sup.step(0.0, state[0::2], state[1::2])
+    ctrl.target = [0.4, 0.0, 0.5]
+    tau2, _ = sup.step(0.002, Q0, np.zeros(robot.n))
+    assert np.isfinite(tau).all() and np.isfinite(tau2).all()
+    ball.motion = invqp.Static(np.array([0.0, 0.0, 1.0]))
+    assert np.array_equal(sup.obstacle_states(0.0)["ball"].position, [0.0, 0.0, 1.0])
+
+
+def test_a_singular_implicit_step_is_named() -> None:
+    """A step matrix that cannot be inverted (here M⁻¹ with a NaN) raises InvalidInput
+    naming the implicit nominal step, with either implementation."""
+    sup, robot = build_supervisor(1)
+    gain = np.zeros((robot.n, robot.n))
+    bad = np.full((robot.n, robot.n), np.nan)
+    for name in ("compiled", "numpy"):
+        with kernels.using(name), pytest.raises(invqp.InvalidInput, match="implicit nominal"):
+            sup._implicit_step(gain, bad, np.ones(robot.n))

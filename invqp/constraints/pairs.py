@@ -194,7 +194,7 @@ class PairSet:
         self._coal_bodies = [b.shape.to_coal() for b in self.bodies]
         self._coal_obstacles = [o.shape.to_coal() for o in self.obstacles]
         self._rows: Array | None = None
-        self._rows_key: int | None = None
+        self._rows_key: object = None  # the frame_rows mapping the rows were read from
 
         # robot spheres take the point path, every other body the feature path
         self.sphere_pairs = np.nonzero(self.pair_sphere)[0]
@@ -215,7 +215,7 @@ class PairSet:
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
         self._clearance_margin: float | None = None
-        self._obstacle_key: int | None = None
+        self._obstacle_key: object = None  # the obstacle_rows mapping of _obstacle_rows
         self._obstacle_rows = np.zeros(0, dtype=int)
         self._clearance_offset = np.zeros(0)
         self._sphere_radius = (
@@ -227,11 +227,11 @@ class PairSet:
         obstacle table when there is one (one indexing), else from the states."""
         v = ctx.degree
         if ctx.obstacle_jets is not None and ctx.obstacle_rows is not None and v <= 1:
-            if self._obstacle_key != id(ctx.obstacle_rows):
+            if self._obstacle_key is not ctx.obstacle_rows:
                 self._obstacle_rows = np.array(
                     [ctx.obstacle_rows[o.name] for o in self.obstacles], dtype=int
                 )
-                self._obstacle_key = id(ctx.obstacle_rows)
+                self._obstacle_key = ctx.obstacle_rows
             return ctx.obstacle_jets[self._obstacle_rows, : v + 3]
         obs = np.zeros((len(self.obstacles), v + 3, 3))
         for j, o in enumerate(self.obstacles):
@@ -243,9 +243,9 @@ class PairSet:
 
     def jets(self, ctx: CycleContext) -> DistanceJets:
         """Centre distances and derivatives of every pair (docs/paper.md, (5))."""
-        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+        if self._rows_key is not ctx.frame_rows or self._rows is None:
             self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
-            self._rows_key = id(ctx.frame_rows)
+            self._rows_key = ctx.frame_rows
         rows = self._rows
         obs = self._obstacle_jets(ctx)
         if self.all_spheres:
@@ -280,9 +280,9 @@ class PairSet:
         kernel = kernels.fast()
         if kernel is None or not self.all_spheres or self._featured or ctx.degree > 1:
             return None
-        if self._rows_key != id(ctx.frame_rows) or self._rows is None:
+        if self._rows_key is not ctx.frame_rows or self._rows is None:
             self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=np.int64)
-            self._rows_key = id(ctx.frame_rows)
+            self._rows_key = ctx.frame_rows
         if self._clearance_margin != margin:
             self._clearance_offset = self._sphere_radius + margin
             self._clearance_margin = margin

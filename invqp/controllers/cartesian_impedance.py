@@ -172,6 +172,12 @@ class CartesianImpedance(NominalController):
         N = np.empty((n, n))
         gain = np.empty((n, n))
         assert self.target is not None and self.posture is not None
+        target = np.ascontiguousarray(self.target, dtype=np.float64)
+        posture = np.ascontiguousarray(self.posture, dtype=np.float64)
+        if target.shape != (3,):
+            raise InvalidInput("target", self.target, "a 3-D position [m]")
+        if posture.shape != (n,):
+            raise InvalidInput("posture", self.posture, f"{n} joint values [rad]")
         motion = np.empty(6 * n + 3)  # o, J_o, J̇_o
         kernel.impedance_at(
             n,
@@ -185,12 +191,12 @@ class CartesianImpedance(NominalController):
             int(table.joint_rows[0]),
             table.placement_translation[0],
             table.support[0],
-            self.target,
+            target,
             g,
             g if dg is None else dg,
             M,
             C,
-            self.posture,
+            posture,
             self.K,
             self.D,
             self.Dq,

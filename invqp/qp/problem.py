@@ -221,7 +221,7 @@ class CorrectiveQP:
                 _finite_array(u_no, "u_no", (n,), "an input vector")
             return self._nominal(u_no, t0)
         kernel = kernels.fast()
-        if kernel is not None and self.fast_path:
+        if kernel is not None and self.fast_path and n <= 64:
             G = G if G.flags.c_contiguous else np.ascontiguousarray(G)
             h = h if h.flags.c_contiguous else np.ascontiguousarray(h)
             u_no = u_no if u_no.flags.c_contiguous else np.ascontiguousarray(u_no)
