@@ -25,9 +25,10 @@ class NominalController(ABC):
     max_order: int = 1
 
     def bind(self, robot: RobotModel) -> None:
-        """Attach to a robot (own Pinocchio data: the supervisor's is not disturbed)."""
+        """Attach to a robot. Its Pinocchio data is shared with the supervisor's passes (one
+        Data per robot): it is scratch space, every pass recomputes what it then reads."""
         self.robot = robot
-        self.data = robot.model.createData()
+        self.data = robot.data
 
     @abstractmethod
     def torques(self, t: float, q: Array, dq: Array, ddq: Array | None, order: int) -> Array:

@@ -48,7 +48,7 @@ class ExtendedStateObserver(DisturbanceEstimator):
         self.robot = robot
         self.bandwidth = float(bandwidth)
         self.dt = float(dt)
-        self.data = robot.model.createData()
+        self.data = robot.data  # shared scratch (see NominalController.bind)
         h = self.dt
         self._A = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
         self._B = np.array([h * h / 2, h, 0.0])

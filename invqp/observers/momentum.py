@@ -43,7 +43,7 @@ class MomentumObserver(DisturbanceEstimator):
             raise InvalidInput("gain", gain, "an observer bandwidth K_O > 0 [1/s]")
         self.robot = robot
         self.gain = float(gain)
-        self.data = robot.model.createData()
+        self.data = robot.data  # shared scratch (see NominalController.bind)
         self.reset()
 
     def reset(self) -> None:
