@@ -791,7 +791,7 @@ static PyObject *impedance_at(PyObject *self, PyObject *args) {
 
 /* implicit_nominal(n, c, dt, gain, Minv, u, x): x solving (c I - dt gain Minv) x = u, the
  * implicit step of the augmented nominal input, by Gaussian elimination with partial
- * pivoting; raises ZeroDivisionError on a singular matrix. */
+ * pivoting; raises ZeroDivisionError on a singular matrix or a non-finite solution. */
 static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
     if (PyTuple_GET_SIZE(args) != 7) {
@@ -836,12 +836,18 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
             if (f != 0.0) for (Py_ssize_t j = k; j <= n; j++) S[i][j] -= f * S[k][j];
         }
     }
+    double check = 0.0;
     for (Py_ssize_t i = n - 1; i >= 0; i--) {
         double s = S[i][n];
         for (Py_ssize_t j = i + 1; j < n; j++) s -= S[i][j] * x[j];
         x[i] = s / S[i][i];
+        check += x[i] * 0.0;
     }
     release(&bs);
+    if (!isfinite(check)) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "implicit_nominal: non-finite solution");
+        return NULL;
+    }
     Py_RETURN_NONE;
 }
 

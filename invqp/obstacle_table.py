@@ -61,8 +61,10 @@ class ObstacleTable:
     def at(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t [s] from its motion model (an obstacle given a new
         motion object since the last call is read anew)."""
-        if any(o.motion is not m for o, m in zip(self.obstacles, self._motions, strict=True)):
-            self._compile()
+        for o, m in zip(self.obstacles, self._motions, strict=True):
+            if o.motion is not m:
+                self._compile()
+                break
         jets = self._base.copy()
         if len(self._linear):
             jets[self._linear, 0] = self._start + t * self._velocity

@@ -827,14 +827,12 @@ class Supervisor:
                 raise InvalidInput("implicit nominal step", info, _SINGULAR_STEP)
             return np.asarray(x)
         x = np.empty(n)
-        try:
+        try:  # the kernel raises ZeroDivisionError on a singular or non-finite result
             kernel.implicit_nominal(
                 n, c, self.dt, _as_doubles(gain), _as_doubles(Minv), _as_doubles(u_no), x
             )
         except ZeroDivisionError as exc:
             raise InvalidInput("implicit nominal step", str(exc), _SINGULAR_STEP) from exc
-        if not math.isfinite(float(x.dot(x))):
-            raise InvalidInput("implicit nominal step", x, _SINGULAR_STEP)
         return x
 
     def _invariance_kernel(
