@@ -475,6 +475,184 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* jets of a vector s fixed on a link (world offset s, angular jets w, dw, ddw of G):
+ * s, ds = w x s, dds = dw x s + w x (w x s), ddds = ddw x s + 2 dw x (w x s) + w x (dw x s)
+ * + w x (w x (w x s)); written to out[0..degree + 2] (degree 0 or 1). */
+static void rigid_jets(const double *s, const double *G, int degree, double out[4][3]) {
+    const double *w = G, *dw = G + 3;
+    double ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
+    cross(w, s, ws);
+    cross(dw, s, dws);
+    cross(w, ws, wws);
+    for (int a = 0; a < 3; a++) {
+        out[0][a] = s[a];
+        out[1][a] = ws[a];
+        out[2][a] = dws[a] + wws[a];
+    }
+    if (degree >= 1) {
+        cross(G + 6, s, t1);
+        cross(dw, ws, t2);
+        cross(w, dws, t3);
+        cross(w, wws, t4);
+        for (int a = 0; a < 3; a++) out[3][a] = t1[a] + 2.0 * t2[a] + t3[a] + t4[a];
+    }
+}
+
+/* distance jets of a vector jet e (m = 0..od-1) into out (od,): the sphere kernel's */
+static double norm_jets(double e[4][3], int od, double *out, double nrm[3]) {
+    double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
+    double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
+    for (int a = 0; a < 3; a++) nrm[a] = e[0][a] / dn;
+    double dots[4];
+    for (int m = 0; m < od; m++) dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
+    double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
+    out[0] = d;
+    out[1] = dots[1];
+    out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+    if (od > 3) {
+        double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
+        out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
+    }
+    return d;
+}
+
+/* capsule_balls(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, centre, axis, half,
+ *               radius, obs, pair_obs, dd, input_rows, kind)
+ * Capsule bodies (core centre `centre` (k, 3) and unit axis `axis` (k, 3) in the frame
+ * rows[i], core half-length half (k,), capsule radius + ball radius radius (k,)) against
+ * ball centres (obs, pair_obs as sphere_pairs). Where the ball centre is beside the core
+ * (|(c - a).u| < half - 1e-6) the distance to the core line, with the closest point sliding:
+ * w = c - a, s = w.u, e = w - s u (and their rates by Leibniz); beyond an end, the distance
+ * to that end point. Writes dd (k, degree + 3), input_rows (k, n) and kind (k,) int64:
+ * 1 line, 0 end point, -1 touching or overlapping (left to the caller: Coal's witness
+ * points decide the features there). Frame arrays as frame_jets writes them. */
+static PyObject *capsule_balls(PyObject *self, PyObject *args) {
+    Buffers bs = {.n = 0};
+    if (PyTuple_GET_SIZE(args) != 19) {
+        PyErr_SetString(PyExc_TypeError, "capsule_balls takes 19 arguments");
+        return NULL;
+    }
+    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
+    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
+    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
+    if (PyErr_Occurred()) return NULL;
+    if (n <= 0 || k < 0 || degree < 0 || degree > 1) {
+        PyErr_SetString(PyExc_ValueError, "capsule_balls: n > 0, k >= 0, degree 0 or 1");
+        return NULL;
+    }
+    Py_ssize_t F = PyObject_Length(PyTuple_GET_ITEM(args, 3));
+    Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 14));
+    if (F < 0 || O < 0) return NULL;
+    int o = (int)degree + 2, od = (int)degree + 3;
+    const double *pos = arg(&bs, args, 3, F * 3, 'd', 0);
+    const double *rot = pos ? arg(&bs, args, 4, F * 9, 'd', 0) : NULL;
+    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 'd', 0) : NULL;
+    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 'd', 0) : NULL;
+    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 'd', 0) : NULL;
+    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 'd', 0) : NULL;
+    const long long *rows = iang ? arg(&bs, args, 9, k, 'q', 0) : NULL;
+    const double *centre = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
+    const double *axis = centre ? arg(&bs, args, 11, k * 3, 'd', 0) : NULL;
+    const double *half = axis ? arg(&bs, args, 12, k, 'd', 0) : NULL;
+    const double *rad = half ? arg(&bs, args, 13, k, 'd', 0) : NULL;
+    const double *obs = rad ? arg(&bs, args, 14, O * od * 3, 'd', 0) : NULL;
+    const long long *pobs = obs ? arg(&bs, args, 15, k, 'q', 0) : NULL;
+    double *dd = pobs ? arg(&bs, args, 16, k * od, 'd', 1) : NULL;
+    double *irow = dd ? arg(&bs, args, 17, k * n, 'd', 1) : NULL;
+    long long *kind = irow ? arg(&bs, args, 18, k, 'q', 1) : NULL;
+    if (!kind) { release(&bs); return NULL; }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
+            release(&bs);
+            PyErr_SetString(PyExc_IndexError, "capsule_balls: frame or obstacle out of range");
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = rows[i];
+        const double *R = rot + f * 9, *L = lin + f * o * 3, *G = ang + f * o * 3;
+        const double *ob = obs + pobs[i] * od * 3;
+        const double *BL = ilin + f * 3 * n, *BA = iang + f * 3 * n;
+        double off[3], ax[3], so[4][3], ua[4][3], w[4][3];
+        for (int a = 0; a < 3; a++) {
+            off[a] = R[a * 3] * centre[3 * i] + R[a * 3 + 1] * centre[3 * i + 1] +
+                     R[a * 3 + 2] * centre[3 * i + 2];
+            ax[a] = R[a * 3] * axis[3 * i] + R[a * 3 + 1] * axis[3 * i + 1] +
+                    R[a * 3 + 2] * axis[3 * i + 2];
+        }
+        rigid_jets(off, G, (int)degree, so);
+        rigid_jets(ax, G, (int)degree, ua);
+        /* w = c - a, a = frame origin + off */
+        for (int a = 0; a < 3; a++) w[0][a] = ob[a] - pos[f * 3 + a] - so[0][a];
+        for (int m = 1; m < od; m++)
+            for (int a = 0; a < 3; a++) w[m][a] = ob[3 * m + a] - L[3 * (m - 1) + a] - so[m][a];
+        double s0 = w[0][0] * ua[0][0] + w[0][1] * ua[0][1] + w[0][2] * ua[0][2];
+        double h = half[i];
+        double *out = dd + i * od, *row = irow + i * n, nrm[3];
+        /* input rows of the top derivatives: a's (point on the link) and u's (a direction) */
+        int line = fabs(s0) < h - 1e-6;
+        if (!line) { /* the end point a + sign(s0) h u: a point on the link */
+            double sg = s0 >= 0.0 ? h : -h, e[4][3], endo[3], ej[4][3];
+            for (int a = 0; a < 3; a++) endo[a] = off[a] + sg * ax[a];
+            rigid_jets(endo, G, (int)degree, ej);
+            for (int a = 0; a < 3; a++) e[0][a] = pos[f * 3 + a] + ej[0][a] - ob[a];
+            for (int m = 1; m < od; m++)
+                for (int a = 0; a < 3; a++) e[m][a] = L[3 * (m - 1) + a] + ej[m][a] - ob[3 * m + a];
+            double d = norm_jets(e, od, out, nrm);
+            kind[i] = d > rad[i] ? 0 : -1;
+            double sn[3];
+            cross(endo, nrm, sn);
+            for (Py_ssize_t c = 0; c < n; c++)
+                row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
+                         sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+            continue;
+        }
+        /* s^(m) = sum_j C(m, j) w^(j) . u^(m - j); e^(m) = w^(m) - sum_j C(m, j) s^(j) u^(m - j) */
+        static const double C[4][4] = {{1, 0, 0, 0}, {1, 1, 0, 0}, {1, 2, 1, 0}, {1, 3, 3, 1}};
+        double sj[4], e[4][3];
+        for (int m = 0; m < od; m++) {
+            double t = 0.0;
+            for (int j = 0; j <= m; j++)
+                t += C[m][j] * (w[j][0] * ua[m - j][0] + w[j][1] * ua[m - j][1] +
+                                w[j][2] * ua[m - j][2]);
+            sj[m] = t;
+            for (int a = 0; a < 3; a++) {
+                double v = w[m][a];
+                for (int j = 0; j <= m; j++) v -= C[m][j] * sj[j] * ua[m - j][a];
+                e[m][a] = v;
+            }
+        }
+        double d = norm_jets(e, od, out, nrm);
+        kind[i] = d > rad[i] ? 1 : -1;
+        /* input part of the top derivative: dw = -(B_lin + B_ang x off) (the point a),
+         * du = B_ang x u; ds = dw.u + w.du; de = dw - ds u - s du; row = n . de
+         *    = n.dw - (n.u) ds - s n.du, with n.u = 0 up to rounding (e is perpendicular) */
+        double nu = nrm[0] * ua[0][0] + nrm[1] * ua[0][1] + nrm[2] * ua[0][2];
+        /* n.dw = -(n.B_lin + (off x n).B_ang); n.du = (u x n).B_ang; w.dw, w.du likewise */
+        double vn[3], un[3], uw[3];
+        cross(off, nrm, vn);
+        cross(ua[0], nrm, un);
+        cross(ua[0], w[0], uw);
+        for (Py_ssize_t c = 0; c < n; c++) {
+            double bl[3] = {BL[c], BL[n + c], BL[2 * n + c]};
+            double ba[3] = {BA[c], BA[n + c], BA[2 * n + c]};
+            double n_dw = -(nrm[0] * bl[0] + nrm[1] * bl[1] + nrm[2] * bl[2] +
+                            vn[0] * ba[0] + vn[1] * ba[1] + vn[2] * ba[2]);
+            double n_du = un[0] * ba[0] + un[1] * ba[1] + un[2] * ba[2];
+            /* u.dw = -(u.B_lin + (off x u).B_ang) */
+            double ou[3];
+            cross(off, ua[0], ou);
+            double u_dw = -(ua[0][0] * bl[0] + ua[0][1] * bl[1] + ua[0][2] * bl[2] +
+                            ou[0] * ba[0] + ou[1] * ba[1] + ou[2] * ba[2]);
+            double w_du = uw[0] * ba[0] + uw[1] * ba[1] + uw[2] * ba[2];
+            double ds = u_dw + w_du;
+            row[c] = n_dw - nu * ds - sj[0] * n_du;
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 /* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
 static inline double phi_row(const double *d, int r, double g) {
     if (r == 1) return d[0];
@@ -970,6 +1148,7 @@ static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
+    {"capsule_balls", capsule_balls, METH_VARARGS, "Capsule-body to ball-centre distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},

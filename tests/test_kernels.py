@@ -548,3 +548,63 @@ def test_a_singular_implicit_step_is_named() -> None:
     for name in ("compiled", "numpy"):
         with kernels.using(name), pytest.raises(invqp.InvalidInput, match="implicit nominal"):
             sup._implicit_step(gain, bad, np.ones(robot.n))
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
+    """Capsule bodies (offset, rotated) against moving balls, the centres beside the core
+    and beyond either end: the compiled kernel's distances, derivatives, rows and feature
+    kinds equal the Coal-and-NumPy reference path."""
+    from invqp.geometry import rpy_matrix
+
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody(
+            "fore", "lwr_link_5", invqp.Capsule(0.07, 0.25), offset=np.array([0, 0, 0.1])
+        ),
+        invqp.RobotBody(
+            "upper",
+            "lwr_link_3",
+            invqp.Capsule(0.06, 0.3),
+            offset=np.array([0.02, 0.0, 0.1]),
+            rotation=rpy_matrix([0.3, -0.2, 0.5]),
+        ),
+        invqp.RobotBody("hand", "lwr_link_7", invqp.Capsule(0.05, 0.12)),
+    ]
+    kinds_seen: set[int] = set()
+    for trial in range(6):
+        centre = np.array([0.35, -0.25 + 0.1 * trial, 0.35 + 0.12 * trial])
+        obstacles = {
+            "b0": invqp.Obstacle(
+                "b0", invqp.Sphere(0.08), invqp.Linear(centre, np.array([0.0, 0.3, -0.1]))
+            ),
+            "b1": invqp.Obstacle(
+                "b1", invqp.Sphere(0.05), invqp.Linear(-centre, np.array([0.1, 0.0, 0.2]))
+            ),
+        }
+        constraint = invqp.DistanceConstraint(bodies)
+        constraint.bind(robot, obstacles)
+        pairs = constraint.pairs
+        frame_ids = sorted(set(pairs.frames))
+        frame_rows = {f: i for i, f in enumerate(frame_ids)}
+        q, dq, tau = random_state(robot)
+        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+        jet = joint_jet(q, dq, dyn, degree)
+        frames = frame_jets(robot, frame_ids, jet, degree)
+        states = {nm: o.motion.state(0.2) for nm, o in obstacles.items()}
+        ctx = CycleContext(
+            0.2, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
+        )
+        rows = np.array([frame_rows[f] for f in pairs.pair_frame])
+        obs = pairs._obstacle_jets(ctx)
+        assert kernels.compiled is not None
+        fast = pairs._capsule_ball_kernel(kernels.compiled, ctx, rows, obs)
+        if fast is None:  # a pair overlaps: the reference's case
+            continue
+        fast_kinds = pairs.feature_kinds.copy()
+        ref = pairs._feature_jets_reference(ctx, rows, obs)
+        assert np.array_equal(fast_kinds, pairs.feature_kinds)
+        kinds_seen |= set(fast_kinds[:, 0].tolist())
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            assert np.abs(a - b).max() <= 1e-9 * (1.0 + np.abs(b).max()), name
+    assert len(kinds_seen) == 2  # both the core line and an end point were checked

@@ -55,6 +55,7 @@ from invqp.constraints.shape_features import (
     CIRCLE,
     LINE,
     POINT,
+    TOLERANCE,
     LocalFeature,
     classify,
     core_point,
@@ -207,6 +208,28 @@ class PairSet:
         self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
         self._body_planes = [mesh_planes(b.shape) for b in self.bodies]
         self._body_is_mesh = [isinstance(b.shape, Mesh) for b in self.bodies]
+        # capsule bodies against balls: the closest features follow from the ball centre's
+        # height along the core, no Coal query needed (`_capsule_ball_features`)
+        fb, fo = self.pair_body[self.feature_pairs], self.pair_obstacle[self.feature_pairs]
+        self._capsule_ball = np.array(
+            [
+                type(self.bodies[b].shape) is Capsule and type(self.obstacles[o].shape) is Sphere
+                for b, o in zip(fb, fo, strict=True)
+            ],
+            dtype=bool,
+        )
+        self._capsule_half = np.array(
+            [
+                0.5 * self.bodies[b].shape.length if type(self.bodies[b].shape) is Capsule else 0.0
+                for b in fb
+            ]
+        )
+        # the compiled capsule kernel's tables: core centre and axis in the anchor frame,
+        # reach (capsule radius + ball radius), obstacle of each pair
+        self._capsule_centre = np.ascontiguousarray(self.pair_local[self.feature_pairs])
+        self._capsule_axis = np.ascontiguousarray(self.body_rotation[fb][:, :, 2])
+        self._capsule_reach = self.body_radius[fb] + self.obstacle_radius[fo]
+        self._capsule_obstacle = np.ascontiguousarray(fo, dtype=np.int64)
         self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
         self._obstacle_planes = [mesh_planes(o.shape) for o in self.obstacles]
         # the compiled sphere kernel's constant tables
@@ -394,6 +417,48 @@ class PairSet:
                 self._blend(dd, sw, flat[sw], keep, rate)
         return DistanceJets(dd, input_rows, self.pair_radius_body[sel] + r_obs)
 
+    def _capsule_ball_features(
+        self,
+        obs: Array,
+        body_rot: Array,
+        body_centre: Array,
+        kind: NDArray[np.int_],
+        circle: Array,
+        radius: Array,
+        normal: Array,
+    ) -> NDArray[np.bool_]:
+        """Closest features of the capsule-body / ball pairs that are apart, without Coal:
+        the ball centre c in the capsule frame lies beside the core (|c_z| < half − tol: the
+        core LINE) or beyond an end (that end's POINT), the Voronoi regions `classify` uses
+        for Coal's witness points (the witness on the ball lies between c and the core, at
+        the same height). Fills kind, circle, radius and normal for them (and
+        `_end_height`: ±half of each end point); returns which pairs it did. Pairs that
+        touch or overlap keep Coal's witnesses (penetration)."""
+        sel = self.feature_pairs
+        mask = self._capsule_ball.copy()
+        self._end_height = np.zeros(len(sel))
+        if not mask.any():
+            return mask
+        po = self.pair_obstacle[sel]
+        local = np.einsum("ki,kij->kj", obs[po, 0] - body_centre, body_rot)
+        half = self._capsule_half
+        core_z = np.clip(local[:, 2], -half, half)
+        gap = local.copy()
+        gap[:, 2] -= core_z
+        dist = np.sqrt((gap * gap).sum(axis=1))
+        r_body = self.body_radius[self.pair_body[sel]]
+        r_ball = self.obstacle_radius[po]
+        mask &= dist > r_body + r_ball
+        line = np.abs(local[:, 2]) < half - TOLERANCE
+        kind[mask, 0] = np.where(line[mask], LINE, POINT)
+        kind[mask, 1] = POINT
+        circle[mask] = 0.0
+        radius[mask] = (r_body + r_ball)[mask]
+        world_gap = np.einsum("kij,kj->ki", body_rot, gap)
+        normal[mask] = world_gap[mask] / np.maximum(dist[mask], 1e-300)[:, None]
+        self._end_height = np.copysign(half, local[:, 2])
+        return mask
+
     @staticmethod
     def _blend(dd: Array, idx: Array, flat: Array, keep: Array, rate: Array) -> None:
         """d̈′ = flat + κK, K = d̈ − flat ≥ 0, and d⃛′ its derivative, into dd[idx, 2:4]."""
@@ -473,7 +538,51 @@ class PairSet:
 
     def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
         """Other robot bodies: the pair of features holding Coal's closest points, both
-        moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row."""
+        moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row. Capsule bodies
+        against balls, all apart, take one compiled call (`capsule_balls`)."""
+        kernel = kernels.fast()
+        if (
+            kernel is not None
+            and ctx.degree <= 1
+            and not (self.switch_safe and ctx.degree >= 1)
+            and self._capsule_ball.all()
+        ):
+            out = self._capsule_ball_kernel(kernel, ctx, rows, obs)
+            if out is not None:
+                return out
+        return self._feature_jets_reference(ctx, rows, obs)
+
+    def _capsule_ball_kernel(
+        self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
+    ) -> DistanceJets | None:
+        """Capsule bodies against ball centres in one compiled call; None when a pair
+        touches or overlaps (the reference then decides its features from Coal's points)."""
+        sel, n, v = self.feature_pairs, ctx.robot.n, ctx.degree
+        k = len(sel)
+        dd, input_rows, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k, np.int64)
+        kernel.capsule_balls(
+            n,
+            k,
+            v,
+            *ctx.frames,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            self._capsule_centre,
+            self._capsule_axis,
+            self._capsule_half,
+            self._capsule_reach,
+            obs,
+            self._capsule_obstacle,
+            dd,
+            input_rows,
+            kind,
+        )
+        if (kind < 0).any():
+            return None
+        self.feature_kinds = np.column_stack((np.where(kind == 1, LINE, POINT), np.full(k, POINT)))
+        return DistanceJets(dd, input_rows, self._capsule_reach)
+
+    def _feature_jets_reference(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """The NumPy and Coal path of `_feature_jets` (every shape)."""
         frames, n = ctx.frames, ctx.robot.n
         sel = self.feature_pairs
         k = len(sel)
@@ -490,10 +599,21 @@ class PairSet:
             coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
         ]
         pb_idx, po_idx = self.pair_body[sel], self.pair_obstacle[sel]
-        witness = np.empty((k, 2, 3))
+        witness = np.zeros((k, 2, 3))
         apart = np.empty(k, bool)
         triangles = np.empty((k, 2), int)
-        for i in range(k):  # Coal only: the closest points of every pair
+        analytic = self._capsule_ball_features(
+            obs, body_rot, body_centre, kind, circle, radius, normal
+        )
+        local_a, local_b = np.zeros((k, 3)), np.zeros((k, 3))
+        ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
+        if analytic.any():
+            line = kind[:, 0] == LINE
+            ldir_a[analytic & line, 2] = 1.0
+            ends = analytic & ~line
+            local_a[ends, 2] = self._end_height[ends]
+        coal_pairs = np.nonzero(~analytic)[0]
+        for i in coal_pairs:  # Coal only: the closest points of every other pair
             bi, oi = pb_idx[i], po_idx[i]
             res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
             coal.distance(
@@ -513,9 +633,7 @@ class PairSet:
         obst_rot = self._obstacle_rotation[po_idx]
         in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
         in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
-        local_a, local_b = np.empty((k, 3)), np.empty((k, 3))
-        ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
-        for i in range(k):  # the feature of each side
+        for i in coal_pairs:  # the feature of each side
             bi, oi = pb_idx[i], po_idx[i]
             x_a, x_b = in_body[i, 0], in_obst[i, 1]
             fa = classify(
