@@ -72,6 +72,9 @@ FLANGE_LENGTH = 0.06  # [m] link 7's extent along its z axis (its body has no ch
 # end effector x 10 obstacles (one frame to differentiate instead of six)
 LAYOUTS = [(1, 1), (10, 1), (1, 10), (10, 10), (42, 10), (100, 10)]
 OBSERVER_LAYOUTS = [(1, 1), (10, 1), (42, 10)]
+# the same arm with capsule bodies (r as the spheres', cores 0.1 m long): the floor's shape
+CAPSULE_LAYOUTS = [(10, 1)]
+BODIES = ("sphere", "capsule")
 SUPERVISORS = {"plain": 0, "augmented": 1}
 BACKENDS = ("daqp", "analytic")
 OBSERVERS = ("none", "momentum", "extended_state")
@@ -112,13 +115,23 @@ def spheres_for(robot: invqp.RobotModel, count: int) -> list[tuple[str, tuple, f
 
 
 def build(
-    spheres: int, obstacles: int, degree: int, backend: str, observer: str = "none"
+    spheres: int,
+    obstacles: int,
+    degree: int,
+    backend: str,
+    observer: str = "none",
+    bodies_shape: str = "sphere",
 ) -> tuple[invqp.Supervisor, invqp.RobotModel]:
-    """A supervisor with spheres × obstacles sphere-distance rows."""
+    """A supervisor with spheres × obstacles distance rows (robot spheres, or capsules of
+    the same radii with 0.1 m cores)."""
     robot = invqp.RobotModel(URDF)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+
+    def shape(r: float) -> invqp.Shape:
+        return invqp.Sphere(r) if bodies_shape == "sphere" else invqp.Capsule(r, 0.1)
+
     bodies = [
-        invqp.RobotBody(f"s{i}", frame, invqp.Sphere(r), offset=np.array(off))
+        invqp.RobotBody(f"s{i}", frame, shape(r), offset=np.array(off))
         for i, (frame, off, r) in enumerate(spheres_for(robot, spheres))
     ]
     obs = [
@@ -161,10 +174,11 @@ def run(
     warmup: int,
     observer: str = "none",
     floor: Callable[[], Any] | None = None,
+    bodies_shape: str = "sphere",
 ) -> dict:
     """Closed loop for warmup + cycles steps; statistics of the timed cycles. With `floor`
     (a zero-argument floor cycle), the floor is timed in blocks between the record's."""
-    sup, robot = build(spheres, obstacles, degree, backend, observer)
+    sup, robot = build(spheres, obstacles, degree, backend, observer, bodies_shape)
     plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 1.0 / DT, substeps=4)
     wall = np.empty(cycles)
     times = np.empty(cycles)
@@ -214,7 +228,8 @@ def run(
         "supervisor": "augmented" if degree else "plain",
         "constraints": spheres * obstacles,
         "rows": rows,
-        "layout": f"{spheres} spheres x {obstacles} obstacles",
+        "layout": f"{spheres} {bodies_shape}s x {obstacles} obstacles",
+        "bodies": bodies_shape,
         "backend": backend,
         "observer": observer,
         "median_us": round(float(np.median(us)), 2),
@@ -325,16 +340,23 @@ def plan(
     supervisors: Sequence[str],
     backends: Sequence[str],
     observers: Sequence[str],
-) -> list[tuple[int, int, int, str, str]]:
-    """The (spheres, obstacles, degree, backend, observer) configurations the filters keep."""
+    bodies: Sequence[str] = BODIES,
+) -> list[tuple[int, int, int, str, str, str]]:
+    """The (spheres, obstacles, degree, backend, observer, bodies) configurations the
+    filters keep (capsule bodies: daqp, no observer)."""
     out = []
     for backend in backends:
         for sup in supervisors:
             for observer in observers:
-                layouts = LAYOUTS if observer == "none" else OBSERVER_LAYOUTS
-                for s, o in layouts:
-                    if s * o in constraints:
-                        out.append((s, o, SUPERVISORS[sup], backend, observer))
+                layouts = [
+                    (s, o, "sphere")
+                    for s, o in (LAYOUTS if observer == "none" else OBSERVER_LAYOUTS)
+                ]
+                if observer == "none" and backend == "daqp":
+                    layouts += [(s, o, "capsule") for s, o in CAPSULE_LAYOUTS]
+                for s, o, shape in layouts:
+                    if s * o in constraints and shape in bodies:
+                        out.append((s, o, SUPERVISORS[sup], backend, observer, shape))
     return out
 
 
@@ -351,6 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--supervisors", default="plain,augmented")
     parser.add_argument("--backends", default=",".join(BACKENDS))
     parser.add_argument("--observers", default=",".join(OBSERVERS))
+    parser.add_argument("--bodies", default=",".join(BODIES), help="robot body shapes")
     args = parser.parse_args(argv)
     if args.cycles < ROUNDS or args.warmup < 0:
         parser.error(f"--cycles ≥ {ROUNDS} and --warmup ≥ 0 expected")
@@ -359,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         _choices(args.supervisors, list(SUPERVISORS), "supervisors"),
         _choices(args.backends, BACKENDS, "backends"),
         _choices(args.observers, OBSERVERS, "observers"),
+        _choices(args.bodies, BODIES, "bodies"),
     )
     if not configs:
         parser.error("no layout matches the filters (observers run on 1, 10 and 420 rows)")
@@ -370,8 +394,10 @@ def main(argv: list[str] | None = None) -> int:
         floor_record["checks"] = f.checks()
         floor = f.step
     records = []
-    for spheres, obstacles, degree, backend, observer in configs:
-        r = run(spheres, obstacles, degree, backend, args.cycles, args.warmup, observer, floor)
+    for spheres, obstacles, degree, backend, observer, shape in configs:
+        r = run(
+            spheres, obstacles, degree, backend, args.cycles, args.warmup, observer, floor, shape
+        )
         records.append(r)
         if not args.json:
             ratio = f"  ×{r['ratio_median']:.2f} floor" if "ratio_median" in r else ""

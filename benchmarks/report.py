@@ -102,7 +102,7 @@ def targets(
     """(target, status, measured) for each target of issue 7 the benchmarks measure."""
     floor = floor_of(records)
     aug = [r for r in cycles_of(records) if r["supervisor"] == "augmented"]
-    aug = [r for r in aug if r["observer"] == "none"]
+    aug = [r for r in aug if r["observer"] == "none" and r.get("bodies", "sphere") == "sphere"]
 
     def picked(n: int, which: int) -> list[tuple[str, float | None]]:
         return [
@@ -234,7 +234,7 @@ def plot(records: Sequence[dict], path: Path) -> None:
     styles = {"plain": "o--", "augmented": "s-"}
     groups: dict[tuple[str, str], dict[int, list[float]]] = {}
     for r in cycles_of(records):
-        if r["observer"] == "none":
+        if r["observer"] == "none" and r.get("bodies", "sphere") == "sphere":
             key = (r["supervisor"], r["backend"])
             groups.setdefault(key, {}).setdefault(r["constraints"], []).append(r["median_us"])
     for (sup, backend), by_n in sorted(groups.items()):

@@ -572,8 +572,11 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         invqp.RobotBody("hand", "lwr_link_7", invqp.Capsule(0.05, 0.12)),
     ]
     kinds_seen: set[int] = set()
-    for trial in range(6):
+    for trial in range(7):
+        q, dq, tau = random_state(robot)
         centre = np.array([0.35, -0.25 + 0.1 * trial, 0.35 + 0.12 * trial])
+        if trial == 6:  # a ball on the hand's core: overlapping, Coal decides that pair
+            centre = robot.frame_placement(q, "lwr_link_7")[0] + np.array([0.02, 0.01, 0.0])
         obstacles = {
             "b0": invqp.Obstacle(
                 "b0", invqp.Sphere(0.08), invqp.Linear(centre, np.array([0.0, 0.3, -0.1]))
@@ -587,11 +590,10 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         pairs = constraint.pairs
         frame_ids = sorted(set(pairs.frames))
         frame_rows = {f: i for i, f in enumerate(frame_ids)}
-        q, dq, tau = random_state(robot)
         dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
         jet = joint_jet(q, dq, dyn, degree)
         frames = frame_jets(robot, frame_ids, jet, degree)
-        states = {nm: o.motion.state(0.2) for nm, o in obstacles.items()}
+        states = {nm: o.motion.state(0.0 if trial == 6 else 0.2) for nm, o in obstacles.items()}
         ctx = CycleContext(
             0.2, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
         )
@@ -599,12 +601,12 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         obs = pairs._obstacle_jets(ctx)
         assert kernels.compiled is not None
         fast = pairs._capsule_ball_kernel(kernels.compiled, ctx, rows, obs)
-        if fast is None:  # a pair overlaps: the reference's case
-            continue
         fast_kinds = pairs.feature_kinds.copy()
         ref = pairs._feature_jets_reference(ctx, rows, obs)
         assert np.array_equal(fast_kinds, pairs.feature_kinds)
         kinds_seen |= set(fast_kinds[:, 0].tolist())
+        if trial == 6:
+            assert (ref.derivs[:, 0] < ref.radius).any()  # an overlapping pair was redone
         for name, a, b in zip(fast._fields, fast, ref, strict=True):
             assert np.abs(a - b).max() <= 1e-9 * (1.0 + np.abs(b).max()), name
     assert len(kinds_seen) == 2  # both the core line and an end point were checked

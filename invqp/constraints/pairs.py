@@ -238,6 +238,8 @@ class PairSet:
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
         self._clearance_margin: float | None = None
+        #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
+        self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
         self._obstacle_key: object = None  # the obstacle_rows mapping of _obstacle_rows
         self._obstacle_rows = np.zeros(0, dtype=int)
         self._clearance_offset = np.zeros(0)
@@ -426,6 +428,7 @@ class PairSet:
         circle: Array,
         radius: Array,
         normal: Array,
+        subset: NDArray[np.int_],
     ) -> NDArray[np.bool_]:
         """Closest features of the capsule-body / ball pairs that are apart, without Coal:
         the ball centre c in the capsule frame lies beside the core (|c_z| < half − tol: the
@@ -433,15 +436,16 @@ class PairSet:
         for Coal's witness points (the witness on the ball lies between c and the core, at
         the same height). Fills kind, circle, radius and normal for them (and
         `_end_height`: ±half of each end point); returns which pairs it did. Pairs that
-        touch or overlap keep Coal's witnesses (penetration)."""
-        sel = self.feature_pairs
-        mask = self._capsule_ball.copy()
+        touch or overlap keep Coal's witnesses (penetration). `subset`: the feature pairs
+        (indices) the arrays are of."""
+        sel = self.feature_pairs[subset]
+        mask = self._capsule_ball[subset]
         self._end_height = np.zeros(len(sel))
         if not mask.any():
             return mask
         po = self.pair_obstacle[sel]
         local = np.einsum("ki,kij->kj", obs[po, 0] - body_centre, body_rot)
-        half = self._capsule_half
+        half = self._capsule_half[subset]
         core_z = np.clip(local[:, 2], -half, half)
         gap = local.copy()
         gap[:, 2] -= core_z
@@ -547,16 +551,14 @@ class PairSet:
             and not (self.switch_safe and ctx.degree >= 1)
             and self._capsule_ball.all()
         ):
-            out = self._capsule_ball_kernel(kernel, ctx, rows, obs)
-            if out is not None:
-                return out
+            return self._capsule_ball_kernel(kernel, ctx, rows, obs)
         return self._feature_jets_reference(ctx, rows, obs)
 
     def _capsule_ball_kernel(
         self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
-    ) -> DistanceJets | None:
-        """Capsule bodies against ball centres in one compiled call; None when a pair
-        touches or overlaps (the reference then decides its features from Coal's points)."""
+    ) -> DistanceJets:
+        """Capsule bodies against ball centres in one compiled call; the pairs that touch or
+        overlap are redone by the reference (their features from Coal's points)."""
         sel, n, v = self.feature_pairs, ctx.robot.n, ctx.degree
         k = len(sel)
         dd, input_rows, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k, np.int64)
@@ -576,15 +578,28 @@ class PairSet:
             input_rows,
             kind,
         )
-        if (kind < 0).any():
-            return None
-        self.feature_kinds = np.column_stack((np.where(kind == 1, LINE, POINT), np.full(k, POINT)))
+        kinds = np.column_stack((np.where(kind == 1, LINE, POINT), np.full(k, POINT)))
+        touching = np.nonzero(kind < 0)[0]
+        if len(touching):  # Coal's witness points decide the features of these pairs
+            ref = self._feature_jets_reference(ctx, rows[touching], obs, touching)
+            dd[touching], input_rows[touching] = ref.derivs, ref.rows
+            kinds[touching] = self.feature_kinds  # the reference's, of these pairs
+        self.feature_kinds = kinds
         return DistanceJets(dd, input_rows, self._capsule_reach)
 
-    def _feature_jets_reference(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
-        """The NumPy and Coal path of `_feature_jets` (every shape)."""
+    def _feature_jets_reference(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        subset: NDArray[np.int_] | None = None,
+    ) -> DistanceJets:
+        """The NumPy and Coal path of `_feature_jets` (every shape); `subset`: indices into
+        the feature pairs to compute (rows: theirs), all by default (with switch_safe, all
+        must be given)."""
         frames, n = ctx.frames, ctx.robot.n
-        sel = self.feature_pairs
+        sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
+        sel = self.feature_pairs[sub]
         k = len(sel)
         kind = np.empty((k, 2), int)
         circle = np.zeros((k, 2))
@@ -603,7 +618,7 @@ class PairSet:
         apart = np.empty(k, bool)
         triangles = np.empty((k, 2), int)
         analytic = self._capsule_ball_features(
-            obs, body_rot, body_centre, kind, circle, radius, normal
+            obs, body_rot, body_centre, kind, circle, radius, normal, sub
         )
         local_a, local_b = np.zeros((k, 3)), np.zeros((k, 3))
         ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
