@@ -524,8 +524,9 @@ static double norm_jets(double e[4][3], int od, double *out, double nrm[3]) {
  * (|(c - a).u| < half - 1e-6) the distance to the core line, with the closest point sliding:
  * w = c - a, s = w.u, e = w - s u (and their rates by Leibniz); beyond an end, the distance
  * to that end point. Writes dd (k, degree + 3), input_rows (k, n) and kind (k,) int64:
- * 1 line, 0 end point, -1 touching or overlapping (left to the caller: Coal's witness
- * points decide the features there). Frame arrays as frame_jets writes them. */
+ * 1 line, 0 end point, -1 the ball centre on the core (within 1 nm: no direction to the
+ * core; left to the caller). Overlapping shapes are fine: the distance is the core's.
+ * `radius` is not read (the caller adds it). Frame arrays as frame_jets writes them. */
 static PyObject *capsule_balls(PyObject *self, PyObject *args) {
     Buffers bs = {.n = 0};
     if (PyTuple_GET_SIZE(args) != 19) {
@@ -599,7 +600,7 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
             for (int m = 1; m < od; m++)
                 for (int a = 0; a < 3; a++) e[m][a] = L[3 * (m - 1) + a] + ej[m][a] - ob[3 * m + a];
             double d = norm_jets(e, od, out, nrm);
-            kind[i] = d > rad[i] ? 0 : -1;
+            kind[i] = d > 1e-9 ? 0 : -1;
             double sn[3];
             cross(endo, nrm, sn);
             for (Py_ssize_t c = 0; c < n; c++)
@@ -623,7 +624,7 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
             }
         }
         double d = norm_jets(e, od, out, nrm);
-        kind[i] = d > rad[i] ? 1 : -1;
+        kind[i] = d > 1e-9 ? 1 : -1;
         /* input part of the top derivative: dw = -(B_lin + B_ang x off) (the point a),
          * du = B_ang x u; ds = dw.u + w.du; de = dw - ds u - s du; row = n . de
          *    = n.dw - (n.u) ds - s n.du, with n.u = 0 up to rounding (e is perpendicular) */

@@ -572,11 +572,13 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         invqp.RobotBody("hand", "lwr_link_7", invqp.Capsule(0.05, 0.12)),
     ]
     kinds_seen: set[int] = set()
-    for trial in range(7):
+    for trial in range(8):
         q, dq, tau = random_state(robot)
         centre = np.array([0.35, -0.25 + 0.1 * trial, 0.35 + 0.12 * trial])
-        if trial == 6:  # a ball on the hand's core: overlapping, Coal decides that pair
+        if trial == 6:  # a ball overlapping the hand's capsule
             centre = robot.frame_placement(q, "lwr_link_7")[0] + np.array([0.02, 0.01, 0.0])
+        if trial == 7:  # a ball centre on the hand's core: the kernel leaves it to Coal
+            centre = robot.frame_placement(q, "lwr_link_7")[0]
         obstacles = {
             "b0": invqp.Obstacle(
                 "b0", invqp.Sphere(0.08), invqp.Linear(centre, np.array([0.0, 0.3, -0.1]))
@@ -606,7 +608,9 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         assert np.array_equal(fast_kinds, pairs.feature_kinds)
         kinds_seen |= set(fast_kinds[:, 0].tolist())
         if trial == 6:
-            assert (ref.derivs[:, 0] < ref.radius).any()  # an overlapping pair was redone
+            assert (ref.derivs[:, 0] < ref.radius).any()  # overlapping shapes were checked
         for name, a, b in zip(fast._fields, fast, ref, strict=True):
-            assert np.abs(a - b).max() <= 1e-9 * (1.0 + np.abs(b).max()), name
+            ok = np.isfinite(b)
+            assert np.array_equal(np.isfinite(a), ok), name  # the same degenerate entries
+            assert np.abs(a[ok] - b[ok]).max() <= 1e-9 * (1.0 + np.abs(b[ok]).max()), name
     assert len(kinds_seen) == 2  # both the core line and an end point were checked

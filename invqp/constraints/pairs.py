@@ -69,6 +69,8 @@ from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
 
+#: [m] a ball centre this close to a capsule's core has no direction to it: Coal decides
+CORE_CONTACT = 1e-9
 #: obstacle shapes whose nearest feature to a point can change (feature switches)
 SWITCHING = (Capsule, Box, Cylinder, ConvexMesh, Mesh)
 
@@ -434,10 +436,11 @@ class PairSet:
         the ball centre c in the capsule frame lies beside the core (|c_z| < half − tol: the
         core LINE) or beyond an end (that end's POINT), the Voronoi regions `classify` uses
         for Coal's witness points (the witness on the ball lies between c and the core, at
-        the same height). Fills kind, circle, radius and normal for them (and
-        `_end_height`: ±half of each end point); returns which pairs it did. Pairs that
-        touch or overlap keep Coal's witnesses (penetration). `subset`: the feature pairs
-        (indices) the arrays are of."""
+        the same height; when the shapes overlap, the exact distance is still the core's).
+        Fills kind, circle, radius and normal for them (and `_end_height`: ±half of each
+        end point); returns which pairs it did. Only a ball centre on the core itself
+        (within CORE_CONTACT) keeps Coal's witnesses. `subset`: the feature pairs (indices)
+        the arrays are of."""
         sel = self.feature_pairs[subset]
         mask = self._capsule_ball[subset]
         self._end_height = np.zeros(len(sel))
@@ -452,7 +455,7 @@ class PairSet:
         dist = np.sqrt((gap * gap).sum(axis=1))
         r_body = self.body_radius[self.pair_body[sel]]
         r_ball = self.obstacle_radius[po]
-        mask &= dist > r_body + r_ball
+        mask &= dist > CORE_CONTACT  # the ball centre off the core: a direction to it
         line = np.abs(local[:, 2]) < half - TOLERANCE
         kind[mask, 0] = np.where(line[mask], LINE, POINT)
         kind[mask, 1] = POINT
@@ -557,8 +560,8 @@ class PairSet:
     def _capsule_ball_kernel(
         self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
     ) -> DistanceJets:
-        """Capsule bodies against ball centres in one compiled call; the pairs that touch or
-        overlap are redone by the reference (their features from Coal's points)."""
+        """Capsule bodies against ball centres in one compiled call; a pair whose ball
+        centre is on the core (within CORE_CONTACT) is redone by the reference (Coal)."""
         sel, n, v = self.feature_pairs, ctx.robot.n, ctx.degree
         k = len(sel)
         dd, input_rows, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k, np.int64)
@@ -580,7 +583,7 @@ class PairSet:
         )
         kinds = np.column_stack((np.where(kind == 1, LINE, POINT), np.full(k, POINT)))
         touching = np.nonzero(kind < 0)[0]
-        if len(touching):  # Coal's witness points decide the features of these pairs
+        if len(touching):  # centres on the core: Coal's witness points decide
             ref = self._feature_jets_reference(ctx, rows[touching], obs, touching)
             dd[touching], input_rows[touching] = ref.derivs, ref.rows
             kinds[touching] = self.feature_kinds  # the reference's, of these pairs
