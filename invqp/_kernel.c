@@ -283,6 +283,23 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* The six frame arrays (position, rotation, lin, ang, input_lin, input_ang) as frame_jets
+ * writes them, from the arguments first .. first + 5, for F frames, n joints and o orders. */
+typedef struct {
+    const double *pos, *rot, *lin, *ang, *ilin, *iang;
+} Frames;
+
+static int frame_args(Buffers *bs, PyObject *args, Py_ssize_t first, Py_ssize_t F, Py_ssize_t n,
+                      int o, Frames *fr) {
+    fr->pos = arg(bs, args, first, F * 3, 'd', 0);
+    fr->rot = fr->pos ? arg(bs, args, first + 1, F * 9, 'd', 0) : NULL;
+    fr->lin = fr->rot ? arg(bs, args, first + 2, F * o * 3, 'd', 0) : NULL;
+    fr->ang = fr->lin ? arg(bs, args, first + 3, F * o * 3, 'd', 0) : NULL;
+    fr->ilin = fr->ang ? arg(bs, args, first + 4, F * 3 * n, 'd', 0) : NULL;
+    fr->iang = fr->ilin ? arg(bs, args, first + 5, F * 3 * n, 'd', 0) : NULL;
+    return fr->iang ? 0 : -1;
+}
+
 /* Origin o, Jacobian J_o (3, n) and its rate (3, n) of one frame (joint row `r`, origin
  * `pt` in the joint frame, support `sf`), from the joint placements, columns and link
  * twists of fk: see frame_motion. */
@@ -393,13 +410,11 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 11));
     if (F < 0 || O < 0) return NULL;
     int o = (int)degree + 2, od = (int)degree + 3;
-    const double *pos = arg(&bs, args, 3, F * 3, 'd', 0);
-    const double *rot = pos ? arg(&bs, args, 4, F * 9, 'd', 0) : NULL;
-    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 'd', 0) : NULL;
-    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 'd', 0) : NULL;
-    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 'd', 0) : NULL;
-    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 'd', 0) : NULL;
-    const long long *rows = iang ? arg(&bs, args, 9, k, 'q', 0) : NULL;
+    Frames fr;
+    if (frame_args(&bs, args, 3, F, n, o, &fr) < 0) { release(&bs); return NULL; }
+    const double *pos = fr.pos, *rot = fr.rot, *lin = fr.lin, *ang = fr.ang;
+    const double *ilin = fr.ilin, *iang = fr.iang;
+    const long long *rows = arg(&bs, args, 9, k, 'q', 0);
     const double *local = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
     const double *obs = local ? arg(&bs, args, 11, O * od * 3, 'd', 0) : NULL;
     const long long *pobs = obs ? arg(&bs, args, 12, k, 'q', 0) : NULL;
@@ -545,13 +560,11 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
     Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 14));
     if (F < 0 || O < 0) return NULL;
     int o = (int)degree + 2, od = (int)degree + 3;
-    const double *pos = arg(&bs, args, 3, F * 3, 'd', 0);
-    const double *rot = pos ? arg(&bs, args, 4, F * 9, 'd', 0) : NULL;
-    const double *lin = rot ? arg(&bs, args, 5, F * o * 3, 'd', 0) : NULL;
-    const double *ang = lin ? arg(&bs, args, 6, F * o * 3, 'd', 0) : NULL;
-    const double *ilin = ang ? arg(&bs, args, 7, F * 3 * n, 'd', 0) : NULL;
-    const double *iang = ilin ? arg(&bs, args, 8, F * 3 * n, 'd', 0) : NULL;
-    const long long *rows = iang ? arg(&bs, args, 9, k, 'q', 0) : NULL;
+    Frames fr;
+    if (frame_args(&bs, args, 3, F, n, o, &fr) < 0) { release(&bs); return NULL; }
+    const double *pos = fr.pos, *rot = fr.rot, *lin = fr.lin, *ang = fr.ang;
+    const double *ilin = fr.ilin, *iang = fr.iang;
+    const long long *rows = arg(&bs, args, 9, k, 'q', 0);
     const double *centre = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
     const double *axis = centre ? arg(&bs, args, 11, k * 3, 'd', 0) : NULL;
     const double *half = axis ? arg(&bs, args, 12, k, 'd', 0) : NULL;

@@ -94,6 +94,33 @@ def test_a_joint_the_compiled_kinematics_does_not_know_runs_the_reference() -> N
     assert np.array_equal(got.lin, ref.lin)
 
 
+def pair_context(
+    robot: invqp.RobotModel,
+    bodies: list[invqp.RobotBody],
+    obstacles: dict[str, invqp.Obstacle],
+    degree: int,
+    state: tuple[np.ndarray, np.ndarray, np.ndarray],
+    t: float,
+) -> tuple:
+    """A bound distance constraint's PairSet with the cycle context at (q, q̇, τ) and time t,
+    its pairs' frame rows and obstacle jets: what `_sphere_jets` and `_feature_jets` read."""
+    constraint = invqp.DistanceConstraint(bodies)
+    constraint.bind(robot, obstacles)
+    pairs = constraint.pairs
+    frame_ids = sorted(set(pairs.frames))
+    frame_rows = {f: i for i, f in enumerate(frame_ids)}
+    q, dq, tau = state
+    dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+    jet = joint_jet(q, dq, dyn, degree)
+    frames = frame_jets(robot, frame_ids, jet, degree)
+    states = {nm: o.motion.state(t) for nm, o in obstacles.items()}
+    ctx = CycleContext(
+        t, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
+    )
+    rows = np.array([frame_rows[f] for f in pairs.pair_frame])
+    return pairs, ctx, rows, pairs._obstacle_jets(ctx)
+
+
 @pytest.mark.parametrize("degree", [0, 1])
 def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
     """Robot spheres with offsets on several links against moving sphere obstacles: the
@@ -112,21 +139,8 @@ def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
         )
         for j in range(2)
     }
-    constraint = invqp.DistanceConstraint(bodies)
-    constraint.bind(robot, obstacles)
-    pairs = constraint.pairs
-    frame_ids = sorted(set(pairs.frames))
-    frame_rows = {f: i for i, f in enumerate(frame_ids)}
     q, dq, tau = random_state(robot)
-    dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
-    jet = joint_jet(q, dq, dyn, degree)
-    frames = frame_jets(robot, frame_ids, jet, degree)
-    states = {nm: o.motion.state(0.3) for nm, o in obstacles.items()}
-    ctx = CycleContext(
-        0.3, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
-    )
-    rows = np.array([frame_rows[f] for f in pairs.pair_frame])
-    obs = pairs._obstacle_jets(ctx)
+    pairs, ctx, rows, obs = pair_context(robot, bodies, obstacles, degree, (q, dq, tau), 0.3)
     assert kernels.compiled is not None
     fast = pairs._sphere_point_kernel(kernels.compiled, ctx, rows, obs)
     ref = pairs._sphere_jets_reference(ctx, rows, obs)
@@ -551,6 +565,7 @@ def test_a_singular_implicit_step_is_named() -> None:
 
 
 @pytest.mark.parametrize("degree", [0, 1])
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the centre on the core (trial 7)
 def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
     """Capsule bodies (offset, rotated) against moving balls, the centres beside the core
     and beyond either end: the compiled kernel's distances, derivatives, rows and feature
@@ -587,20 +602,8 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
                 "b1", invqp.Sphere(0.05), invqp.Linear(-centre, np.array([0.1, 0.0, 0.2]))
             ),
         }
-        constraint = invqp.DistanceConstraint(bodies)
-        constraint.bind(robot, obstacles)
-        pairs = constraint.pairs
-        frame_ids = sorted(set(pairs.frames))
-        frame_rows = {f: i for i, f in enumerate(frame_ids)}
-        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
-        jet = joint_jet(q, dq, dyn, degree)
-        frames = frame_jets(robot, frame_ids, jet, degree)
-        states = {nm: o.motion.state(0.0 if trial == 6 else 0.2) for nm, o in obstacles.items()}
-        ctx = CycleContext(
-            0.2, degree, robot, jet, np.zeros((degree, robot.n)), states, frames, frame_rows, 0.002
-        )
-        rows = np.array([frame_rows[f] for f in pairs.pair_frame])
-        obs = pairs._obstacle_jets(ctx)
+        t = 0.0 if trial >= 6 else 0.2
+        pairs, ctx, rows, obs = pair_context(robot, bodies, obstacles, degree, (q, dq, tau), t)
         assert kernels.compiled is not None
         fast = pairs._capsule_ball_kernel(kernels.compiled, ctx, rows, obs)
         fast_kinds = pairs.feature_kinds.copy()
