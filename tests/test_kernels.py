@@ -206,14 +206,21 @@ def test_impedance_kernel_matches_the_numpy_reference(hold: bool) -> None:
         assert np.abs(gain_fast - gain_ref).max() <= 1e-10 * (1.0 + np.abs(gain_ref).max())
 
 
-def build_supervisor(degree: int) -> tuple[invqp.Supervisor, invqp.RobotModel]:
-    """The paper scene's controller, three robot spheres and a ball crossing the arm."""
+def build_supervisor(
+    degree: int, bodies_shape: str = "sphere"
+) -> tuple[invqp.Supervisor, invqp.RobotModel]:
+    """The paper scene's controller, three robot spheres (or capsules) and a ball crossing
+    the arm."""
     robot = invqp.RobotModel(URDF)
     p0, _ = robot.frame_placement(Q0, "lwr_link_7")
+
+    def shape(r: float) -> invqp.Shape:
+        return invqp.Sphere(r) if bodies_shape == "sphere" else invqp.Capsule(r, 0.12)
+
     bodies = [
-        invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1)),
-        invqp.RobotBody("wrist", "lwr_link_5", invqp.Sphere(0.07), offset=np.array([0, 0.02, 0.1])),
-        invqp.RobotBody("elbow", "lwr_link_4", invqp.Sphere(0.07)),
+        invqp.RobotBody("ee", "lwr_link_7", shape(0.1)),
+        invqp.RobotBody("wrist", "lwr_link_5", shape(0.07), offset=np.array([0, 0.02, 0.1])),
+        invqp.RobotBody("elbow", "lwr_link_4", shape(0.07)),
     ]
     ball = invqp.Obstacle(
         "ball",
@@ -233,14 +240,18 @@ def build_supervisor(degree: int) -> tuple[invqp.Supervisor, invqp.RobotModel]:
     return sup, robot
 
 
+@pytest.mark.parametrize("bodies_shape", ["sphere", "capsule"])
 @pytest.mark.parametrize("degree", [0, 1])
-def test_a_closed_loop_gives_the_same_torques_with_either_implementation(degree: int) -> None:
-    """1.5 s of closed loop in which the ball activates the rows: the compiled and the
-    NumPy runs apply the same torques (1e-8 Nm) and activate the same rows."""
+def test_a_closed_loop_gives_the_same_torques_with_either_implementation(
+    degree: int, bodies_shape: str
+) -> None:
+    """1.5 s of closed loop in which the ball activates the rows, with sphere or capsule
+    bodies: the compiled and the NumPy runs apply the same torques (1e-8 Nm) and activate
+    the same rows."""
     runs = []
     for name in ("compiled", "numpy"):
         with kernels.using(name):
-            sup, robot = build_supervisor(degree)
+            sup, robot = build_supervisor(degree, bodies_shape)
             plant = PinocchioPlant(invqp.RobotModel(URDF), Q0, 500.0, substeps=2)
             taus, active = [], []
             for k in range(750):
