@@ -587,8 +587,8 @@ class Supervisor:
         z_c = np.empty(K)
         z_pol = np.empty(K)  # z_c of (26)
         recovering = np.zeros(K, bool)
-        in_qp = np.zeros(K, bool)  # rows given to the QP: the active ones and input bounds
-        input_rows = np.zeros(K, bool)  # bounds on u itself: hard, never relaxed
+        # bounds on u itself (r = 0): always in the QP, hard, never relaxed
+        input_rows = np.zeros(K, bool) if self._input_rows else _NO_ROWS
         margin = self.disturbance_margin
         kernel = kernels.fast()
         for i, r, sl in self._rows_of:
@@ -644,9 +644,8 @@ class Supervisor:
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
             if r == 0:  # a bound on the input itself holds whatever the other rows do
                 z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
-                in_qp[sl] = True
                 input_rows[sl] = True
-        in_qp |= active
+        in_qp = active | input_rows if self._input_rows else active  # the rows given to the QP
         G = A[in_qp]
         bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
@@ -888,6 +887,9 @@ class Supervisor:
                 raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
         return states
 
+
+_NO_ROWS = np.zeros(0, bool)  # the input-row mask of a supervisor without input rows
+_NO_ROWS.setflags(write=False)
 
 _SINGULAR_STEP = "a non-singular ((1 + Δt k) I − Δt ∂τ̇_no/∂q̈ M⁻¹): finite M⁻¹ and controller gain"
 
