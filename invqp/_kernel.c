@@ -1,8 +1,10 @@
-/* invqp._kernel: the compiled cycle kernels (frame jets, robot-sphere distance jets,
- * invariance functions with the switching policy). Plain C over the buffer protocol: every
- * argument is a C-contiguous float64 (or int64) NumPy array that the Python wrappers in
- * invqp/kernels.py allocate and check; outputs are written in place. Each kernel has a
- * NumPy reference (invqp/kernels.py) that the tests compare it with.
+/* invqp._kernel: the compiled cycle kernels (forward kinematics and frame jets, distance
+ * jets of robot spheres and capsules against balls, invariance functions with the switching
+ * policy, the Cartesian impedance law, the implicit nominal step, the QP's analytic fast
+ * path). Plain C over the buffer protocol: every argument is a C-contiguous float64, int64
+ * or bool NumPy array that the Python callers allocate; `arg` checks type and size, and
+ * outputs are written in place. Each kernel has a NumPy reference next to its caller
+ * (docs/kernel.md lists them) that tests/test_kernels.py compares it with.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -384,6 +386,68 @@ static PyObject *frame_motion(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* jets of a vector s fixed on a link (world offset s, angular jets w, dw, ddw of G):
+ * s, ds = w x s, dds = dw x s + w x (w x s), ddds = ddw x s + 2 dw x (w x s) + w x (dw x s)
+ * + w x (w x (w x s)); written to out[0..degree + 2] (degree 0 or 1). */
+static void rigid_jets(const double *s, const double *G, int degree, double out[4][3]) {
+    const double *w = G, *dw = G + 3;
+    double ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
+    cross(w, s, ws);
+    cross(dw, s, dws);
+    cross(w, ws, wws);
+    for (int a = 0; a < 3; a++) {
+        out[0][a] = s[a];
+        out[1][a] = ws[a];
+        out[2][a] = dws[a] + wws[a];
+    }
+    if (degree >= 1) {
+        cross(G + 6, s, t1);
+        cross(dw, ws, t2);
+        cross(w, dws, t3);
+        cross(w, wws, t4);
+        for (int a = 0; a < 3; a++) out[3][a] = t1[a] + 2.0 * t2[a] + t3[a] + t4[a];
+    }
+}
+
+/* distance jets of a vector jet e (m = 0..od-1) into out (od,): the sphere kernel's */
+static double norm_jets(double e[4][3], int od, double *out, double nrm[3]) {
+    double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
+    double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
+    for (int a = 0; a < 3; a++) nrm[a] = e[0][a] / dn;
+    double dots[4];
+    for (int m = 0; m < od; m++) dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
+    double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
+    out[0] = d;
+    out[1] = dots[1];
+    out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+    if (od > 3) {
+        double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
+        out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
+    }
+    return d;
+}
+
+/* A point p = o + s of a link (frame origin o with the frame's rows of pos, L, G, BL, BA;
+ * world offset s) against an obstacle point c (ob: c and its rates): the distance jets of
+ * |p - c| into out (od,) and the input row n.(B_lin + B_ang x s) into row (n,); returns d. */
+static double point_ball(Py_ssize_t n, int degree, const double *o, const double *L,
+                         const double *G, const double *BL, const double *BA, const double *s,
+                         const double *ob, double *out, double *row) {
+    int od = degree + 3;
+    double sj[4][3], e[4][3], nrm[3], sn[3];
+    rigid_jets(s, G, degree, sj);
+    for (int a = 0; a < 3; a++) e[0][a] = o[a] + sj[0][a] - ob[a];
+    for (int m = 1; m < od; m++)
+        for (int a = 0; a < 3; a++) e[m][a] = L[3 * (m - 1) + a] + sj[m][a] - ob[3 * m + a];
+    double d = norm_jets(e, od, out, nrm);
+    /* row: n^T (B_lin + B_ang x s) = n^T B_lin + (s x n)^T B_ang */
+    cross(s, nrm, sn);
+    for (Py_ssize_t c = 0; c < n; c++)
+        row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] + sn[0] * BA[c] +
+                 sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+    return d;
+}
+
 /* sphere_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
  *              dd, input_rows, offset)
  * Robot spheres (centre: `local` (k, 3) in the frame `rows[i]`) against obstacle points
@@ -436,51 +500,14 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     }
     for (Py_ssize_t i = 0; i < k; i++) {
         Py_ssize_t f = rows[i];
-        const double *R = rot + f * 9, *L = lin + f * o * 3, *G = ang + f * o * 3;
-        const double *loc = local + i * 3, *ob = obs + pobs[i] * od * 3;
-        double s[3], e[4][3], ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
+        const double *R = rot + f * 9, *loc = local + i * 3;
+        double sw[3], *out = dd + i * od, *row = irow + i * n;
         for (int a = 0; a < 3; a++)
-            s[a] = R[a * 3] * loc[0] + R[a * 3 + 1] * loc[1] + R[a * 3 + 2] * loc[2];
-        const double *w = G, *dw = G + 3;
-        cross(w, s, ws);
-        cross(dw, s, dws);
-        cross(w, ws, wws);
-        for (int a = 0; a < 3; a++) {
-            e[0][a] = pos[f * 3 + a] + s[a] - ob[a];
-            e[1][a] = L[a] + ws[a] - ob[3 + a];
-            e[2][a] = L[3 + a] + dws[a] + wws[a] - ob[6 + a];
-        }
-        if (degree >= 1) { /* o''' + ddw x s + 2 dw x (w x s) + w x (dw x s) + w x (w x (w x s)) */
-            cross(G + 6, s, t1);
-            cross(dw, ws, t2);
-            cross(w, dws, t3);
-            cross(w, wws, t4);
-            for (int a = 0; a < 3; a++)
-                e[3][a] = L[6 + a] + t1[a] + 2.0 * t2[a] + t3[a] + t4[a] - ob[9 + a];
-        }
-        double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
-        double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
-        double nrm[3] = {e[0][0] / dn, e[0][1] / dn, e[0][2] / dn};
-        double dots[4];
-        for (int m = 0; m < od; m++)
-            dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
-        double *out = dd + i * od;
-        double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
-        out[0] = d;
-        out[1] = dots[1];
-        out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
-        if (degree >= 1) {
-            double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
-            out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
-        }
-        /* row: n^T (B_lin + B_ang x s) = n^T B_lin + (s x n)^T B_ang */
-        double sn[3];
-        cross(s, nrm, sn);
-        const double *BL = ilin + f * 3 * n, *BA = iang + f * 3 * n;
-        double *row = irow + i * n;
-        for (Py_ssize_t c = 0; c < n; c++)
-            row[c] = sign * (nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
-                             sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c]);
+            sw[a] = R[a * 3] * loc[0] + R[a * 3 + 1] * loc[1] + R[a * 3 + 2] * loc[2];
+        point_ball(n, (int)degree, pos + f * 3, lin + f * o * 3, ang + f * o * 3,
+                   ilin + f * 3 * n, iang + f * 3 * n, sw, obs + pobs[i] * od * 3, out, row);
+        if (sign < 0.0)
+            for (Py_ssize_t c = 0; c < n; c++) row[c] = -row[c];
         if (offset) {
             for (int m = 0; m < od; m++) out[m] = -out[m];
             out[0] += offset[i];
@@ -488,47 +515,6 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     }
     release(&bs);
     Py_RETURN_NONE;
-}
-
-/* jets of a vector s fixed on a link (world offset s, angular jets w, dw, ddw of G):
- * s, ds = w x s, dds = dw x s + w x (w x s), ddds = ddw x s + 2 dw x (w x s) + w x (dw x s)
- * + w x (w x (w x s)); written to out[0..degree + 2] (degree 0 or 1). */
-static void rigid_jets(const double *s, const double *G, int degree, double out[4][3]) {
-    const double *w = G, *dw = G + 3;
-    double ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
-    cross(w, s, ws);
-    cross(dw, s, dws);
-    cross(w, ws, wws);
-    for (int a = 0; a < 3; a++) {
-        out[0][a] = s[a];
-        out[1][a] = ws[a];
-        out[2][a] = dws[a] + wws[a];
-    }
-    if (degree >= 1) {
-        cross(G + 6, s, t1);
-        cross(dw, ws, t2);
-        cross(w, dws, t3);
-        cross(w, wws, t4);
-        for (int a = 0; a < 3; a++) out[3][a] = t1[a] + 2.0 * t2[a] + t3[a] + t4[a];
-    }
-}
-
-/* distance jets of a vector jet e (m = 0..od-1) into out (od,): the sphere kernel's */
-static double norm_jets(double e[4][3], int od, double *out, double nrm[3]) {
-    double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
-    double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
-    for (int a = 0; a < 3; a++) nrm[a] = e[0][a] / dn;
-    double dots[4];
-    for (int m = 0; m < od; m++) dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
-    double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
-    out[0] = d;
-    out[1] = dots[1];
-    out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
-    if (od > 3) {
-        double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
-        out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
-    }
-    return d;
 }
 
 /* capsule_balls(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, centre, axis, half,
@@ -606,19 +592,10 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
         /* input rows of the top derivatives: a's (point on the link) and u's (a direction) */
         int line = fabs(s0) < h - 1e-6;
         if (!line) { /* the end point a + sign(s0) h u: a point on the link */
-            double sg = s0 >= 0.0 ? h : -h, e[4][3], endo[3], ej[4][3];
+            double sg = s0 >= 0.0 ? h : -h, endo[3];
             for (int a = 0; a < 3; a++) endo[a] = off[a] + sg * ax[a];
-            rigid_jets(endo, G, (int)degree, ej);
-            for (int a = 0; a < 3; a++) e[0][a] = pos[f * 3 + a] + ej[0][a] - ob[a];
-            for (int m = 1; m < od; m++)
-                for (int a = 0; a < 3; a++) e[m][a] = L[3 * (m - 1) + a] + ej[m][a] - ob[3 * m + a];
-            double d = norm_jets(e, od, out, nrm);
+            double d = point_ball(n, (int)degree, pos + f * 3, L, G, BL, BA, endo, ob, out, row);
             kind[i] = d > 1e-9 ? 0 : -1;
-            double sn[3];
-            cross(endo, nrm, sn);
-            for (Py_ssize_t c = 0; c < n; c++)
-                row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
-                         sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
             continue;
         }
         /* s^(m) = sum_j C(m, j) w^(j) . u^(m - j); e^(m) = w^(m) - sum_j C(m, j) s^(j) u^(m - j) */
@@ -755,9 +732,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
     return PyLong_FromLong(inside);
 }
 
-/* impedance(n, order, nullspace, dm, q, dq, ddq, p, target, J, dJ, g, dg, M, C, posture,
- *           K, D, Dq, Kn, Dn, out, N)
- * The Cartesian impedance law (28) with joint, inertial and null-space terms and its time
+/* impedance_core: the Cartesian impedance law (28) with joint, inertial and null-space terms and its time
  * derivative (invqp/controllers/cartesian_impedance.py states the equations; its NumPy
  * code is the reference). J, dJ: (3, n) position Jacobian of the frame and its rate;
  * M, C: (n, n) inertia and Coriolis matrices (read only when dm != 0 and, for C, order 1);
@@ -883,52 +858,10 @@ static void impedance_core(Py_ssize_t n, long order, int ns, double dm, const do
     }
 }
 
-static PyObject *impedance(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 24) {
-        PyErr_SetString(PyExc_TypeError, "impedance takes 24 arguments");
-        return NULL;
-    }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
-    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
-    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || order < 0 || order > 1) {
-        PyErr_SetString(PyExc_ValueError, "impedance: 0 < n <= 64, order 0 or 1");
-        return NULL;
-    }
-    const double *q = arg(&bs, args, 4, n, 'd', 0);
-    const double *dq = q ? arg(&bs, args, 5, n, 'd', 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
-    const double *p = ddq ? arg(&bs, args, 7, 3, 'd', 0) : NULL;
-    const double *pd = p ? arg(&bs, args, 8, 3, 'd', 0) : NULL;
-    const double *J = pd ? arg(&bs, args, 9, 3 * n, 'd', 0) : NULL;
-    const double *dJ = J ? arg(&bs, args, 10, 3 * n, 'd', 0) : NULL;
-    const double *g = dJ ? arg(&bs, args, 11, n, 'd', 0) : NULL;
-    const double *dg = g ? arg(&bs, args, 12, n, 'd', 0) : NULL;
-    const double *M = dg ? arg(&bs, args, 13, n * n, 'd', 0) : NULL;
-    const double *C = M ? arg(&bs, args, 14, n * n, 'd', 0) : NULL;
-    const double *qn = C ? arg(&bs, args, 15, n, 'd', 0) : NULL;
-    const double *K = qn ? arg(&bs, args, 16, 3, 'd', 0) : NULL;
-    const double *D = K ? arg(&bs, args, 17, 3, 'd', 0) : NULL;
-    const double *Dq = D ? arg(&bs, args, 18, n, 'd', 0) : NULL;
-    const double *Kn = Dq ? arg(&bs, args, 19, n, 'd', 0) : NULL;
-    const double *Dn = Kn ? arg(&bs, args, 20, n, 'd', 0) : NULL;
-    double *out = Dn ? arg(&bs, args, 21, (order + 1) * n, 'd', 1) : NULL;
-    double *N = out ? arg(&bs, args, 22, n * n, 'd', 1) : NULL;
-    double *gain = N ? arg(&bs, args, 23, n * n, 'd', 1) : NULL;
-    if (!gain) { release(&bs); return NULL; }
-    impedance_core(n, order, ns, dm, q, dq, ddq, p, pd, J, dJ, g, dg, M, C, qn, K, D, Dq, Kn, Dn,
-                   out, N, gain);
-    release(&bs);
-    Py_RETURN_NONE;
-}
-
 /* impedance_at(n, order, nullspace, dm, q, dq, ddq, parent, kind, jR, jt, axis, row, Pt,
  *              support, target, g, dg, M, C, posture, K, D, Dq, Kn, Dn, out, N, gain,
  *              motion)
- * impedance with the frame's origin, Jacobian and rate from the compiled kinematics of
+ * impedance_core with the frame's origin, Jacobian and rate from the compiled kinematics of
  * frame_motion (one frame: joint row, origin Pt (3,) in the joint, support (n,)), written
  * to motion (6 n + 3,): o, J_o (3, n), dJ_o (3, n). */
 static PyObject *impedance_at(PyObject *self, PyObject *args) {
@@ -1164,7 +1097,6 @@ static PyMethodDef methods[] = {
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"capsule_balls", capsule_balls, METH_VARARGS, "Capsule-body to ball-centre distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
-    {"impedance", impedance, METH_VARARGS, "Cartesian impedance (28) and its rate."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
     {"qp_fast", qp_fast, METH_VARARGS, "Analytic QP solution (8) of the violated rows."},

@@ -1,10 +1,13 @@
 """Which implementation runs the cycle kernels: the compiled one (invqp/_kernel.c, built by
 `pip install`) or its NumPy reference.
 
-Three kernels carry most of a cycle's arithmetic: the frame jets (`kinematics.frame_jets`),
-the distance jets of robot spheres against sphere obstacles (`constraints/pairs.py`) and
-the invariance functions with lookahead and policy (`supervisor.py`). Each has a NumPy
-reference next to the code that calls it; the tests compare both on random inputs. The
+The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
+(`kinematics.py`), the distance jets of robot spheres and capsules against balls
+(`constraints/pairs.py`), the invariance functions with lookahead and policy and the
+implicit nominal step (`supervisor.py`), the Cartesian impedance law
+(`controllers/cartesian_impedance.py`) and the QP's fast path (`qp/problem.py`). Each has
+a NumPy reference next to the code that calls it (docs/kernel.md lists them); the tests
+compare both on random inputs. The
 compiled kernels are the default; `use("numpy")` (or the environment variable
 ``INVQP_KERNEL=numpy``) runs the references, e.g. to debug a change to the equations.
 A missing build is not silent: importing invqp then warns once and runs the references.
