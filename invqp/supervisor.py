@@ -419,7 +419,8 @@ class Supervisor:
         if self._last_dyn is None:
             raise InvalidInput("record_applied", None, "a call after step()")
         if self._keeps_history:
-            self._compensator.replace_last(c, self._acceleration(self._last_dyn, c))
+            mean = ramp_mean(c, self.dt)
+            self._compensator.replace_last(c, self._acceleration(self._last_dyn, mean))
         if self.degree == 0:
             self._previous_torque = c[0].copy()
 
@@ -473,9 +474,11 @@ class Supervisor:
             )
         return np.asarray(sol.u, dtype=float)
 
-    def _acceleration(self, dyn: Dynamics, coefficients: Array) -> Array:
-        """Mean joint acceleration [rad/s²] the model predicts under the torque polynomial."""
-        return dyn.Minv @ (ramp_mean(coefficients, self.dt) - dyn.nle)
+    @staticmethod
+    def _acceleration(dyn: Dynamics, mean_torque: Array) -> Array:
+        """Mean joint acceleration [rad/s²] the model predicts under a torque polynomial of
+        mean `mean_torque` [Nm] over the cycle (q̈ is affine in τ)."""
+        return dyn.Minv @ (mean_torque - dyn.nle)
 
     @property
     def _keeps_history(self) -> bool:
@@ -487,7 +490,7 @@ class Supervisor:
         compensation; the mean torque is computed once, the acceleration only if read."""
         comp = self._compensator
         mean = ramp_mean(coefficients, self.dt)
-        accel = dyn.Minv @ (mean - dyn.nle) if comp.needs_acceleration else None
+        accel = self._acceleration(dyn, mean) if comp.needs_acceleration else None
         comp.push(coefficients, accel, mean)
 
     def _disturbance(

@@ -268,12 +268,17 @@ class PairSet:
                 obs[j, 3] = st.jerk
         return obs
 
+    def _frame_rows_of(self, ctx: CycleContext) -> Array:
+        """Each pair's row in the cycle's frame jets (read again when the supervisor's
+        frame_rows mapping is another one)."""
+        if self._rows_key is not ctx.frame_rows or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=np.int64)
+            self._rows_key = ctx.frame_rows
+        return self._rows
+
     def jets(self, ctx: CycleContext) -> DistanceJets:
         """Centre distances and derivatives of every pair (docs/paper.md, (5))."""
-        if self._rows_key is not ctx.frame_rows or self._rows is None:
-            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=int)
-            self._rows_key = ctx.frame_rows
-        rows = self._rows
+        rows = self._frame_rows_of(ctx)
         obs = self._obstacle_jets(ctx)
         if self.all_spheres:
             return self._sphere_jets(ctx, rows, obs)
@@ -307,14 +312,12 @@ class PairSet:
         kernel = kernels.fast()
         if kernel is None or not self.all_spheres or self._featured or ctx.degree > 1:
             return None
-        if self._rows_key is not ctx.frame_rows or self._rows is None:
-            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=np.int64)
-            self._rows_key = ctx.frame_rows
+        rows = self._frame_rows_of(ctx)
         if self._clearance_margin != margin:
             self._clearance_offset = self._sphere_radius + margin
             self._clearance_margin = margin
         out = self._sphere_point_kernel(
-            kernel, ctx, self._rows, self._obstacle_jets(ctx), self._clearance_offset
+            kernel, ctx, rows, self._obstacle_jets(ctx), self._clearance_offset
         )
         r = ctx.degree + 2
         return ConstraintTerms(out.derivs[:, :r], out.rows, out.derivs[:, r])
@@ -453,14 +456,12 @@ class PairSet:
         gap = local.copy()
         gap[:, 2] -= core_z
         dist = np.sqrt((gap * gap).sum(axis=1))
-        r_body = self.body_radius[self.pair_body[sel]]
-        r_ball = self.obstacle_radius[po]
         mask &= dist > CORE_CONTACT  # the ball centre off the core: a direction to it
         line = np.abs(local[:, 2]) < half - TOLERANCE
         kind[mask, 0] = np.where(line[mask], LINE, POINT)
         kind[mask, 1] = POINT
         circle[mask] = 0.0
-        radius[mask] = (r_body + r_ball)[mask]
+        radius[mask] = self._capsule_reach[subset][mask]
         world_gap = np.einsum("kij,kj->ki", body_rot, gap)
         normal[mask] = world_gap[mask] / np.maximum(dist[mask], 1e-300)[:, None]
         self._end_height = np.copysign(half, local[:, 2])

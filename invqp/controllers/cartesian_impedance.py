@@ -15,7 +15,7 @@ from invqp.checks import gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
 from invqp.kinematics import frame_motion
-from invqp.model import RobotModel, symmetrised
+from invqp.model import RobotModel
 
 PROJECTOR_DAMPING = 1e-3  # [m] damping λ of the null-space projector's inverse
 
@@ -234,7 +234,7 @@ class CartesianImpedance(NominalController):
         dm = self.inertial_damping
         M = N = None
         if dm:
-            M = symmetrised(pin.crba(m, d, q))
+            M = self.robot.inertia(q, d)
             out[0] -= dm * (M @ dq)
         if self.nullspace:
             N, A_inv = self._projector(J)
