@@ -23,6 +23,16 @@ class InvalidInput(InvqpError, ValueError):
         super().__init__(f"{what}: {expected}, got {value!r}")
 
 
+class NumericalFailure(InvalidInput):
+    """A computation inside a control cycle gave a non-finite or singular result (a
+    constraint's terms, the implicit step, an observer's estimate), as opposed to a value
+    the user gave. The supervisor answers it with its fail-safe stop; it is an InvalidInput
+    too, so that code catching those keeps working.
+
+    Attributes: as InvalidInput (what failed, the value, what was expected).
+    """
+
+
 class UnknownName(InvqpError, KeyError):
     """A name (frame, joint, backend, body...) that does not exist.
 

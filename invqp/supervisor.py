@@ -14,6 +14,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,8 +23,11 @@ from scipy.linalg.lapack import dgesv
 from invqp import kernels
 from invqp.checks import gains as check_gains
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.torque import TorqueLimits
+from invqp.constraints.torque_rate import TorqueRateLimit
 from invqp.controllers.controller import NominalController
-from invqp.exceptions import InvalidInput
+from invqp.exceptions import InvalidInput, NumericalFailure
+from invqp.fail_safe import DEFAULT_STOP_TORQUE_RATE, FailSafeStop
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.invariance import PolicyResult, phi_rows, policy_rows, validate_gamma
 from invqp.kinematics import check_degree, frame_jets, joint_jet
@@ -35,6 +39,7 @@ from invqp.sensing import Sensing, SensingCompensator, ramp_mean
 
 Array = NDArray[np.float64]
 
+WEIGHTS = ("inverse_inertia", "euclidean", None)  # norms of the corrective QP (7)
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
 
@@ -95,6 +100,13 @@ class StepReport:
             nothing was relaxed).
         cycle_time_s, qp_time_s: wall-clock time of the cycle and of the QP [s].
         estimation_time_s: of which the disturbance estimate and the state prediction [s].
+        status: "ok"; "relaxed" (the active set was infeasible and lower priorities gave
+            way); "recovering" (rows inside the set are driven out); "failed" (this cycle
+            the supervisor could not find a safe torque — the QP failed, the hard rows
+            contradict each other, a numerical failure, or a state beyond recovery — and
+            started its fail-safe stop); "stopping" (the stop goes on: braking, then
+            holding). Never is the nominal torque passed through in place of a failure.
+        stop_reason: why the fail-safe stop started (None while not stopping).
     """
 
     t: float
@@ -122,6 +134,8 @@ class StepReport:
     qp_time_s: float
     estimation_time_s: float = 0.0
     row_names: list[str] = field(repr=False, default_factory=list)
+    status: str = "ok"
+    stop_reason: str | None = None
 
     @property
     def any_active(self) -> bool:
@@ -143,7 +157,11 @@ class Supervisor:
         dt: control period [s] (integrates the augmentation chain).
         gamma: γ < 0 of every constraint that sets none.
         backend: QP backend name (see `invqp.available_backends()`).
-        weight: None (Euclidean norm of (7)) or "inverse_inertia" (‖·‖ weighted by M⁻¹).
+        weight: "inverse_inertia" (the default, as in scene files: ‖·‖ of (7) weighted by
+            M⁻¹, the correction is a Cartesian force along the contact normal) or
+            "euclidean" (the paper's norm; None is the same). On arms with a light last
+            link and no rotor inertia (the LWR4+ model) the Euclidean correction spins that
+            link and the paper scene diverges at 500 Hz.
         implicit_nominal: discretise the augmented nominal input implicitly (see below).
         nominal_rate: where τ̇_no in (27) comes from (v = 1): "model" (analytic, along the
             motion the model predicts from τ_c) or "measured" (backward difference of τ_no
@@ -169,6 +187,19 @@ class Supervisor:
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (see `invqp.sensing`).
             False: use the measurement as if it were the current state.
+        stop_speed: a joint faster than this multiple of its URDF velocity limit means the
+            state is beyond recovery and starts the fail-safe stop (None: never; joints
+            without a limit are not watched).
+        braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.fail_safe`).
+
+    Fail-safe stop: when the corrective QP fails, the hard rows contradict each other, a
+    computation of the cycle fails numerically, or a joint exceeds `stop_speed`, the
+    supervisor does not pass the nominal torque through: it brakes the arm by inertia-scaled
+    damping with gravity held, then holds it (stop category 2, `invqp.fail_safe`), within the
+    torque limits of its TorqueLimits rows (else the URDF's efforts) and the rate of its
+    TorqueRateLimit rows (else 1000 Nm/s). The report's status is "failed" on the cycle it
+    starts and "stopping" after; `stopped`, `stop_reason`, `stopped_at` say so, and `reset()`
+    ends the stop.
 
     Sampled data: (26) switches when Φ ≥ 0 at a sample, but between samples the nominal
     input acts for a whole cycle: at the boundary an impedance spring can build up ḣ for
@@ -201,7 +232,7 @@ class Supervisor:
         dt: float = 0.002,
         gamma: float = -1.0,
         backend: str = "daqp",
-        weight: str | None = None,
+        weight: str | None = "inverse_inertia",
         implicit_nominal: bool = True,
         lookahead: bool = True,
         nominal_rate: str = "model",
@@ -211,6 +242,8 @@ class Supervisor:
         recovery_rate: float = 3.0,
         sensing: Sensing | None = None,
         compensate_sensing: bool = True,
+        stop_speed: float | None = 1.5,
+        braking_rate: float = 10.0,
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -223,9 +256,9 @@ class Supervisor:
             raise InvalidInput("dt", dt, "a control period > 0 [s]")
         self.dt = float(dt)
         self.gamma = validate_gamma(gamma)
-        if weight not in (None, "inverse_inertia"):
-            raise InvalidInput("weight", weight, "None or 'inverse_inertia'")
-        self.weight = weight
+        if weight not in WEIGHTS:
+            raise InvalidInput("weight", weight, "'inverse_inertia', 'euclidean' or None")
+        self.weight = "euclidean" if weight is None else weight
         self.implicit_nominal = bool(implicit_nominal)
         self.lookahead = bool(lookahead)
         if nominal_rate not in ("model", "measured") or (
@@ -315,6 +348,48 @@ class Supervisor:
         self._previous_torque: Array | None = None  # plain: the last cycle's torque
         #: why the last (re)start of the chain could not be made safe (empty: it was)
         self.start_warnings: list[str] = []
+        self._stop = self._build_stop(stop_speed, braking_rate)
+
+    def _build_stop(self, stop_speed: float | None, braking_rate: float) -> FailSafeStop:
+        """The fail-safe stop within the torque and torque-rate limits of the constraints
+        (the tightest per joint), else the URDF's efforts and DEFAULT_STOP_TORQUE_RATE."""
+        robot = self.robot
+        if stop_speed is not None and not (math.isfinite(stop_speed) and stop_speed > 0):
+            raise InvalidInput(
+                "stop_speed", stop_speed, "a factor > 0 of the velocity limits, or None"
+            )
+        limit = robot.velocity_limit
+        watched = np.isfinite(limit) & (limit > 0)
+        self.stop_speed = None if stop_speed is None else float(stop_speed)
+        self._stop_speed = (
+            None
+            if stop_speed is None or not watched.any()
+            else np.where(watched, stop_speed * np.where(watched, limit, 1.0), np.inf)
+        )
+        effort = robot.effort_limit
+        max_torque = np.where(np.isfinite(effort) & (effort > 0), effort, np.inf)
+        max_rate = np.full(robot.n, DEFAULT_STOP_TORQUE_RATE)
+        for c in self.constraints:
+            if isinstance(c, TorqueLimits | TorqueRateLimit):
+                bound = np.abs(c.offset)  # h = ±x + offset: |offset| is the limit
+                target = max_torque if isinstance(c, TorqueLimits) else max_rate
+                np.minimum.at(target, c.rows_index, bound)
+        return FailSafeStop(robot, self.dt, braking_rate, max_torque=max_torque, max_rate=max_rate)
+
+    @property
+    def stopped(self) -> bool:
+        """The fail-safe stop is under way (until `reset()`)."""
+        return self._stop.active
+
+    @property
+    def stop_reason(self) -> str | None:
+        """Why the fail-safe stop started (None: no stop)."""
+        return self._stop.reason
+
+    @property
+    def stopped_at(self) -> float | None:
+        """Time the fail-safe stop started [s] (None: no stop)."""
+        return self._stop.started_at
 
     # ------------------------------------------------------------------------------------
     def departures(self) -> list[str]:
@@ -354,6 +429,7 @@ class Supervisor:
         can do it, see `start_warnings`), or from `tau_c` [Nm] as given."""
         self._chain = None
         self._prev_nominal = None
+        self._stop.reset()
         self._compensator.reset()
         self._last_dyn = None
         self._previous_torque = None
@@ -450,7 +526,7 @@ class Supervisor:
         for i, (tm, c) in enumerate(zip(terms, self.constraints, strict=True)):
             d, g = tm.derivatives, self._gamma_rows[self._slices[i] : self._slices[i + 1]]
             if not math.isfinite(d.sum() + tm.rows.sum() + tm.drifts.sum()):
-                raise InvalidInput(c.name, tm, "finite terms")
+                raise NumericalFailure(c.name, tm, "finite terms")
             x = tm.rows @ tau_no + tm.drifts
             top = _largest_admissible(d, x, g)
             ok = np.isfinite(top)
@@ -512,7 +588,7 @@ class Supervisor:
         tau = comp.applied_torque() if self.observer.estimates_state else comp.observer_torque()
         est = self.observer.update(t, q, dq, tau)
         if not math.isfinite(est.torque.dot(est.torque) + est.rate.dot(est.rate)):
-            raise InvalidInput("observer", est, "a finite disturbance estimate")
+            raise NumericalFailure("observer", est, "a finite disturbance estimate")
         return est
 
     def step(
@@ -537,10 +613,32 @@ class Supervisor:
         report.torque_coefficients (for v = 1: τ_c + (t' − t) · report.tau_rate).
         """
         start = time.perf_counter()
-        robot, v = self.robot, self.degree
-        q, dq = robot.check_state(q, dq)
+        q, dq = self.robot.check_state(q, dq)
         self._states_from_models = obstacles is None
         states = self.obstacle_states(t) if obstacles is None else self._check_states(obstacles)
+        reason = None if self._stop.active else self._beyond_recovery(dq)
+        estimate: _Estimate | None = None
+        try:
+            estimate = self._estimate(t, q, dq, disturbance)
+            if reason is None and not self._stop.active:
+                return self._supervise(start, t, states, estimate)
+        except _StopRequest as request:
+            reason = request.reason
+        except NumericalFailure as exc:
+            reason = f"numerical failure: {exc}"
+        status = "stopping"
+        if not self._stop.active:
+            assert reason is not None
+            self._stop.trigger(t, reason)
+            status = "failed"
+        if estimate is None:  # the estimation itself failed: the measurement as it is
+            estimate = _Estimate(q, dq, None, 0.0)
+        return self._stopping(start, t, estimate, status)
+
+    def _estimate(
+        self, t: float, q: Array, dq: Array, disturbance: Array | DisturbanceEstimate | None
+    ) -> _Estimate:
+        """τ̂_d and the state the cycle is computed at (observer state, sensing prediction)."""
         t_est = time.perf_counter()
         est = self._disturbance(t, q, dq, disturbance)
         tau_d = None if est is None else est.torque
@@ -550,7 +648,31 @@ class Supervisor:
         if observed:
             q, dq = self.observer.state  # type: ignore[union-attr]
         q, dq = self._compensator.predict(q, dq, tau_d, velocity_lag=not observed)
-        estimation_time = time.perf_counter() - t_est
+        return _Estimate(q, dq, est, time.perf_counter() - t_est)
+
+    def _beyond_recovery(self, dq: Array) -> str | None:
+        """Why the measured state is beyond recovery (a joint faster than stop_speed × its
+        velocity limit), or None."""
+        limit = self._stop_speed
+        if limit is None:
+            return None
+        over = np.abs(dq) > limit
+        if not over.any():
+            return None
+        j = int(np.argmax(np.abs(dq) / limit))
+        return (
+            f"state beyond recovery: joint {self.robot.joint_names[j]} at {dq[j]:.3g} rad/s, "
+            f"beyond {self.stop_speed:g} × its velocity limit ({limit[j]:.3g} rad/s)"
+        )
+
+    def _supervise(
+        self, start: float, t: float, states: Mapping[str, ObstacleState], estimate: _Estimate
+    ) -> tuple[Array, StepReport]:
+        """The invariance-control cycle at the estimated state (raises _StopRequest when no
+        safe torque is found, before anything of the cycle is committed)."""
+        robot, v = self.robot, self.degree
+        q, dq, est, estimation_time = estimate
+        tau_d = None if est is None else est.torque
         if v == 0:
             dyn = robot.dynamics(q, dq, disturbance=tau_d)
             nominal = self.controller.torques(t, q, dq, None, 0)
@@ -607,7 +729,7 @@ class Supervisor:
                 h[sl] = phi[sl] = z_no
             else:
                 if kernel is None and not math.isfinite(d.sum() + z_no.sum()):  # else: kernel
-                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
+                    raise NumericalFailure(f"{self.constraints[i].name}", d, "finite terms")
                 h[sl] = d[:, 0]
                 if eps is not None and v:
                     d = d.copy()
@@ -621,10 +743,10 @@ class Supervisor:
                     kernel, d, tm.derivatives, z_no, g, phi[sl], active[sl], z_pol[sl]
                 )
                 if n_inside < 0:
-                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
+                    raise NumericalFailure(f"{self.constraints[i].name}", d, "finite terms")
             else:
                 if kernel is not None and r > 0 and not math.isfinite(d.sum() + z_no.sum()):
-                    raise InvalidInput(f"{self.constraints[i].name}", d, "finite terms")
+                    raise NumericalFailure(f"{self.constraints[i].name}", d, "finite terms")
                 phi[sl] = phi_rows(d, g)
                 switch = phi[sl]
                 if self.lookahead:
@@ -655,6 +777,12 @@ class Supervisor:
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         hard = input_rows[in_qp] if self._input_rows else None
         sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=hard)
+        if sol.status == "failed":
+            raise _StopRequest(
+                "the hard rows (bounds on the input itself) contradict each other"
+                if hard is not None and hard.any()
+                else "the corrective QP failed, also relaxed"
+            )
         u = sol.u
         # rows on the input itself: report their value at the input applied
         if self._input_rows:
@@ -711,6 +839,75 @@ class Supervisor:
             estimation_time_s=estimation_time,
             qp_time_s=sol.solve_time_s,
             row_names=self.row_names,
+            status="relaxed" if sol.relaxed else "recovering" if recovering.any() else "ok",
+        )
+        return tau_c, report
+
+    def _stopping(
+        self, start: float, t: float, estimate: _Estimate, status: str
+    ) -> tuple[Array, StepReport]:
+        """A cycle of the fail-safe stop: the torque moves, rate-limited, towards the braking
+        (then holding) torque; augmented, as a ramp over the cycle, so it stays continuous.
+        The rows' values are still computed for monitoring where they can be (NaN else)."""
+        robot, v, n = self.robot, self.degree, self.robot.n
+        q, dq, est, estimation_time = estimate
+        M, g = robot.inertia(q), robot.gravity(q)
+        if v and self._chain is not None:
+            tau_now = self._chain[0].copy()
+        elif self._previous_torque is not None:
+            tau_now = self._previous_torque.copy()
+        else:
+            tau_now = g.copy()
+        stop = self._stop
+        tau_next = stop.next_torque(tau_now, stop.target(q, dq, M, g))
+        coefficients = np.zeros((v + 1, n))
+        if v == 0:
+            tau_c, tau_rate = tau_next, np.zeros(n)
+            coefficients[0] = tau_next
+        else:
+            tau_c, tau_rate = tau_now, (tau_next - tau_now) / self.dt
+            coefficients[0], coefficients[1] = tau_now, tau_rate
+            self._chain = np.zeros((v, n))
+            self._chain[0] = tau_next
+        try:
+            tau_no = self.controller.torques(t, q, dq, None, 0)[0]
+            h = self.values(t, q, dq, tau=tau_c, previous_tau=self._previous_torque)
+        except (InvalidInput, FloatingPointError, np.linalg.LinAlgError):
+            tau_no, h = np.full(n, np.nan), np.full(self.rows, np.nan)
+        if self._keeps_history:
+            self._push_applied(robot.dynamics(q, dq), coefficients)
+        self._previous_torque = coefficients[0].copy() if v == 0 else None
+        zeros, K = np.zeros(n), self.rows
+        u = tau_c if v == 0 else tau_rate
+        tau_d = zeros if est is None else est.torque
+        report = StepReport(
+            t=t,
+            tau_c=tau_c,
+            tau_rate=tau_rate,
+            torque_coefficients=coefficients,
+            tau_no=tau_no,
+            disturbance=tau_d,
+            disturbance_rate=zeros if est is None else est.rate,
+            q=q,
+            dq=dq,
+            u=u,
+            u_no=u.copy(),
+            h=h,
+            phi=np.full(K, np.nan),
+            active=np.zeros(K, bool),
+            corrected=np.zeros(K, bool),
+            backend="fail_safe_stop",
+            fell_back=False,
+            relaxed=False,
+            relaxation=0.0,
+            slack=np.zeros(K),
+            recovering=np.zeros(K, bool),
+            cycle_time_s=time.perf_counter() - start,
+            estimation_time_s=estimation_time,
+            qp_time_s=0.0,
+            row_names=self.row_names,
+            status=status,
+            stop_reason=stop.reason,
         )
         return tau_c, report
 
@@ -826,7 +1023,7 @@ class Supervisor:
         if kernel is None or n > 64:
             _, _, x, info = dgesv(c * self._eye - self.dt * (gain @ Minv), u_no)
             if info != 0 or not math.isfinite(float(x.dot(x))):
-                raise InvalidInput("implicit nominal step", info, _SINGULAR_STEP)
+                raise NumericalFailure("implicit nominal step", info, _SINGULAR_STEP)
             return np.asarray(x)
         x = np.empty(n)
         try:  # the kernel raises ZeroDivisionError on a singular or non-finite result
@@ -834,7 +1031,7 @@ class Supervisor:
                 n, c, self.dt, _as_doubles(gain), _as_doubles(Minv), _as_doubles(u_no), x
             )
         except ZeroDivisionError as exc:
-            raise InvalidInput("implicit nominal step", str(exc), _SINGULAR_STEP) from exc
+            raise NumericalFailure("implicit nominal step", str(exc), _SINGULAR_STEP) from exc
         return x
 
     def _invariance_kernel(
@@ -889,6 +1086,23 @@ class Supervisor:
             if not all(np.isfinite(np.asarray(x)).all() for x in s):
                 raise InvalidInput(f"obstacles.{nm}", s, "finite position and derivatives")
         return states
+
+
+class _Estimate(NamedTuple):
+    """The state a cycle is computed at [rad, rad/s], τ̂_d, and the time it took [s]."""
+
+    q: Array
+    dq: Array
+    est: DisturbanceEstimate | None
+    time_s: float
+
+
+class _StopRequest(Exception):
+    """Inside a cycle: no safe torque; the fail-safe stop takes over (reason: why)."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
 
 
 _NO_ROWS = np.zeros(0, bool)  # the input-row mask of a supervisor without input rows
