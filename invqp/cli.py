@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from invqp.sim.result import Result
 
 BAD_INPUT = 2
-DIVERGED = 3  # the run finished but diverged (its results are written)
+DIVERGED = 3  # the run finished but diverged or stopped (its results are written)
 SCENE_HELP = "scene file (TOML) or the name of a bundled scene (`invqp scenes`)"
 
 
@@ -168,13 +168,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(json.dumps(result.metrics, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
     _warn(scene.name, result.supervisor, result.metrics)
-    return DIVERGED if result.metrics["diverged_at_s"] is not None else 0
+    return DIVERGED if _failed(result.metrics) else 0
+
+
+def _failed(metrics: dict[str, Any]) -> bool:
+    """The run diverged or was stopped by the fail-safe stop (exit DIVERGED)."""
+    return metrics.get("diverged_at_s") is not None or metrics.get("stopped_at_s") is not None
 
 
 def _warn(scene: str, kind: str, metrics: dict[str, object]) -> None:
-    """One line on stderr per warning of a run."""
+    """One line on stderr per warning of a run (those already shown as Python warnings
+    before the run, the gain check's, are not repeated)."""
     for line in metrics.get("warnings") or []:  # type: ignore[attr-defined]
-        print(f"warning: {scene} [{kind}]: {line}", file=sys.stderr)
+        if f"{scene}: {line}" not in _SHOWN:
+            print(f"warning: {scene} [{kind}]: {line}", file=sys.stderr)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -217,8 +224,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     print(f"wrote {out}/compare.json and figures", file=sys.stderr)
     for kind, metrics in report["runs"].items():
         _warn(scene.name, kind, metrics)
-    diverged = any(m["diverged_at_s"] is not None for m in report["runs"].values())
-    return DIVERGED if diverged else 0
+    return DIVERGED if any(_failed(m) for m in report["runs"].values()) else 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -251,17 +257,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / f"{report['scene']}_sweep"
     path = sw.write(report, out)
     print(sweep_table(report))
-    if report["diverged"]:
-        print(
-            f"invqp: warning: {len(report['diverged'])} of {len(report['samples'])} samples "
-            f"diverged: {report['diverged']}",
-            file=sys.stderr,
-        )
+    for f in report["failed_samples"]:
+        print(f"invqp: warning: {_failure_line(f)}", file=sys.stderr)
     for r in report["samples"]:
         if "error" in r:
             print(f"invqp: warning: sample {r['index']} failed: {r['error']}", file=sys.stderr)
     print(f"wrote {path} and {out / 'sweep.png'}", file=sys.stderr)
-    return 0
+    return DIVERGED if report["failed_samples"] else 0
+
+
+def _failure_line(f: dict[str, Any]) -> str:
+    """One line on a diverged or stopped sample of a sweep."""
+    mv = f.get("max_violation_m")
+    until = "" if mv is None else f", max violation {1e3 * mv:.3g} mm until then"
+    if f["outcome"] == "diverged":
+        return f"sample {f['index']} diverged at t = {f['at_s']:.3f} s{until}"
+    reason = f.get("stop_reason") or "no reason given"
+    return f"sample {f['index']} stopped (fail-safe) at t = {f['at_s']:.3f} s: {reason}{until}"
 
 
 def sweep_table(report: dict[str, Any]) -> str:
@@ -270,6 +282,9 @@ def sweep_table(report: dict[str, Any]) -> str:
         f"sweep {report['scene']} [{report['supervisor']}]: {len(report['samples'])} samples, "
         f"engine {report['engine']} ({report['workers']} workers), {report['wall_time_s']:.1f} s"
     ]
+    counts = report.get("counts") or {}
+    if counts:
+        lines.append("  " + ", ".join(f"{v} {k}" for k, v in counts.items()))
     width = max((len(k) for k in report["worst"]), default=10)
     for key, w in report["worst"].items():
         med = report["summary"].get(key, {}).get("median")
@@ -305,8 +320,11 @@ def _rerun(args: argparse.Namespace) -> int:
     recorded = next(r for r in report["samples"] if r["index"] == args.index)
     print(json.dumps({"index": task.index, "params": task.params, **result.metrics}, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
+    _warn(scene.name, result.supervisor, result.metrics)
+    # a rerun that diverged or stopped exits 3, unless it does not reproduce the sweep (1)
+    failed = DIVERGED if _failed(result.metrics) else 0
     if "metrics" not in recorded:
-        return 0
+        return failed
     diff = sw.differences(recorded["metrics"], result.metrics)
     if diff:
         print(
@@ -315,7 +333,7 @@ def _rerun(args: argparse.Namespace) -> int:
         )
         return 1
     print(f"sample {args.index}: metrics identical to {args.rerun}", file=sys.stderr)
-    return 0
+    return failed
 
 
 def _duration_option(p: argparse.ArgumentParser) -> None:
@@ -407,12 +425,17 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+#: the Python warnings printed so far (`_warn` does not repeat them)
+_SHOWN: set[str] = set()
+
+
 @contextmanager
 def _one_line_warnings() -> Iterator[None]:
     """Python warnings (a scene's questionable values, ...) as one `warning:` line each."""
     shown = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], *args: object, **kw: object) -> None:
+        _SHOWN.add(str(message))
         print(f"warning: {message}", file=sys.stderr)
 
     warnings.showwarning = show  # type: ignore[assignment]
@@ -423,7 +446,8 @@ def _one_line_warnings() -> Iterator[None]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 0 on success, 2 on bad input, 3 when a run diverged, 1 otherwise."""
+    """Entry point: exit 0 on success, 2 on bad input, 3 when a run (or a sample of a sweep)
+    diverged or was stopped by the fail-safe stop, 1 otherwise."""
     args = parser().parse_args(argv)
     try:
         with _one_line_warnings():

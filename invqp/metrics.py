@@ -10,6 +10,65 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 SETTLE_RADIUS_M = 0.01  # "within 1 cm of its target"
+#: a run that ends farther than this from its target is warned of ("stuck") [m]
+TARGET_RADIUS_M = 0.05
+#: σ₀ [m]: a pose whose controlled frame has a 3 × n translational Jacobian with smallest
+#: singular value below σ₀ is called singular (warned of at the end of a run), and below σ₀
+#: the force metric is damped (`end_effector_forces`)
+SINGULAR_SIGMA_M = 0.01
+#: Φ within PHI_TOLERANCE × (1 + |h|) of 0 is on the boundary (Φ's unit is the row's h's
+#: unit per sʲ; the relative part covers rows whose h is large): a start there is not
+#: "outside the safe set", and a one-cycle activation there is not a chattering pulse
+PHI_TOLERANCE = 1e-9
+#: the values of `StepReport.status`, in the order of their codes in log.npz "status"
+STATUSES = ("ok", "relaxed", "recovering", "stopping", "failed")
+#: statuses of a fail-safe stop: the cycle it was triggered and every later one
+STOP_STATUSES = ("failed", "stopping")
+
+
+def end_effector_forces(jacobians: Array, effort: Array) -> Array:
+    """The Cartesian force F (N, 3) [N] at a frame from the joint torques without gravity,
+    by damped least squares, for every cycle at once.
+
+    F = (J Jᵀ + λ² I)⁻¹ J (τ − g) with J (N, 3, n) [m/rad] the world-aligned translational
+    Jacobians and `effort` (N, n) = τ − g [Nm]. The damping λ depends on the smallest
+    singular value σ of J: λ² = σ₀² − σ² below σ₀ = `SINGULAR_SIGMA_M`, 0 above it. So F
+    is the exact least-squares solution of Jᵀ F = τ − g at regular poses (σ ≥ σ₀), and at
+    singular ones the smallest eigenvalue of J Jᵀ + λ² I is σ₀²: a torque e along the
+    singular direction gives at most |e| σ/σ₀² ≤ |e|/σ₀ (100 N per Nm) instead of |e|/σ.
+    """
+    J = np.asarray(jacobians, dtype=float)
+    e = np.asarray(effort, dtype=float)
+    if J.shape[0] == 0:
+        return np.zeros((0, 3))
+    A = J @ np.swapaxes(J, 1, 2)  # (N, 3, 3) J Jᵀ
+    smallest = np.linalg.eigvalsh(A)[:, 0]  # σ² of the smallest singular value
+    damping = np.maximum(SINGULAR_SIGMA_M**2 - np.maximum(smallest, 0.0), 0.0)
+    A = A + damping[:, None, None] * np.eye(3)
+    rhs = (J @ e[:, :, None])[:, :, 0]
+    return np.asarray(np.linalg.solve(A, rhs[:, :, None])[:, :, 0])
+
+
+def smallest_singular_value(jacobian: Array) -> float:
+    """Smallest singular value [m/rad] of a frame's translational Jacobian (3, n)."""
+    J = np.asarray(jacobian, dtype=float)
+    return float(np.linalg.svd(J, compute_uv=False).min()) if J.size else 0.0
+
+
+def single_boundary_touches(
+    any_active: NDArray[np.bool_], on_boundary: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """`any_active` without its one-cycle activations whose every active row was on the
+    boundary (|Φ| ≤ PHI_TOLERANCE (1 + |h|), `on_boundary` (N,)): e.g. a start with
+    Φ(0) = 1e-14, which the correction leaves in the next cycle."""
+    a = np.asarray(any_active, bool).copy()
+    b = np.asarray(on_boundary, bool)
+    if a.size == 0:
+        return a
+    before = np.concatenate(([False], a[:-1]))
+    after = np.concatenate((a[1:], [False]))
+    a[a & ~before & ~after & b] = False
+    return a
 
 
 def torque_steps(tau_c: Array) -> Array:
@@ -38,6 +97,7 @@ def compute_metrics(
     cycle_time_s: Array,
     fallbacks: NDArray[np.bool_],
     relaxed: NDArray[np.bool_],
+    on_boundary: NDArray[np.bool_] | None = None,
 ) -> dict[str, Any]:
     """The metrics of docs/reproduction.md, section 7.
 
@@ -50,11 +110,17 @@ def compute_metrics(
         frame_error: (N,) distance of the controlled frame from its target [m].
         cycle_time_s: (N,) wall-clock time of each supervisor cycle [s].
         fallbacks, relaxed: (N,) QP fallback / relaxation flags.
+        on_boundary: (N,) every active row of the cycle had |Φ| ≤ PHI_TOLERANCE (1 + |h|)
+            (None: no cycle): a one-cycle activation there is no activation
+            (`single_boundary_touches`), so that a start on the boundary is not counted
+            as 1/Δt of chattering.
 
     settle_time_s is measured from the last deactivation; a run that never activates has
     no settling (None), like one whose frame never stays within 1 cm.
     """
     N = len(t)
+    if on_boundary is not None:
+        any_active = single_boundary_touches(any_active, on_boundary)
     dt = float(t[1] - t[0]) if N > 1 else 0.0
     fz = np.abs(force[:, 2]) if N else np.zeros(0)
     norm = np.linalg.norm(force, axis=1) if N else np.zeros(0)

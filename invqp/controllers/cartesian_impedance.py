@@ -11,7 +11,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from invqp import kernels
-from invqp.checks import gains
+from invqp.checks import finite, gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
 from invqp.kinematics import frame_motion
@@ -65,36 +65,78 @@ class CartesianImpedance(NominalController):
         posture: ArrayLike | None = None,
     ) -> None:
         self.frame = frame
-        self._stiffness = stiffness
-        self._damping = damping
-        self.target = None if target is None else np.asarray(target, dtype=float)
-        self._joint_damping = joint_damping
-        if not (np.isfinite(inertial_damping) and inertial_damping >= 0):
-            raise InvalidInput("inertial_damping", inertial_damping, "a rate >= 0 [1/s]")
-        self.inertial_damping = float(inertial_damping)
-        self._ns_stiffness = nullspace_stiffness
-        self._ns_damping = nullspace_damping
-        self.posture = None if posture is None else np.asarray(posture, dtype=float)
+        who = "CartesianImpedance."
+        self._stiffness = finite(stiffness, who + "stiffness", "K_C [N/m]")
+        self._damping = finite(damping, who + "damping", "D_C [Ns/m]")
+        self.target = target
+        self._joint_damping = finite(joint_damping, who + "joint_damping", "D_q [Nms/rad]")
+        rate = finite(inertial_damping, who + "inertial_damping", "a rate >= 0 [1/s]")
+        if rate.ndim != 0 or rate < 0:
+            raise InvalidInput(who + "inertial_damping", inertial_damping, "a rate >= 0 [1/s]")
+        self.inertial_damping = float(rate)
+        self._ns_stiffness = finite(
+            nullspace_stiffness, who + "nullspace_stiffness", "K_n [Nm/rad]"
+        )
+        self._ns_damping = finite(nullspace_damping, who + "nullspace_damping", "D_n [Nms/rad]")
+        self.posture = posture
         # (q, J, M, N) of the last `torques` call, for `acceleration_gain`
         self._last: tuple[Array, Array, Array | None, Array | None] | None = None
         self._last_gain: Array | None = None
 
+    @property
+    def target(self) -> Array | None:
+        """p_d [m] (None until the first call when not given); a NaN or an infinity is
+        refused with InvalidInput."""
+        return self._target
+
+    @target.setter
+    def target(self, value: ArrayLike | None) -> None:
+        self._target = (
+            None if value is None else finite(value, "CartesianImpedance.target", "p_d [m]")
+        )
+
+    @property
+    def posture(self) -> Array | None:
+        """q_n [rad] (None until the first call when not given); NaN and inf refused."""
+        return self._posture
+
+    @posture.setter
+    def posture(self, value: ArrayLike | None) -> None:
+        self._posture = (
+            None if value is None else finite(value, "CartesianImpedance.posture", "q_n [rad]")
+        )
+
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
         n = robot.n
+        who = "CartesianImpedance."
         self.frame_id = robot.frame_id(self.frame)
         self._frames = robot.frame_table((self.frame_id,))
-        self.K = gains(np.asarray(self._stiffness), 3, "stiffness")
-        self.D = gains(np.asarray(self._damping), 3, "damping")
-        self.Dq = gains(np.asarray(self._joint_damping), n, "joint_damping", True)
-        self.Kn = gains(np.asarray(self._ns_stiffness), n, "nullspace_stiffness", True)
-        self.Dn = gains(np.asarray(self._ns_damping), n, "nullspace_damping", True)
+        self.K = gains(self._stiffness, 3, who + "stiffness")
+        self.D = gains(self._damping, 3, who + "damping")
+        self.Dq = gains(self._joint_damping, n, who + "joint_damping", True)
+        self.Kn = gains(self._ns_stiffness, n, who + "nullspace_stiffness", True)
+        self.Dn = gains(self._ns_damping, n, who + "nullspace_damping", True)
         self.nullspace = bool(self.Kn.any() or self.Dn.any())
         self._zeros = np.zeros((n, n))
         if self.target is not None and self.target.shape != (3,):
-            raise InvalidInput("target", self.target, "a 3-D position [m]")
+            raise InvalidInput(who + "target", self.target, "a 3-D position [m]")
         if self.posture is not None and self.posture.shape != (n,):
-            raise InvalidInput("posture", self.posture, f"{n} joint values [rad]")
+            raise InvalidInput(who + "posture", self.posture, f"{n} joint values [rad]")
+
+    def joint_space_gains(self, q: Array) -> tuple[Array, Array]:
+        """(Jᵀ K_C J + N K_n, Jᵀ D_C J + D_q + d_M M + N D_n) at q, J the frame's
+        world-aligned translational Jacobian and N the null-space projector."""
+        J = self.frame_state(q, np.zeros_like(q))[2]
+        stiffness = (J.T * self.K) @ J
+        damping = (J.T * self.D) @ J + np.diag(self.Dq)
+        if self.inertial_damping:
+            damping = damping + self.inertial_damping * self.robot.inertia(q, self.data)
+        if self.nullspace:
+            N = self._projector(J)[0]
+            stiffness = stiffness + N * self.Kn
+            damping = damping + N * self.Dn
+        return stiffness, damping
 
     def frame_state(self, q: Array, dq: Array) -> tuple[Array, Array, Array, Array]:
         """p [m], ṗ [m/s], J (3, n) and J̇ (3, n) of the controlled frame (world-aligned)."""

@@ -47,6 +47,13 @@ class NominalController(ABC):
         supervisor treats that stiff part implicitly. Default: zeros (no such term)."""
         return np.zeros((len(q), len(q)))
 
+    def joint_space_gains(self, q: Array) -> tuple[Array, Array] | None:
+        """(K_q, D_q), each (n, n): the joint-space stiffness [Nm/rad] and damping [Nms/rad]
+        of the law at q, linearised at rest (gravity compensation and the derivatives of the
+        Jacobians left out), for the sampled-data check `invqp.checks.sampled_data_warnings`.
+        Default: None (unknown, not checked)."""
+        return None
+
     def _check_order(self, order: int, ddq: Array | None) -> None:
         if not 0 <= order <= self.max_order:
             raise InvalidInput("order", order, f"a derivative order in 0..{self.max_order}")

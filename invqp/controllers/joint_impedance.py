@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from invqp.checks import gains
+from invqp.checks import finite, gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
 from invqp.model import RobotModel
@@ -30,17 +30,33 @@ class JointImpedance(NominalController):
         damping: float | Sequence[float],
         target: ArrayLike | None = None,
     ) -> None:
-        self._stiffness = stiffness
-        self._damping = damping
-        self.target = None if target is None else np.asarray(target, dtype=float)
+        self._stiffness = finite(stiffness, "JointImpedance.stiffness", "K [Nm/rad]")
+        self._damping = finite(damping, "JointImpedance.damping", "D [Nms/rad]")
+        self.target = target
+
+    @property
+    def target(self) -> Array | None:
+        """q_d [rad] (None until the first call when not given); a NaN or an infinity is
+        refused with InvalidInput."""
+        return self._target
+
+    @target.setter
+    def target(self, value: ArrayLike | None) -> None:
+        self._target = (
+            None if value is None else finite(value, "JointImpedance.target", "q_d [rad]")
+        )
 
     def bind(self, robot: RobotModel) -> None:
         super().bind(robot)
         n = robot.n
-        self.K = gains(np.asarray(self._stiffness), n, "stiffness")
-        self.D = gains(np.asarray(self._damping), n, "damping")
+        self.K = gains(self._stiffness, n, "JointImpedance.stiffness")
+        self.D = gains(self._damping, n, "JointImpedance.damping")
         if self.target is not None and self.target.shape != (n,):
-            raise InvalidInput("target", self.target, f"{n} joint values")
+            raise InvalidInput("JointImpedance.target", self.target, f"{n} joint values [rad]")
+
+    def joint_space_gains(self, q: Array) -> tuple[Array, Array]:
+        """(diag K, diag D)."""
+        return np.diag(self.K), np.diag(self.D)
 
     def acceleration_gain(self, q: Array, dq: Array) -> Array:
         """∂τ̇_no/∂q̈ = −D."""

@@ -208,6 +208,17 @@ def table(report: dict[str, Any]) -> str:
         ),
     ]
     del paper
+    if p.get("stopped_at_s") is not None or a.get("stopped_at_s") is not None:
+        rows.insert(
+            0,
+            (
+                "STOPPED at [s]",
+                _fmt(p.get("stopped_at_s")),
+                _fmt(a.get("stopped_at_s")),
+                "fail-safe stop: braked, then held",
+                "",
+            ),
+        )
     if p.get("diverged_at_s") is not None or a.get("diverged_at_s") is not None:
         rows.insert(
             0,

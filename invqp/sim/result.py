@@ -16,12 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
+from invqp.metrics import STATUSES
 
 METRICS_FILE = "metrics.json"
 LOG_FILE = "log.npz"
 #: the keys of log.npz that are not time series of the log
 ROW_NAMES_KEY = "row_names"
 DISTANCE_COLUMNS_KEY = "distance_columns"
+#: the names of the codes of the log's "status" (invqp.metrics.STATUSES)
+STATUS_NAMES_KEY = "status_names"
 
 
 @dataclass
@@ -31,7 +34,8 @@ class Result:
     Attributes:
         scene: scene name; supervisor: "augmented", "plain" or "none".
         metrics: the figures of docs/reproduction.md (section 7).
-        log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles).
+        log: time series (t, q, dq, tau_c, tau_no, h, phi, active, F, p, target, obstacles,
+            status: each cycle's `StepReport.status` as its index in `STATUSES`).
         row_names: constraint row names (columns of h, phi, active).
         distance_columns: the columns of the distance-constraint rows.
     """
@@ -43,15 +47,21 @@ class Result:
     row_names: list[str] = field(default_factory=list)
     distance_columns: list[int] = field(default_factory=list)
 
+    def statuses(self) -> list[str]:
+        """Each logged cycle's `StepReport.status` ("ok", "relaxed", ...) by name."""
+        return [STATUSES[int(c)] for c in self.log.get("status", np.zeros(0, np.int8))]
+
     def save(self, out: str | Path) -> Path:
-        """Write metrics.json and log.npz (the log, row_names and distance_columns) into
-        the folder `out` (made if missing); returns it. Plots: `invqp.plots.plot_run`."""
+        """Write metrics.json and log.npz (the log, row_names, distance_columns and
+        status_names) into the folder `out` (made if missing); returns it. Plots:
+        `invqp.plots.plot_run`."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2) + "\n")
         arrays: dict[str, Any] = {
             ROW_NAMES_KEY: np.array(self.row_names),
             DISTANCE_COLUMNS_KEY: np.array(self.distance_columns, dtype=int),
+            STATUS_NAMES_KEY: np.array(STATUSES),
             **self.log,
         }
         np.savez_compressed(out / LOG_FILE, **arrays)
@@ -71,6 +81,7 @@ class Result:
             arrays = {key: data[key] for key in data.files}
         row_names = [str(s) for s in arrays.pop(ROW_NAMES_KEY, np.array([]))]
         columns = [int(c) for c in arrays.pop(DISTANCE_COLUMNS_KEY, np.array([], dtype=int))]
+        arrays.pop(STATUS_NAMES_KEY, None)
         return cls(
             str(metrics.get("scene", "")),
             str(metrics.get("supervisor", "")),

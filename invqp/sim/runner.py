@@ -8,16 +8,27 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.checks import SampledDataWarning, sampled_data_warnings
 from invqp.constraints import Constraint, DistanceConstraint, SelfCollision
-from invqp.controllers import CartesianImpedance
-from invqp.exceptions import InvalidInput
-from invqp.metrics import compute_metrics
+from invqp.controllers import CartesianImpedance, JointImpedance
+from invqp.exceptions import InvalidInput, InvqpError
+from invqp.metrics import (
+    PHI_TOLERANCE,
+    SINGULAR_SIGMA_M,
+    STATUSES,
+    STOP_STATUSES,
+    TARGET_RADIUS_M,
+    compute_metrics,
+    end_effector_forces,
+    smallest_singular_value,
+)
 from invqp.scene import Scene
 from invqp.sim.plant import MujocoPlant, PlantOptions
 from invqp.sim.result import Result
@@ -97,6 +108,12 @@ def simulate(
         robot, list(monitor.obstacles.values()), scene.control_rate, scene.q0, options
     )
     dt = 1.0 / scene.control_rate
+    # gains the cycle cannot hold, at q0 with the plant's inertia (armature included)
+    gain_warnings = sampled_data_warnings(
+        controller, scene.q0, dt, inertia=plant.mass_matrix(scene.q0)
+    )
+    for line in gain_warnings:
+        warnings.warn(f"{scene.name}: {line}", SampledDataWarning, stacklevel=2)
     N = max(1, int(round(run_time * scene.control_rate)))
     n, K = robot.n, monitor.rows
     frame = controller.frame if isinstance(controller, CartesianImpedance) else None
@@ -122,6 +139,7 @@ def simulate(
         "disturbance_rate": np.empty((N, n)),
         "slack": np.zeros((N, K)),
         "recovering": np.zeros((N, K), bool),
+        "status": np.zeros(N, np.int8),  # codes of invqp.metrics.STATUSES
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
@@ -132,8 +150,10 @@ def simulate(
     start_phi: NDArray[np.float64] | None = None
     mismatched_gravity = options.mass_scale != 1.0
     bar = _progress(N, f"{scene.name} [{kind}]")
-    jac_t, effort = np.empty((N, n, 3)), np.empty((N, n))  # F = (Jᵀ)⁺ (τ − g), at the end
+    jac, effort = np.empty((N, 3, n)), np.empty((N, n))  # F from J and τ − g, at the end
     diverged_at: float | None = None
+    stopped_at: float | None = None  # the first cycle of a fail-safe stop
+    stop_reason: str | None = None
     for k in range(N):
         t = k * dt
         _, q_meas, dq_meas = plant.measure()
@@ -150,12 +170,20 @@ def simulate(
         else:
             coefficients = rep.torque_coefficients
             log["active"][k] = rep.active
+        # the plain monitor of an unsupervised run applies nothing: its status is no stop
+        status = "ok" if sup is None else getattr(rep, "status", "ok")
+        code = _STATUS_CODES.get(status)
+        if code is None:
+            raise InvqpError(f"StepReport.status {status!r} is none of {', '.join(STATUSES)}")
+        log["status"][k] = code
+        if stopped_at is None and status in STOP_STATUSES:
+            stopped_at, stop_reason = t, getattr(rep, "stop_reason", None)
         if on_cycle is not None:
             on_cycle(k, t, plant, rep)
         plant.apply(tau, coefficients=coefficients)
         # "forces without gravity": the plant's own gravity (the model's may be wrong)
         g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
-        jac_t[k] = robot.frame_jacobian(q, fid)[:3].T
+        jac[k] = robot.frame_jacobian(q, fid)[:3]
         effort[k] = tau - g
         log["p"][k] = robot.frame_placement(q, fid)[0]
         target = getattr(controller, "target", None)
@@ -180,14 +208,13 @@ def simulate(
             bar.update(min(50, N - k))
     bar.close()
     ran = N if diverged_at is None else int(round(diverged_at / dt))
-    # least-squares end-effector force of every cycle in one batched pseudo-inverse (the
-    # cutoff of lstsq's rcond=None)
-    pinv = np.linalg.pinv(jac_t[:ran], rtol=np.finfo(float).eps * max(n, 3))
-    log["F"][:ran] = (pinv @ effort[:ran, :, None])[:, :, 0]
+    # end-effector force of every cycle by damped least squares, in one batch
+    log["F"][:ran] = end_effector_forces(jac[:ran], effort[:ran])
     if diverged_at is not None:  # keep what ran; the metrics say the run diverged
         log = {key: value[:ran] for key, value in log.items()}
     distance_cols = _distance_columns(monitor)
     err = np.linalg.norm(log["p"] - log["target"], axis=1)
+    final = final_state(robot, controller, fid, log, jac[ran - 1] if ran else None)
     metrics = compute_metrics(
         log["t"],
         log["tau_c"],
@@ -198,22 +225,93 @@ def simulate(
         log["cycle_time_s"],
         log["fallback"],
         log["relaxed"],
+        on_boundary(log["phi"], log["h"], log["active"]),
     )
     violations = constraint_violations(monitor, log["h_true"])
-    warnings = run_warnings(monitor, log, start_phi, diverged_at, kind)
+    codes = np.bincount(log["status"].astype(int), minlength=len(STATUSES))
+    stop = (stopped_at, stop_reason, int(codes[STATUSES.index("stopping")]))
+    lines = [*gain_warnings, *run_warnings(monitor, log, start_phi, diverged_at, kind, stop)]
+    if diverged_at is None:
+        lines += final_warnings(final, frame)
     metrics = {
         "scene": scene.name,
         "supervisor": kind,
         **metrics,
         "diverged_at_s": diverged_at,
+        "status_cycles": {name: int(c) for name, c in zip(STATUSES, codes, strict=True)},
+        "stopped_at_s": stopped_at,
+        "stop_reason": stop_reason,
+        **final,
         "violations": violations,
-        "warnings": warnings,
+        "warnings": lines,
     }
     return Result(scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist())
 
 
 DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
 WARN_TOLERANCE = 1e-6  # [unit of h] violations and recoveries below this are not warned of
+_STATUS_CODES = {name: i for i, name in enumerate(STATUSES)}
+
+
+def on_boundary(
+    phi: NDArray[np.float64], h: NDArray[np.float64], active: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """(N,) cycles with an active row, every active row with |Φ| ≤ PHI_TOLERANCE (1 + |h|)."""
+    with np.errstate(invalid="ignore"):
+        near = np.abs(phi) <= PHI_TOLERANCE * (1.0 + np.abs(h))
+    active = np.asarray(active, bool)
+    return np.asarray(active.any(axis=1) & ~(active & ~near).any(axis=1), dtype=bool)
+
+
+def final_state(
+    robot: Any,
+    controller: Any,
+    fid: int,
+    log: dict[str, NDArray[Any]],
+    jacobian: NDArray[np.float64] | None,
+) -> dict[str, float | None]:
+    """Where the run ended: final_target_error_m (the controlled frame's distance to its
+    target [m]; for a joint impedance, to where the target configuration puts the frame),
+    final_joint_error_rad (joint impedance: ‖q − q_d‖ [rad]) and final_min_singular_value
+    (of the frame's 3 × n translational Jacobian [m/rad]); None where unknown."""
+    out: dict[str, float | None] = {
+        "final_target_error_m": None,
+        "final_joint_error_rad": None,
+        "final_min_singular_value": None,
+    }
+    if not len(log["t"]) or jacobian is None:
+        return out
+    out["final_min_singular_value"] = smallest_singular_value(jacobian)
+    p_end = log["p"][-1]
+    if isinstance(controller, CartesianImpedance) and controller.target is not None:
+        out["final_target_error_m"] = float(np.linalg.norm(p_end - controller.target))
+    elif isinstance(controller, JointImpedance) and controller.target is not None:
+        goal = robot.frame_placement(controller.target, fid)[0]
+        out["final_target_error_m"] = float(np.linalg.norm(p_end - goal))
+        out["final_joint_error_rad"] = float(np.linalg.norm(log["q"][-1] - controller.target))
+    return out
+
+
+def final_warnings(final: dict[str, float | None], frame: str) -> list[str]:
+    """A run that ended more than TARGET_RADIUS_M from its target, or at a singular pose
+    (smallest singular value below SINGULAR_SIGMA_M), one line each."""
+    out = []
+    err = final["final_target_error_m"]
+    if err is not None and err > TARGET_RADIUS_M:
+        joint = final["final_joint_error_rad"]
+        where = (
+            f"{err:.3g} m from where the target configuration puts it (joint error {joint:.3g} rad)"
+            if joint is not None
+            else f"{err:.3g} m from its target"
+        )
+        out.append(f"stuck: the run ended with {frame} {where}, more than {TARGET_RADIUS_M:g} m")
+    sigma = final["final_min_singular_value"]
+    if sigma is not None and sigma < SINGULAR_SIGMA_M:
+        out.append(
+            f"the run ended at a singular pose: smallest singular value of the {frame} "
+            f"translational Jacobian {sigma:.3g} m < {SINGULAR_SIGMA_M:g} m"
+        )
+    return out
 
 
 def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
@@ -240,18 +338,26 @@ def run_warnings(
     start_phi: NDArray[np.float64] | None,
     diverged_at: float | None,
     kind: str,
+    stop: tuple[float | None, str | None, int] = (None, None, 0),
 ) -> list[str]:
-    """One line each: a start outside the safe set, relaxed cycles, divergence, and every
-    constraint broken at the true state."""
+    """One line each: a start outside the safe set, relaxed cycles, the first fail-safe
+    stop (`stop`: its time [s], its reason and the number of "stopping" cycles),
+    divergence, and every constraint broken at the true state.
+
+    A start is outside only where Φ(0) > PHI_TOLERANCE (1 + |h(0)|): a start on the
+    boundary, Φ(0) = 1e-14, is not warned of."""
     out = []
     names = sup.row_names
-    if kind != "none" and start_phi is not None and (start_phi > 0).any():
-        rows = np.nonzero(start_phi > 0)[0]
-        worst = int(rows[np.argmax(start_phi[rows])])
-        out.append(
-            f"start outside the safe set: {len(rows)} row(s) with Φ(0) > 0, worst "
-            f"{names[worst]} Φ(0) = {start_phi[worst]:.3g}"
-        )
+    if kind != "none" and start_phi is not None and len(log["h"]):
+        outside = start_phi > PHI_TOLERANCE * (1.0 + np.abs(log["h"][0]))
+        rows = np.nonzero(outside)[0]
+        if rows.size:
+            worst = int(rows[np.argmax(start_phi[rows])])
+            out.append(
+                f"start outside the safe set: {len(rows)} row(s) with Φ(0) > "
+                f"{PHI_TOLERANCE:g} (1 + |h(0)|), worst {names[worst]} Φ(0) = "
+                f"{start_phi[worst]:.3g}"
+            )
     if kind == "augmented":
         out += sup.start_warnings
     # recovery worth a warning: deeper than WARN_TOLERANCE inside
@@ -270,6 +376,12 @@ def run_warnings(
         out.append(
             f"relaxed {int(relaxed.sum())} cycle(s): largest slack {slack[k, j]:.3g} on "
             f"{names[j]} at t = {log['t'][k]:.3f} s; relaxed rows: {', '.join(relaxed_rows)}"
+        )
+    stopped_at, reason, stopping = stop
+    if stopped_at is not None:
+        out.append(
+            f"fail-safe stop at t = {stopped_at:.3f} s: {reason or 'no reason given'}; the "
+            f"arm was braked then held for the {stopping} later cycle(s)"
         )
     if diverged_at is not None:
         out.append(

@@ -59,6 +59,8 @@ WORST = (
     "qp_fallbacks",
     "relaxed_cycles",
 )
+#: what became of a sample (`outcome`), counted in sweep.json's "counts"
+OUTCOMES = ("completed", "diverged", "stopped", "error")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _IDENT = r"[A-Za-z_][A-Za-z0-9_-]*"
 _KEY = re.compile(rf"{_IDENT}(\[\d+\])*(\.{_IDENT}(\[\d+\])*)*")
@@ -505,6 +507,7 @@ def sweep(
             bar.close()
     wall = time.perf_counter() - start
     results.sort(key=lambda r: r["index"])
+    classes = {r["index"]: outcome(r) for r in results}
     return {
         "scene": scene.name,
         "scene_file": file,
@@ -519,22 +522,61 @@ def sweep(
         "workers": parallel,
         "wall_time_s": wall,
         "samples": results,
+        "counts": {c: sum(v == c for v in classes.values()) for c in OUTCOMES},
         "worst": worst_cases(results),
         "summary": summary(results),
-        "diverged": [
-            r["index"] for r in results if (r.get("metrics") or {}).get("diverged_at_s") is not None
-        ],
-        "errors": [r["index"] for r in results if "error" in r],
+        "diverged": [i for i, c in classes.items() if c == "diverged"],
+        "stopped": [i for i, c in classes.items() if c == "stopped"],
+        "errors": [i for i, c in classes.items() if c == "error"],
+        "failed_samples": failed_samples(results),
     }
 
 
+def outcome(record: Mapping[str, Any]) -> str:
+    """What became of a sample: "error" (no metrics), "diverged" (diverged_at_s set, even
+    if it stopped first), "stopped" (a fail-safe stop, stopped_at_s set) or "completed"."""
+    metrics = record.get("metrics")
+    if not metrics:
+        return "error"
+    if metrics.get("diverged_at_s") is not None:
+        return "diverged"
+    if metrics.get("stopped_at_s") is not None:
+        return "stopped"
+    return "completed"
+
+
+def failed_samples(samples: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The diverged and stopped samples, each {"index", "outcome", "at_s" (the time of the
+    divergence or of the stop [s]), "stop_reason", "max_violation_m" (until then: a
+    diverged run's is truncated, no bound on the run)}, in index order."""
+    out = []
+    for r in samples:
+        kind = outcome(r)
+        if kind not in ("diverged", "stopped"):
+            continue
+        m = r["metrics"]
+        out.append(
+            {
+                "index": int(r["index"]),
+                "outcome": kind,
+                "at_s": m.get("diverged_at_s" if kind == "diverged" else "stopped_at_s"),
+                "stop_reason": m.get("stop_reason"),
+                "max_violation_m": m.get("max_violation_m"),
+            }
+        )
+    return out
+
+
 def worst_cases(samples: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """{metric: {"index", "value"}}: the sample with the largest value of each `WORST` metric
-    (samples without the metric, or with null, are left out)."""
+    """{metric: {"index", "value"}}: the completed sample (`outcome`) with the largest value
+    of each `WORST` metric (samples without the metric, or with null, are left out). A
+    diverged or stopped sample is not among them: its figures cover a truncated or braked
+    run, and a truncated violation is no bound (they are in "failed_samples")."""
     out: dict[str, dict[str, Any]] = {}
+    completed = [r for r in samples if outcome(r) == "completed"]
     for key in WORST:
         best: tuple[float, int] | None = None
-        for r in samples:
+        for r in completed:
             v = (r.get("metrics") or {}).get(key)
             if v is None or not math.isfinite(float(v)):
                 continue
@@ -546,12 +588,14 @@ def worst_cases(samples: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any
 
 
 def summary(samples: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
-    """{metric: {"min", "median", "p95", "max", "mean", "count"}} over the samples."""
+    """{metric: {"min", "median", "p95", "max", "mean", "count"}} over the completed samples
+    (`outcome`; the others are counted in sweep.json's "counts")."""
     out: dict[str, dict[str, float]] = {}
+    completed = [r for r in samples if outcome(r) == "completed"]
     for key in WORST:
         values = [
             float(v)
-            for r in samples
+            for r in completed
             if (v := (r.get("metrics") or {}).get(key)) is not None and math.isfinite(float(v))
         ]
         if values:
@@ -632,6 +676,7 @@ def differences(recorded: Mapping[str, Any], rerun: Mapping[str, Any]) -> dict[s
 
 __all__ = [
     "ENGINES",
+    "OUTCOMES",
     "WALL_CLOCK",
     "WORST",
     "Distribution",
@@ -640,8 +685,10 @@ __all__ = [
     "comparable",
     "differences",
     "draw_params",
+    "failed_samples",
     "load_report",
     "load_sample",
+    "outcome",
     "parse_distribution",
     "parse_key",
     "parse_vary",
