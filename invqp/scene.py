@@ -282,7 +282,7 @@ def supervisor_options(s: SupervisorSection) -> dict[str, Any]:
     gains and backend."""
     return {
         "gamma": s.gamma,
-        "weight": None if s.weight == "euclidean" else s.weight,
+        "weight": s.weight,  # "inverse_inertia" or "euclidean", as Supervisor takes them
         "lookahead": s.lookahead,
         "nominal_rate": s.nominal_rate,
         "implicit_nominal": s.implicit_nominal,

@@ -55,7 +55,7 @@ class SupervisorSection(SceneModel):
     )
     gamma: Negative = Field(-1.0, description="default γ < 0 of constraints that set none")
     weight: Weight = Field(
-        "inverse_inertia",
+        _supervisor_default("weight"),
         description='norm of the correction: "inverse_inertia" (M⁻¹-weighted) or "euclidean" '
         "(the paper's (7))",
     )
