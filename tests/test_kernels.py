@@ -429,8 +429,8 @@ class _Broken(invqp.Constraint):
 @pytest.mark.parametrize("implementation", ["compiled", "numpy"])
 @pytest.mark.parametrize("bad", ["derivative", "drift"])
 def test_non_finite_constraint_terms_are_named(implementation: str, bad: str) -> None:
-    """A NaN derivative or an infinite drift stops the step with InvalidInput naming the
-    constraint, whichever implementation runs (never a NaN torque)."""
+    """A NaN derivative or an infinite drift is a numerical failure naming the constraint,
+    whichever implementation runs: the fail-safe stop starts (never a NaN torque)."""
     robot = invqp.RobotModel(URDF)
     with kernels.using(implementation):
         sup = invqp.Supervisor(
@@ -440,8 +440,9 @@ def test_non_finite_constraint_terms_are_named(implementation: str, bad: str) ->
             degree=1,
             dt=0.002,
         )
-        with pytest.raises(invqp.InvalidInput, match="broken"):
-            sup.step(0.0, Q0, np.zeros(robot.n))
+        tau, rep = sup.step(0.0, Q0, np.zeros(robot.n))
+        assert rep.status == "failed" and "broken" in (rep.stop_reason or "")
+        assert np.isfinite(tau).all() and np.isfinite(rep.torque_coefficients).all()
 
 
 def _link(name: str) -> str:
