@@ -21,7 +21,13 @@ from invqp.constraints import (
     TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
-from invqp.exceptions import BackendUnavailable, InvalidInput, InvqpError, UnknownName
+from invqp.exceptions import (
+    BackendUnavailable,
+    InvalidInput,
+    InvqpError,
+    NumericalFailure,
+    UnknownName,
+)
 from invqp.geometry import (
     Box,
     Capsule,
@@ -102,6 +108,7 @@ __all__ = [
     "ExternalEstimate",
     "HalfSpace",
     "InvalidInput",
+    "NumericalFailure",
     "InvqpError",
     "JointImpedance",
     "JointPositionLimits",
