@@ -28,8 +28,9 @@ from invqp.model import RobotModel
 
 Array = NDArray[np.float64]
 
-#: [Nm/s] torque-rate limit of the stop where no TorqueRateLimit constraint gives one
-DEFAULT_STOP_TORQUE_RATE = 1000.0
+#: [Nm/s] torque-rate limit of the stop, and of the augmented supervisor's corrections,
+#: where no TorqueRateLimit constraint gives one (20 Nm per cycle at 500 Hz)
+DEFAULT_STOP_TORQUE_RATE = 1.0e4
 
 
 class FailSafeStop:

@@ -191,15 +191,21 @@ class Supervisor:
             state is beyond recovery and starts the fail-safe stop (None: never; joints
             without a limit are not watched).
         braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.fail_safe`).
+        drive_limits: what a drive delivers bounds every correction: without a TorqueLimits
+            constraint, the URDF's efforts are added as one ("drive_torque", on the joints
+            with an effort > 0); augmented, without a TorqueRateLimit, a torque rate of
+            DEFAULT_STOP_TORQUE_RATE ("drive_torque_rate"). A set of rows that only an
+            impossible torque meets (two nearly opposed rows, a squeeze) is then relaxed by
+            priority, and reported, instead of solved by kilonewton-metres.
 
     Fail-safe stop: when the corrective QP fails, the hard rows contradict each other, a
     computation of the cycle fails numerically, or a joint exceeds `stop_speed`, the
     supervisor does not pass the nominal torque through: it brakes the arm by inertia-scaled
     damping with gravity held, then holds it (stop category 2, `invqp.fail_safe`), within the
     torque limits of its TorqueLimits rows (else the URDF's efforts) and the rate of its
-    TorqueRateLimit rows (else 1000 Nm/s). The report's status is "failed" on the cycle it
-    starts and "stopping" after; `stopped`, `stop_reason`, `stopped_at` say so, and `reset()`
-    ends the stop.
+    TorqueRateLimit rows (else DEFAULT_STOP_TORQUE_RATE, 1e4 Nm/s). The report's status is
+    "failed" on the cycle it starts and "stopping" after; `stopped`, `stop_reason`,
+    `stopped_at` say so, and `reset()` ends the stop.
 
     Sampled data: (26) switches when Φ ≥ 0 at a sample, but between samples the nominal
     input acts for a whole cycle: at the boundary an impedance spring can build up ḣ for
@@ -244,6 +250,7 @@ class Supervisor:
         compensate_sensing: bool = True,
         stop_speed: float | None = 1.5,
         braking_rate: float = 10.0,
+        drive_limits: bool = True,
     ) -> None:
         self.robot = robot
         self.degree = check_degree(degree)
@@ -319,7 +326,9 @@ class Supervisor:
             raise InvalidInput("obstacles", names, "unique obstacle names")
         self.obstacles = {o.name: o for o in obstacles}
         self._obstacle_table = ObstacleTable(list(self.obstacles.values()))
-        self.constraints = list(constraints)
+        self.constraints = list(constraints) + (
+            self._drive_limits(robot, constraints, self.degree) if drive_limits else []
+        )
         for c in self.constraints:
             c.bind(robot, self.obstacles)
         self.frame_ids = sorted({f for c in self.constraints for f in c.frames})
@@ -349,6 +358,20 @@ class Supervisor:
         #: why the last (re)start of the chain could not be made safe (empty: it was)
         self.start_warnings: list[str] = []
         self._stop = self._build_stop(stop_speed, braking_rate)
+
+    @staticmethod
+    def _drive_limits(
+        robot: RobotModel, constraints: Sequence[Constraint], degree: int
+    ) -> list[Constraint]:
+        """The drive's limits the constraints do not already state (see `drive_limits`)."""
+        out: list[Constraint] = []
+        effort = robot.effort_limit
+        joints = [j for j, e in zip(robot.joint_names, effort, strict=True) if 0 < e < np.inf]
+        if joints and not any(isinstance(c, TorqueLimits) for c in constraints):
+            out.append(TorqueLimits(joints, name="drive_torque"))
+        if degree and not any(isinstance(c, TorqueRateLimit) for c in constraints):
+            out.append(TorqueRateLimit(DEFAULT_STOP_TORQUE_RATE, name="drive_torque_rate"))
+        return out
 
     def _build_stop(self, stop_speed: float | None, braking_rate: float) -> FailSafeStop:
         """The fail-safe stop within the torque and torque-rate limits of the constraints

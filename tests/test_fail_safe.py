@@ -103,7 +103,7 @@ def test_brakes_then_holds_within_limits_in_closed_loop(
 ) -> None:
     """A numerical failure mid-motion: the arm, moving at ~0.4 rad/s, is braked below
     hold_speed within 0.5 s and then held (drift < 1 cm at the end effector over 1.2 s),
-    the torque stays within the URDF efforts and moves at most 1000 Nm/s; augmented, the
+    the torque stays within the URDF efforts and moves at most 10⁴ Nm/s; augmented, the
     torque is continuous (each cycle's ramp starts where the last ended)."""
     sup = invqp.Supervisor(robot, controller(), [NaNAfter(0.3)], degree=degree, dt=0.002)
     fid = robot.frame_id("lwr_link_7")
@@ -127,7 +127,7 @@ def test_brakes_then_holds_within_limits_in_closed_loop(
     c = np.array(torques)
     start_of_cycle = c[:, 0]
     assert (np.abs(start_of_cycle[first:]).max(axis=0) <= robot.effort_limit + 1e-9).all()
-    assert np.abs(np.diff(start_of_cycle[first:], axis=0)).max() <= 1000.0 * 0.002 + 1e-9
+    assert np.abs(np.diff(start_of_cycle[first:], axis=0)).max() <= 1.0e4 * 0.002 + 1e-9
     if degree:
         end_of_cycle = c[:, 0] + 0.002 * c[:, 1]
         assert np.allclose(end_of_cycle[first:-1], start_of_cycle[first + 1 :], atol=1e-9)
