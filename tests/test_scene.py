@@ -276,7 +276,7 @@ def test_build_supervisor_steps(full_scene: Scene, kind: str, degree: int) -> No
     """build_supervisor gives a Supervisor of the right degree whose step is finite at q0."""
     sup = full_scene.build_supervisor(kind)
     assert isinstance(sup, Supervisor) and sup.degree == degree
-    assert sup.weight is None and sup.backend == "analytic"
+    assert sup.weight == "euclidean" and sup.backend == "analytic"  # as the file says
     tau, report = sup.step(0.0, full_scene.q0, np.zeros(7))
     assert tau.shape == (7,) and np.isfinite(tau).all()
     assert np.isfinite(report.h).all()
