@@ -336,6 +336,34 @@ def _rerun(args: argparse.Namespace) -> int:
     return failed
 
 
+def _cmd_drive(args: argparse.Namespace) -> int:
+    """`invqp drive`: a scene on a Franka through franky (docs/franka.md): exit 3 when the
+    arm was stopped (why: stderr and metrics.json), 2 when no robot answers or franky is
+    missing."""
+    from invqp.drivers.franka import FrankaDriver, FrankyMissing, RobotUnavailable
+
+    _check_out(args.out)
+    _check_backend(args.backend)
+    _check_duration(args.duration)
+    scene = _load(args)
+    kind = args.supervisor or scene.supervisor.type
+    try:
+        driver = FrankaDriver(
+            scene, args.robot, kind, args.duration, backend=args.backend, rate_row=args.rate_row
+        )
+        drive = driver.run()
+    except (FrankyMissing, RobotUnavailable) as exc:
+        print(f"invqp: error: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    result = drive.result
+    out = Path(args.out) if args.out else Path("results") / f"{scene.name}_drive_{kind}"
+    _save_with_plots(result, out)
+    print(json.dumps(result.metrics, indent=2))
+    print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
+    _warn(scene.name, kind, result.metrics)
+    return DIVERGED if drive.stop_reason is not None else 0
+
+
 def _duration_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration",
@@ -415,6 +443,32 @@ def parser() -> argparse.ArgumentParser:
     _video_options(sw, "FILE.mp4", "with --rerun: a video of the rerun sample")
     _snapshot_options(sw)
     sw.set_defaults(func=_cmd_sweep)
+    dr = sub.add_parser(
+        "drive",
+        help="run a scene on a Franka through franky/libfranka (docs/franka.md)",
+        description="Drive a Franka (or franky-sim) at 1 kHz with the scene's controller and "
+        "supervisor; write metrics.json, log.npz and plots from the measured state. Exit 3 "
+        "when the arm was stopped, 2 when no robot answers.",
+    )
+    dr.add_argument("scene", help=SCENE_HELP)
+    dr.add_argument("--robot", required=True, metavar="HOST", help="the robot's FCI address")
+    dr.add_argument("--supervisor", choices=["augmented", "plain", "none"], default=None)
+    dr.add_argument("--backend", default=None, help="QP backend (see `invqp backends`)")
+    dr.add_argument("--out", default=None, help="output folder")
+    dr.add_argument(
+        "--no-rate-row",
+        dest="rate_row",
+        action="store_false",
+        help="do not tell the supervisor franky's torque-rate limit (the paper's plain)",
+    )
+    dr.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="robot time [s] (> 0; overrides the scene's duration)",
+    )
+    dr.set_defaults(func=_cmd_drive)
     sc = sub.add_parser("scenes", help="list bundled scenes")
     sc.add_argument("--dir", default=None, help="folder of scenes (default: bundled)")
     sc.set_defaults(func=_cmd_scenes)
