@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.controllers import CartesianImpedance
-from invqp.metrics import compute_metrics
+from invqp.metrics import STATUSES, STOP_STATUSES, compute_metrics
 from invqp.sim.result import Result
 
 if TYPE_CHECKING:
@@ -45,7 +45,12 @@ class DriveResult:
         cls, driver: FrankaDriver, log: DriveLog, stop_reason: str | None, wall_s: float
     ) -> DriveResult:
         """The metrics and the log of `invqp run` from the driver's per-cycle record."""
-        from invqp.sim.runner import _distance_columns, constraint_violations, run_warnings
+        from invqp.sim.runner import (
+            _distance_columns,
+            constraint_violations,
+            on_boundary,
+            run_warnings,
+        )
 
         sup, model = driver.supervisor, driver.robot_model
         N = len(log.k)
@@ -86,8 +91,13 @@ class DriveResult:
             "gravity": gravity,
             "driver_overhead_s": stack(log.overhead_s),
         }
-        statuses = [getattr(r, "status", "ok") for r in reps]
-        out["stopping"] = np.array([s in ("failed", "stopping") for s in statuses])
+        # an unsupervised drive applies nothing of its monitor: its status is no stop
+        statuses = [getattr(r, "status", "ok") if driver.supervised else "ok" for r in reps]
+        codes = {name: i for i, name in enumerate(STATUSES)}
+        out["status"] = np.array([codes.get(s, 0) for s in statuses], dtype=np.int8)
+        stops = [i for i, s in enumerate(statuses) if s in STOP_STATUSES]
+        stopped_at = float(t[stops[0]]) if stops else None
+        sup_reason = getattr(reps[stops[0]], "stop_reason", None) if stops else None
         # the constraints at the measured state (the obstacles at the measurement's time);
         # rows on the torque at the torque applied, rates since the cycle before
         h_true = np.empty((N, sup.rows))
@@ -121,10 +131,13 @@ class DriveResult:
             out["cycle_time_s"],
             out["fallback"],
             out["relaxed"],
+            on_boundary(out["phi"], out["h"], out["active"]),
         )
         kind = driver.kind
         start_phi = out["phi"][0].copy()
-        warnings = run_warnings(sup, out, start_phi, None, kind)
+        counts = np.bincount(out["status"].astype(int), minlength=len(STATUSES))
+        stop = (stopped_at, sup_reason, int(counts[STATUSES.index("stopping")]))
+        warnings = run_warnings(sup, out, start_phi, None, kind, stop)
         drive = _drive_metrics(driver, out, k, stop_reason, wall_s)
         warnings += drive.pop("warnings")
         metrics = {
@@ -132,6 +145,10 @@ class DriveResult:
             "supervisor": kind,
             **metrics,
             "diverged_at_s": None,
+            "status_cycles": {name: int(c) for name, c in zip(STATUSES, counts, strict=True)},
+            # the supervisor's stop started at its first stopping cycle, the driver's at the end
+            "stopped_at_s": stopped_at if stopped_at is not None or not stop_reason else t[-1],
+            "stop_reason": stop_reason,
             "violations": constraint_violations(sup, h_true),
             "warnings": warnings,
             "drive": drive,
@@ -179,7 +196,6 @@ def _drive_metrics(
         },
         "supervisor_cycle_us_median": float(np.median(log["cycle_time_s"]) * 1e6),
         "stop_reason": stop_reason,
-        "stopping_cycles": int(np.asarray(log["stopping"]).sum()),
         "pipeline": {
             "delay_cycles": pipe.delay_cycles,
             "cutoff_frequency_hz": pipe.cutoff_frequency,
