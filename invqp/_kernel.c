@@ -662,7 +662,9 @@ static inline double phi_row(const double *d, int r, double g) {
  * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
  * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
  * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
- * (uint8) and z_c. Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
+ * (uint8) and z_c; with `lookahead` the bound of an active row of degree 1 is -h/dt where
+ * h < 0, else the larger of (26) and -h/dt. NumPy reference: invariance.lookahead_policy.
+ * Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
  * h = d_policy[:, 0] > 0 (inside the set), or -1 without writing anything when an entry of
  * d_phi, d_policy or z_no is not finite. */
 static PyObject *invariance_rows(PyObject *self, PyObject *args) {
@@ -723,6 +725,10 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         act[i] = (unsigned char)active;
         if (active) {
             double cap = in_iv ? g[i] : 0.0;
+            if (look && r == 1) { /* (26), or back on the boundary by the period's end */
+                double ahead_cap = -d[0] / tay[1];
+                if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
+            }
             zc[i] = z[i] < cap ? z[i] : cap;
         } else {
             zc[i] = z[i];

@@ -31,7 +31,9 @@ __all__ = [
     "invariance_function",
     "invariance_functions",
     "invariance_functions_general",
+    "lookahead_policy",
     "policy",
+    "shift_rows",
     "validate_gamma",
 ]
 
@@ -352,3 +354,85 @@ def policy_rows(
     in_iv = (active & some_pos) | ((ph > 0.0) & all_zero)
     z_c = np.where(active, np.minimum(z, np.where(in_iv, g, 0.0)), z)
     return PolicyResult(active, z_c)
+
+
+# --------------------------------------------------------------------------- lookahead
+
+
+def shift_rows(d: FloatArray, z: FloatArray, taylor: FloatArray) -> FloatArray:
+    """Derivatives one period Δt ahead under a constant top derivative h^(r) = z (exact).
+
+    Args:
+        d: ``(k, r)`` derivatives ``[h, …, h^(r-1)]`` [unit/s^j].
+        z: ``(k,)`` h^(r) held over the period [unit/s^r].
+        taylor: ``(≥ r + 1,)`` Δt^i / i! [s^i].
+
+    Returns:
+        ``(k, r)``: ``h^(j)(t + Δt) = Σ_{i ≥ j} h^(i) Δt^(i-j) / (i-j)!`` with h^(r) = z.
+    """
+    k, r = d.shape
+    out = np.empty((k, r))
+    for j in range(r):  # the compiled kernel sums in the same order
+        acc = d[:, j] * taylor[0]
+        for i in range(j + 1, r):
+            acc = acc + d[:, i] * taylor[i - j]
+        out[:, j] = acc + z * taylor[r - j]
+    return out
+
+
+def lookahead_policy(
+    d: FloatArray,
+    d_policy: FloatArray,
+    z: FloatArray,
+    g: float | FloatArray,
+    taylor: FloatArray | None,
+    margin: FloatArray | None = None,
+) -> tuple[FloatArray, PolicyResult]:
+    """Φ(t) and the policy of rows of degree r ≥ 1 with the one-period lookahead (the NumPy
+    reference of the compiled ``invariance_rows``).
+
+    Args:
+        d: ``(k, r)`` derivatives Φ is computed from [unit/s^j] (possibly a worst case).
+        d_policy: ``(k, r)`` derivatives the sets of (26) are read from.
+        z: ``(k,)`` nominal h^(r) [unit/s^r].
+        g: γ < 0, float or ``(k,)`` [unit/s^r].
+        taylor: Δt^i / i! (``≥ r + 1`` entries), or None: no lookahead, (26) as printed.
+        margin: ``(k,)`` ε ≥ 0 by which the applied h^(r) may exceed the computed one
+            [unit/s^r] (the plain supervisor's disturbance margin), or None: the bound γ
+            of (26) and the one-period bound of r = 1 are lowered by it.
+
+    Returns:
+        ``(phi, result)``. Without lookahead: (26), a row active when Φ(t) ≥ 0. With it,
+        a row is active when ``max(Φ(t), Φ(t + Δt)) ≥ 0``, Φ(t + Δt) of the derivatives
+        shifted under z, and its bound is ``min(z, B)``:
+
+        * r ≥ 2: B is (26) read at t (γ in set (IV), else 0);
+        * r = 1 (joint and Cartesian speeds plain, torques augmented): B = −h/Δt, the
+          largest ḣ that ends the period on the boundary, where h < 0, and
+          ``max(B₂₆, −h/Δt)`` where h ≥ 0. (26) would ask ḣ ≤ 0 of a row the lookahead
+          activates far inside its set (a joint at −0.99 rad/s that the nominal
+          accelerates by 1000 rad/s² may not slow down; at −1.01 its lower bound asks
+          q̈ ≥ −γ and the pair contradicts). With −h/Δt both bounds of a joint hold
+          together whenever its limits are apart, and B is continuous in h and equals z
+          at activation.
+
+        For r ≥ 2 the same one-period bound is a dead-beat law on h of gain ~1/Δt^r: on a
+        sliding contact the model's one-cycle error makes it chatter (1 µm, 1.2 Nm every
+        cycle on the LWR4+ plain distance row), so it is not used there.
+    """
+    phi = phi_rows(d, g)
+    if taylor is None:
+        res = policy_rows(d_policy, phi, z, g)
+        if margin is not None:
+            bound = policy_rows(d_policy, phi, np.full(len(z), np.inf), g).z_c
+            res = res._replace(z_c=np.where(bound == g, np.minimum(z, g - margin), res.z_c))
+        return phi, res
+    switch = np.maximum(phi, phi_rows(shift_rows(d, z, taylor), g))
+    b = policy_rows(d_policy, switch, np.full(len(z), np.inf), g).z_c  # γ, 0; inf: inactive
+    active = switch >= 0.0
+    if margin is not None:
+        b = np.where(b == g, g - margin, b)
+    if d.shape[1] == 1:  # back on the boundary by the end of the period
+        ahead = -d[:, 0] / taylor[1] - (0.0 if margin is None else margin)
+        b = np.where(active, np.where(phi < 0.0, ahead, np.maximum(b, ahead)), b)
+    return phi, PolicyResult(active, np.where(active, np.minimum(z, b), z))

@@ -29,7 +29,13 @@ from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.fail_safe import DEFAULT_STOP_TORQUE_RATE, FailSafeStop
 from invqp.geometry import Obstacle, ObstacleState
-from invqp.invariance import PolicyResult, phi_rows, policy_rows, validate_gamma
+from invqp.invariance import (
+    PolicyResult,
+    lookahead_policy,
+    phi_rows,
+    policy_rows,
+    validate_gamma,
+)
 from invqp.kinematics import check_degree, frame_jets, joint_jet
 from invqp.model import Dynamics, RobotModel
 from invqp.observers import DisturbanceEstimate, DisturbanceEstimator
@@ -770,15 +776,10 @@ class Supervisor:
             else:
                 if kernel is not None and r > 0 and not math.isfinite(d.sum() + z_no.sum()):
                     raise NumericalFailure(f"{self.constraints[i].name}", d, "finite terms")
-                phi[sl] = phi_rows(d, g)
-                switch = phi[sl]
-                if self.lookahead:
-                    switch = np.maximum(switch, phi_rows(self._shift(d, z_no), g))
-                res = policy_rows(tm.derivatives, switch, z_no, g)
-            if plain_margin:  # plain: the deceleration γ is asked with margin
-                bound_r = policy_rows(d, switch, np.full(len(z_no), np.inf), g).z_c
-                in_iv = res.active & (bound_r == g)
-                res = res._replace(z_c=np.where(in_iv, np.minimum(z_no, g - eps), res.z_c))
+                taylor = self._taylor[: r + 1] if self.lookahead else None
+                # plain: the deceleration γ and the lookahead bound are asked with margin
+                margin_r = eps if plain_margin else None
+                phi[sl], res = lookahead_policy(d, tm.derivatives, z_no, g, taylor, margin_r)
             if self.recovery_rate and r > 0 and n_inside != 0:
                 inside = tm.derivatives[:, 0] > 0.0
                 if inside.any():  # (s + λ)^r h̃ = 0 with h̃ = h + RECOVERY_DEPTH
@@ -1071,8 +1072,7 @@ class Supervisor:
         """Φ, the lookahead and the policy (26) of rows of degree r ≤ 3 in one compiled
         call, written into `phi`, `active` and `z_c` (contiguous (k,) arrays), and the
         number of rows with h > 0 (−1 when a derivative or z_no is not finite: nothing is
-        written then); the NumPy reference is the branch of `step` that calls `phi_rows`,
-        `_shift`, `policy_rows`."""
+        written then); the NumPy reference is `invariance.lookahead_policy`."""
         k, r = d.shape
         inside: int = kernel.invariance_rows(
             k,

@@ -151,9 +151,9 @@ def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
 
 def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
-    the borders of (I), (II) and zero derivatives, agree with `phi_rows`, `_shift` and
-    `policy_rows`."""
-    from invqp.invariance import phi_rows, policy_rows
+    the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
+    alone activates, agree with `lookahead_policy`."""
+    from invqp.invariance import lookahead_policy, phi_rows
 
     sup, _ = build_supervisor(1)
     assert kernels.compiled is not None
@@ -165,6 +165,8 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
             d[::7, 1:] = 0.0  # all lower derivatives zero
             d[::11, 0] = 0.0
             z = RNG.standard_normal(k)
+            z[1::5] = RNG.uniform(0.0, 50.0 * 10.0 ** (r - 1), len(z[1::5]))  # ahead rows
+            d[1::5, 0] = -RNG.uniform(0.0, 0.02, len(z[1::5]))
             g = -RNG.uniform(0.5, 20.0, k)
             policy_d = d + 1e-3 * RNG.standard_normal((k, r))
             phi, active, z_c = np.empty(k), np.empty(k, bool), np.empty(k)
@@ -173,15 +175,15 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
             )
             assert res.active is active and res.z_c is z_c
             assert inside == int((policy_d[:, 0] > 0.0).sum())
-            ref_phi = phi_rows(d, g)
-            switch = ref_phi
-            if lookahead:
-                switch = np.maximum(switch, phi_rows(sup._shift(d, z), g))
-            ref = policy_rows(policy_d, switch, z, g)
+            taylor = sup._taylor[: r + 1] if lookahead else None
+            ref_phi, ref = lookahead_policy(d, policy_d, z, g, taylor)
             assert np.abs(phi - ref_phi).max() <= 1e-13
+            assert np.array_equal(ref_phi, phi_rows(d, g))
             assert (res.active == ref.active).all()
-            assert np.abs(res.z_c - ref.z_c).max() <= 1e-13
+            assert (np.abs(res.z_c - ref.z_c) <= 1e-13 * (1.0 + np.abs(ref.z_c))).all()
             assert res.active.any() and not res.active.all()
+            ahead = res.active & (phi < 0.0)
+            assert (ahead.sum() > 10) == lookahead  # the lookahead bound is exercised
 
 
 @pytest.mark.parametrize("hold", [False, True])
