@@ -61,8 +61,9 @@ def test_diverged_run_exits_3_and_still_writes_results(tmp_path, capsys):
 
 
 def test_metrics_name_every_constraint_in_its_unit(tmp_path, capsys):
-    """violations has one entry per [[constraints]] table, 0.0 when kept, and a joint
-    velocity limit the nominal motion breaks shows up in rad/s."""
+    """violations has one entry per [[constraints]] table and per drive limit the supervisor
+    adds (the URDF's efforts), 0.0 when kept, and a joint velocity limit the nominal motion
+    breaks shows up in rad/s."""
     scene = scene_copy(
         tmp_path,
         1.0,
@@ -79,7 +80,8 @@ def test_metrics_name_every_constraint_in_its_unit(tmp_path, capsys):
     code, _, err = invoke(["run", str(scene), "--supervisor", "none", "--out", str(out)], capsys)
     assert code == 0, err
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics["violations"]) == {"ball", "wrist_speed"}
+    assert set(metrics["violations"]) == {"ball", "wrist_speed", "drive_torque"}
+    assert metrics["violations"]["drive_torque"] == 0.0
     assert metrics["violations"]["ball"] == 0.0
     assert metrics["violations"]["wrist_speed"] > 1e-4  # a light arm rises: the wrist moves
     assert isinstance(metrics["warnings"], list)

@@ -378,14 +378,16 @@ def test_custom_constraint_from_toml_is_enforced_in_closed_loop(user_module, tmp
 
 
 def test_simulate_takes_extra_constraint_objects(user_module, tmp_path) -> None:
-    """invqp.simulate(..., constraints=[obj]) enforces the object besides the scene's."""
+    """invqp.simulate(..., constraints=[obj]) enforces the object besides the scene's (and
+    the drive's torque limits the supervisor adds last)."""
     import user_limits
 
     scene = load_scene(write(tmp_path, CUSTOM_SCENE))
     scene.duration = 1.0
     extra = user_limits.FloorAt("lwr_link_7", 0.48, name="higher")
     result = invqp.simulate(scene, "plain", progress=False, constraints=[extra])
-    assert result.row_names == ["python:lwr_link_7", "higher:lwr_link_7"]
+    assert result.row_names[:2] == ["python:lwr_link_7", "higher:lwr_link_7"]
+    assert all(name.startswith("drive_torque:") for name in result.row_names[2:])
     assert result.log["p"][:, 2].min() >= 0.48 - 1e-3
 
 
