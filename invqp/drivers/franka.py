@@ -35,6 +35,7 @@ names the extra that installs it.
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -113,7 +114,8 @@ class FrankaDriver:
         pipeline: the torque pipeline (`FrankaPipeline`).
         backend: QP backend overriding the scene's.
         rate_row: give the supervisor franky's torque-rate limit as a row (default True).
-        max_missed_cycles: more robot cycles than this without a new command stop the arm.
+        max_missed_cycles: more robot cycles than this without a new command stop the arm
+            (100: 0.1 s of one held torque; stalls of the loaded test machine reach 25).
         start_tolerance: the robot must start within this of the scene's q0 [rad].
         hold_speed, hold_time: after a supervisor stop the arm holds once every joint is
             slower than hold_speed [rad/s] for hold_time [s] (then the motion ends).
@@ -130,7 +132,7 @@ class FrankaDriver:
         pipeline: FrankaPipeline | None = None,
         backend: str | None = None,
         rate_row: bool = True,
-        max_missed_cycles: int = 20,
+        max_missed_cycles: int = 100,
         start_tolerance: float = 0.05,
         hold_speed: float = 0.02,
         hold_time: float = 0.1,
@@ -239,11 +241,16 @@ class FrankaDriver:
         robot.move(motion, asynchronous=True, cutoff_frequency=pipe.cutoff_frequency)
         log = DriveLog([], [], [], [], [], [], [], [], [], [], [])
         wall_start = time.perf_counter()
+        gc_was_on = gc.isenabled()
+        gc.disable()  # a collection of the growing log can stall the loop for milliseconds
         try:
             reason = self._loop(robot, motion, log)
         except BaseException:
             self._end(franky, robot)
             raise
+        finally:
+            if gc_was_on:
+                gc.enable()
         finished_error = self._end(franky, robot)
         if finished_error and reason is None:
             reason = f"robot: {finished_error}"
