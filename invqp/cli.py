@@ -1,4 +1,4 @@
-"""The `invqp` command: run, compare, sweep, scenes, backends, schema (README.md,
+"""The `invqp` command: run, compare, sweep, fuzz, scenes, backends, schema (README.md,
 docs/scenes.md, docs/videos_and_sweeps.md)."""
 
 from __future__ import annotations
@@ -295,6 +295,42 @@ def sweep_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _cmd_fuzz(args: argparse.Namespace) -> int:
+    """`invqp fuzz`: exit 3 when a supervised run diverged (the nominal alone did not) or
+    raised, 2 on bad options."""
+    from invqp.sim import fuzz as fz
+
+    _check_out(args.out)
+    _check_duration(args.duration)
+    report = fz.fuzz(
+        args.samples,
+        args.out,
+        seed=args.seed,
+        robots=args.robots,
+        plant=args.plant,
+        supervisor=args.supervisor,
+        engine=args.engine,
+        workers=args.workers,
+        duration=fz.DEFAULT_DURATION if args.duration is None else args.duration,
+    )
+    print(fz.table(report))
+    bad = fz.failing(report)
+    for index, kind, cls in bad:
+        sample = report["samples"][index]
+        run = sample["runs"].get(kind) or {}
+        why = run.get("error") or f"diverged at {run.get('diverged_at_s')} s"
+        print(
+            f"invqp: warning: sample {index} [{kind}] {cls}: {why} "
+            f"(invqp run {Path(args.out) / sample['scene']} --supervisor {kind})",
+            file=sys.stderr,
+        )
+    print(
+        f"wrote {Path(args.out) / fz.FUZZ_FILE} and {len(report['samples'])} scenes",
+        file=sys.stderr,
+    )
+    return DIVERGED if bad else 0
+
+
 def _rerun(args: argparse.Namespace) -> int:
     from invqp.sim import sweep as sw
 
@@ -443,6 +479,28 @@ def parser() -> argparse.ArgumentParser:
     _video_options(sw, "FILE.mp4", "with --rerun: a video of the rerun sample")
     _snapshot_options(sw)
     sw.set_defaults(func=_cmd_sweep)
+    fz = sub.add_parser(
+        "fuzz",
+        help="scene fuzzer: N random scenes, each run unsupervised, plain and augmented",
+        description="Draw N whole scenes from the seed (robot, bodies, obstacles, constraints, "
+        "nominal, plant), run each with none, plain and augmented, classify the supervised "
+        "runs and write DIR/fuzz.json and DIR/scenes/NNNN.toml (docs/reliability.md). "
+        "Exit 3 when a supervised run diverged (the nominal alone did not) or raised.",
+    )
+    fz.add_argument("--samples", type=int, required=True, help="number of scenes N")
+    fz.add_argument("--seed", type=int, default=0, help="seed S of the campaign (default 0)")
+    fz.add_argument(
+        "--robots", default=None, metavar="NAMES", help="comma-separated robots (default: all)"
+    )
+    fz.add_argument("--plant", choices=["ideal", "realistic", "both"], default="both")
+    fz.add_argument("--supervisor", choices=["plain", "augmented", "both"], default="both")
+    fz.add_argument("--engine", choices=["local", "ray"], default="local")
+    fz.add_argument("--workers", type=int, default=None, help="parallel workers (default: CPUs)")
+    fz.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated time [s] (default 6)"
+    )
+    fz.add_argument("--out", required=True, help="output folder")
+    fz.set_defaults(func=_cmd_fuzz)
     dr = sub.add_parser(
         "drive",
         help="run a scene on a Franka through franky/libfranka (docs/franka.md)",
