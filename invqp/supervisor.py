@@ -48,6 +48,7 @@ Array = NDArray[np.float64]
 WEIGHTS = ("inverse_inertia", "euclidean", None)  # norms of the corrective QP (7)
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
+PUSHED_ROUNDS = 3  # QP solves after the first one for rows the correction pushes across
 
 
 def _stencil(order: int, step: float) -> tuple[list[float], Array]:
@@ -745,6 +746,7 @@ class Supervisor:
         input_rows = np.zeros(K, bool) if self._input_rows else _NO_ROWS
         margin = self.disturbance_margin
         kernel = kernels.fast()
+        pushable = []  # rows of degree 1 a correction may push across (see _pushed_rows)
         for i, r, sl in self._rows_of:
             tm = all_terms[i]
             A[sl] = tm.rows
@@ -788,6 +790,8 @@ class Supervisor:
                     ret = -(shifted @ self._recovery[r])
                     res = res._replace(z_c=np.where(inside, np.minimum(res.z_c, ret), res.z_c))
                     recovering[sl] = inside
+            if r == 1 and self.lookahead:
+                pushable.append((sl, r, d, tm.derivatives, g, eps if plain_margin else None, tm))
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
@@ -795,12 +799,19 @@ class Supervisor:
                 z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
                 input_rows[sl] = True
         in_qp = active | input_rows if self._input_rows else active  # the rows given to the QP
-        G = A[in_qp]
-        bound = z_c[in_qp]
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        hard = input_rows[in_qp] if self._input_rows else None
-        sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=hard)
+        for round_ in range(PUSHED_ROUNDS + 1):
+            G = A[in_qp]
+            bound = z_c[in_qp]
+            hard = input_rows[in_qp] if self._input_rows else None
+            sol = self.qp.solve(u_no, G, bound, self._priority_rows[in_qp], hard=hard)
+            if round_ == PUSHED_ROUNDS or sol.backend == "nominal" or sol.relaxed:
+                break
+            pushed = self._pushed_rows(pushable, sol.u, active, z_pol, z_c)
+            if pushed is None:
+                break
+            in_qp = in_qp | pushed
         if sol.status == "failed":
             raise _StopRequest(
                 "the hard rows (bounds on the input itself) contradict each other"
@@ -1088,6 +1099,46 @@ class Supervisor:
             z_c,
         )
         return PolicyResult(active, z_c), inside
+
+    def _pushed_rows(
+        self,
+        groups: list[tuple[slice, int, Array, Array, Array, Array | None, ConstraintTerms]],
+        u: Array,
+        active: NDArray[np.bool_],
+        z_pol: Array,
+        z_c: Array,
+    ) -> NDArray[np.bool_] | None:
+        """Rows of degree 1 the correction itself pushes across: inactive under the nominal
+        input, but the lookahead activates them under the corrected u (h + Δt ḣ ≥ 0 with
+        ḣ = aᵀu + b). A correction for one row (a collision) can drive another (a light
+        joint's speed) beyond its bound within the cycle; these rows are marked active,
+        given the lookahead's bound ḣ ≤ −h/Δt (in z_pol and z_c), and returned for the
+        QP to be solved again with them (None: no such row). Not for degree ≥ 2, whose
+        lookahead bound (26) is stricter than one cycle needs: adding them made the
+        augmented multi-obstacle scene infeasible (378 relaxed cycles, 1.9 mm)."""
+        kernel = kernels.fast()
+        pushed = None
+        for sl, r, d, d_pol, g, margin, tm in groups:
+            idle = ~active[sl]
+            if not idle.any():
+                continue
+            z_u = tm.rows @ u + tm.drifts
+            if kernel is not None and r <= 3 and margin is None:
+                k = len(z_u)
+                out = np.empty(k), np.empty(k, bool), np.empty(k)
+                res, _ = self._invariance_kernel(kernel, d, d_pol, z_u, g, *out)
+            else:
+                _, res = lookahead_policy(d, d_pol, z_u, g, self._taylor[: r + 1], margin)
+            new = idle & res.active
+            if new.any():
+                pushed = np.zeros(len(active), bool) if pushed is None else pushed
+                rows = np.arange(sl.start, sl.stop)[new]
+                pushed[rows] = True
+                z_pol[rows] = res.z_c[new]
+                z_c[rows] = res.z_c[new] - tm.drifts[new]
+        if pushed is not None:
+            active |= pushed
+        return pushed
 
     def _shift(self, d: Array, z_no: Array) -> Array:
         """Derivatives one period ahead under the nominal input (Taylor, exact for a
