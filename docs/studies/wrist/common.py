@@ -108,8 +108,19 @@ class CycleLog:
         self.rows: dict[str, list[Any]] = {
             k: []
             for k in (
-                "t", "q", "dq", "tau_c", "tau_no", "u", "u_no", "phi", "active",
-                "backend", "fell_back", "relaxed",
+                "t",
+                "q",
+                "dq",
+                "tau_c",
+                "tau_no",
+                "u",
+                "u_no",
+                "phi",
+                "active",
+                "backend",
+                "fell_back",
+                "relaxed",
+                "status",
             )
         }
 
@@ -127,6 +138,7 @@ class CycleLog:
         r["backend"].append(rep.backend)
         r["fell_back"].append(rep.fell_back)
         r["relaxed"].append(rep.relaxed)
+        r["status"].append(getattr(rep, "status", "ok"))
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.array(v) for k, v in self.rows.items()}

@@ -15,8 +15,9 @@ import pinocchio as pin
 from invqp.supervisor import Supervisor
 
 
-def plant_step(robot: Any, q: np.ndarray, dq: np.ndarray, coeff: np.ndarray, dt: float,
-               substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
+def plant_step(
+    robot: Any, q: np.ndarray, dq: np.ndarray, coeff: np.ndarray, dt: float, substeps: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
     """(q, q̇) one control cycle later under τ(s) = c₀ + s c₁ [Nm] (ideal plant)."""
     h = dt / substeps
     q, dq = q.copy(), dq.copy()
@@ -28,13 +29,14 @@ def plant_step(robot: Any, q: np.ndarray, dq: np.ndarray, coeff: np.ndarray, dt:
     return q, dq
 
 
-def cycle_map(sup: Supervisor, t: float, x: np.ndarray, substeps: int = 4,
-              qp_off: bool = False) -> np.ndarray:
+def cycle_map(
+    sup: Supervisor, t: float, x: np.ndarray, substeps: int = 4, qp_off: bool = False
+) -> np.ndarray:
     """x_{k+1} of the closed loop from x_k = (q, q̇, τ_c) at time t [s].
 
     qp_off: u = u_no (the augmented nominal loop, no row)."""
     n = sup.robot.n
-    q, dq, tau = x[:n], x[n:2 * n], x[2 * n:]
+    q, dq, tau = x[:n], x[n : 2 * n], x[2 * n :]
     sup._chain = tau[None].copy()
     _, rep = sup.step(t, q.copy(), dq.copy())
     u = rep.u_no if qp_off else rep.u
@@ -43,8 +45,9 @@ def cycle_map(sup: Supervisor, t: float, x: np.ndarray, substeps: int = 4,
     return np.concatenate([q1, dq1, tau + sup.dt * u])
 
 
-def jacobian(sup: Supervisor, t: float, x: np.ndarray, qp_off: bool = False,
-             substeps: int = 4) -> np.ndarray:
+def jacobian(
+    sup: Supervisor, t: float, x: np.ndarray, qp_off: bool = False, substeps: int = 4
+) -> np.ndarray:
     """∂x_{k+1}/∂x_k (3n, 3n) by central differences (steps 1e-7 rad, 1e-6 rad/s, 1e-6 Nm)."""
     n = sup.robot.n
     steps = np.concatenate([np.full(n, 1e-7), np.full(n, 1e-6), np.full(n, 1e-6)])
@@ -52,8 +55,9 @@ def jacobian(sup: Supervisor, t: float, x: np.ndarray, qp_off: bool = False,
     for j in range(3 * n):
         e = np.zeros(3 * n)
         e[j] = steps[j]
-        J[:, j] = (cycle_map(sup, t, x + e, substeps, qp_off)
-                   - cycle_map(sup, t, x - e, substeps, qp_off)) / (2 * steps[j])
+        J[:, j] = (
+            cycle_map(sup, t, x + e, substeps, qp_off) - cycle_map(sup, t, x - e, substeps, qp_off)
+        ) / (2 * steps[j])
     return J
 
 

@@ -20,8 +20,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 KEYS = (
-    "max_violation_m", "diverged_at_s", "max_torque_step_Nm", "integrated_abs_force_Ns",
-    "max_abs_force_N", "relaxed_cycles", "qp_fallbacks",
+    "max_violation_m",
+    "diverged_at_s",
+    "max_torque_step_Nm",
+    "integrated_abs_force_Ns",
+    "max_abs_force_N",
+    "relaxed_cycles",
+    "qp_fallbacks",
 )
 
 
@@ -46,8 +51,13 @@ def main() -> None:
     hit = [s for s in samples if (s["runs"]["none"]["max_violation_m"] or 0) > 0]
     div = [s["index"] for s in hit if s["runs"]["augmented"]["diverged_at_s"] is not None]
     div_p = [s["index"] for s in hit if s["runs"]["plain"]["diverged_at_s"] is not None]
-    summary = {"seed": common.SEED, "samples": a.samples, "hitting": len(hit),
-               "augmented_diverged": div, "plain_diverged": div_p}
+    summary = {
+        "seed": common.SEED,
+        "samples": a.samples,
+        "hitting": len(hit),
+        "augmented_diverged": div,
+        "plain_diverged": div_p,
+    }
     Path(a.out).write_text(json.dumps({"summary": summary, "samples": samples}, indent=1))
     print(json.dumps(summary))
 
