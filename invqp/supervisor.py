@@ -790,8 +790,8 @@ class Supervisor:
                     ret = -(shifted @ self._recovery[r])
                     res = res._replace(z_c=np.where(inside, np.minimum(res.z_c, ret), res.z_c))
                     recovering[sl] = inside
-            if r == 1 and self.lookahead:
-                pushable.append((sl, r, d, tm.derivatives, g, eps if plain_margin else None, tm))
+            if r == 1 and self.lookahead:  # h of Φ (with the margins), plain margin, terms
+                pushable.append((sl, d[:, 0], eps if plain_margin else None, tm))
             active[sl] = res.active
             z_pol[sl] = res.z_c
             z_c[sl] = res.z_c - tm.drifts  # the bound on a_iᵀu
@@ -1102,7 +1102,7 @@ class Supervisor:
 
     def _pushed_rows(
         self,
-        groups: list[tuple[slice, int, Array, Array, Array, Array | None, ConstraintTerms]],
+        groups: list[tuple[slice, Array, Array | None, ConstraintTerms]],
         u: Array,
         active: NDArray[np.bool_],
         z_pol: Array,
@@ -1116,26 +1116,20 @@ class Supervisor:
         QP to be solved again with them (None: no such row). Not for degree ≥ 2, whose
         lookahead bound (26) is stricter than one cycle needs: adding them made the
         augmented multi-obstacle scene infeasible (378 relaxed cycles, 1.9 mm)."""
-        kernel = kernels.fast()
         pushed = None
-        for sl, r, d, d_pol, g, margin, tm in groups:
-            idle = ~active[sl]
-            if not idle.any():
-                continue
-            z_u = tm.rows @ u + tm.drifts
-            if kernel is not None and r <= 3 and margin is None:
-                k = len(z_u)
-                out = np.empty(k), np.empty(k, bool), np.empty(k)
-                res, _ = self._invariance_kernel(kernel, d, d_pol, z_u, g, *out)
-            else:
-                _, res = lookahead_policy(d, d_pol, z_u, g, self._taylor[: r + 1], margin)
-            new = idle & res.active
+        dt = self.dt
+        for sl, h, margin, tm in groups:
+            z_u = tm.rows @ u
+            z_u += tm.drifts
+            new = h + dt * z_u >= 0.0  # Φ(t + Δt) ≥ 0 (r = 1: Φ = h)
+            new &= ~active[sl]
             if new.any():
                 pushed = np.zeros(len(active), bool) if pushed is None else pushed
                 rows = np.arange(sl.start, sl.stop)[new]
                 pushed[rows] = True
-                z_pol[rows] = res.z_c[new]
-                z_c[rows] = res.z_c[new] - tm.drifts[new]
+                bound = -h[new] / dt - (0.0 if margin is None else margin[new])
+                z_pol[rows] = bound
+                z_c[rows] = bound - tm.drifts[new]
         if pushed is not None:
             active |= pushed
         return pushed
