@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -401,3 +403,26 @@ def test_set_weight_changes_metric(name: str) -> None:
     with pytest.raises(InvalidInput) as err:
         qp.set_weight(np.triu(random_spd(rng, N)))  # e.g. an unsymmetrised M⁻¹
     assert err.value.what == "weight"
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+@pytest.mark.parametrize("backend", ["daqp", "proxqp", "clarabel", "analytic", "quadprog"])
+def test_relaxation_over_five_priorities_is_solved(backend: str) -> None:
+    """A relaxed problem met by a fuzzed LWR4+ scene at t = 4 ms (39 rows: distance,
+    joint position and speed rows of priorities 4, 3, 1 and hard torque-rate rows): with
+    slack weights 1e12 apart daqp, proxqp, clarabel and the analytic solver all failed it
+    and the supervisor had nothing but the nominal input; now every backend relaxes it,
+    keeps the hard rows and leaves no row more broken than its slack says."""
+    d = np.load(DATA / "relaxed_qp_five_priorities.npz")
+    G, h, hard = d["G"], d["h"], d["hard"].astype(bool)
+    qp = CorrectiveQP(G.shape[1], backend=backend)
+    qp.set_weight(d["W"])
+    sol = qp.solve(d["u_no"], G, h, d["priority"], hard=hard)
+    assert sol.status == "relaxed" and sol.slack is not None
+    assert (G[hard] @ sol.u <= h[hard] + 1e-6).all()
+    assert (G @ sol.u - h <= sol.slack + 1e-6).all()
+    # the rows of the highest relaxable priority (the distance rows) give way least
+    prio = d["priority"]
+    assert sol.slack[prio == 4].max() <= sol.slack[prio == 1].max() + 1e-9

@@ -18,7 +18,9 @@ one violating G x ≤ h by more than 1e-6, the relaxed problem
 
 (feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
 limits — are; higher-priority rows relax less) is solved with the same backend, then with
-the analytic solver. The returned u is always finite.
+the analytic solver; when both fail (weights 1e12 apart lose digits), again with the
+priorities' ratio 1000 replaced by 30, then 1. Status "failed" (u = u_no) remains only when
+every one of them fails: the supervisor then starts its fail-safe stop.
 """
 
 from __future__ import annotations
@@ -45,6 +47,9 @@ DETECT_TOL = 1e-12
 FAST_FEAS_TOL = 1e-9
 #: a backend solution violating a row by more than this is rejected (→ relaxation)
 ACCEPT_TOL = 1e-6
+#: ratios of the slack weights of successive priorities, tried in turn by the relaxation
+#: until one is solved (see CorrectiveQP._relaxed)
+PRIORITY_BASES = (1000.0, 30.0, 1.0)
 #: G_K W⁻¹ G_Kᵀ with a Cholesky diagonal ratio below this is treated as rank deficient
 #: (condition number above ~1e12)
 RANK_TOL = 1e-6
@@ -378,12 +383,34 @@ class CorrectiveQP:
         t0: float,
         hard: NDArray[np.bool_] | None = None,
     ) -> QPSolution:
+        # priorities 1000× apart rank the rows almost lexicographically, but across 4 levels
+        # the slack of the top rows is scaled by 1e-9 and backends lose the digits (seen:
+        # daqp, proxqp, clarabel and the analytic solver all failing a feasible problem):
+        # then the levels are pressed closer, and at last made equal
+        for base in PRIORITY_BASES:
+            sol = self._relaxed_with(u_no, G, h, priority, fell_back, t0, hard, base)
+            if sol.status != "failed":
+                return sol
+        return sol
+
+    def _relaxed_with(
+        self,
+        u_no: Array,
+        G: Array,
+        h: Array,
+        priority: NDArray[np.float64] | None,
+        fell_back: bool,
+        t0: float,
+        hard: NDArray[np.bool_] | None,
+        base: float,
+    ) -> QPSolution:
+        """The relaxed problem with slack weights relax_weight · base^(priority − lowest)."""
         n = self.n
         k = G.shape[0]
         N = n + k
         rho = np.full(k, self.relax_weight)
         if priority is not None:
-            rho *= 1000.0 ** (priority - priority.min())
+            rho *= base ** (priority - priority.min())
         # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
         # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
         # clarabel, return a feasible but wrong point)
