@@ -813,11 +813,7 @@ class Supervisor:
                 break
             in_qp = in_qp | pushed
         if sol.status == "failed":
-            raise _StopRequest(
-                "the hard rows (bounds on the input itself) contradict each other"
-                if hard is not None and hard.any()
-                else "the corrective QP failed, also relaxed"
-            )
+            raise _StopRequest(self._failure_reason(u_no, G, bound, hard, np.nonzero(in_qp)[0]))
         u = sol.u
         # rows on the input itself: report their value at the input applied
         if self._input_rows:
@@ -877,6 +873,26 @@ class Supervisor:
             status="relaxed" if sol.relaxed else "recovering" if recovering.any() else "ok",
         )
         return tau_c, report
+
+    def _failure_reason(
+        self,
+        u_no: Array,
+        G: Array,
+        bound: Array,
+        hard: NDArray[np.bool_] | None,
+        rows_in_qp: NDArray[np.intp],
+    ) -> str:
+        """Why the QP failed: the hard rows alone admit no input, or the solvers failed
+        (`rows_in_qp`: the supervisor's row of each QP row)."""
+        if hard is not None and hard.any():
+            alone = self.qp.solve(u_no, G[hard], bound[hard])
+            if alone.status == "failed" or alone.relaxed:
+                rows = [self.row_names[rows_in_qp[i]] for i in np.nonzero(hard)[0][:4]]
+                return (
+                    "the hard rows (bounds on the input itself) contradict each other: "
+                    f"{', '.join(rows)}{' …' if hard.sum() > 4 else ''}"
+                )
+        return "the corrective QP failed, also relaxed (every backend and weighting)"
 
     def _stopping(
         self, start: float, t: float, estimate: _Estimate, status: str
