@@ -5,7 +5,8 @@ neighbourhood, and the paper scene itself).
         --options base active:20 state:20 arm:0.1 --out docs/studies/wrist/options.json
 
 Options: base (the supervisor as it is), active:K / state:K (`options.SplitDecay` with
-k_fast = K [1/s], watching the active rows / every state row), arm:A (armature A [kg m²]
+k_fast = K [1/s], watching the active rows / every state row), power:state:K
+(`options.PowerGated`), arm:A (armature A [kg m²]
 on every joint of model and plant). Index −1 is the paper scene.
 """
 
@@ -47,7 +48,10 @@ def one(arg: tuple[int, str, str]) -> dict[str, Any]:
         if arm:
             data.setdefault("plant", {})["armature"] = arm
     cls = None
-    if option.startswith(("active:", "state:")):
+    if option.startswith("power:"):
+        _, watch, k = option.split(":")
+        cls = options.power_gated(float(k), watch)
+    elif option.startswith(("active:", "state:")):
         watch, k = option.split(":")
         cls = options.split_decay(float(k), watch)
     scene = common.load(data, base)

@@ -15,6 +15,7 @@ NAMES = {
     "state:5": "split decay, state rows watched, k_s = 5 1/s",
     "active:20": "split decay, active rows watched, k_s = 20 1/s",
     "active:5": "split decay, active rows watched, k_s = 5 1/s",
+    "power:state:20": "split decay gated by e_⊥ᵀq̇ > 0, state rows, k_s = 20 1/s",
     "arm:0.01": "armature 0.01 kg m² (model and plant)",
     "arm:0.1": "armature 0.1 kg m²",
     "arm:0.2": "armature 0.2 kg m²",
