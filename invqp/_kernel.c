@@ -662,8 +662,9 @@ static inline double phi_row(const double *d, int r, double g) {
  * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
  * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
  * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
- * (uint8) and z_c; with `lookahead` the bound of an active row of degree 1 is -h/dt where
- * h < 0, else the larger of (26) and -h/dt. NumPy reference: invariance.lookahead_policy.
+ * (uint8) and z_c; with `lookahead` z_c of an active row of degree 1 is its bound itself
+ * (not min(z_no, bound)): -h/dt where h < 0, else the larger of (26) and -h/dt.
+ * NumPy reference: invariance.lookahead_policy.
  * Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
  * h = d_policy[:, 0] > 0 (inside the set), or -1 without writing anything when an entry of
  * d_phi, d_policy or z_no is not finite. */
@@ -729,7 +730,8 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
                 double ahead_cap = -d[0] / tay[1];
                 if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
             }
-            zc[i] = z[i] < cap ? z[i] : cap;
+            /* degree 1 with lookahead: the bound itself, not pinned at z_no */
+            zc[i] = (look && r == 1) || z[i] > cap ? cap : z[i];
         } else {
             zc[i] = z[i];
         }

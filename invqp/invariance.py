@@ -404,17 +404,21 @@ def lookahead_policy(
     Returns:
         ``(phi, result)``. Without lookahead: (26), a row active when Φ(t) ≥ 0. With it,
         a row is active when ``max(Φ(t), Φ(t + Δt)) ≥ 0``, Φ(t + Δt) of the derivatives
-        shifted under z, and its bound is ``min(z, B)``:
+        shifted under z, and its bound is:
 
-        * r ≥ 2: B is (26) read at t (γ in set (IV), else 0);
-        * r = 1 (joint and Cartesian speeds plain, torques augmented): B = −h/Δt, the
+        * r ≥ 2: ``min(z, B)`` with B (26) read at t (γ in set (IV), else 0);
+        * r = 1 (joint and Cartesian speeds plain, torques augmented): B itself, not
+          ``min(z, B)`` (an active row the nominal meets is not pinned at its nominal
+          value: the two speed rows of one joint, active at once, would contradict each
+          other whenever one is corrected), with B = −h/Δt, the
           largest ḣ that ends the period on the boundary, where h < 0, and
           ``max(B₂₆, −h/Δt)`` where h ≥ 0. (26) would ask ḣ ≤ 0 of a row the lookahead
           activates far inside its set (a joint at −0.99 rad/s that the nominal
           accelerates by 1000 rad/s² may not slow down; at −1.01 its lower bound asks
           q̈ ≥ −γ and the pair contradicts). With −h/Δt both bounds of a joint hold
           together whenever its limits are apart, and B is continuous in h and equals z
-          at activation.
+          at activation (where z ≥ B: an activated row is always corrected or on its
+          bound).
 
         For r ≥ 2 the same one-period bound is a dead-beat law on h of gain ~1/Δt^r: on a
         sliding contact the model's one-cycle error makes it chatter (1 µm, 1.2 Nm every
@@ -432,7 +436,8 @@ def lookahead_policy(
     active = switch >= 0.0
     if margin is not None:
         b = np.where(b == g, g - margin, b)
-    if d.shape[1] == 1:  # back on the boundary by the end of the period
-        ahead = -d[:, 0] / taylor[1] - (0.0 if margin is None else margin)
-        b = np.where(active, np.where(phi < 0.0, ahead, np.maximum(b, ahead)), b)
-    return phi, PolicyResult(active, np.where(active, np.minimum(z, b), z))
+    if d.shape[1] > 1:
+        return phi, PolicyResult(active, np.where(active, np.minimum(z, b), z))
+    ahead = -d[:, 0] / taylor[1] - (0.0 if margin is None else margin)  # on the boundary
+    b = np.where(phi < 0.0, ahead, np.maximum(b, ahead))  # by the end of the period
+    return phi, PolicyResult(active, np.where(active, b, z))

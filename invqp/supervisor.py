@@ -220,7 +220,10 @@ class Supervisor:
     one period ahead, h⁽ʲ⁾(t + Δt) = Σ_{i≥j} h⁽ⁱ⁾Δtⁱ⁻ʲ/(i−j)! with h⁽ʳ⁾ = z_no, and the
     policy (26) is evaluated with Φ_s = max(Φ(t), Φ(t + Δt)) in place of Φ(t) and the
     derivatives at t: a row is active when Φ_s ≥ 0, its bound is min(z_no, γ) while a lower
-    derivative at t points outward (set IV), else min(z_no, 0). `StepReport.phi` is Φ(t).
+    derivative at t points outward (set IV), else min(z_no, 0). Rows of degree 1 (speeds
+    plain, torques augmented) get ḣ ≤ −h/Δt instead where h < 0, max((26), −h/Δt) where
+    h ≥ 0, not pinned at z_no (`invariance.lookahead_policy`); one that the correction
+    itself pushes across joins the QP (`_pushed_rows`). `StepReport.phi` is Φ(t).
 
     Discrete time (augmented): with damping in the nominal controller, τ̇_no depends on q̈
     and so on τ_c: u_no = c − S τ_c with S = k₀I − (∂τ̇_no/∂q̈) M⁻¹, a fast stable pole
