@@ -103,8 +103,9 @@ def pair_context(
     t: float,
 ) -> tuple:
     """A bound distance constraint's PairSet with the cycle context at (q, q̇, τ) and time t,
-    its pairs' frame rows and obstacle jets: what `_sphere_jets` and `_feature_jets` read."""
-    constraint = invqp.DistanceConstraint(bodies)
+    its pairs' frame rows and obstacle jets: what `_sphere_jets` and `_feature_jets` read
+    (the exact d̈, switch_safe off: what the compiled pair kernels compute)."""
+    constraint = invqp.DistanceConstraint(bodies, switch_safe=False)
     constraint.bind(robot, obstacles)
     pairs = constraint.pairs
     frame_ids = sorted(set(pairs.frames))

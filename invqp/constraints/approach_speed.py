@@ -32,7 +32,7 @@ class ApproachSpeedConstraint(PairConstraint):
         name: str = "approach_speed",
         gamma: float | None = None,
         priority: int = 2,
-        switch_safe: bool = False,
+        switch_safe: bool = True,
         switch_band: float = 0.03,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority, switch_safe, switch_band)

@@ -24,7 +24,8 @@ class DistanceConstraint(PairConstraint):
             (capsule, box, cylinder, mesh), and balls against robot bodies other than
             spheres, give the augmented supervisor the curvature-free d̈′ = nᵀë ≤ d̈,
             continuous where the feature changes (`pairs.py`, docs/geometry.md): no jump
-            of Φ. False (default): the exact d̈, which jumps there.
+            of Φ (default). False: the exact d̈, which jumps there (a ball sliding
+            from a capsule's cap to its side: Φ −0.011 → +0.007 in one cycle, 10.6 mm).
         switch_band: width [m] of the band along the boundaries of a feature's region
             where the curvature term of d̈ is faded out (switch_safe only); beyond it
             d̈′ = d̈.
@@ -40,7 +41,7 @@ class DistanceConstraint(PairConstraint):
         name: str = "distance",
         gamma: float | None = None,
         priority: int = 4,
-        switch_safe: bool = False,
+        switch_safe: bool = True,
         switch_band: float = 0.03,
     ) -> None:
         super().__init__(bodies, obstacles, name, gamma, priority, switch_safe, switch_band)

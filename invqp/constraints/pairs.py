@@ -19,7 +19,7 @@ edge → vertex, a capsule's core → end), d is C¹ but d̈ jumps by the change
 curvature term (≥ 0 for a point against a convex obstacle), and the augmented invariance
 function, which uses ḧ, jumps with it. For robot spheres against obstacles that have such
 switches (capsule, box, cylinder, mesh), and balls against other robot bodies (in the
-body's frame), the augmented supervisor (v ≥ 1) is given, when `switch_safe` (opt-in),
+body's frame), the augmented supervisor (v ≥ 1) is given, with `switch_safe` (default),
 the curvature-free second derivative d̈′ = nᵀë ≤ d̈, continuous across
 switches, and its exact time derivative d⃛′ = nᵀe⃛ + ṅᵀë as the top one: h̄ = h, ḣ and
 ḧ′ = −d̈′ ≥ ḧ. Since ∂Φ/∂ḣ ≥ 0, Φ(h, ḣ, ḧ′) ≥ Φ(h, ḣ, ḧ) decreases along the real motion
@@ -100,7 +100,7 @@ class PairConstraint(Constraint):
         name: str,
         gamma: float | None,
         priority: int,
-        switch_safe: bool = False,
+        switch_safe: bool = True,
         switch_band: float = 0.03,
     ) -> None:
         super().__init__(name, gamma, priority)
@@ -130,7 +130,7 @@ class PairSet:
         self,
         bodies: Sequence[RobotBody],
         obstacle_names: Sequence[str] | None,
-        switch_safe: bool = False,
+        switch_safe: bool = True,
         band: float = 0.03,
     ) -> None:
         self.switch_safe = bool(switch_safe)

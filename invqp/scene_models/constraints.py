@@ -125,7 +125,7 @@ class _PairConstraint(ConstraintModel):
         return self
 
     switch_safe: bool = Field(
-        False,
+        True,
         description="fade the curvature term of d̈ out near a change of the nearest feature "
         "(box face/edge/vertex...), so that ḧ stays continuous (docs/geometry.md)",
     )
