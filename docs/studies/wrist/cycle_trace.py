@@ -54,7 +54,7 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     out = trace(a.index, a.duration)
-    path = a.out or f"/tmp/wrist_trace_{a.index}.npz"
+    path = a.out or str(common.HERE / f"trace_{a.index}.npz")
     np.savez(path, **{k: v for k, v in out.items() if v.dtype != object})
     t = out["t"]
     dq = out["dq"]

@@ -1,5 +1,5 @@
 """Static stiffness K_q = -d(tau_no - g)/dq of the nominal along a traced run (needs
-/tmp/wrist_trace_N.npz from cycle_trace.py N), with the Cartesian spring force.
+docs/studies/wrist/trace_N.npz from cycle_trace.py N, not committed), with the spring force.
 
     .venv/bin/python docs/studies/wrist/stiffness.py 38
 """
@@ -15,7 +15,7 @@ np.set_printoptions(linewidth=220, precision=3, suppress=True)
 i = int(sys.argv[1])
 sc = common.load(common.paper_variant(common.neighbour(i)))
 r = sc.build_robot()
-d = np.load(f"/tmp/wrist_trace_{i}.npz")
+d = np.load(common.HERE / f"trace_{i}.npz")
 sup = sc.build_supervisor("augmented")
 ctrl = sup.controller
 sup.step(0.0, np.array(sc.q0), np.zeros(7))
