@@ -319,3 +319,35 @@ def test_fuzz_subset_has_no_supervisor_made_divergence(
         if cls in fz.FAILING
     ]
     assert not bad, "\n".join(bad)
+
+
+def test_fuzz_json_text_and_markdown_of_crafted_samples() -> None:
+    """dumps gives JSON that reads back to the report (one sample per line), and the
+    Markdown report lists the failing runs with what they hit and the distance share."""
+    runs = {"none": _metrics(), "plain": _metrics(max_violation_m=0.002), "augmented": _metrics()}
+    report = {
+        "seed": 1,
+        "samples": [
+            {
+                "index": 0,
+                "seed": 9,
+                "robot": "ur5",
+                "plant": "ideal",
+                "runs": runs,
+                "class": {"plain": "violated", "augmented": "supervisor_diverged"},
+                "broken": {"plain": {"distance": 0.002}},
+                "diagnosis": {"augmented": {"joint": "wrist_3_joint", "speed": 12.0, "at_s": 1.5}},
+                "features": {
+                    "controller": "joint_impedance",
+                    "constraints": ["distance"],
+                    "obstacles": [{"shape": "box", "motion": "linear", "aim": "target"}],
+                },
+            },
+        ],
+    }
+    report["counts"] = fz.counts(report["samples"])
+    text = fz.dumps(report)
+    assert json.loads(text) == report and len(text.splitlines()) > 3
+    md = fz.markdown(report)
+    assert "wrist_3_joint ran away first" in md and "distance 0.002" in md
+    assert "distance ≤ 1 mm: 1 of 2 runs (50.0 %)" in md
