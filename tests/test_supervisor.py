@@ -135,11 +135,13 @@ def test_lookahead_shift_is_the_taylor_step_of_a_constant_top_derivative() -> No
 
 
 def test_values_equal_the_step_report() -> None:
-    """Supervisor.values(t, q, q̇) gives the h the step reports for the same state."""
+    """Supervisor.values(t, q, q̇) gives the h the step reports for the same state (the
+    drive's torque rows at the torque the step applied)."""
     sup = _paper_supervisor(0)
     q, dq = Q0 + 0.01, np.full(7, 0.05)
-    _, rep = sup.step(3.0, q, dq)
-    np.testing.assert_allclose(sup.values(3.0, q, dq), rep.h, rtol=1e-12)
+    tau, rep = sup.step(3.0, q, dq)
+    assert any(name.startswith("drive_torque:") for name in sup.row_names)
+    np.testing.assert_allclose(sup.values(3.0, q, dq, tau=tau), rep.h, rtol=1e-12)
 
 
 def test_measured_nominal_rate_is_the_backward_difference() -> None:
