@@ -46,7 +46,7 @@ from invqp.scene_models import (
     SupervisorSection,
     one_line,
 )
-from invqp.sensing import Sensing
+from invqp.sensing import Sensing, friction_margin
 from invqp.supervisor import Supervisor
 
 Array = NDArray[np.float64]
@@ -258,6 +258,11 @@ class Scene:
         robot = self.build_robot()
         augmented = kind == "augmented"
         sensed = {**PLANT_DEFAULTS, **self.plant, **(plant or {})}
+        options = supervisor_options(s)
+        if not augmented:
+            options["disturbance_margin"] = plain_margin(
+                s.disturbance_margin, sensed["joint_friction"], robot.n
+            )
         return Supervisor(
             robot,
             self.build_controller(),
@@ -273,8 +278,20 @@ class Scene:
                 velocity_filter=float(sensed["velocity_filter"]),
                 velocity_from_positions=bool(sensed["velocity_from_positions"]),
             ),
-            **supervisor_options(s),
+            **options,
         )
+
+
+def plain_margin(margin: float | Sequence[float], friction: Any, n: int) -> Any:
+    """The plain supervisor's disturbance margin [Nm]: [supervisor] disturbance_margin, at
+    least the swing 2F of the Coulomb friction F [Nm] the plant states (`friction_margin`),
+    per joint. The plain margin only tightens the deceleration asked while braking (Φ is
+    unchanged), so it costs torque only then; the augmented supervisor, whose Φ the margin
+    worsens, keeps the stated value (docs/estimation.md §3)."""
+    floor = friction_margin(friction, n)
+    if not floor.any():
+        return margin
+    return np.maximum(np.broadcast_to(np.asarray(margin, dtype=float), (n,)), floor).tolist()
 
 
 def supervisor_options(s: SupervisorSection) -> dict[str, Any]:

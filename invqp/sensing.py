@@ -243,3 +243,34 @@ class SensingCompensator:
                 a2 = self.robot.forward_dynamics(qm, dqm, ramp_value(coeffs, s + 0.5 * h) + tau_d)
                 q, dq = q + h * dqm, dq + h * a2
         return q, dq
+
+
+#: how far Coulomb friction of bound F can swing between two instants: from +F to −F
+COULOMB_SWING = 2.0
+
+
+def friction_margin(friction: float | ArrayLike, n: int) -> Array:
+    """The bound |τ_d − τ̂_d| ≤ 2F [Nm] per joint that Coulomb friction F [Nm] leaves on any
+    disturbance estimate.
+
+    A joint's Coulomb friction takes any value in [−F, F]: while the joint sticks it holds
+    whatever torque is needed, and at a reversal or a breakaway it jumps across that
+    interval faster than an estimator can follow (an observer sees it within its bandwidth,
+    1/ω ≈ 17 ms at ω = 60 rad/s, longer than a plain supervisor's braking). Whatever the
+    estimate, it lies within the same interval once it has settled, so the error stays
+    within the interval's width 2F.
+
+    Args:
+        friction: F [Nm] ≥ 0, one value for every joint or one per joint.
+        n: number of joints.
+
+    Raises:
+        InvalidInput: negative, non-finite or wrongly sized friction.
+    """
+    arr = np.asarray(friction, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,) or not np.isfinite(arr).all() or (arr < 0).any():
+        raise InvalidInput("joint_friction", friction, f"a value >= 0 [Nm] or {n} of them")
+    margin: Array = COULOMB_SWING * arr
+    return margin
