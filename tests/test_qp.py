@@ -14,6 +14,7 @@ from scipy.optimize import nnls
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.qp import CorrectiveQP, available_backends, get_backend
 from invqp.qp.backends.analytic import AnalyticBackend
+from invqp.qp.problem import CONFLICT_WEIGHT
 from invqp.qp.registry import KNOWN_BACKENDS
 
 Array = NDArray[np.float64]
@@ -294,13 +295,15 @@ def test_nominal_when_nothing_violated() -> None:
 # --------------------------------------------------------------------------- relaxation
 
 
+@pytest.mark.parametrize("soften", [False, True])
 @pytest.mark.parametrize("name", EXPECTED_BACKENDS)
-def test_infeasible_is_relaxed_by_priority(name: str) -> None:
-    """u0 ≤ −1 and −u0 ≤ −1: finite u, relaxed, and the higher-priority row relaxes less."""
+def test_infeasible_is_relaxed_by_priority(name: str, soften: bool) -> None:
+    """u0 ≤ −1 and −u0 ≤ −1: finite u, relaxed, and the higher-priority row relaxes less,
+    with and without the conflicting rows' slack re-priced (soften_conflicts)."""
     G = np.zeros((2, N))
     G[0, 0], G[1, 0] = 1.0, -1.0
     h = np.array([-1.0, -1.0])
-    qp = CorrectiveQP(N, backend=name)
+    qp = CorrectiveQP(N, backend=name, soften_conflicts=soften)
     for prio, favoured in (([0, 1], 1), ([1, 0], 0)):
         sol = qp.solve(np.full(N, 0.3), G, h, priority=np.array(prio))
         assert np.all(np.isfinite(sol.u))
@@ -309,19 +312,25 @@ def test_infeasible_is_relaxed_by_priority(name: str) -> None:
         assert sol.slack[favoured] < 0.01 * sol.slack[1 - favoured]
         assert abs(sol.slack.sum() - 2.0) < 1e-6  # the two rows conflict by exactly 2
         assert sol.max_violation == pytest.approx(sol.slack.max())
-    sol = qp.solve(np.full(N, 0.3), G, h)  # equal priority: split evenly
-    assert sol.slack is not None and abs(sol.slack[0] - sol.slack[1]) < 1e-4
+    sol = qp.solve(np.full(N, 0.3), G, h)  # equal priority: split evenly, up to the pull
+    # of u_no (the conflicting rows' slack costs CONFLICT_WEIGHT units of their correction)
+    assert sol.slack is not None
+    assert abs(sol.slack[0] - sol.slack[1]) < 2 * 0.3 / CONFLICT_WEIGHT + 1e-6
 
 
+@pytest.mark.parametrize("soften", [False, True])
 @pytest.mark.parametrize("name", EXPECTED_BACKENDS)
-def test_infeasible_many_rows(name: str) -> None:
-    """A squeeze among 50 rows is relaxed to a finite u with small violations elsewhere."""
+def test_infeasible_many_rows(name: str, soften: bool) -> None:
+    """A squeeze among 50 rows is relaxed to a finite u with small violations elsewhere,
+    also when the conflicting rows are re-priced (only they are)."""
     rng = np.random.default_rng(60)
     G = rng.standard_normal((50, N))
     h = np.abs(rng.standard_normal(50)) + 0.1  # feasible (u = 0) ...
     G = np.vstack([G, np.eye(N)[:1], -np.eye(N)[:1]])
     h = np.concatenate([h, [-1.0, -1.0]])  # ... until two rows contradict
-    sol = CorrectiveQP(N, backend=name).solve(rng.standard_normal(N) * 3, G, h)
+    sol = CorrectiveQP(N, backend=name, soften_conflicts=soften).solve(
+        rng.standard_normal(N) * 3, G, h
+    )
     assert np.all(np.isfinite(sol.u)) and sol.relaxed and sol.relaxation > 0.5
     assert sol.slack is not None and sol.slack[:50].max() < 1e-3
 
@@ -426,3 +435,23 @@ def test_relaxation_over_five_priorities_is_solved(backend: str) -> None:
     # the rows of the highest relaxable priority (the distance rows) give way least
     prio = d["priority"]
     assert sol.slack[prio == 4].max() <= sol.slack[prio == 1].max() + 1e-9
+
+
+def test_soften_conflicts_stops_buying_slack_with_torque() -> None:
+    """Two nearly opposed rows (1e-3 apart) that only an input of 1000 would separate,
+    beyond the hard bound |u| ≤ 500: the stiff relaxation spends the whole bound to shave
+    the slack; re-priced (the plain supervisor's), it gives way with an input of the size
+    of the violation."""
+    G = np.zeros((2, N))
+    G[0, 0], G[0, 1] = 1.0, 1e-3
+    G[1, 0], G[1, 1] = -1.0, 1e-3
+    h = np.array([-1.0, -1.0])  # u0 ≤ −1 and u0 ≥ 1, unless u1 is about 1000
+    hard = np.zeros(2, bool)
+    G = np.vstack([G, np.eye(N), -np.eye(N)])  # |u| ≤ 500
+    h = np.concatenate([h, np.full(2 * N, 500.0)])
+    hard = np.concatenate([hard, np.ones(2 * N, bool)])
+    stiff = CorrectiveQP(N).solve(np.zeros(N), G, h, hard=hard)
+    soft = CorrectiveQP(N, soften_conflicts=True).solve(np.zeros(N), G, h, hard=hard)
+    assert stiff.relaxed and soft.relaxed
+    assert np.abs(stiff.u).max() > 499.0
+    assert np.abs(soft.u).max() < 5.0

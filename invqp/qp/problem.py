@@ -19,8 +19,13 @@ one violating G x ≤ h by more than 1e-6, the relaxed problem
 (feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
 limits — are; higher-priority rows relax less) is solved with the same backend, then with
 the analytic solver; when both fail (weights 1e12 apart lose digits), again with the
-priorities' ratio 1000 replaced by 30, then 1. Status "failed" (u = u_no) remains only when
-every one of them fails: the supervisor then starts its fail-safe stop.
+priorities' ratio 1000 replaced by 30, then 1. With `soften_conflicts` (the plain
+supervisor: its input is the torque, with no rate budget), the rows that had to give way
+(slack > 0) are then re-weighted, ρ_i = CONFLICT_WEIGHT · 1000**(…) / (g_iᵀ W⁻¹ g_i), and
+the problem solved once more: their slack now costs about as much as their correction, so that rows
+only an enormous input separates (two nearly opposed rows of a squeeze) give way instead
+of being met by it, while the other rows stay as they were. Status "failed" (u = u_no)
+remains only when every one of them fails: the supervisor then starts its fail-safe stop.
 """
 
 from __future__ import annotations
@@ -47,6 +52,11 @@ DETECT_TOL = 1e-12
 FAST_FEAS_TOL = 1e-9
 #: a backend solution violating a row by more than this is rejected (→ relaxation)
 ACCEPT_TOL = 1e-6
+#: rows with more slack than this fraction of the largest one are in conflict (the others
+#: only yield to the finite ρ of the first solve)
+CONFLICT_FRACTION = 0.01
+#: a unit of slack of a conflicting row costs this many units of its correction
+CONFLICT_WEIGHT = 100.0
 #: ratios of the slack weights of successive priorities, tried in turn by the relaxation
 #: until one is solved (see CorrectiveQP._relaxed)
 PRIORITY_BASES = (1000.0, 30.0, 1.0)
@@ -103,6 +113,9 @@ class CorrectiveQP:
         weight: SPD (n, n) weight W (e.g. M⁻¹); None → identity (the paper's norm).
         fast_path: try the analytic solution (8) before the backend.
         relax_weight: base slack penalty ρ of the relaxed problem.
+        soften_conflicts: re-solve a relaxed problem with the conflicting rows' slack priced
+            like their correction (see the module docstring); the plain supervisor, whose
+            input is the torque itself and has no rate budget, sets it.
 
     Raises:
         InvalidInput: bad n, weight or relax_weight.
@@ -116,6 +129,7 @@ class CorrectiveQP:
         weight: NDArray[np.float64] | None = None,
         fast_path: bool = True,
         relax_weight: float = 1e6,
+        soften_conflicts: bool = False,
     ) -> None:
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise InvalidInput("n", n, "a positive integer")
@@ -125,6 +139,7 @@ class CorrectiveQP:
         if relax_weight <= 0:
             raise InvalidInput("relax_weight", relax_weight, "a finite positive number")
         self.relax_weight = float(relax_weight)
+        self.soften_conflicts = bool(soften_conflicts)
         self.fast_path = bool(fast_path)
         self._backend: QPBackend = get_backend(backend)
         # own instance for relaxed problems, so they do not spoil the warm start
@@ -390,8 +405,20 @@ class CorrectiveQP:
         for base in PRIORITY_BASES:
             sol = self._relaxed_with(u_no, G, h, priority, fell_back, t0, hard, base)
             if sol.status != "failed":
-                return sol
-        return sol
+                break
+        if sol.status == "failed" or sol.slack is None:
+            return sol
+        # the rows that had to give way are in conflict; with ρ ≈ 1e6 the solution still
+        # spends any torque that shaves their slack (two nearly opposed rows, a squeeze, are
+        # "separated" by kilonewton-metres on a light wrist): solve again with their slack
+        # priced like their correction (CONFLICT_WEIGHT, unit-free), the others unchanged
+        if not self.soften_conflicts:
+            return sol
+        conflict = sol.slack > CONFLICT_FRACTION * float(sol.slack.max())
+        if not conflict.any():
+            return sol
+        soft = self._relaxed_with(u_no, G, h, priority, fell_back, t0, hard, base, conflict)
+        return sol if soft.status == "failed" else soft
 
     def _relaxed_with(
         self,
@@ -403,12 +430,20 @@ class CorrectiveQP:
         t0: float,
         hard: NDArray[np.bool_] | None,
         base: float,
+        conflict: NDArray[np.bool_] | None = None,
     ) -> QPSolution:
-        """The relaxed problem with slack weights relax_weight · base^(priority − lowest)."""
+        """The relaxed problem with slack weights relax_weight · base^(priority − lowest);
+        rows in `conflict` weigh CONFLICT_WEIGHT / (g_iᵀ W⁻¹ g_i) · base^(priority − lowest)
+        instead: a unit of their slack costs CONFLICT_WEIGHT units of their correction."""
         n = self.n
         k = G.shape[0]
         N = n + k
         rho = np.full(k, self.relax_weight)
+        if conflict is not None:
+            Winv = self._weight_inverse()
+            g = G[conflict]
+            sens = np.einsum("ij,ij->i", g, g if self._identity else g @ Winv)
+            rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
         if priority is not None:
             rho *= base ** (priority - priority.min())
         # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
