@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ from invqp.checks import sampled_data_warnings
 from invqp.cli import main
 from invqp.exceptions import InvalidInput
 from invqp.scene import load_scene
+from invqp.scene_models.constraints import SceneWarning
 from invqp.sim import fuzz as fz
 from invqp.sim.fuzz_robots import ROBOTS, parse_robots
 from invqp.sim.fuzz_scene import (
@@ -67,11 +69,14 @@ def test_same_seed_and_index_give_the_same_scene_byte_for_byte(tmp_path: Path) -
 
 
 def test_every_drawn_scene_loads_and_covers_every_kind(drawn: list[tuple[Any, Path]]) -> None:
-    """Every drawn scene validates as a scene file (the same tables come back), and over
-    the draws every robot, plant, obstacle shape, motion and constraint kind occurs."""
+    """Every drawn scene validates as a scene file without a warning (the same tables come
+    back), and over the draws every robot, plant, obstacle shape, motion and constraint kind
+    occurs."""
     seen: Counter[str] = Counter()
     for draft, path in drawn:
-        scene = load_scene(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", SceneWarning)  # e.g. a limit the drive cannot give
+            scene = load_scene(path)
         assert scene.duration == 4.0 and scene.name == draft.tables["name"]
         assert [o.name for o in scene.obstacles] == [o["name"] for o in draft.tables["obstacles"]]
         assert 1 <= len(scene.obstacles) <= 5

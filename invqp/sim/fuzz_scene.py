@@ -14,8 +14,12 @@ What a draw keeps feasible at the start (checked with Coal at q0, the arm at res
   over the first 0.5 s, and from every body it is paired with for self-collision;
 * moving obstacles never pass closer to the first two joints than their size + 10 % of the
   reach (the arm cannot get out of the way there);
-* torque limits ≥ 2 × the largest |g(q)| at q0 and at the joint target (+5 % of the effort),
-  joint-position limits ≥ 0.1 rad around q0, approach-speed limits above the obstacles' speed;
+* torque limits ≥ 2.4 × the largest |g(q)| at q0 and at the joint target (+5 % of the
+  effort; masses up to ×1.2), but never above the URDF's effort; joint-position limits
+  ≥ 0.1 rad around q0; approach-speed limits above the obstacles' speed;
+* the nominal's step at a plausible speed: a joint impedance's joints below JOINT_OMEGA and
+  each joint's step response peaking below half its URDF velocity limit, a Cartesian step
+  peaking below 0.2–1 m/s;
 * the nominal gains inside the sampled-data stability region of explicit Euler, with a safety
   factor `SAFETY`: max|eig(M⁻¹D)| Δt ≤ 2 SAFETY and max|eig(M⁻¹K)| Δt² ≤ 4 SAFETY at M(q0)
   (D, K the nominal's joint-space damping and stiffness, Cartesian terms through the
@@ -884,7 +888,8 @@ def _draw_constraints(
     if q_target is not None:
         gravity = np.maximum(gravity, np.abs(model.gravity(q_target)))
     floor = 2.0 * 1.2 * gravity + 0.05 * effort  # masses up to ×1.2 on a realistic plant
-    max_torque = np.maximum(effort * rng.uniform(0.4, 1.0, model.n), floor)
+    # never above what the drive delivers (the URDF's effort)
+    max_torque = np.minimum(np.maximum(effort * rng.uniform(0.4, 1.0, model.n), floor), effort)
     if rng.random() < 0.5:
         out.append(
             {"type": "torque", "name": "torque", "max_torque": [_s(v, 3) for v in max_torque]}
