@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dgesv
+from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from invqp import kernels
 from invqp.checks import gains as check_gains
@@ -48,6 +48,8 @@ Array = NDArray[np.float64]
 WEIGHTS = ("inverse_inertia", "euclidean", None)  # norms of the corrective QP (7)
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
+STALE_DECAY = 20.0  # [1/s] default k_s of `stale_decay` (docs/reliability.md)
+STALE_REFRESH = 10  # cycles between two computations of the stale_decay projector
 PUSHED_ROUNDS = 3  # QP solves after the first one for rows the correction pushes across
 
 
@@ -186,6 +188,18 @@ class Supervisor:
             torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
             asks h⁽ʳ⁾ ≤ γ − ε_i where (26) asks γ, the augmented one computes Φ with the
             worst case h⁽ᵇ⁾ + ε_i (activation; the bounds of (26) are unchanged).
+        stale_decay: k_s [1/s] (augmented, v = 1; None: off, the paper's (27)): the part of
+            e = τ_c − τ_no that neither a state row nor the nominal's task can use decays at
+            k_s instead of k₀. With P the M⁻¹-orthogonal projector onto span{M a_i} of
+            every row on the state (relative degree r > v: not torque or torque-rate rows)
+            and the controller's `task_directions` (Jᵀ of a Cartesian impedance's frame),
+            (27) becomes u_no = τ̇_no − k₀ P e − k_s (I − P) e. The correction (7) is a
+            Cartesian force along the contact normal at the configuration it was made; e
+            integrates it over past Jacobians, and what is left outside P is a joint torque
+            no row watches and the nominal does not hold (a stretched Cartesian spring near
+            the stretched elbow has negative stiffness along the self-motion: the wrist
+            runaways of docs/reliability.md). a_iᵀ(I − P) = 0: no state row's h⁽ʳ⁾ moves by
+            the faster decay. The implicit step uses the same split.
         recovery_rate: λ [1/s] of the return from inside (h > 0), beyond (26) which only
             stops h from growing: such a row also gets h⁽ʳ⁾ ≤ −Σ_k C(r,k) λ^(r−k) h̃⁽ᵏ⁾,
             the critically damped return (s + λ)^r h̃ = 0 of h̃ = h + RECOVERY_DEPTH, so h
@@ -256,6 +270,7 @@ class Supervisor:
         disturbance_rate: bool = True,
         disturbance_margin: float | Sequence[float] | None = None,
         recovery_rate: float = 3.0,
+        stale_decay: float | None = STALE_DECAY,
         sensing: Sensing | None = None,
         compensate_sensing: bool = True,
         stop_speed: float | None = 1.5,
@@ -309,6 +324,14 @@ class Supervisor:
         if not (np.isfinite(recovery_rate) and recovery_rate >= 0):
             raise InvalidInput("recovery_rate", recovery_rate, "a rate >= 0 [1/s] (0: off)")
         self.recovery_rate = float(recovery_rate)
+        if stale_decay is not None and not (math.isfinite(stale_decay) and stale_decay > 0):
+            raise InvalidInput("stale_decay", stale_decay, "None or a rate > 0 [1/s]")
+        # v ≥ 2 and a measured τ̇_no keep the paper's decay of (12)
+        self.stale_decay = (
+            None
+            if stale_decay is None or self.degree != 1 or nominal_rate != "model"
+            else float(stale_decay)
+        )
         lam = self.recovery_rate
         # (s + λ)^r = Σ_k C(r, k) λ^(r−k) s^k: coefficients of h, …, h^(r−1) per degree r
         self._recovery = {
@@ -318,6 +341,8 @@ class Supervisor:
         self._tau_d: Array | None = None  # this cycle's τ̂_d and dτ̂_d/dt (None: none)
         self._tau_d_rate: Array | None = None
         self._prev_nominal: tuple[float, Array] | None = None
+        self._stale_cache: tuple[int, Array, Array] | None = None  # (rows, P, P M)
+        self._stale_cycle = 0
         self._states_from_models = True
         self._eye = np.eye(robot.n)
         if self.degree >= 2:
@@ -361,7 +386,8 @@ class Supervisor:
             for i, c in enumerate(self.constraints)
         ]
         self._input_rows = any(r == 0 for _, r, _ in self._rows_of)
-        self.qp = CorrectiveQP(robot.n, backend=backend)
+        # plain: the torque itself jumps, so a relaxation must not buy slack with torque
+        self.qp = CorrectiveQP(robot.n, backend=backend, soften_conflicts=self.degree == 0)
         self.backend = backend  # the QP backend's name
         self._chain: Array | None = None  # τ_c, …, τ_c⁽ᵛ⁻¹⁾ (augmented)
         self._previous_torque: Array | None = None  # plain: the last cycle's torque
@@ -443,6 +469,11 @@ class Supervisor:
             out.append(f"sensing compensated: {self.sensing}")
         if self.recovery_rate:
             out.append(f"recovery_rate = {self.recovery_rate} 1/s: rows inside are driven out")
+        if self.augmented and self.stale_decay is not None:
+            out.append(
+                f"stale_decay = {self.stale_decay} 1/s: τ_c − τ_no outside the rows and the "
+                "nominal's task returns to τ_no faster than k₀"
+            )
         if self.disturbance_margin is not None:
             out.append(f"disturbance_margin [Nm]: {self.disturbance_margin.tolist()}")
         return out
@@ -462,6 +493,7 @@ class Supervisor:
         can do it, see `start_warnings`), or from `tau_c` [Nm] as given."""
         self._chain = None
         self._prev_nominal = None
+        self._stale_cache = None
         self._stop.reset()
         self._compensator.reset()
         self._last_dyn = None
@@ -727,7 +759,14 @@ class Supervisor:
             else:
                 nominal, all_terms = self._higher_degree(t, q, dq, dyn, chain, states)
         u_no = nominal[v] if v else nominal[0]
-        if v:
+        split = (
+            self._split_nominal(q, dq, dyn, chain[0] - nominal[0], u_no, all_terms)
+            if v and self.stale_decay is not None
+            else None
+        )
+        if split is not None:
+            u_no = split
+        elif v:
             u_no = u_no - self.gains @ (chain - nominal[:v])  # (12)
             if self.implicit_nominal and self.nominal_rate == "measured":
                 u_no = u_no / (1.0 + self.dt * self.gains[-1])  # S = k I
@@ -1069,9 +1108,69 @@ class Supervisor:
             return self.obstacle_states(t + s)
         return _shifted_states(states, s)
 
-    def _implicit_step(self, gain: Array, Minv: Array, u_no: Array) -> Array:
-        """Solve ((1 + Δt k) I − Δt gain M⁻¹) x = u_no: compiled, or LAPACK's dgesv."""
-        c = 1.0 + self.dt * self.gains[-1]
+    def _split_nominal(
+        self,
+        q: Array,
+        dq: Array,
+        dyn: Dynamics,
+        e: Array,
+        rate: Array,
+        terms: Sequence[ConstraintTerms],
+    ) -> Array | None:
+        """(27) with the decay of e = τ_c − τ_no [Nm] split (see `stale_decay`), or None
+        when the controller has no task directions (nothing is stale):
+        u_no = τ̇_no − K_e e, K_e = k₀ P + k_s (I − P) [1/s], and with implicit_nominal its
+        implicit-Euler step (I + Δt K_e − Δt (∂τ̇_no/∂q̈) M⁻¹) x = u_no [Nm/s]."""
+        k0 = float(self.gains[-1])
+        assert self.stale_decay is not None
+        task = self.controller.task_directions(q)
+        if task is None:  # the nominal holds every joint itself: nothing is stale
+            return None
+        P, PM = self._stale_projector(task, dyn, terms)
+        ks = self.stale_decay
+        u_no = rate - ks * e + (ks - k0) * (P @ e)
+        if not self.implicit_nominal:
+            return u_no
+        # I + Δt K_e − Δt G M⁻¹ = (1 + Δt k_s) I − Δt (G + (k_s − k₀) P M) M⁻¹: the compiled
+        # implicit step with the gain G + (k_s − k₀) P M
+        gain = self.controller.acceleration_gain(q, dq) + (ks - k0) * PM
+        return self._implicit_step(gain, dyn.Minv, u_no, 1.0 + self.dt * ks)
+
+    def _stale_projector(
+        self, task: Array, dyn: Dynamics, terms: Sequence[ConstraintTerms]
+    ) -> tuple[Array, Array]:
+        """P and P M of `stale_decay`, refreshed every STALE_REFRESH cycles and whenever the
+        rows change. Any P keeps the rows safe (the QP enforces them whatever u_no is): P
+        only shapes the nominal input, so one a few cycles old does no harm."""
+        cols = [tm.rows for (_, r, _), tm in zip(self._rows_of, terms, strict=True) if r > 1]
+        key = sum(len(c) for c in cols)
+        cache = self._stale_cache
+        self._stale_cycle += 1
+        if cache is not None and cache[0] == key and self._stale_cycle < STALE_REFRESH:
+            return cache[1], cache[2]
+        self._stale_cycle = 0
+        # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
+        # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
+        # (an end-effector's distance rows) make it singular, and add nothing to P
+        B = np.hstack([task, *(dyn.M @ c.T for c in cols)]) if cols else task
+        MB = dyn.Minv @ B
+        gram = B.T @ MB
+        gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
+        chol, info = dpotrf(gram, lower=1)
+        if info != 0:
+            raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
+        coeff, _ = dpotrs(chol, MB.T, lower=1)  # (m, n): (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹
+        P = B @ coeff
+        PM = P @ dyn.M
+        self._stale_cache = (key, P, PM)
+        return P, PM
+
+    def _implicit_step(
+        self, gain: Array, Minv: Array, u_no: Array, c: float | None = None
+    ) -> Array:
+        """Solve (c I − Δt gain M⁻¹) x = u_no, c = 1 + Δt k by default: compiled, or
+        LAPACK's dgesv."""
+        c = 1.0 + self.dt * self.gains[-1] if c is None else c
         kernel = kernels.fast()
         n = len(u_no)
         if kernel is None or n > 64:

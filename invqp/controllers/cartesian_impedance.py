@@ -160,6 +160,14 @@ class CartesianImpedance(NominalController):
         N: Array = np.eye(J.shape[1]) - J.T @ A_inv @ J
         return N, A_inv
 
+    def task_directions(self, q: Array) -> Array:
+        """(n, 3): the columns of J_pᵀ of the controlled frame at q (the law acts on its
+        position through them) [m]."""
+        last = self._last
+        if last is not None and last[0] is q:  # the Jacobian of this cycle's torques
+            return last[1][:3].T
+        return self.robot.frame_jacobian(q, self.frame_id)[:3].T
+
     def acceleration_gain(self, q: Array, dq: Array) -> Array:
         """∂τ̇_no/∂q̈ = −Jᵀ D_C J − D_q − d_M M − N D_n (reuses the last `torques` call's
         terms when q is the same array)."""

@@ -47,6 +47,14 @@ class NominalController(ABC):
         supervisor treats that stiff part implicitly. Default: zeros (no such term)."""
         return np.zeros((len(q), len(q)))
 
+    def task_directions(self, q: Array) -> Array | None:
+        """(n, m) joint torques through which the law acts on its task at q (a Cartesian
+        impedance: the columns of Jᵀ of its frame), or None: the law holds every joint
+        itself (a joint impedance). The augmented supervisor's `stale_decay` returns the part
+        of τ_c − τ_no outside these directions (and outside the rows') to τ_no faster:
+        there the nominal itself may not resist it."""
+        return None
+
     def joint_space_gains(self, q: Array) -> tuple[Array, Array] | None:
         """(K_q, D_q), each (n, n): the joint-space stiffness [Nm/rad] and damping [Nms/rad]
         of the law at q, linearised at rest (gravity compensation and the derivatives of the
