@@ -37,15 +37,16 @@ def test_floor_lean_glue_and_qp_solution_are_right(floor_checks: dict) -> None:
 
 
 def test_cycle_run_420_layout_has_420_rows_and_floor_ratios() -> None:
-    """cycle.run on 42 spheres × 10 obstacles yields a record of 420 rows with the floor's
-    ratios and the arm spheres sit on the seven links."""
+    """cycle.run on 42 spheres × 10 obstacles yields a record of 420 distance rows (plus
+    the 28 of the drive's torque and torque-rate limits the augmented supervisor adds) with
+    the floor's ratios, and the arm spheres sit on the seven links."""
     spheres = cycle.arm_spheres(cycle.invqp.RobotModel(cycle.URDF), 42)
     assert len(spheres) == 42 and {f for f, _, _ in spheres} == {
         f"lwr_link_{i}" for i in range(1, 8)
     }
     step = floor.floor_cycle()
     rec = cycle.run(42, 10, 1, "daqp", cycles=10, warmup=2, floor=step)
-    assert rec["constraints"] == 420 and rec["rows"] == 420
+    assert rec["constraints"] == 420 and rec["rows"] == 420 + 2 * 7 + 2 * 7
     keys = ("median_us", "p99_us", "cpu_p99_us", "floor_median_us", "ratio_p99", "ratio_cpu_p99")
     for key in (*keys, "cycle_time_median_us"):
         assert np.isfinite(rec[key]) and rec[key] > 0, key
