@@ -244,6 +244,11 @@ def fuzz(
         raise InvalidInput("--out", str(out), "an output folder, not an existing file")
     folder = out / "scenes"
     folder.mkdir(parents=True, exist_ok=True)
+    # the code the runs use: imported now (the diagnosis reruns here at the end), and the
+    # commit it is, for the record
+    import invqp.scene
+    import invqp.sim.runner  # noqa: F401
+
     options = {
         "robots": list(names),
         "plant": plant,
@@ -251,6 +256,7 @@ def fuzz(
         "duration": float(duration),
         "engine": engine,
         "workers": workers,
+        **code_version(),
     }
     drafts: dict[int, Draft] = {}
     paths: dict[int, Path] = {}
@@ -308,6 +314,32 @@ def fuzz(
     }
     (out / FUZZ_FILE).write_text(dumps(report))
     return report
+
+
+def code_version() -> dict[str, Any]:
+    """{"commit": the git commit of the invqp source, "modified": its changed files under
+    invqp/} (empty when it is not a git checkout)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "invqp"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    return {"commit": commit, "modified": [ln[3:] for ln in status.splitlines()]}
 
 
 def dumps(report: Mapping[str, Any]) -> str:
@@ -473,7 +505,10 @@ def markdown(report: Mapping[str, Any], worst: int = 10) -> str:
     lines = [
         f"Campaign: seed {report['seed']}, {len(report['samples'])} scenes, "
         f"{o.get('duration', '?')} s each, plant {o.get('plant', '?')}, robots "
-        f"{', '.join(o.get('robots', []))}; {c['runs']} supervised runs. The nominal alone "
+        f"{', '.join(o.get('robots', []))}"
+        + (f", at commit {o['commit'][:9]}" if o.get("commit") else "")
+        + (" with local changes to " + ", ".join(o["modified"]) if o.get("modified") else "")
+        + f"; {c['runs']} supervised runs. The nominal alone "
         f"broke a constraint in {c['nominal_hits']['count']} of {c['nominal_hits']['of']} "
         "scenes.",
         "",
