@@ -1,4 +1,5 @@
-"""RobotModel: a Pinocchio model (and optionally Coal collision geometry) from a URDF.
+"""RobotModel: a Pinocchio model (and optionally Coal collision geometry) from a URDF,
+from Pinocchio objects or from an arm of example-robot-data.
 
 The supervisor needs, each cycle, the dynamics of (1)
 
@@ -115,10 +116,16 @@ def symmetrised(upper: Array) -> Array:
 
 
 class RobotModel:
-    """A fixed-base robot from a URDF, on Pinocchio (dynamics) and Coal (geometry).
+    """A fixed-base robot on Pinocchio (dynamics) and Coal (geometry).
+
+    Build it from a URDF (``RobotModel(path)``, the same as `RobotModel.from_urdf`), from
+    Pinocchio objects (`RobotModel.from_pinocchio`: a ``pin.Model`` or a
+    ``pin.RobotWrapper``) or from the name of an arm of example-robot-data
+    (`RobotModel.from_example_robot_data`).
 
     Args:
-        urdf: path of the URDF file.
+        urdf: path of the URDF file, or a ``package://PKG/REST`` URI (looked up in
+            `package_dirs`, then in the installed robot descriptions, `package_roots`).
         package_dirs: extra roots where ``package://`` URIs are looked up.
         locked_joints: joints frozen out of the model, name → value [rad or m].
         collision: also load the URDF's collision geometry as a Coal geometry model.
@@ -139,41 +146,155 @@ class RobotModel:
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         joint_damping: float | Sequence[float] = 0.0,
     ) -> None:
+        self.package_dirs = [str(p) for p in package_dirs]
+        if str(urdf).startswith("package://"):
+            found = resolve_package_uri(str(urdf), self.package_dirs)
+            if found is None:
+                raise InvalidInput(
+                    "urdf", str(urdf), "a package:// URI of an installed robot description"
+                )
+            urdf = found
         urdf = Path(urdf)
         if not urdf.is_file():
             raise InvalidInput("urdf", str(urdf), "an existing URDF file")
-        self.urdf_path = urdf
-        self.locked_joints = {k: float(v) for k, v in (locked_joints or {}).items()}
-        self.package_dirs = [str(p) for p in package_dirs]
         full = pin.buildModelFromUrdf(str(urdf))
         geom = None
         if collision:
             geom = pin.buildGeomFromUrdf(
                 full, str(urdf), pin.GeometryType.COLLISION, package_dirs=self.package_dirs
             )
-        locked = dict(locked_joints or {})
-        if locked:
+        self._setup(full, geom, urdf, "urdf", locked_joints, gravity, joint_damping)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        package_dirs: Sequence[str | Path] = (),
+        locked_joints: Mapping[str, float] | None = None,
+        collision: bool = False,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        joint_damping: float | Sequence[float] = 0.0,
+    ) -> RobotModel:
+        """The robot of a URDF file (or ``package://`` URI): the same as ``RobotModel(path,
+        ...)``, whose arguments these are."""
+        return cls(path, package_dirs, locked_joints, collision, gravity, joint_damping)
+
+    @classmethod
+    def from_pinocchio(
+        cls,
+        model: pin.Model | pin.RobotWrapper,
+        geometry_model: pin.GeometryModel | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+        gravity: Sequence[float] | None = None,
+        joint_damping: float | Sequence[float] = 0.0,
+    ) -> RobotModel:
+        """The robot of Pinocchio objects (copied: later changes to them do not reach it).
+
+        Args:
+            model: a ``pin.Model`` (e.g. from ``pin.buildModelFromUrdf`` or
+                ``pin.buildModelFromMJCF``), or a ``pin.RobotWrapper`` (its model and,
+                unless `geometry_model` is given, its collision model).
+            geometry_model: its collision geometry (a ``pin.GeometryModel``), or None.
+            locked_joints: joints frozen out of the model, name → value [rad or m].
+            gravity: gravity vector in the world frame [m/s²]; None keeps the model's.
+            joint_damping: viscous joint friction D [Nms/rad], scalar or one per joint.
+
+        Such a robot has no URDF: the supervisor runs on it, but the MuJoCo plant and
+        `scaled_masses`, which read the robot description, refuse it (`urdf_path`).
+        """
+        if isinstance(model, pin.RobotWrapper):
+            if geometry_model is None:
+                geometry_model = model.collision_model
+            model = model.model
+        if not isinstance(model, pin.Model):
+            raise InvalidInput(
+                "model", type(model).__name__, "a pinocchio.Model or pinocchio.RobotWrapper"
+            )
+        if geometry_model is not None and not isinstance(geometry_model, pin.GeometryModel):
+            raise InvalidInput(
+                "geometry_model", type(geometry_model).__name__, "None or a pinocchio.GeometryModel"
+            )
+        full = model.copy()
+        geom = None if geometry_model is None else geometry_model.copy()
+        robot = cls.__new__(cls)
+        robot.package_dirs = []
+        g = tuple(full.gravity.linear) if gravity is None else gravity
+        robot._setup(full, geom, None, "pinocchio", locked_joints, g, joint_damping)
+        return robot
+
+    @classmethod
+    def from_example_robot_data(
+        cls,
+        name: str,
+        locked_joints: Mapping[str, float] | None = None,
+        collision: bool = False,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        joint_damping: float | Sequence[float] = 0.0,
+    ) -> RobotModel:
+        """An arm of example-robot-data by its short name (``"ur10"``, ``"panda"``, ...; the
+        arms of `invqp fuzz`, `invqp.sim.fuzz_robots.ROBOTS`), from the URDF the installed
+        package ships (so the MuJoCo plant can simulate it).
+
+        Args:
+            name: the arm's name.
+            locked_joints: joints frozen out of the model [rad or m]; None: the arm's
+                default (Panda's fingers, SO-101's gripper at 0).
+            collision, gravity, joint_damping: as `RobotModel`.
+
+        Raises:
+            InvalidInput: unknown or unsupported name (with the reason), or the package is
+                not installed.
+        """
+        from invqp.sim.fuzz_robots import ROBOTS, UNSUPPORTED  # the one table of the arms
+
+        if name not in ROBOTS:
+            why = f" ({name}: {UNSUPPORTED[name]})" if name in UNSUPPORTED else ""
+            raise InvalidInput("name", name, f"one of {', '.join(ROBOTS)}{why}")
+        spec = ROBOTS[name]
+        locked = spec.locked_joints if locked_joints is None else locked_joints
+        return cls(spec.urdf_path(), (), locked, collision, gravity, joint_damping)
+
+    def _setup(
+        self,
+        full: pin.Model,
+        geom: pin.GeometryModel | None,
+        urdf: Path | None,
+        source: str,
+        locked_joints: Mapping[str, float] | None,
+        gravity: Sequence[float],
+        joint_damping: float | Sequence[float],
+    ) -> None:
+        """Lock joints, check nq == nv, set gravity [m/s²] and everything derived from the
+        (owned) Pinocchio model `full`; `source` names the origin in error messages."""
+        self._urdf_path = urdf
+        #: where the model came from: "urdf" (a URDF file) or "pinocchio" (from_pinocchio)
+        self.source = source
+        what = "urdf" if urdf is not None else "model"
+        shown = str(urdf) if urdf is not None else f"a pinocchio.Model named {full.name!r}"
+        self.locked_joints = {k: float(v) for k, v in (locked_joints or {}).items()}
+        if self.locked_joints:
             names = [full.names[i] for i in range(1, full.njoints)]
             q_ref = pin.neutral(full)
             ids = []
-            for name, value in locked.items():
+            for name, value in self.locked_joints.items():
                 if not full.existJointName(name):
                     raise UnknownName("joint", name, names)
                 jid = full.getJointId(name)
                 joint = full.joints[jid]
                 if joint.nq != 1:
                     raise InvalidInput(f"locked_joints.{name}", value, "a 1-dof joint")
-                q_ref[joint.idx_q] = float(value)
+                q_ref[joint.idx_q] = value
                 ids.append(jid)
             if geom is not None:
                 full, geom = pin.buildReducedModel(full, geom, ids, q_ref)
             else:
                 full = pin.buildReducedModel(full, ids, q_ref)
         if full.nq != full.nv:
-            raise InvalidInput(
-                "urdf", str(urdf), "a robot with nq == nv (no free-flyer or SO(2) joint)"
-            )
-        full.gravity.linear = np.asarray(gravity, dtype=float)
+            raise InvalidInput(what, shown, "a robot with nq == nv (no free-flyer or SO(2) joint)")
+        g = np.asarray(gravity, dtype=float)
+        if g.shape != (3,) or not np.isfinite(g).all():
+            raise InvalidInput("gravity", gravity, "a finite 3-vector [m/s²]")
+        full.gravity.linear = g
         self.model: pin.Model = full
         self.geometry: pin.GeometryModel | None = geom
         self.data: pin.Data = full.createData()
@@ -188,6 +309,20 @@ class RobotModel:
         self._frame_tables: dict[tuple[int, ...], FrameTable] = {}
         # (the bytes of q, M) of the last dynamics: an exact comparison of the configuration
         self._inertia_at: tuple[bytes, Array] | None = None
+
+    @property
+    def urdf_path(self) -> Path:
+        """The URDF file the robot was built from, which the MuJoCo plant and
+        `scaled_masses` read; InvalidInput for a robot built by `from_pinocchio`."""
+        if self._urdf_path is None:
+            raise InvalidInput(
+                "robot",
+                f"a RobotModel built from a pinocchio.Model ({self.model.name!r})",
+                "a robot built from a URDF (RobotModel(path), from_urdf or "
+                "from_example_robot_data): the MuJoCo plant and scaled_masses read the "
+                "robot description (URDF file, meshes), which a pinocchio.Model lacks",
+            )
+        return self._urdf_path
 
     @property
     def joint_damping(self) -> Array:

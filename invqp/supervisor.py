@@ -1333,33 +1333,57 @@ def _largest_admissible(d: Array, x: Array, g: Array) -> Array:
     return out
 
 
-def PlainInvarianceControl(
-    robot: RobotModel,
-    controller: NominalController,
-    constraints: Sequence[Constraint],
-    obstacles: Sequence[Obstacle] = (),
-    **kwargs: object,
-) -> Supervisor:
-    """The non-augmented supervisor (Fig. 1): u = τ_c."""
-    return Supervisor(robot, controller, constraints, obstacles, degree=0, **kwargs)  # type: ignore[arg-type]
+class PlainInvarianceControl(Supervisor):
+    """The non-augmented supervisor (Fig. 1): u = τ_c, degree v = 0.
+
+    The arguments are those of `Supervisor` (robot, controller, constraints, obstacles and
+    the keywords), without `degree`: a plain supervisor has none (InvalidInput if given;
+    use `AugmentedInvarianceControl` for v ≥ 1).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        controller: NominalController,
+        constraints: Sequence[Constraint],
+        obstacles: Sequence[Obstacle] = (),
+        **kwargs: object,
+    ) -> None:
+        if "degree" in kwargs:
+            raise InvalidInput(
+                "degree",
+                kwargs["degree"],
+                "no degree: PlainInvarianceControl is degree 0 (AugmentedInvarianceControl "
+                "takes degree ≥ 1)",
+            )
+        super().__init__(robot, controller, constraints, obstacles, degree=0, **kwargs)  # type: ignore[arg-type]
 
 
-def AugmentedInvarianceControl(
-    robot: RobotModel,
-    controller: NominalController,
-    constraints: Sequence[Constraint],
-    obstacles: Sequence[Obstacle] = (),
-    degree: int = 1,
-    gains: Sequence[float] | None = None,
-    **kwargs: object,
-) -> Supervisor:
-    """The augmented supervisor (Fig. 2) of degree v: u = τ_c⁽ᵛ⁾, nominal input (12)."""
-    return Supervisor(
-        robot,
-        controller,
-        constraints,
-        obstacles,
-        degree=degree,
-        gains=gains,
-        **kwargs,  # type: ignore[arg-type]
-    )
+class AugmentedInvarianceControl(Supervisor):
+    """The augmented supervisor (Fig. 2) of degree v ≥ 1 (default 1): u = τ_c⁽ᵛ⁾, nominal
+    input (12), augmentation gains k_j > 0 [1/s] (None: all 1). Other arguments:
+    `Supervisor`'s. Degree 0 is refused (InvalidInput): that is `PlainInvarianceControl`."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        controller: NominalController,
+        constraints: Sequence[Constraint],
+        obstacles: Sequence[Obstacle] = (),
+        degree: int = 1,
+        gains: Sequence[float] | None = None,
+        **kwargs: object,
+    ) -> None:
+        if isinstance(degree, int | np.integer) and degree == 0:
+            raise InvalidInput(
+                "degree", degree, "an augmentation degree ≥ 1 (degree 0: PlainInvarianceControl)"
+            )
+        super().__init__(
+            robot,
+            controller,
+            constraints,
+            obstacles,
+            degree=degree,
+            gains=gains,
+            **kwargs,  # type: ignore[arg-type]
+        )
