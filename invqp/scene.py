@@ -47,7 +47,7 @@ from invqp.scene_models import (
     one_line,
 )
 from invqp.sensing import Sensing, friction_margin
-from invqp.supervisor import Supervisor
+from invqp.supervisor import AugmentedInvarianceControl, PlainInvarianceControl, Supervisor
 
 Array = NDArray[np.float64]
 
@@ -232,7 +232,8 @@ class Scene:
         plant: Mapping[str, Any] | None = None,
         extra_constraints: Sequence[Constraint] = (),
     ) -> Supervisor | None:
-        """The supervisor of `kind` (default [supervisor].type); None for "none".
+        """The supervisor of `kind` (default [supervisor].type): an
+        `AugmentedInvarianceControl` or a `PlainInvarianceControl`; None for "none".
 
         Args:
             kind: "augmented", "plain" or "none" (the nominal controller alone).
@@ -263,13 +264,14 @@ class Scene:
             options["disturbance_margin"] = plain_margin(
                 s.disturbance_margin, sensed["joint_friction"], robot.n
             )
-        return Supervisor(
+        if augmented:
+            options.update(degree=s.degree, gains=s.gains)
+        kind_class = AugmentedInvarianceControl if augmented else PlainInvarianceControl
+        return kind_class(
             robot,
             self.build_controller(),
             [*self.build_constraints(robot), *extra_constraints],
             self.obstacles,
-            degree=s.degree if augmented else 0,
-            gains=s.gains if augmented else None,
             dt=self.dt,
             backend=backend,
             observer=self._observer(robot),
