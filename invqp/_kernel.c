@@ -1,18 +1,32 @@
 /* invqp._kernel: the compiled cycle kernels (forward kinematics and frame jets, distance
  * jets of robot spheres and capsules against balls, invariance functions with the switching
  * policy, the Cartesian impedance law, the implicit nominal step, the QP's analytic fast
- * path). Plain C over the buffer protocol: every argument is a C-contiguous float64, int64
- * or bool NumPy array that the Python callers allocate; `arg` checks type and size, and
- * outputs are written in place. Each kernel has a NumPy reference next to its caller
- * (docs/kernel.md lists them) that tests/test_kernels.py compares it with.
+ * path). Plain C over the buffer protocol: every array argument is a C-contiguous float64,
+ * int64 or bool NumPy array that the Python callers allocate; outputs are written in place.
+ * Each entry point states its arguments in one table (an `Arg` per positional argument,
+ * in order) that one parser reads: sizes checked against PY_SSIZE_T_MAX before they are
+ * multiplied, every integer in its range, every float finite, every array of its type,
+ * size and layout, an output overlapping no other argument. Each kernel has a NumPy
+ * reference next to its caller (docs/kernel.md lists them) that tests/test_kernels.py
+ * compares it with; tests/test_kernel_refusals.py feeds every entry point bad arguments.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
+/* ---- arguments: one table per entry point, one parser ------------------------------- */
+
+/* the most array arguments an entry point may have (impedance_at has 25) */
+#define MAX_BUFFERS 32
+
+/* the buffers an entry point holds, released together; `arg` and `out` say which argument
+ * each one is and whether it is written */
 typedef struct {
-    Py_buffer b[40];
+    Py_buffer b[MAX_BUFFERS];
+    Py_ssize_t arg[MAX_BUFFERS];
+    int out[MAX_BUFFERS];
     int n;
 } Buffers;
 
@@ -21,32 +35,226 @@ static void release(Buffers *bs) {
     bs->n = 0;
 }
 
-/* the buffer of argument i, writable or not, C-contiguous, of `count` items of type
- * `kind`: 'd' float64, 'q' int64, 'b' one-byte bool or uint8. Anything else (another
- * dtype, a wrong size, a strided view) raises: a misread array must never become a
- * torque. */
-static void *arg(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t count, char kind,
-                 int writable) {
-    PyObject *o = PyTuple_GET_ITEM(args, i);
-    Py_buffer *b = &bs->b[bs->n];
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, b, flags) < 0) return NULL;
-    bs->n++;
-    const char *fmt = b->format ? b->format : "B";
-    if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
-    int size = kind == 'b' ? 1 : 8;
-    int ok = fmt[1] == '\0' && b->itemsize == size;
-    if (kind == 'd') ok = ok && fmt[0] == 'd';
-    else if (kind == 'q') ok = ok && (fmt[0] == 'q' || fmt[0] == 'l');
-    else ok = ok && (fmt[0] == '?' || fmt[0] == 'B');
-    if (!ok || b->len != count * size) {
-        PyErr_Format(PyExc_ValueError,
-                     "invqp._kernel: argument %zd is %zd bytes of format '%s', expected %zd "
-                     "items of type '%c'",
-                     i, b->len, b->format ? b->format : "B", count, kind);
-        return NULL;
+enum {
+    OUT = 1,       /* written: writable, overlapping no other array argument */
+    OPTIONAL = 2,  /* None is accepted: the pointer is then NULL */
+    NEGATIVE = 4,  /* float64: every entry finite and < 0 */
+    POSITIVE = 8,  /* float64: every entry finite and > 0 */
+    LENGTH = 16,   /* len() of the argument (its first axis) goes to the field `aux` first */
+    SKIP = 32,     /* not read (the pointer is NULL) when the int field `aux` is true */
+};
+
+#define NO_DIM ((size_t)-1)
+
+/* One positional argument. kind: 'n' an integer (Py_ssize_t, lo <= value <= hi), 't' a
+ * truth value (int), 'f' a finite float (double); arrays: 'd' float64, 'q' int64, 'b'
+ * bool or uint8, of scale x dim[0] x dim[1] x dim[2] items (the dims are Py_ssize_t fields
+ * of the entry point's argument struct, NO_DIM: 1). `dest` is the offset of the field
+ * that receives the value (arrays: the data pointer). */
+typedef struct {
+    const char *name;
+    char kind;
+    int flags;
+    Py_ssize_t lo, hi;
+    Py_ssize_t scale;
+    size_t dim[3];
+    size_t aux;
+    size_t dest;
+} Arg;
+
+#define NONE_ {NO_DIM, NO_DIM, NO_DIM}
+#define SIZE(T, f, lo_, hi_) {#f, 'n', 0, lo_, hi_, 0, NONE_, 0, offsetof(T, f)}
+#define TRUTH(T, f) {#f, 't', 0, 0, 0, 0, NONE_, 0, offsetof(T, f)}
+#define REAL(T, f) {#f, 'f', 0, 0, 0, 0, NONE_, 0, offsetof(T, f)}
+#define ARRAY(T, f, t, fl, s, d0, d1, d2, aux_) {#f, t, fl, 0, 0, s, {d0, d1, d2}, aux_, offsetof(T, f)}
+#define A0(T, f, t, fl, s) ARRAY(T, f, t, fl, s, NO_DIM, NO_DIM, NO_DIM, 0)
+#define A1(T, f, t, fl, s, a) ARRAY(T, f, t, fl, s, offsetof(T, a), NO_DIM, NO_DIM, 0)
+#define A2(T, f, t, fl, s, a, b) ARRAY(T, f, t, fl, s, offsetof(T, a), offsetof(T, b), NO_DIM, 0)
+#define A3(T, f, t, fl, s, a, b, c)                                                          \
+    ARRAY(T, f, t, fl, s, offsetof(T, a), offsetof(T, b), offsetof(T, c), 0)
+#define COUNT(spec) ((Py_ssize_t)(sizeof(spec) / sizeof(spec[0])))
+#define FIELD(base, off, type) ((type *)((char *)(base) + (off)))
+
+static const char *type_name(char kind) {
+    return kind == 'd' ? "float64" : kind == 'q' ? "int64" : "bool";
+}
+
+/* Pass 1: the arity, every integer, truth value and float of the table, and the lengths
+ * (LENGTH) other sizes depend on. Raises TypeError (arity, a non-integer), OverflowError
+ * (an integer beyond Py_ssize_t) or ValueError (out of range, not finite). */
+static int parse_scalars(const char *fn, PyObject *args, const Arg *spec, Py_ssize_t count,
+                         void *base) {
+    if (!PyTuple_Check(args) || PyTuple_GET_SIZE(args) != count) {
+        PyErr_Format(PyExc_TypeError, "invqp._kernel.%s takes %zd arguments, got %zd", fn,
+                     count, PyTuple_Check(args) ? PyTuple_GET_SIZE(args) : (Py_ssize_t)-1);
+        return -1;
     }
-    return b->buf;
+    for (Py_ssize_t i = 0; i < count; i++) {
+        const Arg *a = spec + i;
+        PyObject *o = PyTuple_GET_ITEM(args, i);
+        if (a->kind == 'n') {
+            Py_ssize_t v = PyNumber_AsSsize_t(o, PyExc_OverflowError);
+            if (v == -1 && PyErr_Occurred()) goto named;
+            if (v < a->lo || v > a->hi) {
+                PyErr_Format(PyExc_ValueError,
+                             "invqp._kernel.%s: argument '%s' (%zd) is %zd, expected an integer "
+                             "in %zd..%zd",
+                             fn, a->name, i, v, a->lo, a->hi);
+                return -1;
+            }
+            *FIELD(base, a->dest, Py_ssize_t) = v;
+        } else if (a->kind == 't') {
+            int v = PyObject_IsTrue(o);
+            if (v < 0) goto named;
+            *FIELD(base, a->dest, int) = v;
+        } else if (a->kind == 'f') {
+            double v = PyFloat_AsDouble(o);
+            if (v == -1.0 && PyErr_Occurred()) goto named;
+            if (!isfinite(v)) {
+                PyErr_Format(PyExc_ValueError,
+                             "invqp._kernel.%s: argument '%s' (%zd) is %R, expected a finite "
+                             "float",
+                             fn, a->name, i, o);
+                return -1;
+            }
+            *FIELD(base, a->dest, double) = v;
+        } else if (a->flags & LENGTH) {
+            Py_ssize_t v = PyObject_Length(o);
+            if (v < 0) goto named;
+            *FIELD(base, a->aux, Py_ssize_t) = v;
+        }
+        continue;
+    named: { /* the error of Python's conversion, with the argument named */
+        PyObject *type, *value, *tb;
+        PyErr_Fetch(&type, &value, &tb);
+        PyErr_NormalizeException(&type, &value, &tb);
+        PyErr_Format(type ? type : PyExc_TypeError, "invqp._kernel.%s: argument '%s' (%zd): %S",
+                     fn, a->name, i, value ? value : Py_None);
+        Py_XDECREF(type);
+        Py_XDECREF(value);
+        Py_XDECREF(tb);
+        return -1;
+    }
+    }
+    return 0;
+}
+
+/* the item count of an array argument, refused with OverflowError when it or its size in
+ * bytes exceeds PY_SSIZE_T_MAX (the dims are >= 0: pass 1 checked their ranges) */
+static int items_of(const char *fn, const Arg *a, Py_ssize_t i, const void *base,
+                    Py_ssize_t *items) {
+    Py_ssize_t x = a->scale, size = a->kind == 'b' ? 1 : 8;
+    for (int j = 0; j < 3; j++) {
+        if (a->dim[j] == NO_DIM) continue;
+        Py_ssize_t f = *FIELD(base, a->dim[j], const Py_ssize_t);
+        if (f < 0) {
+            PyErr_Format(PyExc_ValueError, "invqp._kernel.%s: argument '%s' (%zd): negative size",
+                         fn, a->name, i);
+            return -1;
+        }
+        if (f != 0 && x > PY_SSIZE_T_MAX / f) goto overflow;
+        x *= f;
+    }
+    if (x > PY_SSIZE_T_MAX / size) goto overflow;
+    *items = x;
+    return 0;
+overflow:
+    PyErr_Format(PyExc_OverflowError,
+                 "invqp._kernel.%s: argument '%s' (%zd): the sizes given make more than "
+                 "%zd bytes",
+                 fn, a->name, i, (Py_ssize_t)PY_SSIZE_T_MAX);
+    return -1;
+}
+
+/* Pass 2: every array of the table (after the entry point set the sizes derived from pass
+ * 1): its buffer, C-contiguous, of the type and item count stated, writable if an output,
+ * the values NEGATIVE or POSITIVE ask for; then no output may overlap another array. A
+ * misread array must never become a torque. Raises ValueError (or the buffer protocol's
+ * TypeError / BufferError, or OverflowError from items_of); the caller releases `bs`. */
+static int parse_arrays(const char *fn, PyObject *args, const Arg *spec, Py_ssize_t count,
+                        void *base, Buffers *bs) {
+    int first = bs->n;
+    for (Py_ssize_t i = 0; i < count; i++) {
+        const Arg *a = spec + i;
+        if (a->kind != 'd' && a->kind != 'q' && a->kind != 'b') continue;
+        PyObject *o = PyTuple_GET_ITEM(args, i);
+        void *data = NULL;
+        if (((a->flags & SKIP) && *FIELD(base, a->aux, int)) ||
+            ((a->flags & OPTIONAL) && o == Py_None)) {
+            memcpy(FIELD(base, a->dest, char), &data, sizeof data);
+            continue;
+        }
+        Py_ssize_t items, size = a->kind == 'b' ? 1 : 8;
+        if (items_of(fn, a, i, base, &items) < 0) return -1;
+        if (bs->n >= MAX_BUFFERS) {
+            PyErr_Format(PyExc_SystemError, "invqp._kernel.%s: more than %d array arguments", fn,
+                         MAX_BUFFERS);
+            return -1;
+        }
+        Py_buffer *b = &bs->b[bs->n];
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | ((a->flags & OUT) ? PyBUF_WRITABLE : 0);
+        if (PyObject_GetBuffer(o, b, flags) < 0) {
+            PyObject *type, *value, *tb;
+            PyErr_Fetch(&type, &value, &tb);
+            PyErr_NormalizeException(&type, &value, &tb);
+            PyErr_Format(type ? type : PyExc_TypeError,
+                         "invqp._kernel.%s: argument '%s' (%zd): %S", fn, a->name, i,
+                         value ? value : Py_None);
+            Py_XDECREF(type);
+            Py_XDECREF(value);
+            Py_XDECREF(tb);
+            return -1;
+        }
+        bs->arg[bs->n] = i;
+        bs->out[bs->n] = (a->flags & OUT) != 0;
+        bs->n++;
+        const char *fmt = b->format ? b->format : "B";
+        if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+        int ok = fmt[0] != '\0' && fmt[1] == '\0' && b->itemsize == size;
+        if (a->kind == 'd') ok = ok && fmt[0] == 'd';
+        else if (a->kind == 'q') ok = ok && (fmt[0] == 'q' || fmt[0] == 'l');
+        else ok = ok && (fmt[0] == '?' || fmt[0] == 'B');
+        if (!ok || b->len != items * size) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp._kernel.%s: argument '%s' (%zd) is %zd bytes of format '%s', "
+                         "expected %zd items of %s",
+                         fn, a->name, i, b->len, b->format ? b->format : "B", items,
+                         type_name(a->kind));
+            return -1;
+        }
+        if (a->flags & (NEGATIVE | POSITIVE)) {
+            const double *v = b->buf;
+            for (Py_ssize_t j = 0; j < items; j++) {
+                int good = (a->flags & NEGATIVE) ? v[j] < 0.0 : v[j] > 0.0;
+                if (!good || !isfinite(v[j])) {
+                    PyObject *x = PyFloat_FromDouble(v[j]);
+                    PyErr_Format(PyExc_ValueError,
+                                 "invqp._kernel.%s: argument '%s' (%zd): entry %zd is %R, "
+                                 "expected finite and %s 0",
+                                 fn, a->name, i, j, x ? x : Py_None,
+                                 (a->flags & NEGATIVE) ? "<" : ">");
+                    Py_XDECREF(x);
+                    return -1;
+                }
+            }
+        }
+        memcpy(FIELD(base, a->dest, char), &b->buf, sizeof b->buf);
+    }
+    for (int j = first; j < bs->n; j++) {
+        if (!bs->out[j] || bs->b[j].len == 0) continue;
+        const char *lo = bs->b[j].buf, *hi = lo + bs->b[j].len;
+        for (int l = first; l < bs->n; l++) {
+            const char *lo2 = bs->b[l].buf, *hi2 = lo2 + bs->b[l].len;
+            if (l == j || bs->b[l].len == 0 || hi2 <= lo || hi <= lo2) continue;
+            PyErr_Format(PyExc_ValueError,
+                         "invqp._kernel.%s: output '%s' (%zd) overlaps argument '%s' (%zd): "
+                         "expected arrays of their own",
+                         fn, spec[bs->arg[j]].name, bs->arg[j], spec[bs->arg[l]].name,
+                         bs->arg[l]);
+            return -1;
+        }
+    }
+    return 0;
 }
 
 static inline void cross(const double *a, const double *b, double *out) {
@@ -112,22 +320,29 @@ static void fk(Py_ssize_t n, const double *q, const long long *parent, const lon
     }
 }
 
-/* The chain tables of fk from the arguments i .. i + 4 (parent, kind, jR, jt, axis). */
+/* The chain tables of fk (parent, kind, jR, jt, axis): five consecutive arguments of an
+ * entry point whose argument struct has them as fields, and a field n. */
 typedef struct {
     const long long *parent, *kind;
     const double *jR, *jt, *axis;
 } Chain;
 
-static int chain_args(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t n, Chain *c) {
-    c->parent = arg(bs, args, i, n, 'q', 0);
-    c->kind = c->parent ? arg(bs, args, i + 1, n, 'q', 0) : NULL;
-    c->jR = c->kind ? arg(bs, args, i + 2, n * 9, 'd', 0) : NULL;
-    c->jt = c->jR ? arg(bs, args, i + 3, n * 3, 'd', 0) : NULL;
-    c->axis = c->jt ? arg(bs, args, i + 4, n * 3, 'd', 0) : NULL;
-    if (!c->axis) return -1;
+#define CHAIN_FIELDS                                                                         \
+    const long long *parent, *kind;                                                          \
+    const double *jR, *jt, *axis
+#define CHAIN_ARGS(T)                                                                        \
+    A1(T, parent, 'q', 0, 1, n), A1(T, kind, 'q', 0, 1, n), A1(T, jR, 'd', 0, 9, n),         \
+        A1(T, jt, 'd', 0, 3, n), A1(T, axis, 'd', 0, 3, n)
+
+/* the chain of entry point fn is parent-first with joint kinds 0 or 1, else ValueError */
+static int chain_check(const char *fn, Py_ssize_t n, const long long *parent,
+                       const long long *kind) {
     for (Py_ssize_t k = 0; k < n; k++) {
-        if (c->parent[k] >= k || c->parent[k] < -1 || c->kind[k] < 0 || c->kind[k] > 1) {
-            PyErr_SetString(PyExc_ValueError, "invqp._kernel: joints not in parent-first order");
+        if (parent[k] >= k || parent[k] < -1 || kind[k] < 0 || kind[k] > 1) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp._kernel.%s: joint %zd has parent %lld and kind %lld, expected "
+                         "joints in parent-first order (-1 <= parent < index) of kind 0 or 1",
+                         fn, k, parent[k], kind[k]);
             return -1;
         }
     }
@@ -141,40 +356,49 @@ static int chain_args(Buffers *bs, PyObject *args, Py_ssize_t i, Py_ssize_t n, C
  * Minv (n, n); outputs: position (F, 3), rotation (F, 3, 3), lin and ang
  * (F, degree + 2, 3), input_lin and input_ang (F, 3, n). The equations are those of
  * invqp/kinematics.py (frame_jets). */
+typedef struct {
+    Py_ssize_t n, F, degree, o;
+    const double *q, *dq, *ddq, *dddq;
+    CHAIN_FIELDS;
+    const double *W;
+    const long long *rows;
+    const double *PR, *Pt, *support, *Minv;
+    double *position, *rotation, *lin, *ang, *input_lin, *input_ang;
+} FrameJetsArgs;
+
+#define T FrameJetsArgs
+static const Arg frame_jets_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, F, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    A1(T, q, 'd', 0, 1, n), A1(T, dq, 'd', 0, 1, n), A1(T, ddq, 'd', 0, 1, n),
+    A1(T, dddq, 'd', 0, 1, n), CHAIN_ARGS(T), A2(T, W, 'd', 0, 1, n, n),
+    A1(T, rows, 'q', 0, 1, F), A1(T, PR, 'd', 0, 9, F), A1(T, Pt, 'd', 0, 3, F),
+    A2(T, support, 'd', 0, 1, F, n), A2(T, Minv, 'd', 0, 1, n, n),
+    A1(T, position, 'd', OUT, 3, F), A1(T, rotation, 'd', OUT, 9, F),
+    A2(T, lin, 'd', OUT, 3, F, o), A2(T, ang, 'd', OUT, 3, F, o),
+    A2(T, input_lin, 'd', OUT, 3, F, n), A2(T, input_ang, 'd', OUT, 3, F, n),
+};
+#undef T
+
 static PyObject *frame_jets(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 24) {
-        PyErr_SetString(PyExc_TypeError, "frame_jets takes 24 arguments");
+    static const char *fn = "frame_jets";
+    FrameJetsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, frame_jets_spec, COUNT(frame_jets_spec), &x) < 0) return NULL;
+    x.o = x.degree + 2;
+    if (parse_arrays(fn, args, frame_jets_spec, COUNT(frame_jets_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    Py_ssize_t F = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || F < 0 || degree < 0 || degree > 1) {
-        PyErr_SetString(PyExc_ValueError, "frame_jets: 0 < n <= 64, F >= 0, degree 0 or 1");
-        return NULL;
-    }
-    int o = (int)degree + 2;
-    Chain ch;
-    const double *q = arg(&bs, args, 3, n, 'd', 0);
-    const double *dq = q ? arg(&bs, args, 4, n, 'd', 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 5, n, 'd', 0) : NULL;
-    const double *dddq = ddq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
-    if (!dddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
-    const double *W = arg(&bs, args, 12, n * n, 'd', 0);
-    const long long *rows = W ? arg(&bs, args, 13, F, 'q', 0) : NULL;
-    const double *PR = rows ? arg(&bs, args, 14, F * 9, 'd', 0) : NULL;
-    const double *Pt = PR ? arg(&bs, args, 15, F * 3, 'd', 0) : NULL;
-    const double *sup = Pt ? arg(&bs, args, 16, F * n, 'd', 0) : NULL;
-    const double *Minv = sup ? arg(&bs, args, 17, n * n, 'd', 0) : NULL;
-    double *pos = Minv ? arg(&bs, args, 18, F * 3, 'd', 1) : NULL;
-    double *rot = pos ? arg(&bs, args, 19, F * 9, 'd', 1) : NULL;
-    double *lin = rot ? arg(&bs, args, 20, F * o * 3, 'd', 1) : NULL;
-    double *ang = lin ? arg(&bs, args, 21, F * o * 3, 'd', 1) : NULL;
-    double *ilin = ang ? arg(&bs, args, 22, F * 3 * n, 'd', 1) : NULL;
-    double *iang = ilin ? arg(&bs, args, 23, F * 3 * n, 'd', 1) : NULL;
-    if (!iang) { release(&bs); return NULL; }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n, F = x.F, degree = x.degree;
+    int o = (int)x.o;
+    const double *q = x.q, *dq = x.dq, *ddq = x.ddq, *dddq = x.dddq, *W = x.W;
+    const long long *rows = x.rows;
+    const double *PR = x.PR, *Pt = x.Pt, *sup = x.support, *Minv = x.Minv;
+    double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    double *ilin = x.input_lin, *iang = x.input_ang;
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
             release(&bs);
@@ -286,21 +510,13 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
 }
 
 /* The six frame arrays (position, rotation, lin, ang, input_lin, input_ang) as frame_jets
- * writes them, from the arguments first .. first + 5, for F frames, n joints and o orders. */
-typedef struct {
-    const double *pos, *rot, *lin, *ang, *ilin, *iang;
-} Frames;
-
-static int frame_args(Buffers *bs, PyObject *args, Py_ssize_t first, Py_ssize_t F, Py_ssize_t n,
-                      int o, Frames *fr) {
-    fr->pos = arg(bs, args, first, F * 3, 'd', 0);
-    fr->rot = fr->pos ? arg(bs, args, first + 1, F * 9, 'd', 0) : NULL;
-    fr->lin = fr->rot ? arg(bs, args, first + 2, F * o * 3, 'd', 0) : NULL;
-    fr->ang = fr->lin ? arg(bs, args, first + 3, F * o * 3, 'd', 0) : NULL;
-    fr->ilin = fr->ang ? arg(bs, args, first + 4, F * 3 * n, 'd', 0) : NULL;
-    fr->iang = fr->ilin ? arg(bs, args, first + 5, F * 3 * n, 'd', 0) : NULL;
-    return fr->iang ? 0 : -1;
-}
+ * writes them: six consecutive arguments of an entry point whose argument struct has them
+ * as fields and the fields F (read from len(position)), n and o (orders). */
+#define FRAME_FIELDS const double *position, *rotation, *lin, *ang, *input_lin, *input_ang
+#define FRAME_ARGS(T)                                                                        \
+    ARRAY(T, position, 'd', LENGTH, 3, offsetof(T, F), NO_DIM, NO_DIM, offsetof(T, F)),      \
+        A1(T, rotation, 'd', 0, 9, F), A2(T, lin, 'd', 0, 3, F, o), A2(T, ang, 'd', 0, 3, F, o), \
+        A2(T, input_lin, 'd', 0, 3, F, n), A2(T, input_ang, 'd', 0, 3, F, n)
 
 /* Origin o, Jacobian J_o (3, n) and its rate (3, n) of one frame (joint row `r`, origin
  * `pt` in the joint frame, support `sf`), from the joint placements, columns and link
@@ -344,31 +560,42 @@ static void twists(Py_ssize_t n, const double *dq, const long long *parent, cons
  * For F frames: the origin o (F, 3) [m], its Jacobian J_o = J_lin + J_ang x o on the
  * link's support (F, 3, n) and the rate dJ_o/dt (F, 3, n), d/dt of each column:
  * dS_lin + dS_ang x o + S_ang x do/dt with dS_k = V_k x_m S_k. Tables as frame_jets. */
+typedef struct {
+    Py_ssize_t n, F;
+    const double *q, *dq;
+    CHAIN_FIELDS;
+    const long long *rows;
+    const double *PR, *Pt, *support;
+    double *position, *jacobian, *jacobian_rate;
+} FrameMotionArgs;
+
+#define T FrameMotionArgs
+static const Arg frame_motion_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, F, 0, PY_SSIZE_T_MAX), A1(T, q, 'd', 0, 1, n),
+    A1(T, dq, 'd', 0, 1, n), CHAIN_ARGS(T), A1(T, rows, 'q', 0, 1, F), A1(T, PR, 'd', 0, 9, F),
+    A1(T, Pt, 'd', 0, 3, F), A2(T, support, 'd', 0, 1, F, n), A1(T, position, 'd', OUT, 3, F),
+    A2(T, jacobian, 'd', OUT, 3, F, n), A2(T, jacobian_rate, 'd', OUT, 3, F, n),
+};
+#undef T
+
 static PyObject *frame_motion(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 16) {
-        PyErr_SetString(PyExc_TypeError, "frame_motion takes 16 arguments");
+    static const char *fn = "frame_motion";
+    FrameMotionArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, frame_motion_spec, COUNT(frame_motion_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, frame_motion_spec, COUNT(frame_motion_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    Py_ssize_t F = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || F < 0) {
-        PyErr_SetString(PyExc_ValueError, "frame_motion: 0 < n <= 64, F >= 0");
-        return NULL;
-    }
-    Chain ch;
-    const double *q = arg(&bs, args, 2, n, 'd', 0);
-    const double *dq = q ? arg(&bs, args, 3, n, 'd', 0) : NULL;
-    if (!dq || chain_args(&bs, args, 4, n, &ch) < 0) { release(&bs); return NULL; }
-    const long long *rows = arg(&bs, args, 9, F, 'q', 0);
-    const double *PR = rows ? arg(&bs, args, 10, F * 9, 'd', 0) : NULL;
-    const double *Pt = PR ? arg(&bs, args, 11, F * 3, 'd', 0) : NULL;
-    const double *sup = Pt ? arg(&bs, args, 12, F * n, 'd', 0) : NULL;
-    double *pos = sup ? arg(&bs, args, 13, F * 3, 'd', 1) : NULL;
-    double *jac = pos ? arg(&bs, args, 14, F * 3 * n, 'd', 1) : NULL;
-    double *djac = jac ? arg(&bs, args, 15, F * 3 * n, 'd', 1) : NULL;
-    if (!djac) { release(&bs); return NULL; }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n, F = x.F;
+    const double *q = x.q, *dq = x.dq;
+    const long long *rows = x.rows;
+    const double *Pt = x.Pt, *sup = x.support;
+    double *pos = x.position, *jac = x.jacobian, *djac = x.jacobian_rate;
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
             release(&bs);
@@ -456,40 +683,46 @@ static double point_ball(Py_ssize_t n, int degree, const double *o, const double
  * and the input row into input_rows (k, n). Frame arrays as frame_jets writes them.
  * With `offset` (k,) (None: the distances themselves) it writes the constraint
  * h = offset - d instead: every derivative and the row change sign. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, O, o, od;
+    FRAME_FIELDS;
+    const long long *rows;
+    const double *local, *obs;
+    const long long *pair_obs;
+    double *dd, *input_rows;
+    const double *offset;
+} SpherePairsArgs;
+
+#define T SpherePairsArgs
+static const Arg sphere_pairs_spec[] = {
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, local, 'd', 0, 3, k),
+    ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
+    A1(T, pair_obs, 'q', 0, 1, k), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n), A1(T, offset, 'd', OPTIONAL, 1, k),
+};
+#undef T
+
 static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 16) {
-        PyErr_SetString(PyExc_TypeError, "sphere_pairs takes 16 arguments");
+    static const char *fn = "sphere_pairs";
+    SpherePairsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, sphere_pairs_spec, COUNT(sphere_pairs_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, sphere_pairs_spec, COUNT(sphere_pairs_spec), &x, &bs) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || k < 0 || degree < 0 || degree > 1) {
-        PyErr_SetString(PyExc_ValueError, "sphere_pairs: n > 0, k >= 0, degree 0 or 1");
-        return NULL;
-    }
-    Py_ssize_t F = PyObject_Length(PyTuple_GET_ITEM(args, 3));
-    Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 11));
-    if (F < 0 || O < 0) return NULL;
-    int o = (int)degree + 2, od = (int)degree + 3;
-    Frames fr;
-    if (frame_args(&bs, args, 3, F, n, o, &fr) < 0) { release(&bs); return NULL; }
-    const double *pos = fr.pos, *rot = fr.rot, *lin = fr.lin, *ang = fr.ang;
-    const double *ilin = fr.ilin, *iang = fr.iang;
-    const long long *rows = arg(&bs, args, 9, k, 'q', 0);
-    const double *local = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
-    const double *obs = local ? arg(&bs, args, 11, O * od * 3, 'd', 0) : NULL;
-    const long long *pobs = obs ? arg(&bs, args, 12, k, 'q', 0) : NULL;
-    double *dd = pobs ? arg(&bs, args, 13, k * od, 'd', 1) : NULL;
-    double *irow = dd ? arg(&bs, args, 14, k * n, 'd', 1) : NULL;
-    if (!irow) { release(&bs); return NULL; }
-    const double *offset = NULL;
-    if (PyTuple_GET_ITEM(args, 15) != Py_None) {
-        offset = arg(&bs, args, 15, k, 'd', 0);
-        if (!offset) { release(&bs); return NULL; }
-    }
+    Py_ssize_t n = x.n, k = x.k, degree = x.degree, F = x.F, O = x.O;
+    int o = (int)x.o, od = (int)x.od;
+    const double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    const double *ilin = x.input_lin, *iang = x.input_ang;
+    const long long *rows = x.rows, *pobs = x.pair_obs;
+    const double *local = x.local, *obs = x.obs, *offset = x.offset;
+    double *dd = x.dd, *irow = x.input_rows;
     double sign = offset ? -1.0 : 1.0;
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
@@ -528,39 +761,48 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
  * 1 line, 0 end point, -1 the ball centre on the core (within 1 nm: no direction to the
  * core; left to the caller). Overlapping shapes are fine: the distance is the core's.
  * `radius` is not read (the caller adds it). Frame arrays as frame_jets writes them. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, O, o, od;
+    FRAME_FIELDS;
+    const long long *rows;
+    const double *centre, *axis, *half, *radius, *obs;
+    const long long *pair_obs;
+    double *dd, *input_rows;
+    long long *kind;
+} CapsuleBallsArgs;
+
+#define T CapsuleBallsArgs
+static const Arg capsule_balls_spec[] = {
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, centre, 'd', 0, 3, k),
+    A1(T, axis, 'd', 0, 3, k), A1(T, half, 'd', 0, 1, k), A1(T, radius, 'd', 0, 1, k),
+    ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
+    A1(T, pair_obs, 'q', 0, 1, k), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n), A1(T, kind, 'q', OUT, 1, k),
+};
+#undef T
+
 static PyObject *capsule_balls(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 19) {
-        PyErr_SetString(PyExc_TypeError, "capsule_balls takes 19 arguments");
+    static const char *fn = "capsule_balls";
+    CapsuleBallsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, capsule_balls_spec, COUNT(capsule_balls_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, capsule_balls_spec, COUNT(capsule_balls_spec), &x, &bs) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    long degree = PyLong_AsLong(PyTuple_GET_ITEM(args, 2));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || k < 0 || degree < 0 || degree > 1) {
-        PyErr_SetString(PyExc_ValueError, "capsule_balls: n > 0, k >= 0, degree 0 or 1");
-        return NULL;
-    }
-    Py_ssize_t F = PyObject_Length(PyTuple_GET_ITEM(args, 3));
-    Py_ssize_t O = PyObject_Length(PyTuple_GET_ITEM(args, 14));
-    if (F < 0 || O < 0) return NULL;
-    int o = (int)degree + 2, od = (int)degree + 3;
-    Frames fr;
-    if (frame_args(&bs, args, 3, F, n, o, &fr) < 0) { release(&bs); return NULL; }
-    const double *pos = fr.pos, *rot = fr.rot, *lin = fr.lin, *ang = fr.ang;
-    const double *ilin = fr.ilin, *iang = fr.iang;
-    const long long *rows = arg(&bs, args, 9, k, 'q', 0);
-    const double *centre = rows ? arg(&bs, args, 10, k * 3, 'd', 0) : NULL;
-    const double *axis = centre ? arg(&bs, args, 11, k * 3, 'd', 0) : NULL;
-    const double *half = axis ? arg(&bs, args, 12, k, 'd', 0) : NULL;
-    const double *rad = half ? arg(&bs, args, 13, k, 'd', 0) : NULL;
-    const double *obs = rad ? arg(&bs, args, 14, O * od * 3, 'd', 0) : NULL;
-    const long long *pobs = obs ? arg(&bs, args, 15, k, 'q', 0) : NULL;
-    double *dd = pobs ? arg(&bs, args, 16, k * od, 'd', 1) : NULL;
-    double *irow = dd ? arg(&bs, args, 17, k * n, 'd', 1) : NULL;
-    long long *kind = irow ? arg(&bs, args, 18, k, 'q', 1) : NULL;
-    if (!kind) { release(&bs); return NULL; }
+    Py_ssize_t n = x.n, k = x.k, degree = x.degree, F = x.F, O = x.O;
+    int o = (int)x.o, od = (int)x.od;
+    const double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    const double *ilin = x.input_lin, *iang = x.input_ang;
+    const long long *rows = x.rows, *pobs = x.pair_obs;
+    const double *centre = x.centre, *axis = x.axis, *half = x.half, *obs = x.obs;
+    double *dd = x.dd, *irow = x.input_rows;
+    long long *kind = x.kind;
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
             release(&bs);
@@ -668,29 +910,47 @@ static inline double phi_row(const double *d, int r, double g) {
  * Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
  * h = d_policy[:, 0] > 0 (inside the set), or -1 without writing anything when an entry of
  * d_phi, d_policy or z_no is not finite. */
+typedef struct {
+    Py_ssize_t k, r, r1;
+    int lookahead;
+    const double *d_phi, *d_policy, *z_no, *gamma, *taylor;
+    double *phi;
+    unsigned char *active;
+    double *z_c;
+} InvarianceRowsArgs;
+
+#define T InvarianceRowsArgs
+static const Arg invariance_rows_spec[] = {
+    SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, r, 1, 3), TRUTH(T, lookahead),
+    A2(T, d_phi, 'd', 0, 1, k, r), A2(T, d_policy, 'd', 0, 1, k, r), A1(T, z_no, 'd', 0, 1, k),
+    A1(T, gamma, 'd', NEGATIVE, 1, k), A1(T, taylor, 'd', POSITIVE, 1, r1),
+    A1(T, phi, 'd', OUT, 1, k), A1(T, active, 'b', OUT, 1, k), A1(T, z_c, 'd', OUT, 1, k),
+};
+#undef T
+
 static PyObject *invariance_rows(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 11) {
-        PyErr_SetString(PyExc_TypeError, "invariance_rows takes 11 arguments");
+    static const char *fn = "invariance_rows";
+    InvarianceRowsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, invariance_rows_spec, COUNT(invariance_rows_spec), &x) < 0)
+        return NULL;
+    x.r1 = x.r + 1;
+    if (parse_arrays(fn, args, invariance_rows_spec, COUNT(invariance_rows_spec), &x, &bs) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    long r = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
-    int look = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
-    if (PyErr_Occurred()) return NULL;
-    if (k < 0 || r < 1 || r > 3) {
-        PyErr_SetString(PyExc_ValueError, "invariance_rows: k >= 0 and r in 1..3");
+    Py_ssize_t k = x.k;
+    long r = (long)x.r;
+    if (r < 1 || r > 3) { /* the table's range, restated for the compiler (ahead[3]) */
+        release(&bs);
+        PyErr_SetString(PyExc_SystemError, "invqp._kernel.invariance_rows: r beyond 1..3");
         return NULL;
     }
-    const double *dp = arg(&bs, args, 3, k * r, 'd', 0);
-    const double *dpol = dp ? arg(&bs, args, 4, k * r, 'd', 0) : NULL;
-    const double *z = dpol ? arg(&bs, args, 5, k, 'd', 0) : NULL;
-    const double *g = z ? arg(&bs, args, 6, k, 'd', 0) : NULL;
-    const double *tay = g ? arg(&bs, args, 7, r + 1, 'd', 0) : NULL;
-    double *phi = tay ? arg(&bs, args, 8, k, 'd', 1) : NULL;
-    unsigned char *act = phi ? arg(&bs, args, 9, k, 'b', 1) : NULL;
-    double *zc = act ? arg(&bs, args, 10, k, 'd', 1) : NULL;
-    if (!zc) { release(&bs); return NULL; }
+    int look = x.lookahead;
+    const double *dp = x.d_phi, *dpol = x.d_policy, *z = x.z_no, *g = x.gamma, *tay = x.taylor;
+    double *phi = x.phi, *zc = x.z_c;
+    unsigned char *act = x.active;
     double check = 0.0;
     for (Py_ssize_t i = 0; i < k * r; i++) check += dp[i] * 0.0 + dpol[i] * 0.0;
     for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
@@ -872,45 +1132,59 @@ static void impedance_core(Py_ssize_t n, long order, int ns, double dm, const do
  * impedance_core with the frame's origin, Jacobian and rate from the compiled kinematics of
  * frame_motion (one frame: joint row, origin Pt (3,) in the joint, support (n,)), written
  * to motion (6 n + 3,): o, J_o (3, n), dJ_o (3, n). */
+typedef struct {
+    Py_ssize_t n, order, orders, row, motion_size;
+    int nullspace;
+    double dm;
+    const double *q, *dq, *ddq;
+    CHAIN_FIELDS;
+    const double *Pt, *support, *target, *g, *dg, *M, *C, *posture, *K, *D, *Dq, *Kn, *Dn;
+    double *out, *N, *gain, *motion;
+} ImpedanceAtArgs;
+
+#define T ImpedanceAtArgs
+static const Arg impedance_at_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, order, 0, 1), TRUTH(T, nullspace), REAL(T, dm),
+    A1(T, q, 'd', 0, 1, n), A1(T, dq, 'd', 0, 1, n), A1(T, ddq, 'd', 0, 1, n), CHAIN_ARGS(T),
+    SIZE(T, row, 0, 64), A0(T, Pt, 'd', 0, 3), A1(T, support, 'd', 0, 1, n),
+    A0(T, target, 'd', 0, 3), A1(T, g, 'd', 0, 1, n), A1(T, dg, 'd', 0, 1, n),
+    A2(T, M, 'd', 0, 1, n, n), A2(T, C, 'd', 0, 1, n, n), A1(T, posture, 'd', 0, 1, n),
+    A0(T, K, 'd', 0, 3), A0(T, D, 'd', 0, 3), A1(T, Dq, 'd', 0, 1, n), A1(T, Kn, 'd', 0, 1, n),
+    A1(T, Dn, 'd', 0, 1, n), A2(T, out, 'd', OUT, 1, orders, n), A2(T, N, 'd', OUT, 1, n, n),
+    A2(T, gain, 'd', OUT, 1, n, n), A1(T, motion, 'd', OUT, 1, motion_size),
+};
+#undef T
+
 static PyObject *impedance_at(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 30) {
-        PyErr_SetString(PyExc_TypeError, "impedance_at takes 30 arguments");
+    static const char *fn = "impedance_at";
+    ImpedanceAtArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, impedance_at_spec, COUNT(impedance_at_spec), &x) < 0)
+        return NULL;
+    if (x.row > x.n) {
+        PyErr_Format(PyExc_ValueError,
+                     "invqp._kernel.%s: argument 'row' (12) is %zd, expected 0..n = 0..%zd", fn,
+                     x.row, x.n);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    long order = PyLong_AsLong(PyTuple_GET_ITEM(args, 1));
-    int ns = PyObject_IsTrue(PyTuple_GET_ITEM(args, 2));
-    double dm = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 3));
-    long long row = PyLong_AsLongLong(PyTuple_GET_ITEM(args, 12));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || order < 0 || order > 1 || row < 0 || row > n) {
-        PyErr_SetString(PyExc_ValueError, "impedance_at: 0 < n <= 64, order 0 or 1, 0 <= row <= n");
+    x.orders = x.order + 1;
+    x.motion_size = 6 * x.n + 3;
+    if (parse_arrays(fn, args, impedance_at_spec, COUNT(impedance_at_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
         return NULL;
     }
-    Chain ch;
-    const double *q = arg(&bs, args, 4, n, 'd', 0);
-    const double *dq = q ? arg(&bs, args, 5, n, 'd', 0) : NULL;
-    const double *ddq = dq ? arg(&bs, args, 6, n, 'd', 0) : NULL;
-    if (!ddq || chain_args(&bs, args, 7, n, &ch) < 0) { release(&bs); return NULL; }
-    const double *Pt = arg(&bs, args, 13, 3, 'd', 0);
-    const double *sf = Pt ? arg(&bs, args, 14, n, 'd', 0) : NULL;
-    const double *pd = sf ? arg(&bs, args, 15, 3, 'd', 0) : NULL;
-    const double *g = pd ? arg(&bs, args, 16, n, 'd', 0) : NULL;
-    const double *dg = g ? arg(&bs, args, 17, n, 'd', 0) : NULL;
-    const double *M = dg ? arg(&bs, args, 18, n * n, 'd', 0) : NULL;
-    const double *C = M ? arg(&bs, args, 19, n * n, 'd', 0) : NULL;
-    const double *qn = C ? arg(&bs, args, 20, n, 'd', 0) : NULL;
-    const double *K = qn ? arg(&bs, args, 21, 3, 'd', 0) : NULL;
-    const double *D = K ? arg(&bs, args, 22, 3, 'd', 0) : NULL;
-    const double *Dq = D ? arg(&bs, args, 23, n, 'd', 0) : NULL;
-    const double *Kn = Dq ? arg(&bs, args, 24, n, 'd', 0) : NULL;
-    const double *Dn = Kn ? arg(&bs, args, 25, n, 'd', 0) : NULL;
-    double *out = Dn ? arg(&bs, args, 26, (order + 1) * n, 'd', 1) : NULL;
-    double *N = out ? arg(&bs, args, 27, n * n, 'd', 1) : NULL;
-    double *gain = N ? arg(&bs, args, 28, n * n, 'd', 1) : NULL;
-    double *mo = gain ? arg(&bs, args, 29, 6 * n + 3, 'd', 1) : NULL;
-    if (!mo) { release(&bs); return NULL; }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n;
+    long order = (long)x.order;
+    long long row = x.row;
+    int ns = x.nullspace;
+    double dm = x.dm;
+    const double *q = x.q, *dq = x.dq, *ddq = x.ddq, *Pt = x.Pt, *sf = x.support;
+    const double *pd = x.target, *g = x.g, *dg = x.dg, *M = x.M, *C = x.C, *qn = x.posture;
+    const double *K = x.K, *D = x.D, *Dq = x.Dq, *Kn = x.Kn, *Dn = x.Dn;
+    double *out = x.out, *N = x.N, *gain = x.gain, *mo = x.motion;
     double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
     fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
     twists(n, dq, ch.parent, J, V, dS);
@@ -925,25 +1199,36 @@ static PyObject *impedance_at(PyObject *self, PyObject *args) {
 /* implicit_nominal(n, c, dt, gain, Minv, u, x): x solving (c I - dt gain Minv) x = u, the
  * implicit step of the augmented nominal input, by Gaussian elimination with partial
  * pivoting; raises ZeroDivisionError on a singular matrix or a non-finite solution. */
+typedef struct {
+    Py_ssize_t n;
+    double c, dt;
+    const double *gain, *Minv, *u;
+    double *x;
+} ImplicitNominalArgs;
+
+#define T ImplicitNominalArgs
+static const Arg implicit_nominal_spec[] = {
+    SIZE(T, n, 1, 64), REAL(T, c), REAL(T, dt), A2(T, gain, 'd', 0, 1, n, n),
+    A2(T, Minv, 'd', 0, 1, n, n), A1(T, u, 'd', 0, 1, n), A1(T, x, 'd', OUT, 1, n),
+};
+#undef T
+
 static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 7) {
-        PyErr_SetString(PyExc_TypeError, "implicit_nominal takes 7 arguments");
+    static const char *fn = "implicit_nominal";
+    ImplicitNominalArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, implicit_nominal_spec, COUNT(implicit_nominal_spec), &a) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, implicit_nominal_spec, COUNT(implicit_nominal_spec), &a, &bs) <
+        0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    double c = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 1));
-    double dt = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 2));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64) {
-        PyErr_SetString(PyExc_ValueError, "implicit_nominal: 0 < n <= 64");
-        return NULL;
-    }
-    const double *G = arg(&bs, args, 3, n * n, 'd', 0);
-    const double *Mi = G ? arg(&bs, args, 4, n * n, 'd', 0) : NULL;
-    const double *u = Mi ? arg(&bs, args, 5, n, 'd', 0) : NULL;
-    double *x = u ? arg(&bs, args, 6, n, 'd', 1) : NULL;
-    if (!x) { release(&bs); return NULL; }
+    Py_ssize_t n = a.n;
+    double c = a.c, dt = a.dt;
+    const double *G = a.gain, *Mi = a.Minv, *u = a.u;
+    double *x = a.x;
     double S[64][65];
     for (Py_ssize_t i = 0; i < n; i++) {
         for (Py_ssize_t j = 0; j < n; j++) {
@@ -994,31 +1279,39 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
  * a row broken): the caller solves the QP; code 3 on a non-finite input or result. Winv
  * (n, n) is read unless identity. See invqp/qp/problem.py (CorrectiveQP._fast), its
  * reference. */
+typedef struct {
+    Py_ssize_t n, k;
+    const double *G, *h, *u_no, *Winv;
+    int identity;
+    double detect_tol, rank_tol, feas_tol;
+    double *viol, *u;
+} QpFastArgs;
+
+#define T QpFastArgs
+static const Arg qp_fast_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), A2(T, G, 'd', 0, 1, k, n),
+    A1(T, h, 'd', 0, 1, k), A1(T, u_no, 'd', 0, 1, n),
+    ARRAY(T, Winv, 'd', SKIP, 1, offsetof(T, n), offsetof(T, n), NO_DIM, offsetof(T, identity)),
+    TRUTH(T, identity), REAL(T, detect_tol), REAL(T, rank_tol), REAL(T, feas_tol),
+    A1(T, viol, 'd', OUT, 1, k), A1(T, u, 'd', OUT, 1, n),
+};
+#undef T
+
 static PyObject *qp_fast(PyObject *self, PyObject *args) {
-    Buffers bs = {.n = 0};
-    if (PyTuple_GET_SIZE(args) != 12) {
-        PyErr_SetString(PyExc_TypeError, "qp_fast takes 12 arguments");
+    static const char *fn = "qp_fast";
+    QpFastArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, qp_fast_spec, COUNT(qp_fast_spec), &a) < 0) return NULL;
+    if (parse_arrays(fn, args, qp_fast_spec, COUNT(qp_fast_spec), &a, &bs) < 0) {
+        release(&bs);
         return NULL;
     }
-    Py_ssize_t n = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 0));
-    Py_ssize_t k = PyLong_AsSsize_t(PyTuple_GET_ITEM(args, 1));
-    int identity = PyObject_IsTrue(PyTuple_GET_ITEM(args, 6));
-    double dtol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 7));
-    double rtol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 8));
-    double ftol = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 9));
-    if (PyErr_Occurred()) return NULL;
-    if (n <= 0 || n > 64 || k < 0) {
-        PyErr_SetString(PyExc_ValueError, "qp_fast: 0 < n <= 64, k >= 0");
-        return NULL;
-    }
-    const double *G = arg(&bs, args, 2, k * n, 'd', 0);
-    const double *h = G ? arg(&bs, args, 3, k, 'd', 0) : NULL;
-    const double *u0 = h ? arg(&bs, args, 4, n, 'd', 0) : NULL;
-    const double *Wi = NULL;
-    if (u0 && !identity) Wi = arg(&bs, args, 5, n * n, 'd', 0);
-    double *viol = (u0 && (identity || Wi)) ? arg(&bs, args, 10, k, 'd', 1) : NULL;
-    double *u = viol ? arg(&bs, args, 11, n, 'd', 1) : NULL;
-    if (!u) { release(&bs); return NULL; }
+    Py_ssize_t n = a.n, k = a.k;
+    int identity = a.identity;
+    double dtol = a.detect_tol, rtol = a.rank_tol, ftol = a.feas_tol;
+    const double *G = a.G, *h = a.h, *u0 = a.u_no, *Wi = a.Winv;
+    double *viol = a.viol, *u = a.u;
     int code;
     double value = 0.0, vmax = -INFINITY, check = 0.0;
     Py_ssize_t idx[64], m = 0;
