@@ -31,7 +31,11 @@ def corrected_torque(robot: invqp.RobotModel, backend: str) -> tuple[np.ndarray,
     )  # fmt: skip
     sup.qp.fast_path = False
     tau, report = sup.step(0.0, Q0, np.zeros(robot.n))
-    assert report.active.all() and report.corrected.all(), "both rows should need a correction"
+    distance = [i for i, name in enumerate(report.row_names) if name.startswith("distance")]
+    assert len(distance) == 2, "one distance row per ball"
+    assert report.active[distance].all() and report.corrected[distance].all(), (
+        "both distance rows should need a correction"
+    )
     return tau, report.tau_no, report.backend
 
 

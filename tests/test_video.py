@@ -77,7 +77,8 @@ def test_active_row_turns_its_body_red() -> None:
         alarm = renderer.render(0.0, q, report, plant.data)
     finally:
         renderer.close()
-    assert report.row_names == ["distance:ee|ball"]
+    assert report.row_names[0] == "distance:ee|ball"  # then the drive's torque rows
+    assert all(name.startswith("drive_torque:") for name in report.row_names[1:])
     assert _red(alarm) > _red(calm) + 200
 
 
