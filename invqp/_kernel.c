@@ -160,8 +160,8 @@ static int items_of(const char *fn, const Arg *a, Py_ssize_t i, const void *base
     return 0;
 overflow:
     PyErr_Format(PyExc_OverflowError,
-                 "invqp._kernel.%s: argument '%s' (%zd): the sizes given make more than "
-                 "%zd bytes",
+                 "invqp._kernel.%s: argument '%s' (%zd): the counts given make it larger "
+                 "than %zd bytes; expected counts of arrays that fit in memory",
                  fn, a->name, i, (Py_ssize_t)PY_SSIZE_T_MAX);
     return -1;
 }
@@ -402,7 +402,9 @@ static PyObject *frame_jets(PyObject *self, PyObject *args) {
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
             release(&bs);
-            PyErr_SetString(PyExc_IndexError, "frame_jets: frame row out of range");
+            PyErr_Format(PyExc_IndexError,
+                         "invqp._kernel.frame_jets: rows[%zd] is %lld, expected 0..n = 0..%zd", f,
+                         rows[f], n);
             return NULL;
         }
     }
@@ -599,7 +601,9 @@ static PyObject *frame_motion(PyObject *self, PyObject *args) {
     for (Py_ssize_t f = 0; f < F; f++) {
         if (rows[f] < 0 || rows[f] > n) {
             release(&bs);
-            PyErr_SetString(PyExc_IndexError, "frame_motion: frame row out of range");
+            PyErr_Format(PyExc_IndexError,
+                         "invqp._kernel.frame_motion: rows[%zd] is %lld, expected 0..n = 0..%zd",
+                         f, rows[f], n);
             return NULL;
         }
     }
@@ -727,7 +731,10 @@ static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
             release(&bs);
-            PyErr_SetString(PyExc_IndexError, "sphere_pairs: frame or obstacle out of range");
+            PyErr_Format(PyExc_IndexError,
+                         "invqp._kernel.sphere_pairs: pair %zd has frame row %lld and obstacle "
+                         "%lld, expected 0..%zd and 0..%zd",
+                         i, rows[i], pobs[i], F - 1, O - 1);
             return NULL;
         }
     }
@@ -806,7 +813,10 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
             release(&bs);
-            PyErr_SetString(PyExc_IndexError, "capsule_balls: frame or obstacle out of range");
+            PyErr_Format(PyExc_IndexError,
+                         "invqp._kernel.capsule_balls: pair %zd has frame row %lld and obstacle "
+                         "%lld, expected 0..%zd and 0..%zd",
+                         i, rows[i], pobs[i], F - 1, O - 1);
             return NULL;
         }
     }
@@ -1244,7 +1254,7 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
             if (fabs(S[i][k]) > fabs(S[piv][k])) piv = i;
         if (!(fabs(S[piv][k]) > 0.0)) {
             release(&bs);
-            PyErr_SetString(PyExc_ZeroDivisionError, "implicit_nominal: singular step matrix");
+            PyErr_SetString(PyExc_ZeroDivisionError, "invqp._kernel.implicit_nominal: singular step matrix");
             return NULL;
         }
         if (piv != k)
@@ -1263,7 +1273,7 @@ static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
     }
     release(&bs);
     if (!isfinite(check)) {
-        PyErr_SetString(PyExc_ZeroDivisionError, "implicit_nominal: non-finite solution");
+        PyErr_SetString(PyExc_ZeroDivisionError, "invqp._kernel.implicit_nominal: non-finite solution");
         return NULL;
     }
     Py_RETURN_NONE;

@@ -1,0 +1,398 @@
+"""Every entry point of the compiled kernels (invqp/_kernel.c) refuses bad arguments with a
+Python exception: a wrong arity, sizes, types or layouts, counts that overflow (2**61),
+negative counts, more joints than the fixed buffers hold, non-finite floats, a γ that is not
+finite and negative, out-of-range indices, read-only or overlapping outputs.
+
+The calls run in a child process (this file run as a script, one process per entry point),
+so that a crash of the kernel is a failing test naming the case, not a dead test run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+Args = list[Any]
+# a case: (name, arguments, the exception types accepted, a text the message must contain)
+Case = tuple[str, Args, tuple[str, ...], str]
+HUGE = 2**61  # count * 8 bytes overflows Py_ssize_t: the size check must not wrap
+VALUE = ("ValueError",)
+OVERFLOW = ("OverflowError",)
+TOO_LARGE = ("OverflowError", "ValueError")  # beyond memory, or beyond a count's bound
+
+
+def _chain(n: int) -> Args:
+    """parent, kind, jR, jt, axis of a serial chain of n revolute joints about z."""
+    return [
+        np.arange(-1, n - 1, dtype=np.int64),
+        np.zeros(n, np.int64),
+        np.tile(np.eye(3), (n, 1, 1)),
+        np.tile([0.0, 0.0, 0.1], (n, 1)),
+        np.tile([0.0, 0.0, 1.0], (n, 1)),
+    ]
+
+
+def _frames(F: int, n: int, degree: int) -> Args:
+    """position, rotation, lin, ang, input_lin, input_ang of F frames (frame_jets' outputs)."""
+    o = degree + 2
+    rng = np.random.default_rng(1)
+    return [
+        rng.standard_normal((F, 3)),
+        np.tile(np.eye(3), (F, 1, 1)),
+        rng.standard_normal((F, o, 3)),
+        rng.standard_normal((F, o, 3)),
+        rng.standard_normal((F, 3, n)),
+        rng.standard_normal((F, 3, n)),
+    ]
+
+
+def frame_jets(n: int = 3) -> Args:
+    """Valid arguments of frame_jets (F = 2 frames, degree 1)."""
+    F, degree = 2, 1
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, F, degree, q, q.copy(), q.copy(), q.copy(), *_chain(n),
+        np.tril(np.ones((n, n))), np.array([0, n], np.int64), np.tile(np.eye(3), (F, 1, 1)),
+        np.zeros((F, 3)), np.ones((F, n)), np.eye(n),
+        *[np.empty_like(a) for a in _frames(F, n, degree)],
+    ]  # fmt: skip
+
+
+def frame_motion(n: int = 3) -> Args:
+    """Valid arguments of frame_motion (F = 2 frames)."""
+    F = 2
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, F, q, q.copy(), *_chain(n), np.array([1, n], np.int64), np.tile(np.eye(3), (F, 1, 1)),
+        np.zeros((F, 3)), np.ones((F, n)), np.empty((F, 3)), np.empty((F, 3, n)),
+        np.empty((F, 3, n)),
+    ]  # fmt: skip
+
+
+def sphere_pairs(n: int = 3) -> Args:
+    """Valid arguments of sphere_pairs (k = 3 pairs, 2 frames, 2 obstacles, degree 1)."""
+    k, degree, od = 3, 1, 4
+    obs = np.random.default_rng(2).standard_normal((2, od, 3))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64), np.zeros((k, 3)),
+        obs, np.array([0, 1, 0], np.int64), np.empty((k, od)), np.empty((k, n)), np.ones(k),
+    ]  # fmt: skip
+
+
+def capsule_balls(n: int = 3) -> Args:
+    """Valid arguments of capsule_balls (k = 3 pairs, 2 frames, 2 obstacles, degree 1)."""
+    k, degree, od = 3, 1, 4
+    obs = np.random.default_rng(3).standard_normal((2, od, 3))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64), np.zeros((k, 3)),
+        np.tile([0.0, 0.0, 1.0], (k, 1)), np.full(k, 0.1), np.full(k, 0.05), obs,
+        np.array([0, 1, 0], np.int64), np.empty((k, od)), np.empty((k, n)),
+        np.empty(k, np.int64),
+    ]  # fmt: skip
+
+
+def invariance_rows(k: int = 4) -> Args:
+    """Valid arguments of invariance_rows (k rows of relative degree 2, lookahead on)."""
+    r = 2
+    d = np.random.default_rng(4).standard_normal((k, r))
+    taylor = np.array([1.0, 2e-3, 2e-6])
+    return [
+        k, r, True, d, d.copy(), np.ones(k), np.full(k, -5.0), taylor, np.empty(k),
+        np.empty(k, bool), np.empty(k),
+    ]  # fmt: skip
+
+
+def impedance_at(n: int = 3) -> Args:
+    """Valid arguments of impedance_at (order 1, null space on, inertial damping)."""
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, 1, True, 2.0, q, q.copy(), q.copy(), *_chain(n), n, np.array([0.0, 0.0, 0.1]),
+        np.ones(n), np.array([0.3, 0.0, 0.5]), np.ones(n), np.ones(n), np.eye(n), np.zeros((n, n)),
+        np.zeros(n), np.full(3, 100.0), np.full(3, 10.0), np.ones(n), np.ones(n), np.ones(n),
+        np.empty((2, n)), np.empty((n, n)), np.empty((n, n)), np.empty(6 * n + 3),
+    ]  # fmt: skip
+
+
+def implicit_nominal(n: int = 3) -> Args:
+    """Valid arguments of implicit_nominal."""
+    return [n, 1.01, 0.002, np.eye(n), np.eye(n), np.ones(n), np.empty(n)]
+
+
+def qp_fast(n: int = 8) -> Args:
+    """Valid arguments of qp_fast (k = 2 rows, W⁻¹ read)."""
+    k = 2
+    G = np.random.default_rng(5).standard_normal((k, n))
+    return [
+        n, k, G, -np.ones(k), np.ones(n), np.eye(n), False, 1e-9, 1e-9, 1e-9, np.empty(k),
+        np.empty(n),
+    ]  # fmt: skip
+
+
+# entry point: (valid arguments, positions of the counts, of the floats, of the outputs)
+ENTRIES: dict[str, tuple[Callable[..., Args], tuple[int, ...], tuple[int, ...], tuple[int, ...]]]
+ENTRIES = {
+    "frame_jets": (frame_jets, (0, 1), (), tuple(range(18, 24))),
+    "frame_motion": (frame_motion, (0, 1), (), (13, 14, 15)),
+    "sphere_pairs": (sphere_pairs, (0, 1), (), (13, 14)),
+    "capsule_balls": (capsule_balls, (0, 1), (), (16, 17, 18)),
+    "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
+    "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
+    "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
+    "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
+}
+# (entry point, count position): the arrays whose size is a multiple of that count. With
+# the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
+# expects 0 bytes, so empty arrays pass it and the kernel runs 2**61 rows (a crash).
+WRAPPED = {
+    ("frame_jets", 1): (13, 14, 15, 16, 18, 19, 20, 21, 22, 23),
+    ("frame_motion", 1): (9, 10, 11, 12, 13, 14, 15),
+    ("sphere_pairs", 0): (7, 8, 14),
+    ("sphere_pairs", 1): (9, 10, 12, 13, 14, 15),
+    ("capsule_balls", 0): (7, 8, 17),
+    ("capsule_balls", 1): (9, 10, 11, 12, 13, 15, 16, 17, 18),
+    ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
+    ("qp_fast", 1): (2, 3, 10),
+}
+# entry points with stack buffers of 64 joints
+BOUNDED = ("frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast")
+
+
+def _with(args: Args, i: int, value: Any) -> Args:
+    """args with argument i replaced."""
+    return [*args[:i], value, *args[i + 1 :]]
+
+
+def _other_dtype(a: np.ndarray) -> np.ndarray:
+    """An array of a's shape in a dtype of the same item size the kernel does not read as
+    a's (float64 ↔ int64, bool → int8)."""
+    other = {np.dtype(np.float64): np.int64, np.dtype(np.int64): np.float64}
+    return np.zeros(a.shape, other.get(a.dtype, np.int8))
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of a."""
+    b = a.copy()
+    b.flags.writeable = False
+    return b
+
+
+def cases(entry: str) -> list[Case]:
+    """The bad calls of one entry point, each with the exceptions that may refuse it."""
+    make, counts, floats, outputs = ENTRIES[entry]
+    args = make()
+    out: list[Case] = [
+        ("one argument too few", args[:-1], ("TypeError",), "arguments"),
+        ("one argument too many", [*args, 0], ("TypeError",), "arguments"),
+    ]
+    for i in counts:
+        out += [
+            (f"count {i} = 2**61", _with(args, i, HUGE), TOO_LARGE, ""),
+            (f"count {i} = 2**64", _with(args, i, 2**64), OVERFLOW, ""),
+            (f"count {i} = 2**63 - 1", _with(args, i, 2**63 - 1), TOO_LARGE, ""),
+            (f"count {i} = -1", _with(args, i, -1), VALUE, "expected an integer"),
+            (f"count {i} + 1", _with(args, i, args[i] + 1), VALUE, ""),
+            (f"count {i} a float", _with(args, i, float(args[i])), ("TypeError",), ""),
+        ]
+        if (entry, i) in WRAPPED:
+            wrapped = _with(args, i, HUGE)
+            for j in WRAPPED[entry, i]:
+                wrapped[j] = np.empty(0, args[j].dtype)
+            out.append((f"count {i} = 2**61, arrays of size 0", wrapped, OVERFLOW, "bytes"))
+    if entry in BOUNDED:  # sized for 65 joints: refused by the bound, not by the sizes
+        out.append(("65 joints", make(65), VALUE, "1..64"))
+    for i in floats:
+        for bad in (np.nan, np.inf):
+            out.append((f"float {i} = {bad}", _with(args, i, bad), VALUE, "finite"))
+    for i, a in enumerate(args):
+        if not isinstance(a, np.ndarray):
+            continue
+        longer = np.append(a.ravel(), a.ravel()[:1])
+        out += [
+            (f"array {i} one item longer", _with(args, i, longer), VALUE, "expected"),
+            (f"array {i} one item shorter", _with(args, i, a.ravel()[:-1]), VALUE, "expected"),
+            (f"array {i} of another dtype", _with(args, i, _other_dtype(a)), VALUE, "expected"),
+        ]
+        if (entry, i) != ("sphere_pairs", 15):  # offset: None is the distances themselves
+            out.append((f"array {i} None", _with(args, i, None), ("TypeError",), ""))
+        if a.ndim == 2 and a.shape[1] > 1:  # a strided view
+            wide = np.zeros((a.shape[0], 2 * a.shape[1]), a.dtype)[:, ::2]
+            out.append((f"array {i} strided", _with(args, i, wide), VALUE, "contiguous"))
+        if i in outputs:
+            out.append((f"output {i} read-only", _with(args, i, _readonly(a)), VALUE, "read-only"))
+            twin = next((j for j, b in enumerate(args) if j != i and _same_layout(a, b)), None)
+            if twin is not None:
+                same = _with(args, i, args[twin])
+                out.append((f"output {i} is argument {twin}", same, VALUE, "overlaps"))
+    return out + SPECIFIC.get(entry, lambda _: [])(args)
+
+
+def _same_layout(a: np.ndarray, b: Any) -> bool:
+    """b is an array the kernel would accept in a's place."""
+    return isinstance(b, np.ndarray) and b.dtype == a.dtype and b.size == a.size
+
+
+def _invariance_cases(args: Args) -> list[Case]:
+    """γ not finite and negative, a Taylor coefficient not positive, r beyond 1..3."""
+    out: list[Case] = []
+    for bad in (np.nan, np.inf, -np.inf, 0.0, 1.0):
+        gamma = args[6].copy()
+        gamma[-1] = bad
+        out.append((f"gamma = {bad}", _with(args, 6, gamma), VALUE, "gamma"))
+    taylor = args[7].copy()
+    taylor[1] = 0.0
+    out.append(("taylor[1] = 0", _with(args, 7, taylor), VALUE, "taylor"))
+    for r in (0, 4):
+        out.append((f"r = {r}", _with(args, 1, r), VALUE, "expected an integer"))
+    return out
+
+
+def _chain_cases(first: int) -> Callable[[Args], list[Case]]:
+    """A joint's parent after it, a joint kind beyond 0 and 1."""
+
+    def make(args: Args) -> list[Case]:
+        parent = args[first].copy()
+        parent[1] = 2
+        kind = args[first + 1].copy()
+        kind[0] = 2
+        return [
+            ("parent after its child", _with(args, first, parent), VALUE, "parent-first"),
+            ("joint kind 2", _with(args, first + 1, kind), VALUE, "parent-first"),
+        ]
+
+    return make
+
+
+def _index_cases(*positions: int) -> Callable[[Args], list[Case]]:
+    """Index arrays (frame rows, obstacle indices) out of range, high and negative."""
+
+    def make(args: Args) -> list[Case]:
+        out: list[Case] = []
+        for i in positions:
+            for bad in (-1, 10**6):
+                idx = args[i].copy()
+                idx[-1] = bad
+                case = _with(args, i, idx)
+                out.append((f"index array {i} entry {bad}", case, ("IndexError",), "expected"))
+        return out
+
+    return make
+
+
+def _impedance_cases(args: Args) -> list[Case]:
+    """The frame's joint row beyond 0..n, a non-finite inertial damping, the chain."""
+    n = args[0]
+    return [
+        ("row n + 1", _with(args, 12, n + 1), VALUE, "row"),
+        ("row -1", _with(args, 12, -1), VALUE, "row"),
+        ("order 2", _with(args, 1, 2), VALUE, "order"),
+        *_chain_cases(7)(args),
+    ]
+
+
+def _qp_cases(args: Args) -> list[Case]:
+    """The issue's call qp_fast(8, 2**61, …) with small arrays; W⁻¹ not read if identity."""
+    n = args[0]
+    return [
+        ("qp_fast(8, 2**61, ...)", _with(args, 1, HUGE), OVERFLOW, "bytes"),
+        ("k = 2**62 / n", _with(args, 1, 2**62 // n), OVERFLOW, "bytes"),
+    ]
+
+
+SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
+    "invariance_rows": _invariance_cases,
+    "impedance_at": _impedance_cases,
+    "qp_fast": _qp_cases,
+    "frame_jets": lambda a: [*_chain_cases(7)(a), *_index_cases(13)(a)],
+    "frame_motion": lambda a: [*_chain_cases(4)(a), *_index_cases(9)(a)],
+    "sphere_pairs": _index_cases(9, 12),
+    "capsule_balls": _index_cases(9, 15),
+}
+
+
+def run_entry(kernel: Any, entry: str) -> None:
+    """Child process: the valid call, then every case, one JSON line per call on stdout
+    (the name first, flushed, so that a crash leaves the case it died in)."""
+    make = ENTRIES[entry][0]
+    calls: list[tuple[str, Args]] = [("valid", make())]
+    if entry == "qp_fast":  # W⁻¹ is not read with identity: None is fine then
+        calls.append(("valid, identity", _with(_with(make(), 5, None), 6, True)))
+    if entry == "sphere_pairs":  # offset None: the distances themselves
+        calls.append(("valid, no offset", _with(make(), 15, None)))
+    calls += [(name, args) for name, args, _, _ in cases(entry)]
+    for name, args in calls:
+        print(json.dumps({"case": name}), flush=True)
+        try:
+            value = getattr(kernel, entry)(*args)
+        except Exception as exc:  # noqa: BLE001 - reported to the parent
+            result = {"raised": type(exc).__name__, "message": str(exc)}
+        else:
+            result = {"raised": None, "returned": repr(value)}
+        print(json.dumps({"case": name, **result}), flush=True)
+
+
+def _child(entry: str) -> dict[str, dict[str, Any]]:
+    """Run the cases of entry in a child process against the kernel invqp imports."""
+    from invqp import kernels
+
+    assert kernels.compiled is not None, "the compiled kernels are not built"
+    path = kernels.compiled.__file__
+    proc = subprocess.run(
+        [sys.executable, __file__, entry, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    results: dict[str, dict[str, Any]] = {}
+    last = None
+    for line in proc.stdout.splitlines():
+        record = json.loads(line)
+        last = record["case"]
+        if len(record) > 1:
+            results[last] = record
+    assert proc.returncode == 0, (
+        f"{entry}: the child process died (exit {proc.returncode}) in case {last!r}:\n"
+        f"{proc.stderr[-3000:]}"
+    )
+    return results
+
+
+@pytest.mark.parametrize("entry", list(ENTRIES))
+def test_the_entry_point_refuses_every_bad_call_with_an_exception(entry: str) -> None:
+    """Each bad call raises the expected exception with a message naming the problem (never
+    a crash, never accepted), and the valid calls are accepted."""
+    results = _child(entry)
+    expected = cases(entry)
+    assert len({name for name, *_ in expected}) == len(expected)  # names are unique
+    assert len(results) >= len(expected) + 1  # every case ran
+    valid = [name for name in results if name.startswith("valid")]
+    for name in valid:
+        assert results[name]["raised"] is None, (name, results[name])
+    for name, _, accepted, text in expected:
+        got = results[name]
+        assert got["raised"] in accepted, (entry, name, got)
+        assert text in got["message"], (entry, name, got)
+        assert got["message"].startswith(f"invqp._kernel.{entry}"), (entry, name, got)
+
+
+def test_the_refusals_cover_every_entry_point_of_the_module() -> None:
+    """Every function the extension exports has refusal cases here."""
+    from invqp import kernels
+
+    assert kernels.compiled is not None
+    exported = {name for name in dir(kernels.compiled) if not name.startswith("_")}
+    assert exported == set(ENTRIES)
+
+
+if __name__ == "__main__":  # the child: python test_kernel_refusals.py ENTRY PATH
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("invqp._kernel", sys.argv[2])
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run_entry(module, sys.argv[1])
