@@ -17,6 +17,7 @@ from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
@@ -49,6 +50,7 @@ WEIGHTS = ("inverse_inertia", "euclidean", None)  # norms of the corrective QP (
 FLOW_STEP = 1e-4  # [s] half-width of the flow stencil of degrees v ≥ 2
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
 STALE_DECAY = 20.0  # [1/s] default k_s of `stale_decay` (docs/reliability.md)
+DRIVE_SPEED_STEP = 0.5  # of a joint's velocity limit: the most one cycle's ramp may add
 STALE_REFRESH = 10  # cycles between two computations of the stale_decay projector
 PUSHED_ROUNDS = 3  # QP solves after the first one for rows the correction pushes across
 
@@ -395,9 +397,8 @@ class Supervisor:
         self.start_warnings: list[str] = []
         self._stop = self._build_stop(stop_speed, braking_rate)
 
-    @staticmethod
     def _drive_limits(
-        robot: RobotModel, constraints: Sequence[Constraint], degree: int
+        self, robot: RobotModel, constraints: Sequence[Constraint], degree: int
     ) -> list[Constraint]:
         """The drive's limits the constraints do not already state (see `drive_limits`)."""
         out: list[Constraint] = []
@@ -406,8 +407,21 @@ class Supervisor:
         if joints and not any(isinstance(c, TorqueLimits) for c in constraints):
             out.append(TorqueLimits(joints, name="drive_torque"))
         if degree and not any(isinstance(c, TorqueRateLimit) for c in constraints):
-            out.append(TorqueRateLimit(DEFAULT_STOP_TORQUE_RATE, name="drive_torque_rate"))
+            out.append(TorqueRateLimit(self._drive_rates(robot).tolist(), name="drive_torque_rate"))
         return out
+
+    def _drive_rates(self, robot: RobotModel) -> Array:
+        """Per joint, the torque rate [Nm/s] a ramp may take: at most DEFAULT_STOP_TORQUE_RATE,
+        and at most the one whose ramp over a cycle changes the joint's speed by
+        DRIVE_SPEED_STEP × its velocity limit, v/2 = ½ (M⁻¹)_jj τ̇ Δt² (at the neutral
+        configuration): a light wrist is not spun past its speed limit between two samples,
+        before the next cycle can see it."""
+        q = pin.neutral(robot.model)
+        minv_diag = np.diag(robot.dynamics(q, np.zeros(robot.n)).Minv)
+        limit = robot.velocity_limit
+        speed = np.where(np.isfinite(limit) & (limit > 0), limit, np.inf)
+        by_inertia = 2.0 * DRIVE_SPEED_STEP * speed / (minv_diag * self.dt**2)
+        return np.minimum(DEFAULT_STOP_TORQUE_RATE, by_inertia)
 
     def _build_stop(self, stop_speed: float | None, braking_rate: float) -> FailSafeStop:
         """The fail-safe stop within the torque and torque-rate limits of the constraints
