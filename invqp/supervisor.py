@@ -396,6 +396,8 @@ class Supervisor:
         #: why the last (re)start of the chain could not be made safe (empty: it was)
         self.start_warnings: list[str] = []
         self._stop = self._build_stop(stop_speed, braking_rate)
+        self.drive_limits = bool(drive_limits)
+        self._step = self._drive_rates(robot) * self.dt  # plain: the relaxed torque step [Nm]
 
     def _drive_limits(
         self, robot: RobotModel, constraints: Sequence[Constraint], degree: int
@@ -420,7 +422,9 @@ class Supervisor:
         minv_diag = np.diag(robot.dynamics(q, np.zeros(robot.n)).Minv)
         limit = robot.velocity_limit
         speed = np.where(np.isfinite(limit) & (limit > 0), limit, np.inf)
-        by_inertia = 2.0 * DRIVE_SPEED_STEP * speed / (minv_diag * self.dt**2)
+        # a ramp (augmented) adds ½ (M⁻¹)_jj τ̇ Δt² over a cycle, a held step (plain) twice that
+        ramp = 2.0 if self.degree else 1.0
+        by_inertia = ramp * DRIVE_SPEED_STEP * speed / (minv_diag * self.dt**2)
         return np.minimum(DEFAULT_STOP_TORQUE_RATE, by_inertia)
 
     def _build_stop(self, stop_speed: float | None, braking_rate: float) -> FailSafeStop:
@@ -857,6 +861,9 @@ class Supervisor:
         in_qp = active | input_rows if self._input_rows else active  # the rows given to the QP
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
+        if v == 0 and self.drive_limits:  # a relaxation steps no light joint past its speed
+            prev = self._previous_torque
+            self.qp.relaxed_box = None if prev is None else (prev - self._step, prev + self._step)
         for round_ in range(PUSHED_ROUNDS + 1):
             G = A[in_qp]
             bound = z_c[in_qp]

@@ -140,6 +140,9 @@ class CorrectiveQP:
             raise InvalidInput("relax_weight", relax_weight, "a finite positive number")
         self.relax_weight = float(relax_weight)
         self.soften_conflicts = bool(soften_conflicts)
+        #: (lower, upper) hard bounds on u of the relaxed problem only (the plain supervisor:
+        #: its torque step from the last cycle), or None
+        self.relaxed_box: tuple[Array, Array] | None = None
         self.fast_path = bool(fast_path)
         self._backend: QPBackend = get_backend(backend)
         # own instance for relaxed problems, so they do not spoil the warm start
@@ -457,6 +460,11 @@ class CorrectiveQP:
         Gr = np.zeros((k, N))
         Gr[:, :n] = G
         Gr[np.arange(k), np.arange(n, N)] = -sigma
+        box = self.relaxed_box
+        if box is not None:  # hard bounds lower ≤ u ≤ upper, without slack
+            eye = np.zeros((n, N))
+            eye[:, :n] = np.eye(n)
+            Gr_box, h_box = np.vstack((eye, -eye)), np.concatenate((box[1], -box[0]))
         if hard is not None and np.any(hard):  # no slack on them: t_i ≤ 0 and −t_i ≤ 0
             idx = np.nonzero(hard)[0]
             Gr[idx, n + idx] = 0.0
@@ -465,6 +473,8 @@ class CorrectiveQP:
             pin_t[len(idx) + np.arange(len(idx)), n + idx] = -1.0
             Gr = np.vstack((Gr, pin_t))
             h = np.concatenate((h, np.zeros(2 * len(idx))))
+        if box is not None:
+            Gr, h = np.vstack((Gr, Gr_box)), np.concatenate((h, h_box))
         used = self._relax_backend.name
         acc = self._accept(self._relax_backend.solve(H, f, Gr, h), Gr, h, N)
         if acc is None and self._relax_backend.name != "analytic":
