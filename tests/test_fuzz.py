@@ -306,7 +306,17 @@ def test_invqp_run_reproduces_a_fuzzed_run(
     s = next((s for s in samples if s["plant"] == "realistic"), samples[0])
     main(["run", str(out / s["scene"]), "--supervisor", "augmented", "--out", str(tmp_path)])
     rerun = json.loads((tmp_path / "metrics.json").read_text())
-    assert comparable(rerun) == comparable(s["runs"]["augmented"])
+    # the same trajectory; the post-run metrics (the batched damped least-squares force,
+    # the final singular value) may differ in the last digits with the BLAS threads of a
+    # worker process (one) and of the command (all)
+    recorded = comparable(s["runs"]["augmented"])
+    again = comparable(rerun)
+    assert again.keys() == recorded.keys()
+    for key, value in recorded.items():
+        if isinstance(value, float) and isinstance(again[key], float):
+            assert again[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
+        else:
+            assert again[key] == value, key
     assert rerun["cycles"] > 0
 
 
