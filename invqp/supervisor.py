@@ -1160,16 +1160,16 @@ class Supervisor:
     def _stale_projector(
         self, task: Array, dyn: Dynamics, terms: Sequence[ConstraintTerms]
     ) -> tuple[Array, Array]:
-        """P and P M of `stale_decay`, refreshed every STALE_REFRESH cycles and whenever the
-        rows change. Any P keeps the rows safe (the QP enforces them whatever u_no is): P
+        """P and P M of `stale_decay`, refreshed every STALE_REFRESH cycles (and after a
+        reset). Any P keeps the rows safe (the QP enforces them whatever u_no is): P
         only shapes the nominal input, so one a few cycles old does no harm."""
-        cols = [tm.rows for (_, r, _), tm in zip(self._rows_of, terms, strict=True) if r > 1]
-        key = sum(len(c) for c in cols)
         cache = self._stale_cache
         self._stale_cycle += 1
-        if cache is not None and cache[0] == key and self._stale_cycle < STALE_REFRESH:
+        if cache is not None and self._stale_cycle < STALE_REFRESH:  # the rows are fixed
             return cache[1], cache[2]
         self._stale_cycle = 0
+        cols = [tm.rows for (_, r, _), tm in zip(self._rows_of, terms, strict=True) if r > 1]
+        key = sum(len(c) for c in cols)
         # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
         # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
         # (an end-effector's distance rows) make it singular, and add nothing to P
