@@ -366,3 +366,13 @@ def test_fuzz_json_text_and_markdown_of_crafted_samples() -> None:
     md = fz.markdown(report)
     assert "wrist_3_joint ran away first" in md and "distance 0.002" in md
     assert "distance ≤ 1 mm: 1 of 2 runs (50.0 %)" in md
+
+
+def test_the_reliability_report_comes_from_its_campaign_file() -> None:
+    """docs/reliability.md holds the Markdown report of docs/reliability/fuzz.json as
+    `python -m invqp.sim.fuzz` prints it (the numbers of the page come from the file), and
+    that file's counts are those of its samples."""
+    root = Path(__file__).resolve().parents[1]
+    report = json.loads((root / "docs" / "reliability" / "fuzz.json").read_text())
+    assert report["counts"] == fz.counts(report["samples"])
+    assert fz.markdown(report) in (root / "docs" / "reliability.md").read_text()
