@@ -376,3 +376,52 @@ def test_the_reliability_report_comes_from_its_campaign_file() -> None:
     report = json.loads((root / "docs" / "reliability" / "fuzz.json").read_text())
     assert report["counts"] == fz.counts(report["samples"])
     assert fz.markdown(report) in (root / "docs" / "reliability.md").read_text()
+
+
+def test_an_interrupted_campaign_resumes_from_its_journal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every finished run is journalled in fuzz.runs.jsonl; started again in the same
+    folder, the campaign runs nothing it has recorded and writes the same samples."""
+    first = fz.fuzz(
+        2,
+        tmp_path,
+        seed=4,
+        supervisor="plain",
+        workers=1,
+        duration=0.1,
+        progress=False,
+        diagnose=False,
+    )
+    lines = (tmp_path / fz.RUNS_FILE).read_text().splitlines()
+    assert len(lines) == 4  # 2 scenes × (none, plain)
+    ran: list[int] = []
+    real = fz._engine
+
+    def counting(engine: str, tasks: Any, workers: int) -> Any:
+        ran.append(len(tasks))
+        return real(engine, tasks, workers)
+
+    monkeypatch.setattr(fz, "_engine", counting)
+    again = fz.fuzz(
+        2,
+        tmp_path,
+        seed=4,
+        supervisor="plain",
+        workers=1,
+        duration=0.1,
+        progress=False,
+        diagnose=False,
+    )
+    assert ran == [] and again["samples"] == first["samples"]
+    again = fz.fuzz(
+        3,
+        tmp_path,
+        seed=4,
+        supervisor="plain",
+        workers=1,
+        duration=0.1,
+        progress=False,
+        diagnose=False,
+    )
+    assert ran == [2] and again["samples"][:2] == first["samples"]

@@ -24,6 +24,7 @@ Classes of a supervised run (`classify`), the first that applies:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -64,6 +65,7 @@ TOLERANCES = {
 #: a joint faster than this has run away (the first one names the divergence) [rad/s]
 RUNAWAY_SPEED = 10.0
 FUZZ_FILE = "fuzz.json"
+RUNS_FILE = "fuzz.runs.jsonl"  # the runs as they finish (a restarted campaign reuses them)
 
 
 # -- classes --------------------------------------------------------------------------------
@@ -232,6 +234,10 @@ def fuzz(
         diagnose: rerun each supervisor-made divergence here to name the joint that ran
             away first (`runaway`).
 
+    Every finished run is also appended to OUT/fuzz.runs.jsonl; a campaign started again
+    in the same folder with the same code and options reuses the runs recorded there (an
+    interrupted campaign resumes).
+
     Returns:
         the content of fuzz.json.
     """
@@ -262,6 +268,7 @@ def fuzz(
     paths: dict[int, Path] = {}
     runs: dict[int, dict[str, Any]] = {}
     pending = list(range(samples))
+    journal = _Journal(out / RUNS_FILE, options)
     bar = _bar(samples * (1 + len(kinds)), f"fuzz seed {seed}", progress)
     start = time.perf_counter()
     try:
@@ -269,26 +276,36 @@ def fuzz(
             if not pending:
                 break
             tasks: list[SampleTask] = []
-            owner: dict[int, tuple[int, str]] = {}
+            owner: dict[int, tuple[int, str, str]] = {}
             for i in pending:
                 draft = draw_scene(seed, i, attempt, names, plants, duration)
                 drafts[i], paths[i] = draft, _write(folder, seed, i, draft, options)
-                base = tomllib.loads(paths[i].read_text(encoding="utf-8"))
+                text = paths[i].read_text(encoding="utf-8")
+                digest = hashlib.sha256(text.encode()).hexdigest()
+                base = tomllib.loads(text)
                 runs[i] = {}
                 for kind in ("none", *kinds):
-                    owner[len(tasks)] = (i, kind)
+                    known = journal.get(digest, kind)
+                    if known is not None:  # run by an interrupted campaign of the same code
+                        runs[i][kind] = known
+                        continue
+                    owner[len(tasks)] = (i, kind, digest)
                     tasks.append(SampleTask(str(paths[i]), base, len(tasks), draft.seed, {}, kind))
-            if bar is not None and attempt:
-                bar.total += len(tasks)
+            if bar is not None:
+                bar.total += len(tasks) - (0 if attempt else samples * (1 + len(kinds)))
                 bar.refresh()
 
-            def done(record: dict[str, Any], owner: dict[int, tuple[int, str]] = owner) -> None:
-                i, kind = owner[int(record["index"])]
+            def done(
+                record: dict[str, Any], owner: dict[int, tuple[int, str, str]] = owner
+            ) -> None:
+                i, kind, digest = owner[int(record["index"])]
                 runs[i][kind] = record.get("metrics") or {"error": str(record.get("error"))}
+                journal.add(digest, kind, runs[i][kind])
                 if bar is not None:
                     bar.update(1)
 
-            _engine(engine, tasks, workers)(done)
+            if tasks:
+                _engine(engine, tasks, workers)(done)
             pending = [
                 i
                 for i in pending
@@ -298,6 +315,7 @@ def fuzz(
     finally:
         if bar is not None:
             bar.close()
+        journal.close()
     wall = time.perf_counter() - start
     records = [_sample(i, drafts[i], paths[i], runs[i], out) for i in range(samples)]
     if diagnose:
@@ -314,6 +332,39 @@ def fuzz(
     }
     (out / FUZZ_FILE).write_text(dumps(report))
     return report
+
+
+class _Journal:
+    """DIR/fuzz.runs.jsonl: every finished run as it arrives, keyed by its scene file's
+    sha256 and the supervisor, so that a campaign that was interrupted (a killed process, a
+    lost Ray cluster) restarts where it stopped. Only runs of the same code (`code_version`)
+    and the same options are reused."""
+
+    def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
+        self.key = json.dumps(
+            {k: options.get(k) for k in ("commit", "modified", "duration")}, sort_keys=True
+        )
+        self.known: dict[tuple[str, str], dict[str, Any]] = {}
+        if path.is_file():
+            for line in path.read_text(encoding="utf-8").splitlines():
+                try:
+                    entry = json.loads(line)
+                except json.JSONDecodeError:  # a line cut by the interruption
+                    continue
+                if entry.get("code") == self.key:
+                    self.known[(entry["scene_sha256"], entry["supervisor"])] = entry["metrics"]
+        self.file = path.open("a", encoding="utf-8")
+
+    def get(self, digest: str, kind: str) -> dict[str, Any] | None:
+        return self.known.get((digest, kind))
+
+    def add(self, digest: str, kind: str, metrics: Mapping[str, Any]) -> None:
+        entry = {"scene_sha256": digest, "supervisor": kind, "code": self.key, "metrics": metrics}
+        self.file.write(json.dumps(entry, separators=(",", ":")) + "\n")
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
 
 
 def code_version() -> dict[str, Any]:
