@@ -337,12 +337,12 @@ def fuzz(
 class _Journal:
     """DIR/fuzz.runs.jsonl: every finished run as it arrives, keyed by its scene file's
     sha256 and the supervisor, so that a campaign that was interrupted (a killed process, a
-    lost Ray cluster) restarts where it stopped. Only runs of the same code (`code_version`)
-    and the same options are reused."""
+    lost Ray cluster) restarts where it stopped. Only runs of the same code (the same
+    invqp/ folder, `code_version`) and the same duration are reused."""
 
     def __init__(self, path: Path, options: Mapping[str, Any]) -> None:
         self.key = json.dumps(
-            {k: options.get(k) for k in ("commit", "modified", "duration")}, sort_keys=True
+            {k: options.get(k) for k in ("tree", "diff", "duration")}, sort_keys=True
         )
         self.known: dict[tuple[str, str], dict[str, Any]] = {}
         if path.is_file():
@@ -368,29 +368,34 @@ class _Journal:
 
 
 def code_version() -> dict[str, Any]:
-    """{"commit": the git commit of the invqp source, "modified": its changed files under
-    invqp/} (empty when it is not a git checkout)."""
+    """{"commit": the git commit of the invqp source, "tree": the hash of its invqp/ folder
+    there, "modified": the files changed under invqp/ since, "diff": the sha256 of those
+    changes} (empty when it is not a git checkout)."""
     import subprocess
 
     root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=10,
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--", "invqp"],
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(root), *args],
             capture_output=True,
             text=True,
             check=True,
             timeout=10,
         ).stdout
-    except (OSError, subprocess.SubprocessError):
+
+    try:
+        commit, tree = git("rev-parse", "HEAD", "HEAD:invqp").split()
+        status = git("status", "--porcelain", "--untracked-files=no", "--", "invqp")
+        diff = git("diff", "HEAD", "--", "invqp")
+    except (OSError, ValueError, subprocess.SubprocessError):
         return {}
-    return {"commit": commit, "modified": [ln[3:] for ln in status.splitlines()]}
+    return {
+        "commit": commit,
+        "tree": tree,
+        "modified": [ln[3:] for ln in status.splitlines()],
+        "diff": hashlib.sha256(diff.encode()).hexdigest(),
+    }
 
 
 def dumps(report: Mapping[str, Any]) -> str:
