@@ -6,9 +6,9 @@ BIN := $(VENV)/bin
 .PHONY: demo test lint typecheck unit bench clean sanitize
 
 # The virtual environment with everything installed (all extras, test tools included).
-# Up to date while pyproject.toml, setup.py and the compiled kernel (invqp/_kernel.c) are
+# Up to date while pyproject.toml, setup.py and the compiled kernel (invqp/kernels/_kernel.c) are
 # unchanged: `pip install -e` builds the kernel in place.
-$(VENV): pyproject.toml setup.py invqp/_kernel.c
+$(VENV): pyproject.toml setup.py invqp/kernels/_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[all]'
@@ -63,7 +63,7 @@ sanitize: $(VENV)
 	ln -s ../../robots ../../scenes $(SANITIZE_DIR)/
 	gcc $(SANITIZE_CFLAGS) \
 		-I"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')" \
-		invqp/_kernel.c -o $(SANITIZE_DIR)/invqp/_kernel$$($(BIN)/python -c \
+		invqp/kernels/_kernel.c -o $(SANITIZE_DIR)/invqp/_kernel$$($(BIN)/python -c \
 		'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 	$(SANITIZE_ENV) $(BIN)/python -P -c "import invqp.kernels as k; f = k.compiled.__file__; \
 		print('make sanitize: testing', f); assert '/$(SANITIZE_DIR)/' in f, f"

@@ -1,10 +1,14 @@
-"""Build of invqp's compiled cycle kernels (invqp/_kernel.c); everything else is in
+"""Build of invqp's compiled cycle kernels (invqp/kernels/_kernel.c); everything else is in
 pyproject.toml."""
 
 from setuptools import Extension, setup
 
 setup(
     ext_modules=[
-        Extension("invqp._kernel", ["invqp/_kernel.c"], extra_compile_args=["-O3", "-std=c99"])
+        Extension(
+            "invqp.kernels._kernel",
+            ["invqp/kernels/_kernel.c"],
+            extra_compile_args=["-O3", "-std=c99"],
+        )
     ]
 )

@@ -1,6 +1,6 @@
 """Supervisor cycle time on the LWR4+ with 1 to 1000 sphere-distance constraints.
 
-Each configuration runs a closed loop (`invqp.sim.pinocchio_plant.PinocchioPlant`, 500 Hz,
+Each configuration runs a closed loop (`invqp.sim.plants.pinocchio.PinocchioPlant`, 500 Hz,
 obstacles sweeping past the arm so constraints switch on and off) and times the whole
 `Supervisor.step` call with time.perf_counter around it (the garbage collector off while
 timing, as `floor.py` times the floor); `StepReport.cycle_time_s` is kept as
@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import floor as floor_bench  # noqa: E402
 
 import invqp  # noqa: E402
-from invqp.sim.pinocchio_plant import PinocchioPlant  # noqa: E402
+from invqp.sim.plants.pinocchio import PinocchioPlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"

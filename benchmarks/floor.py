@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import nnls
 
-from invqp.model import resolve_package_uri
+from invqp.robot.model import resolve_package_uri
 
 PANDA_URI = "package://panda_description/urdf/panda.urdf"
 Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # Franka "ready" [rad]

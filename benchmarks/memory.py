@@ -2,7 +2,7 @@
 
 The augmented supervisor of `cycle.py` with 10 sphere-distance constraints (the ten arm
 spheres × one obstacle r = 0.15 m) runs `--cycles` cycles (default 10⁶) in closed loop with
-`invqp.sim.pinocchio_plant.PinocchioPlant` (substeps = 1; `--plant hold` feeds the start
+`invqp.sim.plants.pinocchio.PinocchioPlant` (substeps = 1; `--plant hold` feeds the start
 state every cycle instead). The obstacle circles under the end effector at 0.1 m/s (one
 pass every 19 s, ≈ 9400 cycles) so that the constraint switches on and off all run long.
 
@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cycle  # noqa: E402
 
 import invqp  # noqa: E402
-from invqp.sim.pinocchio_plant import PinocchioPlant  # noqa: E402
+from invqp.sim.plants.pinocchio import PinocchioPlant  # noqa: E402
 
 FLAT_BYTES = 1_000_000  # [B] allowed growth over 10⁶ cycles
 PAGE = os.sysconf("SC_PAGE_SIZE")

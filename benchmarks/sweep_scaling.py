@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from invqp.sim import sweep as sw  # noqa: E402
+from invqp.sim.campaign import sweep as sw  # noqa: E402
 
 VARY = [
     "obstacles[0].motion.velocity[1]=uniform(0.05,0.3)",

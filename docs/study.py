@@ -14,11 +14,11 @@ reconstruction's departures from the paper switched back. Writes
 
 Usage:  .venv/bin/python docs/study.py [--jobs 2] [--only NAME ...]
 
-Each variant is one `invqp.sim.compare.compare(scene, None, plant_overrides=...)`
-equivalent: the two `invqp.simulate` calls and `invqp.sim.compare.reductions` that
+Each variant is one `invqp.sim.campaign.compare.compare(scene, None, plant_overrides=...)`
+equivalent: the two `invqp.simulate` calls and `invqp.sim.campaign.compare.reductions` that
 compare() is made of, called directly so that the logs stay available for the
 diagnostics below (compare() with out=None returns the metrics only). The metrics are
-the library's (invqp/metrics.py); nothing here recomputes them.
+the library's (invqp/sim/metrics.py); nothing here recomputes them.
 
 Runs stop at divergence (the runner's check: a non-finite state or a joint faster than
 50 rad/s): the metrics then report `diverged_at_s` and the log ends there, so every
@@ -167,7 +167,7 @@ def _set(scene: Any, path: str, value: Any) -> None:
 def run_variant(v: dict[str, Any]) -> dict[str, Any]:
     """Plain and augmented on the paper scene with this variant's changes."""
     import invqp
-    from invqp.sim.compare import reductions
+    from invqp.sim.campaign.compare import reductions
     from invqp.sim.runner import simulate
 
     scene = invqp.load_scene(SCENE)
@@ -199,7 +199,7 @@ def run_variant(v: dict[str, Any]) -> dict[str, Any]:
     }
     prefix = v.get("figures")
     if prefix is not None and len(runs) == 2:
-        from invqp.plots import plot_comparison
+        from invqp.sim.plots import plot_comparison
 
         FIGURES.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory() as tmp:

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 import invqp
-from invqp.kinematics import point_jets
-from invqp.sim.pinocchio_plant import PinocchioPlant
+from invqp.robot.kinematics import point_jets
+from invqp.sim.plants.pinocchio import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots/lwr4plus/lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])

@@ -21,6 +21,14 @@ from invqp.constraints import (
     TorqueRateLimit,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
+from invqp.estimation.observers import (
+    DisturbanceEstimate,
+    DisturbanceEstimator,
+    ExtendedStateObserver,
+    ExternalEstimate,
+    MomentumObserver,
+)
+from invqp.estimation.sensing import Sensing
 from invqp.exceptions import (
     BackendUnavailable,
     InvalidInput,
@@ -28,7 +36,7 @@ from invqp.exceptions import (
     NumericalFailure,
     UnknownName,
 )
-from invqp.geometry import (
+from invqp.geometry.shapes import (
     Box,
     Capsule,
     Circular,
@@ -44,18 +52,10 @@ from invqp.geometry import (
     Static,
     Waypoints,
 )
-from invqp.invariance import invariance_function, invariance_functions
-from invqp.model import RobotModel
-from invqp.observers import (
-    DisturbanceEstimate,
-    DisturbanceEstimator,
-    ExtendedStateObserver,
-    ExternalEstimate,
-    MomentumObserver,
-)
+from invqp.invariance.functions import invariance_function, invariance_functions
 from invqp.qp import CorrectiveQP, available_backends, get_backend
-from invqp.sensing import Sensing
-from invqp.supervisor import (
+from invqp.robot.model import RobotModel
+from invqp.supervisor.supervisor import (
     AugmentedInvarianceControl,
     PlainInvarianceControl,
     StepReport,
@@ -67,13 +67,13 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from invqp.scene import Scene
+    from invqp.scene.build import Scene
     from invqp.sim.result import Result
 
 
 def load_scene(path: "str | Path") -> "Scene":
     """Load and validate a scene file (TOML); see docs/scenes.md."""
-    from invqp.scene import load_scene as _load
+    from invqp.scene.build import load_scene as _load
 
     return _load(path)
 

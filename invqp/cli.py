@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from invqp.exceptions import BackendUnavailable, InvalidInput, RenderingUnavailable, UnknownName
 
 if TYPE_CHECKING:
-    from invqp.scene import Scene
+    from invqp.scene.build import Scene
     from invqp.sim.result import Result
 
 BAD_INPUT = 2
@@ -33,7 +33,7 @@ def _cmd_backends(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from invqp.scene import BUNDLED_SCENES, list_scenes
+    from invqp.scene.build import BUNDLED_SCENES, list_scenes
 
     directory = Path(args.dir) if args.dir else BUNDLED_SCENES
     for name, description in list_scenes(directory):
@@ -42,7 +42,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from invqp.scene_models import scene_json_schema
+    from invqp.scene.models import scene_json_schema
 
     print(json.dumps(scene_json_schema(), indent=2, ensure_ascii=False))
     return 0
@@ -56,7 +56,7 @@ def _check_out(out: str | None) -> None:
 
 def _load(args: argparse.Namespace) -> Scene:
     """The scene of args.scene (a path or a bundled scene's name), --duration applied."""
-    from invqp.scene import find_scene, load_scene
+    from invqp.scene.build import find_scene, load_scene
 
     scene = load_scene(find_scene(args.scene))
     if args.duration is not None:
@@ -149,9 +149,9 @@ def _simulate_recorded(
 
 
 def _save_with_plots(result: Result, out: Path) -> None:
-    """metrics.json and log.npz of `result` and its PNG plots (`invqp.plots.plot_run`)
+    """metrics.json and log.npz of `result` and its PNG plots (`invqp.sim.plots.plot_run`)
     into the folder `out`."""
-    from invqp.plots import plot_run
+    from invqp.sim.plots import plot_run
 
     result.save(out)
     plot_run(result, out)
@@ -185,7 +185,7 @@ def _warn(scene: str, kind: str, metrics: dict[str, object]) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from invqp.sim.compare import compare, departures_text, table
+    from invqp.sim.campaign.compare import compare, departures_text, table
 
     _check_out(args.out)
     _check_backend(args.backend)
@@ -228,12 +228,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from invqp.scene import find_scene
+    from invqp.scene.build import find_scene
 
     args.scene = str(find_scene(args.scene))  # a path or a bundled scene's name
     if args.rerun is not None:
         return _rerun(args)
-    from invqp.sim import sweep as sw
+    from invqp.sim.campaign import sweep as sw
 
     if args.samples is None:
         raise InvalidInput("--samples", None, "the number of samples N (or --rerun FILE --index I)")
@@ -298,7 +298,7 @@ def sweep_table(report: dict[str, Any]) -> str:
 def _cmd_fuzz(args: argparse.Namespace) -> int:
     """`invqp fuzz`: exit 3 when a supervised run diverged (the nominal alone did not) or
     raised, 2 on bad options."""
-    from invqp.sim import fuzz as fz
+    from invqp.sim.campaign import fuzz as fz
 
     _check_out(args.out)
     _check_duration(args.duration)
@@ -332,7 +332,7 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
 
 
 def _rerun(args: argparse.Namespace) -> int:
-    from invqp.sim import sweep as sw
+    from invqp.sim.campaign import sweep as sw
 
     if args.index is None:
         raise InvalidInput("--index", None, "the index of the sample to rerun")

@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 import invqp
-from invqp.scene_models.supervisor import SupervisorSection
-from invqp.sim.pinocchio_plant import scaled_masses
+from invqp.scene.models.supervisor import SupervisorSection
+from invqp.sim.plants.pinocchio import scaled_masses
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -205,7 +205,7 @@ def test_from_pinocchio_refuses_what_is_not_a_pinocchio_model() -> None:
 def test_a_pinocchio_robot_cannot_be_simulated_and_says_why() -> None:
     """The MuJoCo plant and scaled_masses need a URDF: for a from_pinocchio robot they raise
     InvalidInput saying the robot description is missing."""
-    from invqp.sim.plant import MujocoPlant
+    from invqp.sim.plants.mujoco import MujocoPlant
 
     other = invqp.RobotModel.from_pinocchio(pin.buildModelFromUrdf(str(URDF)))
     with pytest.raises(invqp.InvalidInput, match="robot description") as e:
@@ -230,7 +230,7 @@ def test_from_urdf_is_the_constructor(robot: invqp.RobotModel) -> None:
 def test_from_example_robot_data_loads_the_installed_arm() -> None:
     """ur10 and panda by name: their URDF from the installed package (a package:// URI gives
     the same file), Panda's fingers locked by default; the MuJoCo plant builds on ur3."""
-    from invqp.sim.plant import MujocoPlant
+    from invqp.sim.plants.mujoco import MujocoPlant
 
     ur10 = invqp.RobotModel.from_example_robot_data("ur10")
     assert ur10.n == 6 and "example-robot-data" in str(ur10.urdf_path)

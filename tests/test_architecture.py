@@ -57,12 +57,12 @@ with tempfile.TemporaryDirectory() as tmp:
 assert again.metrics == result.metrics and again.row_names == result.row_names
 assert again.distance_columns == result.distance_columns
 assert (again.log["q"] == result.log["q"]).all() and len(result.log["t"]) == 10
-print(sorted(m for m in sys.modules if m == "invqp.plots" or m.split(".")[0] == "matplotlib"))
+print(sorted(m for m in sys.modules if m == "invqp.sim.plots" or m.split(".")[0] == "matplotlib"))
 """
 
 
 def test_runner_never_reaches_the_plots() -> None:
-    """Simulating, saving and loading a run imports neither invqp.plots nor matplotlib,
+    """Simulating, saving and loading a run imports neither invqp.sim.plots nor matplotlib,
     and the loaded run equals the saved one."""
     out = subprocess.run(
         [sys.executable, "-c", RUN_SCRIPT], capture_output=True, text=True, timeout=300

@@ -15,14 +15,14 @@ import pytest
 
 import invqp
 from invqp.cli import main
-from invqp.metrics import (
+from invqp.sim.campaign import sweep as sw
+from invqp.sim.metrics import (
     SINGULAR_SIGMA_M,
     STATUSES,
     TARGET_RADIUS_M,
     end_effector_forces,
     smallest_singular_value,
 )
-from invqp.sim import sweep as sw
 from invqp.sim.result import Result
 from invqp.sim.runner import simulate
 

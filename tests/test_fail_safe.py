@@ -11,8 +11,8 @@ import pytest
 
 import invqp
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.fail_safe import FailSafeStop
-from invqp.sim.pinocchio_plant import PinocchioPlant
+from invqp.sim.plants.pinocchio import PinocchioPlant
+from invqp.supervisor.fail_safe import FailSafeStop
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])

@@ -15,14 +15,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from invqp.checks import sampled_data_warnings
 from invqp.cli import main
 from invqp.exceptions import InvalidInput
-from invqp.scene import load_scene
-from invqp.scene_models.constraints import SceneWarning
-from invqp.sim import fuzz as fz
-from invqp.sim.fuzz_robots import ROBOTS, parse_robots
-from invqp.sim.fuzz_scene import (
+from invqp.robot.checks import sampled_data_warnings
+from invqp.scene.build import load_scene
+from invqp.scene.models.constraints import SceneWarning
+from invqp.sim.campaign import fuzz as fz
+from invqp.sim.campaign.fuzz_robots import ROBOTS, parse_robots
+from invqp.sim.campaign.fuzz_scene import (
     KINDS,
     MOTIONS,
     OBSTACLE_SHAPES,
@@ -32,7 +32,7 @@ from invqp.sim.fuzz_scene import (
     scene_toml,
     write_scene,
 )
-from invqp.sim.sweep import comparable, sample_seed
+from invqp.sim.campaign.sweep import comparable, sample_seed
 
 #: the fuzz subset of `make test`: seed, scenes, simulated time [s]
 SUBSET_SEED, SUBSET_SAMPLES, SUBSET_DURATION = 14, 20, 1.5
@@ -103,7 +103,7 @@ def test_every_drawn_scene_loads_and_covers_every_kind(drawn: list[tuple[Any, Pa
 def test_drawn_scenes_start_feasible_with_stable_gains(drawn: list[tuple[Any, Path]]) -> None:
     """At q0 (at rest, t = 0) every constraint row holds (h ≤ 0; distance rows at least
     the margin apart), no obstacle moves faster than 0.5 m/s, and the nominal's gains pass
-    the core's sampled-data check (invqp.checks) also on a plant 15 % lighter."""
+    the core's sampled-data check (invqp.robot.checks) also on a plant 15 % lighter."""
     for draft, path in drawn:
         scene = load_scene(path)
         sup = scene.build_supervisor("plain")
@@ -370,7 +370,7 @@ def test_fuzz_json_text_and_markdown_of_crafted_samples() -> None:
 
 def test_the_reliability_report_comes_from_its_campaign_file() -> None:
     """docs/reliability.md holds the Markdown report of docs/reliability/fuzz.json as
-    `python -m invqp.sim.fuzz` prints it (the numbers of the page come from the file), and
+    `python -m invqp.sim.campaign.fuzz` prints it (the numbers of the page come from the file), and
     that file's counts are those of its samples."""
     root = Path(__file__).resolve().parents[1]
     report = json.loads((root / "docs" / "reliability" / "fuzz.json").read_text())

@@ -1,4 +1,4 @@
-"""Tests of invqp.invariance: invariance functions (23)-(25) and policy (26)."""
+"""Tests of invqp.invariance.functions: invariance functions (23)-(25) and policy (26)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
 from invqp.exceptions import InvalidInput
-from invqp.invariance import (
+from invqp.invariance.functions import (
     PolicyResult,
     invariance_function,
     invariance_functions,

@@ -1,4 +1,4 @@
-"""Every entry point of the compiled kernels (invqp/_kernel.c) refuses bad arguments with a
+"""Every entry point of the compiled kernels (invqp/kernels/_kernel.c) refuses bad arguments with a
 Python exception: a wrong arity, sizes, types or layouts, counts that overflow (2**61),
 negative counts, more joints than the fixed buffers hold, non-finite floats, a γ that is not
 finite and negative, out-of-range indices, read-only or overlapping outputs.
@@ -376,7 +376,7 @@ def test_the_entry_point_refuses_every_bad_call_with_an_exception(entry: str) ->
         got = results[name]
         assert got["raised"] in accepted, (entry, name, got)
         assert text in got["message"], (entry, name, got)
-        assert got["message"].startswith(f"invqp._kernel.{entry}"), (entry, name, got)
+        assert got["message"].startswith(f"invqp.kernels._kernel.{entry}"), (entry, name, got)
 
 
 def test_the_refusals_cover_every_entry_point_of_the_module() -> None:
@@ -391,7 +391,7 @@ def test_the_refusals_cover_every_entry_point_of_the_module() -> None:
 if __name__ == "__main__":  # the child: python test_kernel_refusals.py ENTRY PATH
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("invqp._kernel", sys.argv[2])
+    spec = importlib.util.spec_from_file_location("invqp.kernels._kernel", sys.argv[2])
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -1,4 +1,4 @@
-"""The compiled cycle kernels (invqp/_kernel.c) against their NumPy references, on random
+"""The compiled cycle kernels (invqp/kernels/_kernel.c) against their NumPy references, on random
 states, and the whole supervisor step under both implementations."""
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ import invqp
 from invqp import kernels
 from invqp.constraints.constraint import CycleContext
 from invqp.exceptions import UnknownName
-from invqp.kinematics import (
+from invqp.robot.kinematics import (
     frame_jets,
     frame_jets_reference,
     frame_motion,
     frame_motion_reference,
     joint_jet,
 )
-from invqp.sim.pinocchio_plant import PinocchioPlant
+from invqp.sim.plants.pinocchio import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -154,7 +154,7 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
     the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
     alone activates, agree with `lookahead_policy`."""
-    from invqp.invariance import lookahead_policy, phi_rows
+    from invqp.invariance.functions import lookahead_policy, phi_rows
 
     sup, _ = build_supervisor(1)
     assert kernels.compiled is not None
@@ -353,7 +353,7 @@ def test_qp_fast_path_matches_the_reference(weighted: bool) -> None:
 def test_obstacle_table_gives_every_motion_models_state() -> None:
     """The batched table equals each motion's own state (static, linear, circular,
     waypoints, and a Linear subclass that moves otherwise), as array and as mapping."""
-    from invqp.obstacle_table import ObstacleTable
+    from invqp.geometry.obstacle_table import ObstacleTable
 
     class Wobbly(invqp.Linear):
         def state(self, t: float) -> invqp.ObstacleState:
@@ -398,9 +398,9 @@ def test_the_kernels_refuse_arrays_of_another_type_size_or_layout() -> None:
         (d, np.zeros(k + 1)),  # a wrong length
     ]
     for d_bad, z_bad in bad:  # (NumPy itself refuses to export the strided view)
-        with pytest.raises(ValueError, match="invqp._kernel|not C-contiguous"):
+        with pytest.raises(ValueError, match="invqp.kernels._kernel|not C-contiguous"):
             compiled.invariance_rows(k, r, True, d_bad, d, z_bad, g, taylor, phi, active, z_c)
-    with pytest.raises(ValueError, match="invqp._kernel"):  # bool output given as float
+    with pytest.raises(ValueError, match="invqp.kernels._kernel"):  # bool output given as float
         compiled.invariance_rows(k, r, True, d, d, z, g, taylor, phi, np.empty(k), z_c)
 
 
@@ -585,7 +585,7 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
     """Capsule bodies (offset, rotated) against moving balls, the centres beside the core
     and beyond either end: the compiled kernel's distances, derivatives, rows and feature
     kinds equal the Coal-and-NumPy reference path."""
-    from invqp.geometry import rpy_matrix
+    from invqp.geometry.shapes import rpy_matrix
 
     robot = invqp.RobotModel(URDF)
     bodies = [

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from invqp.metrics import SETTLE_RADIUS_M, activation_pulses, compute_metrics, torque_steps
+from invqp.sim.metrics import SETTLE_RADIUS_M, activation_pulses, compute_metrics, torque_steps
 
 DT = 0.1
 N = 10

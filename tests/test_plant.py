@@ -1,4 +1,4 @@
-"""Tests of the MuJoCo plant (invqp/sim/plant.py) against the Pinocchio model."""
+"""Tests of the MuJoCo plant (invqp/sim/plants/mujoco.py) against the Pinocchio model."""
 
 from __future__ import annotations
 
@@ -17,12 +17,12 @@ import pytest
 if importlib.util.find_spec("mujoco") is None:
     pytest.skip("mujoco is not installed (pip install -e '.[sim]')", allow_module_level=True)
 
-# invqp.sim.plant first: on a headless machine it picks MUJOCO_GL=egl before mujoco loads
-from invqp.sim.plant import MujocoPlant, PlantOptions, resolve_mesh_file  # noqa: E402, I001
+# invqp.sim.plants.mujoco first: on a headless machine it picks MUJOCO_GL=egl before mujoco loads
+from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions, resolve_mesh_file  # noqa: E402, I001
 import mujoco  # noqa: E402
 
 from invqp.exceptions import InvalidInput, UnknownName  # noqa: E402
-from invqp.geometry import (  # noqa: E402
+from invqp.geometry.shapes import (  # noqa: E402
     Box,
     Capsule,
     Circular,
@@ -34,7 +34,7 @@ from invqp.geometry import (  # noqa: E402
     Sphere,
     Static,
 )
-from invqp.model import RobotModel  # noqa: E402
+from invqp.robot.model import RobotModel  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 LWR_URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -348,7 +348,7 @@ def test_no_torque_clamping(lwr: RobotModel):
 def test_render_returns_image_or_none(lwr: RobotModel, caplog: pytest.LogCaptureFixture):
     """render gives an (h, w, 3) uint8 image, or None with a logged reason; it never raises."""
     plant = MujocoPlant(lwr, every_shape_obstacles(np.array([0.5, 0.0, 0.5])), RATE, Q_READY)
-    with caplog.at_level(logging.WARNING, logger="invqp.sim.plant"):
+    with caplog.at_level(logging.WARNING, logger="invqp.sim.plants.mujoco"):
         image = plant.render(64, 48)
         if image is None:
             assert plant.render_error and plant.render_error in caplog.text
@@ -364,8 +364,8 @@ def test_render_in_a_fresh_headless_process():
     """With MUJOCO_GL=egl and no display, a fresh process renders or says why; it never crashes."""
     code = (
         "import numpy as np\n"
-        "from invqp.model import RobotModel\n"
-        "from invqp.sim.plant import MujocoPlant\n"
+        "from invqp.robot.model import RobotModel\n"
+        "from invqp.sim.plants.mujoco import MujocoPlant\n"
         f"p = MujocoPlant(RobotModel({str(LWR_URDF)!r}), [], 500.0, np.zeros(7))\n"
         "img = p.render(64, 48)\n"
         "print('IMAGE', img.shape, img.dtype) if img is not None "

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.checks import (
+from invqp.robot.checks import (
     DAMPING_LIMIT,
     SampledDataWarning,
     sampled_data_warnings,
 )
-from invqp.metrics import PHI_TOLERANCE, compute_metrics, single_boundary_touches
-from invqp.scene import BUNDLED_SCENES, list_scenes
-from invqp.scene_models.controllers import JointImpedanceController
+from invqp.scene.build import BUNDLED_SCENES, list_scenes
+from invqp.scene.models.controllers import JointImpedanceController
 from invqp.sim import runner
+from invqp.sim.metrics import PHI_TOLERANCE, compute_metrics, single_boundary_touches
 from invqp.sim.runner import on_boundary, run_warnings, simulate
-from invqp.supervisor import Supervisor
+from invqp.supervisor.supervisor import Supervisor
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -130,7 +130,7 @@ def test_a_run_warns_before_it_starts_and_in_its_metrics():
 
 def test_bundled_scenes_do_not_warn_of_their_gains():
     """No bundled scene's nominal controller is beyond the sampled-data limit at its q0."""
-    from invqp.sim.plant import MujocoPlant, PlantOptions
+    from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions
 
     names = [name for name, _ in list_scenes(BUNDLED_SCENES)]
     assert len(names) >= 7

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.sensing import ramp_mean, ramp_value
-from invqp.sim.pinocchio_plant import PinocchioPlant, scaled_masses
+from invqp.estimation.sensing import ramp_mean, ramp_value
+from invqp.sim.plants.pinocchio import PinocchioPlant, scaled_masses
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -26,7 +26,10 @@ DAMPING = [0.5, 0.5, 0.5, 0.5, 0.05, 0.01, 0.0]  # [Nms/rad] viscous, unknown to
 
 
 def supervisor(
-    robot: invqp.RobotModel, degree: int, motion: invqp.geometry.Motion | None = None, **kw: object
+    robot: invqp.RobotModel,
+    degree: int,
+    motion: invqp.geometry.shapes.Motion | None = None,
+    **kw: object,
 ) -> invqp.Supervisor:
     """The paper's set-up: ee sphere 0.1 m, ball 0.2 m at 0.1 m/s passing 0.156 m below
     (or moving as `motion`)."""

@@ -10,7 +10,7 @@ import pytest
 
 import invqp
 from invqp.constraints.constraint import CycleContext
-from invqp.kinematics import frame_jets, joint_jet
+from invqp.robot.kinematics import frame_jets, joint_jet
 
 ROOT = Path(__file__).resolve().parents[1]
 LWR = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"

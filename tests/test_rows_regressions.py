@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 import invqp
-from invqp.invariance import lookahead_policy
-from invqp.scene import load_scene
+from invqp.invariance.functions import lookahead_policy
+from invqp.scene.build import load_scene
 from invqp.sim.result import Result
 from invqp.sim.runner import simulate
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from invqp.controllers import CartesianImpedance
-from invqp.geometry import (
+from invqp.geometry.shapes import (
     Box,
     Capsule,
     ConvexMesh,
@@ -20,10 +20,10 @@ from invqp.geometry import (
     Static,
     Waypoints,
 )
-from invqp.model import RobotModel
 from invqp.qp import available_backends
-from invqp.scene import Scene, SceneError, list_scenes, load_scene
-from invqp.supervisor import Supervisor
+from invqp.robot.model import RobotModel
+from invqp.scene.build import Scene, SceneError, list_scenes, load_scene
+from invqp.supervisor.supervisor import Supervisor
 
 URDF = (Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf").as_posix()
 Q0 = "[0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0]"

@@ -16,8 +16,8 @@ import pytest
 
 import invqp
 from invqp.cli import main
-from invqp.scene import BUNDLED_SCENES, SceneError, find_scene, load_scene
-from invqp.scene_models import SceneWarning, scene_json_schema
+from invqp.scene.build import BUNDLED_SCENES, SceneError, find_scene, load_scene
+from invqp.scene.models import SceneWarning, scene_json_schema
 from invqp.sim.runner import simulate
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -195,7 +195,7 @@ def test_committed_schema_is_the_printed_one() -> None:
     """docs/scene.schema.json (for editors, named by the #:schema line of the bundled
     scenes) is what `invqp schema` prints."""
     committed = (ROOT / "docs" / "scene.schema.json").read_text(encoding="utf-8")
-    assert json.loads(committed) == scene_json_schema(), "run: python -m invqp.scene_docs --write"
+    assert json.loads(committed) == scene_json_schema(), "run: python -m tools.scene_docs --write"
     for name in (
         "multi_obstacle_lwr4",
         "paper_lwr4",
@@ -208,11 +208,11 @@ def test_committed_schema_is_the_printed_one() -> None:
 
 
 def test_committed_scenes_md_is_generated_from_the_models() -> None:
-    """docs/scenes.md is exactly what `python -m invqp.scene_docs` generates."""
-    from invqp.scene_docs import scenes_markdown
+    """docs/scenes.md is exactly what `python -m tools.scene_docs` generates."""
+    from tools.scene_docs import scenes_markdown
 
     committed = (ROOT / "docs" / "scenes.md").read_text(encoding="utf-8")
-    assert committed == scenes_markdown(), "run: python -m invqp.scene_docs --write"
+    assert committed == scenes_markdown(), "run: python -m tools.scene_docs --write"
 
 
 # -- CLI: scenes by name, --duration, --out ---------------------------------------------------
@@ -294,7 +294,7 @@ def test_relative_paths_resolve_from_the_scene_file(tmp_path: Path) -> None:
 MODULE = '''
 import numpy as np
 import invqp
-from invqp.kinematics import point_jets
+from invqp.robot.kinematics import point_jets
 
 
 class FloorAt(invqp.Constraint):
@@ -498,7 +498,7 @@ def test_geometry_refuses_wrong_types(make) -> None:
 
 def test_the_examples_of_scenes_md_make_a_valid_scene(tmp_path: Path) -> None:
     """The example of every section of docs/scenes.md, put together, is a valid scene."""
-    from invqp.scene_docs import SECTIONS
+    from tools.scene_docs import SECTIONS
 
     text = "\n".join(example for _, _, _, example in SECTIONS)
     text = text.replace('"../robots/lwr4plus/lwr4plus.urdf"', f'"{URDF}"')
@@ -513,8 +513,8 @@ def test_every_supervisor_key_reaches_the_supervisor(tmp_path: Path) -> None:
     in a file arrive in the built supervisor."""
     import inspect
 
-    from invqp.scene import supervisor_options
-    from invqp.scene_models import SupervisorSection
+    from invqp.scene.build import supervisor_options
+    from invqp.scene.models import SupervisorSection
 
     params = set(inspect.signature(invqp.Supervisor.__init__).parameters)
     options = supervisor_options(SupervisorSection.model_validate({}))

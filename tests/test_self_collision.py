@@ -15,8 +15,8 @@ from test_constraints_fd import (  # the FD machinery (trajectory, stencils, tol
 )
 
 import invqp
-from invqp.geometry import rpy_matrix
-from invqp.sim.pinocchio_plant import PinocchioPlant
+from invqp.geometry.shapes import rpy_matrix
+from invqp.sim.plants.pinocchio import PinocchioPlant
 
 __all__ = ["robot", "traj"]  # fixtures
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.sim.pinocchio_plant import PinocchioPlant
+from invqp.sim.plants.pinocchio import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])

@@ -1,4 +1,5 @@
-"""Monte-Carlo sweeps (invqp/sim/sweep.py, `invqp sweep`): variations, seeds, engines, rerun."""
+"""Monte-Carlo sweeps (invqp/sim/campaign/sweep.py, `invqp sweep`): variations, seeds,
+engines, rerun."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 
 from invqp.cli import main
 from invqp.exceptions import InvalidInput
-from invqp.scene import SceneError
-from invqp.sim import sweep as sw
+from invqp.scene.build import SceneError
+from invqp.sim.campaign import sweep as sw
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenes" / "paper_lwr4.toml"

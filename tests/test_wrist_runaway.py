@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.scene import Scene, load_scene
+from invqp.scene.build import Scene, load_scene
 
 PAPER = Path(__file__).resolve().parents[1] / "scenes" / "paper_lwr4.toml"
 
@@ -63,7 +63,7 @@ def test_the_split_decay_holds_the_wrist_the_paper_decay_does_not() -> None:
     split decay the run completes: no stop, no divergence, ≤ 1 mm."""
     paper = run(None)
     assert paper["stopped_at_s"] is not None and "lwr_joint_6" in paper["stop_reason"]
-    split = run(invqp.supervisor.STALE_DECAY)
+    split = run(invqp.supervisor.supervisor.STALE_DECAY)
     assert split["stopped_at_s"] is None and split["diverged_at_s"] is None
     assert split["max_violation_m"] <= 1e-3
 

@@ -8,9 +8,9 @@ import numpy as np
 
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput
-from invqp.geometry import Obstacle, positive, vector3
-from invqp.kinematics import point_jets
-from invqp.model import RobotModel
+from invqp.geometry.shapes import Obstacle, positive, vector3
+from invqp.robot.kinematics import point_jets
+from invqp.robot.model import RobotModel
 
 
 class CartesianSpeedLimit(Constraint):

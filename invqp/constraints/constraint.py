@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
-from invqp.geometry import Obstacle, ObstacleState
-from invqp.invariance import validate_gamma
-from invqp.kinematics import FrameJets, JointJet
-from invqp.model import RobotModel
+from invqp.geometry.shapes import Obstacle, ObstacleState
+from invqp.invariance.functions import validate_gamma
+from invqp.robot.kinematics import FrameJets, JointJet
+from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 

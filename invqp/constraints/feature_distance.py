@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from invqp.constraints import jets
 from invqp.constraints.jets import Jet
 from invqp.constraints.shape_features import CIRCLE, LINE, PLANE, POINT
-from invqp.kinematics import _cross
+from invqp.robot.kinematics import _cross
 
 Array = NDArray[np.float64]
 

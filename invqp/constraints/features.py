@@ -31,7 +31,7 @@ from invqp.constraints.shape_features import (
     MeshPlanes,
     triangle_feature,
 )
-from invqp.geometry import (
+from invqp.geometry.shapes import (
     Box,
     Capsule,
     ConvexMesh,

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.kinematics import _cross
+from invqp.robot.kinematics import _cross
 
 Array = NDArray[np.float64]
 

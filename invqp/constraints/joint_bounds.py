@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.model import RobotModel
+from invqp.robot.model import RobotModel
 
 
 class JointBounds(Constraint):

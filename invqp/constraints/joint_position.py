@@ -6,8 +6,8 @@ from collections.abc import Mapping, Sequence
 
 from invqp.constraints.constraint import ConstraintTerms, CycleContext
 from invqp.constraints.joint_bounds import JointBounds
-from invqp.geometry import Obstacle
-from invqp.model import RobotModel
+from invqp.geometry.shapes import Obstacle
+from invqp.robot.model import RobotModel
 
 
 class JointPositionLimits(JointBounds):

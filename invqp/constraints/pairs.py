@@ -63,9 +63,18 @@ from invqp.constraints.shape_features import (
 )
 from invqp.constraints.switch_band import keep_weight
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Mesh, Obstacle, RobotBody, Sphere
-from invqp.kinematics import PointJets, frame_points, point_jets
-from invqp.model import RobotModel
+from invqp.geometry.shapes import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Cylinder,
+    Mesh,
+    Obstacle,
+    RobotBody,
+    Sphere,
+)
+from invqp.robot.kinematics import PointJets, frame_points, point_jets
+from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 

@@ -26,9 +26,9 @@ from invqp.constraints.shape_features import (
     mesh_planes,
 )
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Mesh, Obstacle, RobotBody
-from invqp.kinematics import frame_points, point_jets
-from invqp.model import RobotModel
+from invqp.geometry.shapes import Mesh, Obstacle, RobotBody
+from invqp.robot.kinematics import frame_points, point_jets
+from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.shape_features import CIRCLE
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, Mesh, Shape
+from invqp.geometry.shapes import Box, Capsule, ConvexMesh, Cylinder, Mesh, Shape
 
 Array = NDArray[np.float64]
 

@@ -11,11 +11,11 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from invqp import kernels
-from invqp.checks import finite, gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
-from invqp.kinematics import frame_motion
-from invqp.model import RobotModel
+from invqp.robot.checks import finite, gains
+from invqp.robot.kinematics import frame_motion
+from invqp.robot.model import RobotModel
 
 PROJECTOR_DAMPING = 1e-3  # [m] damping λ of the null-space projector's inverse
 

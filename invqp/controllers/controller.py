@@ -14,7 +14,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
-from invqp.model import RobotModel
+from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 
@@ -58,7 +58,7 @@ class NominalController(ABC):
     def joint_space_gains(self, q: Array) -> tuple[Array, Array] | None:
         """(K_q, D_q), each (n, n): the joint-space stiffness [Nm/rad] and damping [Nms/rad]
         of the law at q, linearised at rest (gravity compensation and the derivatives of the
-        Jacobians left out), for the sampled-data check `invqp.checks.sampled_data_warnings`.
+        Jacobians left out), for the sampled-data check `invqp.robot.checks.sampled_data_warnings`.
         Default: None (unknown, not checked)."""
         return None
 

@@ -7,10 +7,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from invqp.checks import finite, gains
 from invqp.controllers.controller import Array, NominalController
 from invqp.exceptions import InvalidInput
-from invqp.model import RobotModel
+from invqp.robot.checks import finite, gains
+from invqp.robot.model import RobotModel
 
 
 class JointImpedance(NominalController):

@@ -47,11 +47,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.drivers.franka_pipeline import DT, FrankaPipeline
+from invqp.estimation.sensing import ramp_mean
 from invqp.exceptions import InvalidInput
-from invqp.geometry import ObstacleState
-from invqp.scene import Scene
-from invqp.sensing import ramp_mean
-from invqp.supervisor import Supervisor
+from invqp.geometry.shapes import ObstacleState
+from invqp.scene.build import Scene
+from invqp.supervisor.supervisor import Supervisor
 
 Array = NDArray[np.float64]
 __all__ = ["DT", "DriveLog", "FrankaDriver", "FrankaPipeline", "FrankyMissing", "RobotUnavailable"]

@@ -1,7 +1,7 @@
 """The record of a Franka drive: the log of `invqp run` from the robot's measured state, and
 the driver's own figures (cycles served, clipping, measured delay, overhead, stop reason).
 
-The metrics are those of a simulated run (`invqp.metrics.compute_metrics`, the violations
+The metrics are those of a simulated run (`invqp.sim.metrics.compute_metrics`, the violations
 and warnings of `invqp.sim.runner`), judged at the measured state: a robot has no other.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.controllers import CartesianImpedance
-from invqp.metrics import STATUSES, STOP_STATUSES, compute_metrics
+from invqp.sim.metrics import STATUSES, STOP_STATUSES, compute_metrics
 from invqp.sim.result import Result
 
 if TYPE_CHECKING:

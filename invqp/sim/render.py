@@ -15,7 +15,7 @@ Two `OnCycle` callbacks for `invqp.simulate(..., on_cycle=...)` use it:
   writes a PNG at the end.
 
 Headless rendering needs an OpenGL context without a display: EGL (``MUJOCO_GL=egl``,
-Debian packages libegl1 and libgl1-mesa-dri, the default chosen by `invqp.sim.plant`) or
+Debian packages libegl1 and libgl1-mesa-dri, the default chosen by `invqp.sim.plants.mujoco`) or
 OSMesa (``MUJOCO_GL=osmesa``, libosmesa6). `check_rendering` tries both parts (a GL
 context and the ffmpeg encoder) and raises `RenderingUnavailable` naming what is missing.
 """
@@ -30,15 +30,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.sim.plant import MujocoPlant  # first: it chooses MUJOCO_GL before mujoco loads
+from invqp.sim.plants.mujoco import MujocoPlant  # first: it chooses MUJOCO_GL before mujoco loads
 
 # isort: split
 import mujoco
 
 from invqp.exceptions import InvalidInput, RenderingUnavailable
-from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, RobotBody, Sphere
-from invqp.model import RobotModel
-from invqp.supervisor import StepReport
+from invqp.geometry.shapes import Box, Capsule, ConvexMesh, Cylinder, RobotBody, Sphere
+from invqp.robot.model import RobotModel
+from invqp.supervisor.supervisor import StepReport
 
 Image = NDArray[np.uint8]
 

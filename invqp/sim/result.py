@@ -1,6 +1,6 @@
 """The record of one simulated run: metrics and time series, saved and loaded as files.
 
-Plotting is not done here: `invqp.plots.plot_run(result, out)` draws a saved or loaded
+Plotting is not done here: `invqp.sim.plots.plot_run(result, out)` draws a saved or loaded
 run (the `invqp` command calls it), so a run and its files need neither the plots module
 nor matplotlib.
 """
@@ -16,14 +16,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
-from invqp.metrics import STATUSES
+from invqp.sim.metrics import STATUSES
 
 METRICS_FILE = "metrics.json"
 LOG_FILE = "log.npz"
 #: the keys of log.npz that are not time series of the log
 ROW_NAMES_KEY = "row_names"
 DISTANCE_COLUMNS_KEY = "distance_columns"
-#: the names of the codes of the log's "status" (invqp.metrics.STATUSES)
+#: the names of the codes of the log's "status" (invqp.sim.metrics.STATUSES)
 STATUS_NAMES_KEY = "status_names"
 
 
@@ -54,7 +54,7 @@ class Result:
     def save(self, out: str | Path) -> Path:
         """Write metrics.json and log.npz (the log, row_names, distance_columns and
         status_names) into the folder `out` (made if missing); returns it. Plots:
-        `invqp.plots.plot_run`."""
+        `invqp.sim.plots.plot_run`."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2) + "\n")

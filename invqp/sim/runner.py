@@ -1,6 +1,6 @@
 """Simulate a scene: the supervisor in closed loop with the MuJoCo plant, logged.
 
-Its `Result` (`invqp.sim.result`, re-exported here) is plotted by `invqp.plots`, which
+Its `Result` (`invqp.sim.result`, re-exported here) is plotted by `invqp.sim.plots`, which
 the runner never imports.
 """
 
@@ -15,11 +15,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.checks import SampledDataWarning, sampled_data_warnings
 from invqp.constraints import Constraint, DistanceConstraint, SelfCollision
 from invqp.controllers import CartesianImpedance, JointImpedance
 from invqp.exceptions import InvalidInput, InvqpError
-from invqp.metrics import (
+from invqp.robot.checks import SampledDataWarning, sampled_data_warnings
+from invqp.scene.build import Scene
+from invqp.sim.metrics import (
     PHI_TOLERANCE,
     SINGULAR_SIGMA_M,
     STATUSES,
@@ -29,10 +30,9 @@ from invqp.metrics import (
     end_effector_forces,
     smallest_singular_value,
 )
-from invqp.scene import Scene
-from invqp.sim.plant import MujocoPlant, PlantOptions
+from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions
 from invqp.sim.result import Result
-from invqp.supervisor import StepReport, Supervisor
+from invqp.supervisor.supervisor import StepReport, Supervisor
 
 SUPERVISORS = ("augmented", "plain", "none")
 
@@ -139,7 +139,7 @@ def simulate(
         "disturbance_rate": np.empty((N, n)),
         "slack": np.zeros((N, K)),
         "recovering": np.zeros((N, K), bool),
-        "status": np.zeros(N, np.int8),  # codes of invqp.metrics.STATUSES
+        "status": np.zeros(N, np.int8),  # codes of invqp.sim.metrics.STATUSES
     }
     obstacle_names = list(monitor.obstacles)
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))

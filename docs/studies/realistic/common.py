@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 import invqp
-from invqp.scene import Scene, load_scene
+from invqp.scene.build import Scene, load_scene
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
@@ -75,7 +75,7 @@ def variant(params: dict[str, Any], supervisor: dict[str, Any] | None = None) ->
 @contextmanager
 def without_friction_floor() -> Iterator[None]:
     """Build plain supervisors as before the friction floor (the stated margin only)."""
-    import invqp.scene as scene_module
+    import invqp.scene.build as scene_module
 
     old = scene_module.plain_margin
     scene_module.plain_margin = lambda margin, friction, n: margin  # type: ignore[assignment]

@@ -1,4 +1,4 @@
-"""Runs a patched copy of invqp/supervisor.py (recommended.patch applied to a copy) with
+"""Runs a patched copy of invqp/supervisor/supervisor.py (recommended.patch applied to a copy) with
 stale_decay on the paper scene and a neighbour, to check the patch against the prototype.
 
     .venv/bin/python docs/studies/wrist/check_patch.py PATCHED_SUPERVISOR.py [index ...]

@@ -1,8 +1,8 @@
 """Shared pieces of the wrist-runaway study (issue 14, item 2): the sampled neighbours of
 the paper scene, a run with a patched supervisor, and per-cycle logging.
 
-Nothing here changes invqp: the options are subclasses of `invqp.supervisor.Supervisor`
-installed into `invqp.scene` for the duration of a run (see `patched`).
+Nothing here changes invqp: the options are subclasses of `invqp.supervisor.supervisor.Supervisor`
+installed into `invqp.scene.build` for the duration of a run (see `patched`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 import invqp
-import invqp.scene as scene_module
-from invqp.scene import Scene
-from invqp.supervisor import Supervisor
+import invqp.scene.build as scene_module
+from invqp.scene.build import Scene
+from invqp.supervisor.supervisor import Supervisor
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]

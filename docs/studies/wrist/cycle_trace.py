@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common  # noqa: E402
 
-from invqp.supervisor import Supervisor  # noqa: E402
+from invqp.supervisor.supervisor import Supervisor  # noqa: E402
 
 
 class Traced(Supervisor):

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from invqp.supervisor import Supervisor
+from invqp.supervisor.supervisor import Supervisor
 
 
 def plant_step(

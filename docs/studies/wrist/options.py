@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from invqp.supervisor import Supervisor
+from invqp.supervisor.supervisor import Supervisor
 
 
 class SplitDecay(Supervisor):

@@ -1,0 +1,1420 @@
+/* invqp.kernels._kernel: the compiled cycle kernels (forward kinematics and frame jets, distance
+ * jets of robot spheres and capsules against balls, invariance functions with the switching
+ * policy, the Cartesian impedance law, the implicit nominal step, the QP's analytic fast
+ * path). Plain C over the buffer protocol: every array argument is a C-contiguous float64,
+ * int64 or bool NumPy array that the Python callers allocate; outputs are written in place.
+ * Each entry point states its arguments in one table (an `Arg` per positional argument,
+ * in order) that one parser reads: sizes checked against PY_SSIZE_T_MAX before they are
+ * multiplied, every integer in its range, every float finite, every array of its type,
+ * size and layout, an output overlapping no other argument. Each kernel has a NumPy
+ * reference next to its caller (docs/kernel.md lists them) that tests/test_kernels.py
+ * compares it with; tests/test_kernel_refusals.py feeds every entry point bad arguments.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+/* ---- arguments: one table per entry point, one parser ------------------------------- */
+
+/* the most array arguments an entry point may have (impedance_at has 25) */
+#define MAX_BUFFERS 32
+
+/* the buffers an entry point holds, released together; `arg` and `out` say which argument
+ * each one is and whether it is written */
+typedef struct {
+    Py_buffer b[MAX_BUFFERS];
+    Py_ssize_t arg[MAX_BUFFERS];
+    int out[MAX_BUFFERS];
+    int n;
+} Buffers;
+
+static void release(Buffers *bs) {
+    for (int i = 0; i < bs->n; i++) PyBuffer_Release(&bs->b[i]);
+    bs->n = 0;
+}
+
+enum {
+    OUT = 1,       /* written: writable, overlapping no other array argument */
+    OPTIONAL = 2,  /* None is accepted: the pointer is then NULL */
+    NEGATIVE = 4,  /* float64: every entry finite and < 0 */
+    POSITIVE = 8,  /* float64: every entry finite and > 0 */
+    LENGTH = 16,   /* len() of the argument (its first axis) goes to the field `aux` first */
+    SKIP = 32,     /* not read (the pointer is NULL) when the int field `aux` is true */
+};
+
+#define NO_DIM ((size_t)-1)
+
+/* One positional argument. kind: 'n' an integer (Py_ssize_t, lo <= value <= hi), 't' a
+ * truth value (int), 'f' a finite float (double); arrays: 'd' float64, 'q' int64, 'b'
+ * bool or uint8, of scale x dim[0] x dim[1] x dim[2] items (the dims are Py_ssize_t fields
+ * of the entry point's argument struct, NO_DIM: 1). `dest` is the offset of the field
+ * that receives the value (arrays: the data pointer). */
+typedef struct {
+    const char *name;
+    char kind;
+    int flags;
+    Py_ssize_t lo, hi;
+    Py_ssize_t scale;
+    size_t dim[3];
+    size_t aux;
+    size_t dest;
+} Arg;
+
+#define NONE_ {NO_DIM, NO_DIM, NO_DIM}
+#define SIZE(T, f, lo_, hi_) {#f, 'n', 0, lo_, hi_, 0, NONE_, 0, offsetof(T, f)}
+#define TRUTH(T, f) {#f, 't', 0, 0, 0, 0, NONE_, 0, offsetof(T, f)}
+#define REAL(T, f) {#f, 'f', 0, 0, 0, 0, NONE_, 0, offsetof(T, f)}
+#define ARRAY(T, f, t, fl, s, d0, d1, d2, aux_) {#f, t, fl, 0, 0, s, {d0, d1, d2}, aux_, offsetof(T, f)}
+#define A0(T, f, t, fl, s) ARRAY(T, f, t, fl, s, NO_DIM, NO_DIM, NO_DIM, 0)
+#define A1(T, f, t, fl, s, a) ARRAY(T, f, t, fl, s, offsetof(T, a), NO_DIM, NO_DIM, 0)
+#define A2(T, f, t, fl, s, a, b) ARRAY(T, f, t, fl, s, offsetof(T, a), offsetof(T, b), NO_DIM, 0)
+#define A3(T, f, t, fl, s, a, b, c)                                                          \
+    ARRAY(T, f, t, fl, s, offsetof(T, a), offsetof(T, b), offsetof(T, c), 0)
+#define COUNT(spec) ((Py_ssize_t)(sizeof(spec) / sizeof(spec[0])))
+#define FIELD(base, off, type) ((type *)((char *)(base) + (off)))
+
+static const char *type_name(char kind) {
+    return kind == 'd' ? "float64" : kind == 'q' ? "int64" : "bool";
+}
+
+/* Pass 1: the arity, every integer, truth value and float of the table, and the lengths
+ * (LENGTH) other sizes depend on. Raises TypeError (arity, a non-integer), OverflowError
+ * (an integer beyond Py_ssize_t) or ValueError (out of range, not finite). */
+static int parse_scalars(const char *fn, PyObject *args, const Arg *spec, Py_ssize_t count,
+                         void *base) {
+    if (!PyTuple_Check(args) || PyTuple_GET_SIZE(args) != count) {
+        PyErr_Format(PyExc_TypeError, "invqp.kernels._kernel.%s takes %zd arguments, got %zd", fn,
+                     count, PyTuple_Check(args) ? PyTuple_GET_SIZE(args) : (Py_ssize_t)-1);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < count; i++) {
+        const Arg *a = spec + i;
+        PyObject *o = PyTuple_GET_ITEM(args, i);
+        if (a->kind == 'n') {
+            Py_ssize_t v = PyNumber_AsSsize_t(o, PyExc_OverflowError);
+            if (v == -1 && PyErr_Occurred()) goto named;
+            if (v < a->lo || v > a->hi) {
+                PyErr_Format(PyExc_ValueError,
+                             "invqp.kernels._kernel.%s: argument '%s' (%zd) is %zd, expected an integer "
+                             "in %zd..%zd",
+                             fn, a->name, i, v, a->lo, a->hi);
+                return -1;
+            }
+            *FIELD(base, a->dest, Py_ssize_t) = v;
+        } else if (a->kind == 't') {
+            int v = PyObject_IsTrue(o);
+            if (v < 0) goto named;
+            *FIELD(base, a->dest, int) = v;
+        } else if (a->kind == 'f') {
+            double v = PyFloat_AsDouble(o);
+            if (v == -1.0 && PyErr_Occurred()) goto named;
+            if (!isfinite(v)) {
+                PyErr_Format(PyExc_ValueError,
+                             "invqp.kernels._kernel.%s: argument '%s' (%zd) is %R, expected a finite "
+                             "float",
+                             fn, a->name, i, o);
+                return -1;
+            }
+            *FIELD(base, a->dest, double) = v;
+        } else if (a->flags & LENGTH) {
+            Py_ssize_t v = PyObject_Length(o);
+            if (v < 0) goto named;
+            *FIELD(base, a->aux, Py_ssize_t) = v;
+        }
+        continue;
+    named: { /* the error of Python's conversion, with the argument named */
+        PyObject *type, *value, *tb;
+        PyErr_Fetch(&type, &value, &tb);
+        PyErr_NormalizeException(&type, &value, &tb);
+        PyErr_Format(type ? type : PyExc_TypeError, "invqp.kernels._kernel.%s: argument '%s' (%zd): %S",
+                     fn, a->name, i, value ? value : Py_None);
+        Py_XDECREF(type);
+        Py_XDECREF(value);
+        Py_XDECREF(tb);
+        return -1;
+    }
+    }
+    return 0;
+}
+
+/* the item count of an array argument, refused with OverflowError when it or its size in
+ * bytes exceeds PY_SSIZE_T_MAX (the dims are >= 0: pass 1 checked their ranges) */
+static int items_of(const char *fn, const Arg *a, Py_ssize_t i, const void *base,
+                    Py_ssize_t *items) {
+    Py_ssize_t x = a->scale, size = a->kind == 'b' ? 1 : 8;
+    for (int j = 0; j < 3; j++) {
+        if (a->dim[j] == NO_DIM) continue;
+        Py_ssize_t f = *FIELD(base, a->dim[j], const Py_ssize_t);
+        if (f < 0) {
+            PyErr_Format(PyExc_ValueError, "invqp.kernels._kernel.%s: argument '%s' (%zd): negative size",
+                         fn, a->name, i);
+            return -1;
+        }
+        if (f != 0 && x > PY_SSIZE_T_MAX / f) goto overflow;
+        x *= f;
+    }
+    if (x > PY_SSIZE_T_MAX / size) goto overflow;
+    *items = x;
+    return 0;
+overflow:
+    PyErr_Format(PyExc_OverflowError,
+                 "invqp.kernels._kernel.%s: argument '%s' (%zd): the counts given make it larger "
+                 "than %zd bytes; expected counts of arrays that fit in memory",
+                 fn, a->name, i, (Py_ssize_t)PY_SSIZE_T_MAX);
+    return -1;
+}
+
+/* Pass 2: every array of the table (after the entry point set the sizes derived from pass
+ * 1): its buffer, C-contiguous, of the type and item count stated, writable if an output,
+ * the values NEGATIVE or POSITIVE ask for; then no output may overlap another array. A
+ * misread array must never become a torque. Raises ValueError (or the buffer protocol's
+ * TypeError / BufferError, or OverflowError from items_of); the caller releases `bs`. */
+static int parse_arrays(const char *fn, PyObject *args, const Arg *spec, Py_ssize_t count,
+                        void *base, Buffers *bs) {
+    int first = bs->n;
+    for (Py_ssize_t i = 0; i < count; i++) {
+        const Arg *a = spec + i;
+        if (a->kind != 'd' && a->kind != 'q' && a->kind != 'b') continue;
+        PyObject *o = PyTuple_GET_ITEM(args, i);
+        void *data = NULL;
+        if (((a->flags & SKIP) && *FIELD(base, a->aux, int)) ||
+            ((a->flags & OPTIONAL) && o == Py_None)) {
+            memcpy(FIELD(base, a->dest, char), &data, sizeof data);
+            continue;
+        }
+        Py_ssize_t items, size = a->kind == 'b' ? 1 : 8;
+        if (items_of(fn, a, i, base, &items) < 0) return -1;
+        if (bs->n >= MAX_BUFFERS) {
+            PyErr_Format(PyExc_SystemError, "invqp.kernels._kernel.%s: more than %d array arguments", fn,
+                         MAX_BUFFERS);
+            return -1;
+        }
+        Py_buffer *b = &bs->b[bs->n];
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | ((a->flags & OUT) ? PyBUF_WRITABLE : 0);
+        if (PyObject_GetBuffer(o, b, flags) < 0) {
+            PyObject *type, *value, *tb;
+            PyErr_Fetch(&type, &value, &tb);
+            PyErr_NormalizeException(&type, &value, &tb);
+            PyErr_Format(type ? type : PyExc_TypeError,
+                         "invqp.kernels._kernel.%s: argument '%s' (%zd): %S", fn, a->name, i,
+                         value ? value : Py_None);
+            Py_XDECREF(type);
+            Py_XDECREF(value);
+            Py_XDECREF(tb);
+            return -1;
+        }
+        bs->arg[bs->n] = i;
+        bs->out[bs->n] = (a->flags & OUT) != 0;
+        bs->n++;
+        const char *fmt = b->format ? b->format : "B";
+        if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+        int ok = fmt[0] != '\0' && fmt[1] == '\0' && b->itemsize == size;
+        if (a->kind == 'd') ok = ok && fmt[0] == 'd';
+        else if (a->kind == 'q') ok = ok && (fmt[0] == 'q' || fmt[0] == 'l');
+        else ok = ok && (fmt[0] == '?' || fmt[0] == 'B');
+        if (!ok || b->len != items * size) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.%s: argument '%s' (%zd) is %zd bytes of format '%s', "
+                         "expected %zd items of %s",
+                         fn, a->name, i, b->len, b->format ? b->format : "B", items,
+                         type_name(a->kind));
+            return -1;
+        }
+        if (a->flags & (NEGATIVE | POSITIVE)) {
+            const double *v = b->buf;
+            for (Py_ssize_t j = 0; j < items; j++) {
+                int good = (a->flags & NEGATIVE) ? v[j] < 0.0 : v[j] > 0.0;
+                if (!good || !isfinite(v[j])) {
+                    PyObject *x = PyFloat_FromDouble(v[j]);
+                    PyErr_Format(PyExc_ValueError,
+                                 "invqp.kernels._kernel.%s: argument '%s' (%zd): entry %zd is %R, "
+                                 "expected finite and %s 0",
+                                 fn, a->name, i, j, x ? x : Py_None,
+                                 (a->flags & NEGATIVE) ? "<" : ">");
+                    Py_XDECREF(x);
+                    return -1;
+                }
+            }
+        }
+        memcpy(FIELD(base, a->dest, char), &b->buf, sizeof b->buf);
+    }
+    for (int j = first; j < bs->n; j++) {
+        if (!bs->out[j] || bs->b[j].len == 0) continue;
+        const char *lo = bs->b[j].buf, *hi = lo + bs->b[j].len;
+        for (int l = first; l < bs->n; l++) {
+            const char *lo2 = bs->b[l].buf, *hi2 = lo2 + bs->b[l].len;
+            if (l == j || bs->b[l].len == 0 || hi2 <= lo || hi <= lo2) continue;
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.%s: output '%s' (%zd) overlaps argument '%s' (%zd): "
+                         "expected arrays of their own",
+                         fn, spec[bs->arg[j]].name, bs->arg[j], spec[bs->arg[l]].name,
+                         bs->arg[l]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static inline void cross(const double *a, const double *b, double *out) {
+    double x = a[1] * b[2] - a[2] * b[1];
+    double y = a[2] * b[0] - a[0] * b[2];
+    double z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+
+/* spatial motion cross product (v, w) x (v', w') = (w x v' + v x w', w x w') */
+static inline void mcross(const double *x, const double *y, double *out) {
+    double a[3], b[3], c[3];
+    cross(x + 3, y, a);
+    cross(x, y + 3, b);
+    cross(x + 3, y + 3, c);
+    for (int i = 0; i < 3; i++) { out[i] = a[i] + b[i]; out[3 + i] = c[i]; }
+}
+
+/* Forward kinematics of a chain or tree of 1-dof joints, in velocity-index order (parents
+ * first): joint k has parent column parent[k] (-1: the universe), a placement (jR, jt) in
+ * its parent's frame, and moves about (kind 0, revolute) or along (kind 1, prismatic) the
+ * unit axis[k] of its own frame. Writes the world placements (R (n, 3, 3), t (n, 3)) and
+ * the world joint columns S (n, 6) = (t x a, a) or (a, 0), a = R axis (Pinocchio's WORLD
+ * Jacobian). */
+static void fk(Py_ssize_t n, const double *q, const long long *parent, const long long *kind,
+               const double *jR, const double *jt, const double *axis, double *R, double *t,
+               double *S) {
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const double *a = axis + 3 * k, *Rp = jR + 9 * k, *tp = jt + 3 * k;
+        double B[9], P[3]; /* parent placement times the joint placement */
+        if (parent[k] < 0) {
+            memcpy(B, Rp, sizeof B);
+            memcpy(P, tp, sizeof P);
+        } else {
+            const double *R0 = R + 9 * parent[k], *t0 = t + 3 * parent[k];
+            for (int i = 0; i < 3; i++) {
+                P[i] = t0[i];
+                for (int j = 0; j < 3; j++) {
+                    P[i] += R0[3 * i + j] * tp[j];
+                    B[3 * i + j] = R0[3 * i] * Rp[j] + R0[3 * i + 1] * Rp[3 + j] +
+                                   R0[3 * i + 2] * Rp[6 + j];
+                }
+            }
+        }
+        double aw[3];
+        for (int i = 0; i < 3; i++) aw[i] = B[3 * i] * a[0] + B[3 * i + 1] * a[1] + B[3 * i + 2] * a[2];
+        double *Rk = R + 9 * k, *tk = t + 3 * k, *Sk = S + 6 * k;
+        if (kind[k] == 0) { /* Rodrigues: Rot(a, q) = c I + s [a]x + (1 - c) a a^T */
+            double c = cos(q[k]), sn = sin(q[k]), v = 1.0 - c;
+            double X[9] = {c + v * a[0] * a[0], v * a[0] * a[1] - sn * a[2], v * a[0] * a[2] + sn * a[1],
+                           v * a[1] * a[0] + sn * a[2], c + v * a[1] * a[1], v * a[1] * a[2] - sn * a[0],
+                           v * a[2] * a[0] - sn * a[1], v * a[2] * a[1] + sn * a[0], c + v * a[2] * a[2]};
+            for (int i = 0; i < 3; i++)
+                for (int j = 0; j < 3; j++)
+                    Rk[3 * i + j] = B[3 * i] * X[j] + B[3 * i + 1] * X[3 + j] + B[3 * i + 2] * X[6 + j];
+            memcpy(tk, P, 3 * sizeof(double));
+            cross(tk, aw, Sk);
+            memcpy(Sk + 3, aw, 3 * sizeof(double));
+        } else {
+            memcpy(Rk, B, 9 * sizeof(double));
+            for (int i = 0; i < 3; i++) { tk[i] = P[i] + aw[i] * q[k]; Sk[i] = aw[i]; Sk[3 + i] = 0.0; }
+        }
+    }
+}
+
+/* The chain tables of fk (parent, kind, jR, jt, axis): five consecutive arguments of an
+ * entry point whose argument struct has them as fields, and a field n. */
+typedef struct {
+    const long long *parent, *kind;
+    const double *jR, *jt, *axis;
+} Chain;
+
+#define CHAIN_FIELDS                                                                         \
+    const long long *parent, *kind;                                                          \
+    const double *jR, *jt, *axis
+#define CHAIN_ARGS(T)                                                                        \
+    A1(T, parent, 'q', 0, 1, n), A1(T, kind, 'q', 0, 1, n), A1(T, jR, 'd', 0, 9, n),         \
+        A1(T, jt, 'd', 0, 3, n), A1(T, axis, 'd', 0, 3, n)
+
+/* the chain of entry point fn is parent-first with joint kinds 0 or 1, else ValueError */
+static int chain_check(const char *fn, Py_ssize_t n, const long long *parent,
+                       const long long *kind) {
+    for (Py_ssize_t k = 0; k < n; k++) {
+        if (parent[k] >= k || parent[k] < -1 || kind[k] < 0 || kind[k] > 1) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.%s: joint %zd has parent %lld and kind %lld, expected "
+                         "joints in parent-first order (-1 <= parent < index) of kind 0 or 1",
+                         fn, k, parent[k], kind[k]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* frame_jets(n, F, degree, q, dq, ddq, dddq, parent, kind, jR, jt, axis, W, rows, PR, Pt,
+ *            support, Minv, position, rotation, lin, ang, input_lin, input_ang)
+ * Chain tables as fk; W: (n, n) joint supports; rows: (F,) 0 = universe, k + 1 = joint
+ * column k; PR (F, 3, 3), Pt (F, 3): frame placement in its joint; support (F, n);
+ * Minv (n, n); outputs: position (F, 3), rotation (F, 3, 3), lin and ang
+ * (F, degree + 2, 3), input_lin and input_ang (F, 3, n). The equations are those of
+ * invqp/robot/kinematics.py (frame_jets). */
+typedef struct {
+    Py_ssize_t n, F, degree, o;
+    const double *q, *dq, *ddq, *dddq;
+    CHAIN_FIELDS;
+    const double *W;
+    const long long *rows;
+    const double *PR, *Pt, *support, *Minv;
+    double *position, *rotation, *lin, *ang, *input_lin, *input_ang;
+} FrameJetsArgs;
+
+#define T FrameJetsArgs
+static const Arg frame_jets_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, F, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    A1(T, q, 'd', 0, 1, n), A1(T, dq, 'd', 0, 1, n), A1(T, ddq, 'd', 0, 1, n),
+    A1(T, dddq, 'd', 0, 1, n), CHAIN_ARGS(T), A2(T, W, 'd', 0, 1, n, n),
+    A1(T, rows, 'q', 0, 1, F), A1(T, PR, 'd', 0, 9, F), A1(T, Pt, 'd', 0, 3, F),
+    A2(T, support, 'd', 0, 1, F, n), A2(T, Minv, 'd', 0, 1, n, n),
+    A1(T, position, 'd', OUT, 3, F), A1(T, rotation, 'd', OUT, 9, F),
+    A2(T, lin, 'd', OUT, 3, F, o), A2(T, ang, 'd', OUT, 3, F, o),
+    A2(T, input_lin, 'd', OUT, 3, F, n), A2(T, input_ang, 'd', OUT, 3, F, n),
+};
+#undef T
+
+static PyObject *frame_jets(PyObject *self, PyObject *args) {
+    static const char *fn = "frame_jets";
+    FrameJetsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, frame_jets_spec, COUNT(frame_jets_spec), &x) < 0) return NULL;
+    x.o = x.degree + 2;
+    if (parse_arrays(fn, args, frame_jets_spec, COUNT(frame_jets_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n, F = x.F, degree = x.degree;
+    int o = (int)x.o;
+    const double *q = x.q, *dq = x.dq, *ddq = x.ddq, *dddq = x.dddq, *W = x.W;
+    const long long *rows = x.rows;
+    const double *PR = x.PR, *Pt = x.Pt, *sup = x.support, *Minv = x.Minv;
+    double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    double *ilin = x.input_lin, *iang = x.input_ang;
+    for (Py_ssize_t f = 0; f < F; f++) {
+        if (rows[f] < 0 || rows[f] > n) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.frame_jets: rows[%zd] is %lld, expected 0..n = 0..%zd", f,
+                         rows[f], n);
+            return NULL;
+        }
+    }
+    double Rj[64 * 9], tj[64 * 3], Jc[64 * 6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, Jc);
+    const double *J = Jc;
+    double V[64][6], dS[64][6], A[64][6], ddS[64][6], dA[64][6];
+    for (Py_ssize_t k = 0; k < n; k++) {
+        for (int i = 0; i < 6; i++) V[k][i] = 0.0;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            double w = W[k * n + m] * dq[m];
+            if (w != 0.0) for (int i = 0; i < 6; i++) V[k][i] += w * J[m * 6 + i];
+        }
+        mcross(V[k], J + k * 6, dS[k]);
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        for (int i = 0; i < 6; i++) A[k][i] = 0.0;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            if (W[k * n + m] == 0.0) continue;
+            for (int i = 0; i < 6; i++) A[k][i] += ddq[m] * J[m * 6 + i] + dq[m] * dS[m][i];
+        }
+    }
+    if (degree >= 1) {
+        for (Py_ssize_t k = 0; k < n; k++) {
+            double a[6], b[6];
+            mcross(A[k], J + k * 6, a);
+            mcross(V[k], dS[k], b);
+            for (int i = 0; i < 6; i++) ddS[k][i] = a[i] + b[i];
+        }
+        for (Py_ssize_t k = 0; k < n; k++) {
+            for (int i = 0; i < 6; i++) dA[k][i] = 0.0;
+            for (Py_ssize_t m = 0; m < n; m++) {
+                if (W[k * n + m] == 0.0) continue;
+                for (int i = 0; i < 6; i++)
+                    dA[k][i] += dddq[m] * J[m * 6 + i] + 2.0 * ddq[m] * dS[m][i] +
+                                dq[m] * ddS[m][i];
+            }
+        }
+    }
+    static const double zero[6] = {0, 0, 0, 0, 0, 0};
+    static const double eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const double origin[3] = {0, 0, 0};
+    for (Py_ssize_t f = 0; f < F; f++) {
+        long long r = rows[f];
+        const double *R = r ? Rj + (r - 1) * 9 : eye, *t = r ? tj + (r - 1) * 3 : origin;
+        const double *pr = PR + f * 9, *pt = Pt + f * 3;
+        double *p = pos + f * 3, *Rf = rot + f * 9;
+        for (int i = 0; i < 3; i++) {
+            p[i] = t[i];
+            for (int j = 0; j < 3; j++) {
+                p[i] += R[i * 3 + j] * pt[j];
+                double s = 0.0;
+                for (int l = 0; l < 3; l++) s += R[i * 3 + l] * pr[l * 3 + j];
+                Rf[i * 3 + j] = s;
+            }
+        }
+        const double *v = r ? V[r - 1] : zero, *a = r ? A[r - 1] : zero;
+        const double *da = (r && degree >= 1) ? dA[r - 1] : zero;
+        double *L = lin + f * o * 3, *G = ang + f * o * 3, c1[3], c2[3], c3[3];
+        /* o' = v + w x o */
+        cross(v + 3, p, c1);
+        for (int i = 0; i < 3; i++) L[i] = v[i] + c1[i];
+        /* o'' = a + alpha x o + w x o' */
+        cross(a + 3, p, c1);
+        cross(v + 3, L, c2);
+        for (int i = 0; i < 3; i++) L[3 + i] = a[i] + c1[i] + c2[i];
+        for (int i = 0; i < 3; i++) { G[i] = v[3 + i]; G[3 + i] = a[3 + i]; }
+        if (degree >= 1) { /* o''' = da + dalpha x o + 2 alpha x o' + w x o'' */
+            cross(da + 3, p, c1);
+            cross(a + 3, L, c2);
+            cross(v + 3, L + 3, c3);
+            for (int i = 0; i < 3; i++) {
+                L[6 + i] = da[i] + c1[i] + 2.0 * c2[i] + c3[i];
+                G[6 + i] = da[3 + i];
+            }
+        }
+        /* input maps: (J_lin + J_ang x o) and J_ang on the support, times M^-1 */
+        double cl[3][64], ca[3][64];
+        const double *sf = sup + f * n;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const double *S = J + j * 6;
+            double c[3];
+            cross(S + 3, p, c);
+            for (int i = 0; i < 3; i++) {
+                cl[i][j] = sf[j] * (S[i] + c[i]);
+                ca[i][j] = sf[j] * S[3 + i];
+            }
+        }
+        double *IL = ilin + f * 3 * n, *IA = iang + f * 3 * n;
+        for (int i = 0; i < 3; i++) {
+            for (Py_ssize_t c = 0; c < n; c++) { IL[i * n + c] = 0.0; IA[i * n + c] = 0.0; }
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double x = cl[i][j], y = ca[i][j];
+                if (x == 0.0 && y == 0.0) continue;
+                const double *mrow = Minv + j * n;
+                for (Py_ssize_t c = 0; c < n; c++) {
+                    IL[i * n + c] += x * mrow[c];
+                    IA[i * n + c] += y * mrow[c];
+                }
+            }
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* The six frame arrays (position, rotation, lin, ang, input_lin, input_ang) as frame_jets
+ * writes them: six consecutive arguments of an entry point whose argument struct has them
+ * as fields and the fields F (read from len(position)), n and o (orders). */
+#define FRAME_FIELDS const double *position, *rotation, *lin, *ang, *input_lin, *input_ang
+#define FRAME_ARGS(T)                                                                        \
+    ARRAY(T, position, 'd', LENGTH, 3, offsetof(T, F), NO_DIM, NO_DIM, offsetof(T, F)),      \
+        A1(T, rotation, 'd', 0, 9, F), A2(T, lin, 'd', 0, 3, F, o), A2(T, ang, 'd', 0, 3, F, o), \
+        A2(T, input_lin, 'd', 0, 3, F, n), A2(T, input_ang, 'd', 0, 3, F, n)
+
+/* Origin o, Jacobian J_o (3, n) and its rate (3, n) of one frame (joint row `r`, origin
+ * `pt` in the joint frame, support `sf`), from the joint placements, columns and link
+ * twists of fk: see frame_motion. */
+static void motion_core(Py_ssize_t n, long long r, const double *pt, const double *sf,
+                        const double *Rj, const double *tj, const double *J, double V[][6],
+                        double dS[][6], double *p, double *Jo, double *dJo) {
+    double v[6] = {0, 0, 0, 0, 0, 0}, dp[3], c[3], c2[3];
+    if (r) {
+        const double *R = Rj + 9 * (r - 1), *t = tj + 3 * (r - 1);
+        for (int i = 0; i < 3; i++)
+            p[i] = t[i] + R[3 * i] * pt[0] + R[3 * i + 1] * pt[1] + R[3 * i + 2] * pt[2];
+        memcpy(v, V[r - 1], sizeof v);
+    } else {
+        memcpy(p, pt, 3 * sizeof(double));
+    }
+    cross(v + 3, p, c);
+    for (int i = 0; i < 3; i++) dp[i] = v[i] + c[i];
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const double *S = J + 6 * j, *Dj = dS[j];
+        cross(S + 3, p, c);
+        for (int i = 0; i < 3; i++) Jo[i * n + j] = sf[j] * (S[i] + c[i]);
+        cross(Dj + 3, p, c);
+        cross(S + 3, dp, c2);
+        for (int i = 0; i < 3; i++) dJo[i * n + j] = sf[j] * (Dj[i] + c[i] + c2[i]);
+    }
+}
+
+/* link twists V (n, 6) and column rates dS = V x_m S of a parent-first chain */
+static void twists(Py_ssize_t n, const double *dq, const long long *parent, const double *J,
+                   double V[][6], double dS[][6]) {
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const double *Vp = parent[k] < 0 ? NULL : V[parent[k]];
+        for (int i = 0; i < 6; i++) V[k][i] = (Vp ? Vp[i] : 0.0) + J[6 * k + i] * dq[k];
+        mcross(V[k], J + 6 * k, dS[k]);
+    }
+}
+
+/* frame_motion(n, F, q, dq, parent, kind, jR, jt, axis, rows, PR, Pt, support, position,
+ *              jacobian, jacobian_rate)
+ * For F frames: the origin o (F, 3) [m], its Jacobian J_o = J_lin + J_ang x o on the
+ * link's support (F, 3, n) and the rate dJ_o/dt (F, 3, n), d/dt of each column:
+ * dS_lin + dS_ang x o + S_ang x do/dt with dS_k = V_k x_m S_k. Tables as frame_jets. */
+typedef struct {
+    Py_ssize_t n, F;
+    const double *q, *dq;
+    CHAIN_FIELDS;
+    const long long *rows;
+    const double *PR, *Pt, *support;
+    double *position, *jacobian, *jacobian_rate;
+} FrameMotionArgs;
+
+#define T FrameMotionArgs
+static const Arg frame_motion_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, F, 0, PY_SSIZE_T_MAX), A1(T, q, 'd', 0, 1, n),
+    A1(T, dq, 'd', 0, 1, n), CHAIN_ARGS(T), A1(T, rows, 'q', 0, 1, F), A1(T, PR, 'd', 0, 9, F),
+    A1(T, Pt, 'd', 0, 3, F), A2(T, support, 'd', 0, 1, F, n), A1(T, position, 'd', OUT, 3, F),
+    A2(T, jacobian, 'd', OUT, 3, F, n), A2(T, jacobian_rate, 'd', OUT, 3, F, n),
+};
+#undef T
+
+static PyObject *frame_motion(PyObject *self, PyObject *args) {
+    static const char *fn = "frame_motion";
+    FrameMotionArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, frame_motion_spec, COUNT(frame_motion_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, frame_motion_spec, COUNT(frame_motion_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n, F = x.F;
+    const double *q = x.q, *dq = x.dq;
+    const long long *rows = x.rows;
+    const double *Pt = x.Pt, *sup = x.support;
+    double *pos = x.position, *jac = x.jacobian, *djac = x.jacobian_rate;
+    for (Py_ssize_t f = 0; f < F; f++) {
+        if (rows[f] < 0 || rows[f] > n) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.frame_motion: rows[%zd] is %lld, expected 0..n = 0..%zd",
+                         f, rows[f], n);
+            return NULL;
+        }
+    }
+    double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
+    twists(n, dq, ch.parent, J, V, dS);
+    for (Py_ssize_t f = 0; f < F; f++)
+        motion_core(n, rows[f], Pt + 3 * f, sup + f * n, Rj, tj, J, V, dS, pos + 3 * f,
+                    jac + f * 3 * n, djac + f * 3 * n);
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* jets of a vector s fixed on a link (world offset s, angular jets w, dw, ddw of G):
+ * s, ds = w x s, dds = dw x s + w x (w x s), ddds = ddw x s + 2 dw x (w x s) + w x (dw x s)
+ * + w x (w x (w x s)); written to out[0..degree + 2] (degree 0 or 1). */
+static void rigid_jets(const double *s, const double *G, int degree, double out[4][3]) {
+    const double *w = G, *dw = G + 3;
+    double ws[3], dws[3], wws[3], t1[3], t2[3], t3[3], t4[3];
+    cross(w, s, ws);
+    cross(dw, s, dws);
+    cross(w, ws, wws);
+    for (int a = 0; a < 3; a++) {
+        out[0][a] = s[a];
+        out[1][a] = ws[a];
+        out[2][a] = dws[a] + wws[a];
+    }
+    if (degree >= 1) {
+        cross(G + 6, s, t1);
+        cross(dw, ws, t2);
+        cross(w, dws, t3);
+        cross(w, wws, t4);
+        for (int a = 0; a < 3; a++) out[3][a] = t1[a] + 2.0 * t2[a] + t3[a] + t4[a];
+    }
+}
+
+/* distance jets of a vector jet e (m = 0..od-1) into out (od,): the sphere kernel's */
+static double norm_jets(double e[4][3], int od, double *out, double nrm[3]) {
+    double d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
+    double dn = d > 1e-12 ? d : 1e-12, inv_d = 1.0 / (d > 1e-12 ? d : 1.0);
+    for (int a = 0; a < 3; a++) nrm[a] = e[0][a] / dn;
+    double dots[4];
+    for (int m = 0; m < od; m++) dots[m] = nrm[0] * e[m][0] + nrm[1] * e[m][1] + nrm[2] * e[m][2];
+    double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
+    out[0] = d;
+    out[1] = dots[1];
+    out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+    if (od > 3) {
+        double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
+        out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
+    }
+    return d;
+}
+
+/* A point p = o + s of a link (frame origin o with the frame's rows of pos, L, G, BL, BA;
+ * world offset s) against an obstacle point c (ob: c and its rates): the distance jets of
+ * |p - c| into out (od,) and the input row n.(B_lin + B_ang x s) into row (n,); returns d. */
+static double point_ball(Py_ssize_t n, int degree, const double *o, const double *L,
+                         const double *G, const double *BL, const double *BA, const double *s,
+                         const double *ob, double *out, double *row) {
+    int od = degree + 3;
+    double sj[4][3], e[4][3], nrm[3], sn[3];
+    rigid_jets(s, G, degree, sj);
+    for (int a = 0; a < 3; a++) e[0][a] = o[a] + sj[0][a] - ob[a];
+    for (int m = 1; m < od; m++)
+        for (int a = 0; a < 3; a++) e[m][a] = L[3 * (m - 1) + a] + sj[m][a] - ob[3 * m + a];
+    double d = norm_jets(e, od, out, nrm);
+    /* row: n^T (B_lin + B_ang x s) = n^T B_lin + (s x n)^T B_ang */
+    cross(s, nrm, sn);
+    for (Py_ssize_t c = 0; c < n; c++)
+        row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] + sn[0] * BA[c] +
+                 sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+    return d;
+}
+
+/* sphere_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
+ *              dd, input_rows, offset)
+ * Robot spheres (centre: `local` (k, 3) in the frame `rows[i]`) against obstacle points
+ * (obs (O, degree + 3, 3): position and derivatives; pair_obs (k,)): centre distance d and
+ * its derivatives up to order degree + 2, the last one its drift, into dd (k, degree + 3),
+ * and the input row into input_rows (k, n). Frame arrays as frame_jets writes them.
+ * With `offset` (k,) (None: the distances themselves) it writes the constraint
+ * h = offset - d instead: every derivative and the row change sign. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, O, o, od;
+    FRAME_FIELDS;
+    const long long *rows;
+    const double *local, *obs;
+    const long long *pair_obs;
+    double *dd, *input_rows;
+    const double *offset;
+} SpherePairsArgs;
+
+#define T SpherePairsArgs
+static const Arg sphere_pairs_spec[] = {
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, local, 'd', 0, 3, k),
+    ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
+    A1(T, pair_obs, 'q', 0, 1, k), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n), A1(T, offset, 'd', OPTIONAL, 1, k),
+};
+#undef T
+
+static PyObject *sphere_pairs(PyObject *self, PyObject *args) {
+    static const char *fn = "sphere_pairs";
+    SpherePairsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, sphere_pairs_spec, COUNT(sphere_pairs_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, sphere_pairs_spec, COUNT(sphere_pairs_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, degree = x.degree, F = x.F, O = x.O;
+    int o = (int)x.o, od = (int)x.od;
+    const double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    const double *ilin = x.input_lin, *iang = x.input_ang;
+    const long long *rows = x.rows, *pobs = x.pair_obs;
+    const double *local = x.local, *obs = x.obs, *offset = x.offset;
+    double *dd = x.dd, *irow = x.input_rows;
+    double sign = offset ? -1.0 : 1.0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.sphere_pairs: pair %zd has frame row %lld and obstacle "
+                         "%lld, expected 0..%zd and 0..%zd",
+                         i, rows[i], pobs[i], F - 1, O - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = rows[i];
+        const double *R = rot + f * 9, *loc = local + i * 3;
+        double sw[3], *out = dd + i * od, *row = irow + i * n;
+        for (int a = 0; a < 3; a++)
+            sw[a] = R[a * 3] * loc[0] + R[a * 3 + 1] * loc[1] + R[a * 3 + 2] * loc[2];
+        point_ball(n, (int)degree, pos + f * 3, lin + f * o * 3, ang + f * o * 3,
+                   ilin + f * 3 * n, iang + f * 3 * n, sw, obs + pobs[i] * od * 3, out, row);
+        if (sign < 0.0)
+            for (Py_ssize_t c = 0; c < n; c++) row[c] = -row[c];
+        if (offset) {
+            for (int m = 0; m < od; m++) out[m] = -out[m];
+            out[0] += offset[i];
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* capsule_balls(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, centre, axis, half,
+ *               radius, obs, pair_obs, dd, input_rows, kind)
+ * Capsule bodies (core centre `centre` (k, 3) and unit axis `axis` (k, 3) in the frame
+ * rows[i], core half-length half (k,), capsule radius + ball radius radius (k,)) against
+ * ball centres (obs, pair_obs as sphere_pairs). Where the ball centre is beside the core
+ * (|(c - a).u| < half - 1e-6) the distance to the core line, with the closest point sliding:
+ * w = c - a, s = w.u, e = w - s u (and their rates by Leibniz); beyond an end, the distance
+ * to that end point. Writes dd (k, degree + 3), input_rows (k, n) and kind (k,) int64:
+ * 1 line, 0 end point, -1 the ball centre on the core (within 1 nm: no direction to the
+ * core; left to the caller). Overlapping shapes are fine: the distance is the core's.
+ * `radius` is not read (the caller adds it). Frame arrays as frame_jets writes them. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, O, o, od;
+    FRAME_FIELDS;
+    const long long *rows;
+    const double *centre, *axis, *half, *radius, *obs;
+    const long long *pair_obs;
+    double *dd, *input_rows;
+    long long *kind;
+} CapsuleBallsArgs;
+
+#define T CapsuleBallsArgs
+static const Arg capsule_balls_spec[] = {
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, centre, 'd', 0, 3, k),
+    A1(T, axis, 'd', 0, 3, k), A1(T, half, 'd', 0, 1, k), A1(T, radius, 'd', 0, 1, k),
+    ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
+    A1(T, pair_obs, 'q', 0, 1, k), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n), A1(T, kind, 'q', OUT, 1, k),
+};
+#undef T
+
+static PyObject *capsule_balls(PyObject *self, PyObject *args) {
+    static const char *fn = "capsule_balls";
+    CapsuleBallsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, capsule_balls_spec, COUNT(capsule_balls_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, capsule_balls_spec, COUNT(capsule_balls_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, degree = x.degree, F = x.F, O = x.O;
+    int o = (int)x.o, od = (int)x.od;
+    const double *pos = x.position, *rot = x.rotation, *lin = x.lin, *ang = x.ang;
+    const double *ilin = x.input_lin, *iang = x.input_ang;
+    const long long *rows = x.rows, *pobs = x.pair_obs;
+    const double *centre = x.centre, *axis = x.axis, *half = x.half, *obs = x.obs;
+    double *dd = x.dd, *irow = x.input_rows;
+    long long *kind = x.kind;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.capsule_balls: pair %zd has frame row %lld and obstacle "
+                         "%lld, expected 0..%zd and 0..%zd",
+                         i, rows[i], pobs[i], F - 1, O - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = rows[i];
+        const double *R = rot + f * 9, *L = lin + f * o * 3, *G = ang + f * o * 3;
+        const double *ob = obs + pobs[i] * od * 3;
+        const double *BL = ilin + f * 3 * n, *BA = iang + f * 3 * n;
+        double off[3], ax[3], so[4][3], ua[4][3], w[4][3];
+        for (int a = 0; a < 3; a++) {
+            off[a] = R[a * 3] * centre[3 * i] + R[a * 3 + 1] * centre[3 * i + 1] +
+                     R[a * 3 + 2] * centre[3 * i + 2];
+            ax[a] = R[a * 3] * axis[3 * i] + R[a * 3 + 1] * axis[3 * i + 1] +
+                    R[a * 3 + 2] * axis[3 * i + 2];
+        }
+        rigid_jets(off, G, (int)degree, so);
+        rigid_jets(ax, G, (int)degree, ua);
+        /* w = c - a, a = frame origin + off */
+        for (int a = 0; a < 3; a++) w[0][a] = ob[a] - pos[f * 3 + a] - so[0][a];
+        for (int m = 1; m < od; m++)
+            for (int a = 0; a < 3; a++) w[m][a] = ob[3 * m + a] - L[3 * (m - 1) + a] - so[m][a];
+        double s0 = w[0][0] * ua[0][0] + w[0][1] * ua[0][1] + w[0][2] * ua[0][2];
+        double h = half[i];
+        double *out = dd + i * od, *row = irow + i * n, nrm[3];
+        /* input rows of the top derivatives: a's (point on the link) and u's (a direction) */
+        int line = fabs(s0) < h - 1e-6;
+        if (!line) { /* the end point a + sign(s0) h u: a point on the link */
+            double sg = s0 >= 0.0 ? h : -h, endo[3];
+            for (int a = 0; a < 3; a++) endo[a] = off[a] + sg * ax[a];
+            double d = point_ball(n, (int)degree, pos + f * 3, L, G, BL, BA, endo, ob, out, row);
+            kind[i] = d > 1e-9 ? 0 : -1;
+            continue;
+        }
+        /* s^(m) = sum_j C(m, j) w^(j) . u^(m - j); e^(m) = w^(m) - sum_j C(m, j) s^(j) u^(m - j) */
+        static const double C[4][4] = {{1, 0, 0, 0}, {1, 1, 0, 0}, {1, 2, 1, 0}, {1, 3, 3, 1}};
+        double sj[4], e[4][3];
+        for (int m = 0; m < od; m++) {
+            double t = 0.0;
+            for (int j = 0; j <= m; j++)
+                t += C[m][j] * (w[j][0] * ua[m - j][0] + w[j][1] * ua[m - j][1] +
+                                w[j][2] * ua[m - j][2]);
+            sj[m] = t;
+            for (int a = 0; a < 3; a++) {
+                double v = w[m][a];
+                for (int j = 0; j <= m; j++) v -= C[m][j] * sj[j] * ua[m - j][a];
+                e[m][a] = v;
+            }
+        }
+        double d = norm_jets(e, od, out, nrm);
+        kind[i] = d > 1e-9 ? 1 : -1;
+        /* input part of the top derivative: dw = -(B_lin + B_ang x off) (the point a),
+         * du = B_ang x u; ds = dw.u + w.du; de = dw - ds u - s du; row = n . de
+         *    = n.dw - (n.u) ds - s n.du, with n.u = 0 up to rounding (e is perpendicular) */
+        double nu = nrm[0] * ua[0][0] + nrm[1] * ua[0][1] + nrm[2] * ua[0][2];
+        /* n.dw = -(n.B_lin + (off x n).B_ang); n.du = (u x n).B_ang; w.dw, w.du likewise */
+        double vn[3], un[3], uw[3];
+        cross(off, nrm, vn);
+        cross(ua[0], nrm, un);
+        cross(ua[0], w[0], uw);
+        for (Py_ssize_t c = 0; c < n; c++) {
+            double bl[3] = {BL[c], BL[n + c], BL[2 * n + c]};
+            double ba[3] = {BA[c], BA[n + c], BA[2 * n + c]};
+            double n_dw = -(nrm[0] * bl[0] + nrm[1] * bl[1] + nrm[2] * bl[2] +
+                            vn[0] * ba[0] + vn[1] * ba[1] + vn[2] * ba[2]);
+            double n_du = un[0] * ba[0] + un[1] * ba[1] + un[2] * ba[2];
+            /* u.dw = -(u.B_lin + (off x u).B_ang) */
+            double ou[3];
+            cross(off, ua[0], ou);
+            double u_dw = -(ua[0][0] * bl[0] + ua[0][1] * bl[1] + ua[0][2] * bl[2] +
+                            ou[0] * ba[0] + ou[1] * ba[1] + ou[2] * ba[2]);
+            double w_du = uw[0] * ba[0] + uw[1] * ba[1] + uw[2] * ba[2];
+            double ds = u_dw + w_du;
+            row[c] = n_dw - nu * ds - sj[0] * n_du;
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
+static inline double phi_row(const double *d, int r, double g) {
+    if (r == 1) return d[0];
+    if (r == 2) return d[1] > 0.0 ? d[0] - d[1] * d[1] / (2.0 * g) : d[0];
+    double h = d[0], hd = d[1], hdd = d[2];
+    double disc = hdd * hdd - 2.0 * g * hd;
+    if ((hd <= 0.0 && hdd <= 0.0) || disc < 0.0) return h;
+    double sq = sqrt(disc);
+    double t = hdd < 0.0 ? 2.0 * hd / (sq - hdd) : (hdd + sq) / (-g);
+    if (t < 0.0) t = 0.0;
+    double p = h + t * (hd + t * (0.5 * hdd + t * (g / 6.0)));
+    return p > h ? p : h;
+}
+
+/* invariance_rows(k, r, lookahead, d_phi, d_policy, z_no, gamma, taylor, phi, active, z_c)
+ * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
+ * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
+ * taylor[i] = dt^i / i!)); the policy (26) on d_policy with that switch value: active
+ * (uint8) and z_c; with `lookahead` z_c of an active row of degree 1 is its bound itself
+ * (not min(z_no, bound)): -h/dt where h < 0, else the larger of (26) and -h/dt.
+ * NumPy reference: invariance.lookahead_policy.
+ * Writes phi (k,), active (k,), z_c (k,); returns the number of rows with
+ * h = d_policy[:, 0] > 0 (inside the set), or -1 without writing anything when an entry of
+ * d_phi, d_policy or z_no is not finite. */
+typedef struct {
+    Py_ssize_t k, r, r1;
+    int lookahead;
+    const double *d_phi, *d_policy, *z_no, *gamma, *taylor;
+    double *phi;
+    unsigned char *active;
+    double *z_c;
+} InvarianceRowsArgs;
+
+#define T InvarianceRowsArgs
+static const Arg invariance_rows_spec[] = {
+    SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, r, 1, 3), TRUTH(T, lookahead),
+    A2(T, d_phi, 'd', 0, 1, k, r), A2(T, d_policy, 'd', 0, 1, k, r), A1(T, z_no, 'd', 0, 1, k),
+    A1(T, gamma, 'd', NEGATIVE, 1, k), A1(T, taylor, 'd', POSITIVE, 1, r1),
+    A1(T, phi, 'd', OUT, 1, k), A1(T, active, 'b', OUT, 1, k), A1(T, z_c, 'd', OUT, 1, k),
+};
+#undef T
+
+static PyObject *invariance_rows(PyObject *self, PyObject *args) {
+    static const char *fn = "invariance_rows";
+    InvarianceRowsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, invariance_rows_spec, COUNT(invariance_rows_spec), &x) < 0)
+        return NULL;
+    x.r1 = x.r + 1;
+    if (parse_arrays(fn, args, invariance_rows_spec, COUNT(invariance_rows_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t k = x.k;
+    long r = (long)x.r;
+    if (r < 1 || r > 3) { /* the table's range, restated for the compiler (ahead[3]) */
+        release(&bs);
+        PyErr_SetString(PyExc_SystemError, "invqp.kernels._kernel.invariance_rows: r beyond 1..3");
+        return NULL;
+    }
+    int look = x.lookahead;
+    const double *dp = x.d_phi, *dpol = x.d_policy, *z = x.z_no, *g = x.gamma, *tay = x.taylor;
+    double *phi = x.phi, *zc = x.z_c;
+    unsigned char *act = x.active;
+    double check = 0.0;
+    for (Py_ssize_t i = 0; i < k * r; i++) check += dp[i] * 0.0 + dpol[i] * 0.0;
+    for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
+    if (!isfinite(check)) { /* a NaN or inf anywhere: the caller names the constraint */
+        release(&bs);
+        return PyLong_FromLong(-1);
+    }
+    long inside = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *d = dp + i * r;
+        double ph = phi_row(d, (int)r, g[i]), sw = ph;
+        phi[i] = ph;
+        if (look) {
+            double full[4], ahead[3];
+            for (int j = 0; j < r; j++) full[j] = d[j];
+            full[r] = z[i];
+            for (int j = 0; j < r; j++) {
+                double s = 0.0;
+                for (int l = 0; l <= r - j; l++) s += full[j + l] * tay[l];
+                ahead[j] = s;
+            }
+            double pa = phi_row(ahead, (int)r, g[i]);
+            if (pa > sw) sw = pa;
+        }
+        const double *q = dpol + i * r;
+        inside += q[0] > 0.0;
+        int active = sw >= 0.0, some_pos = 0, all_zero = 1;
+        for (int j = 1; j < r; j++) {
+            if (q[j] > 0.0) some_pos = 1;
+            if (q[j] != 0.0) all_zero = 0;
+        }
+        int in_iv = (active && some_pos) || (sw > 0.0 && all_zero);
+        act[i] = (unsigned char)active;
+        if (active) {
+            double cap = in_iv ? g[i] : 0.0;
+            if (look && r == 1) { /* (26), or back on the boundary by the period's end */
+                double ahead_cap = -d[0] / tay[1];
+                if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
+            }
+            /* degree 1 with lookahead: the bound itself, not pinned at z_no */
+            zc[i] = (look && r == 1) || z[i] > cap ? cap : z[i];
+        } else {
+            zc[i] = z[i];
+        }
+    }
+    release(&bs);
+    return PyLong_FromLong(inside);
+}
+
+/* impedance_core: the Cartesian impedance law (28) with joint, inertial and null-space terms and its time
+ * derivative (invqp/controllers/cartesian_impedance.py states the equations; its NumPy
+ * code is the reference). J, dJ: (3, n) position Jacobian of the frame and its rate;
+ * M, C: (n, n) inertia and Coriolis matrices (read only when dm != 0 and, for C, order 1);
+ * out: (order + 1, n); N: (n, n) the null-space projector (identity without null space);
+ * gain: (n, n) the acceleration gain -J^T D J - D_q - d_M M - N D_n of the rate. */
+static void impedance_core(Py_ssize_t n, long order, int ns, double dm, const double *q,
+                           const double *dq, const double *ddq, const double *p,
+                           const double *pd, const double *J, const double *dJ,
+                           const double *g, const double *dg, const double *M,
+                           const double *C, const double *qn, const double *K,
+                           const double *D, const double *Dq, const double *Kn,
+                           const double *Dn, double *out, double *N, double *gain) {
+    double dp[3], f[3], w[64], Jw[3], AJw[3];
+    for (int i = 0; i < 3; i++) {
+        dp[i] = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) dp[i] += J[i * n + j] * dq[j];
+        f[i] = -K[i] * (p[i] - pd[i]) - D[i] * dp[i];
+    }
+    double Ai[3][3] = {{0}};
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double s = g[j] - Dq[j] * dq[j];
+        for (int i = 0; i < 3; i++) s += J[i * n + j] * f[i];
+        out[j] = s;
+    }
+    if (dm != 0.0)
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += M[j * n + l] * dq[l];
+            out[j] -= dm * s;
+        }
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < n; b++) N[a * n + b] = a == b ? 1.0 : 0.0;
+    if (ns) { /* A = J J^T + lambda^2 I, its inverse by cofactors; N = I - J^T A^-1 J */
+        double A[3][3];
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++) {
+                double s = i == k ? 1e-6 : 0.0; /* PROJECTOR_DAMPING^2, (1 mm)^2 */
+                for (Py_ssize_t j = 0; j < n; j++) s += J[i * n + j] * J[k * n + j];
+                A[i][k] = s;
+            }
+        double c00 = A[1][1] * A[2][2] - A[1][2] * A[2][1];
+        double c01 = A[0][2] * A[2][1] - A[0][1] * A[2][2];
+        double c02 = A[0][1] * A[1][2] - A[0][2] * A[1][1];
+        double det = A[0][0] * c00 + A[1][0] * c01 + A[2][0] * c02;
+        Ai[0][0] = c00 / det; Ai[0][1] = c01 / det; Ai[0][2] = c02 / det;
+        Ai[1][0] = (A[1][2] * A[2][0] - A[1][0] * A[2][2]) / det;
+        Ai[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) / det;
+        Ai[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) / det;
+        Ai[2][0] = (A[1][0] * A[2][1] - A[1][1] * A[2][0]) / det;
+        Ai[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) / det;
+        Ai[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
+        double AiJ[3][64];
+        for (int i = 0; i < 3; i++)
+            for (Py_ssize_t j = 0; j < n; j++)
+                AiJ[i][j] = Ai[i][0] * J[j] + Ai[i][1] * J[n + j] + Ai[i][2] * J[2 * n + j];
+        for (Py_ssize_t a = 0; a < n; a++)
+            for (Py_ssize_t b = 0; b < n; b++)
+                N[a * n + b] -= J[a] * AiJ[0][b] + J[n + a] * AiJ[1][b] + J[2 * n + a] * AiJ[2][b];
+        for (Py_ssize_t j = 0; j < n; j++) w[j] = -Kn[j] * (q[j] - qn[j]) - Dn[j] * dq[j];
+        for (Py_ssize_t a = 0; a < n; a++) {
+            double s = 0.0;
+            for (Py_ssize_t b = 0; b < n; b++) s += N[a * n + b] * w[b];
+            out[a] += s;
+        }
+    }
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b = 0; b < n; b++) {
+            double s = -(J[a] * D[0] * J[b] + J[n + a] * D[1] * J[n + b] +
+                         J[2 * n + a] * D[2] * J[2 * n + b]);
+            if (a == b) s -= Dq[a];
+            if (dm != 0.0) s -= dm * M[a * n + b];
+            if (ns) s -= N[a * n + b] * Dn[b];
+            gain[a * n + b] = s;
+        }
+    if (order >= 1) {
+        double *o1 = out + n, ddp[3], df[3];
+        for (int i = 0; i < 3; i++) {
+            ddp[i] = 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) ddp[i] += J[i * n + j] * ddq[j] + dJ[i * n + j] * dq[j];
+            df[i] = -K[i] * dp[i] - D[i] * ddp[i];
+        }
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = dg[j] - Dq[j] * ddq[j];
+            for (int i = 0; i < 3; i++) s += dJ[i * n + j] * f[i] + J[i * n + j] * df[i];
+            o1[j] = s;
+        }
+        if (dm != 0.0)
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double s = 0.0;
+                for (Py_ssize_t l = 0; l < n; l++)
+                    s += (C[j * n + l] + C[l * n + j]) * dq[l] + M[j * n + l] * ddq[l];
+                o1[j] -= dm * s;
+            }
+        if (ns) { /* N' w + N w', N' = -(dJ^T A^-1 J + J^T A^-1 dJ - J^T A^-1 A' A^-1 J) */
+            double dw[64], dJw[3], x[3], y[3], Jtw[3], dA[3][3];
+            for (Py_ssize_t j = 0; j < n; j++) dw[j] = -Kn[j] * dq[j] - Dn[j] * ddq[j];
+            for (int i = 0; i < 3; i++) {
+                Jw[i] = dJw[i] = 0.0;
+                for (Py_ssize_t j = 0; j < n; j++) {
+                    Jw[i] += J[i * n + j] * w[j];
+                    dJw[i] += dJ[i * n + j] * w[j];
+                }
+                for (int k = 0; k < 3; k++) {
+                    double s = 0.0;
+                    for (Py_ssize_t j = 0; j < n; j++)
+                        s += dJ[i * n + j] * J[k * n + j] + J[i * n + j] * dJ[k * n + j];
+                    dA[i][k] = s;
+                }
+            }
+            for (int i = 0; i < 3; i++) AJw[i] = Ai[i][0] * Jw[0] + Ai[i][1] * Jw[1] + Ai[i][2] * Jw[2];
+            /* x = A^-1 dJ w - A^-1 dA A^-1 J w; N' w = -(dJ^T A^-1 J w + J^T x) */
+            for (int i = 0; i < 3; i++) Jtw[i] = dA[i][0] * AJw[0] + dA[i][1] * AJw[1] + dA[i][2] * AJw[2];
+            for (int i = 0; i < 3; i++) y[i] = dJw[i] - Jtw[i];
+            for (int i = 0; i < 3; i++) x[i] = Ai[i][0] * y[0] + Ai[i][1] * y[1] + Ai[i][2] * y[2];
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double s = 0.0;
+                for (int i = 0; i < 3; i++) s += dJ[i * n + j] * AJw[i] + J[i * n + j] * x[i];
+                double t = 0.0;
+                for (Py_ssize_t b = 0; b < n; b++) t += N[j * n + b] * dw[b];
+                o1[j] += -s + t;
+            }
+        }
+    }
+}
+
+/* impedance_at(n, order, nullspace, dm, q, dq, ddq, parent, kind, jR, jt, axis, row, Pt,
+ *              support, target, g, dg, M, C, posture, K, D, Dq, Kn, Dn, out, N, gain,
+ *              motion)
+ * impedance_core with the frame's origin, Jacobian and rate from the compiled kinematics of
+ * frame_motion (one frame: joint row, origin Pt (3,) in the joint, support (n,)), written
+ * to motion (6 n + 3,): o, J_o (3, n), dJ_o (3, n). */
+typedef struct {
+    Py_ssize_t n, order, orders, row, motion_size;
+    int nullspace;
+    double dm;
+    const double *q, *dq, *ddq;
+    CHAIN_FIELDS;
+    const double *Pt, *support, *target, *g, *dg, *M, *C, *posture, *K, *D, *Dq, *Kn, *Dn;
+    double *out, *N, *gain, *motion;
+} ImpedanceAtArgs;
+
+#define T ImpedanceAtArgs
+static const Arg impedance_at_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, order, 0, 1), TRUTH(T, nullspace), REAL(T, dm),
+    A1(T, q, 'd', 0, 1, n), A1(T, dq, 'd', 0, 1, n), A1(T, ddq, 'd', 0, 1, n), CHAIN_ARGS(T),
+    SIZE(T, row, 0, 64), A0(T, Pt, 'd', 0, 3), A1(T, support, 'd', 0, 1, n),
+    A0(T, target, 'd', 0, 3), A1(T, g, 'd', 0, 1, n), A1(T, dg, 'd', 0, 1, n),
+    A2(T, M, 'd', 0, 1, n, n), A2(T, C, 'd', 0, 1, n, n), A1(T, posture, 'd', 0, 1, n),
+    A0(T, K, 'd', 0, 3), A0(T, D, 'd', 0, 3), A1(T, Dq, 'd', 0, 1, n), A1(T, Kn, 'd', 0, 1, n),
+    A1(T, Dn, 'd', 0, 1, n), A2(T, out, 'd', OUT, 1, orders, n), A2(T, N, 'd', OUT, 1, n, n),
+    A2(T, gain, 'd', OUT, 1, n, n), A1(T, motion, 'd', OUT, 1, motion_size),
+};
+#undef T
+
+static PyObject *impedance_at(PyObject *self, PyObject *args) {
+    static const char *fn = "impedance_at";
+    ImpedanceAtArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, impedance_at_spec, COUNT(impedance_at_spec), &x) < 0)
+        return NULL;
+    if (x.row > x.n) {
+        PyErr_Format(PyExc_ValueError,
+                     "invqp.kernels._kernel.%s: argument 'row' (12) is %zd, expected 0..n = 0..%zd", fn,
+                     x.row, x.n);
+        return NULL;
+    }
+    x.orders = x.order + 1;
+    x.motion_size = 6 * x.n + 3;
+    if (parse_arrays(fn, args, impedance_at_spec, COUNT(impedance_at_spec), &x, &bs) < 0 ||
+        chain_check(fn, x.n, x.parent, x.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Chain ch = {x.parent, x.kind, x.jR, x.jt, x.axis};
+    Py_ssize_t n = x.n;
+    long order = (long)x.order;
+    long long row = x.row;
+    int ns = x.nullspace;
+    double dm = x.dm;
+    const double *q = x.q, *dq = x.dq, *ddq = x.ddq, *Pt = x.Pt, *sf = x.support;
+    const double *pd = x.target, *g = x.g, *dg = x.dg, *M = x.M, *C = x.C, *qn = x.posture;
+    const double *K = x.K, *D = x.D, *Dq = x.Dq, *Kn = x.Kn, *Dn = x.Dn;
+    double *out = x.out, *N = x.N, *gain = x.gain, *mo = x.motion;
+    double Rj[64 * 9], tj[64 * 3], J[64 * 6], V[64][6], dS[64][6];
+    fk(n, q, ch.parent, ch.kind, ch.jR, ch.jt, ch.axis, Rj, tj, J);
+    twists(n, dq, ch.parent, J, V, dS);
+    double *p = mo, *Jo = mo + 3, *dJo = mo + 3 + 3 * n;
+    motion_core(n, row, Pt, sf, Rj, tj, J, V, dS, p, Jo, dJo);
+    impedance_core(n, order, ns, dm, q, dq, ddq, p, pd, Jo, dJo, g, dg, M, C, qn, K, D, Dq, Kn,
+                   Dn, out, N, gain);
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* implicit_nominal(n, c, dt, gain, Minv, u, x): x solving (c I - dt gain Minv) x = u, the
+ * implicit step of the augmented nominal input, by Gaussian elimination with partial
+ * pivoting; raises ZeroDivisionError on a singular matrix or a non-finite solution. */
+typedef struct {
+    Py_ssize_t n;
+    double c, dt;
+    const double *gain, *Minv, *u;
+    double *x;
+} ImplicitNominalArgs;
+
+#define T ImplicitNominalArgs
+static const Arg implicit_nominal_spec[] = {
+    SIZE(T, n, 1, 64), REAL(T, c), REAL(T, dt), A2(T, gain, 'd', 0, 1, n, n),
+    A2(T, Minv, 'd', 0, 1, n, n), A1(T, u, 'd', 0, 1, n), A1(T, x, 'd', OUT, 1, n),
+};
+#undef T
+
+static PyObject *implicit_nominal(PyObject *self, PyObject *args) {
+    static const char *fn = "implicit_nominal";
+    ImplicitNominalArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, implicit_nominal_spec, COUNT(implicit_nominal_spec), &a) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, implicit_nominal_spec, COUNT(implicit_nominal_spec), &a, &bs) <
+        0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = a.n;
+    double c = a.c, dt = a.dt;
+    const double *G = a.gain, *Mi = a.Minv, *u = a.u;
+    double *x = a.x;
+    double S[64][65];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += G[i * n + l] * Mi[l * n + j];
+            S[i][j] = (i == j ? c : 0.0) - dt * s;
+        }
+        S[i][n] = u[i];
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        Py_ssize_t piv = k;
+        for (Py_ssize_t i = k + 1; i < n; i++)
+            if (fabs(S[i][k]) > fabs(S[piv][k])) piv = i;
+        if (!(fabs(S[piv][k]) > 0.0)) {
+            release(&bs);
+            PyErr_SetString(PyExc_ZeroDivisionError, "invqp.kernels._kernel.implicit_nominal: singular step matrix");
+            return NULL;
+        }
+        if (piv != k)
+            for (Py_ssize_t j = k; j <= n; j++) { double t = S[k][j]; S[k][j] = S[piv][j]; S[piv][j] = t; }
+        for (Py_ssize_t i = k + 1; i < n; i++) {
+            double f = S[i][k] / S[k][k];
+            if (f != 0.0) for (Py_ssize_t j = k; j <= n; j++) S[i][j] -= f * S[k][j];
+        }
+    }
+    double check = 0.0;
+    for (Py_ssize_t i = n - 1; i >= 0; i--) {
+        double s = S[i][n];
+        for (Py_ssize_t j = i + 1; j < n; j++) s -= S[i][j] * x[j];
+        x[i] = s / S[i][i];
+        check += x[i] * 0.0;
+    }
+    release(&bs);
+    if (!isfinite(check)) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "invqp.kernels._kernel.implicit_nominal: non-finite solution");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+/* qp_fast(n, k, G, h, u_no, Winv, identity, detect_tol, rank_tol, feas_tol, viol, u)
+ * The analytic solution (8) of min (u - u_no)^T W (u - u_no) s.t. G u <= h from the rows
+ * violated at u_no (viol = G u_no - h > detect_tol, m of them): u = u_no - W^-1 G_K^T lam,
+ * (G_K W^-1 G_K^T) lam = viol_K, by Cholesky. Writes viol (k,) and u (n,). Returns
+ * (code, value): code 0 with value = max(viol, 0) when no row is violated (u = u_no);
+ * code 1 with value = max(G u - h) when (8) is the optimum (lam >= 0, the other rows hold
+ * to feas_tol); code 2 when it is not applicable (m >= n, rank below rank_tol, lam < 0,
+ * a row broken): the caller solves the QP; code 3 on a non-finite input or result. Winv
+ * (n, n) is read unless identity. See invqp/qp/problem.py (CorrectiveQP._fast), its
+ * reference. */
+typedef struct {
+    Py_ssize_t n, k;
+    const double *G, *h, *u_no, *Winv;
+    int identity;
+    double detect_tol, rank_tol, feas_tol;
+    double *viol, *u;
+} QpFastArgs;
+
+#define T QpFastArgs
+static const Arg qp_fast_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), A2(T, G, 'd', 0, 1, k, n),
+    A1(T, h, 'd', 0, 1, k), A1(T, u_no, 'd', 0, 1, n),
+    ARRAY(T, Winv, 'd', SKIP, 1, offsetof(T, n), offsetof(T, n), NO_DIM, offsetof(T, identity)),
+    TRUTH(T, identity), REAL(T, detect_tol), REAL(T, rank_tol), REAL(T, feas_tol),
+    A1(T, viol, 'd', OUT, 1, k), A1(T, u, 'd', OUT, 1, n),
+};
+#undef T
+
+static PyObject *qp_fast(PyObject *self, PyObject *args) {
+    static const char *fn = "qp_fast";
+    QpFastArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, qp_fast_spec, COUNT(qp_fast_spec), &a) < 0) return NULL;
+    if (parse_arrays(fn, args, qp_fast_spec, COUNT(qp_fast_spec), &a, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = a.n, k = a.k;
+    int identity = a.identity;
+    double dtol = a.detect_tol, rtol = a.rank_tol, ftol = a.feas_tol;
+    const double *G = a.G, *h = a.h, *u0 = a.u_no, *Wi = a.Winv;
+    double *viol = a.viol, *u = a.u;
+    int code;
+    double value = 0.0, vmax = -INFINITY, check = 0.0;
+    Py_ssize_t idx[64], m = 0;
+    memcpy(u, u0, n * sizeof(double));
+    for (Py_ssize_t j = 0; j < n; j++) check += u0[j] * u0[j];
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double s = -h[i];
+        for (Py_ssize_t j = 0; j < n; j++) s += G[i * n + j] * u0[j];
+        viol[i] = s;
+        check += s * s;
+        if (s > vmax) vmax = s;
+        if (s > dtol) {
+            if (m < n) idx[m] = i;
+            m++;
+        }
+    }
+    if (!isfinite(check)) { code = 3; goto done; }
+    if (!(vmax > dtol)) { code = 0; value = vmax > 0.0 ? vmax : 0.0; goto done; }
+    if (m >= n) { code = 2; goto done; }
+    double WG[64][64], S[64][64], lam[64];
+    for (Py_ssize_t a = 0; a < m; a++) { /* rows of (W^-1 g_i)^T */
+        const double *g = G + idx[a] * n;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            if (identity) { WG[a][j] = g[j]; continue; }
+            double s = 0.0;
+            for (Py_ssize_t l = 0; l < n; l++) s += Wi[j * n + l] * g[l];
+            WG[a][j] = s;
+        }
+    }
+    for (Py_ssize_t a = 0; a < m; a++)
+        for (Py_ssize_t b = 0; b <= a; b++) {
+            double s = 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) s += WG[a][j] * G[idx[b] * n + j];
+            S[a][b] = s;
+        }
+    /* Cholesky S = L L^T in place (lower triangle) */
+    double dmin = INFINITY, dmaxv = 0.0;
+    for (Py_ssize_t a = 0; a < m; a++) {
+        for (Py_ssize_t b = 0; b <= a; b++) {
+            double s = S[a][b];
+            for (Py_ssize_t l = 0; l < b; l++) s -= S[a][l] * S[b][l];
+            if (a == b) {
+                if (!(s > 0.0)) { code = 2; goto done; }
+                S[a][a] = sqrt(s);
+                if (S[a][a] < dmin) dmin = S[a][a];
+                if (S[a][a] > dmaxv) dmaxv = S[a][a];
+            } else {
+                S[a][b] = s / S[b][b];
+            }
+        }
+    }
+    if (m > 1 && !(dmin > rtol * dmaxv)) { code = 2; goto done; }
+    for (Py_ssize_t a = 0; a < m; a++) { /* L y = viol_K, then L^T lam = y */
+        double s = viol[idx[a]];
+        for (Py_ssize_t l = 0; l < a; l++) s -= S[a][l] * lam[l];
+        lam[a] = s / S[a][a];
+    }
+    for (Py_ssize_t a = m - 1; a >= 0; a--) {
+        double s = lam[a];
+        for (Py_ssize_t l = a + 1; l < m; l++) s -= S[l][a] * lam[l];
+        lam[a] = s / S[a][a];
+        if (m > 1 && lam[a] < 0.0) { code = 2; goto done; }
+    }
+    for (Py_ssize_t a = 0; a < m; a++)
+        for (Py_ssize_t j = 0; j < n; j++) u[j] -= lam[a] * WG[a][j];
+    double worst = -INFINITY, unorm = 0.0;
+    for (Py_ssize_t j = 0; j < n; j++) unorm += u[j] * u[j];
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double s = -h[i];
+        for (Py_ssize_t j = 0; j < n; j++) s += G[i * n + j] * u[j];
+        if (s > worst) worst = s;
+    }
+    if (!(worst <= ftol) || !isfinite(unorm)) { code = 2; memcpy(u, u0, n * sizeof(double)); goto done; }
+    code = 1;
+    value = worst;
+done:
+    release(&bs);
+    return Py_BuildValue("(id)", code, value);
+}
+
+static PyMethodDef methods[] = {
+    {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
+    {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
+    {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
+    {"capsule_balls", capsule_balls, METH_VARARGS, "Capsule-body to ball-centre distance jets."},
+    {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
+    {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
+    {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
+    {"qp_fast", qp_fast, METH_VARARGS, "Analytic QP solution (8) of the violated rows."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel",
+                                    "invqp's compiled cycle kernels", -1, methods};
+
+PyMODINIT_FUNC PyInit__kernel(void) { return PyModule_Create(&module); }

@@ -1,0 +1,181 @@
+"""pydantic's validation errors as scene-file problems: (key path, message).
+
+The key path is the one a user reads in the TOML file (``obstacles[1].radius``): pydantic's
+location without the tags of discriminated unions. Messages keep invqp's wording
+("missing required key", "unknown key; allowed keys: …", "must be one of …, got …").
+"""
+
+from __future__ import annotations
+
+from types import UnionType
+from typing import Annotated, Any, Union, get_args, get_origin
+
+from pydantic import BaseModel, Discriminator, Tag, ValidationError
+from pydantic.fields import FieldInfo
+
+from invqp.scene.fields import ERROR_TYPE, did_you_mean, fmt
+
+# what a location points at: ("model", cls) | ("list", item) | ("dict", value) |
+# ("union", {tag: model}) | ("scalar", None)
+_Kind = tuple[str, Any]
+
+
+def _unwrap(tp: Any) -> _Kind:
+    while True:
+        origin = get_origin(tp)
+        if origin is Annotated:
+            inner, *meta = get_args(tp)
+            if any(isinstance(m, Discriminator) for m in meta):
+                members: dict[str, Any] = {}
+                for member in get_args(inner):
+                    cls, *tags = get_args(member)
+                    tag = next(t.tag for t in tags if isinstance(t, Tag))
+                    members[tag] = cls
+                return ("union", members)
+            tp = inner
+            continue
+        if origin in (Union, UnionType):
+            args = [a for a in get_args(tp) if a is not type(None)]
+            if len(args) == 1:
+                tp = args[0]
+                continue
+            return ("scalar", None)
+        if origin is list:
+            return ("list", get_args(tp)[0])
+        if origin is dict:
+            return ("dict", get_args(tp)[1])
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            return ("model", tp)
+        return ("scalar", None)
+
+
+def _field(cls: type[BaseModel], key: Any) -> FieldInfo | None:
+    for name, info in cls.model_fields.items():
+        if key in (name, info.alias):
+            return info
+    return None
+
+
+def _field_type(info: FieldInfo) -> Any:
+    disc = [m for m in info.metadata if isinstance(m, Discriminator)]
+    if (
+        info.discriminator is not None
+        and not disc
+        and isinstance(info.discriminator, Discriminator)
+    ):
+        disc = [info.discriminator]
+    return Annotated[info.annotation, disc[0]] if disc else info.annotation
+
+
+def allowed_keys(cls: type[BaseModel]) -> list[str]:
+    """The keys of a table's model, in file order."""
+    return [info.alias or name for name, info in cls.model_fields.items()]
+
+
+def locate(root: type[BaseModel], loc: tuple[Any, ...]) -> tuple[list[str | int], _Kind]:
+    """The key path of a pydantic location and what it points at."""
+    parts: list[str | int] = []
+    kind: _Kind = ("model", root)
+    for elem in loc:
+        what, arg = kind
+        if what == "model":
+            parts.append(elem)
+            info = _field(arg, elem)
+            kind = _unwrap(_field_type(info)) if info is not None else ("scalar", None)
+        elif what in ("list", "dict"):
+            parts.append(elem)
+            kind = _unwrap(arg)
+        elif what == "union":
+            kind = ("model", arg[elem]) if elem in arg else ("scalar", None)
+        else:
+            parts.append(elem)
+    return parts, kind
+
+
+def key_path(parts: list[str | int]) -> str:
+    """["obstacles", 1, "radius"] → "obstacles[1].radius"."""
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out = f"{out}.{p}" if out else str(p)
+    return out
+
+
+def _union_problem(parts: list[str | int], members: dict[str, Any], value: Any) -> tuple[str, str]:
+    from invqp.scene.models import (
+        PLUGIN,
+        RegisteredConstraint,
+        constraint_types,
+        controller_types,
+    )
+
+    if not isinstance(value, dict):
+        return key_path(parts), f"must be a table, got {fmt(value)}"
+    models = list(members.values())
+    key = "shape" if all("shape" in m.model_fields for m in models) else "type"
+    if PLUGIN in members:
+        valid = (
+            constraint_types() if members[PLUGIN] is RegisteredConstraint else controller_types()
+        )
+    else:
+        valid = list(members)
+    path = key_path([*parts, key])
+    if key not in value:
+        return path, "missing required key"
+    hint = did_you_mean(value[key], valid)
+    return path, f"must be one of {', '.join(valid)}, got {fmt(value[key])}{hint}"
+
+
+def located_errors(
+    exc: ValidationError, root: type[BaseModel], prefix: tuple[str, ...] = ()
+) -> list[tuple[str, str]]:
+    """Every error of a validation as (key path, message), in pydantic's (file) order.
+
+    Args:
+        exc: the error of `root.model_validate(...)`.
+        root: the model validated.
+        prefix: key path of `root` in the file (("robot",) for the [robot] table alone).
+    """
+    out: list[tuple[str, str]] = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        parts, (what, arg) = locate(root, loc)
+        parts = [*prefix, *parts]
+        kind = err["type"]
+        value = err.get("input")
+        ctx = err.get("ctx") or {}
+        if kind == ERROR_TYPE:
+            parts = [*parts, *ctx.get("sub", ())]
+            message = str(ctx.get("message", err["msg"]))
+        elif kind == "missing":
+            message = "missing required key"
+        elif kind == "extra_forbidden":
+            _, (owner, cls) = locate(root, loc[:-1])
+            allowed = allowed_keys(cls) if owner == "model" else []
+            message = f"unknown key; allowed keys: {', '.join(allowed)}"
+            message += did_you_mean(loc[-1], allowed)
+        elif kind in ("union_tag_invalid", "union_tag_not_found") and what == "union":
+            out.append(_union_problem(parts, arg, value))
+            continue
+        elif kind in ("model_type", "model_attributes_type", "dict_type"):
+            message = f"must be a table, got {fmt(value)}"
+        elif kind == "list_type":
+            item = _unwrap(arg)[0] if what == "list" else "scalar"
+            if item in ("model", "union"):
+                message = f"must be an array of tables ([[{key_path(parts)}]]), got {fmt(value)}"
+            else:
+                message = f"must be an array, got {fmt(value)}"
+        else:
+            message = str(err["msg"])
+        out.append((key_path(parts), message))
+        if kind == "extra_forbidden":  # a misspelt key first, then what it leaves missing
+            parent = key_path(parts[:-1])
+            first = next(
+                i
+                for i, (k, _) in enumerate(out)
+                if not parent or k == parent or k.startswith((f"{parent}.", f"{parent}["))
+            )
+            out.insert(first, out.pop())
+    return out

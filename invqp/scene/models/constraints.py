@@ -1,0 +1,433 @@
+"""[[constraints]]: one model per constraint type."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator, model_validator
+
+from invqp.constraints import (
+    ApproachSpeedConstraint,
+    CartesianSpeedLimit,
+    Constraint,
+    DistanceConstraint,
+    JointPositionLimits,
+    JointVelocityLimits,
+    SelfCollision,
+    TorqueLimits,
+    TorqueRateLimit,
+)
+from invqp.geometry.shapes import RobotBody
+from invqp.robot.model import RobotModel
+from invqp.scene.fields import (
+    AnyNumbers,
+    Frame,
+    Name,
+    Names,
+    Negative,
+    NonNegative,
+    NonZeroVec3,
+    Positive,
+    Priority,
+    ScalarOrListPositive,
+    Vec3,
+    check_existing,
+    check_scalar_or_list,
+    context,
+    fail,
+)
+from invqp.scene.models.base import (
+    CONSTRAINT_TYPES,
+    PLUGIN,
+    PYTHON,
+    AnyClass,
+    SceneModel,
+    _classify,
+    _ClassSpec,
+    _tag,
+    _union,
+    _unique,
+)
+from invqp.scene.models.shapes import ZERO3
+from invqp.scene.plugins import registered
+
+
+class ConstraintModel(SceneModel):
+    """Base of the [[constraints]] tables: the keys every constraint takes."""
+
+    type: str = Field(description="the constraint type (one of the kinds below)")
+    name: Name | None = Field(
+        None, description="unique name (default: the type; <type>_<index> when it repeats)"
+    )
+    gamma: Negative | None = Field(
+        None, description="γ < 0 of its rows (default: [supervisor].gamma) [unit/sʳ]"
+    )
+    priority: Priority | None = Field(
+        None,
+        description="0..5: when the set must be relaxed, rows of a higher priority are "
+        "relaxed less (default by kind: torque and torque_rate 5, distance 4, "
+        "joint_position 3, approach_speed 2, speeds 1)",
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _unique_name(cls, name: str, info: ValidationInfo) -> str:
+        return _unique("constraint", name, info)
+
+    def common(self) -> dict[str, Any]:
+        """name, gamma and priority as keyword arguments."""
+        out: dict[str, Any] = {"name": self.name, "gamma": self.gamma}
+        if self.priority is not None:
+            out["priority"] = self.priority
+        return out
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        """A new (unbound) constraint."""
+        raise NotImplementedError
+
+
+def _existing(names: list[str] | None, valid: list[str], kind: str) -> list[str] | None:
+    if names is None:
+        return None
+    if not names:
+        fail(f"must name at least one {kind}")
+    check_existing(names, valid, kind)
+    return names
+
+
+class _PairConstraint(ConstraintModel):
+    bodies: Names | None = Field(None, description="robot bodies (default: every body)")
+    obstacles: Names | None = Field(None, description="obstacles (default: every obstacle)")
+
+    @field_validator("bodies")
+    @classmethod
+    def _bodies_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
+        return _existing(names, context(info).body_names, "body")
+
+    @field_validator("obstacles")
+    @classmethod
+    def _obstacles_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
+        return _existing(names, context(info).obstacle_names, "obstacle")
+
+    @model_validator(mode="after")
+    def _something_to_pair(self, info: ValidationInfo) -> _PairConstraint:
+        ctx = context(info)
+        if not ctx.body_names:
+            fail(
+                'the scene has no robot bodies (add [[robot.bodies]] or collision = "urdf")',
+                "bodies",
+            )
+        if not ctx.obstacle_names:
+            fail("the scene has no obstacles", "obstacles")
+        return self
+
+    switch_safe: bool = Field(
+        True,
+        description="fade the curvature term of d̈ out near a change of the nearest feature "
+        "(box face/edge/vertex...), so that ḧ stays continuous (docs/geometry.md)",
+    )
+    switch_band: Positive = Field(
+        0.03, description="width of that band around each feature boundary [m]"
+    )
+
+    def chosen(self, bodies: dict[str, RobotBody]) -> list[RobotBody]:
+        return [bodies[b] for b in (self.bodies or list(bodies))]
+
+    def switch(self) -> dict[str, Any]:
+        return {"switch_safe": self.switch_safe, "switch_band": self.switch_band}
+
+
+class DistanceConstraintTable(_PairConstraint):
+    """[[constraints]] type = "distance": h = r_body + r_obstacle + margin − d ≤ 0 for every
+    (body, obstacle) pair (d: distance between the shapes' cores)."""
+
+    type: Literal["distance"]  # type: ignore[assignment]
+    margin: NonNegative = Field(0.0, description="safety margin added to the distance [m]")
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return DistanceConstraint(
+            self.chosen(bodies),
+            self.obstacles,
+            margin=self.margin,
+            **self.common(),
+            **self.switch(),
+        )
+
+
+class ApproachSpeedConstraintTable(_PairConstraint):
+    """[[constraints]] type = "approach_speed": the speed at which each body closes in on
+    each obstacle is at most `max_speed`."""
+
+    type: Literal["approach_speed"]  # type: ignore[assignment]
+    max_speed: Positive = Field(description="largest approach speed [m/s]")
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return ApproachSpeedConstraint(
+            self.chosen(bodies), self.max_speed, self.obstacles, **self.common(), **self.switch()
+        )
+
+
+class SelfCollisionConstraintTable(ConstraintModel):
+    """[[constraints]] type = "self_collision": h = r_a + r_b + margin − d ≤ 0 between
+    robot bodies on different links (both move: the rows use both Jacobians)."""
+
+    type: Literal["self_collision"]  # type: ignore[assignment]
+    bodies: Names | None = Field(None, description="robot bodies (default: every body)")
+    pairs: list[list[Name]] | None = Field(
+        None,
+        description="[[body_a, body_b], …] (default: every pair of the bodies on links that "
+        "are neither the same nor parent and child)",
+    )
+    margin: NonNegative = Field(0.0, description="safety margin added to the distance [m]")
+
+    @field_validator("bodies")
+    @classmethod
+    def _bodies_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
+        return _existing(names, context(info).body_names, "body")
+
+    @field_validator("pairs")
+    @classmethod
+    def _pairs_exist(cls, pairs: list[list[str]], info: ValidationInfo) -> list[list[str]]:
+        valid = context(info).body_names
+        for i, pair in enumerate(pairs):
+            if len(pair) != 2 or pair[0] == pair[1]:
+                fail(f"must name two different bodies, got {pair}", i)
+            for j, name in enumerate(pair):
+                if valid and name not in valid:
+                    fail(f"unknown body {name!r}; valid bodies: {', '.join(valid)}", i, j)
+        return pairs
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        chosen = [bodies[b] for b in (self.bodies or list(bodies))]
+        if self.pairs is not None:  # the bodies of the pairs, even if `bodies` omits them
+            names = {n for pair in self.pairs for n in pair}
+            chosen += [bodies[n] for n in sorted(names) if bodies[n] not in chosen]
+        pairs = None if self.pairs is None else [(a, b) for a, b in self.pairs]
+        return SelfCollision(chosen, pairs, margin=self.margin, **self.common())
+
+
+class _JointConstraint(ConstraintModel):
+    joints: Names | None = Field(None, description="joint names (default: every actuated joint)")
+
+    @field_validator("joints")
+    @classmethod
+    def _joints_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
+        robot = context(info).robot
+        if robot is None:
+            return names
+        return _existing(names, robot.joint_names, "joint")
+
+    def indices(self, robot: RobotModel) -> list[int]:
+        return [robot.joint_names.index(j) for j in (self.joints or robot.joint_names)]
+
+    def _per_constraint_joint(
+        self, key: str, info: ValidationInfo, gt: float | None = None
+    ) -> None:
+        """The scalar-or-list `key` has one value per joint of the constraint."""
+        robot = context(info).robot
+        value = getattr(self, key)
+        if robot is None or value is None:
+            return
+        try:
+            check_scalar_or_list(
+                value, len(self.indices(robot)), gt=gt, what=" (one per joint of the constraint)"
+            )
+        except Exception as exc:
+            ctx = getattr(exc, "context", None) or {}
+            fail(str(ctx.get("message", exc)), key, *ctx.get("sub", ()))
+
+
+class JointPositionConstraintTable(_JointConstraint):
+    """[[constraints]] type = "joint_position": lower ≤ q ≤ upper."""
+
+    type: Literal["joint_position"]  # type: ignore[assignment]
+    lower: AnyNumbers | None = Field(
+        None, description="lower bounds, one per joint of the constraint [rad] (default: URDF)"
+    )
+    upper: AnyNumbers | None = Field(
+        None, description="upper bounds, one per joint of the constraint [rad] (default: URDF)"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self, info: ValidationInfo) -> JointPositionConstraintTable:
+        robot = context(info).robot
+        if robot is None:
+            return self
+        self._per_constraint_joint("lower", info)
+        self._per_constraint_joint("upper", info)
+        idx = self.indices(robot)
+        lower = robot.lower[idx] if self.lower is None else np.array(self.lower)
+        upper = robot.upper[idx] if self.upper is None else np.array(self.upper)
+        for k in range(len(idx)):
+            if not lower[k] < upper[k]:
+                key = "upper" if self.upper is not None else "lower"
+                fail(
+                    f"must give lower < upper for {robot.joint_names[idx[k]]}, "
+                    f"got lower = {lower[k]:g}, upper = {upper[k]:g}",
+                    key,
+                    k,
+                )
+        return self
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return JointPositionLimits(self.joints, self.lower, self.upper, **self.common())
+
+
+class JointVelocityConstraintTable(_JointConstraint):
+    """[[constraints]] type = "joint_velocity": |q̇| ≤ max_velocity."""
+
+    type: Literal["joint_velocity"]  # type: ignore[assignment]
+    max_velocity: ScalarOrListPositive | None = Field(
+        None, description="scalar or one per joint of the constraint [rad/s] (default: URDF)"
+    )
+
+    @model_validator(mode="after")
+    def _count(self, info: ValidationInfo) -> JointVelocityConstraintTable:
+        self._per_constraint_joint("max_velocity", info, gt=0)
+        return self
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return JointVelocityLimits(self.joints, self.max_velocity, **self.common())
+
+
+class SceneWarning(UserWarning):
+    """A scene value that is allowed but probably not meant."""
+
+
+class TorqueConstraintTable(_JointConstraint):
+    """[[constraints]] type = "torque": |τ_c| ≤ max_torque."""
+
+    type: Literal["torque"]  # type: ignore[assignment]
+    max_torque: ScalarOrListPositive | None = Field(
+        None, description="scalar or one per joint of the constraint [Nm] (default: URDF effort)"
+    )
+
+    @model_validator(mode="after")
+    def _count(self, info: ValidationInfo) -> TorqueConstraintTable:
+        self._per_constraint_joint("max_torque", info, gt=0)
+        robot = context(info).robot
+        if robot is None or self.max_torque is None:
+            return self
+        idx = self.indices(robot)
+        limits = np.broadcast_to(np.asarray(self.max_torque, float), (len(idx),))
+        over = [
+            f"{robot.joint_names[j]} ({limits[k]:g} > {robot.effort_limit[j]:g} Nm)"
+            for k, j in enumerate(idx)
+            if 0 < robot.effort_limit[j] < limits[k]
+        ]
+        if over:
+            warnings.warn(
+                f"{context(info).file}: constraint {self.name!r}: max_torque is above the "
+                f"URDF's effort limit: {', '.join(over)}; the robot cannot deliver it",
+                SceneWarning,
+                stacklevel=2,
+            )
+        return self
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return TorqueLimits(self.joints, self.max_torque, **self.common())
+
+
+class TorqueRateConstraintTable(_JointConstraint):
+    """[[constraints]] type = "torque_rate": |τ̇_c| ≤ max_rate, how fast the commanded torque
+    may change (plain: a bound on the step of each cycle, |Δτ_c| ≤ max_rate Δt)."""
+
+    type: Literal["torque_rate"]  # type: ignore[assignment]
+    max_rate: ScalarOrListPositive = Field(
+        description="scalar or one per joint of the constraint [Nm/s]"
+    )
+
+    @model_validator(mode="after")
+    def _count(self, info: ValidationInfo) -> TorqueRateConstraintTable:
+        self._per_constraint_joint("max_rate", info, gt=0)
+        return self
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return TorqueRateLimit(self.max_rate, self.joints, **self.common())
+
+
+class CartesianSpeedConstraintTable(ConstraintModel):
+    """[[constraints]] type = "cartesian_speed": the speed of a point of `frame` along each
+    of `directions` (world frame) is at most `max_speed`: wᵀṗ ≤ v_max."""
+
+    type: Literal["cartesian_speed"]  # type: ignore[assignment]
+    frame: Frame = Field(description="robot frame")
+    max_speed: Positive = Field(description="largest speed [m/s]")
+    offset: Vec3 = Field(ZERO3, description="the point in the frame [m]")
+    directions: list[NonZeroVec3] | None = Field(
+        None,
+        description="world directions [x, y, z], normalised (default: ±x, ±y, ±z, a box)",
+    )
+
+    @field_validator("directions")
+    @classmethod
+    def _some(cls, directions: list[list[float]]) -> list[list[float]]:
+        if not directions:
+            fail("must hold at least one direction [x, y, z]")
+        return directions
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return CartesianSpeedLimit(
+            self.frame, self.max_speed, self.offset, self.directions, **self.common()
+        )
+
+
+class PythonConstraint(_ClassSpec, ConstraintModel):
+    """[[constraints]] type = "python": your own invqp.Constraint subclass. Its constructor
+    gets `name` (and `gamma`, `priority` when set) and the table's other keys."""
+
+    model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True)
+
+    type: Literal["python"]  # type: ignore[assignment]
+
+    base_class: ClassVar[AnyClass] = Constraint
+    own_keys: ClassVar[tuple[str, ...]] = ("type", "class")
+
+    def implicit(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name}
+        if self.gamma is not None:
+            out["gamma"] = self.gamma
+        if self.priority is not None:
+            out["priority"] = self.priority
+        return out
+
+    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
+        return self.make(search)  # type: ignore[no-any-return]
+
+
+class RegisteredConstraint(PythonConstraint):
+    """[[constraints]] type = <a name registered by a package> (entry-point group
+    "invqp.constraints"); like type = "python" without `class`."""
+
+    type: str = Field(description="a name of the invqp.constraints entry points")  # type: ignore[assignment]
+    class_: str | None = Field(None, alias="class", exclude=True)  # type: ignore[assignment]
+
+    @field_validator("class_")
+    @classmethod
+    def _importable(cls, spec: Any, info: ValidationInfo) -> str:
+        fail('not a key of a registered constraint (only of type = "python")')
+
+    own_keys: ClassVar[tuple[str, ...]] = ("type",)
+
+    def spec(self) -> str:
+        return registered("constraint")[self.type]
+
+
+ConstraintTable = _union(
+    [
+        Annotated[DistanceConstraintTable, Tag("distance")],
+        Annotated[JointPositionConstraintTable, Tag("joint_position")],
+        Annotated[JointVelocityConstraintTable, Tag("joint_velocity")],
+        Annotated[CartesianSpeedConstraintTable, Tag("cartesian_speed")],
+        Annotated[ApproachSpeedConstraintTable, Tag("approach_speed")],
+        Annotated[TorqueConstraintTable, Tag("torque")],
+        Annotated[TorqueRateConstraintTable, Tag("torque_rate")],
+        Annotated[SelfCollisionConstraintTable, Tag("self_collision")],
+        Annotated[PythonConstraint, Tag(PYTHON)],
+        Annotated[RegisteredConstraint, Tag(PLUGIN)],
+    ],
+    _tag("type", _classify(CONSTRAINT_TYPES, "constraint")),
+)

@@ -1,0 +1,1 @@
+"""invqp/sim/plants."""
