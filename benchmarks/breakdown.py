@@ -32,11 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import cycle  # noqa: E402
 
-from invqp.supervisor import supervisor  # noqa: E402
 from invqp.controllers.cartesian_impedance import CartesianImpedance  # noqa: E402
 from invqp.qp.problem import CorrectiveQP  # noqa: E402
 from invqp.robot.model import RobotModel  # noqa: E402
 from invqp.sim.plants.pinocchio import PinocchioPlant  # noqa: E402
+from invqp.supervisor import supervisor  # noqa: E402
 
 #: (owner, attribute, label) of the parts timed
 PARTS = [

@@ -9,16 +9,16 @@ from typing import TYPE_CHECKING
 
 from invqp.constraints import (
     ApproachSpeedConstraint,
-    CartesianSpeedLimit,
+    CartesianSpeedConstraint,
     Constraint,
     ConstraintTerms,
     CycleContext,
     DistanceConstraint,
-    JointPositionLimits,
-    JointVelocityLimits,
-    SelfCollision,
-    TorqueLimits,
-    TorqueRateLimit,
+    JointPositionConstraint,
+    JointVelocityConstraint,
+    SelfCollisionConstraint,
+    TorqueConstraint,
+    TorqueRateConstraint,
 )
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.estimation.observers import (
@@ -93,7 +93,7 @@ __all__ = [
     "Box",
     "Capsule",
     "CartesianImpedance",
-    "CartesianSpeedLimit",
+    "CartesianSpeedConstraint",
     "Circular",
     "Constraint",
     "ConstraintTerms",
@@ -111,8 +111,8 @@ __all__ = [
     "NumericalFailure",
     "InvqpError",
     "JointImpedance",
-    "JointPositionLimits",
-    "JointVelocityLimits",
+    "JointPositionConstraint",
+    "JointVelocityConstraint",
     "Linear",
     "Mesh",
     "MomentumObserver",
@@ -122,14 +122,14 @@ __all__ = [
     "PlainInvarianceControl",
     "RobotBody",
     "RobotModel",
-    "SelfCollision",
+    "SelfCollisionConstraint",
     "Sensing",
     "Sphere",
     "StepReport",
     "Static",
     "Supervisor",
-    "TorqueLimits",
-    "TorqueRateLimit",
+    "TorqueConstraint",
+    "TorqueRateConstraint",
     "UnknownName",
     "Waypoints",
     "__version__",
@@ -140,3 +140,10 @@ __all__ = [
     "load_scene",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """The old constraint names (`invqp.constraints.RENAMED`), with a DeprecationWarning."""
+    from invqp.constraints import renamed
+
+    return renamed(name, "invqp")

@@ -254,3 +254,16 @@ def test_from_example_robot_data_refuses_unknown_names_with_the_reason() -> None
         invqp.RobotModel.from_example_robot_data("kinova")
     with pytest.raises(invqp.InvalidInput, match="installed robot description"):
         invqp.RobotModel("package://no_such_description/robot.urdf")
+
+
+def test_old_constraint_names_resolve_with_a_deprecation_warning() -> None:
+    """Every renamed constraint class is still reachable by its old name, from `invqp` and
+    `invqp.constraints`, as the same class, with a DeprecationWarning naming the new one."""
+    import invqp.constraints as constraints
+
+    for old, new in constraints.RENAMED.items():
+        for where in (invqp, constraints):
+            with pytest.warns(DeprecationWarning, match=new):
+                assert getattr(where, old) is getattr(constraints, new)
+    with pytest.raises(AttributeError, match="Nope"):
+        _ = invqp.Nope  # type: ignore[attr-defined]

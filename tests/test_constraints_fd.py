@@ -454,10 +454,10 @@ def test_robot_capsule_distance_matches_fd(robot, traj, where, motion, v):
 
 @pytest.mark.parametrize("v", [0, 1])
 def test_joint_position_limits_match_fd_and_state(robot, traj, v):
-    """JointPositionLimits: ±q − limit and its derivatives match q(t), q̇(t), q̈ and FD."""
+    """JointPositionConstraint: ±q − limit and its derivatives match q(t), q̇(t), q̈ and FD."""
     lower = -np.array([2.5, 2.0, 2.5, 2.0, 2.5, 2.0, 2.5])
     upper = np.array([2.6, 1.9, 2.4, 2.1, 2.3, 2.0, 2.2])
-    c = invqp.JointPositionLimits(lower=lower, upper=upper)
+    c = invqp.JointPositionConstraint(lower=lower, upper=upper)
     c.bind(robot, {})
     pred, _ = check_against_fd(c, robot, traj, v, {}, 0.01, "joint_position")
     q, dq = traj.state(T0)
@@ -470,9 +470,9 @@ def test_joint_position_limits_match_fd_and_state(robot, traj, v):
 
 @pytest.mark.parametrize("v", [0, 1])
 def test_joint_velocity_limits_match_fd_and_state(robot, traj, v):
-    """JointVelocityLimits: ±q̇ − q̇_max and its derivatives match q̇(t), q̈ and FD."""
+    """JointVelocityConstraint: ±q̇ − q̇_max and its derivatives match q̇(t), q̈ and FD."""
     vmax = np.array([1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2])
-    c = invqp.JointVelocityLimits(max_velocity=vmax)
+    c = invqp.JointVelocityConstraint(max_velocity=vmax)
     c.bind(robot, {})
     pred, _ = check_against_fd(c, robot, traj, v, {}, 0.1, "joint_velocity")
     q, dq = traj.state(T0)
@@ -485,11 +485,11 @@ def test_joint_velocity_limits_match_fd_and_state(robot, traj, v):
 @pytest.mark.parametrize("v", [0, 1])
 @pytest.mark.parametrize("frame", ["lwr_link_4", "lwr_ee"])
 def test_cartesian_speed_limit_matches_fd(robot, traj, frame, v):
-    """CartesianSpeedLimit: wᵀṗ − v_max matches FD of the point's placement and of h(t)."""
+    """CartesianSpeedConstraint: wᵀṗ − v_max matches FD of the point's placement and of h(t)."""
     offset = np.array([0.02, -0.03, 0.05])
     dirs = [[1, 0, 0], [0, -1, 0], [0, 0, 1], [1, 1, 1], [-0.3, 0.5, 0.2]]
     vmax = 0.4
-    c = invqp.CartesianSpeedLimit(frame, vmax, offset=offset, directions=dirs)
+    c = invqp.CartesianSpeedConstraint(frame, vmax, offset=offset, directions=dirs)
     c.bind(robot, {})
     pred, _ = check_against_fd(c, robot, traj, v, {}, 0.1, "cartesian_speed")
     P = np.array([body_point_of(robot, traj.state(t)[0], frame, offset) for t in grid()])
@@ -507,9 +507,9 @@ def body_point_of(robot: invqp.RobotModel, q: Array, frame: str, offset: Array) 
 
 @pytest.mark.parametrize("v", [0, 1])
 def test_torque_limits_match_tau(robot, traj, v):
-    """TorqueLimits: ±τ_c − τ_max (v = 0: as aᵀu + b; v = 1: h and ḣ = ±τ̇) match τ(t) and FD."""
+    """TorqueConstraint: ±τ_c − τ_max (v = 0: as aᵀu + b; v = 1: h and ḣ = ±τ̇) match τ(t) and FD."""
     tmax = np.array([150.0, 150.0, 80.0, 80.0, 60.0, 30.0, 30.0])
-    c = invqp.TorqueLimits(max_torque=tmax)
+    c = invqp.TorqueConstraint(max_torque=tmax)
     c.bind(robot, {})
     pred, _ = check_against_fd(c, robot, traj, v, {}, 1.0, "torque")
     sign = np.concatenate((np.ones(7), -np.ones(7)))

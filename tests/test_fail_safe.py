@@ -38,7 +38,7 @@ def test_contradicting_hard_rows_stop_instead_of_passing_the_nominal_through(
     """Plain, |τ| ≤ 5 Nm and |τ̇| ≤ 100 Nm/s after the drive applied 8 Nm: no torque meets
     both; the status is "failed", the torque moves by at most the rate limit from the
     applied one (not to the 52 Nm nominal), and later cycles are "stopping"."""
-    limits = [invqp.TorqueLimits(max_torque=5.0), invqp.TorqueRateLimit(max_rate=100.0)]
+    limits = [invqp.TorqueConstraint(max_torque=5.0), invqp.TorqueRateConstraint(max_rate=100.0)]
     sup = invqp.PlainInvarianceControl(robot, controller(), limits, dt=0.002)
     dq = np.zeros(robot.n)
     sup.step(0.0, Q0, dq)

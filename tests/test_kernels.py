@@ -233,7 +233,7 @@ def build_supervisor(
     sup = invqp.Supervisor(
         robot,
         invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD),  # type: ignore[arg-type]
-        [invqp.DistanceConstraint(bodies), invqp.JointVelocityLimits(max_velocity=1.0)],
+        [invqp.DistanceConstraint(bodies), invqp.JointVelocityConstraint(max_velocity=1.0)],
         [ball],
         degree=degree,
         dt=0.002,

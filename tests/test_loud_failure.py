@@ -117,7 +117,7 @@ def test_torque_rate_violation_is_judged_at_the_torques_applied():
         "none",
         progress=False,
         plant_overrides={"mass_scale": 0.9},
-        constraints=[invqp.TorqueRateLimit(0.1)],
+        constraints=[invqp.TorqueRateConstraint(0.1)],
     )
     rates = np.abs(np.diff(result.log["tau_c"], axis=0)).max() / scene.dt
     assert rates > 1.0

@@ -186,7 +186,7 @@ def downward_speed_run(degree: int, safe_start: bool) -> float:
         target=p0 - [0.0, 0.0, 0.2],
         **HOLD,  # type: ignore[arg-type]
     )
-    limit = invqp.CartesianSpeedLimit("lwr_link_7", 0.05, directions=[[0.0, 0.0, -1.0]])
+    limit = invqp.CartesianSpeedConstraint("lwr_link_7", 0.05, directions=[[0.0, 0.0, -1.0]])
     sup = invqp.Supervisor(robot, ctrl, [limit], degree=degree, dt=DT, weight="inverse_inertia")
     plant = PinocchioPlant(robot, Q0, substeps=4)
     if not safe_start and degree:

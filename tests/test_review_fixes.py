@@ -66,7 +66,7 @@ def test_null_space_terms_stay_finite_at_a_singularity() -> None:
 def test_priority_outside_the_relaxation_range_is_refused(priority: object) -> None:
     """Priorities outside 0..5 are refused when the constraint is built, not mid-run."""
     with pytest.raises(invqp.InvalidInput, match="priority"):
-        invqp.JointPositionLimits(priority=priority)  # type: ignore[arg-type]
+        invqp.JointPositionConstraint(priority=priority)  # type: ignore[arg-type]
 
 
 def test_measured_nominal_rate_needs_degree_one() -> None:

@@ -561,12 +561,12 @@ def test_every_broken_scene_exits_2_naming_its_key(
 
 
 def test_torque_rate_constraint_from_toml(tmp_path: Path) -> None:
-    """[[constraints]] type = "torque_rate" builds a TorqueRateLimit; its max_rate needs one
+    """[[constraints]] type = "torque_rate" builds a TorqueRateConstraint; its max_rate needs one
     value per joint of the constraint and is required."""
     entry = '\n[[constraints]]\ntype = "torque_rate"\njoints = ["lwr_joint_1", "lwr_joint_2"]\n'
     scene = load_scene(write(tmp_path, MINIMAL + entry + "max_rate = [100.0, 200.0]\n"))
     (built,) = scene.build_constraints()
-    assert isinstance(built, invqp.TorqueRateLimit) and built.name == "torque_rate"
+    assert isinstance(built, invqp.TorqueRateConstraint) and built.name == "torque_rate"
     for extra, message in (("max_rate = [100.0]\n", "must have 2 values"), ("", "missing")):
         with pytest.raises(SceneError) as info:
             load_scene(write(tmp_path, MINIMAL + entry + extra))

@@ -1,5 +1,5 @@
-"""SelfCollision: exact derivatives with both bodies moving, the default pairs, and a wrist
-folding back onto the forearm stopped at the margin by both supervisors."""
+"""SelfCollisionConstraint: exact derivatives with both bodies moving, the default pairs, and a
+wrist folding back onto the forearm stopped at the margin by both supervisors."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ PAIRS = [("cap2", "box7"), ("sph4", "cyl6"), ("mesh3", "box7"), ("cap2", "cyl6")
 @pytest.mark.parametrize("v", [0, 1])
 def test_self_collision_derivatives_match_fd(robot, traj, v):
     """Both bodies moving: h … h⁽ʳ⁾ = aᵀu + b match FD (both Jacobians in a); h matches Coal."""
-    c = invqp.SelfCollision(BODIES, pairs=PAIRS, margin=0.01)
+    c = invqp.SelfCollisionConstraint(BODIES, pairs=PAIRS, margin=0.01)
     c.bind(robot, {})
     pred, _ = check_against_fd(c, robot, traj, v, {}, 0.01, "self_collision")
     q = traj.state(T0)[0]
@@ -64,7 +64,7 @@ def test_default_pairs_skip_the_same_and_adjacent_links(robot):
     """Default pairs: every pair of bodies on links neither equal nor parent and child."""
     bodies = [invqp.RobotBody(f"s{i}", f"lwr_link_{i}", invqp.Sphere(0.05)) for i in range(1, 8)]
     bodies.append(invqp.RobotBody("ee", "lwr_ee", invqp.Sphere(0.03)))  # on link 7 too
-    c = invqp.SelfCollision(bodies)
+    c = invqp.SelfCollisionConstraint(bodies)
     c.bind(robot, {})
     pairs = {tuple(n.split(":")[1].split("|")) for n in c.row_names}
     link = {f"s{i}": i for i in range(1, 8)} | {"ee": 7}
@@ -80,9 +80,9 @@ def test_default_pairs_skip_the_same_and_adjacent_links(robot):
 def test_bad_pairs_are_rejected(robot):
     """Unknown body names and a body paired with itself are named in the error."""
     with pytest.raises(invqp.UnknownName):
-        invqp.SelfCollision(BODIES, pairs=[("cap2", "nope")]).bind(robot, {})
+        invqp.SelfCollisionConstraint(BODIES, pairs=[("cap2", "nope")]).bind(robot, {})
     with pytest.raises(invqp.InvalidInput, match="two different bodies"):
-        invqp.SelfCollision(BODIES, pairs=[("cap2", "cap2")]).bind(robot, {})
+        invqp.SelfCollisionConstraint(BODIES, pairs=[("cap2", "cap2")]).bind(robot, {})
 
 
 Q_READY = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -103,7 +103,7 @@ def _clearance(robot: invqp.RobotModel, q: np.ndarray) -> float:
 @pytest.mark.parametrize("degree", [0, 1])
 def test_wrist_folding_onto_the_forearm_stops_at_the_margin(degree):
     """q₆ → −2.09 rad (inside the joint limit) would put the tool 7 mm into the forearm;
-    with SelfCollision both supervisors stop it at the margin (within 1 mm)."""
+    with SelfCollisionConstraint both supervisors stop it at the margin (within 1 mm)."""
     robot = invqp.RobotModel(URDF)
     target = Q_READY.copy()
     target[5] = -2.09
@@ -116,7 +116,7 @@ def test_wrist_folding_onto_the_forearm_stops_at_the_margin(degree):
             damping=[10.0, 10.0, 5.0, 5.0, 0.5, 0.2, 0.01],  # light wrist: D < 2I/Δt
             target=target,
         ),
-        [invqp.SelfCollision([FOREARM, TOOL], margin=margin)],
+        [invqp.SelfCollisionConstraint([FOREARM, TOOL], margin=margin)],
         degree=degree,
         backend="daqp",
         weight="inverse_inertia",

@@ -13,7 +13,7 @@ from invqp.robot.kinematics import point_jets
 from invqp.robot.model import RobotModel
 
 
-class CartesianSpeedLimit(Constraint):
+class CartesianSpeedConstraint(Constraint):
     """Limit the speed of a point along each of `directions` (world frame).
 
     The default directions ±x, ±y, ±z bound the speed in a box; add more directions to

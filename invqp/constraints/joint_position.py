@@ -10,7 +10,7 @@ from invqp.geometry.shapes import Obstacle
 from invqp.robot.model import RobotModel
 
 
-class JointPositionLimits(JointBounds):
+class JointPositionConstraint(JointBounds):
     """Both position limits of the chosen joints.
 
     Args:

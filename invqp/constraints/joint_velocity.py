@@ -13,7 +13,7 @@ from invqp.geometry.shapes import Obstacle
 from invqp.robot.model import RobotModel
 
 
-class JointVelocityLimits(JointBounds):
+class JointVelocityConstraint(JointBounds):
     """±q̇_j ≤ q̇_max of the chosen joints.
 
     Args:

@@ -33,7 +33,7 @@ from invqp.robot.model import RobotModel
 Array = NDArray[np.float64]
 
 
-class SelfCollision(Constraint):
+class SelfCollisionConstraint(Constraint):
     """Keep pairs of robot bodies at least `margin` [m] apart (relative degree 2).
 
     Args:

@@ -18,7 +18,7 @@ from invqp.geometry.shapes import Obstacle
 from invqp.robot.model import RobotModel
 
 
-class TorqueLimits(JointBounds):
+class TorqueConstraint(JointBounds):
     """±τ_c,j ≤ τ_max of the chosen joints.
 
     Args:

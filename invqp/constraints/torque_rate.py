@@ -21,7 +21,7 @@ from invqp.robot.model import RobotModel
 _NO_BOUND = -1e12
 
 
-class TorqueRateLimit(JointBounds):
+class TorqueRateConstraint(JointBounds):
     """±τ̇_c,j ≤ τ̇_max of the chosen joints.
 
     Args:

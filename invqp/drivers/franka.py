@@ -13,7 +13,7 @@ sends it in its next cycle. The supervisor is told the pipeline it really has
   and a the gain of libfranka's first-order low-pass at `cutoff_frequency`. The driver
   inverts the low-pass (`compensate_lowpass`), so that the applied torque is the desired
   one whenever it changes by at most a·Δ per cycle, and adds that bound as a
-  `TorqueRateLimit` row (with a margin): the augmented supervisor's torque is then never
+  `TorqueRateConstraint` row (with a margin): the augmented supervisor's torque is then never
   clipped, the plain one's jumps are (`rate_row=False` leaves the row out, the paper's plain
   supervisor);
 * the torque held over each cycle: `record_applied` with the torque the shaping gives

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import TorqueRateLimit
+from invqp.constraints import TorqueRateConstraint
 from invqp.exceptions import InvalidInput
 
 Array = NDArray[np.float64]
@@ -38,7 +38,7 @@ class FrankaPipeline:
         max_delta_tau: franky's torque-rate limit per cycle [Nm] (`max_delta_tau`).
         compensate_lowpass: send the command that makes the low-pass output the desired
             torque (the low-pass then adds no lag); False sends the desired torque.
-        rate_margin: the `TorqueRateLimit` row asks this fraction (0, 1] of what the
+        rate_margin: the `TorqueRateConstraint` row asks this fraction (0, 1] of what the
             shaping lets through unclipped, a Δ/Δt [Nm/s] (the rest covers gravity's change).
         signal_timeout: franky's torque watchdog [s] (None: off; ≥ 0.5 s on a loaded
             machine: franky's 50 ms default trips under load).
@@ -79,9 +79,9 @@ class FrankaPipeline:
         (0.386 Nm at franky's defaults)."""
         return self.gain * self.max_delta_tau
 
-    def rate_limit(self) -> TorqueRateLimit:
+    def rate_limit(self) -> TorqueRateConstraint:
         """The supervisor's row for the shaping: |τ̇_c| ≤ margin · a·Δ / Δt [Nm/s]."""
-        return TorqueRateLimit(self.rate_margin * self.max_step / DT, name="franky_rate_limit")
+        return TorqueRateConstraint(self.rate_margin * self.max_step / DT, name="franky_rate_limit")
 
     def shape(self, command: Array, previous: Array) -> Array:
         """The torque the robot applies [Nm] for `command`, after `previous` was applied."""

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import Constraint, DistanceConstraint, SelfCollision
+from invqp.constraints import Constraint, DistanceConstraint, SelfCollisionConstraint
 from invqp.controllers import CartesianImpedance, JointImpedance
 from invqp.exceptions import InvalidInput, InvqpError
 from invqp.robot.checks import SampledDataWarning, sampled_data_warnings
@@ -399,7 +399,7 @@ def _distance_columns(sup: Supervisor) -> NDArray[np.int_]:
     cols: list[int] = []
     start = 0
     for c in sup.constraints:
-        if isinstance(c, DistanceConstraint | SelfCollision):
+        if isinstance(c, DistanceConstraint | SelfCollisionConstraint):
             cols.extend(range(start, start + c.size))
         start += c.size
     return np.array(cols, dtype=int)

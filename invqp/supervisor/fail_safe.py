@@ -29,7 +29,7 @@ from invqp.robot.model import RobotModel
 Array = NDArray[np.float64]
 
 #: [Nm/s] torque-rate limit of the stop, and of the augmented supervisor's corrections,
-#: where no TorqueRateLimit constraint gives one (20 Nm per cycle at 500 Hz)
+#: where no TorqueRateConstraint constraint gives one (20 Nm per cycle at 500 Hz)
 DEFAULT_STOP_TORQUE_RATE = 1.0e4
 
 

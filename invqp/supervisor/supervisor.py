@@ -23,8 +23,8 @@ from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from invqp import kernels
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.constraints.torque import TorqueLimits
-from invqp.constraints.torque_rate import TorqueRateLimit
+from invqp.constraints.torque import TorqueConstraint
+from invqp.constraints.torque_rate import TorqueRateConstraint
 from invqp.controllers.controller import NominalController
 from invqp.estimation.observers import DisturbanceEstimate, DisturbanceEstimator
 from invqp.estimation.sensing import Sensing, SensingCompensator, ramp_mean
@@ -214,9 +214,9 @@ class Supervisor:
             state is beyond recovery and starts the fail-safe stop (None: never; joints
             without a limit are not watched).
         braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.supervisor.fail_safe`).
-        drive_limits: what a drive delivers bounds every correction: without a TorqueLimits
+        drive_limits: what a drive delivers bounds every correction: without a TorqueConstraint
             constraint, the URDF's efforts are added as one ("drive_torque", on the joints
-            with an effort > 0); augmented, without a TorqueRateLimit, a torque rate of
+            with an effort > 0); augmented, without a TorqueRateConstraint, a torque rate of
             DEFAULT_STOP_TORQUE_RATE ("drive_torque_rate"). A set of rows that only an
             impossible torque meets (two nearly opposed rows, a squeeze) is then relaxed by
             priority, and reported, instead of solved by kilonewton-metres.
@@ -225,9 +225,9 @@ class Supervisor:
     computation of the cycle fails numerically, or a joint exceeds `stop_speed`, the
     supervisor does not pass the nominal torque through: it brakes the arm by inertia-scaled
     damping with gravity held, then holds it (stop category 2,
-    `invqp.supervisor.fail_safe`), within the torque limits of its TorqueLimits rows (else
+    `invqp.supervisor.fail_safe`), within the torque limits of its TorqueConstraint rows (else
     the URDF's efforts) and the rate of its
-    TorqueRateLimit rows (else DEFAULT_STOP_TORQUE_RATE, 1e4 Nm/s). The report's status is
+    TorqueRateConstraint rows (else DEFAULT_STOP_TORQUE_RATE, 1e4 Nm/s). The report's status is
     "failed" on the cycle it starts and "stopping" after; `stopped`, `stop_reason`,
     `stopped_at` say so, and `reset()` ends the stop.
 
@@ -407,10 +407,12 @@ class Supervisor:
         out: list[Constraint] = []
         effort = robot.effort_limit
         joints = [j for j, e in zip(robot.joint_names, effort, strict=True) if 0 < e < np.inf]
-        if joints and not any(isinstance(c, TorqueLimits) for c in constraints):
-            out.append(TorqueLimits(joints, name="drive_torque"))
-        if degree and not any(isinstance(c, TorqueRateLimit) for c in constraints):
-            out.append(TorqueRateLimit(self._drive_rates(robot).tolist(), name="drive_torque_rate"))
+        if joints and not any(isinstance(c, TorqueConstraint) for c in constraints):
+            out.append(TorqueConstraint(joints, name="drive_torque"))
+        if degree and not any(isinstance(c, TorqueRateConstraint) for c in constraints):
+            out.append(
+                TorqueRateConstraint(self._drive_rates(robot).tolist(), name="drive_torque_rate")
+            )
         return out
 
     def _drive_rates(self, robot: RobotModel) -> Array:
@@ -448,9 +450,9 @@ class Supervisor:
         max_torque = np.where(np.isfinite(effort) & (effort > 0), effort, np.inf)
         max_rate = np.full(robot.n, DEFAULT_STOP_TORQUE_RATE)
         for c in self.constraints:
-            if isinstance(c, TorqueLimits | TorqueRateLimit):
+            if isinstance(c, TorqueConstraint | TorqueRateConstraint):
                 bound = np.abs(c.offset)  # h = ±x + offset: |offset| is the limit
-                target = max_torque if isinstance(c, TorqueLimits) else max_rate
+                target = max_torque if isinstance(c, TorqueConstraint) else max_rate
                 np.minimum.at(target, c.rows_index, bound)
         return FailSafeStop(robot, self.dt, braking_rate, max_torque=max_torque, max_rate=max_rate)
 

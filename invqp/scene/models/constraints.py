@@ -11,14 +11,14 @@ from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator, mo
 
 from invqp.constraints import (
     ApproachSpeedConstraint,
-    CartesianSpeedLimit,
+    CartesianSpeedConstraint,
     Constraint,
     DistanceConstraint,
-    JointPositionLimits,
-    JointVelocityLimits,
-    SelfCollision,
-    TorqueLimits,
-    TorqueRateLimit,
+    JointPositionConstraint,
+    JointVelocityConstraint,
+    SelfCollisionConstraint,
+    TorqueConstraint,
+    TorqueRateConstraint,
 )
 from invqp.geometry.shapes import RobotBody
 from invqp.robot.model import RobotModel
@@ -206,7 +206,7 @@ class SelfCollisionConstraintTable(ConstraintModel):
             names = {n for pair in self.pairs for n in pair}
             chosen += [bodies[n] for n in sorted(names) if bodies[n] not in chosen]
         pairs = None if self.pairs is None else [(a, b) for a, b in self.pairs]
-        return SelfCollision(chosen, pairs, margin=self.margin, **self.common())
+        return SelfCollisionConstraint(chosen, pairs, margin=self.margin, **self.common())
 
 
 class _JointConstraint(ConstraintModel):
@@ -273,7 +273,7 @@ class JointPositionConstraintTable(_JointConstraint):
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return JointPositionLimits(self.joints, self.lower, self.upper, **self.common())
+        return JointPositionConstraint(self.joints, self.lower, self.upper, **self.common())
 
 
 class JointVelocityConstraintTable(_JointConstraint):
@@ -290,7 +290,7 @@ class JointVelocityConstraintTable(_JointConstraint):
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return JointVelocityLimits(self.joints, self.max_velocity, **self.common())
+        return JointVelocityConstraint(self.joints, self.max_velocity, **self.common())
 
 
 class SceneWarning(UserWarning):
@@ -328,7 +328,7 @@ class TorqueConstraintTable(_JointConstraint):
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return TorqueLimits(self.joints, self.max_torque, **self.common())
+        return TorqueConstraint(self.joints, self.max_torque, **self.common())
 
 
 class TorqueRateConstraintTable(_JointConstraint):
@@ -346,7 +346,7 @@ class TorqueRateConstraintTable(_JointConstraint):
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return TorqueRateLimit(self.max_rate, self.joints, **self.common())
+        return TorqueRateConstraint(self.max_rate, self.joints, **self.common())
 
 
 class CartesianSpeedConstraintTable(ConstraintModel):
@@ -370,7 +370,7 @@ class CartesianSpeedConstraintTable(ConstraintModel):
         return directions
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return CartesianSpeedLimit(
+        return CartesianSpeedConstraint(
             self.frame, self.max_speed, self.offset, self.directions, **self.common()
         )
 
