@@ -52,7 +52,7 @@ def start_server(host: str) -> subprocess.Popen[str]:
 def drive(kind: str, duration: float, host: str, rate_row: bool) -> dict[str, Any]:
     """One drive's figures."""
     from invqp.drivers.franka import FrankaDriver
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
 
     result = FrankaDriver(load_scene(SCENE), host, kind, duration, rate_row=rate_row).run()
     m, d = result.metrics, result.metrics["drive"]

@@ -33,7 +33,7 @@ import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
 import invqp
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 t1 = time.perf_counter()
 scene = load_scene(sys.argv[1])
 sup = scene.build_supervisor(sys.argv[2])
@@ -49,7 +49,7 @@ print(json.dumps({"import_s": t1 - t0, "build_s": t2 - t1, "first_cycle_s": t3 -
 
 SIMULATE = """
 import json, sys, time
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 from invqp.sim.runner import simulate
 scene = load_scene(sys.argv[1])
 duration = float(sys.argv[3]) if len(sys.argv) > 3 else scene.duration
@@ -121,7 +121,7 @@ def simulate_only(scene: Path, kind: str, duration: float | None) -> dict[str, A
 
 def _scene_duration(scene: Path) -> float:
     """The scene's duration [s] (its loader, in this process)."""
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
 
     return float(load_scene(scene).duration)
 

@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 
 def load_scene(path: "str | Path") -> "Scene":
     """Load and validate a scene file (TOML); see docs/scenes.md."""
-    from invqp.scene.build import load_scene as _load
+    from invqp.scene import load_scene as _load
 
     return _load(path)
 

@@ -33,7 +33,7 @@ def _cmd_backends(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from invqp.scene.build import BUNDLED_SCENES, list_scenes
+    from invqp.scene import BUNDLED_SCENES, list_scenes
 
     directory = Path(args.dir) if args.dir else BUNDLED_SCENES
     for name, description in list_scenes(directory):
@@ -56,7 +56,7 @@ def _check_out(out: str | None) -> None:
 
 def _load(args: argparse.Namespace) -> Scene:
     """The scene of args.scene (a path or a bundled scene's name), --duration applied."""
-    from invqp.scene.build import find_scene, load_scene
+    from invqp.scene import find_scene, load_scene
 
     scene = load_scene(find_scene(args.scene))
     if args.duration is not None:
@@ -228,7 +228,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from invqp.scene.build import find_scene
+    from invqp.scene import find_scene
 
     args.scene = str(find_scene(args.scene))  # a path or a bundled scene's name
     if args.rerun is not None:

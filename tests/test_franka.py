@@ -20,7 +20,7 @@ from invqp.cli import main
 from invqp.drivers.franka import FrankaDriver, FrankyMissing, import_franky
 from invqp.drivers.franka_pipeline import FrankaPipeline
 from invqp.exceptions import InvalidInput
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "franka_ball.toml"
 DRIVE_S = 3.0  # [s] of robot time: the ball is in contact from about 0.9 s on

@@ -18,7 +18,7 @@ import pytest
 from invqp.cli import main
 from invqp.exceptions import InvalidInput
 from invqp.robot.checks import sampled_data_warnings
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 from invqp.scene.models.constraints import SceneWarning
 from invqp.sim.campaign import fuzz as fz
 from invqp.sim.campaign.fuzz_robots import ROBOTS, parse_robots

@@ -17,7 +17,7 @@ from invqp.robot.checks import (
     SampledDataWarning,
     sampled_data_warnings,
 )
-from invqp.scene.build import BUNDLED_SCENES, list_scenes
+from invqp.scene import BUNDLED_SCENES, list_scenes
 from invqp.scene.models.controllers import JointImpedanceController
 from invqp.sim import runner
 from invqp.sim.metrics import PHI_TOLERANCE, compute_metrics, single_boundary_touches

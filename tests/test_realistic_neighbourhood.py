@@ -20,7 +20,7 @@ import invqp
 import invqp.scene.build as scene_module
 from invqp.estimation.sensing import COULOMB_SWING, friction_margin
 from invqp.exceptions import InvalidInput
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT / "scenes" / "paper_lwr4_real.toml"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import invqp
-from invqp.scene.build import SceneError
+from invqp.scene import SceneError
 from invqp.sim.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[1]

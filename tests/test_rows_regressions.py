@@ -13,7 +13,7 @@ import numpy as np
 
 import invqp
 from invqp.invariance.functions import lookahead_policy
-from invqp.scene.build import load_scene
+from invqp.scene import load_scene
 from invqp.sim.result import Result
 from invqp.sim.runner import simulate
 

@@ -22,7 +22,7 @@ from invqp.geometry.shapes import (
 )
 from invqp.qp import available_backends
 from invqp.robot.model import RobotModel
-from invqp.scene.build import Scene, SceneError, list_scenes, load_scene
+from invqp.scene import Scene, SceneError, list_scenes, load_scene
 from invqp.supervisor.supervisor import Supervisor
 
 URDF = (Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf").as_posix()

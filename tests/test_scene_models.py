@@ -16,7 +16,7 @@ import pytest
 
 import invqp
 from invqp.cli import main
-from invqp.scene.build import BUNDLED_SCENES, SceneError, find_scene, load_scene
+from invqp.scene import BUNDLED_SCENES, SceneError, find_scene, load_scene
 from invqp.scene.models import SceneWarning, scene_json_schema
 from invqp.sim.runner import simulate
 

@@ -12,7 +12,7 @@ import pytest
 
 from invqp.cli import main
 from invqp.exceptions import InvalidInput
-from invqp.scene.build import SceneError
+from invqp.scene import SceneError
 from invqp.sim.campaign import sweep as sw
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -58,7 +58,7 @@ def test_run_video_has_one_frame_per_period_and_shows_motion(tmp_path: Path) -> 
 
 def test_active_row_turns_its_body_red() -> None:
     """A safety body is drawn red while its constraint row is active, not otherwise."""
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
     from invqp.sim.plants.mujoco import MujocoPlant
     from invqp.sim.render import SceneRenderer
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.scene.build import Scene, load_scene
+from invqp.scene import Scene, load_scene
 
 PAPER = Path(__file__).resolve().parents[1] / "scenes" / "paper_lwr4.toml"
 

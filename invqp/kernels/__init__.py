@@ -1,16 +1,30 @@
-"""Which implementation runs the cycle kernels: the compiled one (invqp/kernels/_kernel.c, built by
-`pip install`) or its NumPy reference.
+"""The cycle kernels: one table of what is compiled, where its NumPy reference lives, and
+when the compiled one applies.
 
 The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
-(`kinematics.py`), the distance jets of robot spheres and capsules against balls
-(`constraints/pairs.py`), the invariance functions with lookahead and policy and the
-implicit nominal step (`supervisor.py`), the Cartesian impedance law
-(`controllers/cartesian_impedance.py`) and the QP's fast path (`qp/problem.py`). Each has
-a NumPy reference next to the code that calls it (docs/kernel.md lists them); the tests
-compare both on random inputs. The
-compiled kernels are the default; `use("numpy")` (or the environment variable
-``INVQP_KERNEL=numpy``) runs the references, e.g. to debug a change to the equations.
-A missing build is not silent: importing invqp then warns once and runs the references.
+(`invqp.robot.kinematics`), the distance jets of robot spheres and capsules against balls
+(`invqp.constraints.pairs`), the invariance functions with lookahead and policy
+(`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
+the Cartesian impedance law (`invqp.controllers.cartesian_impedance`) and the QP's fast
+path (`invqp.qp.fast_path`). Each is an entry point of the C extension
+`invqp.kernels._kernel` (invqp/kernels/_kernel.c, built by `pip install`) and has a named
+NumPy reference; `KERNELS` lists them with the condition under which the compiled one
+runs (docs/kernel.md prints the table and says how to add a kernel). The tests compare
+every entry with its reference on random inputs.
+
+A caller asks for the compiled entry point with the facts that decide whether it applies,
+and runs the reference when it gets None::
+
+    kernel = kernels.compiled_for("qp_fast", n=n, fast_path=self.fast_path)
+    if kernel is None:
+        return reference(...)
+
+Which implementation is selected: "compiled" by default, "numpy" (the references, e.g. to
+debug a change to the equations) with ``INVQP_KERNEL=numpy`` in the environment, with
+`use("numpy")` (the process default), or with ``with using("numpy"):`` for one block of
+the current thread or asyncio task only (a `contextvars.ContextVar`: other threads keep
+their selection). A missing build is not silent: importing invqp then warns once and runs
+the references.
 """
 
 from __future__ import annotations
@@ -18,13 +32,105 @@ from __future__ import annotations
 import importlib
 import os
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from contextvars import ContextVar
 from types import ModuleType
+from typing import Any, NamedTuple
 
 from invqp.exceptions import UnknownName
 
 IMPLEMENTATIONS = ("compiled", "numpy")
+#: the compiled kernels' bound on the number of joints n (their stack work arrays)
+MAX_JOINTS = 64
+
+
+class Kernel(NamedTuple):
+    """One compiled kernel: its C entry point, its NumPy reference and when it applies.
+
+    Attributes:
+        name: the entry point in invqp/kernels/_kernel.c (an attribute of `compiled`).
+        reference: "package.module:function" (or "package.module:Class.method") of its
+            NumPy reference, imported lazily by `reference`.
+        applies: the caller's facts (keyword arguments) → whether the compiled one may run;
+            when it returns False the caller runs the reference.
+        when: the same condition in words (docs/kernel.md, error messages).
+    """
+
+    name: str
+    reference: str
+    applies: Callable[..., bool]
+    when: str
+
+
+def _has_chain(*, chain: object) -> bool:
+    return chain is not None
+
+
+_CHAIN = (
+    "the robot has a chain table (`kinematics.chain_table`: revolute and prismatic joints "
+    f"in parent-first order, n ≤ {MAX_JOINTS})"
+)
+
+#: every compiled kernel by its entry point's name
+KERNELS: dict[str, Kernel] = {
+    k.name: k
+    for k in (
+        Kernel(
+            "frame_jets",
+            "invqp.robot.kinematics:frame_jets_reference",
+            _has_chain,
+            _CHAIN,
+        ),
+        Kernel(
+            "frame_motion",
+            "invqp.robot.kinematics:frame_motion_reference",
+            _has_chain,
+            _CHAIN,
+        ),
+        Kernel(
+            "sphere_pairs",
+            "invqp.constraints.pairs:PairSet._sphere_jets_reference",
+            lambda *, spheres, featured, degree: spheres and not featured and degree <= 1,
+            "every pair given is a robot sphere against a sphere obstacle (no obstacle "
+            "feature to find) and the degree is ≤ 1",
+        ),
+        Kernel(
+            "capsule_balls",
+            "invqp.constraints.pairs:PairSet._feature_jets_reference",
+            lambda *, capsule_balls, degree, switch_safe: (
+                capsule_balls and degree <= 1 and not (switch_safe and degree >= 1)
+            ),
+            "every feature pair is a capsule body against a sphere obstacle, the degree is "
+            "≤ 1, and at degree 1 the switch-safe blend is off",
+        ),
+        Kernel(
+            "invariance_rows",
+            "invqp.invariance.policy:invariance_rows_reference",
+            lambda *, relative_degree, plain_margin: 1 <= relative_degree <= 3 and not plain_margin,
+            "the rows' relative degree is 1, 2 or 3 and no disturbance margin enters the "
+            "plain supervisor's deceleration",
+        ),
+        Kernel(
+            "impedance_at",
+            "invqp.controllers.cartesian_impedance:CartesianImpedance._torques_reference",
+            _has_chain,
+            _CHAIN,
+        ),
+        Kernel(
+            "implicit_nominal",
+            "invqp.supervisor.augmentation:implicit_nominal_reference",
+            lambda *, n: n <= MAX_JOINTS,
+            f"n ≤ {MAX_JOINTS} joints",
+        ),
+        Kernel(
+            "qp_fast",
+            "invqp.qp.fast_path:qp_fast_reference",
+            lambda *, n, fast_path: fast_path and n <= MAX_JOINTS,
+            f"the QP's fast path is on and n ≤ {MAX_JOINTS}",
+        ),
+    )
+}
 
 compiled: ModuleType | None
 try:
@@ -35,45 +141,99 @@ except ImportError as exc:  # a source tree without `pip install -e .`
 else:
     _why = ""
 
-_current = os.environ.get("INVQP_KERNEL", "compiled")
-if _current not in IMPLEMENTATIONS:
-    raise UnknownName("INVQP_KERNEL implementation", _current, list(IMPLEMENTATIONS))
-if _current == "compiled" and compiled is None:
+_default = os.environ.get("INVQP_KERNEL", "compiled")
+if _default not in IMPLEMENTATIONS:
+    raise UnknownName("INVQP_KERNEL implementation", _default, list(IMPLEMENTATIONS))
+if _default == "compiled" and compiled is None:
     warnings.warn(
         f"invqp's compiled kernels are not built ({_why}); running the NumPy references "
         "(same results, several times slower): run `pip install -e .` to build them",
         RuntimeWarning,
         stacklevel=2,
     )
-    _current = "numpy"
+    _default = "numpy"
+
+#: the selection of `using` blocks in this context (None: the process default, `use`)
+_selected: ContextVar[str | None] = ContextVar("invqp_kernel", default=None)
 
 
 def current() -> str:
-    """The implementation in use: "compiled" or "numpy"."""
-    return _current
+    """The implementation selected here: "compiled" or "numpy" (a `using` block's, else
+    the process default)."""
+    name = _selected.get()
+    return _default if name is None else name
+
+
+def compiled_for(name: str, **facts: object) -> Callable[..., Any] | None:
+    """The compiled entry point `name` when the compiled implementation is selected and
+    KERNELS[name].applies(**facts); else None (the caller runs the reference).
+
+    Raises:
+        UnknownName: `name` is not in KERNELS.
+        TypeError: the facts are not the ones KERNELS[name].applies takes.
+    """
+    kernel = KERNELS.get(name)
+    if kernel is None:
+        raise UnknownName("kernel", name, sorted(KERNELS))
+    if compiled is None or current() != "compiled" or not kernel.applies(**facts):
+        return None
+    entry: Callable[..., Any] = getattr(compiled, name)
+    return entry
+
+
+def reference(name: str) -> Callable[..., Any]:
+    """The NumPy reference of kernel `name`, imported from KERNELS[name].reference.
+
+    Raises:
+        UnknownName: `name` is not in KERNELS.
+    """
+    kernel = KERNELS.get(name)
+    if kernel is None:
+        raise UnknownName("kernel", name, sorted(KERNELS))
+    module, _, qualname = kernel.reference.partition(":")
+    # imported here, not at the top: the references' modules import this one
+    target: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        target = getattr(target, part)
+    found: Callable[..., Any] = target
+    return found
 
 
 def fast() -> ModuleType | None:
-    """The compiled module when it is in use, else None (callers take the reference)."""
-    return compiled if _current == "compiled" else None
+    """The compiled module when it is selected, else None. Superseded by `compiled_for`,
+    which also checks that the kernel applies; kept while callers move to it."""
+    return compiled if current() == "compiled" else None
 
 
-def use(name: str) -> None:
-    """Select the implementation by name ("compiled" or "numpy")."""
-    global _current
+def _check(name: str) -> str:
     if name not in IMPLEMENTATIONS:
         raise UnknownName("kernel implementation", name, list(IMPLEMENTATIONS))
     if name == "compiled" and compiled is None:
         raise UnknownName("kernel implementation (not built)", name, ["numpy"])
-    _current = name
+    return name
+
+
+def use(name: str) -> None:
+    """Set the process default implementation ("compiled" or "numpy"): what every thread
+    runs outside a `using` block (like ``INVQP_KERNEL`` at import).
+
+    Raises:
+        UnknownName: another name, or "compiled" when the extension is not built.
+    """
+    global _default
+    _default = _check(name)
 
 
 @contextmanager
 def using(name: str) -> Iterator[None]:
-    """Run a block with the named implementation, then restore the previous one."""
-    before = _current
-    use(name)
+    """Run a block with the named implementation in this thread (or asyncio task) only,
+    then restore the previous selection; other threads are not affected.
+
+    Raises:
+        UnknownName: as `use`.
+    """
+    token = _selected.set(_check(name))
     try:
         yield
     finally:
-        use(before)
+        _selected.reset(token)

@@ -1,4 +1,4 @@
-"""pydantic's validation errors as scene-file problems: (key path, message).
+"""Scene-file problems: `SceneError`, and pydantic's validation errors as (key path, message).
 
 The key path is the one a user reads in the TOML file (``obstacles[1].radius``): pydantic's
 location without the tags of discriminated unions. Messages keep invqp's wording
@@ -7,13 +7,94 @@ location without the tags of discriminated unions. Messages keep invqp's wording
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, Discriminator, Tag, ValidationError
 from pydantic.fields import FieldInfo
 
+from invqp.exceptions import InvalidInput, InvqpError, UnknownName
 from invqp.scene.fields import ERROR_TYPE, did_you_mean, fmt
+from invqp.scene.models import (
+    PLUGIN,
+    RegisteredConstraint,
+    constraint_types,
+    controller_types,
+    one_line,
+)
+
+# -- the error ------------------------------------------------------------------------------
+
+
+class SceneError(InvalidInput):
+    """A scene file that cannot be right: every problem found in it.
+
+    Attributes:
+        file: the scene file, as given to `load_scene`.
+        key: key path of the (first) offending value, e.g. "obstacles[1].radius" ("" for
+            the file itself).
+        message: what is wrong and what was expected.
+        errors: every problem of the file (this one first), each a SceneError.
+    """
+
+    def __init__(
+        self,
+        file: str | Path,
+        key: str,
+        message: str,
+        others: Sequence[tuple[str, str]] = (),
+    ) -> None:
+        self.file = str(file)
+        self.key = key
+        self.message = message
+        self.what = key
+        self.value = None
+        self.expected = message
+        self._others = [(k, m) for k, m in others]
+        text = f"{self.file}: {key}: {message}" if key else f"{self.file}: {message}"
+        Exception.__init__(self, text)
+
+    @property
+    def errors(self) -> list[SceneError]:
+        """Every problem of the file, one SceneError each (this one first)."""
+        return [SceneError(self.file, self.key, self.message)] + [
+            SceneError(self.file, k, m) for k, m in self._others
+        ]
+
+    @classmethod
+    def many(cls, file: str | Path, problems: Sequence[tuple[str, str]]) -> SceneError:
+        """One SceneError for (key, message) problems, in file order."""
+        (key, message), *others = problems
+        return cls(file, key, message, others)
+
+    def __str__(self) -> str:
+        return "\n".join(str(e.args[0]) for e in self.errors) if self._others else self.args[0]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.file, self.key, self.message, self._others))
+
+
+@contextmanager
+def at(file: str, key: str) -> Iterator[None]:
+    """Re-raise errors of the builders as a SceneError at `key`."""
+    try:
+        yield
+    except SceneError:
+        raise
+    except UnknownName as exc:
+        raise SceneError(file, key, str(exc)) from exc
+    except InvalidInput as exc:
+        raise SceneError(file, key, f"{exc.what}: {exc.expected}, got {fmt(exc.value)}") from exc
+    except InvqpError as exc:
+        raise SceneError(file, key, str(exc)) from exc
+    except (ValueError, RuntimeError, OSError) as exc:  # Pinocchio, Coal, file system
+        raise SceneError(file, key, one_line(exc)) from exc
+
+
+# -- pydantic errors as (key path, message) -------------------------------------------------
 
 # what a location points at: ("model", cls) | ("list", item) | ("dict", value) |
 # ("union", {tag: model}) | ("scalar", None)
@@ -104,13 +185,6 @@ def key_path(parts: list[str | int]) -> str:
 
 
 def _union_problem(parts: list[str | int], members: dict[str, Any], value: Any) -> tuple[str, str]:
-    from invqp.scene.models import (
-        PLUGIN,
-        RegisteredConstraint,
-        constraint_types,
-        controller_types,
-    )
-
     if not isinstance(value, dict):
         return key_path(parts), f"must be a table, got {fmt(value)}"
     models = list(members.values())

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 import invqp
-from invqp.scene.build import Scene, load_scene
+from invqp.scene import Scene, load_scene
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]

@@ -18,7 +18,7 @@ import numpy as np
 
 import invqp
 import invqp.scene.build as scene_module
-from invqp.scene.build import Scene
+from invqp.scene import Scene, load_scene
 from invqp.supervisor.supervisor import Supervisor
 
 HERE = Path(__file__).resolve().parent
@@ -66,7 +66,7 @@ def paper_variant(params: dict[str, Any], armature: float | None = None) -> dict
 
 
 def load(data: dict[str, Any], path: Path = PAPER) -> Scene:
-    return scene_module.load_scene(path, data)
+    return load_scene(path, data)
 
 
 @contextmanager

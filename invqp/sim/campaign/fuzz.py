@@ -441,7 +441,7 @@ def runaway(scene_file: str | Path, kind: str) -> dict[str, Any]:
     """Rerun a diverged run and say what ran away: the first joint faster than
     `RUNAWAY_SPEED` (or the fastest at the end), when, and the rows active or relaxed in
     the last 0.1 s before."""
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
     from invqp.sim.runner import simulate
 
     scene = load_scene(scene_file)

@@ -197,7 +197,7 @@ def set_key(data: dict[str, Any], path: Sequence[PathPart], value: Any, file: st
         SceneError: the path does not lead to a value of the file (``file: key: message``
             naming the part of the path that is wrong).
     """
-    from invqp.scene.build import SceneError
+    from invqp.scene import SceneError
 
     key = _show(path)
 
@@ -279,7 +279,7 @@ class SampleTask:
 
 def load_sample(task: SampleTask) -> Any:
     """The validated scene of one sample (SceneError / InvalidInput if a value is bad)."""
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
 
     data = sample_data(task.base, task.params, task.seed, task.scene_file)
     return load_scene(task.scene_file, data=data)
@@ -410,7 +410,7 @@ def _bar(total: int, label: str, progress: bool) -> Any:
 
 def scene_tables(scene_file: str | Path) -> tuple[Any, dict[str, Any], str]:
     """(validated Scene, its TOML tables, sha256 of the file) of a scene file."""
-    from invqp.scene.build import load_scene
+    from invqp.scene import load_scene
 
     scene = load_scene(scene_file)  # every problem of the file itself, with its key path
     raw = Path(scene_file).read_bytes()
@@ -451,7 +451,7 @@ def sweep(
     Returns:
         the content of sweep.json (see `write`).
     """
-    from invqp.scene.build import SceneError
+    from invqp.scene import SceneError
     from invqp.sim.runner import SUPERVISORS
 
     if int(samples) != samples or samples < 1:
