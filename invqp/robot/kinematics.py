@@ -17,11 +17,12 @@ from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.exceptions import InvalidInput
-from invqp.robot.model import Dynamics, RobotModel
+from invqp.robot.dynamics import Dynamics
+from invqp.robot.frames import FrameTable
+from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 
-MAX_COMPILED_JOINTS = 64  # the compiled kernels' bound on n (their work arrays)
 EXACT_DEGREE = 1  # augmentation degrees with exact (analytic) third-order terms
 MAX_DEGREE = 3  # beyond EXACT_DEGREE: a flow stencil on the exact terms (supervisor.py)
 
@@ -103,80 +104,6 @@ def _cross(a: Array, b: Array) -> Array:
     Seven numpy operations whatever the stack size (np.cross costs ~40 µs on small
     arrays): stack independent products into one call."""
     return a.take(_I1, -1) * b.take(_I2, -1) - a.take(_I2, -1) * b.take(_I1, -1)
-
-
-class FrameTable:
-    """Frames compiled once for the batched kernel of `frame_jets` (bind time).
-
-    Attributes:
-        joint_rows: (F,) row of each frame's parent joint in the per-joint arrays (0: the
-            universe, a zero row; joint with velocity index k: row k + 1).
-        joints: the distinct parent joints whose placements are read each cycle.
-        placement_rotation: (F, 3, 3) frame orientation in its joint frame.
-        placement_translation: (F, 3) frame origin in its joint frame [m].
-        support: (F, n) 1 where a joint moves the frame's link.
-        joint_support: (n, n) the same for each joint's own link.
-    """
-
-    def __init__(self, robot: RobotModel, frame_ids: Sequence[int]) -> None:
-        m, n = robot.model, robot.n
-        self.frame_ids = tuple(int(f) for f in frame_ids)
-        column = {j: int(m.joints[j].idx_v) for j in range(1, m.njoints)}
-        self.joint_support = np.zeros((n, n))
-        for j, k in column.items():
-            for anc in m.supports[j]:
-                if anc > 0:
-                    self.joint_support[k, column[anc]] = 1.0
-        parents = [int(m.frames[f].parentJoint) for f in self.frame_ids]
-        self.joint_rows = np.array([0 if j == 0 else column[j] + 1 for j in parents], dtype=int)
-        self.joints = sorted(set(parents))
-        self.joint_slot = np.array([self.joints.index(j) for j in parents], dtype=int)
-        placements = [m.frames[f].placement for f in self.frame_ids]
-        self.placement_rotation = np.array([pl.rotation for pl in placements]).reshape(-1, 3, 3)
-        self.placement_translation = np.array([pl.translation for pl in placements]).reshape(-1, 3)
-        padded = np.vstack((np.zeros((1, n)), self.joint_support))
-        self.support = padded[self.joint_rows]
-        self.chain = chain_table(robot)
-
-
-def chain_table(robot: RobotModel) -> tuple[Array, ...] | None:
-    """The joints as the compiled forward kinematics reads them, in velocity-index order:
-    parent column (−1: the universe), kind (0 revolute, 1 prismatic), joint placement
-    (rotation, translation [m]) in the parent frame, unit axis in the joint frame. None when
-    a joint is of another type, out of parent-first order, or there are more than
-    MAX_COMPILED_JOINTS: then the NumPy reference runs.
-    """
-    m = robot.model
-    if robot.n > MAX_COMPILED_JOINTS:
-        return None
-    axes = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
-    order = sorted(range(1, m.njoints), key=lambda j: m.joints[j].idx_v)
-    column = {j: i for i, j in enumerate(order)}
-    parent, kind, rot, trans, axis = [], [], [], [], []
-    for j in order:
-        joint = m.joints[j]
-        name = joint.shortname().removeprefix("JointModel")
-        if name in ("RX", "RY", "RZ", "PX", "PY", "PZ"):
-            a = np.array(axes[name[1]])
-        elif name in ("RevoluteUnaligned", "PrismaticUnaligned"):
-            a = np.asarray(joint.extract().axis, dtype=float)
-        else:
-            return None
-        up = int(m.parents[j])
-        if up and column[up] >= column[j]:
-            return None
-        parent.append(column[up] if up else -1)
-        kind.append(0 if name.startswith("R") else 1)
-        rot.append(m.jointPlacements[j].rotation)
-        trans.append(m.jointPlacements[j].translation)
-        axis.append(a / np.linalg.norm(a))
-    return (
-        np.array(parent, dtype=np.int64),
-        np.array(kind, dtype=np.int64),
-        np.ascontiguousarray(rot, dtype=float),
-        np.ascontiguousarray(trans, dtype=float),
-        np.ascontiguousarray(axis, dtype=float),
-    )
 
 
 def _table(robot: RobotModel, frame_ids: Sequence[int] | FrameTable) -> FrameTable:

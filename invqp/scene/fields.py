@@ -245,7 +245,7 @@ def check_path(value: Any, base: Path, *, directory: bool = False) -> Path:
     """An existing file (folder) given absolute or relative to `base`; the absolute path."""
     text = check_name(value)
     if text.startswith("package://") and not directory:
-        from invqp.robot.model import package_roots, resolve_package_uri
+        from invqp.robot.packages import package_roots, resolve_package_uri
 
         found = resolve_package_uri(text)
         if found is None:
