@@ -348,7 +348,7 @@ def test_no_torque_clamping(lwr: RobotModel):
 def test_render_returns_image_or_none(lwr: RobotModel, caplog: pytest.LogCaptureFixture):
     """render gives an (h, w, 3) uint8 image, or None with a logged reason; it never raises."""
     plant = MujocoPlant(lwr, every_shape_obstacles(np.array([0.5, 0.0, 0.5])), RATE, Q_READY)
-    with caplog.at_level(logging.WARNING, logger="invqp.sim.plants.mujoco"):
+    with caplog.at_level(logging.WARNING, logger="invqp.sim.plants"):
         image = plant.render(64, 48)
         if image is None:
             assert plant.render_error and plant.render_error in caplog.text

@@ -1,12 +1,15 @@
 """A plant integrated with Pinocchio alone: tests, benchmarks and examples without MuJoCo.
 
 Its model may differ from the supervisor's (`scaled_masses`, friction the model lacks), and
-it measures through the same `JointSensor` as the MuJoCo plant.
+it measures through the same `JointSensor` as the MuJoCo plant. It satisfies the `Plant`
+Protocol (`invqp.sim.plants.base`), so `invqp.sim.runner.simulate(scene, plant="pinocchio")`
+runs a scene on it.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -14,6 +17,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from invqp.estimation.sensing import substep_torques
 from invqp.exceptions import InvalidInput
+from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
+from invqp.geometry.shapes import Obstacle
 from invqp.robot.checks import gains
 from invqp.robot.model import RobotModel, symmetrised
 from invqp.sim.plants.sensors import JointSensor
@@ -60,6 +65,7 @@ class PinocchioPlant:
         friction: F [Nm] per joint (scalar or n); friction_speed: v_s [rad/s].
         position_noise, velocity_from_positions, velocity_filter, delay_cycles, seed:
             the sensing (`invqp.sim.plants.sensors.JointSensor`).
+        obstacles: the obstacles around the arm (they only move: `obstacle_states`).
     """
 
     def __init__(
@@ -76,6 +82,7 @@ class PinocchioPlant:
         velocity_filter: float = 0.0,
         delay_cycles: int = 0,
         seed: int = 0,
+        obstacles: Sequence[Obstacle] = (),
     ) -> None:
         if not (math.isfinite(control_rate) and control_rate > 0):
             raise InvalidInput("control_rate", control_rate, "a rate > 0 [Hz]")
@@ -89,6 +96,9 @@ class PinocchioPlant:
         self.substeps = int(substeps)
         self.friction = gains(np.asarray(friction, dtype=float), robot.n, "friction", True)
         self.friction_speed = float(friction_speed)
+        self._data = robot.model.createData()  # M(q), g(q) queries leave robot.data alone
+        self._obstacle_table = ObstacleTable(list(obstacles))
+        self._obstacles_at: tuple[int, ObstacleStates] | None = None
         self.sensor = JointSensor(
             robot.n,
             self.period,
@@ -106,6 +116,7 @@ class PinocchioPlant:
         dq = np.zeros(self.n) if dq0 is None else np.asarray(dq0, dtype=float)
         self.dq = self.robot.check_configuration(dq, "dq0").copy()
         self.cycle = 0
+        self._obstacles_at = None
         self.sensor.reset()
         self.sensor.sample(self.q, self.dq)
 
@@ -113,6 +124,23 @@ class PinocchioPlant:
     def time(self) -> float:
         """[s], a whole number of control cycles."""
         return self.cycle * self.period
+
+    @property
+    def obstacle_states(self) -> ObstacleStates:
+        """Every obstacle's state at `time` (evaluated once per cycle)."""
+        if self._obstacles_at is None or self._obstacles_at[0] != self.cycle:
+            self._obstacles_at = (self.cycle, self._obstacle_table.at(self.time))
+        return self._obstacles_at[1]
+
+    def mass_matrix(self, q: ArrayLike) -> Array:
+        """The plant's M(q) (n, n) [kg m²]."""
+        q = self.robot.check_configuration(np.asarray(q, dtype=float))
+        return symmetrised(pin.crba(self.robot.model, self._data, q))
+
+    def gravity(self, q: ArrayLike) -> Array:
+        """The plant's g(q) (n,) [Nm]."""
+        q = self.robot.check_configuration(np.asarray(q, dtype=float))
+        return np.array(pin.computeGeneralizedGravity(self.robot.model, self._data, q))
 
     def true_state(self) -> tuple[float, Array, Array]:
         """(t, q, q̇) of the plant (copies)."""
