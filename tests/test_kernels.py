@@ -143,7 +143,7 @@ def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
     q, dq, tau = random_state(robot)
     pairs, ctx, rows, obs = pair_context(robot, bodies, obstacles, degree, (q, dq, tau), 0.3)
     assert kernels.compiled is not None
-    fast = pairs._sphere_point_kernel(kernels.compiled, ctx, rows, obs)
+    fast = pairs._sphere_point_kernel(kernels.compiled.sphere_pairs, ctx, rows, obs)
     ref = pairs._sphere_jets_reference(ctx, rows, obs)
     assert fast.derivs.shape == (6, degree + 3)
     for name, a, b in zip(fast._fields, fast, ref, strict=True):
@@ -620,7 +620,7 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
         t = 0.0 if trial >= 6 else 0.2
         pairs, ctx, rows, obs = pair_context(robot, bodies, obstacles, degree, (q, dq, tau), t)
         assert kernels.compiled is not None
-        fast = pairs._capsule_ball_kernel(kernels.compiled, ctx, rows, obs)
+        fast = pairs._capsule_ball_kernel(kernels.compiled.capsule_balls, ctx, rows, obs)
         fast_kinds = pairs.feature_kinds.copy()
         ref = pairs._feature_jets_reference(ctx, rows, obs)
         assert np.array_equal(fast_kinds, pairs.feature_kinds)

@@ -30,7 +30,6 @@ plain supervisor (v = 0) uses the exact d̈ (its invariance function does not co
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from types import ModuleType
 from typing import NamedTuple
 
 import coal
@@ -309,8 +308,10 @@ class PairSet:
 
         Against sphere obstacles only (no feature to find), one compiled kernel
         (`invqp.kernels`) computes every pair; the code below is its NumPy reference."""
-        kernel = kernels.fast()
-        if kernel is not None and not self._featured and ctx.degree <= 1:
+        kernel = kernels.compiled_for(
+            "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
+        )
+        if kernel is not None:
             return self._sphere_point_kernel(kernel, ctx, rows, obs)
         return self._sphere_jets_reference(ctx, rows, obs)
 
@@ -318,8 +319,13 @@ class PairSet:
         """h = radius + margin − d of every pair with its derivatives, row and drift in one
         compiled call, when every pair is a robot sphere against a sphere obstacle (else
         None: the caller negates `jets`)."""
-        kernel = kernels.fast()
-        if kernel is None or not self.all_spheres or self._featured or ctx.degree > 1:
+        kernel = kernels.compiled_for(
+            "sphere_pairs",
+            spheres=self.all_spheres,
+            featured=bool(self._featured),
+            degree=ctx.degree,
+        )
+        if kernel is None:
             return None
         rows = self._frame_rows_of(ctx)
         if self._clearance_margin != margin:
@@ -333,7 +339,7 @@ class PairSet:
 
     def _sphere_point_kernel(
         self,
-        kernel: ModuleType,
+        kernel: kernels.EntryPoint,
         ctx: CycleContext,
         rows: Array,
         obs: Array,
@@ -344,7 +350,7 @@ class PairSet:
         sel, frames, n = self.sphere_pairs, ctx.frames, ctx.robot.n
         k, v = len(sel), ctx.degree
         dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
-        kernel.sphere_pairs(
+        kernel(
             n,
             k,
             v,
@@ -557,25 +563,25 @@ class PairSet:
         """Other robot bodies: the pair of features holding Coal's closest points, both
         moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row. Capsule bodies
         against balls, all apart, take one compiled call (`capsule_balls`)."""
-        kernel = kernels.fast()
-        if (
-            kernel is not None
-            and ctx.degree <= 1
-            and not (self.switch_safe and ctx.degree >= 1)
-            and self._capsule_ball.all()
-        ):
+        kernel = kernels.compiled_for(
+            "capsule_balls",
+            capsule_balls=bool(self._capsule_ball.all()),
+            degree=ctx.degree,
+            switch_safe=self.switch_safe,
+        )
+        if kernel is not None:
             return self._capsule_ball_kernel(kernel, ctx, rows, obs)
         return self._feature_jets_reference(ctx, rows, obs)
 
     def _capsule_ball_kernel(
-        self, kernel: ModuleType, ctx: CycleContext, rows: Array, obs: Array
+        self, kernel: kernels.EntryPoint, ctx: CycleContext, rows: Array, obs: Array
     ) -> DistanceJets:
         """Capsule bodies against ball centres in one compiled call; a pair whose ball
         centre is on the core (within CORE_CONTACT) is redone by the reference (Coal)."""
         sel, n, v = self.feature_pairs, ctx.robot.n, ctx.degree
         k = len(sel)
         dd, input_rows, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k, np.int64)
-        kernel.capsule_balls(
+        kernel(
             n,
             k,
             v,

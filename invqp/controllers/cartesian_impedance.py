@@ -4,7 +4,6 @@ damping and a null-space posture impedance for redundant arms."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from types import ModuleType
 
 import numpy as np
 import pinocchio as pin
@@ -191,15 +190,15 @@ class CartesianImpedance(NominalController):
             self.target = p.copy() if self.target is None else self.target
             self.posture = q.copy() if self.posture is None else self.posture
         g, dg = self._gravity(q, dq, order)
-        kernel = kernels.fast()
-        if kernel is not None and self._frames.chain is not None:
+        kernel = kernels.compiled_for("impedance_at", chain=self._frames.chain)
+        if kernel is not None:
             return self._torques_kernel(kernel, q, dq, ddq, order, g, dg)
         p, dp, J, dJ = self.frame_state(q, dq)
         return self._torques_reference(q, dq, ddq, order, p, dp, J, dJ, g, dg)
 
     def _torques_kernel(
         self,
-        kernel: ModuleType,
+        kernel: kernels.EntryPoint,
         q: Array,
         dq: Array,
         ddq: Array | None,
@@ -229,7 +228,7 @@ class CartesianImpedance(NominalController):
         if posture.shape != (n,):
             raise InvalidInput("posture", self.posture, f"{n} joint values [rad]")
         motion = np.empty(6 * n + 3)  # o, J_o, J̇_o
-        kernel.impedance_at(
+        kernel(
             n,
             order,
             self.nullspace,

@@ -43,6 +43,8 @@ from invqp.exceptions import UnknownName
 IMPLEMENTATIONS = ("compiled", "numpy")
 #: the compiled kernels' bound on the number of joints n (their stack work arrays)
 MAX_JOINTS = 64
+#: a compiled entry point, as `compiled_for` returns it
+EntryPoint = Callable[..., Any]
 
 
 class Kernel(NamedTuple):
@@ -164,7 +166,7 @@ def current() -> str:
     return _default if name is None else name
 
 
-def compiled_for(name: str, **facts: object) -> Callable[..., Any] | None:
+def compiled_for(name: str, **facts: object) -> EntryPoint | None:
     """The compiled entry point `name` when the compiled implementation is selected and
     KERNELS[name].applies(**facts); else None (the caller runs the reference).
 
@@ -177,7 +179,7 @@ def compiled_for(name: str, **facts: object) -> Callable[..., Any] | None:
         raise UnknownName("kernel", name, sorted(KERNELS))
     if compiled is None or current() != "compiled" or not kernel.applies(**facts):
         return None
-    entry: Callable[..., Any] = getattr(compiled, name)
+    entry: EntryPoint = getattr(compiled, name)
     return entry
 
 

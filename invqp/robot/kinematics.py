@@ -138,9 +138,10 @@ def frame_jets(
     frame's point Jacobian J_o = J_lin + J_ang × o on the link's support.
     """
     table = _table(robot, frame_ids)
-    kernel = kernels.fast()
-    if kernel is None or table.chain is None:
+    kernel = kernels.compiled_for("frame_jets", chain=table.chain)
+    if kernel is None:
         return frame_jets_reference(robot, frame_ids, jet, degree)
+    assert table.chain is not None  # (it applies)
     q, dq = jet.lower[0], jet.lower[1]
     F, n = len(table.frame_ids), robot.n
     out = FrameJets(
@@ -152,7 +153,7 @@ def frame_jets(
         np.empty((F, 3, n)),
     )
     ddq = jet.top_drift if degree == 0 else jet.lower[2]
-    kernel.frame_jets(
+    kernel(
         n,
         F,
         degree,
@@ -257,12 +258,13 @@ def frame_motion(
     kinematics from q; `invqp.kernels`); the reference, `frame_motion_reference`, reads
     Pinocchio (on `data`, default the robot's)."""
     table = _table(robot, frame_ids)
-    kernel = kernels.fast()
-    if kernel is None or table.chain is None:
+    kernel = kernels.compiled_for("frame_motion", chain=table.chain)
+    if kernel is None:
         return frame_motion_reference(robot, frame_ids, q, dq, data)
+    assert table.chain is not None  # (it applies)
     F, n = len(table.frame_ids), robot.n
     out = FrameMotion(np.empty((F, 3)), np.empty((F, 3, n)), np.empty((F, 3, n)))
-    kernel.frame_motion(
+    kernel(
         n,
         F,
         q,
