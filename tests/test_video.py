@@ -1,4 +1,4 @@
-"""Videos and stills of runs (invqp/sim/render.py, `invqp run --video/--snapshot`)."""
+"""Videos and stills of runs (invqp/sim/render/, `invqp run --video/--snapshot`)."""
 
 from __future__ import annotations
 
