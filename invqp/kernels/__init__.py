@@ -15,9 +15,9 @@ every entry with its reference on random inputs.
 A caller asks for the compiled entry point with the facts that decide whether it applies,
 and runs the reference when it gets None::
 
-    kernel = kernels.compiled_for("qp_fast", n=n, fast_path=self.fast_path)
+    kernel = kernels.compiled_for("frame_jets", chain=table.chain)
     if kernel is None:
-        return reference(...)
+        return frame_jets_reference(robot, frame_ids, jet, degree)
 
 Which implementation is selected: "compiled" by default, "numpy" (the references, e.g. to
 debug a change to the equations) with ``INVQP_KERNEL=numpy`` in the environment, with
@@ -128,8 +128,8 @@ KERNELS: dict[str, Kernel] = {
         Kernel(
             "qp_fast",
             "invqp.qp.fast_path:qp_fast_reference",
-            lambda *, n, fast_path: fast_path and n <= MAX_JOINTS,
-            f"the QP's fast path is on and n ≤ {MAX_JOINTS}",
+            lambda *, n: n <= MAX_JOINTS,
+            f"n ≤ {MAX_JOINTS} (when the QP's fast path is on; off, neither runs)",
         ),
     )
 }

@@ -1,0 +1,197 @@
+"""The relaxed corrective QP: what CorrectiveQP solves when (7) is infeasible or its
+backend fails.
+
+If the backend reports infeasible/failed, or returns a non-finite x or one violating
+G x ≤ h by more than ACCEPT_TOL, the relaxed problem
+
+    min ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i s_i²   s.t.   G u − s ≤ h,  s_hard = 0,
+    ρ_i = relax_weight · 1000**(priority_i − lowest priority present)
+
+(feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
+limits — are; higher-priority rows relax less) is solved with the same backend, then with
+the analytic solver; when both fail (weights 1e12 apart lose digits), again with the
+priorities' ratio 1000 replaced by 30, then 1 (the priority ladder, PRIORITY_BASES). With
+`soften_conflicts` (the plain supervisor: its input is the torque, with no rate budget),
+the rows that had to give way (slack > 0) are then re-weighted,
+ρ_i = CONFLICT_WEIGHT · 1000**(…) / (g_iᵀ W⁻¹ g_i), and the problem solved once more:
+their slack now costs about as much as their correction, so that rows only an enormous
+input separates (two nearly opposed rows of a squeeze) give way instead of being met by
+it, while the other rows stay as they were. With `box` (lower, upper), u is also held
+within those bounds, without slack (the plain supervisor: its torque step from the last
+cycle). Status "failed" (u = u_no) remains only when every one of them fails: the
+supervisor then starts its fail-safe stop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..exceptions import InvalidInput
+from .backend import QPBackend
+from .backends.analytic import AnalyticBackend
+from .solution import QPSolution, accept
+
+Array = NDArray[np.float64]
+
+#: rows with more slack than this fraction of the largest one are in conflict (the others
+#: only yield to the finite ρ of the first solve)
+CONFLICT_FRACTION = 0.01
+#: a unit of slack of a conflicting row costs this many units of its correction
+CONFLICT_WEIGHT = 100.0
+#: ratios of the slack weights of successive priorities, tried in turn by the relaxation
+#: until one is solved (see Relaxation.solve)
+PRIORITY_BASES = (1000.0, 30.0, 1.0)
+
+
+def check_priority(priority: object, k: int) -> NDArray[np.float64]:
+    """The rows' priorities as floats.
+
+    Raises:
+        InvalidInput: not of shape (k,), not integers, or outside 0..5.
+    """
+    p = np.asarray(priority)
+    if p.shape != (k,):
+        raise InvalidInput("priority", p.shape, f"shape ({k},) (one entry per row of G)")
+    if p.dtype.kind not in "iu" and (
+        p.dtype.kind != "f" or not np.isfinite(p).all() or np.any(p != np.round(p))
+    ):
+        raise InvalidInput("priority", priority, "an integer array")
+    if np.any(p < 0) or np.any(p > 5):
+        raise InvalidInput("priority", priority, "integers in 0..5")
+    return p.astype(np.float64)
+
+
+class Relaxation:
+    """Solver of the relaxed problem (see the module docstring) for a fixed n.
+
+    Args:
+        backend: its own backend instance (so that relaxed problems do not spoil the warm
+            start of the unrelaxed ones).
+        relax_weight: base slack penalty ρ [1/(unit of h)²].
+        soften_conflicts: re-solve with the conflicting rows' slack priced like their
+            correction.
+
+    Attributes:
+        box: (lower, upper) hard bounds on u of the relaxed problem only, or None.
+    """
+
+    def __init__(self, backend: QPBackend, relax_weight: float, soften_conflicts: bool) -> None:
+        self.backend = backend
+        self.relax_weight = relax_weight
+        self.soften_conflicts = soften_conflicts
+        self.box: tuple[Array, Array] | None = None
+        self._analytic = AnalyticBackend()
+
+    def solve(
+        self,
+        W: Array,
+        identity: bool,
+        weight_inverse: Callable[[], Array],
+        u_no: Array,
+        G: Array,
+        h: Array,
+        priority: NDArray[np.float64] | None,
+        fell_back: bool,
+        t0: float,
+        hard: NDArray[np.bool_] | None = None,
+    ) -> QPSolution:
+        """The relaxed solution closest to u_no in W (identity: W = I; weight_inverse
+        gives W⁻¹ when needed), down the priority ladder, then with softened conflicts."""
+        args = (W, identity, weight_inverse, u_no, G, h, priority, fell_back, t0, hard)
+        # priorities 1000× apart rank the rows almost lexicographically, but across 4 levels
+        # the slack of the top rows is scaled by 1e-9 and backends lose the digits (seen:
+        # daqp, proxqp, clarabel and the analytic solver all failing a feasible problem):
+        # then the levels are pressed closer, and at last made equal
+        for base in PRIORITY_BASES:
+            sol = self._solve_with(*args, base)
+            if sol.status != "failed":
+                break
+        if sol.status == "failed" or sol.slack is None:
+            return sol
+        # the rows that had to give way are in conflict; with ρ ≈ 1e6 the solution still
+        # spends any torque that shaves their slack (two nearly opposed rows, a squeeze, are
+        # "separated" by kilonewton-metres on a light wrist): solve again with their slack
+        # priced like their correction (CONFLICT_WEIGHT, unit-free), the others unchanged
+        if not self.soften_conflicts:
+            return sol
+        conflict = sol.slack > CONFLICT_FRACTION * float(sol.slack.max())
+        if not conflict.any():
+            return sol
+        soft = self._solve_with(*args, base, conflict)
+        return sol if soft.status == "failed" else soft
+
+    def _solve_with(
+        self,
+        W: Array,
+        identity: bool,
+        weight_inverse: Callable[[], Array],
+        u_no: Array,
+        G: Array,
+        h: Array,
+        priority: NDArray[np.float64] | None,
+        fell_back: bool,
+        t0: float,
+        hard: NDArray[np.bool_] | None,
+        base: float,
+        conflict: NDArray[np.bool_] | None = None,
+    ) -> QPSolution:
+        """The relaxed problem with slack weights relax_weight · base^(priority − lowest);
+        rows in `conflict` weigh CONFLICT_WEIGHT / (g_iᵀ W⁻¹ g_i) · base^(priority − lowest)
+        instead: a unit of their slack costs CONFLICT_WEIGHT units of their correction."""
+        n = len(u_no)
+        k = G.shape[0]
+        N = n + k
+        rho = np.full(k, self.relax_weight)
+        if conflict is not None:
+            Winv = weight_inverse()
+            g = G[conflict]
+            sens = np.einsum("ij,ij->i", g, g if identity else g @ Winv)
+            rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
+        if priority is not None:
+            rho *= base ** (priority - priority.min())
+        # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
+        # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
+        # clarabel, return a feasible but wrong point)
+        sigma = 1.0 / np.sqrt(rho)
+        H = np.eye(N)
+        H[:n, :n] = W
+        f = np.zeros(N)
+        f[:n] = -(u_no if identity else W @ u_no)
+        Gr = np.zeros((k, N))
+        Gr[:, :n] = G
+        Gr[np.arange(k), np.arange(n, N)] = -sigma
+        box = self.box
+        if box is not None:  # hard bounds lower ≤ u ≤ upper, without slack
+            eye = np.zeros((n, N))
+            eye[:, :n] = np.eye(n)
+            Gr_box, h_box = np.vstack((eye, -eye)), np.concatenate((box[1], -box[0]))
+        if hard is not None and np.any(hard):  # no slack on them: t_i ≤ 0 and −t_i ≤ 0
+            idx = np.nonzero(hard)[0]
+            Gr[idx, n + idx] = 0.0
+            pin_t = np.zeros((2 * len(idx), N))
+            pin_t[np.arange(len(idx)), n + idx] = 1.0
+            pin_t[len(idx) + np.arange(len(idx)), n + idx] = -1.0
+            Gr = np.vstack((Gr, pin_t))
+            h = np.concatenate((h, np.zeros(2 * len(idx))))
+        if box is not None:
+            Gr, h = np.vstack((Gr, Gr_box)), np.concatenate((h, h_box))
+        used = self.backend.name
+        acc = accept(self.backend.solve(H, f, Gr, h), Gr, h, N)
+        if acc is None and self.backend.name != "analytic":
+            used = "analytic"
+            acc = accept(self._analytic.solve(H, f, Gr, h), Gr, h, N)
+        if acc is None:  # cannot happen for a strictly convex, feasible problem; stay finite
+            u = u_no.copy()
+            used, status = "nominal", "failed"
+        else:
+            u = acc[0][:n].copy()
+            status = "relaxed"
+        slack = np.maximum(G @ u - h[:k], 0.0)
+        worst = float(slack.max())
+        return QPSolution(
+            u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
+        )
