@@ -23,7 +23,7 @@ from invqp.controllers import NominalController
 from invqp.estimation.observers import DisturbanceEstimator, ExtendedStateObserver, MomentumObserver
 from invqp.estimation.sensing import Sensing, friction_margin
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry.shapes import Box, Capsule, Cylinder, Obstacle, RobotBody, Shape, Sphere
+from invqp.geometry import Box, Capsule, Cylinder, Obstacle, RobotBody, Shape, Sphere
 from invqp.qp.registry import available_backends
 from invqp.robot.model import RobotModel
 from invqp.scene.errors import SceneError, at

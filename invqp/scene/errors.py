@@ -7,7 +7,8 @@ location without the tags of discriminated unions. Messages keep invqp's wording
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import re
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import UnionType
@@ -17,7 +18,6 @@ from pydantic import BaseModel, Discriminator, Tag, ValidationError
 from pydantic.fields import FieldInfo
 
 from invqp.exceptions import InvalidInput, InvqpError, UnknownName
-from invqp.scene.fields import ERROR_TYPE, did_you_mean, fmt
 from invqp.scene.models import (
     PLUGIN,
     RegisteredConstraint,
@@ -25,6 +25,8 @@ from invqp.scene.models import (
     controller_types,
     one_line,
 )
+from invqp.scene.models.context import ERROR_TYPE, did_you_mean, fmt
+from invqp.scene.models.fields import NUMBER_OR_ARRAY
 
 # -- the error ------------------------------------------------------------------------------
 
@@ -111,7 +113,7 @@ def _unwrap(tp: Any) -> _Kind:
                 for member in get_args(inner):
                     cls, *tags = get_args(member)
                     tag = next(t.tag for t in tags if isinstance(t, Tag))
-                    members[tag] = cls
+                    members[tag] = cls if _is_model(cls) else _unwrap(cls)
                 return ("union", members)
             tp = inner
             continue
@@ -125,9 +127,13 @@ def _unwrap(tp: Any) -> _Kind:
             return ("list", get_args(tp)[0])
         if origin is dict:
             return ("dict", get_args(tp)[1])
-        if isinstance(tp, type) and issubclass(tp, BaseModel):
+        if _is_model(tp):
             return ("model", tp)
         return ("scalar", None)
+
+
+def _is_model(tp: Any) -> bool:
+    return isinstance(tp, type) and issubclass(tp, BaseModel)
 
 
 def _field(cls: type[BaseModel], key: Any) -> FieldInfo | None:
@@ -166,8 +172,9 @@ def locate(root: type[BaseModel], loc: tuple[Any, ...]) -> tuple[list[str | int]
         elif what in ("list", "dict"):
             parts.append(elem)
             kind = _unwrap(arg)
-        elif what == "union":
-            kind = ("model", arg[elem]) if elem in arg else ("scalar", None)
+        elif what == "union":  # the tag is not part of the key path
+            member = arg.get(elem)
+            kind = ("model", member) if _is_model(member) else member or ("scalar", None)
         else:
             parts.append(elem)
     return parts, kind
@@ -187,7 +194,7 @@ def key_path(parts: list[str | int]) -> str:
 def _union_problem(parts: list[str | int], members: dict[str, Any], value: Any) -> tuple[str, str]:
     if not isinstance(value, dict):
         return key_path(parts), f"must be a table, got {fmt(value)}"
-    models = list(members.values())
+    models = [m for m in members.values() if _is_model(m)]
     key = "shape" if all("shape" in m.model_fields for m in models) else "type"
     if PLUGIN in members:
         valid = (
@@ -200,6 +207,40 @@ def _union_problem(parts: list[str | int], members: dict[str, Any], value: Any) 
         return path, "missing required key"
     hint = did_you_mean(value[key], valid)
     return path, f"must be one of {', '.join(valid)}, got {fmt(value[key])}{hint}"
+
+
+def _length(ctx: dict[str, Any], value: Any) -> str:
+    n = ctx.get("min_length") if ctx.get("min_length") is not None else ctx.get("max_length")
+    what = " [x, y, z]" if n == 3 else ""  # the scene's fixed-length arrays are 3-vectors
+    got = ctx.get("actual_length", len(value) if isinstance(value, list) else "?")
+    return f"must have {n} values{what}, got {got}: {fmt(value)}"
+
+
+def _choice(ctx: dict[str, Any], value: Any) -> str:
+    options = re.findall(r"'((?:[^'\\]|\\.)*)'", str(ctx.get("expected", "")))
+    hint = did_you_mean(value, options)
+    return f"must be one of {', '.join(options)}, got {fmt(value)}{hint}"
+
+
+#: invqp's wording of pydantic's errors: error type → message(ctx, value)
+WORDING: dict[str, Callable[[dict[str, Any], Any], str]] = {
+    "float_type": lambda c, v: f"must be a number, got {fmt(v)}",
+    "float_parsing": lambda c, v: f"must be a number, got {fmt(v)}",
+    "finite_number": lambda c, v: f"must be a finite number, got {fmt(v)}",
+    "greater_than": lambda c, v: f"must be > {c['gt']:g}, got {fmt(v)}",
+    "greater_than_equal": lambda c, v: f"must be >= {c['ge']:g}, got {fmt(v)}",
+    "less_than": lambda c, v: f"must be < {c['lt']:g}, got {fmt(v)}",
+    "less_than_equal": lambda c, v: f"must be <= {c['le']:g}, got {fmt(v)}",
+    "int_type": lambda c, v: f"must be an integer, got {fmt(v)}",
+    "int_from_float": lambda c, v: f"must be an integer, got {fmt(v)}",
+    "bool_type": lambda c, v: f"must be true or false, got {fmt(v)}",
+    "string_type": lambda c, v: f"must be a string, got {fmt(v)}",
+    "string_too_short": lambda c, v: "must be a non-empty name",
+    "too_short": _length,
+    "too_long": _length,
+    "literal_error": _choice,
+    NUMBER_OR_ARRAY: lambda c, v: f"must be a number or an array of numbers, got {fmt(v)}",
+}
 
 
 def located_errors(
@@ -241,6 +282,8 @@ def located_errors(
                 message = f"must be an array of tables ([[{key_path(parts)}]]), got {fmt(value)}"
             else:
                 message = f"must be an array, got {fmt(value)}"
+        elif kind in WORDING:
+            message = WORDING[kind](ctx, value)
         else:
             message = str(err["msg"])
         out.append((key_path(parts), message))

@@ -24,12 +24,12 @@ import numpy as np
 from pydantic import ValidationError
 
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry.shapes import RobotBody
+from invqp.geometry import RobotBody
 from invqp.robot.model import RobotModel
 from invqp.scene.build import RobotSettings, Scene, trial_build, urdf_bodies
 from invqp.scene.errors import SceneError, located_errors
-from invqp.scene.fields import SceneContext, fmt
 from invqp.scene.models import RobotSource, SceneFile, one_line
+from invqp.scene.models.context import SceneContext, fmt
 
 #: the bundled scenes and robots (next to the package in a source checkout / editable install)
 BUNDLED_SCENES = Path(__file__).resolve().parents[2] / "scenes"

@@ -18,7 +18,8 @@ from pydantic import (
 )
 
 from invqp.exceptions import InvalidInput
-from invqp.scene.fields import Choice, check_string, context, did_you_mean, fail, fmt
+from invqp.scene.models.context import context, did_you_mean, fail, fmt
+from invqp.scene.models.fields import Choice, Text
 from invqp.scene.plugins import load_class, registered
 
 SUPERVISOR_TYPES = ("augmented", "plain", "none")
@@ -164,8 +165,7 @@ class _CustomPart(BaseModel):
         return self
 
 
-def _check_spec(spec: Any, base: type, info: ValidationInfo) -> str:
-    text = check_string(spec)
+def _check_spec(text: str, base: type, info: ValidationInfo) -> str:
     try:
         load_class(text, base, context(info).base)
     except InvalidInput as exc:
@@ -177,14 +177,14 @@ class _ClassSpec(_CustomPart):
     """A custom part named by `class = "module:Name"` (type = "python"), which must derive
     from `base_class`."""
 
-    class_: str = Field(
+    class_: Text = Field(
         alias="class",
         description='"package.module:ClassName" (a module next to the scene file is found too)',
     )
 
     @field_validator("class_")
     @classmethod
-    def _importable(cls, spec: Any, info: ValidationInfo) -> str:
+    def _importable(cls, spec: str, info: ValidationInfo) -> str:
         return _check_spec(spec, cls.base_class, info)
 
     def spec(self) -> str:

@@ -8,6 +8,7 @@ from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
 from invqp.constraints import (
     ApproachSpeedConstraint,
@@ -20,25 +21,8 @@ from invqp.constraints import (
     TorqueConstraint,
     TorqueRateConstraint,
 )
-from invqp.geometry.shapes import RobotBody
+from invqp.geometry import RobotBody
 from invqp.robot.model import RobotModel
-from invqp.scene.fields import (
-    AnyNumbers,
-    Frame,
-    Name,
-    Names,
-    Negative,
-    NonNegative,
-    NonZeroVec3,
-    Positive,
-    Priority,
-    ScalarOrListPositive,
-    Vec3,
-    check_existing,
-    check_scalar_or_list,
-    context,
-    fail,
-)
 from invqp.scene.models.base import (
     CONSTRAINT_TYPES,
     PLUGIN,
@@ -50,6 +34,20 @@ from invqp.scene.models.base import (
     _tag,
     _union,
     _unique,
+)
+from invqp.scene.models.context import check_existing, check_length, context, fail
+from invqp.scene.models.fields import (
+    AnyNumbers,
+    Frame,
+    Name,
+    Names,
+    Negative,
+    NonNegative,
+    NonZeroVec3,
+    Positive,
+    Priority,
+    ScalarOrListPositive,
+    Vec3,
 )
 from invqp.scene.models.shapes import ZERO3
 from invqp.scene.plugins import registered
@@ -223,21 +221,16 @@ class _JointConstraint(ConstraintModel):
     def indices(self, robot: RobotModel) -> list[int]:
         return [robot.joint_names.index(j) for j in (self.joints or robot.joint_names)]
 
-    def _per_constraint_joint(
-        self, key: str, info: ValidationInfo, gt: float | None = None
-    ) -> None:
+    def _per_constraint_joint(self, key: str, info: ValidationInfo) -> None:
         """The scalar-or-list `key` has one value per joint of the constraint."""
         robot = context(info).robot
         value = getattr(self, key)
-        if robot is None or value is None:
+        if robot is None or not isinstance(value, list):
             return
         try:
-            check_scalar_or_list(
-                value, len(self.indices(robot)), gt=gt, what=" (one per joint of the constraint)"
-            )
-        except Exception as exc:
-            ctx = getattr(exc, "context", None) or {}
-            fail(str(ctx.get("message", exc)), key, *ctx.get("sub", ()))
+            check_length(value, len(self.indices(robot)), " (one per joint of the constraint)")
+        except PydanticCustomError as exc:
+            fail(str((exc.context or {})["message"]), key)
 
 
 class JointPositionConstraintTable(_JointConstraint):
@@ -286,7 +279,7 @@ class JointVelocityConstraintTable(_JointConstraint):
 
     @model_validator(mode="after")
     def _count(self, info: ValidationInfo) -> JointVelocityConstraintTable:
-        self._per_constraint_joint("max_velocity", info, gt=0)
+        self._per_constraint_joint("max_velocity", info)
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
@@ -307,7 +300,7 @@ class TorqueConstraintTable(_JointConstraint):
 
     @model_validator(mode="after")
     def _count(self, info: ValidationInfo) -> TorqueConstraintTable:
-        self._per_constraint_joint("max_torque", info, gt=0)
+        self._per_constraint_joint("max_torque", info)
         robot = context(info).robot
         if robot is None or self.max_torque is None:
             return self
@@ -342,7 +335,7 @@ class TorqueRateConstraintTable(_JointConstraint):
 
     @model_validator(mode="after")
     def _count(self, info: ValidationInfo) -> TorqueRateConstraintTable:
-        self._per_constraint_joint("max_rate", info, gt=0)
+        self._per_constraint_joint("max_rate", info)
         return self
 
     def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:

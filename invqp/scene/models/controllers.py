@@ -9,15 +9,6 @@ from pydantic import ConfigDict, Field, Tag
 
 from invqp.controllers import CartesianImpedance, JointImpedance, NominalController
 from invqp.robot.model import RobotModel
-from invqp.scene.fields import (
-    Frame,
-    JointVector,
-    NonNegative,
-    PerAxisPositive,
-    PerJointNonNegative,
-    PerJointPositive,
-    Vec3,
-)
 from invqp.scene.models.base import (
     CONTROLLER_TYPES,
     PLUGIN,
@@ -29,6 +20,15 @@ from invqp.scene.models.base import (
     _CustomPart,
     _tag,
     _union,
+)
+from invqp.scene.models.fields import (
+    Frame,
+    JointVector,
+    NonNegative,
+    PerAxisPositive,
+    PerJointNonNegative,
+    PerJointPositive,
+    Vec3,
 )
 from invqp.scene.plugins import registered
 

@@ -7,9 +7,10 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, Tag, ValidationInfo, field_validator
 
-from invqp.geometry.shapes import Circular, Linear, Motion, Static, Waypoints
-from invqp.scene.fields import AnyNumbers, NonZeroVec3, Positive, Real, Vec3, check_numbers, fail
+from invqp.geometry import Circular, Linear, Motion, Static, Waypoints
 from invqp.scene.models.base import SceneModel, _tag, _union
+from invqp.scene.models.context import check_length, fail
+from invqp.scene.models.fields import AnyNumbers, NonZeroVec3, Positive, Real, Vec3
 
 
 class StaticMotion(SceneModel):
@@ -53,7 +54,7 @@ class WaypointsMotion(SceneModel):
     def _increasing(cls, times: list[float], info: ValidationInfo) -> list[float]:
         points = info.data.get("points")
         if points is not None:
-            check_numbers(times, length=len(points), what=" (one per point)")
+            check_length(times, len(points), " (one per point)")
         for i in range(1, len(times)):
             if times[i] <= times[i - 1]:
                 fail(f"must be > times[{i - 1}] = {times[i - 1]:g}, got {times[i]:g}", i)

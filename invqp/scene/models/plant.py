@@ -6,8 +6,15 @@ from typing import Any
 
 from pydantic import Field
 
-from invqp.scene.fields import Bool, Int, NaturalInt, NonNegative, PerJointNonNegative, Positive
 from invqp.scene.models.base import SceneModel
+from invqp.scene.models.fields import (
+    Bool,
+    Int,
+    NaturalInt,
+    NonNegative,
+    PerJointNonNegative,
+    Positive,
+)
 
 
 class PlantSection(SceneModel):

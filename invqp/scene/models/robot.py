@@ -5,16 +5,9 @@ from __future__ import annotations
 import numpy as np
 from pydantic import ConfigDict, Field, ValidationInfo, field_validator
 
-from invqp.scene.fields import (
-    DirPath,
-    FilePath,
-    JointVector,
-    PerJointNonNegative,
-    Real,
-    context,
-    fail,
-)
 from invqp.scene.models.base import Collision, SceneModel
+from invqp.scene.models.context import context, fail
+from invqp.scene.models.fields import DirPath, FilePath, JointVector, PerJointNonNegative, Real
 from invqp.scene.models.shapes import BodyTable
 
 

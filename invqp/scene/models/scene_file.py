@@ -6,10 +6,10 @@ from typing import Any
 
 from pydantic import Field, model_validator
 
-from invqp.scene.fields import Count, Name, Positive, Text
 from invqp.scene.models.base import CONSTRAINT_TYPES, CONTROLLER_TYPES, PYTHON, SceneModel
 from invqp.scene.models.constraints import ConstraintTable
 from invqp.scene.models.controllers import ControllerTable
+from invqp.scene.models.fields import Count, Name, Positive, Text
 from invqp.scene.models.plant import PlantSection
 from invqp.scene.models.robot import RobotSection
 from invqp.scene.models.shapes import ObstacleTable

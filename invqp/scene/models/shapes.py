@@ -17,7 +17,7 @@ from pydantic import (
 )
 
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import (
+from invqp.geometry import (
     Box,
     Capsule,
     ConvexMesh,
@@ -31,19 +31,6 @@ from invqp.geometry.shapes import (
     Static,
     rpy_matrix,
 )
-from invqp.scene.fields import (
-    FilePath,
-    Frame,
-    Name,
-    NonZeroVec3,
-    Positive,
-    PositiveVec3,
-    Real,
-    Vec3,
-    context,
-    fail,
-    fmt,
-)
 from invqp.scene.models.base import (
     BODY_SHAPES,
     OBSTACLE_SHAPES,
@@ -52,6 +39,17 @@ from invqp.scene.models.base import (
     _union,
     _unique,
     one_line,
+)
+from invqp.scene.models.context import context, fail, fmt
+from invqp.scene.models.fields import (
+    FilePath,
+    Frame,
+    Name,
+    NonZeroVec3,
+    Positive,
+    PositiveVec3,
+    Real,
+    Vec3,
 )
 from invqp.scene.models.motions import MotionTable
 

@@ -9,20 +9,18 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from invqp.qp.registry import available_backends
 from invqp.robot.kinematics import MAX_DEGREE
-from invqp.scene.fields import (
-    AnyNumbers,
+from invqp.scene.models.base import NominalRate, Observer, SceneModel, SupervisorType, Weight
+from invqp.scene.models.context import check_length, fail, fmt
+from invqp.scene.models.fields import (
     Bool,
     Count,
     Negative,
     NonNegative,
     PerJointNonNegative,
     Positive,
-    check_numbers,
-    check_string,
-    fail,
-    fmt,
+    PositiveNumbers,
+    Text,
 )
-from invqp.scene.models.base import NominalRate, Observer, SceneModel, SupervisorType, Weight
 from invqp.supervisor.supervisor import Supervisor
 
 
@@ -44,11 +42,11 @@ class SupervisorSection(SceneModel):
     degree: Count = Field(
         1, description=f"augmentation degree v of the augmented supervisor (1..{MAX_DEGREE})"
     )
-    gains: AnyNumbers | None = Field(
+    gains: PositiveNumbers | None = Field(
         None,
         description="k_0 .. k_{v-1}, one per augmentation degree, > 0 [1/s] (default: 1.0 each)",
     )
-    backend: str | None = Field(
+    backend: Text | None = Field(
         None,
         description='QP backend: "analytic" or a name `invqp backends` lists '
         '(default: "daqp", "analytic" where daqp is missing)',
@@ -120,15 +118,12 @@ class SupervisorSection(SceneModel):
     def _one_per_degree(cls, gains: list[float], info: ValidationInfo) -> list[float]:
         degree = info.data.get("degree")
         if degree is not None:
-            check_numbers(
-                gains, length=degree, what=" (k_0 .. k_{v-1}, one per augmentation degree)", gt=0
-            )
-        return check_numbers(gains, gt=0)
+            check_length(gains, degree, " (k_0 .. k_{v-1}, one per augmentation degree)")
+        return gains
 
     @field_validator("backend")
     @classmethod
-    def _usable(cls, backend: Any) -> str:
-        name = check_string(backend)
+    def _usable(cls, name: str) -> str:
         backends = available_backends()
         if name not in backends:
             fail(f"must be one of the backends usable here: {', '.join(backends)}, got {fmt(name)}")
