@@ -131,7 +131,7 @@ def in_process(monkeypatch: pytest.MonkeyPatch) -> None:
         for task in tasks:
             done(sw.run_sample(task))
 
-    monkeypatch.setattr(sw, "_run_local", run_here)
+    monkeypatch.setattr(sw, "run_local", run_here)
 
 
 # -- status metrics --------------------------------------------------------------------------

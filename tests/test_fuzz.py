@@ -21,8 +21,7 @@ from invqp.robot.checks import sampled_data_warnings
 from invqp.scene import load_scene
 from invqp.scene.models.constraints import SceneWarning
 from invqp.sim.campaign import fuzz as fz
-from invqp.sim.campaign.fuzz_robots import ROBOTS, parse_robots
-from invqp.sim.campaign.fuzz_scene import (
+from invqp.sim.campaign.fuzz import (
     KINDS,
     MOTIONS,
     OBSTACLE_SHAPES,
@@ -32,7 +31,10 @@ from invqp.sim.campaign.fuzz_scene import (
     scene_toml,
     write_scene,
 )
-from invqp.sim.campaign.sweep import comparable, sample_seed
+from invqp.sim.campaign.fuzz import campaign as fz_campaign
+from invqp.sim.campaign.fuzz_robots import ROBOTS, parse_robots
+from invqp.sim.campaign.report import comparable
+from invqp.sim.campaign.vary import sample_seed
 
 #: the fuzz subset of `make test`: seed, scenes, simulated time [s]
 SUBSET_SEED, SUBSET_SAMPLES, SUBSET_DURATION = 14, 20, 1.5
@@ -396,13 +398,13 @@ def test_an_interrupted_campaign_resumes_from_its_journal(
     lines = (tmp_path / fz.RUNS_FILE).read_text().splitlines()
     assert len(lines) == 4  # 2 scenes × (none, plain)
     ran: list[int] = []
-    real = fz._engine
+    real = fz_campaign._engine
 
     def counting(engine: str, tasks: Any, workers: int) -> Any:
         ran.append(len(tasks))
         return real(engine, tasks, workers)
 
-    monkeypatch.setattr(fz, "_engine", counting)
+    monkeypatch.setattr(fz_campaign, "_engine", counting)
     again = fz.fuzz(
         2,
         tmp_path,
