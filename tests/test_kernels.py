@@ -3,6 +3,7 @@ states, and the whole supervisor step under both implementations."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import invqp
 from invqp import kernels
 from invqp.constraints.constraint import CycleContext
 from invqp.exceptions import UnknownName
+from invqp.kernels import KERNELS
 from invqp.robot.kinematics import (
     frame_jets,
     frame_jets_reference,
@@ -585,7 +587,7 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
     """Capsule bodies (offset, rotated) against moving balls, the centres beside the core
     and beyond either end: the compiled kernel's distances, derivatives, rows and feature
     kinds equal the Coal-and-NumPy reference path."""
-    from invqp.geometry.shapes import rpy_matrix
+    from invqp.geometry import rpy_matrix
 
     robot = invqp.RobotModel(URDF)
     bodies = [
@@ -632,3 +634,220 @@ def test_capsule_ball_kernel_matches_the_coal_path(degree: int) -> None:
             assert np.array_equal(np.isfinite(a), ok), name  # the same degenerate entries
             assert np.abs(a[ok] - b[ok]).max() <= 1e-9 * (1.0 + np.abs(b[ok]).max()), name
     assert len(kinds_seen) == 2  # both the core line and an end point were checked
+
+
+# ---------------------------------------------------------------- the table of the kernels
+
+
+def test_the_table_lists_every_compiled_entry_point_and_only_those() -> None:
+    """KERNELS and the extension's entry points are the same set of names."""
+    assert kernels.compiled is not None
+    entries = {
+        name
+        for name in dir(kernels.compiled)
+        if not name.startswith("_") and callable(getattr(kernels.compiled, name))
+    }
+    assert entries == set(KERNELS)
+    assert all(kernel.name == name for name, kernel in KERNELS.items())
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> None:
+    """Every entry names its NumPy reference as "invqp.module:function" (not an inline
+    branch), it imports and is callable, and the entry says in words when it applies."""
+    kernel = KERNELS[name]
+    module, _, qualname = kernel.reference.partition(":")
+    assert module.startswith("invqp.") and qualname, kernel.reference
+    ref = kernels.reference(name)
+    assert callable(ref)
+    assert ref.__name__ == qualname.rsplit(".", 1)[-1] != "<lambda>"
+    assert kernel.when and callable(kernel.applies)
+
+
+@pytest.mark.parametrize(
+    ("name", "facts", "applies"),
+    [
+        ("frame_jets", {"chain": ()}, True),
+        ("frame_jets", {"chain": None}, False),
+        ("frame_motion", {"chain": None}, False),
+        ("impedance_at", {"chain": None}, False),
+        ("sphere_pairs", {"spheres": True, "featured": False, "degree": 1}, True),
+        ("sphere_pairs", {"spheres": False, "featured": False, "degree": 1}, False),
+        ("sphere_pairs", {"spheres": True, "featured": True, "degree": 0}, False),
+        ("sphere_pairs", {"spheres": True, "featured": False, "degree": 2}, False),
+        ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
+        ("capsule_balls", {"capsule_balls": True, "degree": 0, "switch_safe": True}, True),
+        ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": True}, False),
+        ("capsule_balls", {"capsule_balls": False, "degree": 0, "switch_safe": False}, False),
+        ("invariance_rows", {"relative_degree": 3, "plain_margin": False}, True),
+        ("invariance_rows", {"relative_degree": 4, "plain_margin": False}, False),
+        ("invariance_rows", {"relative_degree": 0, "plain_margin": False}, False),
+        ("invariance_rows", {"relative_degree": 1, "plain_margin": True}, False),
+        ("implicit_nominal", {"n": 64}, True),
+        ("implicit_nominal", {"n": 65}, False),
+        ("qp_fast", {"n": 7}, True),
+        ("qp_fast", {"n": 70}, False),
+    ],
+)
+def test_compiled_for_gives_the_entry_point_exactly_when_the_table_says(
+    name: str, facts: dict[str, object], applies: bool
+) -> None:
+    """compiled_for returns the compiled entry point when the facts satisfy the table's
+    condition, None when they do not, and None for every kernel under "numpy"."""
+    assert kernels.compiled is not None
+    got = kernels.compiled_for(name, **facts)
+    assert got is (getattr(kernels.compiled, name) if applies else None)
+    with kernels.using("numpy"):
+        assert kernels.compiled_for(name, **facts) is None
+
+
+def test_compiled_for_refuses_an_unknown_kernel_or_fact() -> None:
+    """An unknown kernel name lists the valid ones; a fact the condition does not read is
+    a TypeError (so a caller cannot silently pass the wrong facts)."""
+    with pytest.raises(UnknownName) as err:
+        kernels.compiled_for("qp_slow", n=7)
+    assert err.value.valid == sorted(KERNELS)
+    with pytest.raises(UnknownName):
+        kernels.reference("qp_slow")
+    with pytest.raises(TypeError):
+        kernels.compiled_for("qp_fast", joints=7)
+
+
+def test_using_in_one_thread_leaves_another_threads_selection() -> None:
+    """A `using("numpy")` block in one thread runs the references there only: meanwhile
+    another thread still gets the compiled kernels."""
+    assert kernels.compiled is not None
+    entered, release = threading.Event(), threading.Event()
+    seen: dict[str, object] = {}
+
+    def worker() -> None:
+        with kernels.using("numpy"):
+            seen["inside"] = (kernels.current(), kernels.compiled_for("qp_fast", n=7))
+            entered.set()
+            release.wait(10.0)
+        seen["after"] = kernels.current()
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    try:
+        assert entered.wait(10.0)
+        assert kernels.current() == "compiled"
+        assert kernels.compiled_for("qp_fast", n=7) is kernels.compiled.qp_fast
+    finally:
+        release.set()
+        thread.join(10.0)
+    assert seen == {"inside": ("numpy", None), "after": "compiled"}
+
+
+def test_use_sets_the_process_default_and_a_using_block_overrides_it() -> None:
+    """use() changes what every thread runs outside a block (a new thread sees it); a
+    using() block overrides it for its own context and restores it on exit."""
+    before = kernels.current()
+    try:
+        kernels.use("numpy")
+        seen: list[str] = []
+        thread = threading.Thread(target=lambda: seen.append(kernels.current()))
+        thread.start()
+        thread.join(10.0)
+        assert seen == ["numpy"]
+        with kernels.using("compiled"):
+            assert kernels.current() == "compiled"
+        assert kernels.current() == "numpy"
+    finally:
+        kernels.use(before)
+    assert kernels.current() == before
+
+
+def _qp_fast_args(rng: np.random.Generator, trial: int) -> list[object]:
+    """qp_fast(n, k, G, h, u_no, Winv, identity, detect_tol, rank_tol, feas_tol, viol, u):
+    0 to 8 rows, some violated (a few where (8) is not the optimum), W = I or M⁻¹."""
+    from invqp.qp.fast_path import DETECT_TOL, FAST_FEAS_TOL, RANK_TOL
+
+    n, k = 7, int(rng.integers(0, 9))
+    G = rng.standard_normal((k, n))
+    u_no = 10.0 * rng.standard_normal(n)
+    h = G @ u_no + rng.standard_normal(k) * (1.0 + trial % 3)
+    identity = trial % 2 == 0
+    L = rng.standard_normal((n, n))
+    winv = u_no.copy() if identity else L @ L.T + n * np.eye(n)
+    return [
+        n, k, G, h, u_no, winv, identity, DETECT_TOL, RANK_TOL, FAST_FEAS_TOL,
+        np.zeros(k), np.zeros(n),
+    ]  # fmt: skip
+
+
+def _invariance_rows_args(rng: np.random.Generator, trial: int) -> list[object]:
+    """invariance_rows(k, r, lookahead, d, d_policy, z_no, γ, Δtⁱ/i!, phi, active, z_c):
+    rows of degree 1 to 3 with zero derivatives, rows inside the set and rows the
+    lookahead alone activates."""
+    from math import factorial
+
+    r, lookahead, k = 1 + trial % 3, trial % 2 == 1, 60
+    d = rng.standard_normal((k, r)) * np.array([0.01, 0.1, 1.0][:r])
+    d[::7, 1:] = 0.0
+    d[::11, 0] = 0.0
+    z = rng.standard_normal(k)
+    z[1::5] = rng.uniform(0.0, 50.0 * 10.0 ** (r - 1), len(z[1::5]))
+    d[1::5, 0] = -rng.uniform(0.0, 0.02, len(z[1::5]))
+    g = -rng.uniform(0.5, 20.0, k)
+    policy_d = d + 1e-3 * rng.standard_normal((k, r))
+    taylor = np.array([0.002**i / factorial(i) for i in range(r + 1)])
+    return [
+        k, r, lookahead, d, policy_d, z, g, taylor, np.zeros(k), np.zeros(k, bool), np.zeros(k)
+    ]  # fmt: skip
+
+
+def _implicit_nominal_args(rng: np.random.Generator, trial: int) -> list[object]:
+    """implicit_nominal(n, c, Δt, gain, M⁻¹, u, x): a regular step matrix."""
+    n, dt = 7, 0.002
+    L = rng.standard_normal((n, n))
+    Minv = np.linalg.inv(L @ L.T + n * np.eye(n))
+    gain = 50.0 * rng.standard_normal((n, n))
+    c = 1.0 + dt * rng.uniform(10.0, 200.0)
+    return [n, c, dt, gain, Minv, 50.0 * rng.standard_normal(n), np.zeros(n)]
+
+
+#: the kernels whose reference takes the entry point's own arguments, and random ones
+SAME_ARGUMENTS = {
+    "qp_fast": _qp_fast_args,
+    "invariance_rows": _invariance_rows_args,
+    "implicit_nominal": _implicit_nominal_args,
+}
+
+
+@pytest.mark.parametrize("name", sorted(SAME_ARGUMENTS))
+def test_a_reference_with_the_entry_points_arguments_agrees_with_it(name: str) -> None:
+    """On 200 random calls, the compiled entry point and its reference from the table,
+    given the same arguments, return the same value and write the same outputs (floats
+    to 1e-9 relative, flags and counts exactly)."""
+    assert kernels.compiled is not None
+    compiled, ref = getattr(kernels.compiled, name), kernels.reference(name)
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        args = SAME_ARGUMENTS[name](rng, trial)
+        mine = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        got, want = compiled(*args), ref(*mine)
+        assert np.allclose(got, want, rtol=1e-9, atol=1e-12), (name, trial, got, want)
+        for i, (a, b) in enumerate(zip(args, mine, strict=True)):
+            if isinstance(a, np.ndarray) and a.dtype == bool:
+                assert np.array_equal(a, b), (name, trial, i)
+            elif isinstance(a, np.ndarray):
+                assert np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True), (name, trial, i)
+
+
+#: the test comparing each kernel with its reference on random inputs
+AGREEMENT = {
+    "frame_jets": test_frame_jets_match_the_numpy_reference,
+    "frame_motion": test_frame_motion_matches_pinocchio_frame_jacobians_and_their_rates,
+    "sphere_pairs": test_sphere_pair_kernel_matches_the_numpy_reference,
+    "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
+    "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+    "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
+    "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+    "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+}
+
+
+def test_every_kernel_in_the_table_has_an_agreement_test() -> None:
+    """A kernel added to KERNELS without a test against its reference fails here."""
+    assert set(AGREEMENT) == set(KERNELS)

@@ -113,6 +113,8 @@ def qp_fast_reference(
     # hot path: ndarray.dot / argmax are ~2x cheaper than @ / max on tiny arrays
     np.subtract(G.dot(u_no), h, out=viol)
     u[:] = u_no
+    if k == 0:  # no row (CorrectiveQP.solve answers this case before)
+        return (NOMINAL if math.isfinite(float(u_no.dot(u_no))) else NOT_FINITE), 0.0
     if not math.isfinite(float(viol.dot(viol))):
         return NOT_FINITE, 0.0
     vmax = float(viol[viol.argmax()])
