@@ -215,6 +215,37 @@ def test_committed_scenes_md_is_generated_from_the_models() -> None:
     assert committed == scenes_markdown(), "run: python -m tools.scene_docs --write"
 
 
+def _schema_keys_and_kinds(node: object, keys: set[str], kinds: set[str]) -> None:
+    """Every property name of a JSON Schema, and every const of a `type` or `shape` key."""
+    if isinstance(node, dict):
+        for key, prop in node.get("properties", {}).items():
+            keys.add(key)
+            if key in ("type", "shape") and isinstance(prop, dict) and "const" in prop:
+                kinds.add(prop["const"])
+        for value in node.values():
+            _schema_keys_and_kinds(value, keys, kinds)
+    elif isinstance(node, list):
+        for value in node:
+            _schema_keys_and_kinds(value, keys, kinds)
+
+
+def test_scenes_md_documents_every_key_of_the_schema() -> None:
+    """Every key of `invqp schema` is in a key table of docs/scenes.md, every type and
+    shape has its section or row, and package:// paths are explained."""
+    from invqp.scene.models import CONSTRAINT_TYPES
+
+    text = (ROOT / "docs" / "scenes.md").read_text(encoding="utf-8")
+    keys: set[str] = set()
+    kinds: set[str] = set()
+    _schema_keys_and_kinds(scene_json_schema(), keys, kinds)
+    assert {"self_collision", "sphere", "halfspace", "waypoints"} <= kinds
+    assert set(CONSTRAINT_TYPES) <= kinds
+    assert sorted(k for k in keys if f"| `{k}` |" not in text) == []
+    undocumented = [k for k in kinds if f'type = "{k}"' not in text and f"| `{k}` |" not in text]
+    assert undocumented == []
+    assert "package://" in text and "`package://` paths" in text
+
+
 # -- CLI: scenes by name, --duration, --out ---------------------------------------------------
 
 
@@ -504,7 +535,12 @@ def test_the_examples_of_scenes_md_make_a_valid_scene(tmp_path: Path) -> None:
     text = text.replace('"../robots/lwr4plus/lwr4plus.urdf"', f'"{URDF}"')
     scene = load_scene(write(tmp_path, text))
     assert [o.name for o in scene.obstacles] == ["ball", "floor", "crate"]
-    assert [c.name for c in scene.constraints] == ["distance", "joint_velocity", "torque"]
+    assert [c.name for c in scene.constraints] == [
+        "distance",
+        "joint_velocity",
+        "torque",
+        "self_collision",
+    ]
     assert [b.name for b in scene.robot.bodies] == ["ee", "forearm"]
 
 

@@ -32,6 +32,7 @@ from invqp.scene.models import (
     PythonController,
     RobotSection,
     SceneFile,
+    SelfCollisionConstraintTable,
     StaticMotion,
     SupervisorSection,
     TorqueConstraintTable,
@@ -73,6 +74,12 @@ against its URDF, which is loaded first. Relative paths (`urdf`, `package_dirs`,
 `file`, modules of custom classes) are relative to the scene file, so a scene folder can
 be moved as a whole; a bundled scene copied elsewhere needs its `urdf` made absolute (the
 error message gives the path of the bundled robot) or can be run by name.
+
+**`package://` paths.** `urdf` and a mesh `file` may also be a `package://PKG/PATH` URI:
+it names PATH inside the package PKG of an installed robot description (example-robot-data's
+robots, `pip install example-robot-data`), e.g.
+`urdf = "package://panda_description/urdf/panda.urdf"` (scenes/panda_ball.toml). The
+`package://` URIs inside the URDF (its meshes) are looked up under `package_dirs` first.
 
 **Editors.** `invqp schema` prints the JSON Schema (draft 2020-12) of scene files; the
 same is committed as docs/scene.schema.json. With a TOML language server (Taplo, "Even
@@ -265,6 +272,7 @@ motion = { type = "waypoints", points = [[0.8, -0.5, 0.2], [0.8, 0.5, 0.2]], tim
             TorqueConstraintTable,
             TorqueRateConstraintTable,
             CartesianSpeedConstraintTable,
+            SelfCollisionConstraintTable,
             PythonConstraint,
         ],
         "One table per constraint, chosen by `type`. Every type takes `name` (default: the "
@@ -286,6 +294,11 @@ max_velocity = 1.5           # [rad/s] every joint
 type = "torque"
 joints = ["lwr_joint_1", "lwr_joint_2"]
 max_torque = [150.0, 150.0]  # [Nm]
+
+[[constraints]]
+type = "self_collision"      # robot bodies against each other (scenes/self_collision_lwr4.toml)
+pairs = [["ee", "forearm"]]
+margin = 0.002               # [m]
 """,
     ),
 ]
@@ -455,7 +468,8 @@ def _common_table(kind: str) -> str:
 
     union = BodyTable if kind == "body" else ObstacleTable
     sphere = union.__origin__.__args__[0].__origin__  # type: ignore[attr-defined]
-    return key_table(sphere, skip=("shape", *SHAPE_FIELDS["sphere"]))
+    table = key_table(sphere, skip=tuple(SHAPE_FIELDS["sphere"]))
+    return table.replace('| `"sphere"` |', "| string: a shape of *Shape keys* |")
 
 
 def _doc(model: type[BaseModel]) -> str:

@@ -40,6 +40,7 @@ from invqp.scene.models.constraints import (
     PythonConstraint,
     RegisteredConstraint,
     SceneWarning,
+    SelfCollisionConstraintTable,
     TorqueConstraintTable,
     TorqueRateConstraintTable,
 )
@@ -114,6 +115,7 @@ __all__ = [
     "SceneFile",
     "SceneModel",
     "SceneWarning",
+    "SelfCollisionConstraintTable",
     "ShapedModel",
     "StaticMotion",
     "SupervisorSection",

@@ -14,9 +14,15 @@ from invqp.scene.models.shapes import BodyTable
 class RobotSection(SceneModel):
     """[robot]: the URDF model and the safety geometry attached to it."""
 
-    urdf: FilePath = Field(description="URDF file, relative to the scene file (or absolute)")
+    urdf: FilePath = Field(
+        description="URDF file, relative to the scene file (or absolute), or the package:// URI "
+        "of an installed robot description (example-robot-data's, e.g. "
+        "package://panda_description/urdf/panda.urdf)"
+    )
     package_dirs: list[DirPath] = Field(
-        default_factory=list, description="extra roots for package:// URIs (relative or absolute)"
+        default_factory=list,
+        description="extra roots for the package:// URIs inside the URDF (its meshes), "
+        "relative or absolute",
     )
     q0: JointVector = Field(description="start configuration, one per actuated joint [rad or m]")
     locked_joints: dict[str, Real] = Field(

@@ -68,14 +68,20 @@ SHAPE_FIELDS: dict[str, dict[str, Any]] = {
     "mesh": {
         "file": (
             FilePath,
-            Field(description="mesh file (STL, OBJ, ...), relative to the scene file"),
+            Field(
+                description="mesh file (STL, OBJ, ...), relative to the scene file, absolute "
+                "or a package:// URI"
+            ),
         ),
         "scale": (Positive, Field(1.0, description="scale of the mesh's coordinates")),
     },
     "trimesh": {
         "file": (
             FilePath,
-            Field(description="triangle mesh file (STL, OBJ, ...), relative to the scene file"),
+            Field(
+                description="triangle mesh file (STL, OBJ, ...), relative to the scene file, "
+                "absolute or a package:// URI"
+            ),
         ),
         "scale": (Positive, Field(1.0, description="scale of the mesh's coordinates")),
     },
