@@ -32,7 +32,7 @@ from scipy.integrate import solve_ivp
 
 import invqp
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.geometry.shapes import rpy_matrix
+from invqp.geometry import rpy_matrix
 from invqp.robot.kinematics import frame_jets, joint_jet, point_jets
 
 Array = NDArray[np.float64]
@@ -225,7 +225,7 @@ OBSTACLE_ROT = rpy_matrix((0.3, -0.2, 0.5))
 HS_NORMAL = np.array([0.2, 0.3, 1.0])
 
 #: (shape, local position Rᵀ(p − c) of the robot point in the obstacle frame [m])
-SHAPE_CASES: dict[str, tuple[invqp.geometry.shapes.Shape, Array]] = {
+SHAPE_CASES: dict[str, tuple[invqp.geometry.Shape, Array]] = {
     "sphere": (invqp.Sphere(0.15), np.array([0.2, 0.1, 0.25])),
     "capsule-interior": (invqp.Capsule(0.05, 0.4), np.array([0.15, 0.1, 0.05])),
     "capsule-beyond-end": (invqp.Capsule(0.05, 0.4), np.array([0.1, -0.05, 0.35])),
@@ -242,7 +242,7 @@ SHAPE_CASES: dict[str, tuple[invqp.geometry.shapes.Shape, Array]] = {
 MOTIONS = ["static", "linear", "circular", "waypoints"]
 
 
-def motion_at(kind: str, position: Array, t0: float = T0) -> invqp.geometry.shapes.Motion:
+def motion_at(kind: str, position: Array, t0: float = T0) -> invqp.geometry.Motion:
     """A motion of the given kind whose position at t0 is `position` (mid-segment, jerk ≠ 0)."""
     position = np.asarray(position, float)
     if kind == "static":
@@ -279,10 +279,10 @@ def obstacle_for(
 
 
 def coal_distance(
-    shape_a: invqp.geometry.shapes.Shape,
+    shape_a: invqp.geometry.Shape,
     R_a: Array,
     p_a: Array,
-    shape_b: invqp.geometry.shapes.Shape,
+    shape_b: invqp.geometry.Shape,
     R_b: Array,
     p_b: Array,
 ) -> float:
@@ -421,7 +421,7 @@ def test_robot_capsule_distance_matches_fd(robot, traj, where, motion, v):
     centre, axis, perp = _capsule_axis(robot, traj.state(T0)[0])
     if where == "interior":
         obs_pos = centre + 0.03 * axis + 0.25 * perp
-        shape: invqp.geometry.shapes.Shape = invqp.Sphere(0.1)
+        shape: invqp.geometry.Shape = invqp.Sphere(0.1)
     elif where == "end-cap":
         obs_pos = centre + 0.3 * axis + 0.05 * perp
         shape = invqp.Sphere(0.1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import invqp
-from invqp.constraints.features import closest_features
+from invqp.constraints.pairs import closest_features
 
 CENTRE = np.array([0.5, 0.0, 0.3])
 

@@ -22,7 +22,7 @@ from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions, resolve_mesh_file
 import mujoco  # noqa: E402
 
 from invqp.exceptions import InvalidInput, UnknownName  # noqa: E402
-from invqp.geometry.shapes import (  # noqa: E402
+from invqp.geometry import (  # noqa: E402
     Box,
     Capsule,
     Circular,

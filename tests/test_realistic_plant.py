@@ -28,7 +28,7 @@ DAMPING = [0.5, 0.5, 0.5, 0.5, 0.05, 0.01, 0.0]  # [Nms/rad] viscous, unknown to
 def supervisor(
     robot: invqp.RobotModel,
     degree: int,
-    motion: invqp.geometry.shapes.Motion | None = None,
+    motion: invqp.geometry.Motion | None = None,
     **kw: object,
 ) -> invqp.Supervisor:
     """The paper's set-up: ee sphere 0.1 m, ball 0.2 m at 0.1 m/s passing 0.156 m below

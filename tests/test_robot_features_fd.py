@@ -27,8 +27,8 @@ from test_constraints_fd import (  # the FD machinery (trajectory, stencils, tol
 )
 
 import invqp
-from invqp.constraints.shape_features import CIRCLE, LINE, PLANE, POINT, MeshPlanes
-from invqp.geometry.shapes import rpy_matrix
+from invqp.geometry import rpy_matrix
+from invqp.geometry.features import CIRCLE, LINE, PLANE, POINT, MeshPlanes
 
 __all__ = ["robot", "traj"]  # fixtures
 
@@ -77,7 +77,7 @@ def _mesh_regions(mesh: invqp.ConvexMesh) -> dict[str, tuple[Array, Array, int]]
 
 
 #: shape → region → (surface point, outward normal, feature kind) in the shape's frame
-def regions(shape: invqp.geometry.shapes.Shape) -> dict[str, tuple[Array, Array, int]]:
+def regions(shape: invqp.geometry.Shape) -> dict[str, tuple[Array, Array, int]]:
     if isinstance(shape, invqp.Sphere):
         n = _unit([0.3, -0.4, 0.8])
         return {"point": (shape.radius * n, n, POINT)}

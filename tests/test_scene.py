@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from invqp.controllers import CartesianImpedance
-from invqp.geometry.shapes import (
+from invqp.geometry import (
     Box,
     Capsule,
     ConvexMesh,

@@ -15,7 +15,7 @@ from test_constraints_fd import (  # the FD machinery (trajectory, stencils, tol
 )
 
 import invqp
-from invqp.geometry.shapes import rpy_matrix
+from invqp.geometry import rpy_matrix
 from invqp.sim.plants.pinocchio import PinocchioPlant
 
 __all__ = ["robot", "traj"]  # fixtures

@@ -8,7 +8,7 @@ import numpy as np
 
 from invqp.constraints.constraint import ConstraintTerms, CycleContext
 from invqp.constraints.pairs import PairConstraint
-from invqp.geometry.shapes import RobotBody, positive
+from invqp.geometry import RobotBody, positive
 
 
 class ApproachSpeedConstraint(PairConstraint):

@@ -8,7 +8,7 @@ import numpy as np
 
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import Obstacle, positive, vector3
+from invqp.geometry import Obstacle, positive, vector3
 from invqp.robot.kinematics import point_jets
 from invqp.robot.model import RobotModel
 

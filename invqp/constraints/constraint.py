@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import Obstacle, ObstacleState
+from invqp.geometry import Obstacle, ObstacleState
 from invqp.invariance.functions import validate_gamma
 from invqp.robot.kinematics import FrameJets, JointJet
 from invqp.robot.model import RobotModel

@@ -9,7 +9,7 @@ import numpy as np
 from invqp.constraints.constraint import ConstraintTerms, CycleContext
 from invqp.constraints.pairs import PairConstraint
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import RobotBody
+from invqp.geometry import RobotBody
 
 
 class DistanceConstraint(PairConstraint):

@@ -6,7 +6,7 @@ from collections.abc import Mapping, Sequence
 
 from invqp.constraints.constraint import ConstraintTerms, CycleContext
 from invqp.constraints.joint_bounds import JointBounds
-from invqp.geometry.shapes import Obstacle
+from invqp.geometry import Obstacle
 from invqp.robot.model import RobotModel
 
 

@@ -16,17 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
-from invqp.constraints.feature_distance import feature_distance, line_line_sign, reduce_pair
-from invqp.constraints.jets import Jet
-from invqp.constraints.shape_features import (
-    POINT,
-    LocalFeature,
-    classify,
-    core_point,
-    mesh_planes,
+from invqp.constraints.pairs.feature_distance import (
+    feature_distance,
+    line_line_sign,
+    reduce_pair,
 )
+from invqp.constraints.pairs.jets import Jet
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry.shapes import Mesh, Obstacle, RobotBody
+from invqp.geometry import Obstacle, RobotBody
+from invqp.geometry.features import POINT, LocalFeature, core_point
 from invqp.robot.kinematics import frame_points, point_jets
 from invqp.robot.model import RobotModel
 
@@ -105,10 +103,10 @@ class SelfCollisionConstraint(Constraint):
             f"{self.name}:{self.bodies[i].name}|{self.bodies[j].name}" for i, j in pairs
         ]
         self._coal = [b.shape.to_coal() for b in self.bodies]
-        self._planes = [mesh_planes(b.shape) for b in self.bodies]
+        self._planes = [b.shape.hull_planes() for b in self.bodies]
 
     def _feature(self, i: int, x: Array, other: Array | None, triangle: int) -> LocalFeature:
-        return classify(self.bodies[i].shape, x, self._planes[i], other, triangle=triangle)
+        return self.bodies[i].shape.classify(x, self._planes[i], other, triangle=triangle)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
@@ -138,7 +136,7 @@ class SelfCollisionConstraint(Constraint):
             apart = res.min_distance > 0.0
             feats = []
             # Coal reports one BVH's triangle in b1, wherever it sits
-            tri = (res.b1, res.b2 if isinstance(self.bodies[a].shape, Mesh) else res.b1)
+            tri = (res.b1, res.b2 if self.bodies[a].shape.coal_triangles else res.b1)
             for s, i in enumerate((a, b)):
                 x = world_rot[i].T @ (w[s] - centre[i])
                 other = world_rot[i].T @ (w[1 - s] - centre[i]) if apart else None

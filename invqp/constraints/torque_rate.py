@@ -14,7 +14,7 @@ import numpy as np
 from invqp.constraints.constraint import ConstraintTerms, CycleContext
 from invqp.constraints.joint_bounds import JointBounds
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import Obstacle
+from invqp.geometry import Obstacle
 from invqp.robot.model import RobotModel
 
 #: the bound of the first plain cycle (nothing applied before): never active

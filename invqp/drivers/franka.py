@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from invqp.drivers.franka_pipeline import DT, FrankaPipeline
 from invqp.estimation.sensing import ramp_mean
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import ObstacleState
+from invqp.geometry import ObstacleState
 from invqp.scene.build import Scene
 from invqp.supervisor.supervisor import Supervisor
 

@@ -13,7 +13,8 @@ from collections.abc import Iterator, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.geometry.shapes import Linear, Obstacle, ObstacleState, Static
+from invqp.geometry.bodies import Obstacle
+from invqp.geometry.motions import Linear, ObstacleState, Static
 
 Array = NDArray[np.float64]
 

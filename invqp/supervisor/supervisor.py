@@ -30,7 +30,7 @@ from invqp.estimation.observers import DisturbanceEstimate, DisturbanceEstimator
 from invqp.estimation.sensing import Sensing, SensingCompensator, ramp_mean
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
-from invqp.geometry.shapes import Obstacle, ObstacleState
+from invqp.geometry import Obstacle, ObstacleState
 from invqp.invariance.functions import (
     PolicyResult,
     lookahead_policy,

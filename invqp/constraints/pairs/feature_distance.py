@@ -24,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import jets
-from invqp.constraints.jets import Jet
-from invqp.constraints.shape_features import CIRCLE, LINE, PLANE, POINT
+from invqp.constraints.pairs import jets
+from invqp.constraints.pairs.jets import Jet
+from invqp.geometry.features import CIRCLE, LINE, PLANE, POINT
 from invqp.robot.kinematics import _cross
 
 Array = NDArray[np.float64]

@@ -21,8 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.shape_features import CIRCLE
-from invqp.geometry.shapes import Box, Capsule, ConvexMesh, Cylinder, Mesh, Shape
+from invqp.geometry import Shape
 
 Array = NDArray[np.float64]
 
@@ -34,36 +33,18 @@ def _g(x: Array) -> tuple[Array, Array]:
     return g, np.where(x < 1.0, 140.0 * c**3 * (1.0 - c) ** 3, 0.0)
 
 
-def _abs_rate(x: Array, rate: Array) -> tuple[Array, Array]:
-    """|x| and its rate."""
-    return np.abs(x), np.where(x >= 0.0, 1.0, -1.0) * rate
-
-
 def keep_weight(
     shape: Shape, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
 ) -> tuple[Array, Array]:
     """κ (k,) and κ̇ (k,) [1/s] for points y (k, 3) [m] with velocities dy (k, 3) [m/s] in
-    the shape's frame, nearest features of the given kinds (shape_features)."""
+    the shape's frame, nearest features of the given kinds (`invqp.geometry.features`)."""
     k = y.shape[0]
-    if isinstance(shape, ConvexMesh | Mesh) or band <= 0.0:
+    if band <= 0.0:
         return np.zeros(k), np.zeros(k)
-    deltas: list[tuple[Array, Array]] = []
-    if isinstance(shape, Box):
-        for i in range(3):
-            a, ra = _abs_rate(y[:, i], dy[:, i])
-            deltas.append(_abs_rate(a - shape.half[i], ra))
-    elif isinstance(shape, Capsule | Cylinder):
-        a, ra = _abs_rate(y[:, 2], dy[:, 2])
-        deltas.append(_abs_rate(a - 0.5 * shape.length, ra))
-        if isinstance(shape, Cylinder):
-            rho = np.hypot(y[:, 0], y[:, 1])
-            safe = np.maximum(rho, 1e-12)
-            rate = (y[:, 0] * dy[:, 0] + y[:, 1] * dy[:, 1]) / safe
-            dr, rdr = _abs_rate(rho - shape.radius, rate)
-            rim = kinds == CIRCLE
-            # the side's region ends only at the rim: |ρ − R| counts on the rim alone
-            deltas.append((np.where(rim, dr, band), np.where(rim, rdr, 0.0)))
-    else:
+    deltas = shape.region_boundaries(kinds, y, dy, band)  # `Shape.region_boundaries`
+    if deltas is None:
+        return np.zeros(k), np.zeros(k)
+    if not deltas:
         return np.ones(k), np.zeros(k)
     g = [_g(d / band) for d, _ in deltas]
     keep = np.prod([gi for gi, _ in g], axis=0)

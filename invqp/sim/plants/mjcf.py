@@ -38,15 +38,9 @@ from invqp.sim.plants import headless  # noqa: F401  (first: MUJOCO_GL before mu
 import mujoco
 
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry.shapes import (
-    Box,
-    Capsule,
-    ConvexMesh,
-    Cylinder,
-    HalfSpace,
+from invqp.geometry import (
     Obstacle,
     Shape,
-    Sphere,
 )
 from invqp.robot.model import RobotModel
 from invqp.sim.plants.options import PlantOptions, per_joint
@@ -133,32 +127,20 @@ def _freeze_joint(joint: mujoco.MjsJoint, value: float) -> None:
 def _add_obstacle_geom(spec: mujoco.MjSpec, body: mujoco.MjsBody, name: str, shape: Shape) -> None:
     """A contact-free geom of `shape` in the obstacle body (halfspace: a large slab)."""
     common = {"name": name, "contype": 0, "conaffinity": 0, "rgba": _OBSTACLE_RGBA, "group": 2}
-    G = mujoco.mjtGeom
-    if isinstance(shape, Sphere):
-        body.add_geom(type=G.mjGEOM_SPHERE, size=[shape.radius, 0, 0], **common)
-    elif isinstance(shape, Capsule):
-        body.add_geom(type=G.mjGEOM_CAPSULE, size=[shape.radius, shape.length / 2, 0], **common)
-    elif isinstance(shape, Cylinder):
-        body.add_geom(type=G.mjGEOM_CYLINDER, size=[shape.radius, shape.length / 2, 0], **common)
-    elif isinstance(shape, Box):
-        body.add_geom(type=G.mjGEOM_BOX, size=list(map(float, shape.half)), **common)
-    elif isinstance(shape, ConvexMesh):
-        mesh = spec.add_mesh(name=name)
-        mesh.uservert = np.asarray(shape.vertices, dtype=float).ravel().tolist()
-        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
-        body.add_geom(type=G.mjGEOM_MESH, meshname=name, **common)
-    elif isinstance(shape, HalfSpace):
-        # {x : n·x <= offset}: a 4 m x 4 m x 0.5 m slab whose top face is the boundary
-        n, half = shape.unit_normal, np.array([2.0, 2.0, 0.25])
-        body.add_geom(
-            type=G.mjGEOM_BOX,
-            size=half.tolist(),
-            pos=((float(shape.offset) - half[2]) * n).tolist(),
-            quat=_quat_z_to(n).tolist(),
-            **common,
-        )
-    else:
+    geom = shape.mjcf_geom()  # `Shape.mjcf_geom`: type, size, placement, mesh vertices
+    if geom is None:
         raise InvalidInput(f"obstacles.{name}.shape", type(shape).__name__, "a known shape")
+    extra: dict = {"size": geom.size} if geom.size else {}
+    if geom.pos is not None:
+        extra["pos"] = geom.pos
+    if geom.normal is not None:
+        extra["quat"] = _quat_z_to(geom.normal).tolist()
+    if geom.vertices is not None:
+        mesh = spec.add_mesh(name=name)
+        mesh.uservert = np.asarray(geom.vertices, dtype=float).ravel().tolist()
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        extra["meshname"] = name
+    body.add_geom(type=getattr(mujoco.mjtGeom, f"mjGEOM_{geom.type.upper()}"), **extra, **common)
 
 
 def build_spec(

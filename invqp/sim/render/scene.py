@@ -22,7 +22,7 @@ from invqp.sim.plants import headless  # noqa: F401  (first: MUJOCO_GL before mu
 import mujoco
 
 from invqp.exceptions import InvalidInput, RenderingUnavailable
-from invqp.geometry.shapes import Box, Capsule, ConvexMesh, Cylinder, RobotBody, Sphere
+from invqp.geometry import RobotBody
 from invqp.robot.model import RobotModel
 from invqp.sim.render.checks import GL_HELP, gl_setting
 from invqp.supervisor.supervisor import StepReport
@@ -158,21 +158,12 @@ class SceneRenderer:
         centre = pos + rot @ np.asarray(body.offset, dtype=float)
         R = rot @ np.asarray(body.rotation, dtype=float)
         shape, G = body.shape, mujoco.mjtGeom
-        if isinstance(shape, Sphere):
-            kind, size = G.mjGEOM_SPHERE, [shape.radius, 0.0, 0.0]
-        elif isinstance(shape, Capsule):
-            kind, size = G.mjGEOM_CAPSULE, [shape.radius, shape.length / 2, 0.0]
-        elif isinstance(shape, Cylinder):
-            kind, size = G.mjGEOM_CYLINDER, [shape.radius, shape.length / 2, 0.0]
-        elif isinstance(shape, Box):
-            kind, size = G.mjGEOM_BOX, list(map(float, shape.half))
-        elif isinstance(shape, ConvexMesh):  # drawn as its bounding box
-            v = np.asarray(shape.vertices, dtype=float)
-            lo, hi = v.min(axis=0), v.max(axis=0)
-            centre = centre + R @ (0.5 * (lo + hi))
-            kind, size = G.mjGEOM_BOX, (0.5 * (hi - lo)).tolist()
-        else:  # pragma: no cover - RobotBody refuses the other shapes
+        geom = shape.mjcf_geom(bounding_box=True)  # a convex mesh: its bounding box
+        if geom is None:  # a triangle mesh: not drawn
             return
+        if geom.pos is not None:  # the bounding box's centre in the body frame
+            centre = centre + R @ np.asarray(geom.pos, dtype=float)
+        kind, size = getattr(G, f"mjGEOM_{geom.type.upper()}"), geom.size
         mujoco.mjv_initGeom(
             scene.geoms[scene.ngeom],
             type=kind,

@@ -24,7 +24,7 @@ from invqp.sim.plants.mujoco import MujocoPlant  # first: it chooses MUJOCO_GL b
 import mujoco
 
 from invqp.exceptions import InvalidInput
-from invqp.geometry.shapes import RobotBody
+from invqp.geometry import RobotBody
 from invqp.robot.model import RobotModel
 from invqp.sim.render.checks import VIDEO_SUFFIXES, check_output
 from invqp.sim.render.scene import Image, SceneRenderer

@@ -1,0 +1,290 @@
+"""Other robot bodies: the pair of features holding Coal's closest points, both moving
+(the feature path of `PairSet`): exact d, ḋ, d̈, d⃛ and input row (`feature_distance.py`);
+capsule bodies against balls without Coal, in one compiled call when all are apart."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp import kernels
+from invqp.constraints.constraint import CycleContext
+from invqp.constraints.pairs import jets
+from invqp.constraints.pairs.feature_distance import (
+    EXACT_PAIRS,
+    body_frame_curvature_free,
+    feature_distance,
+    line_line_sign,
+    normal_to_point,
+    reduce_pair,
+)
+from invqp.constraints.pairs.jets import Jet
+from invqp.constraints.pairs.switch_band import keep_weight
+from invqp.constraints.pairs.tables import CORE_CONTACT, DistanceJets, PairTables
+from invqp.geometry.features import LINE, POINT, TOLERANCE, LocalFeature, core_point
+from invqp.robot.kinematics import frame_points, point_jets
+
+Array = NDArray[np.float64]
+
+
+class FeaturePath(PairTables):
+    """The distance jets of the pairs whose robot body is not a sphere."""
+
+    def _feature_jets(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
+        """Other robot bodies: the pair of features holding Coal's closest points, both
+        moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row. Capsule bodies
+        against balls, all apart, take one compiled call (`capsule_balls`)."""
+        kernel = kernels.compiled_for(
+            "capsule_balls",
+            capsule_balls=bool(self._capsule_ball.all()),
+            degree=ctx.degree,
+            switch_safe=self.switch_safe,
+        )
+        if kernel is not None:
+            return self._capsule_ball_kernel(kernel, ctx, rows, obs)
+        return self._feature_jets_reference(ctx, rows, obs)
+
+    def _capsule_ball_kernel(
+        self, kernel: kernels.EntryPoint, ctx: CycleContext, rows: Array, obs: Array
+    ) -> DistanceJets:
+        """Capsule bodies against ball centres in one compiled call; a pair whose ball
+        centre is on the core (within CORE_CONTACT) is redone by the reference (Coal)."""
+        sel, n, v = self.feature_pairs, ctx.robot.n, ctx.degree
+        k = len(sel)
+        dd, input_rows, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k, np.int64)
+        kernel(
+            n,
+            k,
+            v,
+            *ctx.frames,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            self._capsule_centre,
+            self._capsule_axis,
+            self._capsule_half,
+            self._capsule_reach,
+            obs,
+            self._capsule_obstacle,
+            dd,
+            input_rows,
+            kind,
+        )
+        kinds = np.column_stack((np.where(kind == 1, LINE, POINT), np.full(k, POINT)))
+        touching = np.nonzero(kind < 0)[0]
+        if len(touching):  # centres on the core: Coal's witness points decide
+            ref = self._feature_jets_reference(ctx, rows[touching], obs, touching)
+            dd[touching], input_rows[touching] = ref.derivs, ref.rows
+            kinds[touching] = self.feature_kinds  # the reference's, of these pairs
+        self.feature_kinds = kinds
+        return DistanceJets(dd, input_rows, self._capsule_reach)
+
+    def _feature_jets_reference(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        subset: NDArray[np.int_] | None = None,
+    ) -> DistanceJets:
+        """The NumPy and Coal path of `_feature_jets` (every shape); `subset`: indices into
+        the feature pairs to compute (rows: theirs), all by default (with switch_safe, all
+        must be given)."""
+        frames, n = ctx.frames, ctx.robot.n
+        sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
+        sel = self.feature_pairs[sub]
+        k = len(sel)
+        kind = np.empty((k, 2), int)
+        circle = np.zeros((k, 2))
+        radius = np.empty(k)
+        normal = np.empty((k, 3))
+        req = coal.DistanceRequest()
+        # body poses of every pair and obstacle transforms, batched before the Coal loop
+        rot = frames.rotation[rows]
+        body_rot = rot @ self.body_rotation[self.pair_body[sel]]
+        body_centre = frames.position[rows] + (rot @ self.pair_local[sel][:, :, None])[:, :, 0]
+        obstacle_tf = [
+            coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
+        ]
+        pb_idx, po_idx = self.pair_body[sel], self.pair_obstacle[sel]
+        witness = np.zeros((k, 2, 3))
+        apart = np.empty(k, bool)
+        triangles = np.empty((k, 2), int)
+        analytic = self._capsule_ball_features(
+            obs, body_rot, body_centre, kind, circle, radius, normal, sub
+        )
+        local_a, local_b = np.zeros((k, 3)), np.zeros((k, 3))
+        ldir_a, ldir_b = np.zeros((k, 3)), np.zeros((k, 3))
+        if analytic.any():
+            line = kind[:, 0] == LINE
+            ldir_a[analytic & line, 2] = 1.0
+            ends = analytic & ~line
+            local_a[ends, 2] = self._end_height[ends]
+        coal_pairs = np.nonzero(~analytic)[0]
+        for i in coal_pairs:  # Coal only: the closest points of every other pair
+            bi, oi = pb_idx[i], po_idx[i]
+            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
+            coal.distance(
+                self._coal_bodies[bi],
+                coal.Transform3s(body_rot[i], body_centre[i]),
+                self._coal_obstacles[oi],
+                obstacle_tf[oi],
+                req,
+                res,
+            )
+            witness[i, 0], witness[i, 1] = res.getNearestPoint1(), res.getNearestPoint2()
+            normal[i] = res.normal
+            apart[i] = res.min_distance > 0.0  # then each point's Voronoi region names the other's
+            # Coal reports one BVH's triangle in b1, wherever it sits
+            triangles[i] = res.b1, res.b2 if self._body_is_mesh[bi] else res.b1
+        # both witnesses in the body's and in the obstacle's frame (k, 2, 3)
+        obst_rot = self._obstacle_rotation[po_idx]
+        in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
+        in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
+        for i in coal_pairs:  # the feature of each side
+            bi, oi = pb_idx[i], po_idx[i]
+            x_a, x_b = in_body[i, 0], in_obst[i, 1]
+            fa = self.bodies[bi].shape.classify(
+                x_a,
+                self._body_planes[bi],
+                in_body[i, 1] if apart[i] else None,
+                triangle=triangles[i, 0],
+            )
+            fb = self.obstacles[oi].shape.classify(
+                x_b,
+                self._obstacle_planes[oi],
+                in_obst[i, 0] if apart[i] else None,
+                triangle=triangles[i, 1],
+            )
+            if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
+                red_a, red_b = reduce_pair(
+                    fa.kind, fb.kind, body_rot[i] @ fa.direction, obst_rot[i] @ fb.direction
+                )
+                if red_a:
+                    fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
+                if red_b:
+                    fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
+            kind[i] = fa.kind, fb.kind
+            local_a[i], local_b[i] = fa.point, fb.point
+            if fa.kind != POINT:
+                ldir_a[i] = fa.direction
+            if fb.kind != POINT:
+                ldir_b[i] = fb.direction
+            circle[i] = fa.circle_radius, fb.circle_radius
+            radius[i] = fa.radius + fb.radius
+        # features in the world: robot offsets from the anchor frame, obstacle points
+        in_anchor = self.pair_local[sel] + np.einsum(
+            "kij,kj->ki", self.body_rotation[pb_idx], local_a
+        )
+        offset_a = np.einsum("kij,kj->ki", rot, in_anchor)
+        dir_a = np.einsum("kij,kj->ki", body_rot, ldir_a)
+        point_b = obs[po_idx, 0] + np.einsum("kij,kj->ki", obst_rot, local_b)
+        dir_b = np.einsum("kij,kj->ki", obst_rot, ldir_b)
+        # the feature's point and (as a point at the direction's tip minus the origin) its
+        # direction, in one pass
+        both = point_jets(frames, np.concatenate((rows, rows)), np.vstack((offset_a, dir_a)))
+        origin = frame_points(frames, rows)
+        pa = Jet(both.derivs[:k], both.input_map[:k])
+        da = Jet(both.derivs[k:] - origin.derivs, both.input_map[k:] - origin.input_map)
+        pb = jets.translating(point_b, obs[self.pair_obstacle[sel], 1:], n)
+        db = jets.constant(dir_b, ctx.degree + 2, n)
+        sign = line_line_sign(dir_a, dir_b, normal)
+        derivs = np.empty((k, ctx.degree + 3))
+        input_rows = np.empty((k, n))
+        for ka, kb in {tuple(x) for x in kind.tolist()}:
+            idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
+            d = feature_distance(
+                ka,
+                kb,
+                pa.take(idx),
+                da.take(idx),
+                pb.take(idx),
+                db.take(idx),
+                circle[idx, 0],
+                circle[idx, 1],
+                sign[idx],
+            )
+            derivs[idx], input_rows[idx] = d.d, d.u
+            if kb == POINT and ctx.degree >= 1 and self.switch_safe:
+                ball = idx[self._sphere_obstacle_pair[sel[idx]]]
+                if len(ball):  # a ball against a body with feature switches: body frame
+                    self._body_frame_bound(ctx, rows, ka, ball, pa, da, pb, circle, derivs)
+        self.feature_kinds = kind  # of the last cycle (diagnostics)
+        return DistanceJets(derivs, input_rows, radius)
+
+    def _capsule_ball_features(
+        self,
+        obs: Array,
+        body_rot: Array,
+        body_centre: Array,
+        kind: NDArray[np.int_],
+        circle: Array,
+        radius: Array,
+        normal: Array,
+        subset: NDArray[np.int_],
+    ) -> NDArray[np.bool_]:
+        """Closest features of the capsule-body / ball pairs that are apart, without Coal:
+        the ball centre c in the capsule frame lies beside the core (|c_z| < half − tol: the
+        core LINE) or beyond an end (that end's POINT), the Voronoi regions `classify` uses
+        for Coal's witness points (the witness on the ball lies between c and the core, at
+        the same height; when the shapes overlap, the exact distance is still the core's).
+        Fills kind, circle, radius and normal for them (and `_end_height`: ±half of each
+        end point); returns which pairs it did. Only a ball centre on the core itself
+        (within CORE_CONTACT) keeps Coal's witnesses. `subset`: the feature pairs (indices)
+        the arrays are of."""
+        sel = self.feature_pairs[subset]
+        mask = self._capsule_ball[subset]
+        self._end_height = np.zeros(len(sel))
+        if not mask.any():
+            return mask
+        po = self.pair_obstacle[sel]
+        local = np.einsum("ki,kij->kj", obs[po, 0] - body_centre, body_rot)
+        half = self._capsule_half[subset]
+        core_z = np.clip(local[:, 2], -half, half)
+        gap = local.copy()
+        gap[:, 2] -= core_z
+        dist = np.sqrt((gap * gap).sum(axis=1))
+        mask &= dist > CORE_CONTACT  # the ball centre off the core: a direction to it
+        line = np.abs(local[:, 2]) < half - TOLERANCE
+        kind[mask, 0] = np.where(line[mask], LINE, POINT)
+        kind[mask, 1] = POINT
+        circle[mask] = 0.0
+        radius[mask] = self._capsule_reach[subset][mask]
+        world_gap = np.einsum("kij,kj->ki", body_rot, gap)
+        normal[mask] = world_gap[mask] / np.maximum(dist[mask], 1e-300)[:, None]
+        self._end_height = np.copysign(half, local[:, 2])
+        return mask
+
+    def _body_frame_bound(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        kind_a: int,
+        idx: Array,
+        pa: Jet,
+        da: Jet,
+        pb: Jet,
+        circle: Array,
+        derivs: Array,
+    ) -> None:
+        """Curvature-free d̈′, d⃛′ of the rows idx (a ball's centre against the robot body's
+        feature kind_a), in the body's frame (module docstring)."""
+        frames = ctx.frames
+        sel = self.feature_pairs[idx]
+        rot = frames.rotation[rows[idx]]
+        r_fb = rot @ self.body_rotation[self.pair_body[sel]]
+        origin_off = (rot @ self.body_local[self.pair_body[sel]][:, :, None])[:, :, 0]
+        pj = point_jets(frames, rows[idx], origin_off)
+        origin = Jet(pj.derivs, pj.input_map)
+        base = frame_points(frames, rows[idx])
+        axes = []
+        for i in range(3):
+            aj = point_jets(frames, rows[idx], r_fb[:, :, i])
+            axes.append(Jet(aj.derivs - base.derivs, aj.input_map - base.input_map))
+        b = pb.take(idx)
+        normal = normal_to_point(kind_a, pa.take(idx), da.take(idx), circle[idx, 0], b)
+        flat, y = body_frame_curvature_free(normal, b, origin, axes)
+        for bi in np.unique(self.pair_body[sel]):
+            m = self.pair_body[sel] == bi
+            keep, rate = keep_weight(
+                self.bodies[bi].shape, np.full(int(m.sum()), kind_a), y[m, 0], y[m, 1], self.band
+            )
+            self._blend(derivs, idx[m], flat[m], keep, rate)

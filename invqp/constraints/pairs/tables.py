@@ -1,0 +1,193 @@
+"""The tables of a set of (robot body, obstacle) pairs, built once at bind time, and
+what both distance paths share (`DistanceJets`, the obstacle jets, the frame rows)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp.constraints.constraint import CycleContext
+from invqp.exceptions import InvalidInput, UnknownName
+from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
+from invqp.robot.model import RobotModel
+
+Array = NDArray[np.float64]
+
+#: [m] a ball centre this close to a capsule's core has no direction to it: Coal decides
+CORE_CONTACT = 1e-9
+
+
+class DistanceJets(NamedTuple):
+    """Centre distances of k pairs and their derivatives.
+
+    Attributes:
+        derivs: (k, v + 3) d, ḋ, …, d⁽ᵛ⁺²⁾ (the last one: its drift, u = 0) [m/sᵏ].
+        rows: (k, n) ∂d⁽ᵛ⁺²⁾/∂u.
+        radius: (k,) sum of both radii around the cores [m]: surfaces touch at d = radius.
+    """
+
+    derivs: Array
+    rows: Array
+    radius: Array
+
+
+class PairTables:
+    """The index arrays and constant tables of the pairs (robot body, obstacle) of a
+    distance-type constraint (`PairSet`, whose arguments these are)."""
+
+    def __init__(
+        self,
+        bodies: Sequence[RobotBody],
+        obstacle_names: Sequence[str] | None,
+        switch_safe: bool = True,
+        band: float = 0.03,
+    ) -> None:
+        self.switch_safe = bool(switch_safe)
+        self.band = float(band)
+        if not bodies:
+            raise InvalidInput("bodies", list(bodies), "at least one robot body")
+        self.bodies = list(bodies)
+        self.obstacle_names = None if obstacle_names is None else list(obstacle_names)
+        self.names: list[str] = []
+
+    def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
+        """Resolve frames and obstacle names; build the index arrays of the pairs.
+
+        Bodies are anchored to the JOINT frame of their link, so bodies on one link share
+        one frame jet; their centres are fixed offsets from it."""
+        names = list(obstacles) if self.obstacle_names is None else self.obstacle_names
+        for name in names:
+            if name not in obstacles:
+                raise UnknownName("obstacle", name, list(obstacles))
+        if not names:
+            raise InvalidInput("obstacles", names, "at least one obstacle to keep away from")
+        self.obstacles = [obstacles[nm] for nm in names]
+        anchors = [robot.joint_anchor(b.frame, b.offset) for b in self.bodies]
+        centre = [a[0] for a in anchors]
+        self.body_local = np.array([a[1] for a in anchors])
+        # body orientation in its anchor (joint) frame: frame-in-joint times body-in-frame
+        self.body_rotation = np.array(
+            [
+                a[2] @ np.asarray(b.rotation, float)
+                for a, b in zip(anchors, self.bodies, strict=True)
+            ]
+        )
+        self.frames = sorted(set(centre))
+        pair_body, pair_obs = np.meshgrid(
+            np.arange(len(self.bodies)), np.arange(len(self.obstacles)), indexing="ij"
+        )
+        self.pair_body = pair_body.ravel()
+        self.pair_obstacle = pair_obs.ravel()
+        self.pair_frame = np.array(centre)[self.pair_body]
+        self.pair_local = self.body_local[self.pair_body]
+        self.offset_free = not np.any(self.pair_local)
+        self.body_radius = np.array([b.shape.swept_radius for b in self.bodies])
+        self.pair_radius_body = self.body_radius[self.pair_body]
+        self.pair_sphere = np.array([b.shape.point_core for b in self.bodies])[self.pair_body]
+        self.all_spheres = bool(self.pair_sphere.all())
+        sphere_obstacle = np.array([o.shape.point_core for o in self.obstacles])
+        self.obstacle_radius = np.array(
+            [o.shape.swept_radius if o.shape.point_core else 0.0 for o in self.obstacles]
+        )
+        # obstacles whose closest feature must be found each cycle (not a sphere centre)
+        self._featured = [
+            (j, np.nonzero(self.pair_obstacle == j)[0])
+            for j in range(len(self.obstacles))
+            if not sphere_obstacle[j]
+        ]
+        self.names = [
+            f"{self.bodies[i].name}|{self.obstacles[j].name}"
+            for i, j in zip(self.pair_body, self.pair_obstacle, strict=True)
+        ]
+        self._coal_bodies = [b.shape.to_coal() for b in self.bodies]
+        self._coal_obstacles = [o.shape.to_coal() for o in self.obstacles]
+        self._rows: Array | None = None
+        self._rows_key: object = None  # the frame_rows mapping the rows were read from
+
+        # robot spheres take the point path, every other body the feature path
+        self.sphere_pairs = np.nonzero(self.pair_sphere)[0]
+        self.feature_pairs = np.nonzero(~self.pair_sphere)[0]
+        sphere_obs = self.pair_obstacle[self.sphere_pairs]
+        self._featured = [(j, np.nonzero(sphere_obs == j)[0]) for j, _ in self._featured]
+        self._featured = [(j, idx) for j, idx in self._featured if len(idx)]
+        switching = np.array([o.shape.feature_switches for o in self.obstacles])
+        self._switching = switching[sphere_obs] if len(sphere_obs) else np.zeros(0, bool)
+        self._sphere_obstacle_pair = sphere_obstacle[self.pair_obstacle]
+        self._body_planes = [b.shape.hull_planes() for b in self.bodies]
+        self._body_is_mesh = [b.shape.coal_triangles for b in self.bodies]
+        # capsule bodies against balls: the closest features follow from the ball centre's
+        # height along the core, no Coal query needed (`_capsule_ball_features`)
+        fb, fo = self.pair_body[self.feature_pairs], self.pair_obstacle[self.feature_pairs]
+        self._capsule_ball = np.array(
+            [
+                type(self.bodies[b].shape) is Capsule and type(self.obstacles[o].shape) is Sphere
+                for b, o in zip(fb, fo, strict=True)
+            ],
+            dtype=bool,
+        )
+        self._capsule_half = np.array(
+            [
+                0.5 * self.bodies[b].shape.length if type(self.bodies[b].shape) is Capsule else 0.0
+                for b in fb
+            ]
+        )
+        # the compiled capsule kernel's tables: core centre and axis in the anchor frame,
+        # reach (capsule radius + ball radius), obstacle of each pair
+        self._capsule_centre = np.ascontiguousarray(self.pair_local[self.feature_pairs])
+        self._capsule_axis = np.ascontiguousarray(self.body_rotation[fb][:, :, 2])
+        self._capsule_reach = self.body_radius[fb] + self.obstacle_radius[fo]
+        self._capsule_obstacle = np.ascontiguousarray(fo, dtype=np.int64)
+        self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
+        self._obstacle_planes = [o.shape.hull_planes() for o in self.obstacles]
+        # the compiled sphere kernel's constant tables
+        self._sphere_local = np.ascontiguousarray(self.pair_local[self.sphere_pairs])
+        self._sphere_obstacle = np.ascontiguousarray(
+            self.pair_obstacle[self.sphere_pairs], dtype=np.int64
+        )
+        self._clearance_margin: float | None = None
+        #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
+        self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
+        self._obstacle_key: object = None  # the obstacle_rows mapping of _obstacle_rows
+        self._obstacle_rows = np.zeros(0, dtype=int)
+        self._clearance_offset = np.zeros(0)
+        self._sphere_radius = (
+            self.pair_radius_body[self.sphere_pairs] + self.obstacle_radius[self._sphere_obstacle]
+        )
+
+    def _obstacle_jets(self, ctx: CycleContext) -> Array:
+        """Obstacle translations and derivatives (O, v + 3, 3): rows of the cycle's
+        obstacle table when there is one (one indexing), else from the states."""
+        v = ctx.degree
+        if ctx.obstacle_jets is not None and ctx.obstacle_rows is not None and v <= 1:
+            if self._obstacle_key is not ctx.obstacle_rows:
+                self._obstacle_rows = np.array(
+                    [ctx.obstacle_rows[o.name] for o in self.obstacles], dtype=int
+                )
+                self._obstacle_key = ctx.obstacle_rows
+            return ctx.obstacle_jets[self._obstacle_rows, : v + 3]
+        obs = np.zeros((len(self.obstacles), v + 3, 3))
+        for j, o in enumerate(self.obstacles):
+            st = ctx.obstacles[o.name]
+            obs[j, 0], obs[j, 1], obs[j, 2] = st.position, st.velocity, st.acceleration
+            if v >= 1:
+                obs[j, 3] = st.jerk
+        return obs
+
+    def _frame_rows_of(self, ctx: CycleContext) -> Array:
+        """Each pair's row in the cycle's frame jets (read again when the supervisor's
+        frame_rows mapping is another one)."""
+        if self._rows_key is not ctx.frame_rows or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[f] for f in self.pair_frame], dtype=np.int64)
+            self._rows_key = ctx.frame_rows
+        return self._rows
+
+    @staticmethod
+    def _blend(dd: Array, idx: Array, flat: Array, keep: Array, rate: Array) -> None:
+        """d̈′ = flat + κK, K = d̈ − flat ≥ 0, and d⃛′ its derivative, into dd[idx, 2:4]."""
+        curvature = dd[idx, 2] - flat[:, 0]
+        curvature_rate = dd[idx, 3] - flat[:, 1]  # no input: K̇ has no u-term
+        dd[idx, 2] = flat[:, 0] + keep * curvature
+        dd[idx, 3] = flat[:, 1] + keep * curvature_rate + rate * curvature

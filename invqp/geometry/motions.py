@@ -1,0 +1,150 @@
+"""Obstacle motion η(t) with its derivatives: `ObstacleState` and the kinds of `Motion`.
+
+Obstacles translate (their orientation is fixed); their position, velocity, acceleration and
+jerk enter the drift b_i of (5) exactly.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from invqp.exceptions import InvalidInput
+from invqp.geometry.values import numeric_array, positive, real, vector3
+
+Array = NDArray[np.float64]
+
+
+class ObstacleState(NamedTuple):
+    """Translation of an obstacle frame and its time derivatives at one instant.
+
+    Attributes:
+        position: (3,) [m]; velocity: (3,) [m/s]; acceleration: (3,) [m/s²]; jerk: (3,) [m/s³].
+    """
+
+    position: Array
+    velocity: Array
+    acceleration: Array
+    jerk: Array
+
+    def derivatives(self, order: int) -> Array:
+        """(order + 1, 3): position, velocity, … up to `order` (zeros beyond jerk)."""
+        out = np.zeros((order + 1, 3))
+        rows = (self.position, self.velocity, self.acceleration, self.jerk)
+        for k in range(min(order + 1, 4)):
+            out[k] = rows[k]
+        return out
+
+
+class Motion(ABC):
+    """η(t): the obstacle's translation as a function of time."""
+
+    @abstractmethod
+    def state(self, t: float) -> ObstacleState:
+        """Position and derivatives at time t [s]."""
+
+
+_ZERO = np.zeros(3)
+
+
+@dataclass(frozen=True)
+class Static(Motion):
+    """An obstacle that does not move."""
+
+    position: ArrayLike
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_p", vector3(self.position, "position"))  # type: ignore[arg-type]
+
+    def state(self, t: float) -> ObstacleState:
+        return ObstacleState(self._p, _ZERO, _ZERO, _ZERO)  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class Linear(Motion):
+    """Constant velocity from `start` [m] at t = 0 with `velocity` [m/s]."""
+
+    start: ArrayLike
+    velocity: ArrayLike
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_s", vector3(self.start, "start"))  # type: ignore[arg-type]
+        object.__setattr__(self, "_v", vector3(self.velocity, "velocity"))  # type: ignore[arg-type]
+
+    def state(self, t: float) -> ObstacleState:
+        s, v = self._s, self._v  # type: ignore[attr-defined]
+        return ObstacleState(s + t * v, v, _ZERO, _ZERO)
+
+
+@dataclass(frozen=True)
+class Circular(Motion):
+    """Circle of `radius` [m] around `center` [m] in the plane ⟂ `axis`, at `angular_velocity`
+    [rad/s], starting at `phase` [rad]."""
+
+    center: ArrayLike
+    radius: float
+    angular_velocity: float
+    axis: ArrayLike = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        vector3(self.center, "center")  # type: ignore[arg-type]
+        positive(self.radius, "radius")
+        real(self.angular_velocity, "angular_velocity")
+        if np.linalg.norm(vector3(self.axis, "axis")) < 1e-12:  # type: ignore[arg-type]
+            raise InvalidInput("axis", self.axis, "a non-zero vector")
+        real(self.phase, "phase")
+
+    def state(self, t: float) -> ObstacleState:
+        axis = np.asarray(self.axis, float)
+        axis = axis / np.linalg.norm(axis)
+        ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(axis, ref)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        w, r = float(self.angular_velocity), float(self.radius)
+        a = w * t + self.phase
+        c, s = np.cos(a), np.sin(a)
+        pos = np.asarray(self.center, float) + r * (c * e1 + s * e2)
+        vel = r * w * (-s * e1 + c * e2)
+        acc = -r * w**2 * (c * e1 + s * e2)
+        jerk = r * w**3 * (s * e1 - c * e2)
+        return ObstacleState(pos, vel, acc, jerk)
+
+
+@dataclass(frozen=True)
+class Waypoints(Motion):
+    """Through `points` (k, 3) [m] at `times` (k,) [s], each segment a quintic with zero
+    velocity and acceleration at the waypoints (C², bounded jerk); holds the ends."""
+
+    points: ArrayLike
+    times: ArrayLike
+
+    def __post_init__(self) -> None:
+        p = numeric_array(self.points, "points", "at least two 3-D points")
+        t = numeric_array(self.times, "times", "increasing times, one per point")
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or not np.isfinite(p).all():
+            raise InvalidInput("points", p.shape, "at least two 3-D points")
+        if t.shape != (p.shape[0],) or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
+            raise InvalidInput("times", self.times, "increasing times, one per point")
+
+    def state(self, t: float) -> ObstacleState:
+        p, ts = np.asarray(self.points, float), np.asarray(self.times, float)
+        if t <= ts[0]:
+            return ObstacleState(p[0].copy(), _ZERO, _ZERO, _ZERO)
+        if t >= ts[-1]:
+            return ObstacleState(p[-1].copy(), _ZERO, _ZERO, _ZERO)
+        i = int(np.searchsorted(ts, t, side="right") - 1)
+        T = ts[i + 1] - ts[i]
+        x = (t - ts[i]) / T
+        # s(x) = 10x³ − 15x⁴ + 6x⁵ and its derivatives in x
+        s0 = x**3 * (10 - 15 * x + 6 * x**2)
+        s1 = 30 * x**2 * (1 - x) ** 2
+        s2 = 60 * x * (1 - x) * (1 - 2 * x)
+        s3 = 60 * (1 - 6 * x + 6 * x**2)
+        dp = p[i + 1] - p[i]
+        return ObstacleState(p[i] + s0 * dp, s1 / T * dp, s2 / T**2 * dp, s3 / T**3 * dp)
