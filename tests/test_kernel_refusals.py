@@ -380,12 +380,13 @@ def test_the_entry_point_refuses_every_bad_call_with_an_exception(entry: str) ->
 
 
 def test_the_refusals_cover_every_entry_point_of_the_module() -> None:
-    """Every function the extension exports has refusal cases here."""
+    """Every function the extension exports, and every kernel of the table, has refusal
+    cases here."""
     from invqp import kernels
 
     assert kernels.compiled is not None
     exported = {name for name in dir(kernels.compiled) if not name.startswith("_")}
-    assert exported == set(ENTRIES)
+    assert exported == set(ENTRIES) == set(kernels.KERNELS)
 
 
 if __name__ == "__main__":  # the child: python test_kernel_refusals.py ENTRY PATH

@@ -13,6 +13,7 @@ import invqp
 from invqp import kernels
 from invqp.constraints.constraint import CycleContext
 from invqp.exceptions import UnknownName
+from invqp.invariance.policy import PolicyResult
 from invqp.kernels import KERNELS
 from invqp.robot.kinematics import (
     frame_jets,
@@ -22,6 +23,7 @@ from invqp.robot.kinematics import (
     joint_jet,
 )
 from invqp.sim.plants.pinocchio import PinocchioPlant
+from invqp.supervisor.augmentation import implicit_nominal_step
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -156,7 +158,8 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
     the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
     alone activates, agree with `lookahead_policy`."""
-    from invqp.invariance.functions import lookahead_policy, phi_rows
+    from invqp.invariance.functions import phi_rows
+    from invqp.invariance.policy import lookahead_policy
 
     sup, _ = build_supervisor(1)
     assert kernels.compiled is not None
@@ -173,12 +176,13 @@ def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
             g = -RNG.uniform(0.5, 20.0, k)
             policy_d = d + 1e-3 * RNG.standard_normal((k, r))
             phi, active, z_c = np.empty(k), np.empty(k, bool), np.empty(k)
-            res, inside = sup._invariance_kernel(
-                kernels.compiled, d, policy_d, z, g, phi, active, z_c
+            taylor_r = sup.policy.taylor[: r + 1]
+            inside = kernels.compiled.invariance_rows(
+                k, r, lookahead, d, policy_d, z, g, taylor_r, phi, active, z_c
             )
-            assert res.active is active and res.z_c is z_c
+            res = PolicyResult(active, z_c)
             assert inside == int((policy_d[:, 0] > 0.0).sum())
-            taylor = sup._taylor[: r + 1] if lookahead else None
+            taylor = sup.policy.taylor[: r + 1] if lookahead else None
             ref_phi, ref = lookahead_policy(d, policy_d, z, g, taylor)
             assert np.abs(phi - ref_phi).max() <= 1e-13
             assert np.array_equal(ref_phi, phi_rows(d, g))
@@ -281,8 +285,8 @@ def test_implicit_nominal_step_matches_lapack() -> None:
     dyn = robot.dynamics(q, dq)
     gain = sup.controller.acceleration_gain(q, dq)
     u = 50.0 * RNG.standard_normal(robot.n)
-    fast = sup._implicit_step(gain, dyn.Minv, u)
     c = 1.0 + sup.dt * sup.gains[-1]
+    fast = implicit_nominal_step(gain, dyn.Minv, u, c, sup.dt)
     ref = dgesv(c * np.eye(robot.n) - sup.dt * (gain @ dyn.Minv), u)[2]
     assert np.abs(fast - ref).max() <= 1e-10 * np.abs(ref).max()
     assert np.abs(fast - u / c).max() > 1e-3  # the gain term matters here
@@ -578,7 +582,7 @@ def test_a_singular_implicit_step_is_named() -> None:
     bad = np.full((robot.n, robot.n), np.nan)
     for name in ("compiled", "numpy"):
         with kernels.using(name), pytest.raises(invqp.InvalidInput, match="implicit nominal"):
-            sup._implicit_step(gain, bad, np.ones(robot.n))
+            implicit_nominal_step(gain, bad, np.ones(robot.n), 1.0 + sup.dt, sup.dt)
 
 
 @pytest.mark.parametrize("degree", [0, 1])
@@ -851,3 +855,12 @@ AGREEMENT = {
 def test_every_kernel_in_the_table_has_an_agreement_test() -> None:
     """A kernel added to KERNELS without a test against its reference fails here."""
     assert set(AGREEMENT) == set(KERNELS)
+
+
+def test_docs_kernel_md_prints_the_table() -> None:
+    """docs/kernel.md has one row per kernel with its reference and its condition, as in
+    KERNELS (a kernel added or changed without its row fails here)."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "kernel.md").read_text()
+    rows = [line for line in doc.splitlines() if line.startswith("| `")]
+    want = [f"| `{k.name}` | `{k.reference}` | {k.when} |" for k in KERNELS.values()]
+    assert [r for r in rows if r.split(" | ")[0][3:-1] in KERNELS] == want

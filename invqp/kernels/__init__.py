@@ -70,7 +70,7 @@ def _has_chain(*, chain: object) -> bool:
 
 
 _CHAIN = (
-    "the robot has a chain table (`kinematics.chain_table`: revolute and prismatic joints "
+    "the robot has a chain table (`invqp.robot.frames.chain_table`: revolute and prismatic joints "
     f"in parent-first order, n ≤ {MAX_JOINTS})"
 )
 
@@ -92,14 +92,14 @@ KERNELS: dict[str, Kernel] = {
         ),
         Kernel(
             "sphere_pairs",
-            "invqp.constraints.pairs:PairSet._sphere_jets_reference",
+            "invqp.constraints.pairs.sphere_path:SpherePath._sphere_jets_reference",
             lambda *, spheres, featured, degree: spheres and not featured and degree <= 1,
             "every pair given is a robot sphere against a sphere obstacle (no obstacle "
             "feature to find) and the degree is ≤ 1",
         ),
         Kernel(
             "capsule_balls",
-            "invqp.constraints.pairs:PairSet._feature_jets_reference",
+            "invqp.constraints.pairs.feature_path:FeaturePath._feature_jets_reference",
             lambda *, capsule_balls, degree, switch_safe: (
                 capsule_balls and degree <= 1 and not (switch_safe and degree >= 1)
             ),
