@@ -11,7 +11,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints import DistanceConstraint, SelfCollisionConstraint
+from invqp.constraints import (
+    ApproachSpeedConstraint,
+    CartesianSpeedConstraint,
+    Constraint,
+    DistanceConstraint,
+    JointPositionConstraint,
+    JointVelocityConstraint,
+    SelfCollisionConstraint,
+    TorqueConstraint,
+    TorqueRateConstraint,
+)
 from invqp.controllers import CartesianImpedance, JointImpedance
 from invqp.sim.metrics import (
     PHI_TOLERANCE,
@@ -19,6 +29,7 @@ from invqp.sim.metrics import (
     TARGET_RADIUS_M,
     smallest_singular_value,
 )
+from invqp.sim.result import UNKNOWN_UNIT, ConstraintRows
 from invqp.supervisor.supervisor import Supervisor
 
 DIVERGED_SPEED = 50.0  # [rad/s] a joint this fast means the simulation has diverged
@@ -170,3 +181,34 @@ def distance_columns(sup: Supervisor) -> NDArray[np.int_]:
             cols.extend(range(start, start + c.size))
         start += c.size
     return np.array(cols, dtype=int)
+
+
+#: the unit of h of each constraint kind (a constraint of another kind may say its own in a
+#: string attribute `unit`)
+UNITS: tuple[tuple[type[Constraint], str], ...] = (
+    (DistanceConstraint, "m"),
+    (SelfCollisionConstraint, "m"),
+    (JointPositionConstraint, "rad"),
+    (JointVelocityConstraint, "rad/s"),
+    (TorqueConstraint, "Nm"),
+    (TorqueRateConstraint, "Nm/s"),
+    (CartesianSpeedConstraint, "m/s"),
+    (ApproachSpeedConstraint, "m/s"),
+)
+
+
+def unit_of(constraint: Constraint) -> str:
+    """The unit of the constraint's h: its `unit` attribute, else that of its kind."""
+    own = getattr(constraint, "unit", None)
+    if isinstance(own, str) and own:
+        return own
+    return next((unit for kind, unit in UNITS if isinstance(constraint, kind)), UNKNOWN_UNIT)
+
+
+def constraint_rows(sup: Supervisor) -> list[ConstraintRows]:
+    """Each constraint of `sup`: its name, the unit of its h and its columns in h."""
+    out, start = [], 0
+    for c in sup.constraints:
+        out.append(ConstraintRows(c.name, unit_of(c), start, start + c.size))
+        start += c.size
+    return out

@@ -1,5 +1,11 @@
 """PNG figures in the style of the paper: force (Fig. 4), h (Fig. 5), activation (Fig. 6),
-and the end-effector path beside the obstacle's."""
+and the end-effector path beside the obstacle's.
+
+h.png has one panel per constraint, in its unit (distances in m, joint speeds in rad/s,
+torques in Nm, torque rates in Nm/s, Cartesian speeds in m/s, ...), each row of the
+constraint a line named in the legend, at the true plant state. h ≤ 0 is admissible: the
+region above 0 is shaded red, and a breach is marked at its worst cycle with its size.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +19,12 @@ if TYPE_CHECKING:
     from invqp.sim.result import Result
 
 COLORS = {"augmented": "tab:red", "plain": "tab:blue", "none": "tab:gray"}
+#: the line style of each supervisor in the panels of h.png (colours tell the rows apart)
+STYLES = {"augmented": "-", "plain": "--", "none": ":"}
+#: h below this bounds nothing (the first plain cycle of a torque-rate limit): not drawn
+NO_BOUND = -1e9
+#: rows named one by one in a panel's legend; beyond, the panel says how many
+LEGEND_ROWS = 16
 
 
 def _pyplot() -> Any:
@@ -24,11 +36,83 @@ def _pyplot() -> Any:
     return plt
 
 
-def _distance_h(r: Result) -> np.ndarray:
-    """Largest h of the distance rows at each cycle, at the true plant state."""
-    values = r.log["h_true"] if "h_true" in r.log else r.log["h"]
-    h = values[:, r.distance_columns] if r.distance_columns else values
-    return h.max(axis=1) if h.shape[1] else np.zeros(len(r.log["t"]))
+def _true_h(r: Result) -> np.ndarray:
+    """h (N, K) at the true plant state (the supervisor's h for an old log)."""
+    return np.asarray(r.log["h_true"] if "h_true" in r.log else r.log["h"], dtype=float)
+
+
+def constraint_figure(runs: Mapping[str, Result]) -> Any:
+    """The figure of h.png (a matplotlib Figure; close it with `matplotlib.pyplot.close`):
+    one panel per constraint of the first run, titled with its name and unit, each row a
+    line named in the legend, each supervisor of `runs` a line style; a breach (h > 0)
+    is marked and given in the title."""
+    plt = _pyplot()
+    first = next(iter(runs.values()))
+    groups = first.constraint_rows()
+    fig, axes = plt.subplots(
+        max(1, len(groups)), 1, figsize=(8, 1.2 + 2.2 * max(1, len(groups))), squeeze=False
+    )
+    for ax, group in zip(axes[:, 0], groups, strict=False):
+        rows = first.row_names[group.start : group.stop]
+        colors = plt.get_cmap("tab10" if len(rows) <= 10 else "tab20")
+        worst: tuple[float, float, str] | None = None  # (h, t, row) of the largest breach
+        for kind, r in runs.items():
+            h = _true_h(r)[:, group.start : group.stop]
+            h = np.where(h < NO_BOUND, np.nan, h)
+            for j, row in enumerate(rows):
+                label = row.partition(":")[2] or row
+                ax.plot(
+                    r.log["t"],
+                    h[:, j],
+                    color=colors(j % colors.N),
+                    ls=STYLES.get(kind, "-"),
+                    lw=1,
+                    label=label if kind == next(iter(runs)) and j < LEGEND_ROWS else None,
+                )
+                if np.isfinite(h[:, j]).any():
+                    k = int(np.nanargmax(h[:, j]))
+                    if h[k, j] > 0 and (worst is None or h[k, j] > worst[0]):
+                        worst = (float(h[k, j]), float(r.log["t"][k]), f"{kind} {label}")
+        ax.axhline(0.0, color="k", lw=0.8, ls="--")
+        low, high = _limits(ax)
+        ax.axhspan(0.0, high, color="tab:red", alpha=0.08)  # the inadmissible side
+        title = f"{group.name} [{group.unit}] (admissible: h ≤ 0)"
+        if worst is not None:
+            value, t, who = worst
+            ax.plot([t], [value], "v", color="tab:red", ms=7)
+            title += f": broken by {value:.3g} {group.unit} ({who}, t = {t:.2f} s)"
+        ax.set_title(title, fontsize=9, loc="left", color="tab:red" if worst else "k")
+        ax.set_ylabel(f"h [{group.unit}]")
+        ax.set_ylim(low, high)
+        ax.grid(alpha=0.3)
+        more = len(rows) - LEGEND_ROWS
+        handles, labels = ax.get_legend_handles_labels()
+        if more > 0:
+            handles.append(plt.Line2D([], [], color="none"))
+            labels.append(f"... {more} more row(s)")
+        if len(runs) > 1:
+            for kind in runs:
+                handles.append(plt.Line2D([], [], color="k", ls=STYLES.get(kind, "-")))
+                labels.append(kind)
+        ax.legend(handles, labels, fontsize=6, ncol=2 if len(labels) > 6 else 1, loc="best")
+    if not groups:
+        axes[0, 0].set_title("no constraint rows")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    return fig
+
+
+def _limits(ax: Any) -> tuple[float, float]:
+    """The data's y range with 0 in it and a margin (the red band must not set it)."""
+    lows, highs = [0.0], [0.0]
+    for line in ax.get_lines():
+        y = np.asarray(line.get_ydata(), dtype=float)
+        if y.size > 1 and np.isfinite(y).any():  # data lines, not the breach marker alone
+            lows.append(float(np.nanmin(y)))
+            highs.append(float(np.nanmax(y)))
+    lo, hi = min(lows), max(highs)
+    pad = 0.05 * (hi - lo) or 1e-3
+    return lo - pad, hi + pad
 
 
 def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
@@ -45,18 +129,8 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     fig.tight_layout()
     fig.savefig(out / f"force{suffix}.png", dpi=120)
     plt.close(fig)
-    # Fig. 5: constraint h, whole run and a zoom on the boundary while constraints act
-    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
-    for kind, r in runs.items():
-        ax.plot(r.log["t"], 1e3 * _distance_h(r), color=COLORS.get(kind), lw=1, label=kind)
-        zoom.plot(r.log["t"], 1e3 * _distance_h(r), color=COLORS.get(kind), lw=1)
-    for a in (ax, zoom):
-        a.axhline(0.0, color="k", lw=0.8, ls="--")
-        a.grid(alpha=0.3)
-    ax.set(ylabel="h [mm]", title="Distance constraint h (admissible: h ≤ 0)")
-    ax.legend()
-    zoom.set(xlabel="t [s]", ylabel="h [mm] (zoom)", ylim=(-2.0, 0.5))
-    fig.tight_layout()
+    # Fig. 5: every constraint's h, one panel each
+    fig = constraint_figure(runs)
     fig.savefig(out / f"h{suffix}.png", dpi=120)
     plt.close(fig)
     # Fig. 6: activation

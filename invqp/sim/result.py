@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +25,21 @@ ROW_NAMES_KEY = "row_names"
 DISTANCE_COLUMNS_KEY = "distance_columns"
 #: the names of the codes of the log's "status" (invqp.sim.metrics.STATUSES)
 STATUS_NAMES_KEY = "status_names"
+#: each constraint's name, the unit of its h and its columns (Result.constraints)
+CONSTRAINT_NAMES_KEY = "constraint_names"
+CONSTRAINT_UNITS_KEY = "constraint_units"
+CONSTRAINT_SIZES_KEY = "constraint_sizes"
+#: the unit said of a constraint whose unit is not known
+UNKNOWN_UNIT = "its unit"
+
+
+class ConstraintRows(NamedTuple):
+    """One constraint of a run: its name, the unit of its h, and its columns start:stop."""
+
+    name: str
+    unit: str
+    start: int
+    stop: int
 
 
 @dataclass
@@ -38,6 +53,9 @@ class Result:
             status: each cycle's `StepReport.status` as its index in `STATUSES`).
         row_names: constraint row names (columns of h, phi, active).
         distance_columns: the columns of the distance-constraint rows.
+        constraints: each constraint's name, unit ("m", "rad/s", "Nm", ...) and columns,
+            in the order of the rows (empty for a run saved before they were recorded:
+            `constraint_rows` then groups the rows "NAME:..." by NAME).
     """
 
     scene: str
@@ -46,15 +64,31 @@ class Result:
     log: dict[str, NDArray[Any]]
     row_names: list[str] = field(default_factory=list)
     distance_columns: list[int] = field(default_factory=list)
+    constraints: list[ConstraintRows] = field(default_factory=list)
 
     def statuses(self) -> list[str]:
         """Each logged cycle's `StepReport.status` ("ok", "relaxed", ...) by name."""
         return [STATUSES[int(c)] for c in self.log.get("status", np.zeros(0, np.int8))]
 
+    def constraint_rows(self) -> list[ConstraintRows]:
+        """`constraints`, or for a run saved without them, the rows grouped by the name
+        before their first ":" (unit "m" for distance rows, else `UNKNOWN_UNIT`)."""
+        if self.constraints or not self.row_names:
+            return list(self.constraints)
+        out: list[ConstraintRows] = []
+        distance = set(self.distance_columns)
+        for j, row in enumerate(self.row_names):
+            name = row.partition(":")[0]
+            if out and out[-1].name == name and out[-1].stop == j:
+                out[-1] = out[-1]._replace(stop=j + 1)
+            else:
+                out.append(ConstraintRows(name, "m" if j in distance else UNKNOWN_UNIT, j, j + 1))
+        return out
+
     def save(self, out: str | Path) -> Path:
-        """Write metrics.json and log.npz (the log, row_names, distance_columns and
-        status_names) into the folder `out` (made if missing); returns it. Plots:
-        `invqp.sim.plots.plot_run`."""
+        """Write metrics.json and log.npz (the log, row_names, distance_columns,
+        status_names and the constraints' units) into the folder `out` (made if missing);
+        returns it. Plots: `invqp.sim.plots.plot_run`."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / METRICS_FILE).write_text(json.dumps(self.metrics, indent=2) + "\n")
@@ -62,6 +96,9 @@ class Result:
             ROW_NAMES_KEY: np.array(self.row_names),
             DISTANCE_COLUMNS_KEY: np.array(self.distance_columns, dtype=int),
             STATUS_NAMES_KEY: np.array(STATUSES),
+            CONSTRAINT_NAMES_KEY: np.array([c.name for c in self.constraints], dtype=str),
+            CONSTRAINT_UNITS_KEY: np.array([c.unit for c in self.constraints], dtype=str),
+            CONSTRAINT_SIZES_KEY: np.array([c.stop - c.start for c in self.constraints], dtype=int),
             **self.log,
         }
         np.savez_compressed(out / LOG_FILE, **arrays)
@@ -82,6 +119,14 @@ class Result:
         row_names = [str(s) for s in arrays.pop(ROW_NAMES_KEY, np.array([]))]
         columns = [int(c) for c in arrays.pop(DISTANCE_COLUMNS_KEY, np.array([], dtype=int))]
         arrays.pop(STATUS_NAMES_KEY, None)
+        names = [str(s) for s in arrays.pop(CONSTRAINT_NAMES_KEY, np.array([]))]
+        units = [str(s) for s in arrays.pop(CONSTRAINT_UNITS_KEY, np.array([]))]
+        sizes = [int(c) for c in arrays.pop(CONSTRAINT_SIZES_KEY, np.array([], dtype=int))]
+        stops = np.cumsum(sizes, dtype=int).tolist()
+        constraints = [
+            ConstraintRows(name, unit, stop - size, stop)
+            for name, unit, size, stop in zip(names, units, sizes, stops, strict=True)
+        ]
         return cls(
             str(metrics.get("scene", "")),
             str(metrics.get("supervisor", "")),
@@ -89,4 +134,5 @@ class Result:
             arrays,
             row_names,
             columns,
+            constraints,
         )

@@ -26,6 +26,7 @@ from invqp.scene.build import Scene
 from invqp.sim.findings import (
     DIVERGED_SPEED,
     WARN_TOLERANCE,
+    constraint_rows,
     constraint_violations,
     distance_columns,
     final_state,
@@ -169,6 +170,7 @@ def simulate(
         "status": np.zeros(N, np.int8),  # codes of invqp.sim.metrics.STATUSES
     }
     obstacle_names = list(monitor.obstacles)
+    plants_obstacles = list(plant.obstacle_states) == obstacle_names  # else a plant's own
     log["obstacles"] = np.empty((N, len(obstacle_names), 3))
     # the supervisor sees measurements; the metrics judge the true state
     noisy = bool(options.position_noise or options.velocity_from_positions or options.delay_cycles)
@@ -210,7 +212,8 @@ def simulate(
             stopped_at, stop_reason = t, getattr(rep, "stop_reason", None)
         if on_cycle is not None:
             on_cycle(k, t, plant, rep)
-        obstacles = plant.obstacle_states  # at t: evaluated once by the plant, logged here
+        # the obstacles at t: evaluated once, by the plant, for the log and the true values
+        obstacles = plant.obstacle_states if plants_obstacles else monitor.obstacle_states(t)
         plant.apply(tau, coefficients=coefficients)
         # "forces without gravity": the plant's own gravity (the model's may be wrong)
         g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
@@ -278,7 +281,10 @@ def simulate(
         "violations": violations,
         "warnings": lines,
     }
-    return Result(scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist())
+    rows = constraint_rows(monitor)
+    return Result(
+        scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist(), rows
+    )
 
 
 _STATUS_CODES = {name: i for i, name in enumerate(STATUSES)}

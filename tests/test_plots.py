@@ -1,0 +1,95 @@
+"""h.png (invqp/sim/plots.py): one panel per constraint, in its unit, its rows named, and a
+breach of any constraint kind visible."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+pytest.importorskip("mujoco")
+
+from invqp.constraints import (  # noqa: E402
+    CartesianSpeedConstraint,
+    JointPositionConstraint,
+    JointVelocityConstraint,
+)
+from invqp.scene.loader import load_scene  # noqa: E402
+from invqp.sim.plots import constraint_figure, plot_run  # noqa: E402
+from invqp.sim.result import Result  # noqa: E402
+from invqp.sim.runner import simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+UNITS = {
+    "distance": "m",
+    "drive_torque": "Nm",
+    "drive_torque_rate": "Nm/s",
+    "slow_joints": "rad/s",
+    "slow_hand": "m/s",
+    "joint_range": "rad",
+}
+
+
+@pytest.fixture(scope="module")
+def run() -> Result:
+    """The paper scene with three more constraint kinds, 0.1 s."""
+    scene = load_scene(ROOT / "scenes/paper_lwr4.toml")
+    extra = [
+        JointVelocityConstraint(max_velocity=1.0, name="slow_joints"),
+        CartesianSpeedConstraint("lwr_link_7", 0.5, name="slow_hand"),
+        JointPositionConstraint(name="joint_range"),
+    ]
+    return simulate(scene, "augmented", progress=False, duration=0.1, constraints=extra)
+
+
+def test_one_panel_per_constraint_in_its_unit(run: Result, tmp_path: Path) -> None:
+    """Every constraint has its panel, titled and labelled with its name and unit, and the
+    legend names its rows; the units survive save and load."""
+    import matplotlib.pyplot as plt
+
+    assert {c.name: c.unit for c in run.constraints} == UNITS
+    fig = constraint_figure({"augmented": run})
+    try:
+        axes = fig.get_axes()
+        assert len(axes) == len(UNITS)
+        for ax, c in zip(axes, run.constraints, strict=True):
+            name, unit = c.name, UNITS[c.name]
+            assert ax.get_title(loc="left").startswith(f"{name} [{unit}]")
+            assert ax.get_ylabel() == f"h [{unit}]"
+            labels = [t.get_text() for t in ax.get_legend().get_texts()]
+            rows = [r.partition(":")[2] for r in run.row_names if r.startswith(name + ":")]
+            assert labels[: min(len(rows), 16)] == rows[:16]
+    finally:
+        plt.close(fig)
+    again = Result.load(run.save(tmp_path))
+    assert again.constraints == run.constraints
+    plot_run(again, tmp_path)
+    for png in ("h.png", "force.png", "activation.png", "path.png"):
+        assert (tmp_path / png).stat().st_size > 0
+
+
+@pytest.mark.parametrize("name", list(UNITS))
+def test_a_breach_of_any_kind_is_visible(run: Result, name: str) -> None:
+    """A row of any constraint put above 0 is named in its panel's title with its size,
+    marked, and inside the panel's y range; the other panels say nothing."""
+    import matplotlib.pyplot as plt
+
+    group = next(c for c in run.constraints if c.name == name)
+    log = dict(run.log)
+    log["h_true"] = np.array(run.log["h_true"], dtype=float)
+    log["h_true"][5, group.start] = 0.154
+    broken = Result(run.scene, run.supervisor, run.metrics, log, run.row_names,
+                    run.distance_columns, run.constraints)  # fmt: skip
+    fig = constraint_figure({"augmented": broken})
+    try:
+        for ax, c in zip(fig.get_axes(), run.constraints, strict=True):
+            title = ax.get_title(loc="left")
+            if c.name == name:
+                assert f"broken by 0.154 {c.unit}" in title
+                assert ax.get_ylim()[1] > 0.154
+            else:
+                assert "broken" not in title
+    finally:
+        plt.close(fig)
