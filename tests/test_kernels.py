@@ -831,7 +831,10 @@ def test_a_reference_with_the_entry_points_arguments_agrees_with_it(name: str) -
         args = SAME_ARGUMENTS[name](rng, trial)
         mine = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
         got, want = compiled(*args), ref(*mine)
-        assert np.allclose(got, want, rtol=1e-9, atol=1e-12), (name, trial, got, want)
+        if got is None or want is None:  # an entry point that only writes its outputs
+            assert got is want, (name, trial, got, want)
+        else:
+            assert np.allclose(got, want, rtol=1e-9, atol=1e-12), (name, trial, got, want)
         for i, (a, b) in enumerate(zip(args, mine, strict=True)):
             if isinstance(a, np.ndarray) and a.dtype == bool:
                 assert np.array_equal(a, b), (name, trial, i)
