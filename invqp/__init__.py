@@ -151,7 +151,7 @@ from invqp.qp import (
     get_backend,
 )
 from invqp.robot.model import RobotModel
-from invqp.supervisor.supervisor import (
+from invqp.supervisor import (
     AugmentedInvarianceControl,
     PlainInvarianceControl,
     StepReport,

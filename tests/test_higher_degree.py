@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 import invqp
 from invqp.sim.plants.pinocchio import PinocchioPlant
-from invqp.supervisor.supervisor import _stencil
+from invqp.supervisor.augmentation import flow_stencil
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
 Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
@@ -21,10 +21,17 @@ HOLD = {
 }
 
 
+def flow_terms(sup: invqp.Supervisor, t, q, dq, dyn, chain, states):  # type: ignore[no-untyped-def]
+    """The supervisor's nominal derivatives and terms of degree v ≥ 2 with its chain at
+    `chain` (`IntegratorChain.flow_terms`)."""
+    sup.chain.values = chain
+    return sup._flow_terms(t, q, dq, dyn, states)
+
+
 def test_stencil_is_exact_on_polynomials() -> None:
     """The flow stencil differentiates polynomials of its degree exactly."""
     for order in (1, 2, 3):
-        pts, W = _stencil(order, 0.1)
+        pts, W = flow_stencil(order, 0.1)
         coeffs = np.arange(1.0, len(pts) + 1)
         f = np.array([np.polyval(coeffs[::-1], s) for s in pts])
         for m in range(order + 1):
@@ -64,7 +71,7 @@ def test_degree_two_fourth_derivative_matches_finite_differences(omega: float) -
         x = sol.sol(t)
         dyn = robot.dynamics(x[:7], x[7:], tau(t), derivatives=True)
         chain = np.array([tau(t), dtau(t)])
-        return sup._higher_degree(t, x[:7], x[7:], dyn, chain, sup.obstacle_states(t))[1][0]
+        return flow_terms(sup, t, x[:7], x[7:], dyn, chain, sup.obstacle_states(t))[1][0]
 
     h = np.array([terms(t).derivatives[0, 0] for t in times])
     fd4 = (-h[0] + 12 * h[1] - 39 * h[2] + 56 * h[3] - 39 * h[4] + 12 * h[5] - h[6]) / (6 * step**4)
@@ -125,9 +132,9 @@ def test_degree_three_agrees_with_degree_two() -> None:
     q, dq = Q0 + 0.1 * rng.normal(size=7), 0.3 * rng.normal(size=7)
     tau, dtau, ddtau = robot.gravity(q), rng.normal(size=7), 5 * rng.normal(size=7)
     dyn = robot.dynamics(q, dq, tau, derivatives=True)
-    t2 = sups[2]._higher_degree(0.4, q, dq, dyn, np.array([tau, dtau]), ball_state(sups[2]))[1][0]
+    t2 = flow_terms(sups[2], 0.4, q, dq, dyn, np.array([tau, dtau]), ball_state(sups[2]))[1][0]
     chain3 = np.array([tau, dtau, ddtau])
-    t3 = sups[3]._higher_degree(0.4, q, dq, dyn, chain3, ball_state(sups[3]))[1][0]
+    t3 = flow_terms(sups[3], 0.4, q, dq, dyn, chain3, ball_state(sups[3]))[1][0]
     assert t3.derivatives.shape == (1, 5)
     np.testing.assert_allclose(t3.derivatives[:, :4], t2.derivatives, rtol=1e-6)
     h4 = t2.rows @ ddtau + t2.drifts

@@ -12,13 +12,12 @@ from scipy.optimize import minimize_scalar
 
 from invqp.exceptions import InvalidInput
 from invqp.invariance.functions import (
-    PolicyResult,
     invariance_function,
     invariance_functions,
     invariance_functions_general,
-    policy,
     validate_gamma,
 )
+from invqp.invariance.policy import PolicyResult, policy
 
 RTOL = 1e-9
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 import invqp
-from invqp.invariance.functions import lookahead_policy
+from invqp.invariance.policy import lookahead_policy
 from invqp.scene import load_scene
 from invqp.sim.result import Result
 from invqp.sim.runner import simulate

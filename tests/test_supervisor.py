@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import invqp
+from invqp.invariance.policy import shift_rows
 from invqp.sim.plants.pinocchio import PinocchioPlant
 
 URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
@@ -131,7 +132,7 @@ def test_lookahead_shift_is_the_taylor_step_of_a_constant_top_derivative() -> No
             d[:, 2] + z * s,
         )
     )
-    np.testing.assert_allclose(sup._shift(d, z), expected, rtol=1e-14)
+    np.testing.assert_allclose(shift_rows(d, z, sup.policy.taylor), expected, rtol=1e-14)
 
 
 def test_values_equal_the_step_report() -> None:
@@ -150,7 +151,7 @@ def test_measured_nominal_rate_is_the_backward_difference() -> None:
     q0, q1 = Q0.copy(), Q0 + 1e-3
     _, r0 = sup.step(0.0, q0, np.zeros(7))
     tau0 = r0.tau_no
-    chain = sup._chain.copy()
+    chain = sup.chain.values.copy()
     _, r1 = sup.step(DT, q1, np.zeros(7))
     rate = (r1.tau_no - tau0) / DT
     expected = rate - sup.gains[0] * (chain[0] - r1.tau_no)

@@ -82,14 +82,17 @@ def test_stale_projector_leaves_the_rows_and_the_task_alone() -> None:
     q = np.array([0.1, -0.4, 0.2, 1.2, -0.1, -1.4, 0.3])
     dq = np.full(7, 0.05)
     extra.step(0.0, q, dq)
-    dyn = extra.robot.dynamics(q, dq, extra._chain[0], True)
-    terms = extra._terms(0.0, q, dq, dyn, extra._chain, extra.obstacle_states(0.0), 1)
+    chain = extra.chain.values
+    dyn = extra.robot.dynamics(q, dq, chain[0], True)
+    terms = extra.table.terms(0.0, q, dq, dyn, chain, extra.obstacle_states(0.0), 1)
     task = extra.controller.task_directions(q)
-    P, PM = extra._stale_projector(task, dyn, terms)
+    assert extra.chain.stale is not None
+    extra.chain.stale.reset()  # computed afresh, not the step's cached one
+    P, PM = extra.chain.stale.projector(task, dyn, terms, extra.table.degrees)
     np.testing.assert_allclose(P @ P, P, atol=1e-8)
     np.testing.assert_allclose(P @ task, task, atol=1e-8)
     np.testing.assert_allclose(PM, P @ dyn.M, atol=1e-12)
-    for (_, r, _), tm in zip(extra._rows_of, terms, strict=True):
+    for r, tm in zip(extra.table.degrees, terms, strict=True):
         if r > 1:
             np.testing.assert_allclose(tm.rows @ (np.eye(7) - P), 0.0, atol=1e-8)
     assert np.linalg.matrix_rank(P, tol=1e-8) < 7  # something is left to decay fast

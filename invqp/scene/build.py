@@ -34,7 +34,7 @@ from invqp.scene.models import (
     ControllerModel,
     SupervisorSection,
 )
-from invqp.supervisor.supervisor import (
+from invqp.supervisor import (
     AugmentedInvarianceControl,
     PlainInvarianceControl,
     Supervisor,

@@ -103,3 +103,28 @@ class FailSafeStop:
         """The torque one cycle on from `tau_now` [Nm] towards `target`, rate-limited."""
         step = self.max_rate * self.dt
         return tau_now + np.clip(target - tau_now, -step, step)
+
+    def cycle(
+        self, tau_now: Array, q: Array, dq: Array, M: Array, gravity: Array, degree: int
+    ) -> tuple[Array, Array, Array, Array]:
+        """One cycle of the stop from the torque applied now, `tau_now` [Nm]: the torque
+        moves, rate-limited, towards the braking (then holding) torque; augmented (degree
+        ≥ 1) as a ramp over the cycle, so that it stays continuous. Returns τ_c [Nm], τ̇_c
+        [Nm/s], the torque polynomial (degree + 1, n) of the cycle and the torque at its
+        end [Nm]."""
+        tau_next = self.next_torque(tau_now, self.target(q, dq, M, gravity))
+        coefficients = np.zeros((degree + 1, len(tau_now)))
+        if degree == 0:
+            coefficients[0] = tau_next
+            return tau_next, np.zeros(len(tau_now)), coefficients, tau_next
+        tau_rate = (tau_next - tau_now) / self.dt
+        coefficients[0], coefficients[1] = tau_now, tau_rate
+        return tau_now, tau_rate, coefficients, tau_next
+
+
+class StopRequest(Exception):
+    """Inside a cycle: no safe torque; the fail-safe stop takes over (reason: why)."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
