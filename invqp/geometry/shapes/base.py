@@ -9,6 +9,7 @@ spheres and capsules).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import coal
@@ -22,6 +23,7 @@ from invqp.geometry.features import (
     MeshPlanes,
     empty_features,
 )
+from invqp.geometry.values import positive
 
 Array = NDArray[np.float64]
 
@@ -42,6 +44,24 @@ class MjcfGeom(NamedTuple):
     pos: list[float] | None = None
     normal: Array | None = None
     vertices: Array | None = None
+
+
+class Placement(NamedTuple):
+    """Points and the shape's pose, as its `closest_features` reads them.
+
+    Attributes:
+        rotation: (3, 3) the shape frame's orientation; center: (3,) its origin [m].
+        x: (k, 3) the points in the world [m]; local: (k, 3) Rᵀ(x − center), in the shape
+            frame [m].
+        geometry, planes: the shape's Coal geometry and hull planes (meshes; None: built).
+    """
+
+    rotation: Array
+    center: Array
+    x: Array
+    local: Array
+    geometry: coal.CollisionGeometry | None
+    planes: MeshPlanes | None
 
 
 def abs_rate(x: Array, rate: Array) -> tuple[Array, Array]:
@@ -99,21 +119,12 @@ class Shape(ABC):
         geometry and hull planes (meshes only; built here when None)."""
         f = empty_features(x.shape[0])
         local = (x - center) @ rotation  # Rᵀ(x − c), row-wise
-        self._fill_features(f, local, rotation, center, x, geometry, planes)
+        self._fill_features(f, Placement(rotation, center, x, local, geometry, planes))
         return f
 
     @abstractmethod
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
-        """Fill `f` for the points x (world) and local = Rᵀ(x − center) (shape frame)."""
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        """Fill `f` for the points `at.x` (world) of the shape placed at `at`."""
 
     def classify(
         self,
@@ -156,3 +167,21 @@ class Shape(ABC):
         (`invqp.constraints.pairs.switch_band`); [] where the curvature term is always
         kept, None where it is always left out (meshes)."""
         return []
+
+
+@dataclass(frozen=True)
+class AxialShape(Shape):
+    """A shape of `radius` [m] and `length` [m] along its z axis, centred (capsules and
+    cylinders)."""
+
+    radius: float
+    length: float
+
+    def __post_init__(self) -> None:
+        positive(self.radius, "radius")
+        positive(self.length, "length")
+
+    def end_boundary(self, y: Array, dy: Array) -> tuple[Array, Array]:
+        """δ = ||z| − L/2| of the points y (k, 3) [m] and its rate (velocities dy [m/s])."""
+        a, ra = abs_rate(y[:, 2], dy[:, 2])
+        return abs_rate(a - 0.5 * self.length, ra)

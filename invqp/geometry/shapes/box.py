@@ -15,11 +15,10 @@ from invqp.geometry.features import (
     POINT,
     Features,
     LocalFeature,
-    MeshPlanes,
     set_line,
     set_plane,
 )
-from invqp.geometry.shapes.base import MjcfGeom, Shape, abs_rate
+from invqp.geometry.shapes.base import MjcfGeom, Placement, Shape, abs_rate
 from invqp.geometry.values import positive, vector3
 
 Array = NDArray[np.float64]
@@ -46,16 +45,8 @@ class Box(Shape):
     def mjcf_geom(self, bounding_box: bool = False) -> MjcfGeom:
         return MjcfGeom("box", list(map(float, self.half)))
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        local, R, center = at.local, at.rotation, at.center
         h = self.half
         w = np.clip(local, -h, h)
         outside = np.abs(local) > h

@@ -16,26 +16,18 @@ from invqp.geometry.features import (
     Z_AXIS,
     Features,
     LocalFeature,
-    MeshPlanes,
     set_line,
 )
-from invqp.geometry.shapes.base import MjcfGeom, Shape, abs_rate
-from invqp.geometry.values import positive
+from invqp.geometry.shapes.base import AxialShape, MjcfGeom, Placement
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class Capsule(Shape):
+class Capsule(AxialShape):
     """Capsule: segment of `length` [m] along z, centred, swept by a sphere of `radius` [m]."""
 
-    radius: float
-    length: float
     kind = "capsule"
-
-    def __post_init__(self) -> None:
-        positive(self.radius, "radius")
-        positive(self.length, "length")
 
     @property
     def swept_radius(self) -> float:
@@ -47,16 +39,8 @@ class Capsule(Shape):
     def mjcf_geom(self, bounding_box: bool = False) -> MjcfGeom:
         return MjcfGeom("capsule", [self.radius, self.length / 2, 0.0])
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        local, R, center = at.local, at.rotation, at.center
         half = 0.5 * self.length
         z = np.clip(local[:, 2], -half, half)
         f.ref[:] = center + z[:, None] * R[:, 2]
@@ -86,5 +70,4 @@ class Capsule(Shape):
         self, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
     ) -> list[tuple[Array, Array]] | None:
         """Core and end: δ = ||z| − L/2|."""
-        a, ra = abs_rate(y[:, 2], dy[:, 2])
-        return [abs_rate(a - 0.5 * self.length, ra)]
+        return [self.end_boundary(y, dy)]

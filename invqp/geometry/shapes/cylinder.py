@@ -18,27 +18,19 @@ from invqp.geometry.features import (
     Z_AXIS,
     Features,
     LocalFeature,
-    MeshPlanes,
     set_line,
     set_plane,
 )
-from invqp.geometry.shapes.base import MjcfGeom, Shape, abs_rate
-from invqp.geometry.values import positive
+from invqp.geometry.shapes.base import AxialShape, MjcfGeom, Placement, abs_rate
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class Cylinder(Shape):
+class Cylinder(AxialShape):
     """Cylinder of `radius` [m] and `length` [m] along z, centred."""
 
-    radius: float
-    length: float
     kind = "cylinder"
-
-    def __post_init__(self) -> None:
-        positive(self.radius, "radius")
-        positive(self.length, "length")
 
     def to_coal(self) -> coal.CollisionGeometry:
         return coal.Cylinder(self.radius, self.length)
@@ -46,16 +38,8 @@ class Cylinder(Shape):
     def mjcf_geom(self, bounding_box: bool = False) -> MjcfGeom:
         return MjcfGeom("cylinder", [self.radius, self.length / 2, 0.0])
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        local, R, center = at.local, at.rotation, at.center
         half = 0.5 * self.length
         rho = np.hypot(local[:, 0], local[:, 1])
         z = local[:, 2]
@@ -107,8 +91,7 @@ class Cylinder(Shape):
         self, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
     ) -> list[tuple[Array, Array]] | None:
         """Side: δ = ||z| − L/2|; rim: that and |ρ − R|."""
-        a, ra = abs_rate(y[:, 2], dy[:, 2])
-        deltas = [abs_rate(a - 0.5 * self.length, ra)]
+        deltas = [self.end_boundary(y, dy)]
         rho = np.hypot(y[:, 0], y[:, 1])
         safe = np.maximum(rho, 1e-12)
         rate = (y[:, 0] * dy[:, 0] + y[:, 1] * dy[:, 1]) / safe

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput
 from invqp.geometry.features import PLANE, TOLERANCE, Features, LocalFeature, MeshPlanes, set_plane
-from invqp.geometry.shapes.base import MjcfGeom, Shape
+from invqp.geometry.shapes.base import MjcfGeom, Placement, Shape
 from invqp.geometry.values import real, vector3
 
 Array = NDArray[np.float64]
@@ -49,16 +49,8 @@ class HalfSpace(Shape):
         n, half = self.unit_normal, np.array(SLAB_HALF)
         return MjcfGeom("box", half.tolist(), ((float(self.offset) - half[2]) * n).tolist(), n)
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        R, center, x = at.rotation, at.center, at.x
         n = R @ self.unit_normal
         f.ref[:] = center + self.offset * n
         set_plane(f, np.ones(x.shape[0], bool), n)

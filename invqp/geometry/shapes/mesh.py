@@ -3,6 +3,7 @@ convex or not (the nearest triangle's face, edge or vertex)."""
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,14 +21,41 @@ from invqp.geometry.features import (
     set_feature,
     triangle_feature,
 )
-from invqp.geometry.shapes.base import MjcfGeom, Shape
+from invqp.geometry.shapes.base import MjcfGeom, Placement, Shape
 from invqp.geometry.values import numeric_array
 
 Array = NDArray[np.float64]
 
 
+class MeshShape(Shape):
+    """What convex and triangle meshes share: Coal finds the nearest point of the mesh to
+    each point, and the feature holding it is the mesh's (`_nearest_feature`); the
+    curvature term is always left out near their feature switches (κ = 0)."""
+
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        local, R, center, x = at.local, at.rotation, at.center, at.x
+        geometry, planes = at.geometry, at.planes
+        geom = self.to_coal() if geometry is None else geometry
+        hull = self.hull_planes() if planes is None else planes
+        for i, local_w, triangle in nearest_on_mesh(geom, R, center, x):
+            set_feature(f, i, R, center, self._nearest_feature(local_w, triangle, local[i], hull))
+
+    @abstractmethod
+    def _nearest_feature(
+        self, x: Array, triangle: int, toward: Array, planes: MeshPlanes | None
+    ) -> LocalFeature:
+        """The feature holding the mesh point x (3,) [m] nearest the point `toward`, both in
+        the shape frame (`triangle`: Coal's nearest triangle; `planes`: the hull planes)."""
+
+    def region_boundaries(
+        self, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
+    ) -> list[tuple[Array, Array]] | None:
+        """Meshes: κ = 0 everywhere (the curvature term is always left out)."""
+        return None
+
+
 @dataclass(frozen=True)
-class ConvexMesh(Shape):
+class ConvexMesh(MeshShape):
     """Convex hull of `vertices` (k, 3) [m] in the shape frame (e.g. read from an STL)."""
 
     vertices: Array = field(repr=False)
@@ -67,20 +95,11 @@ class ConvexMesh(Shape):
     def hull_planes(self) -> MeshPlanes:
         return MeshPlanes(self)
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
-        geom = self.to_coal() if geometry is None else geometry
-        hull = MeshPlanes(self) if planes is None else planes
-        for i, local_w, _ in nearest_on_mesh(geom, R, center, x):
-            set_feature(f, i, R, center, hull.classify(local_w))
+    def _nearest_feature(
+        self, x: Array, triangle: int, toward: Array, planes: MeshPlanes | None
+    ) -> LocalFeature:
+        assert planes is not None, "convex meshes need their hull planes"
+        return planes.classify(x)
 
     def classify(
         self,
@@ -93,15 +112,9 @@ class ConvexMesh(Shape):
         assert planes is not None, "convex meshes need their hull planes"
         return planes.classify(x, tol)
 
-    def region_boundaries(
-        self, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
-    ) -> list[tuple[Array, Array]] | None:
-        """Convex meshes: κ = 0 everywhere (the curvature term is always left out)."""
-        return None
-
 
 @dataclass(frozen=True)
-class Mesh(Shape):
+class Mesh(MeshShape):
     """Triangle mesh, convex or not (e.g. a shelf read from an STL or OBJ file).
 
     Args:
@@ -153,19 +166,10 @@ class Mesh(Shape):
         """None: a triangle mesh has no MJCF form here (the MuJoCo plant refuses it)."""
         return None
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
-        geom = self.to_coal() if geometry is None else geometry
-        for i, local_w, triangle in nearest_on_mesh(geom, R, center, x):
-            set_feature(f, i, R, center, triangle_feature(self, triangle, local_w, local[i]))
+    def _nearest_feature(
+        self, x: Array, triangle: int, toward: Array, planes: MeshPlanes | None
+    ) -> LocalFeature:
+        return triangle_feature(self, triangle, x, toward)
 
     def classify(
         self,
@@ -176,9 +180,3 @@ class Mesh(Shape):
         triangle: int = -1,
     ) -> LocalFeature:
         return triangle_feature(self, triangle, x, outside, tol)
-
-    def region_boundaries(
-        self, kinds: NDArray[np.int_], y: Array, dy: Array, band: float
-    ) -> list[tuple[Array, Array]] | None:
-        """Triangle meshes: κ = 0 everywhere (the curvature term is always left out)."""
-        return None

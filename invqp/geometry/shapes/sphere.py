@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.geometry.features import ORIGIN, POINT, TOLERANCE, Features, LocalFeature, MeshPlanes
-from invqp.geometry.shapes.base import MjcfGeom, Shape
+from invqp.geometry.shapes.base import MjcfGeom, Placement, Shape
 from invqp.geometry.values import positive
 
 Array = NDArray[np.float64]
@@ -37,16 +37,8 @@ class Sphere(Shape):
     def mjcf_geom(self, bounding_box: bool = False) -> MjcfGeom:
         return MjcfGeom("sphere", [self.radius, 0.0, 0.0])
 
-    def _fill_features(
-        self,
-        f: Features,
-        local: Array,
-        R: Array,
-        center: Array,
-        x: Array,
-        geometry: coal.CollisionGeometry | None,
-        planes: MeshPlanes | None,
-    ) -> None:
+    def _fill_features(self, f: Features, at: Placement) -> None:
+        center = at.center
         f.ref[:] = center
         f.radius[:] = self.radius
 
