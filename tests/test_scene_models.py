@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from test_scene import BROKEN, FULL, MINIMAL, URDF, write  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # tools/ (the scene-docs generator) is not an installed package
 INVQP = Path(sys.executable).parent / "invqp"
 BUNDLED = sorted(BUNDLED_SCENES.glob("*.toml"))
 

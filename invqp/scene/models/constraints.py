@@ -1,99 +1,46 @@
-"""[[constraints]]: one model per constraint type."""
+"""[[constraints]]: one model per constraint type, and their union `ConstraintTable`.
+
+The joint constraints are in `joint_constraints`, the keys every type takes in
+`constraint_model`.
+"""
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
-import numpy as np
 from pydantic import ConfigDict, Field, Tag, ValidationInfo, field_validator, model_validator
-from pydantic_core import PydanticCustomError
 
 from invqp.constraints import (
     ApproachSpeedConstraint,
     CartesianSpeedConstraint,
     Constraint,
     DistanceConstraint,
-    JointPositionConstraint,
-    JointVelocityConstraint,
     SelfCollisionConstraint,
-    TorqueConstraint,
-    TorqueRateConstraint,
 )
 from invqp.geometry import RobotBody
-from invqp.robot.model import RobotModel
 from invqp.scene.models.base import (
     CONSTRAINT_TYPES,
     PLUGIN,
     PYTHON,
     AnyClass,
-    SceneModel,
     _classify,
     _ClassSpec,
     _tag,
     _union,
-    _unique,
 )
-from invqp.scene.models.context import check_existing, check_length, context, fail
-from invqp.scene.models.fields import (
-    AnyNumbers,
-    Frame,
-    Name,
-    Names,
-    Negative,
-    NonNegative,
-    NonZeroVec3,
-    Positive,
-    Priority,
-    ScalarOrListPositive,
-    Vec3,
+from invqp.scene.models.constraint_model import ConstraintModel, existing
+from invqp.scene.models.context import context, fail
+from invqp.scene.models.fields import Frame, Name, Names, NonNegative, NonZeroVec3, Positive, Vec3
+from invqp.scene.models.joint_constraints import (
+    JointPositionConstraintTable,
+    JointVelocityConstraintTable,
+    SceneWarning,
+    TorqueConstraintTable,
+    TorqueRateConstraintTable,
 )
 from invqp.scene.models.shapes import ZERO3
 from invqp.scene.plugins import registered
-
-
-class ConstraintModel(SceneModel):
-    """Base of the [[constraints]] tables: the keys every constraint takes."""
-
-    type: str = Field(description="the constraint type (one of the kinds below)")
-    name: Name | None = Field(
-        None, description="unique name (default: the type; <type>_<index> when it repeats)"
-    )
-    gamma: Negative | None = Field(
-        None, description="γ < 0 of its rows (default: [supervisor].gamma) [unit/sʳ]"
-    )
-    priority: Priority | None = Field(
-        None,
-        description="0..5: when the set must be relaxed, rows of a higher priority are "
-        "relaxed less (default by kind: torque and torque_rate 5, distance 4, "
-        "joint_position 3, approach_speed 2, speeds 1)",
-    )
-
-    @field_validator("name")
-    @classmethod
-    def _unique_name(cls, name: str, info: ValidationInfo) -> str:
-        return _unique("constraint", name, info)
-
-    def common(self) -> dict[str, Any]:
-        """name, gamma and priority as keyword arguments."""
-        out: dict[str, Any] = {"name": self.name, "gamma": self.gamma}
-        if self.priority is not None:
-            out["priority"] = self.priority
-        return out
-
-    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        """A new (unbound) constraint."""
-        raise NotImplementedError
-
-
-def _existing(names: list[str] | None, valid: list[str], kind: str) -> list[str] | None:
-    if names is None:
-        return None
-    if not names:
-        fail(f"must name at least one {kind}")
-    check_existing(names, valid, kind)
-    return names
 
 
 class _PairConstraint(ConstraintModel):
@@ -103,12 +50,12 @@ class _PairConstraint(ConstraintModel):
     @field_validator("bodies")
     @classmethod
     def _bodies_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
-        return _existing(names, context(info).body_names, "body")
+        return existing(names, context(info).body_names, "body")
 
     @field_validator("obstacles")
     @classmethod
     def _obstacles_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
-        return _existing(names, context(info).obstacle_names, "obstacle")
+        return existing(names, context(info).obstacle_names, "obstacle")
 
     @model_validator(mode="after")
     def _something_to_pair(self, info: ValidationInfo) -> _PairConstraint:
@@ -184,7 +131,7 @@ class SelfCollisionConstraintTable(ConstraintModel):
     @field_validator("bodies")
     @classmethod
     def _bodies_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
-        return _existing(names, context(info).body_names, "body")
+        return existing(names, context(info).body_names, "body")
 
     @field_validator("pairs")
     @classmethod
@@ -205,141 +152,6 @@ class SelfCollisionConstraintTable(ConstraintModel):
             chosen += [bodies[n] for n in sorted(names) if bodies[n] not in chosen]
         pairs = None if self.pairs is None else [(a, b) for a, b in self.pairs]
         return SelfCollisionConstraint(chosen, pairs, margin=self.margin, **self.common())
-
-
-class _JointConstraint(ConstraintModel):
-    joints: Names | None = Field(None, description="joint names (default: every actuated joint)")
-
-    @field_validator("joints")
-    @classmethod
-    def _joints_exist(cls, names: list[str], info: ValidationInfo) -> list[str] | None:
-        robot = context(info).robot
-        if robot is None:
-            return names
-        return _existing(names, robot.joint_names, "joint")
-
-    def indices(self, robot: RobotModel) -> list[int]:
-        return [robot.joint_names.index(j) for j in (self.joints or robot.joint_names)]
-
-    def _per_constraint_joint(self, key: str, info: ValidationInfo) -> None:
-        """The scalar-or-list `key` has one value per joint of the constraint."""
-        robot = context(info).robot
-        value = getattr(self, key)
-        if robot is None or not isinstance(value, list):
-            return
-        try:
-            check_length(value, len(self.indices(robot)), " (one per joint of the constraint)")
-        except PydanticCustomError as exc:
-            fail(str((exc.context or {})["message"]), key)
-
-
-class JointPositionConstraintTable(_JointConstraint):
-    """[[constraints]] type = "joint_position": lower ≤ q ≤ upper."""
-
-    type: Literal["joint_position"]  # type: ignore[assignment]
-    lower: AnyNumbers | None = Field(
-        None, description="lower bounds, one per joint of the constraint [rad] (default: URDF)"
-    )
-    upper: AnyNumbers | None = Field(
-        None, description="upper bounds, one per joint of the constraint [rad] (default: URDF)"
-    )
-
-    @model_validator(mode="after")
-    def _ordered(self, info: ValidationInfo) -> JointPositionConstraintTable:
-        robot = context(info).robot
-        if robot is None:
-            return self
-        self._per_constraint_joint("lower", info)
-        self._per_constraint_joint("upper", info)
-        idx = self.indices(robot)
-        lower = robot.lower[idx] if self.lower is None else np.array(self.lower)
-        upper = robot.upper[idx] if self.upper is None else np.array(self.upper)
-        for k in range(len(idx)):
-            if not lower[k] < upper[k]:
-                key = "upper" if self.upper is not None else "lower"
-                fail(
-                    f"must give lower < upper for {robot.joint_names[idx[k]]}, "
-                    f"got lower = {lower[k]:g}, upper = {upper[k]:g}",
-                    key,
-                    k,
-                )
-        return self
-
-    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return JointPositionConstraint(self.joints, self.lower, self.upper, **self.common())
-
-
-class JointVelocityConstraintTable(_JointConstraint):
-    """[[constraints]] type = "joint_velocity": |q̇| ≤ max_velocity."""
-
-    type: Literal["joint_velocity"]  # type: ignore[assignment]
-    max_velocity: ScalarOrListPositive | None = Field(
-        None, description="scalar or one per joint of the constraint [rad/s] (default: URDF)"
-    )
-
-    @model_validator(mode="after")
-    def _count(self, info: ValidationInfo) -> JointVelocityConstraintTable:
-        self._per_constraint_joint("max_velocity", info)
-        return self
-
-    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return JointVelocityConstraint(self.joints, self.max_velocity, **self.common())
-
-
-class SceneWarning(UserWarning):
-    """A scene value that is allowed but probably not meant."""
-
-
-class TorqueConstraintTable(_JointConstraint):
-    """[[constraints]] type = "torque": |τ_c| ≤ max_torque."""
-
-    type: Literal["torque"]  # type: ignore[assignment]
-    max_torque: ScalarOrListPositive | None = Field(
-        None, description="scalar or one per joint of the constraint [Nm] (default: URDF effort)"
-    )
-
-    @model_validator(mode="after")
-    def _count(self, info: ValidationInfo) -> TorqueConstraintTable:
-        self._per_constraint_joint("max_torque", info)
-        robot = context(info).robot
-        if robot is None or self.max_torque is None:
-            return self
-        idx = self.indices(robot)
-        limits = np.broadcast_to(np.asarray(self.max_torque, float), (len(idx),))
-        over = [
-            f"{robot.joint_names[j]} ({limits[k]:g} > {robot.effort_limit[j]:g} Nm)"
-            for k, j in enumerate(idx)
-            if 0 < robot.effort_limit[j] < limits[k]
-        ]
-        if over:
-            warnings.warn(
-                f"{context(info).file}: constraint {self.name!r}: max_torque is above the "
-                f"URDF's effort limit: {', '.join(over)}; the robot cannot deliver it",
-                SceneWarning,
-                stacklevel=2,
-            )
-        return self
-
-    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return TorqueConstraint(self.joints, self.max_torque, **self.common())
-
-
-class TorqueRateConstraintTable(_JointConstraint):
-    """[[constraints]] type = "torque_rate": |τ̇_c| ≤ max_rate, how fast the commanded torque
-    may change (plain: a bound on the step of each cycle, |Δτ_c| ≤ max_rate Δt)."""
-
-    type: Literal["torque_rate"]  # type: ignore[assignment]
-    max_rate: ScalarOrListPositive = Field(
-        description="scalar or one per joint of the constraint [Nm/s]"
-    )
-
-    @model_validator(mode="after")
-    def _count(self, info: ValidationInfo) -> TorqueRateConstraintTable:
-        self._per_constraint_joint("max_rate", info)
-        return self
-
-    def build(self, bodies: dict[str, RobotBody], search: Path | None = None) -> Constraint:
-        return TorqueRateConstraint(self.max_rate, self.joints, **self.common())
 
 
 class CartesianSpeedConstraintTable(ConstraintModel):
@@ -424,3 +236,20 @@ ConstraintTable = _union(
     ],
     _tag("type", _classify(CONSTRAINT_TYPES, "constraint")),
 )
+
+
+__all__ = [
+    "ApproachSpeedConstraintTable",
+    "CartesianSpeedConstraintTable",
+    "ConstraintModel",
+    "ConstraintTable",
+    "DistanceConstraintTable",
+    "JointPositionConstraintTable",
+    "JointVelocityConstraintTable",
+    "PythonConstraint",
+    "RegisteredConstraint",
+    "SceneWarning",
+    "SelfCollisionConstraintTable",
+    "TorqueConstraintTable",
+    "TorqueRateConstraintTable",
+]
