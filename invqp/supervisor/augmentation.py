@@ -58,17 +58,6 @@ def flow_stencil(order: int, step: float) -> tuple[list[float], Array]:
     return [float(p) for p in pts], W
 
 
-def shifted_states(states: Mapping[str, ObstacleState], s: float) -> dict[str, ObstacleState]:
-    """Obstacle states s [s] later by their Taylor series (jerk held)."""
-    out = {}
-    for name, st in states.items():
-        p, v, a, j = st
-        out[name] = ObstacleState(
-            p + s * v + s**2 / 2 * a + s**3 / 6 * j, v + s * a + s**2 / 2 * j, a + s * j, j
-        )
-    return out
-
-
 def implicit_nominal_reference(
     n: int, c: float, dt: float, gain: Array, Minv: Array, u: Array, x: Array
 ) -> None:
@@ -175,8 +164,8 @@ class StaleDecay:
         return P, PM
 
 
-TermsAt = Callable[[float, Array, Array, Dynamics, Array, Mapping[str, ObstacleState]], list]
-"""(t, q, q̇, dynamics, chain, obstacle states) → every constraint's degree-1 terms."""
+TermsAt = Callable[[float, Array, Array, Dynamics, Array, Mapping[str, ObstacleState], int], list]
+"""(t, q, q̇, dynamics, chain, obstacle states, degree) → every constraint's terms."""
 
 
 class IntegratorChain:
@@ -284,7 +273,7 @@ class IntegratorChain:
         dq: Array,
         dyn: Dynamics,
         terms_at: TermsAt,
-        nominal_at: Callable[[float, Array, Array, Array], Array],
+        nominal_at: Callable[[float, Array, Array, Array | None, int], Array],
         dynamics_at: Callable[[float, Array, Array, Array], Dynamics],
         states_at: Callable[[float], Mapping[str, ObstacleState]],
     ) -> tuple[Array, list[ConstraintTerms]]:
@@ -295,8 +284,9 @@ class IntegratorChain:
         row staying a_i. The derivatives along the flow come from a central stencil of
         half-width ε = FLOW_STEP over states shifted by their Taylor series (q to q⃛, the
         chain exactly); τ_no⁽¹⁺ᵐ⁾ likewise from τ̇_no. Exact to O(ε²) (≈1e-6 relative).
-        `nominal_at(t, q, q̇, q̈)`: τ_no, τ̇_no; `dynamics_at(s, q, q̇, τ_c)` and
-        `states_at(s)`: the dynamics and the obstacles s [s] later.
+        `terms_at(…, 1)`: the exact degree-1 terms; `nominal_at(t, q, q̇, q̈, 1)`: τ_no and
+        τ̇_no; `dynamics_at(s, q, q̇, τ_c)`, `states_at(s)`: the dynamics and the obstacles
+        s [s] later.
         """
         v, n, chain = self.degree, len(q), self.values
         assert chain is not None
@@ -319,8 +309,8 @@ class IntegratorChain:
                     ]
                 )
                 dyn_s = dynamics_at(s, qs, dqs, chs[0])
-            terms = terms_at(t + s, qs, dqs, dyn_s, chs, states_at(s))
-            nom = nominal_at(t + s, qs, dqs, dyn_s.ddq)
+            terms = terms_at(t + s, qs, dqs, dyn_s, chs, states_at(s), 1)
+            nom = nominal_at(t + s, qs, dqs, dyn_s.ddq, 1)
             H.append([tm.rows @ chs[1] + tm.drifts for tm in terms])
             rates.append(nom[1])
             if s == 0.0:

@@ -110,6 +110,14 @@ class CycleEstimator:
             raise NumericalFailure("observer", est, "a finite disturbance estimate")
         return est
 
+    def dynamics_at(self, s: float, q: Array, dq: Array, tau_c: Array) -> Dynamics:
+        """The dynamics with derivatives at (q, q̇) under τ_c [Nm], with this cycle's τ̂_d
+        held s [s] ahead along its rate."""
+        tau_d, rate = self.tau_d, self.tau_d_rate
+        if tau_d is not None and s != 0.0:
+            tau_d = tau_d + s * (np.zeros(self.robot.n) if rate is None else rate)
+        return self.robot.dynamics(q, dq, tau_c, True, disturbance=tau_d, disturbance_rate=rate)
+
     def push_applied(self, dyn: Dynamics, coefficients: Array) -> None:
         """Record the torque polynomial of this cycle for the observer and the sensing
         compensation; the mean torque is computed once, the acceleration only if read."""

@@ -20,6 +20,17 @@ from invqp.robot.model import RobotModel
 Array = NDArray[np.float64]
 
 
+def shifted_states(states: Mapping[str, ObstacleState], s: float) -> dict[str, ObstacleState]:
+    """Obstacle states s [s] later by their Taylor series (jerk held)."""
+    out = {}
+    for name, st in states.items():
+        p, v, a, j = st
+        out[name] = ObstacleState(
+            p + s * v + s**2 / 2 * a + s**3 / 6 * j, v + s * a + s**2 / 2 * j, a + s * j, j
+        )
+    return out
+
+
 class ConstraintRows:
     """Every constraint's rows, in order (K in all).
 
@@ -78,6 +89,18 @@ class ConstraintRows:
     def obstacle_states(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t from its motion model (batched by motion type)."""
         return self.obstacle_table.at(t)
+
+    def states_later(
+        self, t: float, s: float, states: Mapping[str, ObstacleState], from_models: bool
+    ) -> Mapping[str, ObstacleState]:
+        """The obstacles s [s] after t: `states` itself at s = 0, else from the motion models
+        when they gave `states` (every derivative exact), else by the states' Taylor
+        series with the jerk held."""
+        if s == 0.0:
+            return states
+        if from_models:
+            return self.obstacle_states(t + s)
+        return shifted_states(states, s)
 
     def check_states(self, states: Mapping[str, ObstacleState]) -> Mapping[str, ObstacleState]:
         """`states` when it gives a finite state for every obstacle (else InvalidInput)."""

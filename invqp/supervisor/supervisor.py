@@ -32,7 +32,7 @@ from invqp.robot.dynamics import Dynamics
 from invqp.robot.kinematics import check_degree
 from invqp.robot.model import RobotModel
 from invqp.supervisor import configuration as config
-from invqp.supervisor.augmentation import STALE_DECAY, IntegratorChain, shifted_states
+from invqp.supervisor.augmentation import STALE_DECAY, IntegratorChain
 from invqp.supervisor.correction import correct
 from invqp.supervisor.estimate import CycleEstimator, Estimate
 from invqp.supervisor.fail_safe import FailSafeStop, StopRequest
@@ -60,72 +60,51 @@ class Supervisor:
         backend: QP backend name (see `invqp.available_backends()`).
         weight: "inverse_inertia" (the default, as in scene files: ‖·‖ of (7) weighted by
             M⁻¹, the correction is a Cartesian force along the contact normal) or
-            "euclidean" (the paper's norm; None is the same). On arms with a light last
-            link and no rotor inertia (the LWR4+ model) the Euclidean correction spins that
-            link and the paper scene diverges at 500 Hz.
-        implicit_nominal: discretise the augmented nominal input implicitly (see below).
+            "euclidean" (the paper's norm; None is the same), which spins the light last
+            link of the LWR4+ model: the paper scene diverges at 500 Hz.
+        implicit_nominal: the implicit-Euler step of (27) (`invqp.supervisor.augmentation`).
         nominal_rate: where τ̇_no in (27) comes from (v = 1): "model" (analytic, along the
             motion the model predicts from τ_c) or "measured" (backward difference of τ_no
             over the last cycle: robust to a model the plant does not follow).
-        lookahead: also activate a constraint whose Φ would reach 0 by the end of the cycle
-            if the nominal input were applied over it (see below); False is the paper's
-            policy (26) evaluated at the sampling instants only.
+        lookahead: also activate a row whose Φ would reach 0 by the end of the cycle under
+            the nominal input (`invqp.invariance.policy`); False: (26) at the samples only.
         observer: a disturbance estimator (`invqp.MomentumObserver`, `invqp.ExternalEstimate`)
             or None. Its τ̂_d enters every prediction of q̈ = M⁻¹(τ_c + τ̂_d − n) — row drifts,
             Φ, τ̇_no, the v ≥ 2 stencil, the delay prediction — for plain and augmented.
         disturbance_rate: also feed dτ̂_d/dt forward into the joint jerk (augmented).
         disturbance_margin: bound on the estimate's error |τ_d − τ̂_d| per joint [Nm]
             (scalar or n; None/0: none), e.g. the Coulomb friction the observer cannot
-            follow through a stick-slip or a reversal. A row's h⁽ᵇ⁾ (b = r − v, where the
-            torque enters) is then off by at most ε_i = |a_i|ᵀ margin: the plain supervisor
-            asks h⁽ʳ⁾ ≤ γ − ε_i where (26) asks γ, the augmented one computes Φ with the
-            worst case h⁽ᵇ⁾ + ε_i (activation; the bounds of (26) are unchanged).
+            follow through a stick-slip; each row's worst case enters (26)
+            (`invqp.invariance.policy`).
         stale_decay: k_s [1/s] (augmented, v = 1; None: off, the paper's (27)): the part of
             e = τ_c − τ_no that neither a state row nor the nominal's task can use decays at
-            k_s instead of k₀. With P the M⁻¹-orthogonal projector onto span{M a_i} of
-            every row on the state (relative degree r > v: not torque or torque-rate rows)
-            and the controller's `task_directions` (Jᵀ of a Cartesian impedance's frame),
-            (27) becomes u_no = τ̇_no − k₀ P e − k_s (I − P) e. The correction (7) is a
-            Cartesian force along the contact normal at the configuration it was made; e
-            integrates it over past Jacobians, and what is left outside P is a joint torque
-            no row watches and the nominal does not hold (a stretched Cartesian spring near
-            the stretched elbow has negative stiffness along the self-motion: the wrist
-            runaways of docs/reliability.md). a_iᵀ(I − P) = 0: no state row's h⁽ʳ⁾ moves by
-            the faster decay. The implicit step uses the same split.
+            k_s instead of k₀ (`invqp.supervisor.augmentation.StaleDecay`).
         recovery_rate: λ [1/s] of the return from inside (h > 0), beyond (26) which only
-            stops h from growing: such a row also gets h⁽ʳ⁾ ≤ −Σ_k C(r,k) λ^(r−k) h̃⁽ᵏ⁾,
-            the critically damped return (s + λ)^r h̃ = 0 of h̃ = h + RECOVERY_DEPTH, so h
-            crosses back below 0 (from 5 cm inside, within 2 s at λ = 3 1/s). 0: off.
+            stops h from growing (from 5 cm inside, within 2 s at λ = 3 1/s). 0: off.
         sensing: how (q, q̇) are measured (`invqp.Sensing`); default: the true current state.
         compensate_sensing: pair the observer with torques of the measurements' age and
-            filtering, and predict the state to the current time (see `invqp.estimation.sensing`).
+            filtering, and predict the state to the current time (`invqp.estimation.sensing`).
             False: use the measurement as if it were the current state.
         stop_speed: a joint faster than this multiple of its URDF velocity limit means the
             state is beyond recovery and starts the fail-safe stop (None: never; joints
             without a limit are not watched).
         braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.supervisor.fail_safe`).
-        drive_limits: what a drive delivers bounds every correction: without a TorqueConstraint
-            constraint, the URDF's efforts are added as one ("drive_torque", on the joints
-            with an effort > 0); augmented, without a TorqueRateConstraint, a torque rate of
-            DEFAULT_STOP_TORQUE_RATE ("drive_torque_rate"). A set of rows that only an
-            impossible torque meets (two nearly opposed rows, a squeeze) is then relaxed by
-            priority, and reported, instead of solved by kilonewton-metres.
+        drive_limits: what a drive delivers bounds every correction: the URDF's efforts and,
+            augmented, a torque rate, where no constraint states them
+            (`invqp.supervisor.configuration.drive_limits`); a set of rows that only an
+            impossible torque meets is then relaxed by priority, and reported.
 
     Fail-safe stop: when the corrective QP fails, the hard rows contradict each other, a
     computation of the cycle fails numerically, or a joint exceeds `stop_speed`, the
-    supervisor does not pass the nominal torque through: it brakes the arm by inertia-scaled
-    damping with gravity held, then holds it (stop category 2,
-    `invqp.supervisor.fail_safe`), within the torque limits of its TorqueConstraint rows (else
-    the URDF's efforts) and the rate of its
-    TorqueRateConstraint rows (else DEFAULT_STOP_TORQUE_RATE, 1e4 Nm/s). The report's status is
-    "failed" on the cycle it starts and "stopping" after; `stopped`, `stop_reason`,
-    `stopped_at` say so, and `reset()` ends the stop.
+    supervisor does not pass the nominal torque through: it brakes, then holds the arm
+    within its torque and torque-rate limits (stop category 2, `invqp.supervisor.fail_safe`).
+    The report's status is "failed" on the cycle it starts and "stopping" after; `stopped`,
+    `stop_reason`, `stopped_at` say so, and `reset()` ends the stop.
 
-    Where the modules of invqp/supervisor/ and invqp/invariance/ explain the rest: the
-    lookahead, the margin and the recovery in `invqp.invariance.policy`; the implicit
-    nominal step, the split decay and the chain's exact step (`StepReport.torque_coefficients`
-    is its polynomial: a plant that applies it follows the chain) in
-    `invqp.supervisor.augmentation`; the safe start in `invqp.supervisor.safe_start`.
+    The chain's exact step, the implicit nominal step and the split decay are explained in
+    `invqp.supervisor.augmentation` (`StepReport.torque_coefficients` is the chain's
+    polynomial: a plant that applies it follows the chain), the safe start in
+    `invqp.supervisor.safe_start`.
     """
 
     def __init__(
@@ -392,7 +371,7 @@ class Supervisor:
             self.chain.values = np.zeros((v, robot.n))
             self.chain.values[0] = tau_c
         chain = self.chain.values
-        dyn = self._dynamics_at(0.0, q, dq, chain[0])
+        dyn = self.estimator.dynamics_at(0.0, q, dq, chain[0])
         if v > 1:
             return dyn, *self._flow_terms(t, q, dq, dyn, states)
         nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
@@ -400,36 +379,18 @@ class Supervisor:
             nominal[1] = self.chain.measured_rate(t, nominal[0], nominal[1])
         return dyn, nominal, self.table.terms(t, q, dq, dyn, chain, states, 1)
 
-    def _dynamics_at(self, s: float, q: Array, dq: Array, tau_c: Array) -> Dynamics:
-        """The dynamics with derivatives under τ_c [Nm] and τ̂_d held s [s] ahead."""
-        tau_d, rate = self.estimator.tau_d, self.estimator.tau_d_rate
-        if tau_d is not None and s != 0.0:
-            tau_d = tau_d + s * (np.zeros(self.robot.n) if rate is None else rate)
-        return self.robot.dynamics(q, dq, tau_c, True, disturbance=tau_d, disturbance_rate=rate)
-
     def _flow_terms(
-        self, t: float, q: Array, dq: Array, dyn: Dynamics, states: Mapping[str, ObstacleState]
+        self, t: float, q: Array, dq: Array, dyn: Dynamics, states: States
     ) -> tuple[Array, list[ConstraintTerms]]:
         """τ_no … τ_no⁽ᵛ⁾ and the terms for v ≥ 2 (`IntegratorChain.flow_terms`)."""
 
-        def states_at(s: float) -> Mapping[str, ObstacleState]:
-            if s == 0.0:
-                return states
-            if self._states_from_models:  # every derivative exact
-                return self.obstacle_states(t + s)
-            return shifted_states(states, s)
-
-        def terms_at(
-            ts: float, qs: Array, dqs: Array, dyn_s: Dynamics, chain: Array, st: States
-        ) -> list[ConstraintTerms]:
-            return self.table.terms(ts, qs, dqs, dyn_s, chain, st, 1)
-
-        def nominal_at(ts: float, qs: Array, dqs: Array, ddq: Array) -> Array:
-            return self.controller.torques(ts, qs, dqs, ddq, 1)
+        def states_at(s: float) -> States:
+            return self.table.states_later(t, s, states, self._states_from_models)
 
         return self.chain.flow_terms(
-            t, q, dq, dyn, terms_at, nominal_at, self._dynamics_at, states_at
-        )
+            t, q, dq, dyn, self.table.terms, self.controller.torques,
+            self.estimator.dynamics_at, states_at,
+        )  # fmt: skip
 
     def _nominal_input(
         self, estimate: Estimate, dyn: Dynamics, nominal: Array, terms: list[ConstraintTerms]
