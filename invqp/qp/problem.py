@@ -39,6 +39,7 @@ from .relaxation import (
     CONFLICT_FRACTION,
     CONFLICT_WEIGHT,
     PRIORITY_BASES,
+    Problem,
     Relaxation,
     check_priority,
 )
@@ -288,9 +289,8 @@ class CorrectiveQP:
         prio = None if priority is None else check_priority(priority, k)
         if hard is not None and np.shape(hard) != (k,):
             raise InvalidInput("hard", np.shape(hard), f"shape ({k},) (one per row)")
-        return self.relaxation.solve(
-            self._W, self._identity, self._weight_inverse, u_no, G, h, prio, fell_back, t0, hard
-        )
+        problem = Problem(self._W, self._identity, self._weight_inverse, u_no, G, h, prio, hard)
+        return self.relaxation.solve(problem, fell_back, t0)
 
     def _nominal(self, u_no: Array, t0: float, viol: float = 0.0) -> QPSolution:
         return QPSolution(

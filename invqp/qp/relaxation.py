@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +66,29 @@ def check_priority(priority: object, k: int) -> NDArray[np.float64]:
     return p.astype(np.float64)
 
 
+class Problem(NamedTuple):
+    """A corrective QP as the relaxation reads it.
+
+    Attributes:
+        W: (n, n) weight (the identity when `identity`).
+        identity: W = I.
+        weight_inverse: gives W⁻¹ (computed only when a conflict needs it).
+        u_no: (n,) nominal input.
+        G, h: (k, n) rows and (k,) bounds of G u ≤ h [unit of h].
+        priority: (k,) row priorities 0..5 as floats, or None (all equal).
+        hard: (k,) rows never relaxed, or None.
+    """
+
+    W: Array
+    identity: bool
+    weight_inverse: Callable[[], Array]
+    u_no: Array
+    G: Array
+    h: Array
+    priority: NDArray[np.float64] | None
+    hard: NDArray[np.bool_] | None
+
+
 class Relaxation:
     """Solver of the relaxed problem (see the module docstring) for a fixed n.
 
@@ -86,22 +110,10 @@ class Relaxation:
         self.box: tuple[Array, Array] | None = None
         self._analytic = AnalyticBackend()
 
-    def solve(
-        self,
-        W: Array,
-        identity: bool,
-        weight_inverse: Callable[[], Array],
-        u_no: Array,
-        G: Array,
-        h: Array,
-        priority: NDArray[np.float64] | None,
-        fell_back: bool,
-        t0: float,
-        hard: NDArray[np.bool_] | None = None,
-    ) -> QPSolution:
-        """The relaxed solution closest to u_no in W (identity: W = I; weight_inverse
-        gives W⁻¹ when needed), down the priority ladder, then with softened conflicts."""
-        args = (W, identity, weight_inverse, u_no, G, h, priority, fell_back, t0, hard)
+    def solve(self, problem: Problem, fell_back: bool, t0: float) -> QPSolution:
+        """The relaxed solution closest to u_no in W, down the priority ladder, then with
+        softened conflicts (`fell_back` and the start time t0 [s] go into the solution)."""
+        args = (problem, fell_back, t0)
         # priorities 1000× apart rank the rows almost lexicographically, but across 4 levels
         # the slack of the top rows is scaled by 1e-9 and backends lose the digits (seen:
         # daqp, proxqp, clarabel and the analytic solver all failing a feasible problem):
@@ -126,22 +138,16 @@ class Relaxation:
 
     def _solve_with(
         self,
-        W: Array,
-        identity: bool,
-        weight_inverse: Callable[[], Array],
-        u_no: Array,
-        G: Array,
-        h: Array,
-        priority: NDArray[np.float64] | None,
+        problem: Problem,
         fell_back: bool,
         t0: float,
-        hard: NDArray[np.bool_] | None,
         base: float,
         conflict: NDArray[np.bool_] | None = None,
     ) -> QPSolution:
         """The relaxed problem with slack weights relax_weight · base^(priority − lowest);
         rows in `conflict` weigh CONFLICT_WEIGHT / (g_iᵀ W⁻¹ g_i) · base^(priority − lowest)
         instead: a unit of their slack costs CONFLICT_WEIGHT units of their correction."""
+        W, identity, weight_inverse, u_no, G, h, priority, hard = problem
         n = len(u_no)
         k = G.shape[0]
         N = n + k
