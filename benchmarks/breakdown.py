@@ -33,19 +33,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cycle  # noqa: E402
 
 from invqp.controllers.cartesian_impedance import CartesianImpedance  # noqa: E402
+from invqp.invariance.policy import InvariancePolicy  # noqa: E402
 from invqp.qp.problem import CorrectiveQP  # noqa: E402
 from invqp.robot.model import RobotModel  # noqa: E402
 from invqp.sim.plants.pinocchio import PinocchioPlant  # noqa: E402
-from invqp.supervisor import supervisor  # noqa: E402
+from invqp.supervisor import augmentation, rows  # noqa: E402
 
 #: (owner, attribute, label) of the parts timed
 PARTS = [
     (RobotModel, "dynamics", "dynamics pass (ABA derivatives, crba)"),
     (CartesianImpedance, "torques", "nominal controller (28) and its rate"),
-    (supervisor, "joint_jet", "joint jet"),
-    (supervisor, "frame_jets", "frame jets (compiled kinematics)"),
-    (supervisor.Supervisor, "_invariance_kernel", "Φ, lookahead and policy (compiled)"),
-    (supervisor.Supervisor, "_implicit_step", "implicit nominal step (compiled)"),
+    (rows, "joint_jet", "joint jet"),
+    (rows, "frame_jets", "frame jets (compiled kinematics)"),
+    (InvariancePolicy, "evaluate", "Φ, lookahead and policy over all rows"),
+    (augmentation, "implicit_nominal_step", "implicit nominal step (compiled)"),
     (CorrectiveQP, "solve", "QP (fast path or daqp)"),
 ]
 
