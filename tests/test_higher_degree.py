@@ -25,7 +25,10 @@ def flow_terms(sup: invqp.Supervisor, t, q, dq, dyn, chain, states):  # type: ig
     """The supervisor's nominal derivatives and terms of degree v ≥ 2 with its chain at
     `chain` (`IntegratorChain.flow_terms`)."""
     sup.chain.values = chain
-    return sup._flow_terms(t, q, dq, dyn, states)
+    return sup.chain.flow_terms(
+        t, q, dq, dyn, sup.table.terms, sup.controller.torques, sup.estimator.dynamics_at,
+        lambda s: sup.table.states_later(t, s, states, True),
+    )  # fmt: skip
 
 
 def test_stencil_is_exact_on_polynomials() -> None:

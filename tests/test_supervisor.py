@@ -156,3 +156,20 @@ def test_measured_nominal_rate_is_the_backward_difference() -> None:
     rate = (r1.tau_no - tau0) / DT
     expected = rate - sup.gains[0] * (chain[0] - r1.tau_no)
     np.testing.assert_allclose(r1.u_no, expected, rtol=1e-10, atol=1e-10)
+
+
+def test_options_held_by_the_parts_cannot_disagree_with_them() -> None:
+    """A supervisor's options read through to the part that uses them: `lookahead` set on
+    the supervisor reaches its policy, and an option the parts derive state from at
+    construction (e.g. `recovery_rate`, `gains`) refuses to be set rather than be ignored."""
+    robot = invqp.RobotModel(URDF)
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0)
+    sup = invqp.AugmentedInvarianceControl(robot, ctrl, [], recovery_rate=2.0)
+    assert sup.lookahead is True and sup.policy.lookahead is True
+    sup.lookahead = False
+    assert sup.policy.lookahead is False
+    assert sup.recovery_rate == 2.0 and sup.policy.recovery_rate == 2.0
+    for name in ("recovery_rate", "gains", "implicit_nominal", "stale_decay", "stopped"):
+        with pytest.raises(AttributeError, match=name):
+            setattr(sup, name, 1.0)
+    assert sup.stopped is False and sup.stop_reason is None and sup.stopped_at is None

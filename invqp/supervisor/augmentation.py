@@ -188,6 +188,7 @@ class IntegratorChain:
     ) -> None:
         self.degree, self.gains, self.dt = degree, gains, dt
         self.implicit_nominal, self.nominal_rate = implicit_nominal, nominal_rate
+        self.stale_decay = stale_decay  # k_s [1/s] or None
         k0 = float(gains[-1]) if degree else 0.0
         self.stale = (
             None if stale_decay is None else StaleDecay(k0, stale_decay, dt, implicit_nominal)
@@ -203,12 +204,17 @@ class IntegratorChain:
             self.stencil_points = [points[i] for i in order]
             self.stencil_weights = weights[:, order]
 
-    def reset(self) -> None:
-        """Forget the chain, the last nominal torque and the stale projector."""
+    def reset(self, tau_c: Array | None = None) -> None:
+        """Forget the chain, the last nominal torque and the stale projector; with `tau_c`
+        [Nm] the chain starts from that torque (its derivatives zero)."""
         self.values = None
         self._prev_nominal = None
         if self.stale is not None:
             self.stale.reset()
+        if tau_c is not None:
+            self.values = np.zeros((self.degree, len(tau_c)))
+            if self.degree:
+                self.values[0] = tau_c
 
     def measured_rate(self, t: float, tau_no: Array, model_rate: Array) -> Array:
         """τ̇_no as the backward difference of the nominal torque of the measured states

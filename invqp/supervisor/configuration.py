@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -169,3 +169,33 @@ def departures(sup: Supervisor) -> list[str]:
     if sup.disturbance_margin is not None:
         out.append(f"disturbance_margin [Nm]: {sup.disturbance_margin.tolist()}")
     return out
+
+
+class Setting:
+    """A supervisor option that one of its parts holds (``part.name``): reading it on the
+    supervisor reads the part's, so the two cannot disagree. Options the parts derive
+    other values from at construction are read-only (setting one raises AttributeError
+    naming it); `settable` ones are set on the part."""
+
+    def __init__(
+        self, part: str, name: str | None = None, settable: bool = False, doc: str = ""
+    ) -> None:
+        self.part, self.name, self.settable = part, name, settable
+        self.__doc__ = doc or f"The option `{name}` of the supervisor's `{part}`."
+
+    def __set_name__(self, owner: type, attribute: str) -> None:
+        self.attribute = attribute
+        self.name = self.name or attribute
+
+    def __get__(self, obj: object, objtype: type | None = None) -> Any:
+        if obj is None:
+            return self
+        return getattr(getattr(obj, self.part), str(self.name))
+
+    def __set__(self, obj: object, value: Any) -> None:
+        if not self.settable:
+            raise AttributeError(
+                f"Supervisor.{self.attribute} is fixed at construction (its parts derive "
+                "their state from it): build a new Supervisor with the other value"
+            )
+        setattr(getattr(obj, self.part), str(self.name), value)

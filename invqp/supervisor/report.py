@@ -101,14 +101,21 @@ def supervised_report(
     u_no: Array,
     rows: PolicyRows,
     sol: QPSolution,
-    slack: Array,
+    in_qp: NDArray[np.bool_],
     times: tuple[float, float],
     row_names: list[str],
 ) -> StepReport:
     """The report of a supervised cycle: its estimate, the torque polynomial (v + 1, n)
-    applied, τ_no … (`nominal`), u_no, the policy's rows (h with the input rows at u), the
-    QP's solution and each row's slack; times: the cycle's start and now [s]."""
+    applied, τ_no … (`nominal`), u_no, the policy's rows (h of the rows on the input
+    itself is set here, at u), the QP's solution with the rows it held (`in_qp`, whose
+    slack it reports); times: the cycle's start and now [s]."""
     v, n, u, est = len(coefficients) - 1, len(u_no), sol.u, estimate.est
+    inputs = rows.input_rows
+    if inputs.any():  # rows on the input itself: their value at u
+        rows.h[inputs] = rows.z_nom[inputs] + rows.A[inputs] @ (u - u_no)
+    slack = np.zeros(len(rows.h))
+    if sol.relaxed and sol.slack is not None:
+        slack[in_qp] = sol.slack
     zeros = np.zeros(n)
     return StepReport(
         t=t,

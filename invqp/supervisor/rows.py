@@ -145,9 +145,20 @@ class ConstraintRows:
         )
         return [c.terms(ctx) for c in self.constraints]
 
-    def values(self, terms: Sequence[ConstraintTerms], tau: Array | None) -> Array:
-        """h of every row [unit] from degree-0 terms; rows on the torque itself at `tau`
-        [Nm] (NaN without it)."""
+    def values(
+        self,
+        t: float,
+        q: Array,
+        dq: Array,
+        states: Mapping[str, ObstacleState],
+        tau: Array | None,
+        previous_tau: Array | None,
+    ) -> Array:
+        """h of every row [unit] at (t, q [rad], q̇ [rad/s]) from its degree-0 terms; rows
+        on the torque itself at `tau` [Nm] (NaN without it), torque-rate rows against
+        `previous_tau` [Nm]."""
+        dyn = self.robot.dynamics(q, dq)
+        terms = self.terms(t, q, dq, dyn, np.zeros((0, self.robot.n)), states, 0, previous_tau)
         out = []
         for tm in terms:
             if tm.derivatives.shape[1]:

@@ -36,9 +36,10 @@ from invqp.supervisor.augmentation import STALE_DECAY, IntegratorChain
 from invqp.supervisor.correction import correct
 from invqp.supervisor.estimate import CycleEstimator, Estimate
 from invqp.supervisor.fail_safe import FailSafeStop, StopRequest
-from invqp.supervisor.report import StepReport, stopping_report, supervised_report
+from invqp.supervisor.report import StepReport, supervised_report
 from invqp.supervisor.rows import ConstraintRows
 from invqp.supervisor.safe_start import safe_start
+from invqp.supervisor.stopping import beyond_recovery, stopping_cycle
 
 Array = NDArray[np.float64]
 States = Mapping[str, ObstacleState]
@@ -94,18 +95,29 @@ class Supervisor:
             (`invqp.supervisor.configuration.drive_limits`); a set of rows that only an
             impossible torque meets is then relaxed by priority, and reported.
 
-    Fail-safe stop: when the corrective QP fails, the hard rows contradict each other, a
-    computation of the cycle fails numerically, or a joint exceeds `stop_speed`, the
-    supervisor does not pass the nominal torque through: it brakes, then holds the arm
-    within its torque and torque-rate limits (stop category 2, `invqp.supervisor.fail_safe`).
-    The report's status is "failed" on the cycle it starts and "stopping" after; `stopped`,
-    `stop_reason`, `stopped_at` say so, and `reset()` ends the stop.
-
-    The chain's exact step, the implicit nominal step and the split decay are explained in
-    `invqp.supervisor.augmentation` (`StepReport.torque_coefficients` is the chain's
-    polynomial: a plant that applies it follows the chain), the safe start in
-    `invqp.supervisor.safe_start`.
+    Fail-safe stop: when the QP fails, the hard rows contradict each other, a computation
+    fails numerically, or a joint exceeds `stop_speed`, the nominal torque is never passed
+    through: the arm is braked, then held, within its torque and torque-rate limits
+    (`invqp.supervisor.stopping`, `fail_safe`); the status is "failed", then "stopping";
+    `reset()` ends the stop. The chain, the implicit step and the split decay:
+    `invqp.supervisor.augmentation` (a plant that applies `StepReport.torque_coefficients`
+    follows the chain); the safe start: `invqp.supervisor.safe_start`.
     """
+
+    # options held by the parts that use them (read-only where they derive state from them)
+    lookahead = config.Setting("policy", settable=True)
+    disturbance_margin = config.Setting("policy", "margin")
+    recovery_rate = config.Setting("policy")
+    gains = config.Setting("chain")
+    implicit_nominal = config.Setting("chain")
+    nominal_rate = config.Setting("chain")
+    stale_decay = config.Setting("chain")
+    disturbance_rate = config.Setting("estimator")
+    compensate_sensing = config.Setting("estimator")
+    # the fail-safe stop (until reset()): under way, why, since when [s] (None: no stop)
+    stopped = config.Setting("_stop", "active", doc="The fail-safe stop is under way.")
+    stop_reason = config.Setting("_stop", "reason", doc="Why the stop started, or None.")
+    stopped_at = config.Setting("_stop", "started_at", doc="When it started [s], or None.")
 
     def __init__(
         self,
@@ -135,25 +147,18 @@ class Supervisor:
     ) -> None:
         self.robot = robot
         self.degree = v = check_degree(degree)
-        self.gains = config.augmentation_gains(gains, v)
         self.dt = config.control_period(dt)
         self.gamma = validate_gamma(gamma)
         self.weight = config.qp_weight(weight)
-        self.implicit_nominal = bool(implicit_nominal)
-        self.lookahead = bool(lookahead)
-        self.nominal_rate = config.nominal_rate_source(nominal_rate, v)
         self.estimator = CycleEstimator(
             robot, self.dt, observer, disturbance_rate, sensing, compensate_sensing
         )
         self.observer, self.sensing = observer, self.estimator.sensing
-        self.disturbance_rate = self.estimator.disturbance_rate
-        self.compensate_sensing = self.estimator.compensate_sensing
-        self.disturbance_margin = config.disturbance_margin(disturbance_margin, robot.n)
-        self.recovery_rate = config.recovery_rate(recovery_rate)
-        self.stale_decay = config.stale_decay_rate(stale_decay, v, nominal_rate)
         self.chain = IntegratorChain(
-            v, self.gains, self.dt, self.implicit_nominal, nominal_rate, self.stale_decay
-        )
+            v, config.augmentation_gains(gains, v), self.dt, bool(implicit_nominal),
+            config.nominal_rate_source(nominal_rate, v),
+            config.stale_decay_rate(stale_decay, v, nominal_rate),
+        )  # fmt: skip
         self.controller = controller
         controller.bind(robot)
         if controller.max_order < min(v, 1):
@@ -164,14 +169,10 @@ class Supervisor:
         self.frame_ids, self.frame_rows = self.table.frame_ids, self.table.frame_rows
         self.row_names, self.rows = self.table.row_names, len(self.table)
         self.policy = InvariancePolicy(
-            self.table.blocks,
-            self.table.gamma,
-            v,
-            self.dt,
-            self.lookahead,
-            self.disturbance_margin,
-            self.recovery_rate,
-        )
+            self.table.blocks, self.table.gamma, v, self.dt, bool(lookahead),
+            config.disturbance_margin(disturbance_margin, robot.n),
+            config.recovery_rate(recovery_rate),
+        )  # fmt: skip
         # plain: the torque itself jumps, so a relaxation must not buy slack with torque
         self.qp = CorrectiveQP(robot.n, backend=backend, soften_conflicts=v == 0)
         self.backend = backend  # the QP backend's name
@@ -188,21 +189,6 @@ class Supervisor:
         )
         self.drive_limits = bool(drive_limits)
         self._step = config.drive_rates(robot, v, self.dt) * self.dt  # plain: relaxed step [Nm]
-
-    @property
-    def stopped(self) -> bool:
-        """The fail-safe stop is under way (until `reset()`)."""
-        return self._stop.active
-
-    @property
-    def stop_reason(self) -> str | None:
-        """Why the fail-safe stop started (None: no stop)."""
-        return self._stop.reason
-
-    @property
-    def stopped_at(self) -> float | None:
-        """Time the fail-safe stop started [s] (None: no stop)."""
-        return self._stop.started_at
 
     def departures(self) -> list[str]:
         """Which of this supervisor's settings depart from the paper's method (one line each;
@@ -223,16 +209,12 @@ class Supervisor:
         """Forget the augmentation state; the next step starts the chain inside the
         augmented safe set (τ_c nearest τ_no with Φ(0) ≤ 0 for every row where a torque
         can do it, see `start_warnings`), or from `tau_c` [Nm] as given."""
-        self.chain.reset()
+        tau = None if tau_c is None else self.robot.check_configuration(tau_c, "tau_c")
+        self.chain.reset(tau)
         self._stop.reset()
         self.estimator.reset()
         self._last_dyn = None
         self._previous_torque = None
-        if tau_c is not None:
-            tau = self.robot.check_configuration(tau_c, "tau_c")
-            self.chain.values = np.zeros((self.degree, self.robot.n))
-            if self.degree:
-                self.chain.values[0] = tau
 
     def values(
         self,
@@ -253,12 +235,9 @@ class Supervisor:
         states = (
             self.obstacle_states(t) if obstacles is None else self.table.check_states(obstacles)
         )
-        dyn = self.robot.dynamics(q, dq)
-        chain = np.zeros((0, self.robot.n))
-        terms = self.table.terms(t, q, dq, dyn, chain, states, 0, previous_tau)
         if tau is not None:
             tau = self.robot.check_configuration(tau, "tau")
-        return self.table.values(terms, tau)
+        return self.table.values(t, q, dq, states, tau, previous_tau)
 
     def obstacle_states(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t from its motion model (batched by motion type)."""
@@ -305,7 +284,7 @@ class Supervisor:
         states = (
             self.obstacle_states(t) if obstacles is None else self.table.check_states(obstacles)
         )
-        reason = None if self._stop.active else self._beyond_recovery(dq)
+        reason = None if self._stop.active else beyond_recovery(self, dq)
         estimate: Estimate | None = None
         try:
             estimate = self.estimator.estimate(t, q, dq, disturbance)
@@ -330,22 +309,7 @@ class Supervisor:
             status = "failed"
         if estimate is None:  # the estimation itself failed: the measurement as it is
             estimate = Estimate(q, dq, None, 0.0)
-        return self._stopping(start, t, estimate, status)
-
-    def _beyond_recovery(self, dq: Array) -> str | None:
-        """Why the measured state is beyond recovery (a joint faster than stop_speed × its
-        velocity limit), or None."""
-        limit = self._stop_speed
-        if limit is None:
-            return None
-        over = np.abs(dq) > limit
-        if not over.any():
-            return None
-        j = int(np.argmax(np.abs(dq) / limit))
-        return (
-            f"state beyond recovery: joint {self.robot.joint_names[j]} at {dq[j]:.3g} rad/s, "
-            f"beyond {self.stop_speed:g} × its velocity limit ({limit[j]:.3g} rad/s)"
-        )
+        return stopping_cycle(self, start, t, estimate, status)
 
     def _linearise(
         self, t: float, estimate: Estimate, states: Mapping[str, ObstacleState]
@@ -373,24 +337,15 @@ class Supervisor:
         chain = self.chain.values
         dyn = self.estimator.dynamics_at(0.0, q, dq, chain[0])
         if v > 1:
-            return dyn, *self._flow_terms(t, q, dq, dyn, states)
+            return dyn, *self.chain.flow_terms(
+                t, q, dq, dyn, self.table.terms, self.controller.torques,
+                self.estimator.dynamics_at,
+                lambda s: self.table.states_later(t, s, states, self._states_from_models),
+            )  # fmt: skip
         nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
         if self.nominal_rate == "measured":
             nominal[1] = self.chain.measured_rate(t, nominal[0], nominal[1])
         return dyn, nominal, self.table.terms(t, q, dq, dyn, chain, states, 1)
-
-    def _flow_terms(
-        self, t: float, q: Array, dq: Array, dyn: Dynamics, states: States
-    ) -> tuple[Array, list[ConstraintTerms]]:
-        """τ_no … τ_no⁽ᵛ⁾ and the terms for v ≥ 2 (`IntegratorChain.flow_terms`)."""
-
-        def states_at(s: float) -> States:
-            return self.table.states_later(t, s, states, self._states_from_models)
-
-        return self.chain.flow_terms(
-            t, q, dq, dyn, self.table.terms, self.controller.torques,
-            self.estimator.dynamics_at, states_at,
-        )  # fmt: skip
 
     def _nominal_input(
         self, estimate: Estimate, dyn: Dynamics, nominal: Array, terms: list[ConstraintTerms]
@@ -408,9 +363,7 @@ class Supervisor:
         """The corrective QP in the supervisor's norm (`correction.correct`)."""
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
-        if (
-            self.degree == 0 and self.drive_limits
-        ):  # a relaxation steps no light joint past its speed
+        if self.degree == 0 and self.drive_limits:  # no relaxed step beyond a joint's speed
             prev = self._previous_torque
             self.qp.relaxed_box = None if prev is None else (prev - self._step, prev + self._step)
         return correct(self.qp, u_no, rows, self.table.priority, self.row_names, self.dt)
@@ -438,47 +391,8 @@ class Supervisor:
         coefficients: Array,
     ) -> tuple[Array, StepReport]:
         """The torque τ_c [Nm] and the StepReport of a supervised cycle."""
-        u, h, inputs = sol.u, rows.h, rows.input_rows
-        if self.policy.has_input_rows:  # rows on the input itself: their value at u
-            h[inputs] = rows.z_nom[inputs] + rows.A[inputs] @ (u - u_no)
-        slack = np.zeros(self.rows)
-        if sol.relaxed and sol.slack is not None:
-            slack[in_qp] = sol.slack
         times = (start, time.perf_counter())
         report = supervised_report(
-            t, estimate, coefficients, nominal, u_no, rows, sol, slack, times, self.row_names
+            t, estimate, coefficients, nominal, u_no, rows, sol, in_qp, times, self.row_names
         )
-        return report.tau_c, report
-
-    def _stopping(
-        self, start: float, t: float, estimate: Estimate, status: str
-    ) -> tuple[Array, StepReport]:
-        """A cycle of the fail-safe stop (`FailSafeStop.cycle`). The rows' values are still
-        computed for monitoring where they can be (NaN else)."""
-        robot, v, n, K = self.robot, self.degree, self.robot.n, self.rows
-        q, dq = estimate.q, estimate.dq
-        M, g = robot.inertia(q), robot.gravity(q)
-        if v and self.chain.values is not None:
-            tau_now = self.chain.values[0].copy()
-        elif self._previous_torque is not None:
-            tau_now = self._previous_torque.copy()
-        else:
-            tau_now = g.copy()
-        tau_c, tau_rate, coefficients, tau_next = self._stop.cycle(tau_now, q, dq, M, g, v)
-        if v:
-            self.chain.values = np.zeros((v, n))
-            self.chain.values[0] = tau_next
-        try:
-            tau_no = self.controller.torques(t, q, dq, None, 0)[0]
-            h = self.values(t, q, dq, tau=tau_c, previous_tau=self._previous_torque)
-        except (InvalidInput, FloatingPointError, np.linalg.LinAlgError):
-            tau_no, h = np.full(n, np.nan), np.full(K, np.nan)
-        if self.estimator.keeps_history:
-            self.estimator.push_applied(robot.dynamics(q, dq), coefficients)
-        self._previous_torque = coefficients[0].copy() if v == 0 else None
-        times = (start, time.perf_counter())
-        report = stopping_report(
-            t, estimate, coefficients, tau_rate, tau_no, h, times, self.row_names, status,
-            self._stop.reason,
-        )  # fmt: skip
         return report.tau_c, report
