@@ -69,3 +69,92 @@ def test_runner_never_reaches_the_plots() -> None:
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+PACKAGE = ROOT / "invqp"
+CORE = ("robot", "geometry", "invariance", "constraints", "controllers", "estimation", "qp")
+CORE += ("supervisor", "kernels")
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        name = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        out[name.removesuffix(".__init__")] = path
+    return out
+
+
+def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The invqp modules `path` imports anywhere (functions included), except under
+    `if TYPE_CHECKING:` (never executed)."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    skipped = {
+        id(n)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+        for n in ast.walk(node)
+    }
+    out = set()
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("invqp"):
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                out.add(sub if sub in modules else str(node.module))
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("invqp"))
+    return {m for m in out if m in modules}
+
+
+def test_no_import_circle() -> None:
+    """No invqp module reaches itself through imports, lazy ones inside functions included
+    (a circle such as kinematics ↔ model makes the order of imports matter)."""
+    modules = _modules()
+    graph = {m: _imports(p, modules) for m, p in modules.items()}
+    state: dict[str, int] = {}  # 1: on the path, 2: done
+    circles = []
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                circles.append(path[path.index(d) :] + [d])
+            elif d not in state:
+                visit(d, [*path, d])
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m, [m])
+    assert circles == []
+
+
+def test_the_core_never_imports_the_scene_sim_cli_or_drivers_layers() -> None:
+    """The supervisor's packages (robot … kernels) depend on nothing above them: no
+    import of invqp.scene, invqp.sim, invqp.cli or invqp.drivers."""
+    modules = _modules()
+    above = ("invqp.scene", "invqp.sim", "invqp.cli", "invqp.drivers")
+    offenders = {
+        m: sorted(d for d in _imports(p, modules) if d.startswith(above))
+        for m, p in modules.items()
+        if m.split(".")[1:2] and m.split(".")[1] in CORE
+    }
+    assert {m: d for m, d in offenders.items() if d} == {}
+
+
+def test_modules_are_short_and_step_reads_on_one_screen() -> None:
+    """No Python module of invqp/ is over 400 lines, and `Supervisor.step` is ≤ 80 lines."""
+    import ast
+
+    long = {str(p.relative_to(ROOT)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 400}  # fmt: skip
+    assert long == {}
+    source = (PACKAGE / "supervisor" / "supervisor.py").read_text()
+    step = next(
+        n for n in ast.walk(ast.parse(source))
+        if isinstance(n, ast.FunctionDef) and n.name == "step"
+    )  # fmt: skip
+    assert step.end_lineno is not None and step.end_lineno - step.lineno + 1 <= 80

@@ -32,7 +32,7 @@ from invqp.sim.campaign.fuzz import (
     write_scene,
 )
 from invqp.sim.campaign.fuzz import campaign as fz_campaign
-from invqp.sim.campaign.fuzz_robots import ROBOTS, parse_robots
+from invqp.sim.campaign.fuzz.robots import ROBOTS, parse_robots
 from invqp.sim.campaign.report import comparable
 from invqp.sim.campaign.vary import sample_seed
 

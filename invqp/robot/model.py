@@ -21,6 +21,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from invqp.exceptions import InvalidInput, UnknownName
+from invqp.robot.catalog import ROBOTS, UNSUPPORTED
 from invqp.robot.checks import gains
 from invqp.robot.dynamics import Dynamics, symmetrised
 from invqp.robot.frames import FrameTable
@@ -146,7 +147,7 @@ class RobotModel:
         joint_damping: float | Sequence[float] = 0.0,
     ) -> RobotModel:
         """An arm of example-robot-data by its short name (``"ur10"``, ``"panda"``, ...; the
-        arms of `invqp fuzz`, `invqp.sim.campaign.fuzz_robots.ROBOTS`), from the URDF the installed
+        arms of `invqp.robot.catalog.ROBOTS`), from the URDF the installed
         package ships (so the MuJoCo plant can simulate it).
 
         Args:
@@ -159,8 +160,6 @@ class RobotModel:
             InvalidInput: unknown or unsupported name (with the reason), or the package is
                 not installed.
         """
-        from invqp.sim.campaign.fuzz_robots import ROBOTS, UNSUPPORTED  # the one table of the arms
-
         if name not in ROBOTS:
             why = f" ({name}: {UNSUPPORTED[name]})" if name in UNSUPPORTED else ""
             raise InvalidInput("name", name, f"one of {', '.join(ROBOTS)}{why}")

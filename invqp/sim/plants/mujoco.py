@@ -34,8 +34,8 @@ import mujoco
 
 from invqp.estimation.sensing import substep_torques
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.geometry import Obstacle
+from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.robot.model import RobotModel
 from invqp.sim.plants.camera import OffscreenCamera, aim_camera
 from invqp.sim.plants.mjcf import CAMERA, build_spec, resolve_mesh_file

@@ -17,8 +17,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from invqp.estimation.sensing import substep_torques
 from invqp.exceptions import InvalidInput
-from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.geometry import Obstacle
+from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.robot.checks import gains
 from invqp.robot.model import RobotModel, symmetrised
 from invqp.sim.plants.sensors import JointSensor

@@ -16,6 +16,7 @@ from invqp.geometry import (
     rpy_matrix,
 )
 from invqp.robot.model import RobotModel
+from invqp.sim.campaign.fuzz.robots import ROBOTS, Segment, chain
 from invqp.sim.campaign.fuzz.world import (
     Array,
     DrawnBody,
@@ -25,7 +26,6 @@ from invqp.sim.campaign.fuzz.world import (
     rpy_of,
     z_along,
 )
-from invqp.sim.campaign.fuzz_robots import ROBOTS, Segment, chain
 
 BODY_SHAPES = ("sphere", "capsule", "box")
 

@@ -40,10 +40,10 @@ from invqp.sim.campaign.fuzz.classes import (
 from invqp.sim.campaign.fuzz.journal import RunJournal, code_version
 from invqp.sim.campaign.fuzz.plant import PLANTS
 from invqp.sim.campaign.fuzz.report import dumps
+from invqp.sim.campaign.fuzz.robots import parse_robots
 from invqp.sim.campaign.fuzz.scene import draw_scene
 from invqp.sim.campaign.fuzz.scene_file import write_scene
 from invqp.sim.campaign.fuzz.world import Draft
-from invqp.sim.campaign.fuzz_robots import parse_robots
 
 DEFAULT_DURATION = 6.0  # [s]
 #: a joint faster than this has run away (the first one names the divergence) [rad/s]
@@ -120,7 +120,7 @@ def fuzz(
         out: output folder (made if missing).
         seed: the campaign's seed S (>= 0).
         robots: short names to draw from (a comma-separated string or names; None: all,
-            `invqp.sim.campaign.fuzz_robots.ROBOTS`).
+            `invqp.sim.campaign.fuzz.robots.ROBOTS`).
         plant: "ideal", "realistic" or "both" (drawn per sample).
         supervisor: "plain", "augmented" or "both" (the unsupervised run is always made).
         engine: "local" (process pool) or "ray" (a local Ray with `workers` CPUs).

@@ -25,6 +25,7 @@ from invqp.geometry import (
     Waypoints,
     rpy_matrix,
 )
+from invqp.sim.campaign.fuzz.robots import joint_origins
 from invqp.sim.campaign.fuzz.world import (
     Array,
     World,
@@ -35,7 +36,6 @@ from invqp.sim.campaign.fuzz.world import (
     signed_distance,
     unit,
 )
-from invqp.sim.campaign.fuzz_robots import joint_origins
 
 OBSTACLE_SHAPES = ("sphere", "box", "capsule", "cylinder", "halfspace", "mesh")
 MOTIONS = ("static", "linear", "circular", "waypoints")

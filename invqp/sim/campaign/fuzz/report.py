@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from invqp.sim.campaign.fuzz.classes import CLASSES, MAX_ATTEMPTS, TOLERANCES
-from invqp.sim.campaign.fuzz_robots import ROBOTS
+from invqp.sim.campaign.fuzz.robots import ROBOTS
 
 
 def dumps(report: Mapping[str, Any]) -> str:

@@ -42,6 +42,7 @@ from invqp.sim.campaign.fuzz.constraints import draw_constraints
 from invqp.sim.campaign.fuzz.controller import draw_controller
 from invqp.sim.campaign.fuzz.obstacles import draw_obstacles, icosahedron, mesh_obj
 from invqp.sim.campaign.fuzz.plant import PLANTS, draw_plant
+from invqp.sim.campaign.fuzz.robots import ROBOTS, chain, load_robot
 from invqp.sim.campaign.fuzz.world import (
     REFERENCE_REACH,
     Array,
@@ -50,7 +51,6 @@ from invqp.sim.campaign.fuzz.world import (
     draw_seed,
     rounded,
 )
-from invqp.sim.campaign.fuzz_robots import ROBOTS, chain, load_robot
 
 CONTROL_RATE = 500.0  # [Hz]
 PHYSICS_SUBSTEPS = 4
@@ -73,7 +73,7 @@ def draw_scene(
         seed: the campaign's seed S.
         index: the sample's index i.
         attempt: 0, then 1, 2, … for redraws of a sample whose nominal diverged.
-        robots: short names to draw from (`invqp.sim.campaign.fuzz_robots.ROBOTS`).
+        robots: short names to draw from (`invqp.sim.campaign.fuzz.robots.ROBOTS`).
         plants: "ideal" and/or "realistic".
         duration: simulated time [s].
     """

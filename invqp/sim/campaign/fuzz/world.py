@@ -23,7 +23,7 @@ from invqp.geometry import (
     Sphere,
 )
 from invqp.robot.model import RobotModel
-from invqp.sim.campaign.fuzz_robots import Segment
+from invqp.sim.campaign.fuzz.robots import Segment
 from invqp.sim.campaign.vary import sample_seed
 
 Array = NDArray[np.float64]
