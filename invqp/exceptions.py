@@ -23,14 +23,22 @@ class InvalidInput(InvqpError, ValueError):
         super().__init__(f"{what}: {expected}, got {value!r}")
 
 
-class NumericalFailure(InvalidInput):
+class NumericalFailure(InvqpError, ArithmeticError):
     """A computation inside a control cycle gave a non-finite or singular result (a
     constraint's terms, the implicit step, an observer's estimate), as opposed to a value
-    the user gave. The supervisor answers it with its fail-safe stop; it is an InvalidInput
-    too, so that code catching those keeps working.
+    the user gave (`InvalidInput`). The supervisor answers it with its fail-safe stop.
 
-    Attributes: as InvalidInput (what failed, the value, what was expected).
+    Attributes:
+        what: what failed (a constraint's name, "implicit nominal step", "observer", ...).
+        value: the offending value.
+        expected: what it should have been.
     """
+
+    def __init__(self, what: str, value: object, expected: str) -> None:
+        self.what = what
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{what}: {expected}, got {value!r}")
 
 
 class UnknownName(InvqpError, KeyError):

@@ -267,3 +267,15 @@ def test_old_constraint_names_resolve_with_a_deprecation_warning() -> None:
                 assert getattr(where, old) is getattr(constraints, new)
     with pytest.raises(AttributeError, match="Nope"):
         _ = invqp.Nope  # type: ignore[attr-defined]
+
+
+def test_numerical_failures_are_not_input_errors() -> None:
+    """NumericalFailure (a cycle's computation failed) is an invqp error apart from
+    InvalidInput (the user gave an impossible value): a handler of one never swallows the
+    other, and both carry what failed, the value and what was expected."""
+    assert issubclass(invqp.NumericalFailure, invqp.InvqpError)
+    assert not issubclass(invqp.NumericalFailure, invqp.InvalidInput)
+    assert not issubclass(invqp.InvalidInput, invqp.NumericalFailure)
+    exc = invqp.NumericalFailure("observer", float("nan"), "a finite estimate")
+    assert (exc.what, exc.expected) == ("observer", "a finite estimate")
+    assert "observer: a finite estimate, got nan" in str(exc)

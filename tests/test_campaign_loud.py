@@ -47,7 +47,7 @@ damping = [10.0, 10.0, 5.0, 5.0, 0.5, 0.2, 0.01]
 # a user constraint whose terms turn NaN from t_bad on: the supervisor stops
 NAN_MODULE = """
 import numpy as np
-from invqp.constraints.constraint import Constraint, ConstraintTerms
+from invqp.constraints.base import Constraint, ConstraintTerms
 
 
 class TurnsNaN(Constraint):

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
 import invqp
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.geometry import rpy_matrix
 from invqp.robot.kinematics import frame_jets, joint_jet, point_jets
 

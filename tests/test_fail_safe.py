@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.sim.plants.pinocchio import PinocchioPlant
 from invqp.supervisor.fail_safe import FailSafeStop
 

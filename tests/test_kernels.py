@@ -11,7 +11,7 @@ import pytest
 
 import invqp
 from invqp import kernels
-from invqp.constraints.constraint import CycleContext
+from invqp.constraints.base import CycleContext
 from invqp.exceptions import UnknownName
 from invqp.invariance.policy import PolicyResult
 from invqp.kernels import KERNELS
@@ -575,13 +575,13 @@ def test_user_inputs_of_other_layouts_and_types_are_accepted() -> None:
 
 
 def test_a_singular_implicit_step_is_named() -> None:
-    """A step matrix that cannot be inverted (here M⁻¹ with a NaN) raises InvalidInput
+    """A step matrix that cannot be inverted (here M⁻¹ with a NaN) raises NumericalFailure
     naming the implicit nominal step, with either implementation."""
     sup, robot = build_supervisor(1)
     gain = np.zeros((robot.n, robot.n))
     bad = np.full((robot.n, robot.n), np.nan)
     for name in ("compiled", "numpy"):
-        with kernels.using(name), pytest.raises(invqp.InvalidInput, match="implicit nominal"):
+        with kernels.using(name), pytest.raises(invqp.NumericalFailure, match="implicit nominal"):
             implicit_nominal_step(gain, bad, np.ones(robot.n), 1.0 + sup.dt, sup.dt)
 
 

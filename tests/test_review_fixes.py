@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import invqp
-from invqp.constraints.constraint import CycleContext
+from invqp.constraints.base import CycleContext
 from invqp.robot.kinematics import frame_jets, joint_jet
 
 ROOT = Path(__file__).resolve().parents[1]

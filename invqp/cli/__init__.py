@@ -15,7 +15,13 @@ import sys
 from invqp.cli import campaigns, info, runs
 from invqp.cli.campaigns import sweep_table
 from invqp.cli.common import BAD_INPUT, DIVERGED, one_line_warnings
-from invqp.exceptions import BackendUnavailable, InvalidInput, RenderingUnavailable, UnknownName
+from invqp.exceptions import (
+    BackendUnavailable,
+    InvalidInput,
+    NumericalFailure,
+    RenderingUnavailable,
+    UnknownName,
+)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -40,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with one_line_warnings():
             return int(args.func(args))
-    except (InvalidInput, UnknownName, BackendUnavailable) as exc:
+    except (InvalidInput, NumericalFailure, UnknownName, BackendUnavailable) as exc:
         for line in str(exc).splitlines():  # a scene file: one line per problem
             print(f"invqp: error: {line}", file=sys.stderr)
         return BAD_INPUT

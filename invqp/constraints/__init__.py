@@ -9,8 +9,8 @@ DeprecationWarning, for one release (`RENAMED`).
 import warnings
 
 from invqp.constraints.approach_speed import ApproachSpeedConstraint
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.constraints.cartesian_speed import CartesianSpeedConstraint
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
 from invqp.constraints.distance import DistanceConstraint
 from invqp.constraints.joint_position import JointPositionConstraint
 from invqp.constraints.joint_velocity import JointVelocityConstraint

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.base import ConstraintTerms, CycleContext
 from invqp.constraints.pairs import PairConstraint
 from invqp.geometry import RobotBody, positive
 

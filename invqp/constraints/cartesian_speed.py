@@ -6,7 +6,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, positive, vector3
 from invqp.robot.kinematics import point_jets

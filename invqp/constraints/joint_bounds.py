@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.robot.model import RobotModel
 

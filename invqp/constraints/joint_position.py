@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.base import ConstraintTerms, CycleContext
 from invqp.constraints.joint_bounds import JointBounds
 from invqp.geometry import Obstacle
 from invqp.robot.model import RobotModel

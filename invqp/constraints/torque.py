@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import ConstraintTerms, CycleContext
+from invqp.constraints.base import ConstraintTerms, CycleContext
 from invqp.constraints.joint_bounds import JointBounds
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle

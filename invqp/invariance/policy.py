@@ -35,7 +35,7 @@ from invqp.invariance.functions import (
 )
 
 if TYPE_CHECKING:  # for annotations only: the constraints import invqp.invariance
-    from invqp.constraints.constraint import ConstraintTerms
+    from invqp.constraints.base import ConstraintTerms
 
 __all__ = [
     "InvariancePolicy",

@@ -201,12 +201,6 @@ def reference(name: str) -> Callable[..., Any]:
     return found
 
 
-def fast() -> ModuleType | None:
-    """The compiled module when it is selected, else None. Superseded by `compiled_for`,
-    which also checks that the kernel applies; kept while callers move to it."""
-    return compiled if current() == "compiled" else None
-
-
 def _check(name: str) -> str:
     if name not in IMPLEMENTATIONS:
         raise UnknownName("kernel implementation", name, list(IMPLEMENTATIONS))

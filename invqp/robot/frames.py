@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+from invqp.kernels import MAX_JOINTS as MAX_COMPILED_JOINTS  # the kernels' work arrays
 
-MAX_COMPILED_JOINTS = 64  # the compiled kernels' bound on n (their work arrays)
+Array = NDArray[np.float64]
 
 
 class FrameTable:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from invqp import kernels
-from invqp.constraints.constraint import ConstraintTerms
+from invqp.constraints.base import ConstraintTerms
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import NumericalFailure
 from invqp.geometry import ObstacleState
@@ -80,11 +80,8 @@ def implicit_nominal_step(gain: Array, Minv: Array, u_no: Array, c: float, dt: f
     Raises:
         NumericalFailure: the step matrix is singular or the solution not finite.
     """
-    kernel = kernels.fast()
     n = len(u_no)
-    solve = (
-        kernel.implicit_nominal if kernel is not None and n <= 64 else implicit_nominal_reference
-    )
+    solve = kernels.compiled_for("implicit_nominal", n=n) or implicit_nominal_reference
     x = np.empty(n)
     try:
         solve(n, c, dt, _as_doubles(gain), _as_doubles(Minv), _as_doubles(u_no), x)

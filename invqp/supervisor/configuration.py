@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint
+from invqp.constraints.base import Constraint
 from invqp.constraints.torque import TorqueConstraint
 from invqp.constraints.torque_rate import TorqueRateConstraint
 from invqp.exceptions import InvalidInput

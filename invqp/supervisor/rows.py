@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable

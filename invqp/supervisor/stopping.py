@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.exceptions import InvalidInput
+from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.supervisor.estimate import Estimate
 from invqp.supervisor.report import StepReport, stopping_report
 
@@ -56,7 +56,7 @@ def stopping_cycle(
     try:
         tau_no = sup.controller.torques(t, q, dq, None, 0)[0]
         h = sup.values(t, q, dq, tau=tau_c, previous_tau=sup._previous_torque)
-    except (InvalidInput, FloatingPointError, np.linalg.LinAlgError):
+    except (InvalidInput, NumericalFailure, FloatingPointError, np.linalg.LinAlgError):
         tau_no, h = np.full(n, np.nan), np.full(K, np.nan)
     if sup.estimator.keeps_history:
         sup.estimator.push_applied(robot.dynamics(q, dq), coefficients)

@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint, ConstraintTerms
+from invqp.constraints.base import Constraint, ConstraintTerms
 from invqp.controllers.controller import NominalController
 from invqp.estimation.observers import DisturbanceEstimate, DisturbanceEstimator
 from invqp.estimation.sensing import Sensing

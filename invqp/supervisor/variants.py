@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from invqp.constraints.constraint import Constraint
+from invqp.constraints.base import Constraint
 from invqp.controllers.controller import NominalController
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle

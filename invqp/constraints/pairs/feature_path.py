@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp import kernels
-from invqp.constraints.constraint import CycleContext
+from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs import jets
 from invqp.constraints.pairs.feature_distance import (
     EXACT_PAIRS,

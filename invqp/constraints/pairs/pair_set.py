@@ -34,7 +34,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import Constraint, CycleContext
+from invqp.constraints.base import Constraint, CycleContext
 from invqp.constraints.pairs.feature_path import FeaturePath
 from invqp.constraints.pairs.sphere_path import SpherePath
 from invqp.constraints.pairs.tables import DistanceJets

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.constraints.constraint import CycleContext
+from invqp.constraints.base import CycleContext
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.robot.model import RobotModel
