@@ -291,7 +291,9 @@ def markdown(records: Sequence[dict[str, Any]]) -> str:
         f"Run {info.get('date', '?')} on commit `{info.get('commit', '?')}`, "
         f"{info.get('cpus', '?')} CPUs, load average "
         f"{' / '.join(str(x) for x in info.get('load_average', [])) or '?'} "
-        f"(`benchmarks/scenes.py {' '.join(info.get('argv', []))}`).",
+        f"(`benchmarks/scenes.py {' '.join(info.get('argv', []))}`), "
+        f"{info.get('wall_time_s', '?')} s wall time, load average at the end "
+        f"{' / '.join(str(x) for x in info.get('load_average_end', [])) or '?'}.",
         "",
     ]
     if floor is not None:
@@ -329,14 +331,17 @@ def markdown(records: Sequence[dict[str, Any]]) -> str:
             continue
         t = targets(r)
         limit = BUNDLED_MEDIAN if r["source"] == "bundled" else FUZZED_MEDIAN
-        cells = [
-            _cell(t["median"], f"{num(r, 'ratio_median', '.2f')}× > {limit:g}×"),
-            _cell(t["p99"], f"{num(r, 'ratio_p99', '.2f')}× > {BUNDLED_P99:g}×"),
-            _cell(t["budget"], f"{r['p99_us']:.0f} µs"),
-        ]
+        why = {
+            "median": f"{num(r, 'ratio_median', '.2f')}× > {limit:g}×",
+            "p99": f"{num(r, 'ratio_p99', '.2f')}× > {BUNDLED_P99:g}×",
+            "budget": f"{r['p99_us']:.0f} µs",
+        }
+        cells = [_cell(t[what], why[what]) for what in ("median", "p99", "budget")]
         for what, ok in t.items():
             if ok is False:
-                missed.append(f"{scene} {r['supervisor']} {plant}: {what}")
+                label = {"median": "median", "p99": "p99", "budget": "p99 ≥ 1 ms"}[what]
+                who = scene if r["source"] == "bundled" else f"{r['scene']} ({robot}, fuzzed)"
+                missed.append(f"{who}, {r['supervisor']}, {plant}: {label} {why[what]}")
         diverged = " (diverged)" if r.get("diverged_at_s") is not None else ""
         lines.append(
             f"| {scene}{diverged} | {robot} | {r['supervisor']} | {plant} | {r['rows']} | "
@@ -345,7 +350,9 @@ def markdown(records: Sequence[dict[str, Any]]) -> str:
             f"{num(r, 'ratio_p99', '.2f')} | {' | '.join(cells)} |"
         )
     judged = sum(v is not None for r in rows if "error" not in r for v in targets(r).values())
-    lines += ["", f"{len(missed)} of {judged} applicable targets missed."]
+    lines += ["", f"{len(missed)} of {judged} applicable targets missed" + (":" if missed else ".")]
+    if missed:
+        lines += ["", *(f"- {m}" for m in missed)]
     return "\n".join(lines) + "\n"
 
 
@@ -434,17 +441,17 @@ def main(argv: list[str] | None = None) -> int:
                         | {"plant_from": "scene", "error": f"{type(err).__name__}: {err}"}
                     )
             records.append(r)
-            if not args.json:
-                what = f"{r['scene']:>22} {r['supervisor']:>9} {r['plant']:>9}"
-                if "error" in r:
-                    print(f"{what}: {r['error']}", file=sys.stderr)
-                else:
-                    ratio = f"  ×{r['ratio_median']:.2f} floor" if "ratio_median" in r else ""
-                    print(
-                        f"{what}: median {r['median_us']:8.1f} µs  p99 {r['p99_us']:8.1f} µs"
-                        f"{ratio}",
-                        file=sys.stderr,
-                    )
+            # progress on stderr (stdout carries the JSON): a full run takes minutes
+            what = f"{r['scene']:>22} {r['robot'] or '':>6} {r['supervisor']:>9} {r['plant']:>9}"
+            if "error" in r:
+                print(f"{what}: {r['error']}", file=sys.stderr, flush=True)
+            else:
+                ratio = f"  ×{r['ratio_median']:.2f} floor" if "ratio_median" in r else ""
+                print(
+                    f"{what}: median {r['median_us']:8.1f} µs  p99 {r['p99_us']:8.1f} µs{ratio}",
+                    file=sys.stderr,
+                    flush=True,
+                )
     info["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     info["wall_time_s"] = round(time.perf_counter() - start, 1)
     out: list[dict[str, Any]] = [info]
