@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -125,13 +126,43 @@ def simulate_recorded(
         finish_recorders(recorders, snap)
 
 
-def save_with_plots(result: Result, out: Path) -> None:
+class PhaseClock:
+    """The wall time [s] of a command's phases: ``with clock("simulate"): ...``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, phase: str) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            elapsed = time.perf_counter() - start
+            self.seconds[phase] = self.seconds.get(phase, 0.0) + elapsed
+
+    def record(self, result: Result) -> dict[str, Any]:
+        """The phases [s] with the run's cycles and its median `Supervisor.step` [s]."""
+        import numpy as np  # loaded by the run already; not needed to parse arguments
+
+        steps = np.asarray(result.log.get("cycle_time_s", ()), dtype=float)
+        return {
+            **{f"{phase}_s": round(s, 6) for phase, s in self.seconds.items()},
+            "cycles": int(steps.size),
+            "median_step_s": float(np.median(steps)) if steps.size else None,
+        }
+
+
+def save_with_plots(result: Result, out: Path, clock: PhaseClock | None = None) -> None:
     """metrics.json and log.npz of `result` and its PNG plots (`invqp.sim.plots.plot_run`)
-    into the folder `out`."""
+    into the folder `out`; `clock` times the phases "write" and "plots"."""
     from invqp.sim.plots import plot_run
 
-    result.save(out)
-    plot_run(result, out)
+    clock = clock or PhaseClock()
+    with clock("write"):
+        result.save(out)
+    with clock("plots"):
+        plot_run(result, out)
 
 
 def run_failed(metrics: dict[str, Any]) -> bool:
@@ -198,6 +229,7 @@ __all__ = [
     "BAD_INPUT",
     "DIVERGED",
     "SCENE_HELP",
+    "PhaseClock",
     "SHOWN",
     "check_backend",
     "check_duration",

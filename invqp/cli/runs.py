@@ -14,6 +14,7 @@ from invqp.cli.common import (
     BAD_INPUT,
     DIVERGED,
     SCENE_HELP,
+    PhaseClock,
     check_backend,
     check_duration,
     check_out,
@@ -31,16 +32,21 @@ from invqp.exceptions import InvalidInput
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    clock = PhaseClock()
     check_out(args.out)
     check_backend(args.backend)
     check_duration(args.duration)
-    scene = load_scene_argument(args)
-    result = simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
+    with clock("load"):
+        scene = load_scene_argument(args)
+    with clock("simulate"):
+        result = simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
-    save_with_plots(result, out)
+    save_with_plots(result, out, clock)
     print(json.dumps(result.metrics, indent=2))
     print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
     warn_run(scene.name, result.supervisor, result.metrics)
+    if args.timings:
+        print(f"timings: {json.dumps(clock.record(result))}", file=sys.stderr)
     return DIVERGED if run_failed(result.metrics) else 0
 
 
@@ -124,6 +130,12 @@ def add_run(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     duration_option(run)
     video_options(run, "FILE.mp4", "write a video of the run (offscreen rendering)")
     snapshot_options(run)
+    run.add_argument(
+        "--timings",
+        action="store_true",
+        help="print the wall time [s] of each phase (load, simulate, write, plots) and the "
+        "median step as one `timings: {json}` line on stderr (benchmarks/run_wall.py)",
+    )
     run.set_defaults(func=_cmd_run)
 
 
