@@ -158,3 +158,29 @@ def test_modules_are_short_and_step_reads_on_one_screen() -> None:
         if isinstance(n, ast.FunctionDef) and n.name == "step"
     )  # fmt: skip
     assert step.end_lineno is not None and step.end_lineno - step.lineno + 1 <= 80
+
+
+LAYERS = ("exceptions", "kernels", "robot", "geometry", "invariance", "constraints")
+LAYERS += ("controllers", "estimation", "qp", "supervisor", "scene", "sim", "drivers", "cli")
+
+
+def test_packages_import_only_the_layers_below_them() -> None:
+    """Dependencies point one way, in the order of docs/architecture.md's table: no module
+    of a package imports a package listed after it (lazy imports included)."""
+    modules = _modules()
+
+    def layer(module: str) -> str:
+        return module.split(".")[1] if "." in module else "invqp"
+
+    upward = sorted(
+        f"{m} -> {d}"
+        for m, p in modules.items()
+        for d in _imports(p, modules)
+        if layer(m) in LAYERS
+        and layer(d) in LAYERS
+        and LAYERS.index(layer(d)) > LAYERS.index(layer(m))
+    )
+    assert upward == []
+    table = (ROOT / "docs" / "architecture.md").read_text()
+    rows = [f"`invqp/{name}" for name in LAYERS]
+    assert [table.index(row) for row in rows] == sorted(table.index(row) for row in rows)
