@@ -35,6 +35,7 @@ class ObstacleTable:
     def _compile(self) -> None:
         """Group the motions by type; remembers which motion objects it read."""
         obstacles = self.obstacles
+        self._last: tuple[float, ObstacleStates] | None = None  # the last `at`, (t, states)
         self._motions = [o.motion for o in obstacles]
         self._base = np.zeros((len(obstacles), 4, 3))  # the parts that do not change
         # exact types only: a subclass may move otherwise
@@ -61,18 +62,26 @@ class ObstacleTable:
 
     def at(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t [s] from its motion model (an obstacle given a new
-        motion object since the last call is read anew)."""
+        motion object since the last call is read anew).
+
+        The last evaluation is kept: asked again for the same t (a plant and the supervisor
+        sharing the table in one control cycle), the table returns the same read-only states
+        without evaluating the motions again."""
         for o, m in zip(self.obstacles, self._motions, strict=True):
             if o.motion is not m:
                 self._compile()
                 break
+        if self._last is not None and self._last[0] == t:
+            return self._last[1]
         jets = self._base.copy()
         if len(self._linear):
             jets[self._linear, 0] = self._start + t * self._velocity
         for i, motion in self._other:
             st = motion.state(t)
             jets[i, 0], jets[i, 1], jets[i, 2], jets[i, 3] = st
-        return ObstacleStates(self, jets)
+        states = ObstacleStates(self, jets)
+        self._last = (t, states)
+        return states
 
     def of(self, states: Mapping[str, ObstacleState]) -> ObstacleStates:
         """The table of given states (one per obstacle, checked by the caller)."""

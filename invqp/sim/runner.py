@@ -304,8 +304,12 @@ def _plant(
 ) -> Plant:
     """The plant `simulate` runs: built from the scene by name, or the one given, reset."""
     obstacles = list(monitor.obstacles.values())
+    # the supervisor's table: its evaluation of each cycle serves the plant (and the log)
+    table = monitor.table.obstacle_table
     if plant is None or plant == "mujoco":
-        return MujocoPlant(robot, obstacles, scene.control_rate, scene.q0, options)
+        return MujocoPlant(
+            robot, obstacles, scene.control_rate, scene.q0, options, obstacle_table=table
+        )
     if plant == "pinocchio":
         if np.any(np.asarray(options.armature, dtype=float) != 0.0):
             raise InvalidInput("plant.armature", options.armature, "0 for the Pinocchio plant")
@@ -327,6 +331,7 @@ def _plant(
             delay_cycles=options.delay_cycles,
             seed=options.seed,
             obstacles=obstacles,
+            obstacle_table=table,
         )
     if isinstance(plant, str) or not isinstance(plant, Plant):
         raise InvalidInput("plant", plant, f"one of {', '.join(PLANTS)} or a Plant instance")

@@ -10,12 +10,15 @@ members exist (not their signatures).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.geometry.obstacle_table import ObstacleStates
+from invqp.exceptions import InvalidInput
+from invqp.geometry import Obstacle
+from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 
 Array = NDArray[np.float64]
 
@@ -67,3 +70,19 @@ class Plant(Protocol):
     def gravity(self, q: NDArray) -> Array:
         """The plant's g(q) (n,) [Nm] (does not touch the simulation)."""
         ...
+
+
+def obstacle_table_for(obstacles: Sequence[Obstacle], table: ObstacleTable | None) -> ObstacleTable:
+    """The table a plant evaluates its obstacles with: `table` when it holds these very
+    obstacles in this order (e.g. the supervisor's, `Supervisor.table.obstacle_table`: one
+    evaluation per cycle then serves both, `ObstacleTable.at` keeping its last), a new
+    table of them when `table` is None.
+
+    Raises:
+        InvalidInput: `table` holds other obstacles."""
+    if table is None:
+        return ObstacleTable(list(obstacles))
+    if [id(o) for o in table.obstacles] != [id(o) for o in obstacles]:
+        names = [o.name for o in obstacles]
+        raise InvalidInput("obstacle_table", table.names, f"a table of the obstacles {names}")
+    return table

@@ -37,6 +37,7 @@ from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Obstacle
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.robot.model import RobotModel
+from invqp.sim.plants.base import obstacle_table_for
 from invqp.sim.plants.camera import OffscreenCamera, aim_camera
 from invqp.sim.plants.mjcf import CAMERA, build_spec, resolve_mesh_file
 from invqp.sim.plants.options import PlantOptions, check_options
@@ -63,6 +64,11 @@ class MujocoPlant:
             ``robot.joint_names``; default: ``robot.locked_joints`` if the model has that
             attribute, else 0. The plant's kinematics are checked against the model's at
             build time, so a wrong value is an error, not a silent mismatch.
+        obstacle_table: the table that evaluates the obstacles' motions, over the same
+            obstacles in the same order: e.g. the supervisor's
+            (``Supervisor.table.obstacle_table``), which then finds the states of each
+            cycle already evaluated (`invqp.sim.plants.base.obstacle_table_for`); default:
+            a table of the plant's own.
 
     All arrays in and out are in ``robot.joint_names`` order.
     """
@@ -76,6 +82,7 @@ class MujocoPlant:
         options: PlantOptions | None = None,
         dq0: NDArray | None = None,
         locked_joints: Mapping[str, float] | None = None,
+        obstacle_table: ObstacleTable | None = None,
     ) -> None:
         self.robot = robot
         self.options = opts = options if options is not None else PlantOptions()
@@ -88,10 +95,10 @@ class MujocoPlant:
         self.substeps = int(opts.physics_substeps)
         self.timestep = 1.0 / (rate * self.substeps)
         self.obstacles = list(obstacles)
-        self._obstacle_table = ObstacleTable(self.obstacles)
         names = [o.name for o in self.obstacles]
         if len(set(names)) != len(names):
             raise InvalidInput("obstacles", names, "unique obstacle names")
+        self._obstacle_table = obstacle_table_for(self.obstacles, obstacle_table)
         n = robot.n
         self.n = n
         locked = dict(getattr(robot, "locked_joints", None) or {})
@@ -218,11 +225,6 @@ class MujocoPlant:
         d = self._data
         self.sensor.sample(d.qpos[self._qidx], d.qvel[self._didx])
 
-    def _set_mocap(self, t: float) -> None:
-        """Move the obstacles' mocap bodies to their positions at t [s] (batched)."""
-        if len(self._mocap):
-            self._data.mocap_pos[self._mocap] = self._obstacle_table.at(t).jets[:, 0]
-
     def _move_obstacles(self) -> None:
         """The obstacles at the current time: `obstacle_states` and the mocap bodies."""
         self.obstacle_states = self._obstacle_table.at(self.time)
@@ -242,22 +244,27 @@ class MujocoPlant:
         `coefficients` c (m, n) [Nm/sʲ] (`StepReport.torque_coefficients`, whose first row is
         τ_c) it is the polynomial Σ_j c_j (t − t_k)ʲ/j! and `tau_rate` is ignored. Each of the
         ``physics_substeps`` MuJoCo steps holds the torque's exact mean over the substep (for
-        a ramp, its midpoint value; recorded in `applied_ctrl`). Obstacles are moved to
-        motion.state(t) at the start of every substep (the first one is already there) and
-        to the end time after the last one (`obstacle_states`); the data is then made
-        consistent (mj_forward) and a new measurement is sampled.
+        a ramp, its midpoint value; recorded in `applied_ctrl`). A held torque is one
+        ``mj_step(nstep=physics_substeps)`` call, a varying one a ctrl write and an mj_step
+        per substep from the precomputed (substeps, n) array (`mujoco.rollout` gives the
+        same states bit for bit but costs more per cycle here: its state copies outweigh
+        the three Python iterations it saves). The obstacles move to motion.state(t) at
+        the cycle's end (`obstacle_states`, the mocap bodies), not inside it: they touch
+        nothing (no contacts), so where they are inside the cycle changes no state of the
+        arm. The data is then made consistent (mj_forward) and a new measurement sampled.
         """
         torques = substep_torques(
             tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
         )
-        m, d, h = self._model, self._data, self.timestep
-        t0 = self.time
-        for i in range(self.substeps):
-            d.ctrl[:] = torques[i]
-            self.applied_ctrl[i] = d.ctrl
-            if i:  # at t0 the obstacles are where the last cycle (or reset) put them
-                self._set_mocap(t0 + i * h)
-            mujoco.mj_step(m, d)
+        m, d = self._model, self._data
+        self.applied_ctrl[:] = torques
+        if (torques == torques[0]).all():  # held: MuJoCo's own loop
+            d.ctrl[:] = torques[0]
+            mujoco.mj_step(m, d, self.substeps)
+        else:
+            for row in torques:
+                d.ctrl[:] = row
+                mujoco.mj_step(m, d)
         self._cycle += 1
         d.time = self.time
         self._move_obstacles()

@@ -21,6 +21,7 @@ from invqp.geometry import Obstacle
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
 from invqp.robot.checks import gains
 from invqp.robot.model import RobotModel, symmetrised
+from invqp.sim.plants.base import obstacle_table_for
 from invqp.sim.plants.sensors import JointSensor
 
 Array = NDArray[np.float64]
@@ -66,6 +67,8 @@ class PinocchioPlant:
         position_noise, velocity_from_positions, velocity_filter, delay_cycles, seed:
             the sensing (`invqp.sim.plants.sensors.JointSensor`).
         obstacles: the obstacles around the arm (they only move: `obstacle_states`).
+        obstacle_table: the table evaluating their motions, e.g. the supervisor's
+            (`invqp.sim.plants.base.obstacle_table_for`); default: the plant's own.
     """
 
     def __init__(
@@ -83,6 +86,7 @@ class PinocchioPlant:
         delay_cycles: int = 0,
         seed: int = 0,
         obstacles: Sequence[Obstacle] = (),
+        obstacle_table: ObstacleTable | None = None,
     ) -> None:
         if not (math.isfinite(control_rate) and control_rate > 0):
             raise InvalidInput("control_rate", control_rate, "a rate > 0 [Hz]")
@@ -97,7 +101,7 @@ class PinocchioPlant:
         self.friction = gains(np.asarray(friction, dtype=float), robot.n, "friction", True)
         self.friction_speed = float(friction_speed)
         self._data = robot.model.createData()  # M(q), g(q) queries leave robot.data alone
-        self._obstacle_table = ObstacleTable(list(obstacles))
+        self._obstacle_table = obstacle_table_for(obstacles, obstacle_table)
         self._obstacles_at: tuple[int, ObstacleStates] | None = None
         self.sensor = JointSensor(
             robot.n,
