@@ -283,8 +283,9 @@ def render(
     plot_name: str | None = "cycle_vs_constraints.png",
     history: str = "",
     breakdown: dict | None = None,
+    scenes: Sequence[dict] | None = None,
 ) -> str:
-    """The whole docs/performance.md text."""
+    """The whole docs/performance.md text (`scenes`: the records of benchmarks/scenes.py)."""
     floor = floor_of(records)
     parts = [
         "# Supervisor performance",
@@ -347,6 +348,20 @@ def render(
             breakdown_table(breakdown),
             "",
         ]
+    if scenes:
+        import scenes as scene_bench  # benchmarks/scenes.py, beside this file
+
+        parts += [
+            "## Real scenes (issue 16)",
+            "",
+            "`benchmarks/scenes.py --json --floor` (docs/scene_benchmarks.json): the supervisor",
+            "step of every bundled scene and of fuzzed scenes of each robot, plain and",
+            "augmented, ideal and realistic plants, with the floor in the same run",
+            "([scene_benchmarks.md](scene_benchmarks.md) has the same table).",
+            "",
+            scene_bench.markdown(scenes),
+            "",
+        ]
     if startup:
         parts += [
             "## Start-up and real-time factor",
@@ -397,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--startup", type=Path, default=DOCS / "startup.json")
     parser.add_argument("--memory", type=Path, default=DOCS / "memory.json")
     parser.add_argument("--breakdown", type=Path, default=DOCS / "breakdown.json")
+    parser.add_argument("--scenes", type=Path, default=DOCS / "scene_benchmarks.json")
     parser.add_argument("--out", type=Path, default=DOCS / "performance.md")
     parser.add_argument("--plot", type=Path, default=DOCS / "cycle_vs_constraints.png")
     args = parser.parse_args(argv)
@@ -418,6 +434,7 @@ def main(argv: list[str] | None = None) -> int:
             plot_name,
             history_of(old),
             _load(args.breakdown),
+            _load(args.scenes),
         )
     )
     print(f"wrote {args.out} and {args.plot}")

@@ -96,6 +96,19 @@ def capsule_balls(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def sphere_features(n: int = 3) -> Args:
+    """Valid arguments of sphere_features (k = 3 pairs, 2 frames, a box and a capsule,
+    degree 1, switch-safe)."""
+    k, degree, od = 3, 1, 4
+    obs = np.random.default_rng(6).standard_normal((2, od, 3))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64), np.zeros((k, 3)),
+        obs, np.array([0, 1, 0], np.int64), np.array([2, 3], np.int64),
+        np.array([[0.1, 0.2, 0.3, 0.0], [0.2, 0.05, 0.0, 0.0]]), np.tile(np.eye(3), (2, 1, 1)),
+        True, 0.03, np.empty((k, od)), np.empty((k, n)), np.empty(k),
+    ]  # fmt: skip
+
+
 def invariance_rows(k: int = 4) -> Args:
     """Valid arguments of invariance_rows (k rows of relative degree 2, lookahead on)."""
     r = 2
@@ -167,6 +180,7 @@ def _with(args: Args, i: int, value: Any) -> Args:
     return [*args[:i], value, *args[i + 1 :]]
 
 
+    "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
 def _other_dtype(a: np.ndarray) -> np.ndarray:
     """An array of a's shape in a dtype of the same item size the kernel does not read as
     a's (float64 ↔ int64, bool → int8)."""
@@ -184,6 +198,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 def cases(entry: str) -> list[Case]:
     """The bad calls of one entry point, each with the exceptions that may refuse it."""
     make, counts, floats, outputs = ENTRIES[entry]
+    ("sphere_features", 0): (7, 8, 19),
+    ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     args = make()
     out: list[Case] = [
         ("one argument too few", args[:-1], ("TypeError",), "arguments"),
@@ -336,6 +352,33 @@ def run_entry(kernel: Any, entry: str) -> None:
 
 
 def _child(entry: str) -> dict[str, dict[str, Any]]:
+def _shape_cases(args: Args) -> list[Case]:
+    """sphere_features: an obstacle shape code beyond 0..3."""
+    out: list[Case] = []
+    for bad in (-1, 4):
+        shape = args[13].copy()
+        shape[-1] = bad
+        out.append((f"shape code {bad}", _with(args, 13, shape), VALUE, "shape"))
+    return out
+
+
+def _extended_state_cases(args: Args) -> list[Case]:
+    """A period that is not > 0, the chain."""
+    return [
+        *[(f"dt = {dt}", _with(args, 10, dt), VALUE, "period > 0") for dt in (0.0, -0.002)],
+        *_chain_cases(1)(args),
+    ]
+
+
+def _sensing_cases(args: Args) -> list[Case]:
+    """No coefficient (m = 0), more than 16, the chain."""
+    return [
+        ("m = 0", _with(args, 2, 0), VALUE, "expected an integer"),
+        ("m = 17", _with(args, 2, 17), VALUE, "expected an integer"),
+        *_chain_cases(3)(args),
+    ]
+
+
     """Run the cases of entry in a child process against the kernel invqp imports."""
     from invqp import kernels
 
@@ -344,6 +387,9 @@ def _child(entry: str) -> dict[str, dict[str, Any]]:
     proc = subprocess.run(
         [sys.executable, __file__, entry, str(path)],
         capture_output=True,
+    "extended_state_step": _extended_state_cases,
+    "sensing_predict": _sensing_cases,
+    "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
         text=True,
         timeout=120,
     )

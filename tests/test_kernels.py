@@ -106,10 +106,11 @@ def pair_context(
     state: tuple[np.ndarray, np.ndarray, np.ndarray],
     t: float,
 ) -> tuple:
+    switch_safe: bool = False,
     """A bound distance constraint's PairSet with the cycle context at (q, q̇, τ) and time t,
     its pairs' frame rows and obstacle jets: what `_sphere_jets` and `_feature_jets` read
-    (the exact d̈, switch_safe off: what the compiled pair kernels compute)."""
-    constraint = invqp.DistanceConstraint(bodies, switch_safe=False)
+    (by default the exact d̈, switch_safe off)."""
+    constraint = invqp.DistanceConstraint(bodies, switch_safe=switch_safe)
     constraint.bind(robot, obstacles)
     pairs = constraint.pairs
     frame_ids = sorted(set(pairs.frames))
@@ -155,6 +156,80 @@ def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
 
 
 def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
+def _box_region(pairs: object, ctx: CycleContext, rows: np.ndarray, obs: np.ndarray) -> set:
+    """The regions (number of axes beyond the half sides: 0 inside, 1 face, 2 edge, 3
+    vertex) of the sphere centres against the box obstacle "box"."""
+    j = [o.name for o in pairs.obstacles].index("box")
+    sel = np.nonzero(pairs._sphere_obstacle == j)[0]
+    box = pairs.obstacles[j]
+    offsets = (ctx.frames.rotation[rows[sel]] @ pairs._sphere_local[sel][:, :, None])[:, :, 0]
+    centres = ctx.frames.position[rows[sel]] + offsets
+    local = (centres - obs[j, 0]) @ box.rotation
+    return set((np.abs(local) > box.shape.half).sum(axis=1).tolist())
+
+
+@pytest.mark.parametrize("switch_safe", [False, True])
+@pytest.mark.parametrize("degree", [0, 1])
+def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_safe: bool) -> None:
+    """Robot spheres (offsets, several links) against a ball, a half-space, a rotated box and
+    a rotated capsule, all moving, placed around the spheres so that the centres fall on a
+    box face, edge and vertex, inside the box, beside the capsule's core and beyond its ends,
+    and within the switch band: distances, derivatives (with the switch-safe blend), rows
+    and radii agree with the reference path."""
+    from invqp.geometry import rpy_matrix
+
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody("a", "lwr_link_7", invqp.Sphere(0.1)),
+        invqp.RobotBody("b", "lwr_link_5", invqp.Sphere(0.07), offset=np.array([0.0, 0.02, 0.1])),
+        invqp.RobotBody("c", "lwr_link_3", invqp.Sphere(0.07), offset=np.array([0.03, 0.0, 0.1])),
+        invqp.RobotBody("d", "lwr_link_4", invqp.Sphere(0.06)),
+    ]
+    rng = np.random.default_rng(11)
+    regions: set[int] = set()
+    for trial in range(24):
+        q, dq, tau = random_state(robot)
+        hand = robot.frame_placement(q, "lwr_link_7")[0]
+        wrist = robot.frame_placement(q, "lwr_link_5")[0]
+        box_at = hand + rng.uniform(-0.25, 0.25, 3) * (trial % 4 != 0)
+        obstacles = {
+            "ball": invqp.Obstacle(
+                "ball", invqp.Sphere(0.1), invqp.Linear(hand + 0.3, np.array([0.0, 0.2, -0.1]))
+            ),
+            "floor": invqp.Obstacle(
+                "floor",
+                invqp.HalfSpace((0.1, -0.2, 1.0), 0.05 * trial - 0.4),
+                invqp.Linear(np.zeros(3), np.array([0.0, 0.0, 0.05])),
+                rotation=rpy_matrix(rng.uniform(-0.3, 0.3, 3)),
+            ),
+            "box": invqp.Obstacle(
+                "box",
+                invqp.Box((0.3, 0.2, 0.25)),
+                invqp.Linear(box_at, rng.standard_normal(3) * 0.2),
+                rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
+            ),
+            "rod": invqp.Obstacle(
+                "rod",
+                invqp.Capsule(0.05, 0.3),
+                invqp.Linear(wrist + rng.uniform(-0.3, 0.3, 3), rng.standard_normal(3) * 0.2),
+                rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
+            ),
+        }
+        state = (q, dq, tau)
+        pairs, ctx, rows, obs = pair_context(
+            robot, bodies, obstacles, degree, state, 0.1, switch_safe
+        )
+        assert pairs._closed_form
+        regions |= _box_region(pairs, ctx, rows, obs)
+        assert kernels.compiled is not None
+        fast = pairs._sphere_feature_kernel(kernels.compiled.sphere_features, ctx, rows, obs)
+        ref = pairs._sphere_jets_reference(ctx, rows, obs)
+        assert fast.derivs.shape == (16, degree + 3)
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
+    assert regions == {0, 1, 2, 3}  # inside, face, edge and vertex of the box were checked
+
+
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
     the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
     alone activates, agree with `lookahead_policy`."""
@@ -680,6 +755,9 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("sphere_pairs", {"spheres": True, "featured": True, "degree": 0}, False),
         ("sphere_pairs", {"spheres": True, "featured": False, "degree": 2}, False),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
+        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1}, True),
+        ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0}, False),
+        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2}, False),
         ("capsule_balls", {"capsule_balls": True, "degree": 0, "switch_safe": True}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": True}, False),
         ("capsule_balls", {"capsule_balls": False, "degree": 0, "switch_safe": False}, False),
@@ -849,6 +927,7 @@ AGREEMENT = {
     "sphere_pairs": test_sphere_pair_kernel_matches_the_numpy_reference,
     "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
     "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+    "sphere_features": test_sphere_feature_kernel_matches_the_numpy_reference,
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,

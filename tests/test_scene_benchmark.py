@@ -95,3 +95,17 @@ def test_saved_page_is_what_markdown_makes_of_the_saved_json(tmp_path: Path) -> 
     done = _script("--markdown", str(SAVED), "--page", str(page))
     assert done.returncode == 0, done.stderr
     assert page.read_text(encoding="utf-8") == PAGE.read_text(encoding="utf-8")
+
+
+def test_performance_page_shows_the_saved_scene_benchmark() -> None:
+    """docs/performance.md carries the table of docs/scene_benchmarks.json exactly as
+    benchmarks/scenes.py renders it (benchmarks/report.py puts it there)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import scenes as scene_bench
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    records = json.loads(SAVED.read_text(encoding="utf-8"))
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    assert "## Real scenes (issue 16)" in page
+    assert scene_bench.markdown(records) in page

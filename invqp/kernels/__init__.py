@@ -2,7 +2,8 @@
 when the compiled one applies.
 
 The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
-(`invqp.robot.kinematics`), the distance jets of robot spheres and capsules against balls
+(`invqp.robot.kinematics`), the distance jets of robot spheres against balls and against
+the closest features of half-spaces, boxes and capsules, and of capsules against balls
 (`invqp.constraints.pairs`), the invariance functions with lookahead and policy
 (`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
 the Cartesian impedance law (`invqp.controllers.cartesian_impedance`) and the QP's fast
@@ -96,6 +97,13 @@ KERNELS: dict[str, Kernel] = {
             lambda *, spheres, featured, degree: spheres and not featured and degree <= 1,
             "every pair given is a robot sphere against a sphere obstacle (no obstacle "
             "feature to find) and the degree is ≤ 1",
+        ),
+        Kernel(
+            "sphere_features",
+            "invqp.constraints.pairs.sphere_path:SpherePath._sphere_jets_reference",
+            lambda *, spheres, closed_form, degree: spheres and closed_form and degree <= 1,
+            "every pair given is a robot sphere, every obstacle a sphere, half-space, box or "
+            "capsule (a closed-form closest feature) and the degree is ≤ 1",
         ),
         Kernel(
             "capsule_balls",

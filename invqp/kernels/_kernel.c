@@ -896,6 +896,262 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ---- robot spheres against the closest feature of closed-form obstacles -------------- */
+
+enum { SHAPE_SPHERE = 0, SHAPE_HALFSPACE = 1, SHAPE_BOX = 2, SHAPE_CAPSULE = 3 };
+
+/* The closest feature of obstacle `code` (size, rotation R, centre c) to the point p, y =
+ * R^T (p - c) (invqp/geometry/shapes/: Box._fill_features, HalfSpace, Capsule): a point of
+ * it ref, the projector P (I: a point, I - a a^T: a line, n n^T: a plane), the plane's
+ * normal n (returns 1 for a plane, else 0) and the obstacle's radius around it [m]. */
+static int shape_feature(long long code, const double *size, const double *R, const double *c,
+                         const double *y, double ref[3], double P[9], double n[3],
+                         double *radius) {
+    double w[3] = {0.0, 0.0, 0.0}, dir[3] = {0.0, 0.0, 0.0};
+    int kind = 0; /* 0 point, 1 line, 2 plane */
+    *radius = 0.0;
+    if (code == SHAPE_SPHERE) {
+        *radius = size[0];
+    } else if (code == SHAPE_HALFSPACE) {
+        for (int a = 0; a < 3; a++) w[a] = size[3] * size[a];
+        for (int a = 0; a < 3; a++) dir[a] = R[3 * a] * size[0] + R[3 * a + 1] * size[1] + R[3 * a + 2] * size[2];
+        kind = 2;
+    } else if (code == SHAPE_BOX) {
+        int outside[3], count = 0;
+        for (int a = 0; a < 3; a++) {
+            double h = size[a];
+            w[a] = y[a] < -h ? -h : (y[a] > h ? h : y[a]);
+            outside[a] = fabs(y[a]) > h;
+            count += outside[a];
+        }
+        if (count == 0) { /* inside: the nearest face (the first of equal depths) */
+            int axis = 0;
+            double best = size[0] - fabs(y[0]);
+            for (int a = 1; a < 3; a++)
+                if (size[a] - fabs(y[a]) < best) { best = size[a] - fabs(y[a]); axis = a; }
+            w[axis] = (y[axis] >= 0.0 ? 1.0 : -1.0) * size[axis];
+            outside[axis] = 1;
+            count = 1;
+        }
+        if (count == 1 || count == 2) {
+            int axis = 0; /* plane: the one clamped axis; line: the one free axis */
+            while (axis < 2 && outside[axis] != (count == 1)) axis++;
+            double sg = count == 1 ? (y[axis] >= 0.0 ? 1.0 : -1.0) : 1.0;
+            for (int a = 0; a < 3; a++) dir[a] = R[3 * a + axis] * sg;
+            kind = count == 1 ? 2 : 1;
+        }
+    } else { /* capsule: the core segment along z */
+        double h = size[0];
+        w[2] = y[2] < -h ? -h : (y[2] > h ? h : y[2]);
+        *radius = size[1];
+        if (fabs(y[2]) < h) {
+            for (int a = 0; a < 3; a++) dir[a] = R[3 * a + 2];
+            kind = 1;
+        }
+    }
+    for (int a = 0; a < 3; a++)
+        ref[a] = c[a] + (w[0] * R[3 * a] + w[1] * R[3 * a + 1] + w[2] * R[3 * a + 2]);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            P[3 * i + j] = kind == 0 ? (i == j) : kind == 1 ? (i == j) - dir[i] * dir[j]
+                                                            : dir[i] * dir[j];
+    memcpy(n, dir, 3 * sizeof(double));
+    return kind == 2;
+}
+
+/* the band profile g(x) = 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (1 beyond) and g' at
+ * x = delta / band, and delta's rate (switch_band.py) */
+static void band_term(double delta, double rate, double band, double *g, double *dg) {
+    double x = delta / band, c = x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x);
+    *g = c * c * c * c * (35.0 - 84.0 * c + 70.0 * c * c - 20.0 * c * c * c);
+    *dg = x < 1.0 ? 140.0 * c * c * c * (1.0 - c) * (1.0 - c) * (1.0 - c) * rate / band : 0.0;
+}
+
+/* ||x| - h| and its rate, of x with rate dx (Shape.region_boundaries: abs_rate twice) */
+static void boundary(double x, double dx, double h, double *delta, double *rate) {
+    double a = fabs(x), ra = (x >= 0.0 ? 1.0 : -1.0) * dx;
+    *delta = fabs(a - h);
+    *rate = (a - h >= 0.0 ? 1.0 : -1.0) * ra;
+}
+
+/* kappa and its rate of a point y (velocity dy) in a box's or capsule's frame: the product
+ * of g over the boundaries of its region (switch_band.keep_weight) */
+static void keep_weight(long long code, const double *size, const double *y, const double *dy,
+                        double band, double *keep, double *rate) {
+    double g[3], dg[3];
+    int m = 0;
+    if (band <= 0.0) { *keep = 0.0; *rate = 0.0; return; }
+    if (code == SHAPE_BOX) {
+        for (int i = 0; i < 3; i++) {
+            double dl, rl;
+            boundary(y[i], dy[i], size[i], &dl, &rl);
+            band_term(dl, rl, band, g + i, dg + i);
+        }
+        m = 3;
+    } else {
+        double dl, rl;
+        boundary(y[2], dy[2], size[0], &dl, &rl);
+        band_term(dl, rl, band, g, dg);
+        m = 1;
+    }
+    double k = 1.0, r = 0.0;
+    for (int i = 0; i < m; i++) k *= g[i];
+    for (int i = 0; i < m; i++) {
+        double others = 1.0;
+        for (int j = 0; j < m; j++)
+            if (j != i) others *= g[j];
+        r += dg[i] * others;
+    }
+    *keep = k;
+    *rate = r;
+}
+
+/* sphere_features(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
+ *                 shape, size, orient, safe, band, dd, input_rows, radius)
+ * Robot spheres (centre p: `local` (k, 3) in the frame rows[i]) against the closest feature
+ * of obstacles of closed form (obs, pair_obs as sphere_pairs): shape (O,) int64, 0 sphere
+ * (size[0] its radius), 1 half-space (size: the unit normal in its frame and the offset
+ * [m]), 2 box (size: the half sides [m]), 3 capsule (size: the core's half-length and the
+ * radius [m]); size (O, 4); orient (O, 3, 3) the obstacle's rotation R. The feature
+ * (shape_feature) gives ref, the projector P and, for planes, the normal n:
+ * e = P (p - ref), e^(m) = P (p^(m) - c^(m)) (the feature translates with the obstacle);
+ * d = |e| (kappa = 1) or n.e (a plane, kappa = 0), n = e / d;
+ * dd = d, n.e', n.e'' + kappa (|e'|^2 - d'^2) / d, n.e''' + 3 kappa (e'.e'' - d' d'') / d
+ * (the last the drift), row n^T (B_lin + B_ang x s). With `safe` (degree 1, switch-safe)
+ * the pairs of boxes and capsules blend d'' and d''' towards the curvature-free
+ * n.e'', n.e''' + kappa (e'.e'' - d' n.e'') / d by the band weight kappa(y) of width
+ * band [m] (switch_band.py, PairTables._blend). Writes dd (k, degree + 3), input_rows
+ * (k, n), radius (k,) the obstacle's radius around its feature [m]. The NumPy reference is
+ * SpherePath._sphere_jets_reference. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, O, o, od;
+    FRAME_FIELDS;
+    const long long *rows;
+    const double *local, *obs;
+    const long long *pair_obs, *shape;
+    const double *size, *orient;
+    int safe;
+    double band;
+    double *dd, *input_rows, *radius;
+} SphereFeaturesArgs;
+
+#define T SphereFeaturesArgs
+static const Arg sphere_features_spec[] = {
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, local, 'd', 0, 3, k),
+    ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
+    A1(T, pair_obs, 'q', 0, 1, k), A1(T, shape, 'q', 0, 1, O), A1(T, size, 'd', 0, 4, O),
+    A1(T, orient, 'd', 0, 9, O), TRUTH(T, safe), REAL(T, band),
+    A2(T, dd, 'd', OUT, 1, k, od), A2(T, input_rows, 'd', OUT, 1, k, n),
+    A1(T, radius, 'd', OUT, 1, k),
+};
+#undef T
+
+static PyObject *sphere_features(PyObject *self, PyObject *args) {
+    static const char *fn = "sphere_features";
+    SphereFeaturesArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, sphere_features_spec, COUNT(sphere_features_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, sphere_features_spec, COUNT(sphere_features_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, F = x.F, O = x.O;
+    int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
+    const long long *rows = x.rows, *pobs = x.pair_obs, *shape = x.shape;
+    for (Py_ssize_t j = 0; j < O; j++) {
+        if (shape[j] < SHAPE_SPHERE || shape[j] > SHAPE_CAPSULE) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.sphere_features: argument 'shape' (13): obstacle "
+                         "%zd has shape %lld, expected 0 (sphere), 1 (half-space), 2 (box) or 3 "
+                         "(capsule)",
+                         j, shape[j]);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.sphere_features: pair %zd has frame row %lld and "
+                         "obstacle %lld, expected 0..%zd and 0..%zd",
+                         i, rows[i], pobs[i], F - 1, O - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = rows[i], j = pobs[i];
+        const double *R = x.rotation + f * 9, *loc = x.local + i * 3, *G = x.ang + f * o * 3;
+        const double *L = x.lin + f * o * 3, *BL = x.input_lin + f * 3 * n;
+        const double *BA = x.input_ang + f * 3 * n, *ob = x.obs + j * od * 3;
+        const double *Ro = x.orient + 9 * j, *sz = x.size + 4 * j;
+        double s[3], sj[4][3], p[4][3], e[4][3], ref[3], P[9], pn[3], y[3], dy[3], nrm[3];
+        double *out = x.dd + i * od, *row = x.input_rows + i * n;
+        for (int a = 0; a < 3; a++)
+            s[a] = R[a * 3] * loc[0] + R[a * 3 + 1] * loc[1] + R[a * 3 + 2] * loc[2];
+        rigid_jets(s, G, degree, sj);
+        for (int a = 0; a < 3; a++) p[0][a] = x.position[f * 3 + a] + s[a];
+        for (int m = 1; m < od; m++)
+            for (int a = 0; a < 3; a++) p[m][a] = L[3 * (m - 1) + a] + sj[m][a];
+        for (int a = 0; a < 3; a++) {
+            y[a] = 0.0;
+            dy[a] = 0.0;
+            for (int b = 0; b < 3; b++) {
+                y[a] += (p[0][b] - ob[b]) * Ro[3 * b + a];
+                dy[a] += (p[1][b] - ob[3 + b]) * Ro[3 * b + a];
+            }
+        }
+        int planar = shape_feature(shape[j], sz, Ro, ob, y, ref, P, pn, x.radius + i);
+        for (int m = 0; m < od; m++) {
+            double r[3];
+            for (int a = 0; a < 3; a++) r[a] = p[m][a] - (m ? ob[3 * m + a] : ref[a]);
+            for (int a = 0; a < 3; a++)
+                e[m][a] = r[0] * P[a] + r[1] * P[3 + a] + r[2] * P[6 + a];
+        }
+        double d, kappa = 1.0;
+        if (planar) {
+            memcpy(nrm, pn, sizeof nrm);
+            d = nrm[0] * e[0][0] + nrm[1] * e[0][1] + nrm[2] * e[0][2];
+            kappa = 0.0;
+        } else {
+            d = sqrt(e[0][0] * e[0][0] + e[0][1] * e[0][1] + e[0][2] * e[0][2]);
+            double dn = d > 1e-12 ? d : 1e-12;
+            for (int a = 0; a < 3; a++) nrm[a] = e[0][a] / dn;
+        }
+        double inv_d = kappa / (d > 1e-12 ? d : 1.0), dots[4];
+        for (int m = 0; m < od; m++)
+            dots[m] = e[m][0] * nrm[0] + e[m][1] * nrm[1] + e[m][2] * nrm[2];
+        double e11 = e[1][0] * e[1][0] + e[1][1] * e[1][1] + e[1][2] * e[1][2];
+        out[0] = d;
+        out[1] = dots[1];
+        out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+        if (degree >= 1) {
+            double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
+            out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
+            if (x.safe && (shape[j] == SHAPE_BOX || shape[j] == SHAPE_CAPSULE)) {
+                double flat0 = dots[2], flat1 = dots[3] + (e12 - out[1] * dots[2]) * inv_d;
+                double keep, rate;
+                keep_weight(shape[j], sz, y, dy, x.band, &keep, &rate);
+                double curvature = out[2] - flat0, curvature_rate = out[3] - flat1;
+                out[2] = flat0 + keep * curvature;
+                out[3] = flat1 + keep * curvature_rate + rate * curvature;
+            }
+        }
+        double sn[3];
+        cross(s, nrm, sn);
+        for (Py_ssize_t c = 0; c < n; c++)
+            row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
+                     sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 /* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
 static inline double phi_row(const double *d, int r, double g) {
     if (r == 1) return d[0];
@@ -1407,6 +1663,8 @@ static PyMethodDef methods[] = {
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
     {"sphere_pairs", sphere_pairs, METH_VARARGS, "Robot-sphere to obstacle-point distance jets."},
     {"capsule_balls", capsule_balls, METH_VARARGS, "Capsule-body to ball-centre distance jets."},
+    {"sphere_features", sphere_features, METH_VARARGS,
+     "Robot-sphere to closed-form obstacle feature distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},

@@ -42,13 +42,50 @@ class SpherePath(PairTables):
         """Robot spheres: the centre against the obstacle's closest feature (`features.py`).
 
         Against sphere obstacles only (no feature to find), one compiled kernel
-        (`invqp.kernels`) computes every pair; the code below is its NumPy reference."""
+        (`invqp.kernels`) computes every pair; against obstacles whose closest feature has a
+        closed form (spheres, half-spaces, boxes, capsules) another one, features and switch
+        band included; `_sphere_jets_reference` is the NumPy reference of both."""
         kernel = kernels.compiled_for(
             "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
         )
         if kernel is not None:
             return self._sphere_point_kernel(kernel, ctx, rows, obs)
+        kernel = kernels.compiled_for(
+            "sphere_features", spheres=True, closed_form=self._closed_form, degree=ctx.degree
+        )
+        if kernel is not None:
+            return self._sphere_feature_kernel(kernel, ctx, rows, obs)
         return self._sphere_jets_reference(ctx, rows, obs)
+
+    def _sphere_feature_kernel(
+        self, kernel: kernels.EntryPoint, ctx: CycleContext, rows: Array, obs: Array
+    ) -> DistanceJets:
+        """The compiled kernel of robot spheres against the closest features of closed-form
+        obstacles (`_kernel.c`, `sphere_features`): d, its derivatives (the switch-safe
+        blend of boxes and capsules at degree 1), the input rows and the radii."""
+        sel, frames, n = self.sphere_pairs, ctx.frames, ctx.robot.n
+        k, v = len(sel), ctx.degree
+        dd, input_rows, radius = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k)
+        kernel(
+            n,
+            k,
+            v,
+            *frames,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            self._sphere_local,
+            np.ascontiguousarray(obs),
+            self._sphere_obstacle,
+            self._shape_code,
+            self._shape_size,
+            self._obstacle_orient,
+            self.switch_safe,
+            self.band,
+            dd,
+            input_rows,
+            radius,
+        )
+        radius += self.pair_radius_body[sel]
+        return DistanceJets(dd, input_rows, radius)
 
     def clearance_terms(self, ctx: CycleContext, margin: float) -> ConstraintTerms | None:
         """h = radius + margin − d of every pair with its derivatives, row and drift in one

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.base import CycleContext
+from invqp.constraints.pairs.shape_codes import shape_code
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.robot.model import RobotModel
@@ -147,6 +148,12 @@ class PairTables:
         self._sphere_obstacle = np.ascontiguousarray(
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
+        # the compiled kernel of spheres against closed-form obstacles (`sphere_features`)
+        codes = [shape_code(o.shape) for o in self.obstacles]
+        self._closed_form = all(c is not None for c in codes)
+        self._shape_code = np.array([c[0] if c else -1 for c in codes], dtype=np.int64)
+        self._shape_size = np.array([c[1] if c else np.zeros(4) for c in codes])
+        self._obstacle_orient = np.ascontiguousarray(self._obstacle_rotation, dtype=float)
         self._clearance_margin: float | None = None
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
