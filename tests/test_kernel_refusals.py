@@ -153,6 +153,7 @@ ENTRIES = {
     "frame_motion": (frame_motion, (0, 1), (), (13, 14, 15)),
     "sphere_pairs": (sphere_pairs, (0, 1), (), (13, 14)),
     "capsule_balls": (capsule_balls, (0, 1), (), (16, 17, 18)),
+    "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
@@ -168,6 +169,8 @@ WRAPPED = {
     ("sphere_pairs", 1): (9, 10, 12, 13, 14, 15),
     ("capsule_balls", 0): (7, 8, 17),
     ("capsule_balls", 1): (9, 10, 11, 12, 13, 15, 16, 17, 18),
+    ("sphere_features", 0): (7, 8, 19),
+    ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
 }
@@ -180,7 +183,6 @@ def _with(args: Args, i: int, value: Any) -> Args:
     return [*args[:i], value, *args[i + 1 :]]
 
 
-    "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
 def _other_dtype(a: np.ndarray) -> np.ndarray:
     """An array of a's shape in a dtype of the same item size the kernel does not read as
     a's (float64 ↔ int64, bool → int8)."""
@@ -198,8 +200,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 def cases(entry: str) -> list[Case]:
     """The bad calls of one entry point, each with the exceptions that may refuse it."""
     make, counts, floats, outputs = ENTRIES[entry]
-    ("sphere_features", 0): (7, 8, 19),
-    ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     args = make()
     out: list[Case] = [
         ("one argument too few", args[:-1], ("TypeError",), "arguments"),
@@ -319,6 +319,16 @@ def _qp_cases(args: Args) -> list[Case]:
     ]
 
 
+def _shape_cases(args: Args) -> list[Case]:
+    """sphere_features: an obstacle shape code beyond 0..3."""
+    out: list[Case] = []
+    for bad in (-1, 4):
+        shape = args[13].copy()
+        shape[-1] = bad
+        out.append((f"shape code {bad}", _with(args, 13, shape), VALUE, "shape"))
+    return out
+
+
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "invariance_rows": _invariance_cases,
     "impedance_at": _impedance_cases,
@@ -327,6 +337,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "frame_motion": lambda a: [*_chain_cases(4)(a), *_index_cases(9)(a)],
     "sphere_pairs": _index_cases(9, 12),
     "capsule_balls": _index_cases(9, 15),
+    "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
 }
 
 
@@ -352,33 +363,6 @@ def run_entry(kernel: Any, entry: str) -> None:
 
 
 def _child(entry: str) -> dict[str, dict[str, Any]]:
-def _shape_cases(args: Args) -> list[Case]:
-    """sphere_features: an obstacle shape code beyond 0..3."""
-    out: list[Case] = []
-    for bad in (-1, 4):
-        shape = args[13].copy()
-        shape[-1] = bad
-        out.append((f"shape code {bad}", _with(args, 13, shape), VALUE, "shape"))
-    return out
-
-
-def _extended_state_cases(args: Args) -> list[Case]:
-    """A period that is not > 0, the chain."""
-    return [
-        *[(f"dt = {dt}", _with(args, 10, dt), VALUE, "period > 0") for dt in (0.0, -0.002)],
-        *_chain_cases(1)(args),
-    ]
-
-
-def _sensing_cases(args: Args) -> list[Case]:
-    """No coefficient (m = 0), more than 16, the chain."""
-    return [
-        ("m = 0", _with(args, 2, 0), VALUE, "expected an integer"),
-        ("m = 17", _with(args, 2, 17), VALUE, "expected an integer"),
-        *_chain_cases(3)(args),
-    ]
-
-
     """Run the cases of entry in a child process against the kernel invqp imports."""
     from invqp import kernels
 
@@ -387,9 +371,6 @@ def _sensing_cases(args: Args) -> list[Case]:
     proc = subprocess.run(
         [sys.executable, __file__, entry, str(path)],
         capture_output=True,
-    "extended_state_step": _extended_state_cases,
-    "sensing_predict": _sensing_cases,
-    "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
         text=True,
         timeout=120,
     )

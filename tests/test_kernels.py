@@ -105,8 +105,8 @@ def pair_context(
     degree: int,
     state: tuple[np.ndarray, np.ndarray, np.ndarray],
     t: float,
-) -> tuple:
     switch_safe: bool = False,
+) -> tuple:
     """A bound distance constraint's PairSet with the cycle context at (q, q̇, τ) and time t,
     its pairs' frame rows and obstacle jets: what `_sphere_jets` and `_feature_jets` read
     (by default the exact d̈, switch_safe off)."""
@@ -155,7 +155,6 @@ def test_sphere_pair_kernel_matches_the_numpy_reference(degree: int) -> None:
         assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), name
 
 
-def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
 def _box_region(pairs: object, ctx: CycleContext, rows: np.ndarray, obs: np.ndarray) -> set:
     """The regions (number of axes beyond the half sides: 0 inside, 1 face, 2 edge, 3
     vertex) of the sphere centres against the box obstacle "box"."""
@@ -230,6 +229,7 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
     assert regions == {0, 1, 2, 3}  # inside, face, edge and vertex of the box were checked
 
 
+def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
     the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
     alone activates, agree with `lookahead_policy`."""
@@ -754,10 +754,10 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("sphere_pairs", {"spheres": False, "featured": False, "degree": 1}, False),
         ("sphere_pairs", {"spheres": True, "featured": True, "degree": 0}, False),
         ("sphere_pairs", {"spheres": True, "featured": False, "degree": 2}, False),
-        ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1}, True),
         ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0}, False),
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2}, False),
+        ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 0, "switch_safe": True}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": True}, False),
         ("capsule_balls", {"capsule_balls": False, "degree": 0, "switch_safe": False}, False),
@@ -926,8 +926,8 @@ AGREEMENT = {
     "frame_motion": test_frame_motion_matches_pinocchio_frame_jacobians_and_their_rates,
     "sphere_pairs": test_sphere_pair_kernel_matches_the_numpy_reference,
     "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
-    "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "sphere_features": test_sphere_feature_kernel_matches_the_numpy_reference,
+    "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
