@@ -146,6 +146,33 @@ def qp_fast(n: int = 8) -> Args:
     ]  # fmt: skip
 
 
+def _bodies(n: int) -> Args:
+    """body (n, 14) and gravity (3,) of the estimation kernels: 1 kg bodies, centre of mass
+    5 cm along x, unit inertia, no armature."""
+    body = np.zeros((n, 14))
+    body[:, 0], body[:, 1], body[:, 4:13] = 1.0, 0.05, np.eye(3).ravel()
+    return [body, np.array([0.0, 0.0, -9.81])]
+
+
+def extended_state_step(n: int = 3) -> Args:
+    """Valid arguments of extended_state_step."""
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, *_chain(n), *_bodies(n), np.zeros(n), np.array([0.3, 20.0, 500.0]), 0.002, q,
+        np.ones(n), np.array([q, q, q]), np.zeros(n), np.zeros(n),
+    ]  # fmt: skip
+
+
+def sensing_predict(n: int = 3) -> Args:
+    """Valid arguments of sensing_predict (k = 2 cycles of m = 2 coefficients)."""
+    k, m = 2, 2
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, k, m, *_chain(n), *_bodies(n), np.zeros(n), np.ones((k, m, n)), np.zeros(n), 0.002,
+        q, q.copy(),
+    ]  # fmt: skip
+
+
 # entry point: (valid arguments, positions of the counts, of the floats, of the outputs)
 ENTRIES: dict[str, tuple[Callable[..., Args], tuple[int, ...], tuple[int, ...], tuple[int, ...]]]
 ENTRIES = {
@@ -158,6 +185,8 @@ ENTRIES = {
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
+    "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
+    "sensing_predict": (sensing_predict, (0, 1, 2), (13,), (14, 15)),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -173,9 +202,13 @@ WRAPPED = {
     ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
+    ("sensing_predict", 1): (11,),
 }
 # entry points with stack buffers of 64 joints
-BOUNDED = ("frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast")
+BOUNDED = (
+    "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
+    "extended_state_step", "sensing_predict",
+)  # fmt: skip
 
 
 def _with(args: Args, i: int, value: Any) -> Args:
@@ -329,6 +362,23 @@ def _shape_cases(args: Args) -> list[Case]:
     return out
 
 
+def _extended_state_cases(args: Args) -> list[Case]:
+    """A period that is not > 0, the chain."""
+    return [
+        *[(f"dt = {dt}", _with(args, 10, dt), VALUE, "period > 0") for dt in (0.0, -0.002)],
+        *_chain_cases(1)(args),
+    ]
+
+
+def _sensing_cases(args: Args) -> list[Case]:
+    """No coefficient (m = 0), more than 16, the chain."""
+    return [
+        ("m = 0", _with(args, 2, 0), VALUE, "expected an integer"),
+        ("m = 17", _with(args, 2, 17), VALUE, "expected an integer"),
+        *_chain_cases(3)(args),
+    ]
+
+
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "invariance_rows": _invariance_cases,
     "impedance_at": _impedance_cases,
@@ -337,6 +387,8 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "frame_motion": lambda a: [*_chain_cases(4)(a), *_index_cases(9)(a)],
     "sphere_pairs": _index_cases(9, 12),
     "capsule_balls": _index_cases(9, 15),
+    "extended_state_step": _extended_state_cases,
+    "sensing_predict": _sensing_cases,
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
 }
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_observers  # the estimation kernels' agreement tests (a module: not collected twice)
 
 import invqp
 from invqp import kernels
@@ -931,6 +932,8 @@ AGREEMENT = {
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+    "extended_state_step": test_observers.test_extended_state_kernel_matches_its_reference,
+    "sensing_predict": test_observers.test_sensing_kernel_matches_its_pinocchio_reference,
 }
 
 

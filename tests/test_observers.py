@@ -198,3 +198,66 @@ def test_observer_rejects_bad_settings() -> None:
         invqp.ExtendedStateObserver(robot, bandwidth=600.0, dt=DT)
     with pytest.raises(invqp.InvalidInput):
         invqp.Supervisor(robot, invqp.JointImpedance(1.0, 1.0), [], observer="momentum")  # type: ignore[arg-type]
+
+
+def _robot_with_armature_and_damping() -> invqp.RobotModel:
+    """The LWR4+ with an armature and a joint damping on every joint (both enter ABA)."""
+    robot = invqp.RobotModel(URDF)
+    robot.model.armature[:] = np.linspace(0.01, 0.1, robot.n)
+    robot.joint_damping = np.linspace(0.1, 0.7, robot.n)
+    return robot
+
+
+def test_extended_state_kernel_matches_its_reference() -> None:
+    """The compiled extended_state_step (ABA, CRBA of the chain) and its reference
+    (`ExtendedStateObserver._step_reference`, Pinocchio) advance the state and give τ̂_d
+    and its rate to 1e-12 relative, on random states, torques and measurements."""
+    from invqp import kernels
+
+    rng = np.random.default_rng(3)
+    robot = _robot_with_armature_and_damping()
+    for trial in range(20):
+        fast, ref = (invqp.ExtendedStateObserver(robot, 60.0, DT) for _ in range(2))
+        q = Q0 + 0.8 * rng.standard_normal(robot.n)
+        dq = rng.standard_normal(robot.n)
+        w = 5.0 * rng.standard_normal(robot.n)
+        for obs in (fast, ref):
+            obs.update(0.0, q, dq, None)
+            assert obs._x is not None
+            obs._x[2] = w
+            obs._torque[:] = rng.standard_normal(robot.n) if obs is fast else fast._torque
+        tau = 20.0 * rng.standard_normal(robot.n)
+        measured = q + 1e-3 * rng.standard_normal(robot.n)
+        got = fast.update(DT, measured, dq, tau)
+        with kernels.using("numpy"):
+            want = ref.update(DT, measured, dq, tau)
+        for a, b in [(fast._x, ref._x), (got.torque, want.torque), (got.rate, want.rate)]:
+            assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), trial
+
+
+def test_sensing_kernel_matches_its_pinocchio_reference() -> None:
+    """The compiled sensing_predict and its reference (`SensingCompensator._bridge_reference`,
+    Pinocchio's ABA) bridge a delay of 1 to 3 cycles, with torque polynomials of 1 to 3
+    coefficients (and of different lengths in one history), to 1e-12 relative."""
+    from invqp import kernels
+    from invqp.estimation.sensing import SensingCompensator
+
+    rng = np.random.default_rng(4)
+    robot = _robot_with_armature_and_damping()
+    for trial in range(20):
+        delay = 1 + trial % 3
+        sensing = invqp.Sensing(delay_cycles=delay, velocity_filter=0.005)
+        comp = SensingCompensator(robot, sensing, DT)
+        for k in range(delay + 1):
+            m = 1 + (trial + k) % 3
+            comp.push(20.0 * rng.standard_normal((m, robot.n)), rng.standard_normal(robot.n))
+        q = Q0 + 0.8 * rng.standard_normal(robot.n)
+        dq = rng.standard_normal(robot.n)
+        tau_d = rng.standard_normal(robot.n)
+        lag = comp._lag.copy()
+        got = comp.predict(q, dq, tau_d)
+        comp._lag, comp._pending = lag, True
+        with kernels.using("numpy"):
+            want = comp.predict(q, dq, tau_d)
+        for a, b in zip(got, want, strict=True):
+            assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), trial

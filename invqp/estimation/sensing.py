@@ -23,7 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from invqp import kernels
 from invqp.exceptions import InvalidInput
+from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -146,6 +148,10 @@ class SensingCompensator:
         tau_f = sensing.velocity_filter
         self._alpha = 1.0 if tau_f == 0 else -math.expm1(-self.dt / tau_f)
         self._half = 0.5 * self.dt if sensing.velocity_from_positions else 0.0
+        # the model as the compiled delay bridge reads it (ABA; bind time)
+        self._chain = chain_table(robot.model)
+        self._bodies = inertia_table(robot.model)
+        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         self.reset()
 
     def reset(self) -> None:
@@ -231,18 +237,52 @@ class SensingCompensator:
         if velocity_lag:
             dq = dq + self._lag
         tau_d = np.zeros(self.robot.n) if disturbance is None else disturbance
+        # the cycles applied since the measurement (none before the first cycle), oldest first
+        applied = [self._torques[-1 - age] for age in range(min(D, len(self._torques)) - 1, -1, -1)]
+        kernel = kernels.compiled_for("sensing_predict", chain=self._chain)
+        if kernel is None or self._chain is None:
+            return self._bridge_reference(q, dq, tau_d, applied)
+        coefficients = _stacked(applied, self.robot.n)
+        q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
+        n = self.robot.n
+        kernel(
+            n, *coefficients.shape[:2], *self._chain, self._bodies, self._gravity,
+            kernel_damping(self.robot.joint_damping, n), coefficients,
+            np.ascontiguousarray(tau_d, np.float64), self.dt, q, dq,
+        )  # fmt: skip
+        return q, dq
+
+    def _bridge_reference(
+        self, q: Array, dq: Array, disturbance: Array, applied: list[Array]
+    ) -> tuple[Array, Array]:
+        """The delay bridge of the compiled `sensing_predict` with Pinocchio: from (q, q̇)
+        [rad, rad/s], for each cycle's torque polynomial of `applied` (oldest first), two
+        midpoint steps of Δt/2 of the model under it plus the disturbance estimate [Nm]."""
         h = 0.5 * self.dt
-        for age in range(D - 1, -1, -1):
-            coeffs = self._back(self._torques, age)
-            if coeffs is None:
-                continue  # before the first cycle: nothing was applied yet
+        for coeffs in applied:
             for i in range(2):
                 s = i * h
-                a1 = self.robot.forward_dynamics(q, dq, ramp_value(coeffs, s) + tau_d)
+                a1 = self.robot.forward_dynamics(q, dq, ramp_value(coeffs, s) + disturbance)
                 qm, dqm = q + 0.5 * h * dq, dq + 0.5 * h * a1
-                a2 = self.robot.forward_dynamics(qm, dqm, ramp_value(coeffs, s + 0.5 * h) + tau_d)
+                a2 = self.robot.forward_dynamics(
+                    qm, dqm, ramp_value(coeffs, s + 0.5 * h) + disturbance
+                )
                 q, dq = q + h * dqm, dq + h * a2
         return q, dq
+
+
+def _stacked(applied: list[Array], n: int) -> Array:
+    """(k, m, n) the torque polynomials of `applied` (each (m_i, n)), the shorter ones
+    padded with zero rows (a zero coefficient adds nothing to Σ c_j s^j/j!)."""
+    if not applied:
+        return np.zeros((0, 1, n))
+    if len(applied) == 1:
+        return np.ascontiguousarray(applied[0][None], dtype=np.float64)
+    m = max(len(c) for c in applied)
+    out = np.zeros((len(applied), m, n))
+    for i, c in enumerate(applied):
+        out[i, : len(c)] = c
+    return out
 
 
 #: how far Coulomb friction of bound F can swing between two instants: from +F to −F

@@ -6,8 +6,10 @@ The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
 the closest features of half-spaces, boxes and capsules, and of capsules against balls
 (`invqp.constraints.pairs`), the invariance functions with lookahead and policy
 (`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
-the Cartesian impedance law (`invqp.controllers.cartesian_impedance`) and the QP's fast
-path (`invqp.qp.fast_path`). Each is an entry point of the C extension
+the Cartesian impedance law (`invqp.controllers.cartesian_impedance`), the QP's fast
+path (`invqp.qp.fast_path`), and the estimation: the extended-state observer's step and the
+sensing compensation's delay bridge (`invqp.estimation`, with the chain's ABA and CRBA).
+Each is an entry point of the C extension
 `invqp.kernels._kernel` (invqp/kernels/_kernel.c, built by `pip install`) and has a named
 NumPy reference; `KERNELS` lists them with the condition under which the compiled one
 runs (docs/kernel.md prints the table and says how to add a kernel). The tests compare
@@ -138,6 +140,18 @@ KERNELS: dict[str, Kernel] = {
             "invqp.qp.fast_path:qp_fast_reference",
             lambda *, n: n <= MAX_JOINTS,
             f"n ≤ {MAX_JOINTS} (when the QP's fast path is on; off, neither runs)",
+        ),
+        Kernel(
+            "extended_state_step",
+            "invqp.estimation.observers.extended_state:ExtendedStateObserver._step_reference",
+            _has_chain,
+            _CHAIN,
+        ),
+        Kernel(
+            "sensing_predict",
+            "invqp.estimation.sensing:SensingCompensator._bridge_reference",
+            _has_chain,
+            _CHAIN,
         ),
     )
 }

@@ -1658,6 +1658,371 @@ done:
     return Py_BuildValue("(id)", code, value);
 }
 
+/* ---- the estimation kernels: rigid-body dynamics of the chain (ABA, CRBA), the extended-
+ * state observer's step and the sensing compensation's prediction over the delay --------- */
+
+/* The chain of fk with each joint's body: `body` (n, 14) per joint, in velocity order:
+ * mass [kg], centre of mass (3) [m] in the joint frame, rotational inertia about it
+ * (3 x 3, row-major) [kg m^2], the joint's armature [kg m^2]; gravity (3) [m/s^2] in the
+ * world (invqp/robot/frames.py: inertia_table). */
+typedef struct {
+    Py_ssize_t n;
+    const long long *parent, *kind;
+    const double *jR, *jt, *axis, *body, *gravity;
+} Bodies;
+
+#define BODY_FIELDS const double *body, *gravity
+#define BODY_ARGS(T) A1(T, body, 'd', 0, 14, n), A0(T, gravity, 'd', 0, 3)
+
+/* joint k's placement in its parent at q: rotation R and translation p (fk's joint model) */
+static void joint_pose(const Bodies *b, Py_ssize_t k, double q, double R[9], double p[3]) {
+    const double *a = b->axis + 3 * k, *Rp = b->jR + 9 * k, *tp = b->jt + 3 * k;
+    if (b->kind[k] == 0) {
+        double c = cos(q), s = sin(q), v = 1.0 - c;
+        double X[9] = {c + v * a[0] * a[0], v * a[0] * a[1] - s * a[2], v * a[0] * a[2] + s * a[1],
+                       v * a[1] * a[0] + s * a[2], c + v * a[1] * a[1], v * a[1] * a[2] - s * a[0],
+                       v * a[2] * a[0] - s * a[1], v * a[2] * a[1] + s * a[0], c + v * a[2] * a[2]};
+        for (int i = 0; i < 3; i++) {
+            p[i] = tp[i];
+            for (int j = 0; j < 3; j++)
+                R[3 * i + j] = Rp[3 * i] * X[j] + Rp[3 * i + 1] * X[3 + j] + Rp[3 * i + 2] * X[6 + j];
+        }
+    } else {
+        memcpy(R, Rp, 9 * sizeof(double));
+        for (int i = 0; i < 3; i++)
+            p[i] = tp[i] + (Rp[3 * i] * a[0] + Rp[3 * i + 1] * a[1] + Rp[3 * i + 2] * a[2]) * q;
+    }
+}
+
+/* joint k's motion subspace (linear; angular) in its own frame */
+static void joint_axis(const Bodies *b, Py_ssize_t k, double S[6]) {
+    const double *a = b->axis + 3 * k;
+    int r = b->kind[k] == 0;
+    for (int i = 0; i < 3; i++) { S[i] = r ? 0.0 : a[i]; S[3 + i] = r ? a[i] : 0.0; }
+}
+
+/* a motion (v, w) of the parent frame seen in the child's (R, p): (R^T (v - p x w), R^T w) */
+static void motion_in(const double R[9], const double p[3], const double *m, double *out) {
+    double c[3], w[6];
+    cross(p, m + 3, c);
+    for (int i = 0; i < 3; i++) { w[i] = m[i] - c[i]; w[3 + i] = m[3 + i]; }
+    for (int i = 0; i < 3; i++) {
+        out[i] = R[i] * w[0] + R[3 + i] * w[1] + R[6 + i] * w[2];
+        out[3 + i] = R[i] * w[3] + R[3 + i] * w[4] + R[6 + i] * w[5];
+    }
+}
+
+/* a force (f, n) of the child frame (R, p) seen in the parent's: (R f, R n + p x R f) */
+static void force_out(const double R[9], const double p[3], const double *f, double *out) {
+    double F[3], N[3], c[3];
+    for (int i = 0; i < 3; i++) {
+        F[i] = R[3 * i] * f[0] + R[3 * i + 1] * f[1] + R[3 * i + 2] * f[2];
+        N[i] = R[3 * i] * f[3] + R[3 * i + 1] * f[4] + R[3 * i + 2] * f[5];
+    }
+    cross(p, F, c);
+    for (int i = 0; i < 3; i++) { out[i] = F[i]; out[3 + i] = N[i] + c[i]; }
+}
+
+/* the 6 x 6 spatial inertia of a body row (mass m, com c, inertia Ic about the com):
+ * [[m E, -m [c]x], [m [c]x, Ic - m [c]x [c]x]] */
+static void body_matrix(const double *row, double I[36]) {
+    double m = row[0];
+    const double *c = row + 1, *Ic = row + 4;
+    double X[9] = {0.0, -c[2], c[1], c[2], 0.0, -c[0], -c[1], c[0], 0.0};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double xx = X[3 * i] * X[j] + X[3 * i + 1] * X[3 + j] + X[3 * i + 2] * X[6 + j];
+            I[6 * i + j] = i == j ? m : 0.0;
+            I[6 * i + 3 + j] = -m * X[3 * i + j];
+            I[6 * (3 + i) + j] = m * X[3 * i + j];
+            I[6 * (3 + i) + 3 + j] = Ic[3 * i + j] - m * xx;
+        }
+}
+
+static void mat6_vec(const double I[36], const double *v, double *out) {
+    for (int i = 0; i < 6; i++) {
+        const double *r = I + 6 * i;
+        out[i] = r[0] * v[0] + r[1] * v[1] + r[2] * v[2] + r[3] * v[3] + r[4] * v[4] + r[5] * v[5];
+    }
+}
+
+/* out = X Y (3 x 3, row-major); tX: X transposed; tY: Y transposed */
+static void mm3(const double *X, int tX, const double *Y, int tY, double *out) {
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double s = 0.0;
+            for (int k = 0; k < 3; k++)
+                s += (tX ? X[3 * k + i] : X[3 * i + k]) * (tY ? Y[3 * j + k] : Y[3 * k + j]);
+            out[3 * i + j] = s;
+        }
+}
+
+/* add X^T I X to Ip: the child's (R, p) inertia I = [[A, B], [B^T, C]] seen in the parent
+ * frame: rotated, A1 = R A R^T (B1, C1 likewise), then moved by P = [p]x:
+ * [[A1, B1 - A1 P], [., C1 + P B1 + (P B1)^T - P A1 P]] */
+static void inertia_out(const double R[9], const double p[3], const double I[36], double Ip[36]) {
+    double A[9], B[9], C[9], Y[9], A1[9], B1[9], C1[9], AP[9], PB[9], PAP[9];
+    double P[9] = {0.0, -p[2], p[1], p[2], 0.0, -p[0], -p[1], p[0], 0.0};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            A[3 * i + j] = I[6 * i + j];
+            B[3 * i + j] = I[6 * i + 3 + j];
+            C[3 * i + j] = I[6 * (3 + i) + 3 + j];
+        }
+    mm3(A, 0, R, 1, Y); mm3(R, 0, Y, 0, A1);
+    mm3(B, 0, R, 1, Y); mm3(R, 0, Y, 0, B1);
+    mm3(C, 0, R, 1, Y); mm3(R, 0, Y, 0, C1);
+    mm3(A1, 0, P, 0, AP);
+    mm3(P, 0, B1, 0, PB);
+    mm3(P, 0, AP, 0, PAP);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double b = B1[3 * i + j] - AP[3 * i + j];
+            Ip[6 * i + j] += A1[3 * i + j];
+            Ip[6 * i + 3 + j] += b;
+            Ip[6 * (3 + j) + i] += b;
+            Ip[6 * (3 + i) + 3 + j] += C1[3 * i + j] + PB[3 * i + j] + PB[3 * j + i] - PAP[3 * i + j];
+        }
+}
+
+/* the poses (R, p) and axes S of every joint at q */
+static void poses(const Bodies *b, const double *q, double R[][9], double P[][3], double S[][6]) {
+    for (Py_ssize_t k = 0; k < b->n; k++) {
+        joint_pose(b, k, q[k], R[k], P[k]);
+        joint_axis(b, k, S[k]);
+    }
+}
+
+/* q'' = ABA(q, q', tau) (Featherstone's articulated-body algorithm in the joint frames, as
+ * Pinocchio's aba: gravity as the base's acceleration -g, armature on each joint) */
+static void aba(const Bodies *b, const double *q, const double *v, const double *tau,
+                double *ddq) {
+    Py_ssize_t n = b->n;
+    double R[64][9], P[64][3], S[64][6], V[64][6], C[64][6], IA[64][36], PA[64][6];
+    double U[64][6], D[64], u[64], A[64][6];
+    poses(b, q, R, P, S);
+    for (Py_ssize_t k = 0; k < n; k++) {
+        double vj[6], h[6];
+        for (int i = 0; i < 6; i++) vj[i] = S[k][i] * v[k];
+        if (b->parent[k] < 0) memset(V[k], 0, sizeof V[k]);
+        else motion_in(R[k], P[k], V[b->parent[k]], V[k]);
+        for (int i = 0; i < 6; i++) V[k][i] += vj[i];
+        mcross(V[k], vj, C[k]);
+        body_matrix(b->body + 14 * k, IA[k]);
+        mat6_vec(IA[k], V[k], h);
+        /* v x* h = (w x f, w x n + v x f) */
+        double a1[3], a2[3], a3[3];
+        cross(V[k] + 3, h, a1);
+        cross(V[k] + 3, h + 3, a2);
+        cross(V[k], h, a3);
+        for (int i = 0; i < 3; i++) { PA[k][i] = a1[i]; PA[k][3 + i] = a2[i] + a3[i]; }
+    }
+    for (Py_ssize_t k = n - 1; k >= 0; k--) {
+        mat6_vec(IA[k], S[k], U[k]);
+        double d = b->body[14 * k + 13], s = 0.0;
+        for (int i = 0; i < 6; i++) { d += S[k][i] * U[k][i]; s += S[k][i] * PA[k][i]; }
+        D[k] = d;
+        u[k] = tau[k] - s;
+        long long p = b->parent[k];
+        if (p < 0) continue;
+        double Ia[36], pa[6], t[6], f[6], Ud[6], ud = u[k] / d;
+        for (int i = 0; i < 6; i++) Ud[i] = U[k][i] / d;
+        for (int i = 0; i < 6; i++)
+            for (int j = 0; j < 6; j++) Ia[6 * i + j] = IA[k][6 * i + j] - U[k][i] * Ud[j];
+        mat6_vec(Ia, C[k], t);
+        for (int i = 0; i < 6; i++) pa[i] = PA[k][i] + t[i] + U[k][i] * ud;
+        inertia_out(R[k], P[k], Ia, IA[p]);
+        force_out(R[k], P[k], pa, f);
+        for (int i = 0; i < 6; i++) PA[p][i] += f[i];
+    }
+    const double a0[6] = {-b->gravity[0], -b->gravity[1], -b->gravity[2], 0.0, 0.0, 0.0};
+    for (Py_ssize_t k = 0; k < n; k++) {
+        long long p = b->parent[k];
+        motion_in(R[k], P[k], p < 0 ? a0 : A[p], A[k]);
+        double s = 0.0;
+        for (int i = 0; i < 6; i++) { A[k][i] += C[k][i]; s += U[k][i] * A[k][i]; }
+        ddq[k] = (u[k] - s) / D[k];
+        for (int i = 0; i < 6; i++) A[k][i] += S[k][i] * ddq[k];
+    }
+}
+
+/* M(q) (n, n) by the composite rigid-body algorithm (as Pinocchio's crba, armature on the
+ * diagonal), both triangles */
+static void crba(const Bodies *b, const double *q, double *M) {
+    Py_ssize_t n = b->n;
+    double R[64][9], P[64][3], S[64][6], Ic[64][36];
+    poses(b, q, R, P, S);
+    for (Py_ssize_t k = 0; k < n; k++) body_matrix(b->body + 14 * k, Ic[k]);
+    for (Py_ssize_t k = n - 1; k >= 0; k--)
+        if (b->parent[k] >= 0) inertia_out(R[k], P[k], Ic[k], Ic[b->parent[k]]);
+    for (Py_ssize_t k = 0; k < n; k++) {
+        double F[6], G[6], s = b->body[14 * k + 13];
+        mat6_vec(Ic[k], S[k], F);
+        for (int i = 0; i < 6; i++) s += S[k][i] * F[i];
+        M[k * n + k] = s;
+        for (Py_ssize_t j = k; b->parent[j] >= 0;) {
+            force_out(R[j], P[j], F, G);
+            memcpy(F, G, sizeof F);
+            j = b->parent[j];
+            s = 0.0;
+            for (int i = 0; i < 6; i++) s += S[j][i] * F[i];
+            M[j * n + k] = M[k * n + j] = s;
+        }
+    }
+}
+
+/* q'' = ABA(q, q', tau - D q') with the joint damping D (RobotModel.forward_dynamics) */
+static void damped_aba(const Bodies *b, const double *damping, const double *q,
+                       const double *dq, const double *tau, double *ddq) {
+    double t[64];
+    for (Py_ssize_t k = 0; k < b->n; k++) t[k] = tau[k] - damping[k] * dq[k];
+    aba(b, q, dq, t, ddq);
+}
+
+/* extended_state_step(n, parent, kind, jR, jt, axis, body, gravity, damping, gains, dt, q,
+ *                     tau, x, torque, rate)
+ * One step of invqp/estimation/observers/extended_state.py (ExtendedStateObserver.update,
+ * its reference): x (3, n) = (q, v, w) is advanced in place, a = ABA(q, v, tau - D v),
+ * predict with A, B of period dt, correct with the gains L (3,) from the measured q; the
+ * estimate M(q) w is written to torque (n,), whose previous value gives rate (n,) =
+ * (new - old) / dt. */
+typedef struct {
+    Py_ssize_t n;
+    CHAIN_FIELDS;
+    BODY_FIELDS;
+    const double *damping, *gains;
+    double dt;
+    const double *q, *tau;
+    double *x, *torque, *rate;
+} ExtendedStateArgs;
+
+#define T ExtendedStateArgs
+static const Arg extended_state_step_spec[] = {
+    SIZE(T, n, 1, 64), CHAIN_ARGS(T), BODY_ARGS(T), A1(T, damping, 'd', 0, 1, n),
+    A0(T, gains, 'd', 0, 3), REAL(T, dt), A1(T, q, 'd', 0, 1, n), A1(T, tau, 'd', 0, 1, n),
+    A1(T, x, 'd', OUT, 3, n), A1(T, torque, 'd', OUT, 1, n), A1(T, rate, 'd', OUT, 1, n),
+};
+#undef T
+
+static PyObject *extended_state_step(PyObject *self, PyObject *args) {
+    static const char *fn = "extended_state_step";
+    ExtendedStateArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, extended_state_step_spec, COUNT(extended_state_step_spec), &a) < 0)
+        return NULL;
+    if (!(a.dt > 0.0)) {
+        PyErr_Format(PyExc_ValueError, "invqp.kernels._kernel.%s: argument 'dt' is %R, expected a "
+                     "period > 0 [s]", fn, PyTuple_GET_ITEM(args, 10));
+        return NULL;
+    }
+    if (parse_arrays(fn, args, extended_state_step_spec, COUNT(extended_state_step_spec), &a, &bs) <
+            0 ||
+        chain_check(fn, a.n, a.parent, a.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Bodies b = {a.n, a.parent, a.kind, a.jR, a.jt, a.axis, a.body, a.gravity};
+    Py_ssize_t n = a.n;
+    double h = a.dt, h2 = h * h / 2, *x = a.x, *x0 = x, *x1 = x + n, *x2 = x + 2 * n;
+    const double *L = a.gains;
+    double acc[64], M[64 * 64];
+    damped_aba(&b, a.damping, x0, x1, a.tau, acc);
+    for (Py_ssize_t k = 0; k < n; k++) {
+        double p0 = x0[k] + h * x1[k] + h2 * x2[k] + h2 * acc[k];
+        double p1 = x1[k] + h * x2[k] + h * acc[k];
+        double p2 = x2[k];
+        double e = a.q[k] - p0;
+        x0[k] = p0 + L[0] * e;
+        x1[k] = p1 + L[1] * e;
+        x2[k] = p2 + L[2] * e;
+    }
+    crba(&b, x0, M);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double s = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) s += M[i * n + j] * x2[j];
+        a.rate[i] = (s - a.torque[i]) / h;
+        a.torque[i] = s;
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* sensing_predict(n, k, m, parent, kind, jR, jt, axis, body, gravity, damping, coefficients,
+ *                 disturbance, dt, q, dq)
+ * The delay bridge of invqp/estimation/sensing.py (SensingCompensator.predict, its
+ * reference): for each of the k cycles of coefficients (k, m, n), oldest first, the torque
+ * tau(s) = sum_j c_j s^j / j! of that cycle, two midpoint steps of dt / 2 of the model
+ * q'' = ABA(q, q', tau(s) + disturbance - D q'), (q, dq) advanced in place. */
+typedef struct {
+    Py_ssize_t n, k, m;
+    CHAIN_FIELDS;
+    BODY_FIELDS;
+    const double *damping, *coefficients, *disturbance;
+    double dt;
+    double *q, *dq;
+} SensingPredictArgs;
+
+#define T SensingPredictArgs
+static const Arg sensing_predict_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, m, 1, 16), CHAIN_ARGS(T),
+    BODY_ARGS(T), A1(T, damping, 'd', 0, 1, n), A3(T, coefficients, 'd', 0, 1, k, m, n),
+    A1(T, disturbance, 'd', 0, 1, n), REAL(T, dt), A1(T, q, 'd', OUT, 1, n),
+    A1(T, dq, 'd', OUT, 1, n),
+};
+#undef T
+
+/* tau(s) + d: sum_j (c_j s^j) / j! over the m rows of c, as sensing.ramp_value */
+static void ramp_at(Py_ssize_t n, Py_ssize_t m, const double *c, double s, const double *d,
+                    double *out) {
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = 0.0, fact = 1.0;
+        for (Py_ssize_t j = 0; j < m; j++) {
+            if (j > 1) fact *= (double)j;
+            v += c[j * n + i] * pow(s, (double)j) / fact;
+        }
+        out[i] = v + d[i];
+    }
+}
+
+static PyObject *sensing_predict(PyObject *self, PyObject *args) {
+    static const char *fn = "sensing_predict";
+    SensingPredictArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, sensing_predict_spec, COUNT(sensing_predict_spec), &a) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, sensing_predict_spec, COUNT(sensing_predict_spec), &a, &bs) < 0 ||
+        chain_check(fn, a.n, a.parent, a.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Bodies b = {a.n, a.parent, a.kind, a.jR, a.jt, a.axis, a.body, a.gravity};
+    Py_ssize_t n = a.n, m = a.m;
+    double h = 0.5 * a.dt, *q = a.q, *dq = a.dq;
+    double tau[64], a1[64], a2[64], qm[64], dqm[64];
+    for (Py_ssize_t c = 0; c < a.k; c++) {
+        const double *coeffs = a.coefficients + c * m * n;
+        for (int i = 0; i < 2; i++) {
+            double s = i * h;
+            ramp_at(n, m, coeffs, s, a.disturbance, tau);
+            damped_aba(&b, a.damping, q, dq, tau, a1);
+            for (Py_ssize_t j = 0; j < n; j++) {
+                qm[j] = q[j] + 0.5 * h * dq[j];
+                dqm[j] = dq[j] + 0.5 * h * a1[j];
+            }
+            ramp_at(n, m, coeffs, s + 0.5 * h, a.disturbance, tau);
+            damped_aba(&b, a.damping, qm, dqm, tau, a2);
+            for (Py_ssize_t j = 0; j < n; j++) {
+                q[j] = q[j] + h * dqm[j];
+                dq[j] = dq[j] + h * a2[j];
+            }
+        }
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
@@ -1669,6 +2034,9 @@ static PyMethodDef methods[] = {
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
     {"qp_fast", qp_fast, METH_VARARGS, "Analytic QP solution (8) of the violated rows."},
+    {"extended_state_step", extended_state_step, METH_VARARGS,
+     "One step of the extended-state observer (ABA, CRBA)."},
+    {"sensing_predict", sensing_predict, METH_VARARGS, "The state predicted over the delay."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -92,3 +92,34 @@ def chain_table(model: pin.Model) -> tuple[Array, ...] | None:
         np.ascontiguousarray(trans, dtype=float),
         np.ascontiguousarray(axis, dtype=float),
     )
+
+
+def inertia_table(model: pin.Model) -> Array | None:
+    """The bodies of the chain of `chain_table` as the compiled dynamics (ABA, CRBA) read
+    them: (n, 14), per joint in velocity-index order, the mass [kg], the centre of mass (3)
+    [m] in the joint frame, the rotational inertia about it (3 × 3, row-major) [kg m²] and
+    the joint's armature [kg m²]. None where `chain_table` is None."""
+    if chain_table(model) is None:
+        return None
+    order = sorted(range(1, model.njoints), key=lambda j: model.joints[j].idx_v)
+    armature = np.asarray(model.armature, dtype=float)
+    rows = []
+    for j in order:
+        body = model.inertias[j]
+        rows.append(
+            [
+                float(body.mass),
+                *np.asarray(body.lever, dtype=float),
+                *np.asarray(body.inertia, dtype=float).ravel(),
+                float(armature[model.joints[j].idx_v]),
+            ]
+        )
+    return np.ascontiguousarray(rows, dtype=float)
+
+
+def kernel_damping(damping: Array, n: int) -> Array:
+    """The joint damping D [Nms/rad] (`RobotModel.joint_damping`, a scalar or (n,)) as the
+    compiled dynamics read it: a contiguous float64 (n,) vector."""
+    if np.shape(damping) != (n,):
+        return np.full(n, float(damping))
+    return np.ascontiguousarray(damping, dtype=np.float64)

@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from invqp import kernels
 from invqp.estimation.observers.estimator import Array, DisturbanceEstimate, DisturbanceEstimator
 from invqp.exceptions import InvalidInput
+from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel, symmetrised
 
 
@@ -53,6 +55,10 @@ class ExtendedStateObserver(DisturbanceEstimator):
         self._A = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
         self._B = np.array([h * h / 2, h, 0.0])
         self.gains = self._place(math.exp(-self.bandwidth * h))
+        # the model as the compiled step reads it (ABA, CRBA; bind time, as frame tables)
+        self._chain = chain_table(robot.model)
+        self._bodies = inertia_table(robot.model)
+        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         self.reset()
 
     def _place(self, pole: float) -> Array:
@@ -88,14 +94,29 @@ class ExtendedStateObserver(DisturbanceEstimator):
                 self._x[0] = q
             return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
         tau = self.robot.check_configuration(tau, "tau")
+        kernel = kernels.compiled_for("extended_state_step", chain=self._chain)
+        if kernel is None or self._chain is None:
+            self._step_reference(q, tau)
+        else:
+            n = self.robot.n
+            kernel(
+                n, *self._chain, self._bodies, self._gravity,
+                kernel_damping(self.robot.joint_damping, n), self.gains, self.dt, q, tau,
+                self._x, self._torque, self._rate,
+            )  # fmt: skip
+        return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
+
+    def _step_reference(self, q: Array, tau: Array) -> None:
+        """The step of the compiled `extended_state_step` with Pinocchio: predict and
+        correct x = (q, v, w) in place from the measured q [rad] under the mean torque τ̄
+        [Nm], then τ̂_d = M(q̂) w and its rate (in place)."""
         m, d, robot = self.robot.model, self.data, self.robot
         x = self._x
+        assert x is not None
         qh, vh, wh = x
         a = pin.aba(m, d, qh, vh, tau - robot.joint_damping * vh)  # M⁻¹(τ − n)
         pred = self._A @ x + np.outer(self._B, a)
-        new = pred + np.outer(self.gains, q - pred[0])
-        self._x = new
-        torque = symmetrised(pin.crba(m, d, new[0])) @ new[2]
-        self._rate = (torque - self._torque) / self.dt
-        self._torque = torque
-        return DisturbanceEstimate(torque.copy(), self._rate.copy())
+        x[...] = pred + np.outer(self.gains, q - pred[0])
+        torque = symmetrised(pin.crba(m, d, x[0])) @ x[2]
+        self._rate[...] = (torque - self._torque) / self.dt
+        self._torque[...] = torque
