@@ -71,6 +71,31 @@ def test_runner_never_reaches_the_plots() -> None:
     assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
+CLI_RUN_SCRIPT = f"""
+import sys, tempfile
+from pathlib import Path
+from invqp.cli import main
+with tempfile.TemporaryDirectory() as tmp:
+    argv = ["run", {str(ROOT / "scenes/paper_lwr4.toml")!r}, "--duration", "0.02", "--out", tmp]
+    assert main(argv) == 0
+    pngs = sorted(p.name for p in Path(tmp).glob("*.png"))
+print(pngs)
+print(sorted(m for m in sys.modules if m == "invqp.sim.plots" or m.split(".")[0] == "matplotlib"))
+"""
+
+
+def test_invqp_run_draws_its_plots_without_importing_matplotlib() -> None:
+    """`invqp run` writes its PNG plots (a child process draws them) and its own process
+    imports neither invqp.sim.plots nor matplotlib."""
+    out = subprocess.run(
+        [sys.executable, "-c", CLI_RUN_SCRIPT], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    pngs, modules = out.stdout.strip().splitlines()[-2:]
+    assert pngs == str(["activation.png", "force.png", "h.png", "path.png"])
+    assert modules == "[]"
+
+
 PACKAGE = ROOT / "invqp"
 CORE = ("robot", "geometry", "invariance", "constraints", "controllers", "estimation", "qp")
 CORE += ("supervisor", "kernels")

@@ -247,6 +247,34 @@ def test_run_prints_the_metrics_as_json(scenes, tmp_path, capsys):
     assert printed["supervisor"] == "plain" and printed["max_violation_m"] <= 1e-3
 
 
+def test_run_without_plots_and_with_timings(scenes, tmp_path, capsys):
+    """--no-plots writes metrics.json and log.npz only; --timings prints each phase [s] and
+    the median step as one JSON line on stderr."""
+    out_dir = tmp_path / "bare"
+    argv = ["run", str(scenes["short"]), "--duration", "0.1", "--out", str(out_dir)]
+    code, _, err = invoke([*argv, "--no-plots", "--timings"], capsys)
+    assert code == 0
+    assert sorted(p.name for p in out_dir.iterdir()) == ["log.npz", "metrics.json"]
+    line = [ln for ln in err.splitlines() if ln.startswith("timings: ")][-1]
+    timings = json.loads(line.removeprefix("timings: "))
+    assert {"load_s", "simulate_s", "write_s"} <= set(timings) and "plots_s" not in timings
+    assert timings["cycles"] == 50 and 0 < timings["median_step_s"] < timings["simulate_s"]
+
+
+def test_plots_drawn_here_when_the_child_cannot(scenes, tmp_path, monkeypatch):
+    """A plot child that fails (here: an interpreter that exits at once) is replaced by
+    drawing in the command's own process: the PNG plots are written all the same."""
+    from invqp.cli import plot_worker
+
+    monkeypatch.setattr(plot_worker.sys, "executable", shutil.which("false") or "/bin/false")
+    out_dir = tmp_path / "fallback"
+    argv = ["run", str(scenes["short"]), "--duration", "0.1", "--out", str(out_dir)]
+    assert main(argv) == 0
+    assert {"force.png", "h.png", "activation.png", "path.png"} <= {
+        p.name for p in out_dir.iterdir()
+    }
+
+
 def test_unsupervised_run_violates_what_augmented_prevents(scenes, tmp_path, capsys):
     """Over 6 s `--supervisor none` lets the ball 5+ cm into the margin; augmented keeps ≤ 1 mm."""
     results = {}

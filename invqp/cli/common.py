@@ -15,6 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from invqp.cli.plot_worker import PlotWorker
 from invqp.exceptions import InvalidInput
 
 if TYPE_CHECKING:
@@ -153,16 +154,26 @@ class PhaseClock:
         }
 
 
-def save_with_plots(result: Result, out: Path, clock: PhaseClock | None = None) -> None:
+def save_with_plots(
+    result: Result, out: Path, clock: PhaseClock | None = None, worker: PlotWorker | None = None
+) -> None:
     """metrics.json and log.npz of `result` and its PNG plots (`invqp.sim.plots.plot_run`)
-    into the folder `out`; `clock` times the phases "write" and "plots"."""
-    from invqp.sim.plots import plot_run
-
+    into the folder `out`; `clock` times the phases "write" and "plots" (the wait for the
+    plots once the files are written). With a `worker` (started before the run), the
+    child draws the plots while the files are written; without one they are drawn here."""
     clock = clock or PhaseClock()
+    if worker is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        worker.draw(result, out)
     with clock("write"):
         result.save(out)
     with clock("plots"):
-        plot_run(result, out)
+        if worker is not None:
+            worker.wait()
+        else:
+            from invqp.sim.plots import plot_run  # matplotlib: only once the run is over
+
+            plot_run(result, out)
 
 
 def run_failed(metrics: dict[str, Any]) -> bool:

@@ -28,6 +28,7 @@ from invqp.cli.common import (
     video_options,
     warn_run,
 )
+from invqp.cli.plot_worker import PlotWorker
 from invqp.exceptions import InvalidInput
 
 
@@ -36,14 +37,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     check_out(args.out)
     check_backend(args.backend)
     check_duration(args.duration)
-    with clock("load"):
-        scene = load_scene_argument(args)
-    with clock("simulate"):
-        result = simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
+    # the plots' child imports matplotlib on the other core while this process simulates
+    worker = PlotWorker() if args.plots else None
+    try:
+        with clock("load"):
+            scene = load_scene_argument(args)
+        with clock("simulate"):
+            result = simulate_recorded(args, scene, args.supervisor, args.backend, args.duration)
+    except BaseException:
+        if worker is not None:
+            worker.cancel()
+        raise
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}_{result.supervisor}"
-    save_with_plots(result, out, clock)
+    if worker is not None:
+        save_with_plots(result, out, clock, worker)
+    else:
+        with clock("write"):
+            result.save(out)
     print(json.dumps(result.metrics, indent=2))
-    print(f"wrote {out}/metrics.json, log.npz and plots", file=sys.stderr)
+    what = "and plots" if args.plots else "(no plots: --no-plots)"
+    print(f"wrote {out}/metrics.json, log.npz {what}", file=sys.stderr)
     warn_run(scene.name, result.supervisor, result.metrics)
     if args.timings:
         print(f"timings: {json.dumps(clock.record(result))}", file=sys.stderr)
@@ -130,6 +143,12 @@ def add_run(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     duration_option(run)
     video_options(run, "FILE.mp4", "write a video of the run (offscreen rendering)")
     snapshot_options(run)
+    run.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_false",
+        help="write metrics.json and log.npz only, no PNG plots",
+    )
     run.add_argument(
         "--timings",
         action="store_true",
