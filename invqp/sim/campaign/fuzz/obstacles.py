@@ -18,7 +18,6 @@ from invqp.geometry import (
     Circular,
     ConvexMesh,
     Cylinder,
-    HalfSpace,
     Linear,
     Shape,
     Sphere,
@@ -229,8 +228,8 @@ def _clear(
             R, p = world.body_pose(body)
             if signed_distance(body.shape, R, p, ob.shape, ob.rotation, pos) < need:
                 return False
-    if isinstance(ob.shape, HalfSpace) or ob.speed == 0.0:
-        far = 0.0 if isinstance(ob.shape, HalfSpace) else ob.bound + 0.1 * world.reach
+    if not ob.shape.bounded or ob.speed == 0.0:
+        far = ob.bound + 0.1 * world.reach if ob.shape.bounded else 0.0
         if far:
             pos = np.array(motion["position"], float)
             if np.linalg.norm(base_points - pos, axis=1).min() < far:
