@@ -109,6 +109,18 @@ def sphere_features(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def self_pairs(n: int = 3) -> Args:
+    """Valid arguments of self_pairs (k = 2 pairs of a capsule and a sphere, 2 frames,
+    degree 1)."""
+    k, degree, od = 2, 1, 4
+    axis = np.tile([0.0, 0.0, 1.0], (k, 1))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1], np.int64), np.zeros((k, 3)), axis,
+        np.full(k, 0.1), np.array([1, 0], np.int64), np.ones((k, 3)), axis.copy(), np.zeros(k),
+        np.full(k, 0.05), np.empty((k, od)), np.empty((k, n)), np.empty((k, 2), np.int64),
+    ]  # fmt: skip
+
+
 def invariance_rows(k: int = 4) -> Args:
     """Valid arguments of invariance_rows (k rows of relative degree 2, lookahead on)."""
     r = 2
@@ -181,6 +193,7 @@ ENTRIES = {
     "sphere_pairs": (sphere_pairs, (0, 1), (), (13, 14)),
     "capsule_balls": (capsule_balls, (0, 1), (), (16, 17, 18)),
     "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
+    "self_pairs": (self_pairs, (0, 1), (), (18, 19, 20)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
@@ -200,6 +213,7 @@ WRAPPED = {
     ("capsule_balls", 1): (9, 10, 11, 12, 13, 15, 16, 17, 18),
     ("sphere_features", 0): (7, 8, 19),
     ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
+    ("self_pairs", 1): tuple(range(9, 21)),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
@@ -207,7 +221,7 @@ WRAPPED = {
 # entry points with stack buffers of 64 joints
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
-    "extended_state_step", "sensing_predict",
+    "extended_state_step", "sensing_predict", "self_pairs",
 )  # fmt: skip
 
 
@@ -390,6 +404,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "extended_state_step": _extended_state_cases,
     "sensing_predict": _sensing_cases,
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
+    "self_pairs": _index_cases(9, 13),
 }
 
 

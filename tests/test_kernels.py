@@ -230,6 +230,66 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
     assert regions == {0, 1, 2, 3}  # inside, face, edge and vertex of the box were checked
 
 
+@pytest.mark.parametrize("degree", [0, 1])
+def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
+    """Sphere and capsule bodies (offsets, rotated) on six links, every non-adjacent pair,
+    at random configurations: the cores' closest features (line–line, line–point,
+    point–point), the distances, derivatives, rows, radii and feature kinds of the compiled
+    kernel equal the Coal-and-NumPy reference; pairs whose surfaces touch are left to it."""
+    from invqp.geometry import rpy_matrix
+
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody(
+            "upper", "lwr_link_2", invqp.Capsule(0.06, 0.3), rotation=rpy_matrix([0.2, 0.1, 0.0])
+        ),
+        invqp.RobotBody(
+            "elbow", "lwr_link_3", invqp.Sphere(0.07), offset=np.array([0.0, 0.02, 0.1])
+        ),
+        invqp.RobotBody(
+            "fore", "lwr_link_4", invqp.Capsule(0.05, 0.25), offset=np.array([0, 0, 0.1])
+        ),
+        invqp.RobotBody(
+            "wrist", "lwr_link_5", invqp.Capsule(0.04, 0.2), rotation=rpy_matrix([1.2, 0.0, 0.3])
+        ),
+        invqp.RobotBody(
+            "palm", "lwr_link_6", invqp.Sphere(0.05), offset=np.array([0.03, 0.0, 0.05])
+        ),
+        invqp.RobotBody(
+            "tool", "lwr_link_7", invqp.Capsule(0.03, 0.15), offset=np.array([0.0, 0.0, 0.1])
+        ),
+    ]
+    constraint = invqp.SelfCollisionConstraint(bodies, margin=0.002)
+    constraint.bind(robot, {})
+    assert constraint._cores
+    frame_ids = constraint.frames
+    frame_rows = {f: i for i, f in enumerate(frame_ids)}
+    rng = np.random.default_rng(5)
+    kinds_seen: set[tuple[int, int]] = set()
+    left = 0
+    for trial in range(30):
+        q = rng.uniform(-2.5, 2.5, robot.n)
+        dq, tau = rng.standard_normal(robot.n), rng.standard_normal(robot.n) * 5
+        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+        jet = joint_jet(q, dq, dyn, degree)
+        frames = frame_jets(robot, frame_ids, jet, degree)
+        ctx = CycleContext(
+            0.0, degree, robot, jet, np.zeros((degree, robot.n)), {}, frames, frame_rows, 0.002
+        )
+        assert kernels.compiled is not None
+        k = len(constraint.pair_a)
+        fast = constraint._distances_kernel(kernels.compiled.self_pairs, ctx)
+        ref = constraint._distances_reference(ctx, np.arange(k))
+        assert np.array_equal(fast[3], ref[3]), trial  # the same features
+        kinds_seen |= {tuple(x) for x in ref[3].tolist()}
+        touching = ref[0][:, 0] <= ref[2]
+        left += int(touching.sum())
+        for name, a, b in zip(("derivs", "rows", "radius"), fast[:3], ref[:3], strict=True):
+            assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
+    assert {(1, 1), (0, 0)} <= kinds_seen and ({(1, 0), (0, 1)} & kinds_seen), kinds_seen
+    assert left > 0  # some pairs touched (the kernel left them to Coal)
+
+
 def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:
     """Φ, the lookahead switch and the policy (26) of rows of degree 1, 2 and 3, including
     the borders of (I), (II) and zero derivatives, and the bound of rows the lookahead
@@ -758,6 +818,10 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1}, True),
         ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0}, False),
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2}, False),
+        ("self_pairs", {"cores": True, "degree": 1, "n": 7}, True),
+        ("self_pairs", {"cores": False, "degree": 1, "n": 7}, False),
+        ("self_pairs", {"cores": True, "degree": 2, "n": 7}, False),
+        ("self_pairs", {"cores": True, "degree": 0, "n": 65}, False),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 0, "switch_safe": True}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": True}, False),
@@ -928,6 +992,7 @@ AGREEMENT = {
     "sphere_pairs": test_sphere_pair_kernel_matches_the_numpy_reference,
     "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
     "sphere_features": test_sphere_feature_kernel_matches_the_numpy_reference,
+    "self_pairs": test_self_pair_kernel_matches_the_coal_path,
     "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,

@@ -15,6 +15,7 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp import kernels
 from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.constraints.pairs.feature_distance import (
     feature_distance,
@@ -23,7 +24,7 @@ from invqp.constraints.pairs.feature_distance import (
 )
 from invqp.constraints.pairs.jets import Jet
 from invqp.exceptions import InvalidInput, UnknownName
-from invqp.geometry import Obstacle, RobotBody
+from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.geometry.features import POINT, LocalFeature, core_point
 from invqp.robot.kinematics import frame_points, point_jets
 from invqp.robot.model import RobotModel
@@ -104,14 +105,88 @@ class SelfCollisionConstraint(Constraint):
         ]
         self._coal = [b.shape.to_coal() for b in self.bodies]
         self._planes = [b.shape.hull_planes() for b in self.bodies]
+        self._rows: NDArray[np.int64] | None = None
+        self._rows_key: object = None  # the frame_rows mapping the rows were read from
+        # the compiled kernel's tables (`self_pairs`): sphere and capsule bodies' cores
+        kinds = {type(self.bodies[i].shape) for i in (*self.pair_a, *self.pair_b)}
+        self._cores = kinds <= {Sphere, Capsule}
+        half = np.array([0.5 * getattr(b.shape, "length", 0.0) for b in self.bodies])
+        sides = (self.pair_a, self.pair_b)
+        self._core_centre = [np.ascontiguousarray(self.local[p]) for p in sides]
+        self._core_axis = [np.ascontiguousarray(self.rotation[p][:, :, 2]) for p in sides]
+        self._core_half = [np.ascontiguousarray(half[p]) for p in sides]
+        swept = np.array([b.shape.swept_radius for b in self.bodies])
+        self._reach = swept[self.pair_a] + swept[self.pair_b]
 
     def _feature(self, i: int, x: Array, other: Array | None, triangle: int) -> LocalFeature:
         return self.bodies[i].shape.classify(x, self._planes[i], other, triangle=triangle)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
+        """h = r_a + r_b + margin − d of every pair, its derivatives, row and drift: sphere
+        and capsule bodies in one compiled call (`self_pairs`), the pairs it leaves (the
+        surfaces touching, parallel core lines) and other shapes by the Coal path."""
+        v = ctx.degree
+        kernel = kernels.compiled_for("self_pairs", cores=self._cores, degree=v, n=ctx.robot.n)
+        if kernel is None:
+            d, u, radius, kind = self._distances_reference(ctx, np.arange(len(self.pair_a)))
+        else:
+            d, u, radius, kind = self._distances_kernel(kernel, ctx)
+        self.feature_kinds = kind  # of the last cycle (diagnostics)
+        r = v + 2
+        derivs = -d[:, :r]
+        derivs[:, 0] += radius + self.margin
+        return ConstraintTerms(derivs, -u, -d[:, r])
+
+    def _body_rows(self, ctx: CycleContext) -> NDArray[np.int64]:
+        """Each body's row in the cycle's frame jets (read again for another mapping)."""
+        if self._rows_key is not ctx.frame_rows or self._rows is None:
+            self._rows = np.array([ctx.frame_rows[int(f)] for f in self.anchor], dtype=np.int64)
+            self._rows_key = ctx.frame_rows
+        return self._rows
+
+    def _distances_kernel(
+        self, kernel: kernels.EntryPoint, ctx: CycleContext
+    ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
+        """The compiled path (`_kernel.c`, `self_pairs`): d, …, d⁽ᵛ⁺²⁾ (k, v + 3), the rows
+        (k, n), the radii and the feature kinds; the pairs it leaves go to the reference."""
+        n, v, k = ctx.robot.n, ctx.degree, len(self.pair_a)
+        row = self._body_rows(ctx)
+        d, u, kind = np.empty((k, v + 3)), np.empty((k, n)), np.empty((k, 2), np.int64)
+        kernel(
+            n,
+            k,
+            v,
+            *ctx.frames,
+            np.ascontiguousarray(row[self.pair_a]),
+            self._core_centre[0],
+            self._core_axis[0],
+            self._core_half[0],
+            np.ascontiguousarray(row[self.pair_b]),
+            self._core_centre[1],
+            self._core_axis[1],
+            self._core_half[1],
+            self._reach,
+            d,
+            u,
+            kind,
+        )
+        radius = self._reach.copy()
+        left = np.nonzero(kind[:, 0] < 0)[0]
+        if len(left):  # touching surfaces, parallel core lines: Coal's witnesses decide
+            d[left], u[left], radius[left], kind[left] = self._distances_reference(ctx, left)
+        return d, u, radius, kind
+
+    def _distances_reference(
+        self, ctx: CycleContext, index: NDArray[np.int_]
+    ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
+        """The Coal and NumPy path of the pairs `index`: Coal's closest points name each
+        side's feature, `feature_distance` differentiates their distance. Returns d, …,
+        d⁽ᵛ⁺²⁾ (k, v + 3) [m/sᵐ] (the last one its drift), the rows (k, n), the radii
+        r_a + r_b (k,) [m] and the feature kinds (k, 2)."""
         frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
-        k = len(self.pair_a)
-        row = np.array([ctx.frame_rows[int(f)] for f in self.anchor])
+        pair_a, pair_b = self.pair_a[index], self.pair_b[index]
+        k = len(index)
+        row = self._body_rows(ctx)
         rot, pos = frames.rotation[row], frames.position[row]
         world_rot = rot @ self.rotation  # (bodies, 3, 3)
         centre = pos + (rot @ self.local[:, :, None])[:, :, 0]
@@ -122,7 +197,7 @@ class SelfCollisionConstraint(Constraint):
         radius = np.empty(k)
         normal = np.empty((k, 3))
         req = coal.DistanceRequest()
-        for p, (a, b) in enumerate(zip(self.pair_a, self.pair_b, strict=True)):
+        for p, (a, b) in enumerate(zip(pair_a, pair_b, strict=True)):
             res = coal.DistanceResult()
             coal.distance(
                 self._coal[a],
@@ -158,7 +233,7 @@ class SelfCollisionConstraint(Constraint):
             radius[p] = fa.radius + fb.radius
             normal[p] = res.normal
         point, axis = [], []
-        for s, bodies in enumerate((self.pair_a, self.pair_b)):
+        for s, bodies in enumerate((pair_a, pair_b)):
             rows = row[bodies]
             pj = point_jets(frames, rows, offset[s])
             point.append(Jet(pj.derivs, pj.input_map))
@@ -182,8 +257,4 @@ class SelfCollisionConstraint(Constraint):
                 sign[idx],
             )
             d[idx], u[idx] = dist.d, dist.u
-        self.feature_kinds = kind  # of the last cycle (diagnostics)
-        r = v + 2
-        derivs = -d[:, :r]
-        derivs[:, 0] += radius + self.margin
-        return ConstraintTerms(derivs, -u, -d[:, r])
+        return d, u, radius, kind

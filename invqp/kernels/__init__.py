@@ -108,6 +108,14 @@ KERNELS: dict[str, Kernel] = {
             "capsule (a closed-form closest feature) and the degree is ≤ 1",
         ),
         Kernel(
+            "self_pairs",
+            "invqp.constraints.self_collision:SelfCollisionConstraint._distances_reference",
+            lambda *, cores, degree, n: cores and degree <= 1 and n <= MAX_JOINTS,
+            "every self-collision body is a sphere or a capsule, the degree is ≤ 1 and "
+            f"n ≤ {MAX_JOINTS} (the pairs whose surfaces touch or whose core lines are "
+            "parallel are left to the reference)",
+        ),
+        Kernel(
             "capsule_balls",
             "invqp.constraints.pairs.feature_path:FeaturePath._feature_jets_reference",
             lambda *, capsule_balls, degree, switch_safe: (

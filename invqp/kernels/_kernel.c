@@ -1152,6 +1152,277 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ---- time jets with input maps, for the distances of moving features ----------------- */
+
+/* A scalar (SJet) or vector (VJet) jet of order <= 3 over n <= 64 inputs: d[m] the m-th
+ * time derivative (the top one its drift, u = 0), u the top one's input map (jets.py). */
+typedef struct { double d[4]; double u[64]; } SJet;
+typedef struct { double d[4][3]; double u[3][64]; } VJet;
+
+static const double BINOM[4][4] = {{1, 0, 0, 0}, {1, 1, 0, 0}, {1, 2, 1, 0}, {1, 3, 3, 1}};
+
+static void vj_sub(const VJet *a, const VJet *b, int od, Py_ssize_t n, VJet *out) {
+    for (int m = 0; m < od; m++)
+        for (int i = 0; i < 3; i++) out->d[m][i] = a->d[m][i] - b->d[m][i];
+    for (int i = 0; i < 3; i++)
+        for (Py_ssize_t c = 0; c < n; c++) out->u[i][c] = a->u[i][c] - b->u[i][c];
+}
+
+/* a.b by Leibniz' rule; input map a0.b_u + b0.a_u */
+static void vj_dot(const VJet *a, const VJet *b, int od, Py_ssize_t n, SJet *out) {
+    for (int m = 0; m < od; m++) {
+        double t = 0.0;
+        for (int i = 0; i <= m; i++)
+            t += BINOM[m][i] * (a->d[i][0] * b->d[m - i][0] + a->d[i][1] * b->d[m - i][1] +
+                                a->d[i][2] * b->d[m - i][2]);
+        out->d[m] = t;
+    }
+    for (Py_ssize_t c = 0; c < n; c++)
+        out->u[c] = a->d[0][0] * b->u[0][c] + a->d[0][1] * b->u[1][c] + a->d[0][2] * b->u[2][c] +
+                    b->d[0][0] * a->u[0][c] + b->d[0][1] * a->u[1][c] + b->d[0][2] * a->u[2][c];
+}
+
+/* a x b; input map a0 x b_u - b0 x a_u */
+static void vj_cross(const VJet *a, const VJet *b, int od, Py_ssize_t n, VJet *out) {
+    for (int m = 0; m < od; m++) {
+        double t[3] = {0.0, 0.0, 0.0}, x[3];
+        for (int i = 0; i <= m; i++) {
+            cross(a->d[i], b->d[m - i], x);
+            for (int j = 0; j < 3; j++) t[j] += BINOM[m][i] * x[j];
+        }
+        memcpy(out->d[m], t, sizeof t);
+    }
+    for (Py_ssize_t c = 0; c < n; c++) {
+        double bu[3] = {b->u[0][c], b->u[1][c], b->u[2][c]};
+        double au[3] = {a->u[0][c], a->u[1][c], a->u[2][c]}, x[3], y[3];
+        cross(a->d[0], bu, x);
+        cross(b->d[0], au, y);
+        for (int j = 0; j < 3; j++) out->u[j][c] = x[j] - y[j];
+    }
+}
+
+/* s x (s a scalar jet); input map s0 x_u + x0 s_u */
+static void sv_mul(const SJet *s, const VJet *x, int od, Py_ssize_t n, VJet *out) {
+    for (int m = 0; m < od; m++) {
+        double t[3] = {0.0, 0.0, 0.0};
+        for (int i = 0; i <= m; i++)
+            for (int j = 0; j < 3; j++) t[j] += BINOM[m][i] * (s->d[i] * x->d[m - i][j]);
+        memcpy(out->d[m], t, sizeof t);
+    }
+    for (int j = 0; j < 3; j++)
+        for (Py_ssize_t c = 0; c < n; c++)
+            out->u[j][c] = s->d[0] * x->u[j][c] + x->d[0][j] * s->u[c];
+}
+
+/* f(g) from f, f', f'', f''' at g's value (Faa di Bruno, jets.compose) */
+static void sj_compose(const SJet *g, const double f[4], int od, Py_ssize_t n, SJet *out) {
+    double g1 = g->d[1], g2 = od > 2 ? g->d[2] : 0.0, g3 = od > 3 ? g->d[3] : 0.0;
+    out->d[0] = f[0];
+    out->d[1] = f[1] * g1;
+    if (od > 2) out->d[2] = f[2] * g1 * g1 + f[1] * g2;
+    if (od > 3) out->d[3] = f[3] * g1 * g1 * g1 + 3.0 * f[2] * g1 * g2 + f[1] * g3;
+    for (Py_ssize_t c = 0; c < n; c++) out->u[c] = f[1] * g->u[c];
+}
+
+static void sj_sqrt(const SJet *g, int od, Py_ssize_t n, SJet *out) {
+    double x = g->d[0] > 1e-300 ? g->d[0] : 1e-300, r = sqrt(x);
+    double f[4] = {r, 0.5 / r, -0.25 / (x * r), 0.375 / (x * x * r)};
+    sj_compose(g, f, od, n, out);
+}
+
+static void sj_reciprocal(const SJet *g, int od, Py_ssize_t n, SJet *out) {
+    double i = 1.0 / g->d[0];
+    double f[4] = {i, -(i * i), 2.0 * i * i * i, -6.0 * i * i * i * i};
+    sj_compose(g, f, od, n, out);
+}
+
+static void vj_norm(const VJet *a, int od, Py_ssize_t n, SJet *out) {
+    SJet sq;
+    vj_dot(a, a, od, n, &sq);
+    sj_sqrt(&sq, od, n, out);
+}
+
+/* the jets of a point (is_point) or a direction fixed on a link: world offset s from the
+ * frame origin (frame rows pos, L, G, BL, BA as point_ball): a point o + s with input map
+ * B_lin + B_ang x s; a direction s with input map B_ang x s */
+static void link_jet(Py_ssize_t n, int degree, int is_point, const double *o, const double *L,
+                     const double *G, const double *BL, const double *BA, const double *s,
+                     VJet *out) {
+    double sj[4][3];
+    int od = degree + 3;
+    rigid_jets(s, G, degree, sj);
+    for (int a = 0; a < 3; a++) out->d[0][a] = (is_point ? o[a] : 0.0) + sj[0][a];
+    for (int m = 1; m < od; m++)
+        for (int a = 0; a < 3; a++) out->d[m][a] = (is_point ? L[3 * (m - 1) + a] : 0.0) + sj[m][a];
+    for (Py_ssize_t c = 0; c < n; c++) {
+        double ba[3] = {BA[c], BA[n + c], BA[2 * n + c]}, x[3];
+        cross(ba, s, x);
+        for (int a = 0; a < 3; a++) out->u[a][c] = (is_point ? BL[a * n + c] : 0.0) + x[a];
+    }
+}
+
+static double clamp(double x, double h) { return x < -h ? -h : (x > h ? h : x); }
+
+/* self_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows_a, centre_a, axis_a, half_a,
+ *            rows_b, centre_b, axis_b, half_b, reach, dd, input_rows, kind)
+ * Pairs of robot bodies with a segment core (a capsule: core centre `centre` (k, 3) and unit
+ * axis `axis` (k, 3) in the frame rows[i], half-length half (k,) [m]; a sphere: half 0),
+ * both moving with their links. The closest points of the two cores (the segments'
+ * parameters, the line's one clamped, then the other's: exact for segments) name each
+ * side's feature: the core line where the parameter is inside by more than 1e-6 m, else
+ * that end point (a sphere: its centre), the Voronoi regions of Shape.classify when the
+ * surfaces are apart. The distance of the features follows with every derivative and the
+ * input row (feature_distance.py on the jets of jets.py: point-point, point-line, line-line
+ * with the sign from the normal of the closest points). Writes dd (k, degree + 3), input_rows
+ * (k, n) and kind (k, 2) int64: 1 line, 0 point; -1 for a pair left to the caller: the cores
+ * closer than reach (k,) (the surfaces touch or overlap: Coal's witnesses decide) or closer
+ * than 1 nm, or two core lines parallel within 1e-6 (their closest points are not unique).
+ * Frame arrays as frame_jets writes them. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, o, od;
+    FRAME_FIELDS;
+    const long long *rows_a;
+    const double *centre_a, *axis_a, *half_a;
+    const long long *rows_b;
+    const double *centre_b, *axis_b, *half_b, *reach;
+    double *dd, *input_rows;
+    long long *kind;
+} SelfPairsArgs;
+
+#define T SelfPairsArgs
+static const Arg self_pairs_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1), FRAME_ARGS(T),
+    A1(T, rows_a, 'q', 0, 1, k), A1(T, centre_a, 'd', 0, 3, k), A1(T, axis_a, 'd', 0, 3, k),
+    A1(T, half_a, 'd', 0, 1, k), A1(T, rows_b, 'q', 0, 1, k), A1(T, centre_b, 'd', 0, 3, k),
+    A1(T, axis_b, 'd', 0, 3, k), A1(T, half_b, 'd', 0, 1, k), A1(T, reach, 'd', 0, 1, k),
+    A2(T, dd, 'd', OUT, 1, k, od), A2(T, input_rows, 'd', OUT, 1, k, n),
+    A1(T, kind, 'q', OUT, 2, k),
+};
+#undef T
+
+static PyObject *self_pairs(PyObject *self, PyObject *args) {
+    static const char *fn = "self_pairs";
+    SelfPairsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, self_pairs_spec, COUNT(self_pairs_spec), &x) < 0) return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, self_pairs_spec, COUNT(self_pairs_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, F = x.F;
+    int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (x.rows_a[i] < 0 || x.rows_a[i] >= F || x.rows_b[i] < 0 || x.rows_b[i] >= F) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.self_pairs: pair %zd has frame rows %lld and %lld, "
+                         "expected 0..%zd",
+                         i, x.rows_a[i], x.rows_b[i], F - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const long long fr[2] = {x.rows_a[i], x.rows_b[i]};
+        const double *cen[2] = {x.centre_a + 3 * i, x.centre_b + 3 * i};
+        const double *axl[2] = {x.axis_a + 3 * i, x.axis_b + 3 * i};
+        const double half[2] = {x.half_a[i], x.half_b[i]};
+        double off[2][3], ax[2][3], core[2][3];
+        double *out = x.dd + i * od, *row = x.input_rows + i * n;
+        long long *kd = x.kind + 2 * i;
+        for (int s = 0; s < 2; s++) {
+            const double *R = x.rotation + 9 * fr[s];
+            for (int a = 0; a < 3; a++) {
+                off[s][a] = R[3 * a] * cen[s][0] + R[3 * a + 1] * cen[s][1] + R[3 * a + 2] * cen[s][2];
+                ax[s][a] = R[3 * a] * axl[s][0] + R[3 * a + 1] * axl[s][1] + R[3 * a + 2] * axl[s][2];
+                core[s][a] = x.position[3 * fr[s] + a] + off[s][a];
+            }
+        }
+        /* closest points a + s u, b + t v of the cores: s = t u.v - u.r, t = v.r + s u.v */
+        double r[3], par[2] = {0.0, 0.0};
+        for (int a = 0; a < 3; a++) r[a] = core[0][a] - core[1][a];
+        double uv = ax[0][0] * ax[1][0] + ax[0][1] * ax[1][1] + ax[0][2] * ax[1][2];
+        double ur = ax[0][0] * r[0] + ax[0][1] * r[1] + ax[0][2] * r[2];
+        double vr = ax[1][0] * r[0] + ax[1][1] * r[1] + ax[1][2] * r[2];
+        if (half[0] > 0.0 && half[1] > 0.0) {
+            double denom = 1.0 - uv * uv;
+            par[0] = denom > 1e-12 ? clamp((uv * vr - ur) / denom, half[0]) : 0.0;
+            par[1] = vr + par[0] * uv;
+            if (fabs(par[1]) > half[1]) {
+                par[1] = clamp(par[1], half[1]);
+                par[0] = clamp(par[1] * uv - ur, half[0]);
+            }
+        } else if (half[0] > 0.0) {
+            par[0] = clamp(-ur, half[0]);
+        } else if (half[1] > 0.0) {
+            par[1] = clamp(vr, half[1]);
+        }
+        double gap[3];
+        for (int a = 0; a < 3; a++)
+            gap[a] = core[1][a] + par[1] * ax[1][a] - core[0][a] - par[0] * ax[0][a];
+        double dist = sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
+        int line[2];
+        for (int s = 0; s < 2; s++) line[s] = half[s] > 0.0 && fabs(par[s]) < half[s] - 1e-6;
+        double w[3];
+        cross(ax[0], ax[1], w);
+        double wn = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+        kd[0] = line[0];
+        kd[1] = line[1];
+        if (dist <= x.reach[i] || dist <= 1e-9 || (line[0] && line[1] && wn < 1e-6)) {
+            kd[0] = kd[1] = -1;
+            for (int m = 0; m < od; m++) out[m] = NAN;
+            for (Py_ssize_t c = 0; c < n; c++) row[c] = NAN;
+            continue;
+        }
+        /* each side's feature: its point (a line's: the core centre; an end's; a sphere's
+         * centre) and direction, as jets on its link */
+        VJet P[2], D[2];
+        for (int s = 0; s < 2; s++) {
+            Py_ssize_t f = fr[s];
+            const double *pos = x.position + 3 * f, *L = x.lin + f * o * 3, *G = x.ang + f * o * 3;
+            const double *BL = x.input_lin + f * 3 * n, *BA = x.input_ang + f * 3 * n;
+            double pt[3];
+            double h = line[s] || half[s] <= 0.0 ? 0.0 : (par[s] >= 0.0 ? half[s] : -half[s]);
+            for (int a = 0; a < 3; a++) pt[a] = off[s][a] + h * ax[s][a];
+            link_jet(n, degree, 1, pos, L, G, BL, BA, pt, &P[s]);
+            if (line[s]) link_jet(n, degree, 0, pos, L, G, BL, BA, ax[s], &D[s]);
+        }
+        SJet d;
+        if (line[0] && line[1]) { /* line_line: sign m.(x - y), m = a x b / |a x b| */
+            VJet wj, mj, c;
+            SJet wnj, inv, dm;
+            vj_cross(&D[0], &D[1], od, n, &wj);
+            vj_norm(&wj, od, n, &wnj);
+            sj_reciprocal(&wnj, od, n, &inv);
+            sv_mul(&inv, &wj, od, n, &mj);
+            vj_sub(&P[0], &P[1], od, n, &c);
+            vj_dot(&mj, &c, od, n, &dm);
+            double sg = (w[0] * gap[0] + w[1] * gap[1] + w[2] * gap[2]) <= 0.0 ? 1.0 : -1.0;
+            for (int m = 0; m < od; m++) d.d[m] = sg * dm.d[m];
+            for (Py_ssize_t c2 = 0; c2 < n; c2++) d.u[c2] = sg * dm.u[c2];
+        } else if (line[0] || line[1]) { /* point_line(x, y, a): |c - (a.c) a|, c = x - y */
+            int l = line[0] ? 0 : 1;
+            VJet c, ac, perp;
+            SJet s;
+            vj_sub(&P[1 - l], &P[l], od, n, &c);
+            vj_dot(&D[l], &c, od, n, &s);
+            sv_mul(&s, &D[l], od, n, &ac);
+            vj_sub(&c, &ac, od, n, &perp);
+            vj_norm(&perp, od, n, &d);
+        } else { /* point_point */
+            VJet c;
+            vj_sub(&P[0], &P[1], od, n, &c);
+            vj_norm(&c, od, n, &d);
+        }
+        memcpy(out, d.d, od * sizeof(double));
+        memcpy(row, d.u, n * sizeof(double));
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 /* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
 static inline double phi_row(const double *d, int r, double g) {
     if (r == 1) return d[0];
@@ -2030,6 +2301,7 @@ static PyMethodDef methods[] = {
     {"capsule_balls", capsule_balls, METH_VARARGS, "Capsule-body to ball-centre distance jets."},
     {"sphere_features", sphere_features, METH_VARARGS,
      "Robot-sphere to closed-form obstacle feature distance jets."},
+    {"self_pairs", self_pairs, METH_VARARGS, "Robot sphere/capsule pair distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
