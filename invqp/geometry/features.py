@@ -22,7 +22,6 @@ from typing import NamedTuple, Protocol
 import coal
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull
 
 Array = NDArray[np.float64]
 
@@ -77,6 +76,9 @@ class MeshPlanes:
     """Face planes {x : nᵢᵀx = bᵢ} (outward nᵢ) and vertices of a convex mesh's hull."""
 
     def __init__(self, mesh: HasVertices) -> None:
+        # lazy: scipy.spatial takes ~0.3 s to import and only convex meshes need it
+        from scipy.spatial import ConvexHull
+
         hull = ConvexHull(np.asarray(mesh.vertices, float))
         eq = hull.equations  # nᵀx + c ≤ 0 inside
         keys = np.round(eq, 9)
