@@ -25,6 +25,12 @@ STYLES = {"augmented": "-", "plain": "--", "none": ":"}
 NO_BOUND = -1e9
 #: rows named one by one in a panel's legend; beyond, the panel says how many
 LEGEND_ROWS = 16
+#: a time series longer than THIN_ABOVE samples is drawn thinned: of each of THIN_BINS
+#: equal runs of samples, its first, lowest, highest and last (every peak and breach
+#: stays, at its time); a path keeps every (n // THIN_BINS)-th point and its last. At the
+#: figures' 1000 px this draws the same lines at a fraction of the cost (matplotlib's
+#: placing of each legend scans every point drawn).
+THIN_ABOVE, THIN_BINS = 4000, 1000
 
 
 def _pyplot() -> Any:
@@ -34,6 +40,30 @@ def _pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _thin(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) (N,) of a time series, thinned for drawing (see `THIN_ABOVE`)."""
+    n = len(y)
+    if n <= THIN_ABOVE:
+        return x, y
+    width = n // THIN_BINS
+    runs = np.asarray(y[: width * THIN_BINS], dtype=float).reshape(THIN_BINS, width)
+    starts = np.arange(THIN_BINS) * width
+    low = np.where(np.isnan(runs), np.inf, runs).argmin(axis=1)
+    high = np.where(np.isnan(runs), -np.inf, runs).argmax(axis=1)
+    keep = np.concatenate((starts, starts + low, starts + high, starts + width - 1))
+    keep = np.concatenate((np.unique(keep), np.arange(width * THIN_BINS, n)))
+    return x[keep], y[keep]
+
+
+def _thin_path(points: np.ndarray) -> np.ndarray:
+    """(N, d) points of a path, thinned for drawing (see `THIN_ABOVE`)."""
+    n = len(points)
+    if n <= THIN_ABOVE:
+        return points
+    keep = np.unique(np.append(np.arange(0, n, n // THIN_BINS), n - 1))
+    return points[keep]
 
 
 def _true_h(r: Result) -> np.ndarray:
@@ -62,8 +92,7 @@ def constraint_figure(runs: Mapping[str, Result]) -> Any:
             for j, row in enumerate(rows):
                 label = row.partition(":")[2] or row
                 ax.plot(
-                    r.log["t"],
-                    h[:, j],
+                    *_thin(r.log["t"], h[:, j]),
                     color=colors(j % colors.N),
                     ls=STYLES.get(kind, "-"),
                     lw=1,
@@ -120,7 +149,7 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     # Fig. 4: vertical force without gravity
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for kind, r in runs.items():
-        ax.plot(r.log["t"], r.log["F"][:, 2], color=COLORS.get(kind), lw=1, label=kind)
+        ax.plot(*_thin(r.log["t"], r.log["F"][:, 2]), color=COLORS.get(kind), lw=1, label=kind)
     ax.set(
         xlabel="t [s]", ylabel="F_z [N]", title="Vertical force at the end effector (no gravity)"
     )
@@ -156,12 +185,13 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     first = next(iter(runs.values()))
     for j in range(first.log["obstacles"].shape[1]):
-        o = first.log["obstacles"][:, j]
+        o = _thin_path(first.log["obstacles"][:, j])
         ax.plot(
             o[:, 1], o[:, 2], color="c", lw=1, ls="--", label="obstacle centre" if j == 0 else None
         )
     for kind, r in runs.items():
-        ax.plot(r.log["p"][:, 1], r.log["p"][:, 2], color=COLORS.get(kind), lw=1.2, label=kind)
+        p = _thin_path(r.log["p"])
+        ax.plot(p[:, 1], p[:, 2], color=COLORS.get(kind), lw=1.2, label=kind)
     ax.set(xlabel="y [m]", ylabel="z [m]", title="End-effector path and obstacle path")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
