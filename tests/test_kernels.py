@@ -231,6 +231,45 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
 
 
 @pytest.mark.parametrize("degree", [0, 1])
+def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(degree: int) -> None:
+    """Robot spheres against a box and a ball (the compiled kernel) and a cylinder and a
+    convex mesh (the reference) in one PairSet, switch-safe: `_sphere_jets` gives every pair
+    what the reference gives."""
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody("a", "lwr_link_7", invqp.Sphere(0.1)),
+        invqp.RobotBody("b", "lwr_link_5", invqp.Sphere(0.07), offset=np.array([0.0, 0.02, 0.1])),
+    ]
+    tetra = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.2]])
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        q, dq, tau = random_state(robot)
+        hand = robot.frame_placement(q, "lwr_link_7")[0]
+        obstacles = {
+            "box": invqp.Obstacle(
+                "box",
+                invqp.Box((0.2, 0.3, 0.1)),
+                invqp.Linear(hand + rng.uniform(-0.3, 0.3, 3), np.ones(3) * 0.1),
+            ),
+            "can": invqp.Obstacle(
+                "can",
+                invqp.Cylinder(0.05, 0.2),
+                invqp.Linear(hand + rng.uniform(-0.3, 0.3, 3), np.zeros(3)),
+            ),
+            "ball": invqp.Obstacle("ball", invqp.Sphere(0.1), invqp.Static(hand + 0.4)),
+            "mesh": invqp.Obstacle("mesh", invqp.ConvexMesh(tetra), invqp.Static(hand - 0.3)),
+        }
+        pairs, ctx, rows, obs = pair_context(
+            robot, bodies, obstacles, degree, (q, dq, tau), 0.1, True
+        )
+        assert len(pairs._closed_pairs) == len(pairs._open_pairs) == 4
+        got = pairs._sphere_jets(ctx, rows, obs)
+        ref = pairs._sphere_jets_reference(ctx, rows, obs)
+        for name, a, b in zip(got._fields, got, ref, strict=True):
+            assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), name
+
+
+@pytest.mark.parametrize("degree", [0, 1])
 def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     """Sphere and capsule bodies (offsets, rotated) on six links, every non-adjacent pair,
     at random configurations: the cores' closest features (line–line, line–point,

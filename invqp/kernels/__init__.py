@@ -104,8 +104,9 @@ KERNELS: dict[str, Kernel] = {
             "sphere_features",
             "invqp.constraints.pairs.sphere_path:SpherePath._sphere_jets_reference",
             lambda *, spheres, closed_form, degree: spheres and closed_form and degree <= 1,
-            "every pair given is a robot sphere, every obstacle a sphere, half-space, box or "
-            "capsule (a closed-form closest feature) and the degree is ≤ 1",
+            "every pair given is a robot sphere, some obstacle is a sphere, half-space, box or "
+            "capsule (a closed-form closest feature) and the degree is ≤ 1; the pairs of "
+            "other obstacles (cylinders, meshes) take the reference in the same call",
         ),
         Kernel(
             "self_pairs",

@@ -44,7 +44,8 @@ class SpherePath(PairTables):
         Against sphere obstacles only (no feature to find), one compiled kernel
         (`invqp.kernels`) computes every pair; against obstacles whose closest feature has a
         closed form (spheres, half-spaces, boxes, capsules) another one, features and switch
-        band included; `_sphere_jets_reference` is the NumPy reference of both."""
+        band included, and the pairs of other obstacles (cylinders, meshes) take the
+        reference; `_sphere_jets_reference` is the NumPy reference of both."""
         kernel = kernels.compiled_for(
             "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
         )
@@ -53,18 +54,29 @@ class SpherePath(PairTables):
         kernel = kernels.compiled_for(
             "sphere_features", spheres=True, closed_form=self._closed_form, degree=ctx.degree
         )
-        if kernel is not None:
+        if kernel is None:
+            return self._sphere_jets_reference(ctx, rows, obs)
+        if not len(self._open_pairs):
             return self._sphere_feature_kernel(kernel, ctx, rows, obs)
-        return self._sphere_jets_reference(ctx, rows, obs)
+        closed, other = self._closed_pairs, self._open_pairs
+        k, v, n = len(rows), ctx.degree, ctx.robot.n
+        out = DistanceJets(np.empty((k, v + 3)), np.empty((k, n)), np.empty(k))
+        for sub, part in (
+            (closed, self._sphere_feature_kernel(kernel, ctx, rows[closed], obs)),
+            (other, self._sphere_jets_reference(ctx, rows[other], obs, other)),
+        ):
+            out.derivs[sub], out.rows[sub], out.radius[sub] = part
+        return out
 
     def _sphere_feature_kernel(
         self, kernel: kernels.EntryPoint, ctx: CycleContext, rows: Array, obs: Array
     ) -> DistanceJets:
         """The compiled kernel of robot spheres against the closest features of closed-form
-        obstacles (`_kernel.c`, `sphere_features`): d, its derivatives (the switch-safe
-        blend of boxes and capsules at degree 1), the input rows and the radii."""
-        sel, frames, n = self.sphere_pairs, ctx.frames, ctx.robot.n
-        k, v = len(sel), ctx.degree
+        obstacles (`_kernel.c`, `sphere_features`), for the sphere pairs of such obstacles
+        (`_closed_pairs`; rows: theirs): d, its derivatives (the switch-safe blend of boxes
+        and capsules at degree 1), the input rows and the radii."""
+        frames, n = ctx.frames, ctx.robot.n
+        k, v = len(rows), ctx.degree
         dd, input_rows, radius = np.empty((k, v + 3)), np.empty((k, n)), np.empty(k)
         kernel(
             n,
@@ -72,9 +84,9 @@ class SpherePath(PairTables):
             v,
             *frames,
             np.ascontiguousarray(rows, dtype=np.int64),
-            self._sphere_local,
+            self._closed_local,
             np.ascontiguousarray(obs),
-            self._sphere_obstacle,
+            self._closed_obstacle,
             self._shape_code,
             self._shape_size,
             self._obstacle_orient,
@@ -84,7 +96,7 @@ class SpherePath(PairTables):
             input_rows,
             radius,
         )
-        radius += self.pair_radius_body[sel]
+        radius += self._closed_body_radius
         return DistanceJets(dd, input_rows, radius)
 
     def clearance_terms(self, ctx: CycleContext, margin: float) -> ConstraintTerms | None:
@@ -137,10 +149,24 @@ class SpherePath(PairTables):
         )
         return DistanceJets(dd, input_rows, self._sphere_radius)
 
-    def _sphere_jets_reference(self, ctx: CycleContext, rows: Array, obs: Array) -> DistanceJets:
-        """NumPy reference of the sphere path (and the path for featured obstacles)."""
+    def _sphere_jets_reference(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        subset: NDArray[np.int_] | None = None,
+    ) -> DistanceJets:
+        """NumPy reference of the sphere path (and the path for featured obstacles);
+        `subset`: indices into the sphere pairs to compute (rows: theirs), all by default."""
         v = ctx.degree
+        featured, switching = self._featured, self._switching
         sel = self.sphere_pairs
+        if subset is not None:
+            sel = sel[subset]
+            sub_obstacle = self._sphere_obstacle[subset]
+            featured = [(j, np.nonzero(sub_obstacle == j)[0]) for j, _ in featured]
+            featured = [(j, idx) for j, idx in featured if len(idx)]
+            switching = switching[subset]
         pair_obstacle = self.pair_obstacle[sel]
         if self.offset_free:
             pj = frame_points(ctx.frames, rows)
@@ -151,7 +177,7 @@ class SpherePath(PairTables):
         r_obs = self.obstacle_radius[pair_obstacle]
         planar = None
         circles = []
-        for j, idx in self._featured:  # closest features of non-sphere obstacles
+        for j, idx in featured:  # closest features of non-sphere obstacles
             feat = closest_features(
                 self.obstacles[j],
                 obs[j, 0],
@@ -187,7 +213,7 @@ class SpherePath(PairTables):
             e1e2 = (e1 * e[:, 2]).sum(axis=1)
             dd[:, 3] = dots[:, 3] + 3.0 * (e1e2 - dd[:, 1] * dd[:, 2]) * inv_d
         input_rows = (normal[:, None, :] @ pj.input_map)[:, 0]
-        safe = v >= 1 and self.switch_safe and self._switching.any()
+        safe = v >= 1 and self.switch_safe and switching.any()
         if safe:  # curvature-free d̈′ = nᵀë (≤ the true d̈) and its derivative
             flat = np.column_stack(
                 (dots[:, 2], dots[:, 3] + (e1e2 - dd[:, 1] * dots[:, 2]) * inv_d)
@@ -201,8 +227,8 @@ class SpherePath(PairTables):
             if safe:
                 flat[idx] = rim_flat
         if safe:
-            for j, idx in self._featured:
-                sw = idx[self._switching[idx]]
+            for j, idx in featured:
+                sw = idx[switching[idx]]
                 if not len(sw):
                     continue
                 obst = self.obstacles[j]

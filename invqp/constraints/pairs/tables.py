@@ -148,10 +148,16 @@ class PairTables:
         self._sphere_obstacle = np.ascontiguousarray(
             self.pair_obstacle[self.sphere_pairs], dtype=np.int64
         )
-        # the compiled kernel of spheres against closed-form obstacles (`sphere_features`)
+        # the compiled kernel of spheres against closed-form obstacles (`sphere_features`):
+        # the sphere pairs of such obstacles (`_closed_pairs`, indices into sphere_pairs)
+        # take it, the others (cylinders, meshes: `_open_pairs`) the reference; an obstacle
+        # of neither kind is given as a sphere (code 0), which no pair of the kernel reads
         codes = [shape_code(o.shape) for o in self.obstacles]
-        self._closed_form = all(c is not None for c in codes)
-        self._shape_code = np.array([c[0] if c else -1 for c in codes], dtype=np.int64)
+        closed = np.array([c is not None for c in codes], dtype=bool)[sphere_obs]
+        self._closed_pairs = np.nonzero(closed)[0]
+        self._open_pairs = np.nonzero(~closed)[0]
+        self._closed_form = bool(len(self._closed_pairs))
+        self._shape_code = np.array([c[0] if c else 0 for c in codes], dtype=np.int64)
         self._shape_size = np.array([c[1] if c else np.zeros(4) for c in codes])
         self._obstacle_orient = np.ascontiguousarray(self._obstacle_rotation, dtype=float)
         self._clearance_margin: float | None = None
@@ -163,6 +169,9 @@ class PairTables:
         self._sphere_radius = (
             self.pair_radius_body[self.sphere_pairs] + self.obstacle_radius[self._sphere_obstacle]
         )
+        self._closed_local = np.ascontiguousarray(self._sphere_local[self._closed_pairs])
+        self._closed_obstacle = np.ascontiguousarray(self._sphere_obstacle[self._closed_pairs])
+        self._closed_body_radius = self.pair_radius_body[self.sphere_pairs[self._closed_pairs]]
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
         """Obstacle translations and derivatives (O, v + 3, 3): rows of the cycle's
