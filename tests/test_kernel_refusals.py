@@ -176,12 +176,13 @@ def extended_state_step(n: int = 3) -> Args:
 
 
 def sensing_predict(n: int = 3) -> Args:
-    """Valid arguments of sensing_predict (k = 2 cycles of m = 2 coefficients)."""
+    """Valid arguments of sensing_predict (k = 2 cycles of m = 2 coefficients, a new
+    sample's acceleration, the lag added)."""
     k, m = 2, 2
     q = np.linspace(0.1, 0.5, n)
     return [
         n, k, m, *_chain(n), *_bodies(n), np.zeros(n), np.ones((k, m, n)), np.zeros(n), 0.002,
-        q, q.copy(),
+        0.3, 0.001, np.ones(n), True, np.zeros(n), q, q.copy(),
     ]  # fmt: skip
 
 
@@ -199,7 +200,7 @@ ENTRIES = {
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
     "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
-    "sensing_predict": (sensing_predict, (0, 1, 2), (13,), (14, 15)),
+    "sensing_predict": (sensing_predict, (0, 1, 2), (13, 14, 15), (18, 19, 20)),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -218,6 +219,9 @@ WRAPPED = {
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
 }
+# (entry point, position) of the arrays for which None is valid: sphere_pairs' offset (the
+# distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample)
+OPTIONAL_ARRAYS = {("sphere_pairs", 15), ("sensing_predict", 12), ("sensing_predict", 16)}
 # entry points with stack buffers of 64 joints
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
@@ -280,7 +284,7 @@ def cases(entry: str) -> list[Case]:
             (f"array {i} one item shorter", _with(args, i, a.ravel()[:-1]), VALUE, "expected"),
             (f"array {i} of another dtype", _with(args, i, _other_dtype(a)), VALUE, "expected"),
         ]
-        if (entry, i) != ("sphere_pairs", 15):  # offset: None is the distances themselves
+        if (entry, i) not in OPTIONAL_ARRAYS:
             out.append((f"array {i} None", _with(args, i, None), ("TypeError",), ""))
         if a.ndim == 2 and a.shape[1] > 1:  # a strided view
             wide = np.zeros((a.shape[0], 2 * a.shape[1]), a.dtype)[:, ::2]
@@ -417,6 +421,8 @@ def run_entry(kernel: Any, entry: str) -> None:
         calls.append(("valid, identity", _with(_with(make(), 5, None), 6, True)))
     if entry == "sphere_pairs":  # offset None: the distances themselves
         calls.append(("valid, no offset", _with(make(), 15, None)))
+    if entry == "sensing_predict":  # no disturbance, no new sample
+        calls.append(("valid, no disturbance nor sample", _with(_with(make(), 12, None), 16, None)))
     calls += [(name, args) for name, args, _, _ in cases(entry)]
     for name, args in calls:
         print(json.dumps({"case": name}), flush=True)

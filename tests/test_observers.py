@@ -236,28 +236,32 @@ def test_extended_state_kernel_matches_its_reference() -> None:
 
 
 def test_sensing_kernel_matches_its_pinocchio_reference() -> None:
-    """The compiled sensing_predict and its reference (`SensingCompensator._bridge_reference`,
-    Pinocchio's ABA) bridge a delay of 1 to 3 cycles, with torque polynomials of 1 to 3
-    coefficients (and of different lengths in one history), to 1e-12 relative."""
+    """The compiled sensing_predict and its reference (`SensingCompensator._predict_reference`,
+    Pinocchio's ABA) advance the velocity lag and bridge a delay of 1 to 3 cycles, with
+    torque polynomials of 1 to 3 coefficients (and of different lengths in one history),
+    with and without a disturbance estimate and the lag, to 1e-12 relative."""
     from invqp import kernels
     from invqp.estimation.sensing import SensingCompensator
 
     rng = np.random.default_rng(4)
     robot = _robot_with_armature_and_damping()
-    for trial in range(20):
+    for trial in range(24):
         delay = 1 + trial % 3
-        sensing = invqp.Sensing(delay_cycles=delay, velocity_filter=0.005)
+        sensing = invqp.Sensing(delay, 0.005, velocity_from_positions=trial % 2 == 0)
         comp = SensingCompensator(robot, sensing, DT)
+        comp._lag[:] = 0.1 * rng.standard_normal(robot.n)
         for k in range(delay + 1):
             m = 1 + (trial + k) % 3
             comp.push(20.0 * rng.standard_normal((m, robot.n)), rng.standard_normal(robot.n))
         q = Q0 + 0.8 * rng.standard_normal(robot.n)
         dq = rng.standard_normal(robot.n)
-        tau_d = rng.standard_normal(robot.n)
+        tau_d = None if trial % 4 == 1 else rng.standard_normal(robot.n)
+        lagged = trial % 3 != 2
         lag = comp._lag.copy()
-        got = comp.predict(q, dq, tau_d)
-        comp._lag, comp._pending = lag, True
+        got = comp.predict(q, dq, tau_d, velocity_lag=lagged)
+        got_lag = comp._lag.copy()
+        comp._lag[:], comp._pending = lag, True
         with kernels.using("numpy"):
-            want = comp.predict(q, dq, tau_d)
-        for a, b in zip(got, want, strict=True):
+            want = comp.predict(q, dq, tau_d, velocity_lag=lagged)
+        for a, b in [*zip(got, want, strict=True), (got_lag, comp._lag)]:
             assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), trial

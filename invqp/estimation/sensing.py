@@ -228,45 +228,52 @@ class SensingCompensator:
         if self.sensing.ideal:
             return q, dq
         D = self.sensing.delay_cycles
-        if self._pending:  # one new sample since the last call
-            a = self._back(self._accels, D)
-            if a is not None:
-                alpha = self._alpha
-                self._lag = (1.0 - alpha) * (self._lag + self.dt * a) + alpha * self._half * a
-            self._pending = False
-        if velocity_lag:
-            dq = dq + self._lag
-        tau_d = np.zeros(self.robot.n) if disturbance is None else disturbance
+        # one new sample since the last call: the acceleration that moves the lag
+        accel = self._back(self._accels, D) if self._pending else None
+        self._pending = False
         # the cycles applied since the measurement (none before the first cycle), oldest first
         applied = [self._torques[-1 - age] for age in range(min(D, len(self._torques)) - 1, -1, -1)]
         kernel = kernels.compiled_for("sensing_predict", chain=self._chain)
         if kernel is None or self._chain is None:
-            return self._bridge_reference(q, dq, tau_d, applied)
+            return self._predict_reference(q, dq, disturbance, applied, accel, velocity_lag)
         coefficients = _stacked(applied, self.robot.n)
         q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
         n = self.robot.n
+        tau_d = None if disturbance is None else np.ascontiguousarray(disturbance, np.float64)
         kernel(
             n, *coefficients.shape[:2], *self._chain, self._bodies, self._gravity,
-            kernel_damping(self.robot.joint_damping, n), coefficients,
-            np.ascontiguousarray(tau_d, np.float64), self.dt, q, dq,
+            kernel_damping(self.robot.joint_damping, n), coefficients, tau_d, self.dt,
+            self._alpha, self._half, accel, velocity_lag, self._lag, q, dq,
         )  # fmt: skip
         return q, dq
 
-    def _bridge_reference(
-        self, q: Array, dq: Array, disturbance: Array, applied: list[Array]
+    def _predict_reference(
+        self,
+        q: Array,
+        dq: Array,
+        disturbance: Array | None,
+        applied: list[Array],
+        acceleration: Array | None,
+        velocity_lag: bool,
     ) -> tuple[Array, Array]:
-        """The delay bridge of the compiled `sensing_predict` with Pinocchio: from (q, q̇)
-        [rad, rad/s], for each cycle's torque polynomial of `applied` (oldest first), two
-        midpoint steps of Δt/2 of the model under it plus the disturbance estimate [Nm]."""
+        """The prediction of the compiled `sensing_predict` with NumPy and Pinocchio's ABA:
+        the lag advanced by the new sample's `acceleration` [rad/s²] (None: none) and added
+        to q̇ (`velocity_lag`), then from (q, q̇) [rad, rad/s], for each cycle's torque
+        polynomial of `applied` (oldest first), two midpoint steps of Δt/2 of the model
+        under it plus the disturbance estimate [Nm] (None: 0)."""
+        if acceleration is not None:
+            a, alpha = acceleration, self._alpha
+            self._lag[...] = (1.0 - alpha) * (self._lag + self.dt * a) + alpha * self._half * a
+        if velocity_lag:
+            dq = dq + self._lag
+        tau_d = np.zeros(self.robot.n) if disturbance is None else disturbance
         h = 0.5 * self.dt
         for coeffs in applied:
             for i in range(2):
                 s = i * h
-                a1 = self.robot.forward_dynamics(q, dq, ramp_value(coeffs, s) + disturbance)
+                a1 = self.robot.forward_dynamics(q, dq, ramp_value(coeffs, s) + tau_d)
                 qm, dqm = q + 0.5 * h * dq, dq + 0.5 * h * a1
-                a2 = self.robot.forward_dynamics(
-                    qm, dqm, ramp_value(coeffs, s + 0.5 * h) + disturbance
-                )
+                a2 = self.robot.forward_dynamics(qm, dqm, ramp_value(coeffs, s + 0.5 * h) + tau_d)
                 q, dq = q + h * dqm, dq + h * a2
         return q, dq
 

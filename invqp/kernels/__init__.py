@@ -158,7 +158,7 @@ KERNELS: dict[str, Kernel] = {
         ),
         Kernel(
             "sensing_predict",
-            "invqp.estimation.sensing:SensingCompensator._bridge_reference",
+            "invqp.estimation.sensing:SensingCompensator._predict_reference",
             _has_chain,
             _CHAIN,
         ),

@@ -2220,26 +2220,33 @@ static PyObject *extended_state_step(PyObject *self, PyObject *args) {
 }
 
 /* sensing_predict(n, k, m, parent, kind, jR, jt, axis, body, gravity, damping, coefficients,
- *                 disturbance, dt, q, dq)
- * The delay bridge of invqp/estimation/sensing.py (SensingCompensator.predict, its
- * reference): for each of the k cycles of coefficients (k, m, n), oldest first, the torque
+ *                 disturbance, dt, alpha, half, acceleration, velocity_lag, lag, q, dq)
+ * The state prediction of invqp/estimation/sensing.py (SensingCompensator.predict, its
+ * reference SensingCompensator._predict_reference). The velocity lag (n,) is first
+ * advanced in place by one sample when acceleration (n,) is given (None: no new sample):
+ * lag <- (1 - alpha) (lag + dt a) + alpha half a; with velocity_lag, dq += lag. Then for
+ * each of the k cycles of coefficients (k, m, n), oldest first, the torque
  * tau(s) = sum_j c_j s^j / j! of that cycle, two midpoint steps of dt / 2 of the model
- * q'' = ABA(q, q', tau(s) + disturbance - D q'), (q, dq) advanced in place. */
+ * q'' = ABA(q, q', tau(s) + disturbance - D q') (disturbance None: 0); (q, dq) advanced in
+ * place. */
 typedef struct {
     Py_ssize_t n, k, m;
     CHAIN_FIELDS;
     BODY_FIELDS;
     const double *damping, *coefficients, *disturbance;
-    double dt;
-    double *q, *dq;
+    double dt, alpha, half;
+    const double *acceleration;
+    int velocity_lag;
+    double *lag, *q, *dq;
 } SensingPredictArgs;
 
 #define T SensingPredictArgs
 static const Arg sensing_predict_spec[] = {
     SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, m, 1, 16), CHAIN_ARGS(T),
     BODY_ARGS(T), A1(T, damping, 'd', 0, 1, n), A3(T, coefficients, 'd', 0, 1, k, m, n),
-    A1(T, disturbance, 'd', 0, 1, n), REAL(T, dt), A1(T, q, 'd', OUT, 1, n),
-    A1(T, dq, 'd', OUT, 1, n),
+    A1(T, disturbance, 'd', OPTIONAL, 1, n), REAL(T, dt), REAL(T, alpha), REAL(T, half),
+    A1(T, acceleration, 'd', OPTIONAL, 1, n), TRUTH(T, velocity_lag), A1(T, lag, 'd', OUT, 1, n),
+    A1(T, q, 'd', OUT, 1, n), A1(T, dq, 'd', OUT, 1, n),
 };
 #undef T
 
@@ -2270,19 +2277,27 @@ static PyObject *sensing_predict(PyObject *self, PyObject *args) {
     }
     Bodies b = {a.n, a.parent, a.kind, a.jR, a.jt, a.axis, a.body, a.gravity};
     Py_ssize_t n = a.n, m = a.m;
-    double h = 0.5 * a.dt, *q = a.q, *dq = a.dq;
-    double tau[64], a1[64], a2[64], qm[64], dqm[64];
+    double h = 0.5 * a.dt, *q = a.q, *dq = a.dq, *lag = a.lag;
+    double tau[64], a1[64], a2[64], qm[64], dqm[64], zero[64];
+    const double *acc = a.acceleration, *dist = a.disturbance ? a.disturbance : zero;
+    if (acc) {
+        double keep = 1.0 - a.alpha, ah = a.alpha * a.half;
+        for (Py_ssize_t j = 0; j < n; j++) lag[j] = keep * (lag[j] + a.dt * acc[j]) + ah * acc[j];
+    }
+    if (a.velocity_lag)
+        for (Py_ssize_t j = 0; j < n; j++) dq[j] = dq[j] + lag[j];
+    for (Py_ssize_t j = 0; j < n; j++) zero[j] = 0.0;
     for (Py_ssize_t c = 0; c < a.k; c++) {
         const double *coeffs = a.coefficients + c * m * n;
         for (int i = 0; i < 2; i++) {
             double s = i * h;
-            ramp_at(n, m, coeffs, s, a.disturbance, tau);
+            ramp_at(n, m, coeffs, s, dist, tau);
             damped_aba(&b, a.damping, q, dq, tau, a1);
             for (Py_ssize_t j = 0; j < n; j++) {
                 qm[j] = q[j] + 0.5 * h * dq[j];
                 dqm[j] = dq[j] + 0.5 * h * a1[j];
             }
-            ramp_at(n, m, coeffs, s + 0.5 * h, a.disturbance, tau);
+            ramp_at(n, m, coeffs, s + 0.5 * h, dist, tau);
             damped_aba(&b, a.damping, qm, dqm, tau, a2);
             for (Py_ssize_t j = 0; j < n; j++) {
                 q[j] = q[j] + h * dqm[j];
