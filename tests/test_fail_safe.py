@@ -152,3 +152,28 @@ def test_weight_default_and_euclidean_name(robot: invqp.RobotModel) -> None:
     assert invqp.Supervisor(robot, controller(), [], weight=None).weight == "euclidean"
     with pytest.raises(invqp.InvalidInput, match="weight"):
         invqp.Supervisor(robot, controller(), [], weight="inertia")
+
+
+@pytest.mark.parametrize("degree", [0, 1])
+def test_a_solver_that_raises_a_linear_algebra_error_stops_the_arm(
+    robot: invqp.RobotModel, degree: int
+) -> None:
+    """A QP backend whose KKT solve raises numpy's LinAlgError (seen on a fuzzed SO-101)
+    does not crash the control loop: the cycle starts the fail-safe stop and names the
+    numerical failure, and the torque stays finite."""
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static([0.45, 0.0, 0.75]))
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    sup = invqp.Supervisor(
+        robot, controller(), [invqp.DistanceConstraint([ee])], [ball], degree=degree
+    )
+    tau, rep = sup.step(0.0, Q0, np.zeros(robot.n))
+    assert rep.status in ("ok", "relaxed", "recovering") and np.isfinite(tau).all()
+
+    def singular(*args: object, **kwargs: object) -> None:
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    sup.qp.solve = singular  # type: ignore[method-assign]
+    tau, rep = sup.step(0.002, Q0, np.zeros(robot.n))
+    assert rep.status == "failed" and sup.stopped
+    assert rep.stop_reason is not None and "Singular matrix" in rep.stop_reason
+    assert np.isfinite(tau).all()

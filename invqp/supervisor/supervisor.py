@@ -300,7 +300,7 @@ class Supervisor:
                 )
         except StopRequest as request:
             reason = request.reason
-        except NumericalFailure as exc:
+        except (NumericalFailure, np.linalg.LinAlgError) as exc:  # e.g. a backend's KKT
             reason = f"numerical failure: {exc}"
         status = "stopping"
         if not self._stop.active:
