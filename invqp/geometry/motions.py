@@ -98,14 +98,16 @@ class Circular(Motion):
         if np.linalg.norm(vector3(self.axis, "axis")) < 1e-12:  # type: ignore[arg-type]
             raise InvalidInput("axis", self.axis, "a non-zero vector")
         real(self.phase, "phase")
-
-    def state(self, t: float) -> ObstacleState:
+        # the circle's plane, computed once (two np.cross calls cost more than the rest)
         axis = np.asarray(self.axis, float)
         axis = axis / np.linalg.norm(axis)
         ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = np.cross(axis, ref)
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
+        object.__setattr__(self, "_plane", (e1, np.cross(axis, e1)))
+
+    def state(self, t: float) -> ObstacleState:
+        e1, e2 = self._plane  # type: ignore[attr-defined]
         w, r = float(self.angular_velocity), float(self.radius)
         a = w * t + self.phase
         c, s = np.cos(a), np.sin(a)
