@@ -67,7 +67,7 @@ class Sensing:
 def ramp_mean(coefficients: Array, duration: float) -> Array:
     """Mean over [0, T] of τ(s) = Σ_j c_j s^j / j! (c: (m, n) Taylor coefficients)."""
     c = np.asarray(coefficients, dtype=float)
-    mean: Array = _mean_weights(len(c), float(duration)) @ c
+    mean: Array = np.dot(_mean_weights(len(c), float(duration)), c)
     return mean
 
 

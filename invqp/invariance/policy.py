@@ -340,7 +340,7 @@ class InvariancePolicy:
         for block, tm in zip(self.blocks, terms, strict=True):
             r, sl, g = block.degree, block.rows, self.gamma[block.rows]
             out.A[sl] = tm.rows
-            z_no = out.z_nom[sl] = tm.rows @ u_no + tm.drifts
+            z_no = out.z_nom[sl] = np.dot(tm.rows, u_no) + tm.drifts
             if r == 0:  # a bound on the input itself holds whatever the other rows do
                 out.h[sl] = out.phi[sl] = z_no
                 res = policy_rows(tm.derivatives, out.phi[sl], z_no, g)
@@ -352,7 +352,7 @@ class InvariancePolicy:
             out.h[sl] = d[:, 0]
             # worst effect of a τ_d error within ±margin on h^(b), b = r − v (b = 0: torque
             # rows, which no disturbance reaches); the torque enters h^(b) through a_i
-            eps = np.abs(tm.rows) @ margin if margin is not None and r > v else None
+            eps = np.dot(np.abs(tm.rows), margin) if margin is not None and r > v else None
             if eps is not None and v:
                 d = d.copy()
                 d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)

@@ -120,6 +120,8 @@ def inertia_table(model: pin.Model) -> Array | None:
 def kernel_damping(damping: Array, n: int) -> Array:
     """The joint damping D [Nms/rad] (`RobotModel.joint_damping`, a scalar or (n,)) as the
     compiled dynamics read it: a contiguous float64 (n,) vector."""
+    if damping.shape == (n,) and damping.dtype == np.float64 and damping.flags.c_contiguous:
+        return damping
     if np.shape(damping) != (n,):
         return np.full(n, float(damping))
     return np.ascontiguousarray(damping, dtype=np.float64)

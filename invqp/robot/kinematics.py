@@ -86,11 +86,11 @@ def joint_jet(q: Array, dq: Array, dyn: Dynamics, degree: int) -> JointJet:
     The drift is −M⁻¹ nle (degree 0) or the ABA-derivative jerk (degree 1): a disturbance
     estimate given to `RobotModel.dynamics` is in both."""
     if degree == 0:
-        return JointJet(np.array((q, dq)), -dyn.Minv @ dyn.nle, dyn.Minv)
+        return JointJet(np.array((q, dq)), np.dot(-dyn.Minv, dyn.nle), dyn.Minv)
     assert dyn.ddq_dq is not None and dyn.ddq_dv is not None
-    jerk_drift = dyn.ddq_dq @ dq + dyn.ddq_dv @ dyn.ddq
+    jerk_drift = np.dot(dyn.ddq_dq, dq) + np.dot(dyn.ddq_dv, dyn.ddq)
     if dyn.disturbance_rate is not None:  # q⃛ gains M⁻¹ dτ̂_d/dt
-        jerk_drift = jerk_drift + dyn.Minv @ dyn.disturbance_rate
+        jerk_drift = jerk_drift + np.dot(dyn.Minv, dyn.disturbance_rate)
     return JointJet(np.array((q, dq, dyn.ddq)), jerk_drift, dyn.Minv)
 
 

@@ -355,14 +355,14 @@ class RobotModel:
             pin.crba(m, d, q)
             M = symmetrised(d.M)
             # M q̈ = τ − D q̇ + τ̂_d − (C q̇ + g): nle = τ − M q̈ without another RNEA pass
-            nle = tau - M @ ddq
+            nle = tau - np.dot(M, ddq)
         else:
             pin.crba(m, d, q)
             M = symmetrised(d.M)
             nle = pin.nonLinearEffects(m, d, q, dq) + extra
             pin.computeMinverse(m, d, q)
             Minv = symmetrised(d.Minv)
-            ddq = Minv @ ((tau if tau is not None else 0.0) - nle)
+            ddq = np.dot(Minv, (tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
         self._inertia_at = (np.asarray(q, dtype=np.float64).tobytes(), M)
         return Dynamics(M, Minv, nle, ddq, ddq_dq, ddq_dv, disturbance_rate)

@@ -14,6 +14,24 @@ from invqp.supervisor.fail_safe import StopRequest
 Array = NDArray[np.float64]
 
 PUSHED_ROUNDS = 3  # QP solves after the first one for rows the correction pushes across
+#: the masks seen so far → the slice of their one run of rows (None: not one run)
+_RUNS: dict[bytes, slice | None] = {}
+
+
+def row_selector(mask: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
+    """What indexes the rows of `mask`: a slice when they are one contiguous run (a view,
+    no copy: the same values as the mask's fancy index), else the mask itself. The answer
+    for each mask is remembered (a supervisor's masks repeat: its input rows, the rows
+    active near one obstacle)."""
+    key = mask.tobytes()
+    if key not in _RUNS:
+        idx = np.flatnonzero(mask)
+        run = len(idx) > 0 and int(idx[-1]) - int(idx[0]) + 1 == len(idx)
+        if len(_RUNS) > 4096:  # bounded: a pathological caller cannot grow it forever
+            _RUNS.clear()
+        _RUNS[key] = slice(int(idx[0]), int(idx[-1]) + 1) if run else None
+    sel = _RUNS[key]
+    return mask if sel is None else sel
 
 
 def correct(
@@ -35,10 +53,11 @@ def correct(
     has_input_rows = len(input_rows) > 0
     in_qp = rows.active | input_rows if has_input_rows else rows.active
     for round_ in range(PUSHED_ROUNDS + 1):
-        G = rows.A[in_qp]
-        bound = rows.z_c[in_qp]
-        hard = input_rows[in_qp] if has_input_rows else None
-        sol = qp.solve(u_no, G, bound, priority[in_qp], hard=hard)
+        sel = row_selector(in_qp)
+        G = rows.A[sel]
+        bound = rows.z_c[sel]
+        hard = input_rows[sel] if has_input_rows else None
+        sol = qp.solve(u_no, G, bound, priority[sel], hard=hard)
         if round_ == PUSHED_ROUNDS or sol.backend == "nominal" or sol.relaxed:
             break
         pushed = pushed_rows(rows, sol.u, dt)
@@ -86,11 +105,11 @@ def pushed_rows(rows: PolicyRows, u: Array, dt: float) -> NDArray[np.bool_] | No
     pushed = None
     active = rows.active
     for sl, h, margin, tm in rows.pushable:
-        z_u = tm.rows @ u
+        z_u = np.dot(tm.rows, u)
         z_u += tm.drifts
         new = h + dt * z_u >= 0.0  # Φ(t + Δt) ≥ 0 (r = 1: Φ = h)
         new &= ~active[sl]
-        if new.any():
+        if np.count_nonzero(new):
             pushed = np.zeros(len(active), bool) if pushed is None else pushed
             idx = np.arange(sl.start, sl.stop)[new]
             pushed[idx] = True

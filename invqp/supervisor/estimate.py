@@ -135,4 +135,5 @@ class CycleEstimator:
 def _acceleration(dyn: Dynamics, mean_torque: Array) -> Array:
     """Mean joint acceleration [rad/s²] the model predicts under a torque polynomial of
     mean `mean_torque` [Nm] over the cycle (q̈ is affine in τ)."""
-    return dyn.Minv @ (mean_torque - dyn.nle)
+    accel: Array = np.dot(dyn.Minv, mean_torque - dyn.nle)
+    return accel

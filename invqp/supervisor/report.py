@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.supervisor.correction import row_selector
+
 if TYPE_CHECKING:  # for annotations only
     from invqp.invariance.policy import PolicyRows
     from invqp.qp.solution import QPSolution
@@ -110,13 +112,15 @@ def supervised_report(
     itself is set here, at u), the QP's solution with the rows it held (`in_qp`, whose
     slack it reports); times: the cycle's start and now [s]."""
     v, n, u, est = len(coefficients) - 1, len(u_no), sol.u, estimate.est
-    inputs = rows.input_rows
-    if inputs.any():  # rows on the input itself: their value at u
-        rows.h[inputs] = rows.z_nom[inputs] + rows.A[inputs] @ (u - u_no)
+    if np.count_nonzero(rows.input_rows):  # rows on the input itself: their value at u
+        inputs = row_selector(rows.input_rows)
+        rows.h[inputs] = rows.z_nom[inputs] + np.dot(rows.A[inputs], u - u_no)
     slack = np.zeros(len(rows.h))
     if sol.relaxed and sol.slack is not None:
         slack[in_qp] = sol.slack
     zeros = np.zeros(n)
+    recovering = np.count_nonzero(rows.recovering) > 0
+    status = "relaxed" if sol.relaxed else "recovering" if recovering else "ok"
     return StepReport(
         t=t,
         tau_c=u if v == 0 else coefficients[0].copy(),
@@ -143,7 +147,7 @@ def supervised_report(
         estimation_time_s=estimate.time_s,
         qp_time_s=sol.solve_time_s,
         row_names=row_names,
-        status="relaxed" if sol.relaxed else "recovering" if rows.recovering.any() else "ok",
+        status=status,
     )
 
 

@@ -26,7 +26,7 @@ def beyond_recovery(sup: Supervisor, dq: Array) -> str | None:
     if limit is None:
         return None
     over = np.abs(dq) > limit
-    if not over.any():
+    if not np.count_nonzero(over):
         return None
     j = int(np.argmax(np.abs(dq) / limit))
     return (
