@@ -93,3 +93,33 @@ def test_a_breach_of_any_kind_is_visible(run: Result, name: str) -> None:
                 assert "broken" not in title
     finally:
         plt.close(fig)
+
+
+def test_plot_run_draws_the_figures_asked_for(run: Result, tmp_path: Path) -> None:
+    """plot_run(figures=...) writes only those PNGs; an unknown figure is refused by name."""
+    from invqp.exceptions import UnknownName
+
+    plot_run(run, tmp_path, figures=("h", "path"))
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["h.png", "path.png"]
+    with pytest.raises(UnknownName, match="forces"):
+        plot_run(run, tmp_path, figures=("forces",))
+
+
+def test_thinned_series_keeps_every_peak_at_its_time() -> None:
+    """A long series drawn thinned keeps its first and last sample, and the lowest and
+    highest sample of every run at their times (a one-cycle breach stays visible)."""
+    from invqp.sim.plots import THIN_ABOVE, THIN_BINS, _thin
+
+    n = 7 * THIN_ABOVE + 3
+    t = np.arange(n) * 0.002
+    y = np.sin(t)
+    y[1234], y[5678] = 5.0, -5.0  # one-sample spikes
+    y[100:300] = np.nan
+    x2, y2 = _thin(t, y)
+    assert len(y2) <= 4 * THIN_BINS + n % THIN_BINS < n
+    assert x2[0] == t[0] and x2[-1] == t[-1] and np.all(np.diff(x2) > 0)
+    assert np.nanmax(y2) == 5.0 and x2[np.nanargmax(y2)] == t[1234]
+    assert np.nanmin(y2) == -5.0 and x2[np.nanargmin(y2)] == t[5678]
+    assert np.isnan(y2).any()  # a gap stays a gap
+    short = np.arange(10.0)
+    assert _thin(short, short)[1] is short

@@ -4,7 +4,9 @@
 invqp.cli.plot_worker``) imports matplotlib and `invqp.sim.plots` on the other core while
 the run goes on, and the command's own process never imports matplotlib. When the run
 ends the command hands the `Result` to the child through a pipe (`draw`), writes
-metrics.json and log.npz while the child draws, and waits for it (`wait`): the plots are
+metrics.json and log.npz while the child draws (h.png, the costliest figure, in a fork of
+the child, the others in the child itself: two cores draw at once, the imports shared),
+and waits for it (`wait`): the plots are
 in the output folder when the command returns, as before. A child that cannot draw
 (matplotlib missing, a crash) makes `wait` draw the plots in the command's process, so the
 error, if any, is the one `invqp.sim.plots.plot_run` raises there.
@@ -12,6 +14,7 @@ error, if any, is the one `invqp.sim.plots.plot_run` raises there.
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
@@ -67,8 +70,15 @@ class PlotWorker:
             process.wait()
 
 
+#: the figure a forked child draws beside the others (the costliest: one panel per
+#: constraint), so that the two cores draw at once
+FORKED_FIGURES = ("h",)
+
+
 def main() -> int:
-    """The child: import the plotting first, then draw the (Result, folder) read from stdin."""
+    """The child: import the plotting first, then draw the (Result, folder) read from stdin,
+    h.png in a fork of itself (its imports shared) and the other figures here; exit 1
+    when a figure could not be drawn."""
     from invqp.sim import plots
 
     plots._pyplot()  # matplotlib and its Agg backend, while the parent simulates
@@ -77,8 +87,21 @@ def main() -> int:
         result, out = pickle.load(stdin)
     except EOFError:  # cancelled, or the parent ended without a result
         return 0
-    plots.plot_run(result, out)
-    return 0
+    if not hasattr(os, "fork"):  # pragma: no cover - Windows: one process draws all
+        plots.plot_run(result, out)
+        return 0
+    pid = os.fork()
+    if pid == 0:  # the fork: its figure, then out without the parent's exit handlers
+        code = 1
+        try:
+            plots.plot_run(result, out, FORKED_FIGURES)
+            code = 0
+        finally:
+            os._exit(code)
+    rest = [name for name in plots.FIGURES if name not in FORKED_FIGURES]
+    plots.plot_run(result, out, rest)
+    _, status = os.waitpid(pid, 0)
+    return 0 if status == 0 else 1
 
 
 if __name__ == "__main__":

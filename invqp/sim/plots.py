@@ -9,11 +9,13 @@ region above 0 is shaded red, and a breach is marked at its worst cycle with its
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from invqp.exceptions import UnknownName
 
 if TYPE_CHECKING:
     from invqp.sim.result import Result
@@ -144,9 +146,9 @@ def _limits(ax: Any) -> tuple[float, float]:
     return lo - pad, hi + pad
 
 
-def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
+def _force_figure(runs: Mapping[str, Result]) -> Any:
+    """Fig. 4: the vertical force without gravity at the end effector."""
     plt = _pyplot()
-    # Fig. 4: vertical force without gravity
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for kind, r in runs.items():
         ax.plot(*_thin(r.log["t"], r.log["F"][:, 2]), color=COLORS.get(kind), lw=1, label=kind)
@@ -156,13 +158,12 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / f"force{suffix}.png", dpi=120)
-    plt.close(fig)
-    # Fig. 5: every constraint's h, one panel each
-    fig = constraint_figure(runs)
-    fig.savefig(out / f"h{suffix}.png", dpi=120)
-    plt.close(fig)
-    # Fig. 6: activation
+    return fig
+
+
+def _activation_figure(runs: Mapping[str, Result]) -> Any:
+    """Fig. 6: whether a constraint is active, one panel per supervisor."""
+    plt = _pyplot()
     fig, axes = plt.subplots(
         len(runs), 1, figsize=(7, 1.2 + 1.1 * len(runs)), sharex=True, squeeze=False
     )
@@ -179,9 +180,12 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     axes[0, 0].set_title("Constraint active (Φ ≥ 0)")
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(out / f"activation{suffix}.png", dpi=120)
-    plt.close(fig)
-    # path of the end effector beside the obstacles (y–z plane, the avoidance plane)
+    return fig
+
+
+def _path_figure(runs: Mapping[str, Result]) -> Any:
+    """The end effector's path beside the obstacles' (y–z plane, the avoidance plane)."""
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     first = next(iter(runs.values()))
     for j in range(first.log["obstacles"].shape[1]):
@@ -197,14 +201,43 @@ def _figures(runs: Mapping[str, Result], out: Path, suffix: str = "") -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / f"path{suffix}.png", dpi=120)
-    plt.close(fig)
+    return fig
 
 
-def plot_run(result: Result, out: str | Path) -> None:
+#: the figures of a run by name (NAME.png), each drawn by its function from the runs
+FIGURES: dict[str, Callable[[Mapping[str, Result]], Any]] = {
+    "force": _force_figure,
+    "h": constraint_figure,
+    "activation": _activation_figure,
+    "path": _path_figure,
+}
+
+
+def _figures(
+    runs: Mapping[str, Result],
+    out: Path,
+    suffix: str = "",
+    figures: Collection[str] | None = None,
+) -> None:
+    plt = _pyplot()
+    names = list(FIGURES) if figures is None else list(figures)
+    unknown = [name for name in names if name not in FIGURES]
+    if unknown:
+        raise UnknownName("figure", unknown[0], list(FIGURES))
+    for name in names:
+        fig = FIGURES[name](runs)
+        fig.savefig(out / f"{name}{suffix}.png", dpi=120)
+        plt.close(fig)
+
+
+def plot_run(result: Result, out: str | Path, figures: Collection[str] | None = None) -> None:
     """force.png, h.png, activation.png, path.png of one run (a `Result` from
-    `invqp.simulate` or `Result.load`) into the existing folder `out`."""
-    _figures({result.supervisor: result}, Path(out))
+    `invqp.simulate` or `Result.load`) into the existing folder `out`; `figures`: only
+    these of `FIGURES` (e.g. ("h",)), default all.
+
+    Raises:
+        UnknownName: a figure not in `FIGURES`."""
+    _figures({result.supervisor: result}, Path(out), figures=figures)
 
 
 def plot_comparison(runs: Mapping[str, Result], out: str | Path) -> None:
