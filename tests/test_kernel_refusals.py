@@ -121,6 +121,20 @@ def self_pairs(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def feature_pairs(n: int = 3) -> Args:
+    """Valid arguments of feature_pairs (k = 3 pairs: line-point with a box's bound, plane-
+    point, point-circle; 2 frames, degree 1)."""
+    k, degree = 3, 1
+    unit = np.tile([0.0, 0.0, 1.0], (k, 1))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64),
+        np.array([[1, 0], [2, 0], [0, 3]], np.int64), np.full((k, 3), 0.1), unit,
+        np.ones((k, 3)), unit.copy(), np.zeros((k, degree + 2, 3)), np.full((k, 2), 0.05),
+        np.ones(k), np.array([2, -1, 5], np.int64), np.full((k, 4), 0.1), np.zeros((k, 3)),
+        np.tile(np.eye(3), (k, 1, 1)), 0.03, np.empty((k, degree + 3)), np.empty((k, n)),
+    ]  # fmt: skip
+
+
 def invariance_rows(k: int = 4) -> Args:
     """Valid arguments of invariance_rows (k rows of relative degree 2, lookahead on)."""
     r = 2
@@ -195,6 +209,7 @@ ENTRIES = {
     "capsule_balls": (capsule_balls, (0, 1), (), (16, 17, 18)),
     "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
     "self_pairs": (self_pairs, (0, 1), (), (18, 19, 20)),
+    "feature_pairs": (feature_pairs, (0, 1), (22,), (23, 24)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
@@ -215,6 +230,7 @@ WRAPPED = {
     ("sphere_features", 0): (7, 8, 19),
     ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     ("self_pairs", 1): tuple(range(9, 21)),
+    ("feature_pairs", 1): (*range(9, 22), 23, 24),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
@@ -225,7 +241,7 @@ OPTIONAL_ARRAYS = {("sphere_pairs", 15), ("sensing_predict", 12), ("sensing_pred
 # entry points with stack buffers of 64 joints
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
-    "extended_state_step", "sensing_predict", "self_pairs",
+    "extended_state_step", "sensing_predict", "self_pairs", "feature_pairs",
 )  # fmt: skip
 
 
@@ -397,6 +413,21 @@ def _sensing_cases(args: Args) -> list[Case]:
     ]
 
 
+def _feature_cases(args: Args) -> list[Case]:
+    """feature_pairs: a pair of features without a closed form (plane-plane, a kind 4), a
+    bound code beyond -1 and 2..5."""
+    out: list[Case] = []
+    for name, pair in (("plane-plane", [2, 2]), ("kind 4", [4, 0])):
+        kind = args[10].copy()
+        kind[-1] = pair
+        out.append((f"features {name}", _with(args, 10, kind), VALUE, "closed form"))
+    for bad in (0, 6):
+        bound = args[18].copy()
+        bound[-1] = bad
+        out.append((f"bound {bad}", _with(args, 18, bound), VALUE, "bound"))
+    return out
+
+
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "invariance_rows": _invariance_cases,
     "impedance_at": _impedance_cases,
@@ -409,6 +440,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "sensing_predict": _sensing_cases,
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
     "self_pairs": _index_cases(9, 13),
+    "feature_pairs": lambda a: [*_index_cases(9)(a), *_feature_cases(a)],
 }
 
 

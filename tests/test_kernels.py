@@ -269,6 +269,91 @@ def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(deg
             assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), name
 
 
+@pytest.mark.parametrize("switch_safe", [False, True])
+@pytest.mark.parametrize("degree", [0, 1])
+def test_feature_pair_kernel_matches_the_numpy_reference(degree: int, switch_safe: bool) -> None:
+    """Capsule, box, cylinder and mesh bodies against ball, box, half-space, capsule,
+    cylinder and mesh obstacles at random configurations: on the features Coal's closest
+    points name (point, line, plane, circle on either side), the compiled distance jets,
+    rows and the switch-safe bound of the balls equal the NumPy reference."""
+    from invqp.geometry import rpy_matrix
+
+    robot = invqp.RobotModel(URDF)
+    tetra = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])
+    bodies = [
+        invqp.RobotBody(
+            "fore", "lwr_link_4", invqp.Capsule(0.06, 0.3), offset=np.array([0, 0, 0.1])
+        ),
+        invqp.RobotBody(
+            "wrist",
+            "lwr_link_5",
+            invqp.Box((0.1, 0.08, 0.15)),
+            rotation=rpy_matrix([0.3, 0.2, 0.1]),
+        ),
+        invqp.RobotBody(
+            "hand", "lwr_link_7", invqp.Cylinder(0.05, 0.12), offset=np.array([0.0, 0.0, 0.05])
+        ),
+        invqp.RobotBody(
+            "tip", "lwr_link_6", invqp.ConvexMesh(tetra), offset=np.array([0.02, 0.0, 0.1])
+        ),
+    ]
+    rng = np.random.default_rng(9)
+    kinds_seen: set[tuple[int, int]] = set()
+    for _ in range(10):
+        q, dq, tau = random_state(robot)
+        hand = robot.frame_placement(q, "lwr_link_7")[0]
+
+        def near(scale: float = 0.3, hand: np.ndarray = hand) -> np.ndarray:
+            return hand + rng.uniform(-scale, scale, 3)
+
+        def turn() -> np.ndarray:
+            return rpy_matrix(rng.uniform(-np.pi, np.pi, 3))
+
+        obstacles = {
+            "ball": invqp.Obstacle(
+                "ball", invqp.Sphere(0.08), invqp.Linear(near(), np.ones(3) * 0.1)
+            ),
+            "box": invqp.Obstacle(
+                "box",
+                invqp.Box((0.2, 0.3, 0.1)),
+                invqp.Linear(near(), np.zeros(3)),
+                rotation=turn(),
+            ),
+            "floor": invqp.Obstacle(
+                "floor", invqp.HalfSpace((0.1, 0.0, 1.0), -0.2), invqp.Static(np.zeros(3))
+            ),
+            "rod": invqp.Obstacle(
+                "rod",
+                invqp.Capsule(0.03, 0.3),
+                invqp.Linear(near(), np.array([0.0, 0.1, 0.0])),
+                rotation=turn(),
+            ),
+            "can": invqp.Obstacle(
+                "can", invqp.Cylinder(0.05, 0.2), invqp.Static(near()), rotation=turn()
+            ),
+            "mesh": invqp.Obstacle(
+                "mesh", invqp.ConvexMesh(tetra * 2), invqp.Static(near()), rotation=turn()
+            ),
+        }
+        state = (q, dq, tau)
+        pairs, ctx, rows, obs = pair_context(
+            robot, bodies, obstacles, degree, state, 0.1, switch_safe
+        )
+        assert pairs._known_bodies
+        features = pairs._closest_features(ctx, rows, obs)
+        kinds_seen |= {tuple(x) for x in features.kind.tolist()}
+        assert kernels.compiled is not None
+        fast = pairs._feature_distance_kernel(
+            kernels.compiled.feature_pairs, ctx, rows, obs, features
+        )
+        ref = pairs._feature_distances_reference(ctx, rows, obs, features)
+        for name, a, b in zip(fast._fields, fast, ref, strict=True):
+            ok = np.isfinite(b)
+            assert np.array_equal(np.isfinite(a), ok), name
+            assert np.abs(a[ok] - b[ok]).max() <= 1e-11 * (1.0 + np.abs(b[ok]).max()), name
+    assert len(kinds_seen) >= 6, kinds_seen  # points, lines, planes and circles on both sides
+
+
 @pytest.mark.parametrize("degree", [0, 1])
 def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     """Sphere and capsule bodies (offsets, rotated) on six links, every non-adjacent pair,
@@ -857,6 +942,9 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1}, True),
         ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0}, False),
         ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2}, False),
+        ("feature_pairs", {"known_bodies": True, "degree": 1, "n": 7}, True),
+        ("feature_pairs", {"known_bodies": False, "degree": 1, "n": 7}, False),
+        ("feature_pairs", {"known_bodies": True, "degree": 2, "n": 7}, False),
         ("self_pairs", {"cores": True, "degree": 1, "n": 7}, True),
         ("self_pairs", {"cores": False, "degree": 1, "n": 7}, False),
         ("self_pairs", {"cores": True, "degree": 2, "n": 7}, False),
@@ -1032,6 +1120,7 @@ AGREEMENT = {
     "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
     "sphere_features": test_sphere_feature_kernel_matches_the_numpy_reference,
     "self_pairs": test_self_pair_kernel_matches_the_coal_path,
+    "feature_pairs": test_feature_pair_kernel_matches_the_numpy_reference,
     "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,

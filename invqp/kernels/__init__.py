@@ -117,6 +117,14 @@ KERNELS: dict[str, Kernel] = {
             "parallel are left to the reference)",
         ),
         Kernel(
+            "feature_pairs",
+            "invqp.constraints.pairs.feature_path:FeaturePath._feature_distances_reference",
+            lambda *, known_bodies, degree, n: known_bodies and degree <= 1 and n <= MAX_JOINTS,
+            "the feature pairs' robot bodies are boxes, capsules, cylinders or meshes, the "
+            f"degree is ≤ 1 and n ≤ {MAX_JOINTS} (Coal's closest points name the features; "
+            "the kernel differentiates their distance)",
+        ),
+        Kernel(
             "capsule_balls",
             "invqp.constraints.pairs.feature_path:FeaturePath._feature_jets_reference",
             lambda *, capsule_balls, degree, switch_safe: (

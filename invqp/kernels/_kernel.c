@@ -1423,6 +1423,275 @@ static PyObject *self_pairs(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ---- feature pairs: the distance of a robot feature and an obstacle feature ---------- */
+
+enum { FEAT_POINT = 0, FEAT_LINE = 1, FEAT_PLANE = 2, FEAT_CIRCLE = 3 };
+/* the robot body's shape for the switch-safe bound of a ball (feature_pairs' `bound`) */
+enum { BOUND_NONE = -1, BOUND_BOX = 2, BOUND_CAPSULE = 3, BOUND_CYLINDER = 4, BOUND_MESH = 5 };
+
+static void sj_add(const SJet *a, const SJet *b, int od, Py_ssize_t n, SJet *out) {
+    for (int m = 0; m < od; m++) out->d[m] = a->d[m] + b->d[m];
+    for (Py_ssize_t c = 0; c < n; c++) out->u[c] = a->u[c] + b->u[c];
+}
+
+/* a b of scalar jets (Leibniz); input map a0 b_u + b0 a_u */
+static void sj_mul(const SJet *a, const SJet *b, int od, Py_ssize_t n, SJet *out) {
+    double d[4];
+    for (int m = 0; m < od; m++) {
+        double t = 0.0;
+        for (int i = 0; i <= m; i++) t += BINOM[m][i] * (a->d[i] * b->d[m - i]);
+        d[m] = t;
+    }
+    for (Py_ssize_t c = 0; c < n; c++) out->u[c] = a->d[0] * b->u[c] + b->d[0] * a->u[c];
+    memcpy(out->d, d, sizeof d);
+}
+
+/* jets of a point moving with a translation (motion: its derivatives 1..od-1), no input;
+ * or (motion NULL) of a fixed vector */
+static void moving_jet(const double *p, const double *motion, int od, Py_ssize_t n, VJet *out) {
+    for (int a = 0; a < 3; a++) out->d[0][a] = p[a];
+    for (int m = 1; m < od; m++)
+        for (int a = 0; a < 3; a++) out->d[m][a] = motion ? motion[3 * (m - 1) + a] : 0.0;
+    for (int a = 0; a < 3; a++)
+        for (Py_ssize_t c = 0; c < n; c++) out->u[a][c] = 0.0;
+}
+
+/* point_circle(x, centre, axis, R): sqrt((rho - R)^2 + z^2), z = axis.c, rho = |c - z axis| */
+static void point_circle_jet(const VJet *x, const VJet *centre, const VJet *axis, double R,
+                             int od, Py_ssize_t n, SJet *out) {
+    VJet c, za, radial;
+    SJet z, rho, rr, zz, sum;
+    vj_sub(x, centre, od, n, &c);
+    vj_dot(axis, &c, od, n, &z);
+    sv_mul(&z, axis, od, n, &za);
+    vj_sub(&c, &za, od, n, &radial);
+    vj_norm(&radial, od, n, &rho);
+    rho.d[0] -= R;
+    sj_mul(&rho, &rho, od, n, &rr);
+    sj_mul(&z, &z, od, n, &zz);
+    sj_add(&rr, &zz, od, n, &sum);
+    sj_sqrt(&sum, od, n, out);
+}
+
+/* the distance of features (kind_a at pa, da) and (kind_b at pb, db) (feature_distance.py) */
+static void feature_distance_jet(long long ka, long long kb, const VJet *pa, const VJet *da,
+                                 const VJet *pb, const VJet *db, double ca, double cb, double sign,
+                                 int od, Py_ssize_t n, SJet *out) {
+    VJet c, t;
+    SJet s;
+    if (ka == FEAT_POINT && kb == FEAT_POINT) {
+        vj_sub(pa, pb, od, n, &c);
+        vj_norm(&c, od, n, out);
+    } else if ((ka == FEAT_POINT && kb == FEAT_LINE) || (ka == FEAT_LINE && kb == FEAT_POINT)) {
+        const VJet *x = ka == FEAT_POINT ? pa : pb, *y = ka == FEAT_POINT ? pb : pa;
+        const VJet *a = ka == FEAT_POINT ? db : da;
+        VJet perp;
+        vj_sub(x, y, od, n, &c);
+        vj_dot(a, &c, od, n, &s);
+        sv_mul(&s, a, od, n, &t);
+        vj_sub(&c, &t, od, n, &perp);
+        vj_norm(&perp, od, n, out);
+    } else if (ka == FEAT_POINT && kb == FEAT_PLANE) {
+        vj_sub(pa, pb, od, n, &c);
+        vj_dot(db, &c, od, n, out);
+    } else if (ka == FEAT_PLANE && kb == FEAT_POINT) {
+        vj_sub(pb, pa, od, n, &c);
+        vj_dot(da, &c, od, n, out);
+    } else if (ka == FEAT_LINE && kb == FEAT_LINE) {
+        VJet w, m;
+        SJet wn, inv, dm;
+        vj_cross(da, db, od, n, &w);
+        vj_norm(&w, od, n, &wn);
+        sj_reciprocal(&wn, od, n, &inv);
+        sv_mul(&inv, &w, od, n, &m);
+        vj_sub(pa, pb, od, n, &c);
+        vj_dot(&m, &c, od, n, &dm);
+        for (int k = 0; k < od; k++) out->d[k] = sign * dm.d[k];
+        for (Py_ssize_t j = 0; j < n; j++) out->u[j] = sign * dm.u[j];
+    } else if (ka == FEAT_POINT && kb == FEAT_CIRCLE) {
+        point_circle_jet(pa, pb, db, cb, od, n, out);
+    } else { /* circle - point */
+        point_circle_jet(pb, pa, da, ca, od, n, out);
+    }
+}
+
+/* kappa and its rate for the robot body's shape (bound: BOUND_*; size: box half sides,
+ * capsule or cylinder half-length and radius), the ball centre y (velocity dy) in its frame
+ * and the robot feature's kind (a cylinder's rim: FEAT_CIRCLE) (Shape.region_boundaries) */
+static void body_keep(long long bound, const double *size, long long kind_a, const double *y,
+                      const double *dy, double band, double *keep, double *rate) {
+    if (band <= 0.0 || bound == BOUND_MESH) { *keep = 0.0; *rate = 0.0; return; }
+    if (bound == BOUND_BOX || bound == BOUND_CAPSULE) {
+        keep_weight(bound == BOUND_BOX ? SHAPE_BOX : SHAPE_CAPSULE, size, y, dy, band, keep, rate);
+        return;
+    }
+    double g[2], dg[2], dl, rl; /* cylinder: the end, and the rim's |rho - R| */
+    boundary(y[2], dy[2], size[0], &dl, &rl);
+    band_term(dl, rl, band, g, dg);
+    double rho = hypot(y[0], y[1]), safe = rho > 1e-12 ? rho : 1e-12;
+    double rr = (y[0] * dy[0] + y[1] * dy[1]) / safe, dr = fabs(rho - size[1]);
+    double rdr = (rho - size[1] >= 0.0 ? 1.0 : -1.0) * rr;
+    if (kind_a == FEAT_CIRCLE) band_term(dr, rdr, band, g + 1, dg + 1);
+    else band_term(band, 0.0, band, g + 1, dg + 1);
+    *keep = g[0] * g[1];
+    *rate = dg[0] * g[1] + dg[1] * g[0];
+}
+
+/* feature_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, kind, offset_a, dir_a,
+ *               point_b, dir_b, motion, circle, sign, bound, body_size, body_origin,
+ *               body_axes, band, dd, input_rows)
+ * The features Coal's closest points named (FeaturePath._closest_features): per pair
+ * kind (k, 2) int64 (0 point, 1 line, 2 plane, 3 circle; the pairs of EXACT_PAIRS), the
+ * robot feature's point and direction as world offsets from its frame's origin (frame
+ * rows[i]): offset_a, dir_a (k, 3); the obstacle feature's point and direction point_b,
+ * dir_b (k, 3) [m] translating with motion (k, degree + 2, 3) (velocity, acceleration, …);
+ * circle (k, 2) the circles' radii [m]; sign (k,) of line-line (line_line_sign). The
+ * distance and its derivatives d, …, d^(degree + 2) (the last its drift) into dd (k,
+ * degree + 3) and the input row into input_rows (k, n), by C versions of jets.py's
+ * operations on the formulas of feature_distance.py. With bound[i] >= 0 (a ball against
+ * the robot body, switch-safe, degree 1; BOUND_* its shape of sizes body_size (k, 4)) the
+ * curvature-free d'' and d''' in the body's frame (origin body_origin (k, 3), a world
+ * offset from the frame's origin; axes body_axes (k, 3, 3), columns) blended by the band
+ * weight of width band [m] (FeaturePath._body_frame_bound). The NumPy reference is
+ * FeaturePath._feature_distances_reference. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, o, od;
+    FRAME_FIELDS;
+    const long long *rows, *kind;
+    const double *offset_a, *dir_a, *point_b, *dir_b, *motion, *circle, *sign;
+    const long long *bound;
+    const double *body_size, *body_origin, *body_axes;
+    double band;
+    double *dd, *input_rows;
+} FeaturePairsArgs;
+
+#define T FeaturePairsArgs
+static const Arg feature_pairs_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1), FRAME_ARGS(T),
+    A1(T, rows, 'q', 0, 1, k), A1(T, kind, 'q', 0, 2, k), A1(T, offset_a, 'd', 0, 3, k),
+    A1(T, dir_a, 'd', 0, 3, k), A1(T, point_b, 'd', 0, 3, k), A1(T, dir_b, 'd', 0, 3, k),
+    A2(T, motion, 'd', 0, 3, k, o), A1(T, circle, 'd', 0, 2, k), A1(T, sign, 'd', 0, 1, k),
+    A1(T, bound, 'q', 0, 1, k), A1(T, body_size, 'd', 0, 4, k), A1(T, body_origin, 'd', 0, 3, k),
+    A1(T, body_axes, 'd', 0, 9, k), REAL(T, band), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n),
+};
+#undef T
+
+/* a pair of feature kinds with a closed form (EXACT_PAIRS): a point with any, line-line */
+static int exact_pair(long long ka, long long kb) {
+    if (ka < 0 || ka > 3 || kb < 0 || kb > 3) return 0;
+    return ka == FEAT_POINT || kb == FEAT_POINT || (ka == FEAT_LINE && kb == FEAT_LINE);
+}
+
+static PyObject *feature_pairs(PyObject *self, PyObject *args) {
+    static const char *fn = "feature_pairs";
+    FeaturePairsArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, feature_pairs_spec, COUNT(feature_pairs_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, feature_pairs_spec, COUNT(feature_pairs_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, F = x.F;
+    int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        long long ka = x.kind[2 * i], kb = x.kind[2 * i + 1], b = x.bound[i];
+        if (x.rows[i] < 0 || x.rows[i] >= F) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.feature_pairs: pair %zd has frame row %lld, "
+                         "expected 0..%zd",
+                         i, x.rows[i], F - 1);
+            return NULL;
+        }
+        if (!exact_pair(ka, kb) || !(b == BOUND_NONE || (b >= BOUND_BOX && b <= BOUND_MESH))) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.feature_pairs: argument 'kind' (10): pair %zd has "
+                         "features (%lld, %lld) and bound %lld, expected a pair with a closed "
+                         "form (point with any, line-line) and a bound of -1 or 2..5",
+                         i, ka, kb, b);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t f = x.rows[i];
+        const double *pos = x.position + 3 * f, *L = x.lin + f * o * 3, *G = x.ang + f * o * 3;
+        const double *BL = x.input_lin + f * 3 * n, *BA = x.input_ang + f * 3 * n;
+        const double *mot = x.motion + i * o * 3;
+        long long ka = x.kind[2 * i], kb = x.kind[2 * i + 1];
+        VJet pa, da, pb, db;
+        SJet d;
+        link_jet(n, degree, 1, pos, L, G, BL, BA, x.offset_a + 3 * i, &pa);
+        link_jet(n, degree, 0, pos, L, G, BL, BA, x.dir_a + 3 * i, &da);
+        moving_jet(x.point_b + 3 * i, mot, od, n, &pb);
+        moving_jet(x.dir_b + 3 * i, NULL, od, n, &db);
+        feature_distance_jet(ka, kb, &pa, &da, &pb, &db, x.circle[2 * i], x.circle[2 * i + 1],
+                             x.sign[i], od, n, &d);
+        double *out = x.dd + i * od;
+        memcpy(out, d.d, od * sizeof(double));
+        memcpy(x.input_rows + i * n, d.u, n * sizeof(double));
+        if (x.bound[i] == BOUND_NONE || degree < 1) continue;
+        /* the ball centre pb against the body: the unit normal from the feature to it, the
+         * centre's coordinates y_i = r_i.(b - o) in the body's frame (normal_to_point,
+         * body_frame_curvature_free) */
+        VJet c, t, nrm, origin, rel;
+        SJet s, len, inv;
+        vj_sub(&pb, &pa, od, n, &c);
+        if (ka == FEAT_PLANE) {
+            nrm = da;
+        } else {
+            if (ka == FEAT_LINE) {
+                vj_dot(&da, &c, od, n, &s);
+                sv_mul(&s, &da, od, n, &t);
+                vj_sub(&c, &t, od, n, &c);
+            } else if (ka == FEAT_CIRCLE) {
+                VJet radial;
+                SJet rn, shrink;
+                vj_dot(&da, &c, od, n, &s);
+                sv_mul(&s, &da, od, n, &t);
+                vj_sub(&c, &t, od, n, &radial);
+                vj_norm(&radial, od, n, &rn);
+                sj_reciprocal(&rn, od, n, &shrink);
+                for (int m = 0; m < od; m++) shrink.d[m] *= x.circle[2 * i];
+                for (Py_ssize_t j = 0; j < n; j++) shrink.u[j] *= x.circle[2 * i];
+                sv_mul(&shrink, &radial, od, n, &t);
+                vj_sub(&c, &t, od, n, &c);
+            }
+            vj_norm(&c, od, n, &len);
+            sj_reciprocal(&len, od, n, &inv);
+            sv_mul(&inv, &c, od, n, &nrm);
+        }
+        link_jet(n, degree, 1, pos, L, G, BL, BA, x.body_origin + 3 * i, &origin);
+        vj_sub(&pb, &origin, od, n, &rel);
+        double flat0 = 0.0, flat1 = 0.0, y[3], dy[3];
+        const double *ax = x.body_axes + 9 * i;
+        for (int a = 0; a < 3; a++) {
+            double col[3] = {ax[a], ax[3 + a], ax[6 + a]};
+            VJet r;
+            SJet yi, nb;
+            link_jet(n, degree, 0, pos, L, G, BL, BA, col, &r);
+            vj_dot(&r, &rel, od, n, &yi);
+            vj_dot(&r, &nrm, od, n, &nb);
+            y[a] = yi.d[0];
+            dy[a] = yi.d[1];
+            flat0 += nb.d[0] * yi.d[2];
+            flat1 += nb.d[1] * yi.d[2] + nb.d[0] * yi.d[3];
+        }
+        double keep, rate;
+        body_keep(x.bound[i], x.body_size + 4 * i, ka, y, dy, x.band, &keep, &rate);
+        double curvature = out[2] - flat0, curvature_rate = out[3] - flat1;
+        out[2] = flat0 + keep * curvature;
+        out[3] = flat1 + keep * curvature_rate + rate * curvature;
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 /* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
 static inline double phi_row(const double *d, int r, double g) {
     if (r == 1) return d[0];
@@ -2317,6 +2586,7 @@ static PyMethodDef methods[] = {
     {"sphere_features", sphere_features, METH_VARARGS,
      "Robot-sphere to closed-form obstacle feature distance jets."},
     {"self_pairs", self_pairs, METH_VARARGS, "Robot sphere/capsule pair distance jets."},
+    {"feature_pairs", feature_pairs, METH_VARARGS, "Robot-feature to obstacle-feature distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},

@@ -4,6 +4,8 @@ capsule bodies against balls without Coal, in one compiled call when all are apa
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import coal
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +30,32 @@ from invqp.robot.kinematics import frame_points, point_jets
 Array = NDArray[np.float64]
 
 
+class WorldFeatures(NamedTuple):
+    """The features holding the closest points of k feature pairs, in the world.
+
+    Attributes:
+        sel: (k,) the pairs (indices into all pairs).
+        kind: (k, 2) the robot's and the obstacle's feature kinds (`EXACT_PAIRS`).
+        circle: (k, 2) the circles' radii [m]; radius: (k,) both radii around the cores [m].
+        offset_a, dir_a: (k, 3) the robot feature's point, as an offset from its frame's
+            origin [m], and its direction (world).
+        point_b, dir_b: (k, 3) the obstacle feature's point [m] and direction (world).
+        sign: (k,) the line–line orientation (`line_line_sign`).
+        body_rotation: (k, 3, 3) the robot bodies' orientations (world).
+    """
+
+    sel: NDArray[np.int_]
+    kind: NDArray[np.int_]
+    circle: Array
+    radius: Array
+    offset_a: Array
+    dir_a: Array
+    point_b: Array
+    dir_b: Array
+    sign: Array
+    body_rotation: Array
+
+
 class FeaturePath(PairTables):
     """The distance jets of the pairs whose robot body is not a sphere."""
 
@@ -43,7 +71,53 @@ class FeaturePath(PairTables):
         )
         if kernel is not None:
             return self._capsule_ball_kernel(kernel, ctx, rows, obs)
-        return self._feature_jets_reference(ctx, rows, obs)
+        kernel = kernels.compiled_for(
+            "feature_pairs", known_bodies=self._known_bodies, degree=ctx.degree, n=ctx.robot.n
+        )
+        if kernel is None:
+            return self._feature_jets_reference(ctx, rows, obs)
+        features = self._closest_features(ctx, rows, obs)
+        return self._feature_distance_kernel(kernel, ctx, rows, obs, features)
+
+    def _feature_distance_kernel(
+        self,
+        kernel: kernels.EntryPoint,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        features: WorldFeatures,
+    ) -> DistanceJets:
+        """The distance jets of Coal's features in one compiled call (`_kernel.c`,
+        `feature_pairs`), the body-frame bound of balls included."""
+        sel, k, v, n = features.sel, len(features.sel), ctx.degree, ctx.robot.n
+        body = self.pair_body[sel]
+        bound = np.full(k, -1, dtype=np.int64)
+        if v >= 1 and self.switch_safe:
+            ball = (features.kind[:, 1] == POINT) & self._sphere_obstacle_pair[sel]
+            bound[ball] = self._body_bound[body[ball]]
+        rot = ctx.frames.rotation[rows]
+        dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
+        kernel(
+            n,
+            k,
+            v,
+            *ctx.frames,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            np.ascontiguousarray(features.kind, dtype=np.int64),
+            *(np.ascontiguousarray(a) for a in features[4:8]),
+            np.ascontiguousarray(obs[self.pair_obstacle[sel], 1:]),
+            np.ascontiguousarray(features.circle),
+            features.sign,
+            bound,
+            self._body_size[body],
+            (rot @ self.pair_local[sel][:, :, None])[:, :, 0],
+            np.ascontiguousarray(features.body_rotation),
+            self.band,
+            dd,
+            input_rows,
+        )
+        self.feature_kinds = features.kind  # of the last cycle (diagnostics)
+        return DistanceJets(dd, input_rows, features.radius)
 
     def _capsule_ball_kernel(
         self, kernel: kernels.EntryPoint, ctx: CycleContext, rows: Array, obs: Array
@@ -88,7 +162,19 @@ class FeaturePath(PairTables):
         """The NumPy and Coal path of `_feature_jets` (every shape); `subset`: indices into
         the feature pairs to compute (rows: theirs), all by default (with switch_safe, all
         must be given)."""
-        frames, n = ctx.frames, ctx.robot.n
+        features = self._closest_features(ctx, rows, obs, subset)
+        return self._feature_distances_reference(ctx, rows, obs, features)
+
+    def _closest_features(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        subset: NDArray[np.int_] | None = None,
+    ) -> WorldFeatures:
+        """The features holding Coal's closest points of the feature pairs `subset` (all by
+        default; rows: theirs), in the world (`WorldFeatures`)."""
+        frames = ctx.frames
         sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
         sel = self.feature_pairs[sub]
         k = len(sel)
@@ -178,6 +264,21 @@ class FeaturePath(PairTables):
         dir_a = np.einsum("kij,kj->ki", body_rot, ldir_a)
         point_b = obs[po_idx, 0] + np.einsum("kij,kj->ki", obst_rot, local_b)
         dir_b = np.einsum("kij,kj->ki", obst_rot, ldir_b)
+        sign = line_line_sign(dir_a, dir_b, normal)
+        return WorldFeatures(
+            sel, kind, circle, radius, offset_a, dir_a, point_b, dir_b, sign, body_rot
+        )
+
+    def _feature_distances_reference(
+        self, ctx: CycleContext, rows: Array, obs: Array, features: WorldFeatures
+    ) -> DistanceJets:
+        """The distance jets of the features (`feature_distance.py`, on the jets of
+        `jets.py`), and with switch_safe at degree ≥ 1 the body-frame bound of balls: the
+        NumPy reference of the `feature_pairs` kernel."""
+        frames, n = ctx.frames, ctx.robot.n
+        sel, kind, circle, radius = features.sel, features.kind, features.circle, features.radius
+        offset_a, dir_a, point_b, dir_b = features[4:8]
+        sign, k = features.sign, len(features.sel)
         # the feature's point and (as a point at the direction's tip minus the origin) its
         # direction, in one pass
         both = point_jets(frames, np.concatenate((rows, rows)), np.vstack((offset_a, dir_a)))
@@ -186,7 +287,6 @@ class FeaturePath(PairTables):
         da = Jet(both.derivs[k:] - origin.derivs, both.input_map[k:] - origin.input_map)
         pb = jets.translating(point_b, obs[self.pair_obstacle[sel], 1:], n)
         db = jets.constant(dir_b, ctx.degree + 2, n)
-        sign = line_line_sign(dir_a, dir_b, normal)
         derivs = np.empty((k, ctx.degree + 3))
         input_rows = np.empty((k, n))
         for ka, kb in {tuple(x) for x in kind.tolist()}:

@@ -1,13 +1,13 @@
-"""The obstacle shapes whose closest feature to a point has a closed form, as the compiled
-pair kernels read them (`sphere_features` in invqp/kernels/_kernel.c): a code and four
-numbers per shape."""
+"""Shapes as the compiled pair kernels read them (invqp/kernels/_kernel.c): a code and four
+numbers per shape — the obstacles whose closest feature to a point has a closed form
+(`sphere_features`), the robot bodies of the feature path (`feature_pairs`)."""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.geometry import Box, Capsule, HalfSpace, Shape, Sphere
+from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Mesh, Shape, Sphere
 
 Array = NDArray[np.float64]
 
@@ -33,4 +33,25 @@ def shape_code(shape: Shape) -> tuple[int, Array] | None:
     if type(shape) is Capsule:
         size[0], size[1] = 0.5 * shape.length, shape.radius
         return CAPSULE, size
+    return None
+
+
+#: the robot body shapes of the switch-safe bound of balls (`feature_pairs`' bound codes)
+BODY_BOX, BODY_CAPSULE, BODY_CYLINDER, BODY_MESH = 2, 3, 4, 5
+
+
+def body_bound_code(shape: Shape) -> tuple[int, Array] | None:
+    """(code, size (4,)) of a robot body shape of the feature path, as `feature_pairs`
+    reads it for the band weight κ of a ball's switch-safe bound (`Shape.region_boundaries`):
+    a box's half sides [m]; a capsule's or cylinder's half-length and radius [m]; a mesh
+    (κ = 0). None for another shape (the reference path)."""
+    size = np.zeros(4)
+    if type(shape) is Box:
+        size[:3] = shape.half
+        return BODY_BOX, size
+    if type(shape) is Capsule or type(shape) is Cylinder:
+        size[0], size[1] = 0.5 * shape.length, shape.radius
+        return (BODY_CAPSULE if type(shape) is Capsule else BODY_CYLINDER), size
+    if type(shape) is ConvexMesh or type(shape) is Mesh:
+        return BODY_MESH, size
     return None

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.base import CycleContext
-from invqp.constraints.pairs.shape_codes import shape_code
+from invqp.constraints.pairs.shape_codes import body_bound_code, shape_code
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.robot.model import RobotModel
@@ -160,6 +160,12 @@ class PairTables:
         self._shape_code = np.array([c[0] if c else 0 for c in codes], dtype=np.int64)
         self._shape_size = np.array([c[1] if c else np.zeros(4) for c in codes])
         self._obstacle_orient = np.ascontiguousarray(self._obstacle_rotation, dtype=float)
+        # the compiled kernel of the feature path's distances (`feature_pairs`)
+        bound = [body_bound_code(b.shape) for b in self.bodies]
+        fbodies = self.pair_body[self.feature_pairs]
+        self._known_bodies = all(bound[b] is not None for b in fbodies)
+        self._body_bound = np.array([c[0] if c else -1 for c in bound], dtype=np.int64)
+        self._body_size = np.array([c[1] if c else np.zeros(4) for c in bound])
         self._clearance_margin: float | None = None
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
