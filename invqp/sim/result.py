@@ -8,6 +8,7 @@ nor matplotlib.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -31,6 +32,9 @@ CONSTRAINT_UNITS_KEY = "constraint_units"
 CONSTRAINT_SIZES_KEY = "constraint_sizes"
 #: the unit said of a constraint whose unit is not known
 UNKNOWN_UNIT = "its unit"
+#: zlib level of log.npz: 1 deflates a log to the size of the default level (6) within
+#: 1 %, in two thirds of the time (its float columns hardly compress at any level)
+NPZ_COMPRESSLEVEL = 1
 
 
 class ConstraintRows(NamedTuple):
@@ -101,7 +105,7 @@ class Result:
             CONSTRAINT_SIZES_KEY: np.array([c.stop - c.start for c in self.constraints], dtype=int),
             **self.log,
         }
-        np.savez_compressed(out / LOG_FILE, **arrays)
+        _save_npz(out / LOG_FILE, arrays)
         return out
 
     @classmethod
@@ -136,3 +140,12 @@ class Result:
             columns,
             constraints,
         )
+
+
+def _save_npz(path: Path, arrays: dict[str, Any]) -> None:
+    """`numpy.savez_compressed` at zlib level `NPZ_COMPRESSLEVEL`: the same .npz format
+    (`numpy.load` reads it), one NAME.npy member per array."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESSLEVEL) as z:
+        for name, value in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=True)
