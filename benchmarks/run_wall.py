@@ -12,9 +12,10 @@ command prints about itself (`--timings`, one ``timings: {json}`` line on stderr
 
 Issue 16's target is `target_s` = 2 × (cycles × median step) + 1 s, from the run's own
 median `Supervisor.step` (`median_step_s`, the metrics' cycle time); `ratio` = wall /
-target (met when ≤ 1). `sim_overhead_per_cycle_us` is the simulation's time per cycle
-beside the step itself (plant, log, monitoring, and the building of the supervisor
-and the plant spread over the cycles) [µs]. With `--repeat R` each scene runs R
+target (met when ≤ 1). `mean_step_us` is the mean step (above the median on a loaded
+machine), `sim_overhead_per_cycle_us` the simulation's time per cycle beside the steps
+(plant, log, monitoring, and the building of the supervisor and the plant spread over
+the cycles) [µs]. With `--repeat R` each scene runs R
 times and the record of the median wall is kept. The first record (kind "run") says when,
 on which commit and machine (CPUs, load average).
 
@@ -72,7 +73,10 @@ def run_once(scene: str, out: Path, duration: float | None, supervisor: str | No
         "startup_s": round(wall - sum(phases.values()), 4),
         "cycles": cycles,
         "median_step_us": round(1e6 * median, 2),
-        "sim_overhead_per_cycle_us": round(1e6 * (phases["simulate_s"] / cycles - median), 2),
+        "mean_step_us": round(1e6 * float(timings["steps_s"]) / cycles, 2),
+        "sim_overhead_per_cycle_us": round(
+            1e6 * (phases["simulate_s"] - float(timings["steps_s"])) / cycles, 2
+        ),
         "target_s": round(target, 4),
         "ratio": round(wall / target, 3),
         "met": wall <= target,

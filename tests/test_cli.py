@@ -262,11 +262,14 @@ def test_run_without_plots_and_with_timings(scenes, tmp_path, capsys):
 
 
 def test_plots_drawn_here_when_the_child_cannot(scenes, tmp_path, monkeypatch):
-    """A plot child that fails (here: an interpreter that exits at once) is replaced by
-    drawing in the command's own process: the PNG plots are written all the same."""
+    """A plot child that fails (here: its drawing raises) is replaced by drawing in the
+    command's own process: the PNG plots are written all the same."""
     from invqp.cli import plot_worker
 
-    monkeypatch.setattr(plot_worker.sys, "executable", shutil.which("false") or "/bin/false")
+    def broken(stream):
+        raise RuntimeError("no plots here")
+
+    monkeypatch.setattr(plot_worker, "draw_from", broken)
     out_dir = tmp_path / "fallback"
     argv = ["run", str(scenes["short"]), "--duration", "0.1", "--out", str(out_dir)]
     assert main(argv) == 0

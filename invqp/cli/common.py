@@ -143,7 +143,8 @@ class PhaseClock:
             self.seconds[phase] = self.seconds.get(phase, 0.0) + elapsed
 
     def record(self, result: Result) -> dict[str, Any]:
-        """The phases [s] with the run's cycles and its median `Supervisor.step` [s]."""
+        """The phases [s] with the run's cycles, its median `Supervisor.step` and the sum
+        of its steps [s]."""
         import numpy as np  # loaded by the run already; not needed to parse arguments
 
         steps = np.asarray(result.log.get("cycle_time_s", ()), dtype=float)
@@ -151,6 +152,7 @@ class PhaseClock:
             **{f"{phase}_s": round(s, 6) for phase, s in self.seconds.items()},
             "cycles": int(steps.size),
             "median_step_s": float(np.median(steps)) if steps.size else None,
+            "steps_s": float(steps.sum()),
         }
 
 
