@@ -152,6 +152,8 @@ class SensingCompensator:
         self._chain = chain_table(robot.model)
         self._bodies = inertia_table(robot.model)
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
+        self._ideal = sensing.ideal  # (a frozen dataclass)
+        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
         self.reset()
 
     def reset(self) -> None:
@@ -216,7 +218,12 @@ class SensingCompensator:
         return self._back(self._means, self.sensing.delay_cycles)
 
     def predict(
-        self, q: Array, dq: Array, disturbance: Array | None, velocity_lag: bool = True
+        self,
+        q: Array,
+        dq: Array,
+        disturbance: Array | None,
+        velocity_lag: bool = True,
+        owned: bool = False,
     ) -> tuple[Array, Array]:
         """(q, q̇) at the current time from a measurement `delay_cycles` old.
 
@@ -224,8 +231,9 @@ class SensingCompensator:
         acceleration a held over each cycle, e ← (1 − α)(e + Δt a) + α c a with α the
         filter's factor and c = Δt/2 for a backward difference (else 0); velocity_lag=False
         skips it (a q̇ that has no lag, e.g. an observer's). The delay is then bridged by two
-        midpoint steps per cycle of the model under the applied torques."""
-        if self.sensing.ideal:
+        midpoint steps per cycle of the model under the applied torques. `owned`: q and q̇
+        are float64 arrays of the caller's that the prediction may overwrite (no copy)."""
+        if self._ideal:
             return q, dq
         D = self.sensing.delay_cycles
         # one new sample since the last call: the acceleration that moves the lag
@@ -233,11 +241,15 @@ class SensingCompensator:
         self._pending = False
         # the cycles applied since the measurement (none before the first cycle), oldest first
         applied = [self._torques[-1 - age] for age in range(min(D, len(self._torques)) - 1, -1, -1)]
-        kernel = kernels.compiled_for("sensing_predict", chain=self._chain)
+        selection = kernels.current()
+        if self._kernel[0] != selection:  # asked once per selection, not every cycle
+            self._kernel = (selection, kernels.compiled_for("sensing_predict", chain=self._chain))
+        kernel = self._kernel[1]
         if kernel is None or self._chain is None:
             return self._predict_reference(q, dq, disturbance, applied, accel, velocity_lag)
         coefficients = _stacked(applied, self.robot.n)
-        q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
+        if not owned:
+            q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
         n = self.robot.n
         tau_d = None if disturbance is None else np.ascontiguousarray(disturbance, np.float64)
         kernel(

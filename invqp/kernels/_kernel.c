@@ -2286,15 +2286,18 @@ static void mat6_vec(const double I[36], const double *v, double *out) {
     }
 }
 
-/* out = X Y (3 x 3, row-major); tX: X transposed; tY: Y transposed */
-static void mm3(const double *X, int tX, const double *Y, int tY, double *out) {
+/* out = X Y and out = X Y^T (3 x 3, row-major) */
+static void mm3(const double *X, const double *Y, double *out) {
     for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            double s = 0.0;
-            for (int k = 0; k < 3; k++)
-                s += (tX ? X[3 * k + i] : X[3 * i + k]) * (tY ? Y[3 * j + k] : Y[3 * k + j]);
-            out[3 * i + j] = s;
-        }
+        for (int j = 0; j < 3; j++)
+            out[3 * i + j] = X[3 * i] * Y[j] + X[3 * i + 1] * Y[3 + j] + X[3 * i + 2] * Y[6 + j];
+}
+
+static void mm3t(const double *X, const double *Y, double *out) {
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            out[3 * i + j] =
+                X[3 * i] * Y[3 * j] + X[3 * i + 1] * Y[3 * j + 1] + X[3 * i + 2] * Y[3 * j + 2];
 }
 
 /* add X^T I X to Ip: the child's (R, p) inertia I = [[A, B], [B^T, C]] seen in the parent
@@ -2309,12 +2312,12 @@ static void inertia_out(const double R[9], const double p[3], const double I[36]
             B[3 * i + j] = I[6 * i + 3 + j];
             C[3 * i + j] = I[6 * (3 + i) + 3 + j];
         }
-    mm3(A, 0, R, 1, Y); mm3(R, 0, Y, 0, A1);
-    mm3(B, 0, R, 1, Y); mm3(R, 0, Y, 0, B1);
-    mm3(C, 0, R, 1, Y); mm3(R, 0, Y, 0, C1);
-    mm3(A1, 0, P, 0, AP);
-    mm3(P, 0, B1, 0, PB);
-    mm3(P, 0, AP, 0, PAP);
+    mm3t(A, R, Y); mm3(R, Y, A1);
+    mm3t(B, R, Y); mm3(R, Y, B1);
+    mm3t(C, R, Y); mm3(R, Y, C1);
+    mm3(A1, P, AP);
+    mm3(P, B1, PB);
+    mm3(P, AP, PAP);
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) {
             double b = B1[3 * i + j] - AP[3 * i + j];

@@ -10,7 +10,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.estimation.observers import DisturbanceEstimate, DisturbanceEstimator
+from invqp.estimation.observers import (
+    DisturbanceEstimate,
+    DisturbanceEstimator,
+    ExtendedStateObserver,
+)
 from invqp.estimation.sensing import Sensing, SensingCompensator, ramp_mean
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.robot.dynamics import Dynamics
@@ -85,7 +89,9 @@ class CycleEstimator:
         observed = self.observer is not None and self.observer.estimates_state
         if observed:
             q, dq = self.observer.state  # type: ignore[union-attr]
-        q, dq = self.compensator.predict(q, dq, tau_d, velocity_lag=not observed)
+        # the extended-state observer's state is a copy: the prediction may overwrite it
+        owned = isinstance(self.observer, ExtendedStateObserver)
+        q, dq = self.compensator.predict(q, dq, tau_d, velocity_lag=not observed, owned=owned)
         return Estimate(q, dq, est, time.perf_counter() - t_est)
 
     def _disturbance(

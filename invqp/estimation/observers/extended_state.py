@@ -59,6 +59,7 @@ class ExtendedStateObserver(DisturbanceEstimator):
         self._chain = chain_table(robot.model)
         self._bodies = inertia_table(robot.model)
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
+        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
         self.reset()
 
     def _place(self, pole: float) -> Array:
@@ -85,16 +86,22 @@ class ExtendedStateObserver(DisturbanceEstimator):
         return self._x[0].copy(), self._x[1].copy()
 
     def update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
-        q = self.robot.check_configuration(q, "q")
         if self._x is None or tau is None:  # (re)start: at rest or with the measured q̇
+            q = self.robot.check_configuration(q, "q")
             if self._x is None:
                 dq = self.robot.check_configuration(dq, "dq")
                 self._x = np.array((q, dq, np.zeros(self.robot.n)))
             else:
                 self._x[0] = q
             return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
-        tau = self.robot.check_configuration(tau, "tau")
-        kernel = kernels.compiled_for("extended_state_step", chain=self._chain)
+        q, tau = _checked(self.robot, q, tau)
+        selection = kernels.current()
+        if self._kernel[0] != selection:  # asked once per selection, not every cycle
+            self._kernel = (
+                selection,
+                kernels.compiled_for("extended_state_step", chain=self._chain),
+            )
+        kernel = self._kernel[1]
         if kernel is None or self._chain is None:
             self._step_reference(q, tau)
         else:
@@ -120,3 +127,18 @@ class ExtendedStateObserver(DisturbanceEstimator):
         torque = symmetrised(pin.crba(m, d, x[0])) @ x[2]
         self._rate[...] = (torque - self._torque) / self.dt
         self._torque[...] = torque
+
+
+def _checked(robot: RobotModel, q: Array, tau: Array) -> tuple[Array, Array]:
+    """(q [rad], τ̄ [Nm]) as float arrays of length n, finite (one check for both; the bad
+    one named by `RobotModel.check_configuration`)."""
+    q_arr = np.ascontiguousarray(q, dtype=np.float64)
+    tau_arr = np.ascontiguousarray(tau, dtype=np.float64)
+    n = robot.n
+    if (
+        q_arr.shape != (n,)
+        or tau_arr.shape != (n,)
+        or not math.isfinite(q_arr.dot(q_arr) + tau_arr.dot(tau_arr))
+    ):
+        return robot.check_configuration(q, "q"), robot.check_configuration(tau, "tau")
+    return q_arr, tau_arr
