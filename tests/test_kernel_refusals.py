@@ -97,13 +97,13 @@ def capsule_balls(n: int = 3) -> Args:
 
 
 def sphere_features(n: int = 3) -> Args:
-    """Valid arguments of sphere_features (k = 3 pairs, 2 frames, a box and a capsule,
+    """Valid arguments of sphere_features (k = 3 pairs, 2 frames, a box and a cylinder,
     degree 1, switch-safe)."""
     k, degree, od = 3, 1, 4
     obs = np.random.default_rng(6).standard_normal((2, od, 3))
     return [
         n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64), np.zeros((k, 3)),
-        obs, np.array([0, 1, 0], np.int64), np.array([2, 3], np.int64),
+        obs, np.array([0, 1, 0], np.int64), np.array([2, 4], np.int64),
         np.array([[0.1, 0.2, 0.3, 0.0], [0.2, 0.05, 0.0, 0.0]]), np.tile(np.eye(3), (2, 1, 1)),
         True, 0.03, np.empty((k, od)), np.empty((k, n)), np.empty(k),
     ]  # fmt: skip
@@ -227,7 +227,6 @@ WRAPPED = {
     ("sphere_pairs", 1): (9, 10, 12, 13, 14, 15),
     ("capsule_balls", 0): (7, 8, 17),
     ("capsule_balls", 1): (9, 10, 11, 12, 13, 15, 16, 17, 18),
-    ("sphere_features", 0): (7, 8, 19),
     ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
     ("self_pairs", 1): tuple(range(9, 21)),
     ("feature_pairs", 1): (*range(9, 22), 23, 24),
@@ -241,7 +240,7 @@ OPTIONAL_ARRAYS = {("sphere_pairs", 15), ("sensing_predict", 12), ("sensing_pred
 # entry points with stack buffers of 64 joints
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
-    "extended_state_step", "sensing_predict", "self_pairs", "feature_pairs",
+    "extended_state_step", "sensing_predict", "self_pairs", "feature_pairs", "sphere_features",
 )  # fmt: skip
 
 
@@ -387,9 +386,9 @@ def _qp_cases(args: Args) -> list[Case]:
 
 
 def _shape_cases(args: Args) -> list[Case]:
-    """sphere_features: an obstacle shape code beyond 0..3."""
+    """sphere_features: an obstacle shape code beyond 0..4."""
     out: list[Case] = []
-    for bad in (-1, 4):
+    for bad in (-1, 5):
         shape = args[13].copy()
         shape[-1] = bad
         out.append((f"shape code {bad}", _with(args, 13, shape), VALUE, "shape"))

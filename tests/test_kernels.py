@@ -13,6 +13,7 @@ import test_observers  # the estimation kernels' agreement tests (a module: not 
 import invqp
 from invqp import kernels
 from invqp.constraints.base import CycleContext
+from invqp.constraints.pairs import closest_features
 from invqp.exceptions import UnknownName
 from invqp.invariance.policy import PolicyResult
 from invqp.kernels import KERNELS
@@ -171,11 +172,12 @@ def _box_region(pairs: object, ctx: CycleContext, rows: np.ndarray, obs: np.ndar
 @pytest.mark.parametrize("switch_safe", [False, True])
 @pytest.mark.parametrize("degree", [0, 1])
 def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_safe: bool) -> None:
-    """Robot spheres (offsets, several links) against a ball, a half-space, a rotated box and
-    a rotated capsule, all moving, placed around the spheres so that the centres fall on a
-    box face, edge and vertex, inside the box, beside the capsule's core and beyond its ends,
-    and within the switch band: distances, derivatives (with the switch-safe blend), rows
-    and radii agree with the reference path."""
+    """Robot spheres (offsets, several links) against a ball, a half-space, a rotated box, a
+    rotated capsule and a rotated cylinder, all moving, placed around the spheres so that
+    the centres fall on a box face, edge and vertex, inside the box, beside the capsule's
+    core and beyond its ends, on the cylinder's side, caps and rims, and within the switch
+    band: distances, derivatives (with the switch-safe blend), rows and radii agree with the
+    reference path."""
     from invqp.geometry import rpy_matrix
 
     robot = invqp.RobotModel(URDF)
@@ -187,6 +189,7 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
     ]
     rng = np.random.default_rng(11)
     regions: set[int] = set()
+    cylinder: set[str] = set()
     for trial in range(24):
         q, dq, tau = random_state(robot)
         hand = robot.frame_placement(q, "lwr_link_7")[0]
@@ -214,6 +217,12 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
                 invqp.Linear(wrist + rng.uniform(-0.3, 0.3, 3), rng.standard_normal(3) * 0.2),
                 rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
             ),
+            "can": invqp.Obstacle(
+                "can",
+                invqp.Cylinder(0.12, 0.25),
+                invqp.Linear(hand + rng.uniform(-0.3, 0.3, 3), rng.standard_normal(3) * 0.2),
+                rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
+            ),
         }
         state = (q, dq, tau)
         pairs, ctx, rows, obs = pair_context(
@@ -221,20 +230,30 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
         )
         assert pairs._closed_form
         regions |= _box_region(pairs, ctx, rows, obs)
+        can = [o.name for o in pairs.obstacles].index("can")
+        at = pairs._sphere_obstacle == can
+        centres = (
+            ctx.frames.position[rows[at]]
+            + (ctx.frames.rotation[rows[at]] @ pairs._sphere_local[at][:, :, None])[:, :, 0]
+        )
+        feats = closest_features(pairs.obstacles[can], obs[can, 0], centres)
+        kinds = zip(feats.circle, feats.planar, strict=True)
+        cylinder |= {"rim" if c else "cap" if p else "side" for c, p in kinds}
         assert kernels.compiled is not None
         fast = pairs._sphere_feature_kernel(kernels.compiled.sphere_features, ctx, rows, obs)
         ref = pairs._sphere_jets_reference(ctx, rows, obs)
-        assert fast.derivs.shape == (16, degree + 3)
+        assert fast.derivs.shape == (20, degree + 3)
         for name, a, b in zip(fast._fields, fast, ref, strict=True):
             assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
     assert regions == {0, 1, 2, 3}  # inside, face, edge and vertex of the box were checked
+    assert cylinder == {"side", "cap", "rim"}
 
 
 @pytest.mark.parametrize("degree", [0, 1])
 def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(degree: int) -> None:
-    """Robot spheres against a box and a ball (the compiled kernel) and a cylinder and a
-    convex mesh (the reference) in one PairSet, switch-safe: `_sphere_jets` gives every pair
-    what the reference gives."""
+    """Robot spheres against a box, a cylinder and a ball (the compiled kernel) and a convex
+    mesh (the reference) in one PairSet, switch-safe: `_sphere_jets` gives every pair what
+    the reference gives."""
     robot = invqp.RobotModel(URDF)
     bodies = [
         invqp.RobotBody("a", "lwr_link_7", invqp.Sphere(0.1)),
@@ -262,7 +281,7 @@ def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(deg
         pairs, ctx, rows, obs = pair_context(
             robot, bodies, obstacles, degree, (q, dq, tau), 0.1, True
         )
-        assert len(pairs._closed_pairs) == len(pairs._open_pairs) == 4
+        assert (len(pairs._closed_pairs), len(pairs._open_pairs)) == (6, 2)
         got = pairs._sphere_jets(ctx, rows, obs)
         ref = pairs._sphere_jets_reference(ctx, rows, obs)
         for name, a, b in zip(got._fields, got, ref, strict=True):
@@ -939,9 +958,10 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("sphere_pairs", {"spheres": False, "featured": False, "degree": 1}, False),
         ("sphere_pairs", {"spheres": True, "featured": True, "degree": 0}, False),
         ("sphere_pairs", {"spheres": True, "featured": False, "degree": 2}, False),
-        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1}, True),
-        ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0}, False),
-        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2}, False),
+        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 1, "n": 7}, True),
+        ("sphere_features", {"spheres": True, "closed_form": False, "degree": 0, "n": 7}, False),
+        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 2, "n": 7}, False),
+        ("sphere_features", {"spheres": True, "closed_form": True, "degree": 0, "n": 65}, False),
         ("feature_pairs", {"known_bodies": True, "degree": 1, "n": 7}, True),
         ("feature_pairs", {"known_bodies": False, "degree": 1, "n": 7}, False),
         ("feature_pairs", {"known_bodies": True, "degree": 2, "n": 7}, False),

@@ -3,7 +3,8 @@ when the compiled one applies.
 
 The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
 (`invqp.robot.kinematics`), the distance jets of robot spheres against balls and against
-the closest features of half-spaces, boxes and capsules, and of capsules against balls
+the closest features of half-spaces, boxes, capsules and cylinders, of capsules against
+balls, of self-collision pairs and of the feature path's pairs
 (`invqp.constraints.pairs`), the invariance functions with lookahead and policy
 (`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
 the Cartesian impedance law (`invqp.controllers.cartesian_impedance`), the QP's fast
@@ -103,10 +104,13 @@ KERNELS: dict[str, Kernel] = {
         Kernel(
             "sphere_features",
             "invqp.constraints.pairs.sphere_path:SpherePath._sphere_jets_reference",
-            lambda *, spheres, closed_form, degree: spheres and closed_form and degree <= 1,
-            "every pair given is a robot sphere, some obstacle is a sphere, half-space, box or "
-            "capsule (a closed-form closest feature) and the degree is ≤ 1; the pairs of "
-            "other obstacles (cylinders, meshes) take the reference in the same call",
+            lambda *, spheres, closed_form, degree, n: (
+                spheres and closed_form and degree <= 1 and n <= MAX_JOINTS
+            ),
+            "every pair given is a robot sphere, some obstacle is a sphere, half-space, box, "
+            f"capsule or cylinder (a closed-form closest feature), the degree is ≤ 1 and n ≤ "
+            f"{MAX_JOINTS}; the pairs of other obstacles (meshes) take the reference in the "
+            "same call",
         ),
         Kernel(
             "self_pairs",

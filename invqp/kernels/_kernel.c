@@ -898,12 +898,26 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
 
 /* ---- robot spheres against the closest feature of closed-form obstacles -------------- */
 
-enum { SHAPE_SPHERE = 0, SHAPE_HALFSPACE = 1, SHAPE_BOX = 2, SHAPE_CAPSULE = 3 };
+enum { SHAPE_SPHERE = 0, SHAPE_HALFSPACE = 1, SHAPE_BOX = 2, SHAPE_CAPSULE = 3, SHAPE_CYLINDER = 4 };
+enum { FEAT_POINT = 0, FEAT_LINE = 1, FEAT_PLANE = 2, FEAT_CIRCLE = 3 };
+/* the robot body's shape for the switch-safe bound of a ball (feature_pairs' `bound`) */
+enum { BOUND_NONE = -1, BOUND_BOX = 2, BOUND_CAPSULE = 3, BOUND_CYLINDER = 4, BOUND_MESH = 5 };
+
+/* defined with the jets below: a cylinder rim's exact distance (sphere_features), the band
+ * weight of a body or obstacle shape */
+static void rim_jets(Py_ssize_t n, int degree, const double *pos, const double *L,
+                     const double *G, const double *BL, const double *BA, const double *s,
+                     const double *ob, const double *centre, const double *axis, double R,
+                     double *out, double *row, double *flat);
+static void body_keep(long long bound, const double *size, long long kind_a, const double *y,
+                      const double *dy, double band, double *keep, double *rate);
 
 /* The closest feature of obstacle `code` (size, rotation R, centre c) to the point p, y =
- * R^T (p - c) (invqp/geometry/shapes/: Box._fill_features, HalfSpace, Capsule): a point of
- * it ref, the projector P (I: a point, I - a a^T: a line, n n^T: a plane), the plane's
- * normal n (returns 1 for a plane, else 0) and the obstacle's radius around it [m]. */
+ * R^T (p - c) (invqp/geometry/shapes/: Box._fill_features, HalfSpace, Capsule, Cylinder):
+ * a point of it ref, the projector P (I: a point, I - a a^T: a line, n n^T: a plane), the
+ * plane's normal n and the obstacle's radius around it [m]; returns 1 for a plane, 2 for a
+ * cylinder's rim (ref: the rim's nearest point; the caller takes the exact point-circle
+ * distance), else 0. */
 static int shape_feature(long long code, const double *size, const double *R, const double *c,
                          const double *y, double ref[3], double P[9], double n[3],
                          double *radius) {
@@ -940,6 +954,24 @@ static int shape_feature(long long code, const double *size, const double *R, co
             for (int a = 0; a < 3; a++) dir[a] = R[3 * a + axis] * sg;
             kind = count == 1 ? 2 : 1;
         }
+    } else if (code == SHAPE_CYLINDER) { /* side (axis, radius), caps (planes), rims */
+        double h = size[0], Rc = size[1], rho = hypot(y[0], y[1]), z = y[2];
+        int in_z = fabs(z) <= h, in_r = rho <= Rc, cap_nearer = (h - fabs(z)) < (Rc - rho);
+        double sg = z >= 0.0 ? 1.0 : -1.0;
+        if (in_z && (!in_r || !cap_nearer)) { /* the side */
+            for (int a = 0; a < 3; a++) dir[a] = R[3 * a + 2];
+            *radius = Rc;
+            kind = 1;
+        } else if (in_r) { /* a cap */
+            w[2] = sg * h;
+            for (int a = 0; a < 3; a++) dir[a] = sg * R[3 * a + 2];
+            kind = 2;
+        } else { /* a rim: its point nearest y */
+            w[0] = y[0] / rho * Rc;
+            w[1] = y[1] / rho * Rc;
+            w[2] = sg * h;
+            kind = 3;
+        }
     } else { /* capsule: the core segment along z */
         double h = size[0];
         w[2] = y[2] < -h ? -h : (y[2] > h ? h : y[2]);
@@ -953,10 +985,11 @@ static int shape_feature(long long code, const double *size, const double *R, co
         ref[a] = c[a] + (w[0] * R[3 * a] + w[1] * R[3 * a + 1] + w[2] * R[3 * a + 2]);
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
-            P[3 * i + j] = kind == 0 ? (i == j) : kind == 1 ? (i == j) - dir[i] * dir[j]
-                                                            : dir[i] * dir[j];
+            P[3 * i + j] = kind == 0 || kind == 3 ? (i == j)
+                           : kind == 1            ? (i == j) - dir[i] * dir[j]
+                                                  : dir[i] * dir[j];
     memcpy(n, dir, 3 * sizeof(double));
-    return kind == 2;
+    return kind == 2 ? 1 : kind == 3 ? 2 : 0;
 }
 
 /* the band profile g(x) = 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (1 beyond) and g' at
@@ -1037,7 +1070,7 @@ typedef struct {
 
 #define T SphereFeaturesArgs
 static const Arg sphere_features_spec[] = {
-    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1),
     FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, local, 'd', 0, 3, k),
     ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
     A1(T, pair_obs, 'q', 0, 1, k), A1(T, shape, 'q', 0, 1, O), A1(T, size, 'd', 0, 4, O),
@@ -1064,12 +1097,12 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
     int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
     const long long *rows = x.rows, *pobs = x.pair_obs, *shape = x.shape;
     for (Py_ssize_t j = 0; j < O; j++) {
-        if (shape[j] < SHAPE_SPHERE || shape[j] > SHAPE_CAPSULE) {
+        if (shape[j] < SHAPE_SPHERE || shape[j] > SHAPE_CYLINDER) {
             release(&bs);
             PyErr_Format(PyExc_ValueError,
                          "invqp.kernels._kernel.sphere_features: argument 'shape' (13): obstacle "
-                         "%zd has shape %lld, expected 0 (sphere), 1 (half-space), 2 (box) or 3 "
-                         "(capsule)",
+                         "%zd has shape %lld, expected 0 (sphere), 1 (half-space), 2 (box), 3 "
+                         "(capsule) or 4 (cylinder)",
                          j, shape[j]);
             return NULL;
         }
@@ -1106,7 +1139,8 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
                 dy[a] += (p[1][b] - ob[3 + b]) * Ro[3 * b + a];
             }
         }
-        int planar = shape_feature(shape[j], sz, Ro, ob, y, ref, P, pn, x.radius + i);
+        int feat = shape_feature(shape[j], sz, Ro, ob, y, ref, P, pn, x.radius + i);
+        int planar = feat == 1;
         for (int m = 0; m < od; m++) {
             double r[3];
             for (int a = 0; a < 3; a++) r[a] = p[m][a] - (m ? ob[3 * m + a] : ref[a]);
@@ -1130,23 +1164,40 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
         out[0] = d;
         out[1] = dots[1];
         out[2] = dots[2] + (e11 - dots[1] * dots[1]) * inv_d;
+        double flat[2] = {0.0, 0.0};
         if (degree >= 1) {
             double e12 = e[1][0] * e[2][0] + e[1][1] * e[2][1] + e[1][2] * e[2][2];
             out[3] = dots[3] + 3.0 * (e12 - out[1] * out[2]) * inv_d;
-            if (x.safe && (shape[j] == SHAPE_BOX || shape[j] == SHAPE_CAPSULE)) {
-                double flat0 = dots[2], flat1 = dots[3] + (e12 - out[1] * dots[2]) * inv_d;
-                double keep, rate;
-                keep_weight(shape[j], sz, y, dy, x.band, &keep, &rate);
-                double curvature = out[2] - flat0, curvature_rate = out[3] - flat1;
-                out[2] = flat0 + keep * curvature;
-                out[3] = flat1 + keep * curvature_rate + rate * curvature;
-            }
+            flat[0] = dots[2];
+            flat[1] = dots[3] + (e12 - out[1] * dots[2]) * inv_d;
         }
         double sn[3];
         cross(s, nrm, sn);
         for (Py_ssize_t c = 0; c < n; c++)
             row[c] = nrm[0] * BL[c] + nrm[1] * BL[n + c] + nrm[2] * BL[2 * n + c] +
                      sn[0] * BA[c] + sn[1] * BA[n + c] + sn[2] * BA[2 * n + c];
+        if (feat == 2) { /* a cylinder's rim: the exact point-circle distance */
+            double centre[3], axis[3];
+            for (int a = 0; a < 3; a++) {
+                axis[a] = Ro[3 * a + 2];
+                centre[a] = ob[a] + (y[2] >= 0.0 ? sz[0] : -sz[0]) * axis[a];
+            }
+            rim_jets(n, degree, x.position + f * 3, L, G, BL, BA, s, ob, centre, axis, sz[1], out,
+                     row, flat);
+        }
+        int switching = shape[j] == SHAPE_BOX || shape[j] == SHAPE_CAPSULE ||
+                        shape[j] == SHAPE_CYLINDER;
+        if (degree >= 1 && x.safe && switching) {
+            double keep, rate;
+            if (shape[j] == SHAPE_CYLINDER)
+                body_keep(BOUND_CYLINDER, sz, feat == 2 ? FEAT_CIRCLE : FEAT_POINT, y, dy, x.band,
+                          &keep, &rate);
+            else
+                keep_weight(shape[j], sz, y, dy, x.band, &keep, &rate);
+            double curvature = out[2] - flat[0], curvature_rate = out[3] - flat[1];
+            out[2] = flat[0] + keep * curvature;
+            out[3] = flat[1] + keep * curvature_rate + rate * curvature;
+        }
     }
     release(&bs);
     Py_RETURN_NONE;
@@ -1425,10 +1476,6 @@ static PyObject *self_pairs(PyObject *self, PyObject *args) {
 
 /* ---- feature pairs: the distance of a robot feature and an obstacle feature ---------- */
 
-enum { FEAT_POINT = 0, FEAT_LINE = 1, FEAT_PLANE = 2, FEAT_CIRCLE = 3 };
-/* the robot body's shape for the switch-safe bound of a ball (feature_pairs' `bound`) */
-enum { BOUND_NONE = -1, BOUND_BOX = 2, BOUND_CAPSULE = 3, BOUND_CYLINDER = 4, BOUND_MESH = 5 };
-
 static void sj_add(const SJet *a, const SJet *b, int od, Py_ssize_t n, SJet *out) {
     for (int m = 0; m < od; m++) out->d[m] = a->d[m] + b->d[m];
     for (Py_ssize_t c = 0; c < n; c++) out->u[c] = a->u[c] + b->u[c];
@@ -1471,6 +1518,46 @@ static void point_circle_jet(const VJet *x, const VJet *centre, const VJet *axis
     sj_mul(&z, &z, od, n, &zz);
     sj_add(&rr, &zz, od, n, &sum);
     sj_sqrt(&sum, od, n, out);
+}
+
+/* A robot sphere's centre (world offset s from its frame's origin) against a cylinder's rim
+ * (circle centre and axis, radius R [m], translating with the obstacle jets ob): the exact
+ * point-circle distance jets into out and its row into row, and at degree 1 the
+ * curvature-free second derivative n.c'' and its rate n'.c'' + n.c''' into flat, with
+ * n = q / d, q = c - (R / rho)(c - z a) (SpherePath._rim_jets). */
+static void rim_jets(Py_ssize_t n, int degree, const double *pos, const double *L,
+                     const double *G, const double *BL, const double *BA, const double *s,
+                     const double *ob, const double *centre, const double *axis, double R,
+                     double *out, double *row, double *flat) {
+    int od = degree + 3;
+    VJet xj, cj, aj;
+    SJet d;
+    link_jet(n, degree, 1, pos, L, G, BL, BA, s, &xj);
+    moving_jet(centre, ob + 3, od, n, &cj);
+    moving_jet(axis, NULL, od, n, &aj);
+    point_circle_jet(&xj, &cj, &aj, R, od, n, &d);
+    memcpy(out, d.d, od * sizeof(double));
+    memcpy(row, d.u, n * sizeof(double));
+    flat[0] = flat[1] = 0.0;
+    if (degree < 1) return;
+    VJet c, za, radial, t, q, nrm;
+    SJet z, rn, shrink, inv;
+    vj_sub(&xj, &cj, od, n, &c);
+    vj_dot(&aj, &c, od, n, &z);
+    sv_mul(&z, &aj, od, n, &za);
+    vj_sub(&c, &za, od, n, &radial);
+    vj_norm(&radial, od, n, &rn);
+    sj_reciprocal(&rn, od, n, &shrink);
+    for (int m = 0; m < od; m++) shrink.d[m] *= R;
+    for (Py_ssize_t j = 0; j < n; j++) shrink.u[j] *= R;
+    sv_mul(&shrink, &radial, od, n, &t);
+    vj_sub(&c, &t, od, n, &q);
+    sj_reciprocal(&d, od, n, &inv);
+    sv_mul(&inv, &q, od, n, &nrm);
+    for (int a = 0; a < 3; a++) {
+        flat[0] += nrm.d[0][a] * c.d[2][a];
+        flat[1] += nrm.d[1][a] * c.d[2][a] + nrm.d[0][a] * c.d[3][a];
+    }
 }
 
 /* the distance of features (kind_a at pa, da) and (kind_b at pb, db) (feature_distance.py) */

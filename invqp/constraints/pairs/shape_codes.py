@@ -12,14 +12,14 @@ from invqp.geometry import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Mesh, 
 Array = NDArray[np.float64]
 
 #: the kernel's shape codes
-SPHERE, HALFSPACE, BOX, CAPSULE = 0, 1, 2, 3
+SPHERE, HALFSPACE, BOX, CAPSULE, CYLINDER = 0, 1, 2, 3, 4
 
 
 def shape_code(shape: Shape) -> tuple[int, Array] | None:
-    """(code, size (4,)) of a closed-form obstacle shape, None for the others (cylinders,
-    meshes: the reference path). size: a sphere's radius [m]; a half-space's unit normal
-    (its frame) and offset [m]; a box's half sides [m]; a capsule's core half-length and
-    radius [m]."""
+    """(code, size (4,)) of a closed-form obstacle shape, None for the others (meshes:
+    the reference path). size: a sphere's radius [m]; a half-space's unit normal (its
+    frame) and offset [m]; a box's half sides [m]; a capsule's core or a cylinder's
+    half-length and radius [m]."""
     size = np.zeros(4)
     if type(shape) is Sphere:
         size[0] = shape.radius
@@ -30,9 +30,9 @@ def shape_code(shape: Shape) -> tuple[int, Array] | None:
     if type(shape) is Box:
         size[:3] = shape.half
         return BOX, size
-    if type(shape) is Capsule:
+    if type(shape) is Capsule or type(shape) is Cylinder:
         size[0], size[1] = 0.5 * shape.length, shape.radius
-        return CAPSULE, size
+        return (CAPSULE if type(shape) is Capsule else CYLINDER), size
     return None
 
 

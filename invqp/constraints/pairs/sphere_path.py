@@ -43,8 +43,8 @@ class SpherePath(PairTables):
 
         Against sphere obstacles only (no feature to find), one compiled kernel
         (`invqp.kernels`) computes every pair; against obstacles whose closest feature has a
-        closed form (spheres, half-spaces, boxes, capsules) another one, features and switch
-        band included, and the pairs of other obstacles (cylinders, meshes) take the
+        closed form (spheres, half-spaces, boxes, capsules, cylinders) another one, features
+        and switch band included, and the pairs of other obstacles (meshes) take the
         reference; `_sphere_jets_reference` is the NumPy reference of both."""
         kernel = kernels.compiled_for(
             "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
@@ -52,7 +52,11 @@ class SpherePath(PairTables):
         if kernel is not None:
             return self._sphere_point_kernel(kernel, ctx, rows, obs)
         kernel = kernels.compiled_for(
-            "sphere_features", spheres=True, closed_form=self._closed_form, degree=ctx.degree
+            "sphere_features",
+            spheres=True,
+            closed_form=self._closed_form,
+            degree=ctx.degree,
+            n=ctx.robot.n,
         )
         if kernel is None:
             return self._sphere_jets_reference(ctx, rows, obs)

@@ -150,7 +150,7 @@ class PairTables:
         )
         # the compiled kernel of spheres against closed-form obstacles (`sphere_features`):
         # the sphere pairs of such obstacles (`_closed_pairs`, indices into sphere_pairs)
-        # take it, the others (cylinders, meshes: `_open_pairs`) the reference; an obstacle
+        # take it, the others (meshes: `_open_pairs`) the reference; an obstacle
         # of neither kind is given as a sphere (code 0), which no pair of the kernel reads
         codes = [shape_code(o.shape) for o in self.obstacles]
         closed = np.array([c is not None for c in codes], dtype=bool)[sphere_obs]
