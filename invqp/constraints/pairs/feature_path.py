@@ -4,8 +4,6 @@ capsule bodies against balls without Coal, in one compiled call when all are apa
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import coal
 import numpy as np
 from numpy.typing import NDArray
@@ -23,37 +21,11 @@ from invqp.constraints.pairs.feature_distance import (
 )
 from invqp.constraints.pairs.jets import Jet
 from invqp.constraints.pairs.switch_band import keep_weight
-from invqp.constraints.pairs.tables import CORE_CONTACT, DistanceJets, PairTables
+from invqp.constraints.pairs.tables import CORE_CONTACT, DistanceJets, PairTables, WorldFeatures
 from invqp.geometry.features import LINE, POINT, TOLERANCE, LocalFeature, core_point
 from invqp.robot.kinematics import frame_points, point_jets
 
 Array = NDArray[np.float64]
-
-
-class WorldFeatures(NamedTuple):
-    """The features holding the closest points of k feature pairs, in the world.
-
-    Attributes:
-        sel: (k,) the pairs (indices into all pairs).
-        kind: (k, 2) the robot's and the obstacle's feature kinds (`EXACT_PAIRS`).
-        circle: (k, 2) the circles' radii [m]; radius: (k,) both radii around the cores [m].
-        offset_a, dir_a: (k, 3) the robot feature's point, as an offset from its frame's
-            origin [m], and its direction (world).
-        point_b, dir_b: (k, 3) the obstacle feature's point [m] and direction (world).
-        sign: (k,) the line–line orientation (`line_line_sign`).
-        body_rotation: (k, 3, 3) the robot bodies' orientations (world).
-    """
-
-    sel: NDArray[np.int_]
-    kind: NDArray[np.int_]
-    circle: Array
-    radius: Array
-    offset_a: Array
-    dir_a: Array
-    point_b: Array
-    dir_b: Array
-    sign: Array
-    body_rotation: Array
 
 
 class FeaturePath(PairTables):
@@ -205,8 +177,12 @@ class FeaturePath(PairTables):
             ends = analytic & ~line
             local_a[ends, 2] = self._end_height[ends]
         coal_pairs = np.nonzero(~analytic)[0]
-        for i in coal_pairs:  # Coal only: the closest points of every other pair
-            bi, oi = pb_idx[i], po_idx[i]
+        # Coal only: the closest points of every other pair, gathered in lists (Python
+        # floats and Coal's arrays: no NumPy item access per pair) and stored at once
+        pb_list, po_list = pb_idx.tolist(), po_idx.tolist()
+        found: list[tuple[object, object, object, bool, tuple[int, int]]] = []
+        for i in coal_pairs.tolist():
+            bi, oi = pb_list[i], po_list[i]
             res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
             coal.distance(
                 self._coal_bodies[bi],
@@ -216,29 +192,39 @@ class FeaturePath(PairTables):
                 req,
                 res,
             )
-            witness[i, 0], witness[i, 1] = res.getNearestPoint1(), res.getNearestPoint2()
-            normal[i] = res.normal
-            apart[i] = res.min_distance > 0.0  # then each point's Voronoi region names the other's
-            # Coal reports one BVH's triangle in b1, wherever it sits
-            triangles[i] = res.b1, res.b2 if self._body_is_mesh[bi] else res.b1
+            found.append(
+                (
+                    res.getNearestPoint1(),
+                    res.getNearestPoint2(),
+                    res.normal,
+                    res.min_distance > 0.0,  # then each point's Voronoi region names the other's
+                    # Coal reports one BVH's triangle in b1, wherever it sits
+                    (res.b1, res.b2 if self._body_is_mesh[bi] else res.b1),
+                )
+            )
+        if found:
+            w1, w2, nrm, apart_of, tri = zip(*found, strict=True)
+            witness[coal_pairs, 0], witness[coal_pairs, 1] = w1, w2
+            normal[coal_pairs], apart[coal_pairs], triangles[coal_pairs] = nrm, apart_of, tri
         # both witnesses in the body's and in the obstacle's frame (k, 2, 3)
         obst_rot = self._obstacle_rotation[po_idx]
         in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
         in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
-        for i in coal_pairs:  # the feature of each side
-            bi, oi = pb_idx[i], po_idx[i]
+        for n_i, i in enumerate(coal_pairs.tolist()):  # the feature of each side
+            bi, oi = pb_list[i], po_list[i]
             x_a, x_b = in_body[i, 0], in_obst[i, 1]
+            is_apart, (tri_a, tri_b) = found[n_i][3], found[n_i][4]
             fa = self.bodies[bi].shape.classify(
                 x_a,
                 self._body_planes[bi],
-                in_body[i, 1] if apart[i] else None,
-                triangle=triangles[i, 0],
+                in_body[i, 1] if is_apart else None,
+                triangle=tri_a,
             )
             fb = self.obstacles[oi].shape.classify(
                 x_b,
                 self._obstacle_planes[oi],
-                in_obst[i, 0] if apart[i] else None,
-                triangle=triangles[i, 1],
+                in_obst[i, 0] if is_apart else None,
+                triangle=tri_b,
             )
             if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
                 red_a, red_b = reduce_pair(

@@ -35,6 +35,32 @@ class DistanceJets(NamedTuple):
     radius: Array
 
 
+class WorldFeatures(NamedTuple):
+    """The features holding the closest points of k feature pairs, in the world.
+
+    Attributes:
+        sel: (k,) the pairs (indices into all pairs).
+        kind: (k, 2) the robot's and the obstacle's feature kinds (`EXACT_PAIRS`).
+        circle: (k, 2) the circles' radii [m]; radius: (k,) both radii around the cores [m].
+        offset_a, dir_a: (k, 3) the robot feature's point, as an offset from its frame's
+            origin [m], and its direction (world).
+        point_b, dir_b: (k, 3) the obstacle feature's point [m] and direction (world).
+        sign: (k,) the line–line orientation (`line_line_sign`).
+        body_rotation: (k, 3, 3) the robot bodies' orientations (world).
+    """
+
+    sel: NDArray[np.int_]
+    kind: NDArray[np.int_]
+    circle: Array
+    radius: Array
+    offset_a: Array
+    dir_a: Array
+    point_b: Array
+    dir_b: Array
+    sign: Array
+    body_rotation: Array
+
+
 class PairTables:
     """The index arrays and constant tables of the pairs (robot body, obstacle) of a
     distance-type constraint (`PairSet`, whose arguments these are)."""
