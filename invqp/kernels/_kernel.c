@@ -2616,7 +2616,8 @@ static void ramp_at(Py_ssize_t n, Py_ssize_t m, const double *c, double s, const
         double v = 0.0, fact = 1.0;
         for (Py_ssize_t j = 0; j < m; j++) {
             if (j > 1) fact *= (double)j;
-            v += c[j * n + i] * pow(s, (double)j) / fact;
+            double sj = j == 0 ? 1.0 : j == 1 ? s : pow(s, (double)j); /* pow's, exactly */
+            v += c[j * n + i] * sj / fact;
         }
         out[i] = v + d[i];
     }
