@@ -430,7 +430,42 @@ def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
         for name, a, b in zip(("derivs", "rows", "radius"), fast[:3], ref[:3], strict=True):
             assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
     assert {(1, 1), (0, 0)} <= kinds_seen and ({(1, 0), (0, 1)} & kinds_seen), kinds_seen
-    assert left > 0  # some pairs touched (the kernel left them to Coal)
+    assert left > 0  # some surfaces touched
+
+
+def test_self_pair_kernel_matches_the_coal_path_where_the_surfaces_overlap() -> None:
+    """Fat capsules on every link and a ball, every non-adjacent pair, many of them
+    overlapping: the compiled kernel (which leaves only touching cores and parallel lines to
+    Coal) gives the features, distances, rows and radii of the Coal path."""
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody(f"c{i}", f"lwr_link_{i}", invqp.Capsule(0.09, 0.25)) for i in range(1, 8)
+    ]
+    bodies.append(
+        invqp.RobotBody("s", "lwr_link_6", invqp.Sphere(0.1), offset=np.array([0, 0.05, 0]))
+    )
+    constraint = invqp.SelfCollisionConstraint(bodies)
+    constraint.bind(robot, {})
+    frame_rows = {f: i for i, f in enumerate(constraint.frames)}
+    rng = np.random.default_rng(1)
+    overlapping = 0
+    for _ in range(20):
+        q, dq, tau = rng.uniform(-2.5, 2.5, 7), rng.standard_normal(7), rng.standard_normal(7)
+        for degree in (0, 1):
+            dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+            jet = joint_jet(q, dq, dyn, degree)
+            frames = frame_jets(robot, constraint.frames, jet, degree)
+            ctx = CycleContext(
+                0.0, degree, robot, jet, np.zeros((degree, 7)), {}, frames, frame_rows, 0.002
+            )
+            assert kernels.compiled is not None
+            fast = constraint._distances_kernel(kernels.compiled.self_pairs, ctx)
+            ref = constraint._distances_reference(ctx, np.arange(len(constraint.pair_a)))
+            assert np.array_equal(fast[3], ref[3])
+            for a, b in zip(fast[:3], ref[:3], strict=True):
+                assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max())
+            overlapping += int((ref[0][:, 0] <= ref[2]).sum())
+    assert overlapping > 50
 
 
 def test_invariance_kernel_matches_phi_lookahead_and_policy() -> None:

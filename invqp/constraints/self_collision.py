@@ -124,7 +124,7 @@ class SelfCollisionConstraint(Constraint):
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         """h = r_a + r_b + margin − d of every pair, its derivatives, row and drift: sphere
         and capsule bodies in one compiled call (`self_pairs`), the pairs it leaves (the
-        surfaces touching, parallel core lines) and other shapes by the Coal path."""
+        cores touching, parallel core lines) and other shapes by the Coal path."""
         v = ctx.degree
         kernel = kernels.compiled_for("self_pairs", cores=self._cores, degree=v, n=ctx.robot.n)
         if kernel is None:
@@ -172,7 +172,7 @@ class SelfCollisionConstraint(Constraint):
         )
         radius = self._reach.copy()
         left = np.nonzero(kind[:, 0] < 0)[0]
-        if len(left):  # touching surfaces, parallel core lines: Coal's witnesses decide
+        if len(left):  # touching cores, parallel core lines: Coal's witnesses decide
             d[left], u[left], radius[left], kind[left] = self._distances_reference(ctx, left)
         return d, u, radius, kind
 

@@ -117,7 +117,7 @@ KERNELS: dict[str, Kernel] = {
             "invqp.constraints.self_collision:SelfCollisionConstraint._distances_reference",
             lambda *, cores, degree, n: cores and degree <= 1 and n <= MAX_JOINTS,
             "every self-collision body is a sphere or a capsule, the degree is ≤ 1 and "
-            f"n ≤ {MAX_JOINTS} (the pairs whose surfaces touch or whose core lines are "
+            f"n ≤ {MAX_JOINTS} (the pairs whose cores touch or whose core lines are "
             "parallel are left to the reference)",
         ),
         Kernel(

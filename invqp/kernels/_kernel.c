@@ -1324,11 +1324,12 @@ static double clamp(double x, double h) { return x < -h ? -h : (x > h ? h : x); 
  * that end point (a sphere: its centre), the Voronoi regions of Shape.classify when the
  * surfaces are apart. The distance of the features follows with every derivative and the
  * input row (feature_distance.py on the jets of jets.py: point-point, point-line, line-line
- * with the sign from the normal of the closest points). Writes dd (k, degree + 3), input_rows
- * (k, n) and kind (k, 2) int64: 1 line, 0 point; -1 for a pair left to the caller: the cores
- * closer than reach (k,) (the surfaces touch or overlap: Coal's witnesses decide) or closer
- * than 1 nm, or two core lines parallel within 1e-6 (their closest points are not unique).
- * Frame arrays as frame_jets writes them. */
+ * with the sign from the normal of the closest points). Overlapping surfaces are fine (Coal's
+ * capsule and sphere witnesses lie on the same core points). Writes dd (k, degree + 3),
+ * input_rows (k, n) and kind (k, 2) int64: 1 line, 0 point; -1 for a pair left to the
+ * caller: the cores closer than 1 nm (no normal), or two core lines parallel within 1e-6
+ * (their closest points are not unique). `reach` (k,), the sum of the radii, is not read
+ * (the caller adds it). Frame arrays as frame_jets writes them. */
 typedef struct {
     Py_ssize_t n, k, degree, F, o, od;
     FRAME_FIELDS;
@@ -1421,7 +1422,7 @@ static PyObject *self_pairs(PyObject *self, PyObject *args) {
         double wn = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
         kd[0] = line[0];
         kd[1] = line[1];
-        if (dist <= x.reach[i] || dist <= 1e-9 || (line[0] && line[1] && wn < 1e-6)) {
+        if (dist <= 1e-9 || (line[0] && line[1] && wn < 1e-6)) {
             kd[0] = kd[1] = -1;
             for (int m = 0; m < od; m++) out[m] = NAN;
             for (Py_ssize_t c = 0; c < n; c++) row[c] = NAN;
