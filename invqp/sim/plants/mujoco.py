@@ -114,6 +114,7 @@ class MujocoPlant:
             ) from exc
         self._model = model
         self._data = mujoco.MjData(model)
+        self._stale = False  # True: the data's derived quantities lag its state (`data`)
         self._scratch = mujoco.MjData(model)
         mobj = mujoco.mjtObj
         jids = [mujoco.mj_name2id(model, mobj.mjOBJ_JOINT, j) for j in robot.joint_names]
@@ -172,7 +173,11 @@ class MujocoPlant:
 
     @property
     def data(self) -> mujoco.MjData:
-        """The MuJoCo data of the simulation (consistent with the current state)."""
+        """The MuJoCo data of the simulation (consistent with the current state: made so by
+        mj_forward on the first read after a cycle, as the runner itself reads only q, q̇)."""
+        if self._stale:
+            mujoco.mj_forward(self._model, self._data)
+            self._stale = False
         return self._data
 
     @property
@@ -192,6 +197,7 @@ class MujocoPlant:
         d.time = 0.0
         self._move_obstacles()
         mujoco.mj_forward(m, d)
+        self._stale = False  # the derived quantities (positions, ...) are the state's
         o = self.options
         self.sensor = JointSensor(
             self.n,
@@ -251,7 +257,8 @@ class MujocoPlant:
         the three Python iterations it saves). The obstacles move to motion.state(t) at
         the cycle's end (`obstacle_states`, the mocap bodies), not inside it: they touch
         nothing (no contacts), so where they are inside the cycle changes no state of the
-        arm. The data is then made consistent (mj_forward) and a new measurement sampled.
+        arm. A new measurement is then sampled; the data is made consistent (mj_forward)
+        when it is next read (`data`, `frame_position`, `render`): it changes no state.
         """
         torques = substep_torques(
             tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
@@ -268,7 +275,7 @@ class MujocoPlant:
         self._cycle += 1
         d.time = self.time
         self._move_obstacles()
-        mujoco.mj_forward(m, d)
+        self._stale = True
         self._sample()
 
     # -- queries ---------------------------------------------------------------------------
@@ -300,7 +307,7 @@ class MujocoPlant:
                 for b in range(self._model.nbody)
             ]
             raise UnknownName("body", body_name, names)
-        return self._data.xpos[bid].copy()
+        return self.data.xpos[bid].copy()
 
     def render(
         self, width: int = 640, height: int = 480, camera: str = CAMERA
@@ -311,7 +318,7 @@ class MujocoPlant:
         can be created — run with MUJOCO_GL=egl or MUJOCO_GL=osmesa and the matching system
         library — or when the size [px] exceeds the reserved offscreen buffer. Never raises.
         """
-        return self._camera.render(self._data, width, height, camera)
+        return self._camera.render(self.data, width, height, camera)
 
     @property
     def render_error(self) -> str:
