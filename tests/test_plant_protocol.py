@@ -80,3 +80,40 @@ def test_simulate_on_the_pinocchio_plant(robot: RobotModel) -> None:
         simulate(scene, "augmented", progress=False, duration=0.01, plant="bullet")
     with pytest.raises(InvalidInput, match="plant"):
         simulate(scene, "augmented", progress=False, duration=0.01, plant=object())  # type: ignore[arg-type]
+
+
+#: a scene with moving obstacles of three motion types
+SCENE = ROOT / "scenes/multi_obstacle_lwr4.toml"
+
+
+@pytest.mark.parametrize("plant", ["mujoco", "pinocchio"])
+def test_the_obstacles_are_evaluated_once_per_cycle(plant: str, monkeypatch) -> None:
+    """The plant shares the supervisor's obstacle table: each cycle's motions are evaluated
+    once, for the plant, the supervisor's step and the log alike."""
+    from invqp.geometry import obstacle_table
+
+    made = []
+    init = obstacle_table.ObstacleStates.__init__
+
+    def counted(self, table, jets):
+        made.append(jets)
+        init(self, table, jets)
+
+    monkeypatch.setattr(obstacle_table.ObstacleStates, "__init__", counted)
+    scene = load_scene(SCENE)
+    result = simulate(scene, "augmented", progress=False, duration=0.1, plant=plant)
+    assert len(result.log["t"]) == 50
+    assert len(made) <= 50 + 2  # one per cycle (and the plant's reset at t = 0)
+
+
+def test_a_plant_refuses_another_obstacle_table(robot: RobotModel) -> None:
+    """A plant given a table of other obstacles says which it expected."""
+    from invqp.geometry.obstacle_table import ObstacleTable
+
+    scene = load_scene(SCENE)
+    sup = scene.build_supervisor("plain", None, scene.plant, ())
+    obstacles = list(sup.obstacles.values())
+    with pytest.raises(InvalidInput, match="obstacle_table"):
+        MujocoPlant(robot, obstacles, 500.0, scene.q0, obstacle_table=ObstacleTable([]))
+    with pytest.raises(InvalidInput, match="obstacle_table"):
+        PinocchioPlant(robot, scene.q0, obstacles=obstacles, obstacle_table=ObstacleTable([]))
