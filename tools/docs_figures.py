@@ -370,6 +370,27 @@ def realistic_study() -> str:
     )
 
 
+def cycle_ratios() -> str:
+    """README: the augmented supervisor's median against the floor (docs/cycle_benchmark.json,
+    daqp, no observer, sphere bodies), for 10 and 420 constraints."""
+    records = json.loads((ROOT / "docs" / "cycle_benchmark.json").read_text())
+
+    def ratio(rows: int) -> str:
+        r = [
+            x["ratio_median"] for x in records
+            if x.get("kind") == "cycle" and x.get("supervisor") == "augmented"
+            and x.get("backend") == "daqp" and x.get("observer") == "none"
+            and x.get("bodies") == "sphere" and x.get("constraints") == rows
+        ]  # fmt: skip
+        low, high = f"{min(r):.2f}", f"{max(r):.2f}"
+        return f"{low}×" if low == high else f"{low}–{high}×"
+
+    return (
+        f"the augmented supervisor with 10 sphere constraints runs at {ratio(10)}\n"
+        f"a lean hand-written plain cycle, 420 constraints at {ratio(420)} "
+    )
+
+
 def scene_table() -> str:
     """README: the bundled scenes, from scenes/*.toml."""
     rows = ["| scene | what it shows |", "|---|---|"]
@@ -434,6 +455,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "paper_lwr4_real.readme": realistic_readme,
     "paper_lwr4_real.study": realistic_study,
     "scenes": scene_table,
+    "cycle_ratios": cycle_ratios,
     "api": api_table,
 }
 
