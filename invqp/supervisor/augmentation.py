@@ -24,6 +24,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from invqp import kernels
@@ -90,6 +91,31 @@ def implicit_nominal_step(gain: Array, Minv: Array, u_no: Array, c: float, dt: f
     return x
 
 
+def _projector(B: Array, M: Array, Minv: Array) -> Array:
+    """P = B (Bᵀ M⁻¹ B + δ I)⁻¹ Bᵀ M⁻¹, the M⁻¹-orthogonal projector onto span B (n, m),
+    its Gram matrix regularised by δ = 1e-10 of its trace. With more columns than joints
+    (m > n: many rows) the same P is formed in n dimensions: with M = L Lᵀ and
+    C = L⁻¹ B = U S Vᵀ (thin SVD, through the QR of Cᵀ), P = L U S² (S² + δ)⁻¹ Uᵀ L⁻¹ —
+    equal in exact arithmetic, an (m, n) QR instead of an (m, m) Cholesky."""
+    n, m = B.shape
+    if m > n:
+        L = np.linalg.cholesky(M)
+        C = solve_triangular(L, B, lower=True)
+        R = np.linalg.qr(C.T, mode="r")  # Cᵀ = Q R: C = Rᵀ Qᵀ, its left vectors are R's right
+        _, s, Vt = np.linalg.svd(R)
+        s2 = s * s
+        U = Vt.T * (s2 / (s2 + 1e-10 * float(s2.sum()) + 1e-300))
+        return np.asarray(L @ solve_triangular(L, (U @ Vt).T, lower=True, trans=1).T)
+    MB = Minv @ B
+    gram = B.T @ MB
+    gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
+    chol, info = dpotrf(gram, lower=1)
+    if info != 0:
+        raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
+    coeff, _ = dpotrs(chol, MB.T, lower=1)  # (m, n): (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹
+    return np.asarray(B @ coeff)
+
+
 class StaleDecay:
     """(27) with the decay of e = τ_c − τ_no [Nm] split (the supervisor's `stale_decay`):
     u_no = τ̇_no − K_e e, K_e = k₀ P + k_s (I − P) [1/s], P the M⁻¹-orthogonal projector onto
@@ -148,14 +174,7 @@ class StaleDecay:
         # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
         # (an end-effector's distance rows) make it singular, and add nothing to P
         B = np.hstack([task, *(dyn.M @ c.T for c in cols)]) if cols else task
-        MB = dyn.Minv @ B
-        gram = B.T @ MB
-        gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
-        chol, info = dpotrf(gram, lower=1)
-        if info != 0:
-            raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
-        coeff, _ = dpotrs(chol, MB.T, lower=1)  # (m, n): (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹
-        P = B @ coeff
+        P = _projector(B, dyn.M, dyn.Minv)
         PM = P @ dyn.M
         self._cache = (key, P, PM)
         return P, PM
