@@ -1197,3 +1197,17 @@ def test_docs_kernel_md_prints_the_table() -> None:
     rows = [line for line in doc.splitlines() if line.startswith("| `")]
     want = [f"| `{k.name}` | `{k.reference}` | {k.when} |" for k in KERNELS.values()]
     assert [r for r in rows if r.split(" | ")[0][3:-1] in KERNELS] == want
+
+
+def test_compiled_for_answers_follow_the_selection_and_the_facts() -> None:
+    """compiled_for remembers its answers by name, selection and facts: the same question
+    asked inside `using("numpy")`, outside it, and with facts outside the kernel's
+    condition gets the answer of its own case every time, in any order."""
+    assert kernels.compiled is not None
+    for _ in range(2):
+        assert kernels.compiled_for("implicit_nominal", n=7) is kernels.compiled.implicit_nominal
+        with kernels.using("numpy"):
+            assert kernels.compiled_for("implicit_nominal", n=7) is None
+        assert kernels.compiled_for("implicit_nominal", n=kernels.MAX_JOINTS + 1) is None
+        assert kernels.compiled_for("frame_jets", chain=False) is None
+        assert kernels.compiled_for("frame_jets", chain=(np.zeros(1),)) is not None

@@ -190,7 +190,7 @@ class CartesianImpedance(NominalController):
             self.target = p.copy() if self.target is None else self.target
             self.posture = q.copy() if self.posture is None else self.posture
         g, dg = self._gravity(q, dq, order)
-        kernel = kernels.compiled_for("impedance_at", chain=self._frames.chain)
+        kernel = kernels.compiled_for("impedance_at", chain=self._frames.chain is not None)
         if kernel is not None:
             return self._torques_kernel(kernel, q, dq, ddq, order, g, dg)
         p, dp, J, dJ = self.frame_state(q, dq)

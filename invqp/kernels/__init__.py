@@ -70,7 +70,8 @@ class Kernel(NamedTuple):
 
 
 def _has_chain(*, chain: object) -> bool:
-    return chain is not None
+    """A chain table (or True: the caller says it has one) — not None and not False."""
+    return chain is not None and chain is not False
 
 
 _CHAIN = (
@@ -217,6 +218,24 @@ def compiled_for(name: str, **facts: object) -> EntryPoint | None:
         UnknownName: `name` is not in KERNELS.
         TypeError: the facts are not the ones KERNELS[name].applies takes.
     """
+    selected = _selected.get()
+    key = (name, _default if selected is None else selected, *facts.items())
+    try:  # the answer depends on the name, the selection and the facts only
+        return _answers[key]
+    except KeyError:
+        pass
+    except TypeError:  # a fact that cannot be hashed (an array): asked every time
+        return _compiled_for(name, facts)
+    entry = _answers[key] = _compiled_for(name, facts)
+    return entry
+
+
+#: compiled_for's answers, by (name, selection, facts): a few dozen entries (facts are
+#: sizes and flags; a fact that is an object, e.g. a chain table, is not cached)
+_answers: dict[tuple[object, ...], EntryPoint | None] = {}
+
+
+def _compiled_for(name: str, facts: dict[str, object]) -> EntryPoint | None:
     kernel = KERNELS.get(name)
     if kernel is None:
         raise UnknownName("kernel", name, sorted(KERNELS))

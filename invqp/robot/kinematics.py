@@ -138,7 +138,7 @@ def frame_jets(
     frame's point Jacobian J_o = J_lin + J_ang × o on the link's support.
     """
     table = _table(robot, frame_ids)
-    kernel = kernels.compiled_for("frame_jets", chain=table.chain)
+    kernel = kernels.compiled_for("frame_jets", chain=table.chain is not None)
     if kernel is None:
         return frame_jets_reference(robot, frame_ids, jet, degree)
     assert table.chain is not None  # (it applies)
@@ -258,7 +258,7 @@ def frame_motion(
     kinematics from q; `invqp.kernels`); the reference, `frame_motion_reference`, reads
     Pinocchio (on `data`, default the robot's)."""
     table = _table(robot, frame_ids)
-    kernel = kernels.compiled_for("frame_motion", chain=table.chain)
+    kernel = kernels.compiled_for("frame_motion", chain=table.chain is not None)
     if kernel is None:
         return frame_motion_reference(robot, frame_ids, q, dq, data)
     assert table.chain is not None  # (it applies)
