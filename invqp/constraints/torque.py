@@ -53,6 +53,11 @@ class TorqueConstraint(JointBounds):
         k = len(self.rows_index)
         if v == 0:  # h = aᵀu + b itself: the offset is the drift
             return ConstraintTerms(np.zeros((k, 0)), self.rows, self.offset.copy())
+        if v == 1:  # h = ±τ_c,j + offset: one column, the same operations as below
+            h = ctx.torque[0].take(self.rows_index)
+            h *= self.sign
+            h += self.offset
+            return ConstraintTerms(h[:, None], self.rows, np.zeros(k))
         derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
         derivs[:, 0] += self.offset
         return ConstraintTerms(derivs, self.rows, np.zeros(k))

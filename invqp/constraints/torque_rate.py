@@ -53,6 +53,7 @@ class TorqueRateConstraint(JointBounds):
             raise InvalidInput(f"{self.name}.max_rate", rate, "values > 0 [Nm/s]")
         self._bind_bounds(names, index, -rate, rate)
         self.rows = np.eye(robot.n)[self.rows_index] * self.sign[:, None]
+        self._input_terms: ConstraintTerms | None = None  # v = 1 (bind rebuilds them)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         v = ctx.degree
@@ -64,8 +65,13 @@ class TorqueRateConstraint(JointBounds):
             return ConstraintTerms(
                 np.zeros((k, 0)), self.rows / ctx.dt, self.offset - prev / ctx.dt
             )
-        if v == 1:  # u = τ̇_c
-            return ConstraintTerms(np.zeros((k, 0)), self.rows, self.offset.copy())
+        if v == 1:  # u = τ̇_c: the same (read-only) terms every cycle, built once
+            if self._input_terms is None:
+                terms = ConstraintTerms(np.zeros((k, 0)), self.rows.copy(), self.offset.copy())
+                for a in terms:
+                    a.setflags(write=False)
+                self._input_terms = terms
+            return self._input_terms
         derivs = (ctx.torque[1:v, self.rows_index] * self.sign).T.copy()
         derivs[:, 0] += self.offset
         return ConstraintTerms(derivs, self.rows, np.zeros(k))

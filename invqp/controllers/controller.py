@@ -75,4 +75,4 @@ class NominalController(ABC):
         if order == 0:
             return g, None
         dg = pin.computeGeneralizedGravityDerivatives(m, d, q)
-        return g, np.asarray(dg) @ dq
+        return g, dg.dot(dq)  # (ndarray.dot: the same gemv as @, without its overhead)

@@ -125,6 +125,7 @@ class StaleDecay:
     def __init__(self, k0: float, ks: float, dt: float, implicit: bool) -> None:
         self.k0, self.ks, self.dt, self.implicit = k0, ks, dt, implicit
         self._cache: tuple[int, Array, Array] | None = None  # (rows, P, P M)
+        self._scaled_PM = np.zeros(0)
         self._cycle = 0
 
     def reset(self) -> None:
@@ -148,13 +149,13 @@ class StaleDecay:
         task = controller.task_directions(q)
         if task is None:  # the nominal holds every joint itself: nothing is stale
             return None
-        P, PM = self.projector(task, dyn, terms, degrees)
+        P, _ = self.projector(task, dyn, terms, degrees)
         u_no = rate - ks * e + (ks - k0) * (P @ e)
         if not self.implicit:
             return u_no
         # I + Δt K_e − Δt G M⁻¹ = (1 + Δt k_s) I − Δt (G + (k_s − k₀) P M) M⁻¹: the compiled
         # implicit step with the gain G + (k_s − k₀) P M
-        gain = controller.acceleration_gain(q, dq) + (ks - k0) * PM
+        gain = controller.acceleration_gain(q, dq) + self._scaled_PM  # of the same P
         return implicit_nominal_step(gain, dyn.Minv, u_no, 1.0 + self.dt * ks, self.dt)
 
     def projector(
@@ -177,6 +178,7 @@ class StaleDecay:
         P = _projector(B, dyn.M, dyn.Minv)
         PM = P @ dyn.M
         self._cache = (key, P, PM)
+        self._scaled_PM = (self.ks - self.k0) * PM  # (k_s − k₀) P M of `nominal`, once
         return P, PM
 
 

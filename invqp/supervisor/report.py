@@ -111,24 +111,35 @@ def supervised_report(
     applied, τ_no … (`nominal`), u_no, the policy's rows (h of the rows on the input
     itself is set here, at u), the QP's solution with the rows it held (`in_qp`, whose
     slack it reports); times: the cycle's start and now [s]."""
-    v, n, u, est = len(coefficients) - 1, len(u_no), sol.u, estimate.est
+    v, u, est = len(coefficients) - 1, sol.u, estimate.est
     if np.count_nonzero(rows.input_rows):  # rows on the input itself: their value at u
         inputs = row_selector(rows.input_rows)
         rows.h[inputs] = rows.z_nom[inputs] + np.dot(rows.A[inputs], u - u_no)
     slack = np.zeros(len(rows.h))
     if sol.relaxed and sol.slack is not None:
         slack[in_qp] = sol.slack
-    zeros = np.zeros(n)
-    recovering = np.count_nonzero(rows.recovering) > 0
-    status = "relaxed" if sol.relaxed else "recovering" if recovering else "ok"
+    if est is None:
+        disturbance = disturbance_rate = np.zeros(len(u_no))
+    else:
+        disturbance, disturbance_rate = est.torque, est.rate
+    if v == 0:
+        tau_c, tau_rate = u, np.zeros(len(u_no))
+    else:
+        tau_c, tau_rate = coefficients[0].copy(), np.array(coefficients[1])
+    corrected = rows.z_nom > rows.z_pol + 1e-12  # active rows whose bound u_no broke
+    corrected &= rows.active
+    if sol.relaxed:
+        status = "relaxed"
+    else:
+        status = "recovering" if np.count_nonzero(rows.recovering) else "ok"
     return StepReport(
         t=t,
-        tau_c=u if v == 0 else coefficients[0].copy(),
-        tau_rate=zeros.copy() if v == 0 else np.array(coefficients[1]),
+        tau_c=tau_c,
+        tau_rate=tau_rate,
         torque_coefficients=coefficients,
         tau_no=nominal[0],
-        disturbance=zeros if est is None else est.torque,
-        disturbance_rate=zeros if est is None else est.rate,
+        disturbance=disturbance,
+        disturbance_rate=disturbance_rate,
         q=estimate.q,
         dq=estimate.dq,
         u=u,
@@ -136,7 +147,7 @@ def supervised_report(
         h=rows.h,
         phi=rows.phi,
         active=rows.active,
-        corrected=rows.active & (rows.z_nom > rows.z_pol + 1e-12),
+        corrected=corrected,
         backend=sol.backend,
         fell_back=sol.fell_back,
         relaxed=sol.relaxed,
