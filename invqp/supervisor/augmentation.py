@@ -24,8 +24,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
+from scipy.linalg.lapack import dgesv, dpotrf, dpotrs, dtrtrs
 
 from invqp import kernels
 from invqp.constraints.base import ConstraintTerms
@@ -100,12 +99,12 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
     n, m = B.shape
     if m > n:
         L = np.linalg.cholesky(M)
-        C = solve_triangular(L, B, lower=True)
+        C = _lower_solve(L, B, 0)
         R = np.linalg.qr(C.T, mode="r")  # Cᵀ = Q R: C = Rᵀ Qᵀ, its left vectors are R's right
         _, s, Vt = np.linalg.svd(R)
         s2 = s * s
         U = Vt.T * (s2 / (s2 + 1e-10 * float(s2.sum()) + 1e-300))
-        return np.asarray(L @ solve_triangular(L, (U @ Vt).T, lower=True, trans=1).T)
+        return np.asarray(L @ _lower_solve(L, (U @ Vt).T, 1).T)
     MB = Minv @ B
     gram = B.T @ MB
     gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
@@ -114,6 +113,22 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
         raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
     coeff, _ = dpotrs(chol, MB.T, lower=1)  # (m, n): (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹
     return np.asarray(B @ coeff)
+
+
+def _lower_solve(L: NDArray[np.floating], B: Array, trans: int) -> Array:
+    """X of L X = B (trans 0) or Lᵀ X = B (trans 1), L lower triangular (n, n): the LAPACK
+    call of ``scipy.linalg.solve_triangular(L, B, lower=True, trans=trans)``, argument for
+    argument (a C-ordered L is passed as the upper triangular Lᵀ), without its ~15 µs of
+    checks; the same refusals (non-finite input: ValueError, a singular L: LinAlgError)."""
+    if not (np.isfinite(L).all() and np.isfinite(B).all()):
+        raise ValueError("array must not contain infs or NaNs")
+    if L.flags.f_contiguous:
+        x, info = dtrtrs(L, B, lower=1, trans=trans)
+    else:
+        x, info = dtrtrs(L.T, B, lower=0, trans=1 - trans)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"singular matrix: resolution failed at diagonal {info - 1}")
+    return np.asarray(x)
 
 
 class StaleDecay:
