@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.robot.catalog import ROBOTS, UNSUPPORTED
 from invqp.robot.checks import gains
-from invqp.robot.dynamics import Dynamics, symmetrised
+from invqp.robot.dynamics import FULL_MATRICES, Dynamics, symmetrised
 from invqp.robot.frames import FrameTable
 from invqp.robot.packages import resolve_package_uri
 
@@ -309,7 +309,8 @@ class RobotModel:
         cached = self._inertia_at
         if cached is not None and cached[0] == np.asarray(q, dtype=np.float64).tobytes():
             return cached[1]
-        return symmetrised(pin.crba(self.model, self.data if data is None else data, q))
+        M = pin.crba(self.model, self.data if data is None else data, q)  # a fresh copy
+        return M if FULL_MATRICES else symmetrised(M)
 
     # -- dynamics ------------------------------------------------------------------------
     def dynamics(
@@ -352,16 +353,14 @@ class RobotModel:
             ddq = d.ddq.copy()
             ddq_dq = d.ddq_dq.copy()
             ddq_dv = d.ddq_dv - Minv * self.joint_damping if damped else d.ddq_dv.copy()
-            pin.crba(m, d, q)
-            M = symmetrised(d.M)
+            M = pin.crba(m, d, q) if FULL_MATRICES else symmetrised(pin.crba(m, d, q))  # a copy
             # M q̈ = τ − D q̇ + τ̂_d − (C q̇ + g): nle = τ − M q̈ without another RNEA pass
             nle = tau - np.dot(M, ddq)
         else:
-            pin.crba(m, d, q)
-            M = symmetrised(d.M)
+            M = pin.crba(m, d, q) if FULL_MATRICES else symmetrised(pin.crba(m, d, q))  # a copy
             nle = pin.nonLinearEffects(m, d, q, dq) + extra
-            pin.computeMinverse(m, d, q)
-            Minv = symmetrised(d.Minv)
+            Minv = pin.computeMinverse(m, d, q)  # a fresh copy (as crba's M)
+            Minv = Minv if FULL_MATRICES else symmetrised(Minv)
             ddq = np.dot(Minv, (tau if tau is not None else 0.0) - nle)
             ddq_dq = ddq_dv = None
         self._inertia_at = (np.asarray(q, dtype=np.float64).tobytes(), M)
