@@ -47,6 +47,8 @@ class TorqueConstraint(JointBounds):
             raise InvalidInput(f"{self.name}.max_torque", tmax, "values > 0")
         self._bind_bounds(names, index, -tmax, tmax)
         self.rows = np.eye(robot.n)[self.rows_index] * self.sign[:, None]
+        self._no_drift = np.zeros(len(self.rows_index))  # b = 0 (v ≥ 1), read-only
+        self._no_drift.setflags(write=False)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         v = ctx.degree
@@ -57,7 +59,7 @@ class TorqueConstraint(JointBounds):
             h = ctx.torque[0].take(self.rows_index)
             h *= self.sign
             h += self.offset
-            return ConstraintTerms(h[:, None], self.rows, np.zeros(k))
+            return ConstraintTerms(h[:, None], self.rows, self._no_drift)
         derivs = (ctx.torque[:v, self.rows_index] * self.sign).T.copy()
         derivs[:, 0] += self.offset
         return ConstraintTerms(derivs, self.rows, np.zeros(k))

@@ -71,7 +71,7 @@ class NominalController(ABC):
     def _gravity(self, q: Array, dq: Array, order: int) -> tuple[Array, Array | None]:
         """g(q) [Nm] and ġ = (∂g/∂q) q̇ [Nm/s] (None for order 0)."""
         m, d = self.robot.model, self.data
-        g = np.array(pin.computeGeneralizedGravity(m, d, q))
+        g = pin.computeGeneralizedGravity(m, d, q)  # returned by value: a fresh array
         if order == 0:
             return g, None
         dg = pin.computeGeneralizedGravityDerivatives(m, d, q)

@@ -343,7 +343,7 @@ class Supervisor:
                 lambda s: self.table.states_later(t, s, states, self._states_from_models),
             )  # fmt: skip
         nominal = self.controller.torques(t, q, dq, dyn.ddq, 1)
-        if self.nominal_rate == "measured":
+        if self.chain.nominal_rate == "measured":
             nominal[1] = self.chain.measured_rate(t, nominal[0], nominal[1])
         return dyn, nominal, self.table.terms(t, q, dq, dyn, chain, states, 1)
 
