@@ -24,7 +24,8 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dgesv, dpotrf, dpotrs, dtrtrs
+from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dgesv, dpotrf, dpotrs
 
 from invqp import kernels
 from invqp.constraints.base import ConstraintTerms
@@ -99,12 +100,12 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
     n, m = B.shape
     if m > n:
         L = np.linalg.cholesky(M)
-        C = _lower_solve(L, B, 0)
+        C = solve_triangular(L, B, lower=True)
         R = np.linalg.qr(C.T, mode="r")  # Cᵀ = Q R: C = Rᵀ Qᵀ, its left vectors are R's right
         _, s, Vt = np.linalg.svd(R)
         s2 = s * s
         U = Vt.T * (s2 / (s2 + 1e-10 * float(s2.sum()) + 1e-300))
-        return np.asarray(L @ _lower_solve(L, (U @ Vt).T, 1).T)
+        return np.asarray(L @ solve_triangular(L, (U @ Vt).T, lower=True, trans=1).T)
     MB = Minv @ B
     gram = B.T @ MB
     gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
@@ -115,22 +116,6 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
     return np.asarray(B @ coeff)
 
 
-def _lower_solve(L: NDArray[np.floating], B: Array, trans: int) -> Array:
-    """X of L X = B (trans 0) or Lᵀ X = B (trans 1), L lower triangular (n, n): the LAPACK
-    call of ``scipy.linalg.solve_triangular(L, B, lower=True, trans=trans)``, argument for
-    argument (a C-ordered L is passed as the upper triangular Lᵀ), without its ~15 µs of
-    checks; the same refusals (non-finite input: ValueError, a singular L: LinAlgError)."""
-    if not (np.isfinite(L).all() and np.isfinite(B).all()):
-        raise ValueError("array must not contain infs or NaNs")
-    if L.flags.f_contiguous:
-        x, info = dtrtrs(L, B, lower=1, trans=trans)
-    else:
-        x, info = dtrtrs(L.T, B, lower=0, trans=1 - trans)
-    if info > 0:
-        raise np.linalg.LinAlgError(f"singular matrix: resolution failed at diagonal {info - 1}")
-    return np.asarray(x)
-
-
 class StaleDecay:
     """(27) with the decay of e = τ_c − τ_no [Nm] split (the supervisor's `stale_decay`):
     u_no = τ̇_no − K_e e, K_e = k₀ P + k_s (I − P) [1/s], P the M⁻¹-orthogonal projector onto
@@ -139,7 +124,7 @@ class StaleDecay:
 
     def __init__(self, k0: float, ks: float, dt: float, implicit: bool) -> None:
         self.k0, self.ks, self.dt, self.implicit = k0, ks, dt, implicit
-        self._cache: tuple[int, Array, Array] | None = None  # (rows, P, P M)
+        self._cache: tuple[Array, Array] | None = None  # (P, P M)
         self._scaled_PM = np.zeros(0)
         self._cycle = 0
 
@@ -182,17 +167,16 @@ class StaleDecay:
         cache = self._cache
         self._cycle += 1
         if cache is not None and self._cycle < STALE_REFRESH:  # the rows are fixed
-            return cache[1], cache[2]
+            return cache
         self._cycle = 0
         cols = [tm.rows for r, tm in zip(degrees, terms, strict=True) if r > 1]
-        key = sum(len(c) for c in cols)
         # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
         # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
         # (an end-effector's distance rows) make it singular, and add nothing to P
         B = np.hstack([task, *(dyn.M @ c.T for c in cols)]) if cols else task
         P = _projector(B, dyn.M, dyn.Minv)
         PM = P @ dyn.M
-        self._cache = (key, P, PM)
+        self._cache = (P, PM)
         self._scaled_PM = (self.ks - self.k0) * PM  # (k_s − k₀) P M of `nominal`, once
         return P, PM
 
