@@ -200,6 +200,27 @@ def sensing_predict(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def pair_features() -> Args:
+    """Valid arguments of pair_features (k = 3 pairs of 6 shapes, one a convex mesh: a
+    tetrahedron's 4 planes and vertices)."""
+    k = 3
+    code = np.array([3, 2, 5, 0, 1, 4], np.int64)
+    mesh = np.array([-1, -1, 0, -1, -1, -1], np.int64)
+    tetra = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    normals = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 1.0, 1.0]])
+    normals[3] /= np.sqrt(3.0)
+    witness = np.random.default_rng(6).standard_normal((k, 2, 3))
+    return [
+        k, code, np.full((6, 4), 0.1), mesh, np.array([0, 1, 2], np.int64),
+        np.array([3, 4, 5], np.int64), witness, witness.copy(), np.ones(k, bool),
+        np.tile(np.eye(3), (k, 1, 1)), np.tile(np.eye(3), (k, 1, 1)), 1,
+        np.array([[0, 4]], np.int64), 4, normals, np.array([0.0, 0.0, 0.0, 1 / np.sqrt(3.0)]),
+        np.array([[0, 4]], np.int64), 4, tetra, 1e-6, 1e-6, np.empty((k, 2), np.int64),
+        np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)),
+        np.empty((k, 2)), np.empty(k),
+    ]  # fmt: skip
+
+
 # entry point: (valid arguments, positions of the counts, of the floats, of the outputs)
 ENTRIES: dict[str, tuple[Callable[..., Args], tuple[int, ...], tuple[int, ...], tuple[int, ...]]]
 ENTRIES = {
@@ -216,6 +237,7 @@ ENTRIES = {
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
     "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
     "sensing_predict": (sensing_predict, (0, 1, 2), (13, 14, 15), (18, 19, 20)),
+    "pair_features": (pair_features, (0, 11, 13, 17), (19, 20), tuple(range(21, 28))),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -233,6 +255,10 @@ WRAPPED = {
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
+    ("pair_features", 0): (4, 5, 6, 7, 8, 9, 10, *range(21, 28)),
+    ("pair_features", 11): (12, 16),
+    ("pair_features", 13): (14, 15),
+    ("pair_features", 17): (18,),
 }
 # (entry point, position) of the arrays for which None is valid: sphere_pairs' offset (the
 # distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample)
@@ -427,6 +453,21 @@ def _feature_cases(args: Args) -> list[Case]:
     return out
 
 
+def _pair_feature_cases(args: Args) -> list[Case]:
+    """pair_features: a shape code beyond 0..5, a convex mesh without a mesh, plane and
+    vertex ranges that are empty or leave the tables."""
+    out: list[Case] = []
+    for name, code, mesh in (("code 6", 6, -1), ("code -1", -1, -1), ("mesh -1", 5, -1)):
+        codes, meshes = args[1].copy(), args[3].copy()
+        codes[-1], meshes[-1] = code, mesh
+        out.append((f"shape {name}", _with(_with(args, 1, codes), 3, meshes), VALUE, "code"))
+    for i in (12, 16):
+        for name, bad in (("empty", [0, 0]), ("beyond", [1, 4]), ("negative", [-1, 2])):
+            ranges = np.array([bad], np.int64)
+            out.append((f"range {i} {name}", _with(args, i, ranges), VALUE, "ranges"))
+    return out
+
+
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "invariance_rows": _invariance_cases,
     "impedance_at": _impedance_cases,
@@ -440,6 +481,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
     "self_pairs": _index_cases(9, 13),
     "feature_pairs": lambda a: [*_index_cases(9)(a), *_feature_cases(a)],
+    "pair_features": lambda a: [*_index_cases(4, 5)(a), *_pair_feature_cases(a)],
 }
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_observers  # the estimation kernels' agreement tests (a module: not collected twice)
+import test_pair_features  # the classification kernel's (likewise)
 
 import invqp
 from invqp import kernels
@@ -1182,6 +1183,9 @@ AGREEMENT = {
     "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "extended_state_step": test_observers.test_extended_state_kernel_matches_its_reference,
     "sensing_predict": test_observers.test_sensing_kernel_matches_its_pinocchio_reference,
+    "pair_features": (
+        test_pair_features.test_pair_feature_kernel_matches_the_reference_at_every_feature_boundary
+    ),
 }
 
 

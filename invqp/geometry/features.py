@@ -15,6 +15,7 @@ the core (radius 0 except for spheres, capsules and a cylinder's side).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -91,22 +92,35 @@ class MeshPlanes:
     def classify(self, x: Array, tol: float = TOLERANCE) -> LocalFeature:
         """Feature of the hull holding the surface point x (3,) [m]."""
         gap = self.normals @ x - self.offsets
-        active = np.nonzero(np.abs(gap) < tol)[0]
+        active = np.flatnonzero(np.abs(gap) < tol)
         if len(active) == 0:  # not on the surface (inside): the nearest face
             active = np.array([int(np.argmax(gap))])
         if len(active) == 1:
             n = self.normals[active[0]]
             return LocalFeature(PLANE, x - n * gap[active[0]], n)
         if len(active) == 2:
-            a = np.cross(self.normals[active[0]], self.normals[active[1]])
-            a /= np.linalg.norm(a)
-            # the point of the edge line nearest x
-            A = self.normals[active]
-            base = np.linalg.lstsq(A, self.offsets[active], rcond=None)[0]
-            base = base + a * (a @ (x - base))
-            return LocalFeature(LINE, base, a)
-        v = self.vertices[np.argmin(np.linalg.norm(self.vertices - x, axis=1))]
+            # the edge: a = n₁ × n₂, and the point of its line nearest x, x − Aᵀλ with
+            # (A Aᵀ) λ = A x − b (unit normals: A Aᵀ = [[1, c], [c, 1]], c = n₁ᵀn₂); plain
+            # floats, since this runs once per pair and cycle
+            i, j = active.tolist()
+            n1, n2 = self.normals[i].tolist(), self.normals[j].tolist()
+            a = _cross(n1, n2)
+            norm = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+            c = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]
+            r1, r2 = float(gap[i]), float(gap[j])
+            det = 1.0 - c * c
+            l1, l2 = (r1 - c * r2) / det, (r2 - c * r1) / det
+            xs = x.tolist()
+            base = [xs[m] - l1 * n1[m] - l2 * n2[m] for m in range(3)]
+            return LocalFeature(LINE, np.array(base), np.array(a) / norm)
+        rel = self.vertices - x
+        v = self.vertices[np.argmin(np.einsum("ij,ij->i", rel, rel))]
         return LocalFeature(POINT, v, ORIGIN)
+
+
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    """a × b of two 3-vectors given as floats (np.cross costs ~20 µs a call)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def triangle_feature(

@@ -4,8 +4,8 @@ when the compiled one applies.
 The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
 (`invqp.robot.kinematics`), the distance jets of robot spheres against balls and against
 the closest features of half-spaces, boxes, capsules and cylinders, of capsules against
-balls, of self-collision pairs and of the feature path's pairs
-(`invqp.constraints.pairs`), the invariance functions with lookahead and policy
+balls, of self-collision pairs and of the feature path's pairs, and the features holding
+Coal's closest points of those pairs (`invqp.constraints.pairs`), the invariance functions with lookahead and policy
 (`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
 the Cartesian impedance law (`invqp.controllers.cartesian_impedance`), the QP's fast
 path (`invqp.qp.fast_path`), and the estimation: the extended-state observer's step and the
@@ -137,6 +137,14 @@ KERNELS: dict[str, Kernel] = {
             ),
             "every feature pair is a capsule body against a sphere obstacle, the degree is "
             "≤ 1, and at degree 1 the switch-safe blend is off",
+        ),
+        Kernel(
+            "pair_features",
+            "invqp.constraints.pairs.pair_features:PairClassifier.classify_reference",
+            lambda *, convex: convex,
+            "some pair given has no triangle mesh (both shapes are spheres, half-spaces, "
+            "boxes, capsules, cylinders or convex meshes); the pairs with one take the "
+            "reference in the same call",
         ),
         Kernel(
             "invariance_rows",

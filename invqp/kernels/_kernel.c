@@ -2670,6 +2670,337 @@ static PyObject *sensing_predict(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* pair_features(k, code, size, mesh, shape_a, shape_b, witness_a, witness_b, apart,
+ *               rotation_a, rotation_b, m, plane_range, p, normals, offsets,
+ *               vertex_range, nv, vertices, tol, parallel, kind, point_a, point_b, dir_a, dir_b,
+ *               circle, radius)
+ * The features holding the closest points Coal found for k pairs of shapes (the feature
+ * path's robot body a and obstacle b; FeaturePath._closest_features): what Shape.classify
+ * and reduce_pair do, pair by pair (the NumPy reference is
+ * PairClassifier.classify_reference). Shapes: code (S,) int64 (SHAPE_*, 5 a convex mesh),
+ * size (S, 4) as shape_codes.shape_code gives it, mesh (S,) the convex mesh's index (-1:
+ * none); pair i of shapes shape_a[i], shape_b[i]. witness_a (k, 2, 3): both closest points
+ * (a's, b's) in a's frame, witness_b (k, 2, 3) in b's frame [m]; apart (k,): the shapes are
+ * apart (then boxes, capsules and cylinders classify the other point's Voronoi region);
+ * rotation_a, rotation_b (k, 3, 3) the shapes' world orientations. Convex mesh j: planes
+ * plane_range[j] = (first, count) of normals (p, 3), offsets (p,), and hull vertices
+ * vertex_range[j] of vertices (nv, 3). tol [m]: a point this near a face boundary is on
+ * it; parallel: two lines whose |a x b| is below it are parallel (the first is reduced). Writes the feature kinds (k, 2) (0 point, 1 line, 2 plane, 3 circle), each
+ * feature's point and direction in its shape's frame (point_a, point_b, dir_a, dir_b (k,
+ * 3); a point's direction 0), the circles' radii (k, 2) and the two radii around the
+ * cores (k,) [m]. */
+enum { SHAPE_CONVEX = 5 };
+
+typedef struct {
+    Py_ssize_t k, S, m, p, nv;
+    const long long *code;
+    const double *size;
+    const long long *mesh, *shape_a, *shape_b;
+    const double *witness_a, *witness_b;
+    const unsigned char *apart;
+    const double *rotation_a, *rotation_b;
+    const long long *plane_range;
+    const double *normals, *offsets;
+    const long long *vertex_range;
+    const double *vertices;
+    double tol, parallel;
+    long long *kind;
+    double *point_a, *point_b, *dir_a, *dir_b, *circle, *radius;
+} PairFeaturesArgs;
+
+#define T PairFeaturesArgs
+static const Arg pair_features_spec[] = {
+    SIZE(T, k, 0, PY_SSIZE_T_MAX),
+    ARRAY(T, code, 'q', LENGTH, 1, offsetof(T, S), NO_DIM, NO_DIM, offsetof(T, S)),
+    A1(T, size, 'd', 0, 4, S), A1(T, mesh, 'q', 0, 1, S), A1(T, shape_a, 'q', 0, 1, k),
+    A1(T, shape_b, 'q', 0, 1, k), A1(T, witness_a, 'd', 0, 6, k), A1(T, witness_b, 'd', 0, 6, k),
+    A1(T, apart, 'b', 0, 1, k), A1(T, rotation_a, 'd', 0, 9, k), A1(T, rotation_b, 'd', 0, 9, k),
+    SIZE(T, m, 0, PY_SSIZE_T_MAX), A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX),
+    A1(T, normals, 'd', 0, 3, p), A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
+    SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv), REAL(T, tol),
+    REAL(T, parallel),
+    A1(T, kind, 'q', OUT, 2, k), A1(T, point_a, 'd', OUT, 3, k), A1(T, point_b, 'd', OUT, 3, k),
+    A1(T, dir_a, 'd', OUT, 3, k), A1(T, dir_b, 'd', OUT, 3, k), A1(T, circle, 'd', OUT, 2, k),
+    A1(T, radius, 'd', OUT, 1, k),
+};
+#undef T
+
+/* one feature in its shape's frame (LocalFeature) */
+typedef struct {
+    int kind;
+    double point[3], dir[3], radius, circle;
+} Feature;
+
+static void set_feature(Feature *f, int kind, double px, double py, double pz, double dx,
+                        double dy, double dz, double radius, double circle) {
+    f->kind = kind;
+    f->point[0] = px; f->point[1] = py; f->point[2] = pz;
+    f->dir[0] = dx; f->dir[1] = dy; f->dir[2] = dz;
+    f->radius = radius;
+    f->circle = circle;
+}
+
+/* the closest point of a box, capsule or cylinder to y (its frame), 0 if y is inside
+ * (Shape.voronoi) */
+static int voronoi(long long code, const double *s, const double *y, double *out) {
+    if (code == SHAPE_BOX) {
+        if (fabs(y[0]) <= s[0] && fabs(y[1]) <= s[1] && fabs(y[2]) <= s[2]) return 0;
+        for (int i = 0; i < 3; i++) out[i] = fmin(fmax(y[i], -s[i]), s[i]);
+        return 1;
+    }
+    double half = s[0], R = s[1];
+    if (code == SHAPE_CAPSULE) {
+        double cz = fmin(fmax(y[2], -half), half);
+        double gap = sqrt(y[0] * y[0] + y[1] * y[1] + (y[2] - cz) * (y[2] - cz));
+        if (gap <= R) return 0;
+        double f = R / gap;
+        out[0] = y[0] * f; out[1] = y[1] * f; out[2] = cz + (y[2] - cz) * f;
+        return 1;
+    }
+    double rho = hypot(y[0], y[1]); /* a cylinder */
+    if (rho <= R && fabs(y[2]) <= half) return 0;
+    double f = rho > 0.0 ? fmin(1.0, R / rho) : 1.0;
+    out[0] = y[0] * f; out[1] = y[1] * f; out[2] = fmin(fmax(y[2], -half), half);
+    return 1;
+}
+
+/* the feature of a convex mesh's hull holding the surface point x (MeshPlanes.classify) */
+static void mesh_feature(const PairFeaturesArgs *a, long long j, const double *x, Feature *f) {
+    long long first = a->plane_range[2 * j], count = a->plane_range[2 * j + 1];
+    long long act[2] = {-1, -1}, nact = 0, best = first;
+    double best_gap = -INFINITY, gap[2] = {0.0, 0.0};
+    for (long long l = first; l < first + count; l++) {
+        const double *nl = a->normals + 3 * l;
+        double g = nl[0] * x[0] + nl[1] * x[1] + nl[2] * x[2] - a->offsets[l];
+        if (g > best_gap) { best_gap = g; best = l; }
+        if (fabs(g) < a->tol) {
+            if (nact < 2) { act[nact] = l; gap[nact] = g; }
+            nact++;
+        }
+    }
+    if (nact == 0) { act[0] = best; gap[0] = best_gap; nact = 1; }
+    if (nact == 1) {
+        const double *nl = a->normals + 3 * act[0];
+        set_feature(f, FEAT_PLANE, x[0] - nl[0] * gap[0], x[1] - nl[1] * gap[0],
+                    x[2] - nl[2] * gap[0], nl[0], nl[1], nl[2], 0.0, 0.0);
+        return;
+    }
+    if (nact == 2) { /* the edge: its direction and the point of its line nearest x */
+        const double *n1 = a->normals + 3 * act[0], *n2 = a->normals + 3 * act[1];
+        double e[3];
+        cross(n1, n2, e);
+        double norm = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        double c = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2], det = 1.0 - c * c;
+        double l1 = (gap[0] - c * gap[1]) / det, l2 = (gap[1] - c * gap[0]) / det;
+        set_feature(f, FEAT_LINE, x[0] - l1 * n1[0] - l2 * n2[0], x[1] - l1 * n1[1] - l2 * n2[1],
+                    x[2] - l1 * n1[2] - l2 * n2[2], e[0] / norm, e[1] / norm, e[2] / norm, 0.0,
+                    0.0);
+        return;
+    }
+    long long vf = a->vertex_range[2 * j], vc = a->vertex_range[2 * j + 1], near = vf;
+    double best_d = INFINITY;
+    for (long long l = vf; l < vf + vc; l++) {
+        const double *v = a->vertices + 3 * l;
+        double d0 = v[0] - x[0], d1 = v[1] - x[1], d2 = v[2] - x[2];
+        double d = d0 * d0 + d1 * d1 + d2 * d2;
+        if (d < best_d) { best_d = d; near = l; }
+    }
+    const double *v = a->vertices + 3 * near;
+    set_feature(f, FEAT_POINT, v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0, 0.0);
+}
+
+/* the feature of shape s holding its closest point x (its frame); `other`: the other
+ * shape's closest point when apart, else NULL (Shape.classify) */
+static void classify_shape(const PairFeaturesArgs *a, long long s, const double *x,
+                           const double *other, Feature *f) {
+    long long code = a->code[s];
+    const double *sz = a->size + 4 * s;
+    double tol = a->tol, p[3] = {x[0], x[1], x[2]};
+    if (code == SHAPE_SPHERE) {
+        set_feature(f, FEAT_POINT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, sz[0], 0.0);
+        return;
+    }
+    if (code == SHAPE_HALFSPACE) {
+        set_feature(f, FEAT_PLANE, sz[3] * sz[0], sz[3] * sz[1], sz[3] * sz[2], sz[0], sz[1],
+                    sz[2], 0.0, 0.0);
+        return;
+    }
+    if (code == SHAPE_CONVEX) {
+        mesh_feature(a, a->mesh[s], x, f);
+        return;
+    }
+    if (other != NULL) {
+        double region[3];
+        if (voronoi(code, sz, other, region)) memcpy(p, region, sizeof p);
+    }
+    if (code == SHAPE_BOX) {
+        int on[3], count = 0;
+        for (int i = 0; i < 3; i++) on[i] = fabs(p[i]) >= sz[i] - tol;
+        if (!on[0] && !on[1] && !on[2]) { /* inside: the nearest face (the first of ties) */
+            int best = 0;
+            for (int i = 1; i < 3; i++)
+                if (sz[i] - fabs(p[i]) < sz[best] - fabs(p[best])) best = i;
+            on[best] = 1;
+        }
+        double snapped[3], sign[3];
+        for (int i = 0; i < 3; i++) {
+            sign[i] = p[i] >= 0.0 ? 1.0 : -1.0;
+            snapped[i] = on[i] ? sign[i] * sz[i] : 0.0;
+            count += on[i];
+        }
+        double d[3] = {0.0, 0.0, 0.0};
+        int kind = count == 1 ? FEAT_PLANE : count == 2 ? FEAT_LINE : FEAT_POINT;
+        for (int i = 0; i < 3; i++) {
+            if (count == 1 && on[i]) d[i] = sign[i];
+            if (count == 2 && !on[i]) d[i] = 1.0;
+        }
+        set_feature(f, kind, snapped[0], snapped[1], snapped[2], d[0], d[1], d[2], 0.0, 0.0);
+        return;
+    }
+    double half = sz[0], R = sz[1];
+    if (code == SHAPE_CAPSULE) {
+        if (fabs(p[2]) < half - tol) set_feature(f, FEAT_LINE, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, R, 0.0);
+        else set_feature(f, FEAT_POINT, 0.0, 0.0, copysign(half, p[2]), 0.0, 0.0, 0.0, R, 0.0);
+        return;
+    }
+    double rho = hypot(p[0], p[1]); /* a cylinder */
+    int side = rho >= R - tol, cap = fabs(p[2]) >= half - tol;
+    if (!side && !cap) {
+        side = (R - rho) < (half - fabs(p[2]));
+        cap = !side;
+    }
+    double zc = copysign(half, p[2]);
+    if (side && cap) set_feature(f, FEAT_CIRCLE, 0.0, 0.0, zc, 0.0, 0.0, 1.0, 0.0, R);
+    else if (side) set_feature(f, FEAT_LINE, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, R, 0.0);
+    else set_feature(f, FEAT_PLANE, 0.0, 0.0, zc, 0.0, 0.0, copysign(1.0, p[2]), 0.0, 0.0);
+}
+
+/* the point of a feature's core nearest x (core_point), as a POINT feature (radius kept) */
+static void reduce_to_point(Feature *f, const double *x) {
+    double *pt = f->point, *dir = f->dir, rel[3], t;
+    for (int i = 0; i < 3; i++) rel[i] = x[i] - pt[i];
+    t = dir[0] * rel[0] + dir[1] * rel[1] + dir[2] * rel[2];
+    if (f->kind == FEAT_LINE) {
+        for (int i = 0; i < 3; i++) pt[i] = pt[i] + dir[i] * t;
+    } else if (f->kind == FEAT_PLANE) {
+        for (int i = 0; i < 3; i++) pt[i] = x[i] - dir[i] * t;
+    } else if (f->kind == FEAT_CIRCLE) {
+        double radial[3];
+        for (int i = 0; i < 3; i++) radial[i] = rel[i] - dir[i] * t;
+        double nr = sqrt(radial[0] * radial[0] + radial[1] * radial[1] + radial[2] * radial[2]);
+        if (nr < 1e-12) { /* on the axis: any rim point is nearest */
+            const double ex[3] = {1.0, 0.0, 0.0}, ey[3] = {0.0, 1.0, 0.0};
+            cross(dir, ex, radial);
+            nr = sqrt(radial[0] * radial[0] + radial[1] * radial[1] + radial[2] * radial[2]);
+            if (nr < 1e-6) {
+                cross(dir, ey, radial);
+                nr = sqrt(radial[0] * radial[0] + radial[1] * radial[1] + radial[2] * radial[2]);
+            }
+        }
+        for (int i = 0; i < 3; i++) pt[i] = pt[i] + radial[i] / nr * f->circle;
+    }
+    f->kind = FEAT_POINT;
+    f->circle = 0.0;
+}
+
+static void rotate(const double *R, const double *v, double *out) {
+    for (int i = 0; i < 3; i++) out[i] = R[3 * i] * v[0] + R[3 * i + 1] * v[1] + R[3 * i + 2] * v[2];
+}
+
+static int range_ok(const long long *range, Py_ssize_t j, Py_ssize_t total) {
+    long long first = range[2 * j], count = range[2 * j + 1];
+    return first >= 0 && count >= 1 && first <= total && count <= total - first;
+}
+
+static PyObject *pair_features(PyObject *self, PyObject *args) {
+    static const char *fn = "pair_features";
+    PairFeaturesArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, pair_features_spec, COUNT(pair_features_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, pair_features_spec, COUNT(pair_features_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    for (Py_ssize_t s = 0; s < x.S; s++) {
+        long long c = x.code[s], j = x.mesh[s];
+        if (c < SHAPE_SPHERE || c > SHAPE_CONVEX || (c == SHAPE_CONVEX && (j < 0 || j >= x.m))) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.pair_features: argument 'code' (1): shape %zd has "
+                         "code %lld and mesh %lld, expected a code in 0..5 (5 with a mesh in "
+                         "0..%zd)",
+                         s, c, j, x.m - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t j = 0; j < x.m; j++) {
+        if (!range_ok(x.plane_range, j, x.p) || !range_ok(x.vertex_range, j, x.nv)) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.pair_features: argument 'plane_range' (12): mesh "
+                         "%zd has planes (%lld, %lld) and vertices (%lld, %lld), expected "
+                         "(first, count >= 1) ranges within %zd planes and %zd vertices",
+                         j, x.plane_range[2 * j], x.plane_range[2 * j + 1],
+                         x.vertex_range[2 * j], x.vertex_range[2 * j + 1], x.p, x.nv);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        if (x.shape_a[i] < 0 || x.shape_a[i] >= x.S || x.shape_b[i] < 0 || x.shape_b[i] >= x.S) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.pair_features: pair %zd has shapes (%lld, %lld), "
+                         "expected 0..%zd",
+                         i, x.shape_a[i], x.shape_b[i], x.S - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        const double *wa = x.witness_a + 6 * i, *wb = x.witness_b + 6 * i;
+        int apart = x.apart[i] != 0;
+        Feature fa, fb;
+        classify_shape(&x, x.shape_a[i], wa, apart ? wa + 3 : NULL, &fa);
+        classify_shape(&x, x.shape_b[i], wb + 3, apart ? wb : NULL, &fb);
+        int ka = fa.kind, kb = fb.kind;
+        if (ka == FEAT_LINE || !exact_pair(ka, kb)) { /* reduce_pair */
+            int red_a = 0, red_b = 0;
+            if (ka == FEAT_LINE && kb == FEAT_LINE) {
+                double a_w[3], b_w[3], c[3];
+                rotate(x.rotation_a + 9 * i, fa.dir, a_w);
+                rotate(x.rotation_b + 9 * i, fb.dir, b_w);
+                cross(a_w, b_w, c);
+                red_a = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) < x.parallel;
+            } else if (exact_pair(ka, kb)) {
+            } else if (ka == FEAT_PLANE) {
+                red_a = kb == FEAT_PLANE;
+                red_b = kb != FEAT_PLANE;
+            } else if (kb == FEAT_PLANE) {
+                red_a = 1;
+            } else {
+                red_a = ka == FEAT_CIRCLE;
+                red_b = ka != FEAT_CIRCLE;
+            }
+            if (red_a) reduce_to_point(&fa, wa);
+            if (red_b) reduce_to_point(&fb, wb + 3);
+        }
+        x.kind[2 * i] = fa.kind;
+        x.kind[2 * i + 1] = fb.kind;
+        for (int l = 0; l < 3; l++) {
+            x.point_a[3 * i + l] = fa.point[l];
+            x.point_b[3 * i + l] = fb.point[l];
+            x.dir_a[3 * i + l] = fa.kind == FEAT_POINT ? 0.0 : fa.dir[l];
+            x.dir_b[3 * i + l] = fb.kind == FEAT_POINT ? 0.0 : fb.dir[l];
+        }
+        x.circle[2 * i] = fa.circle;
+        x.circle[2 * i + 1] = fb.circle;
+        x.radius[i] = fa.radius + fb.radius;
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
@@ -2686,6 +3017,7 @@ static PyMethodDef methods[] = {
     {"extended_state_step", extended_state_step, METH_VARARGS,
      "One step of the extended-state observer (ABA, CRBA)."},
     {"sensing_predict", sensing_predict, METH_VARARGS, "The state predicted over the delay."},
+    {"pair_features", pair_features, METH_VARARGS, "The features holding two shapes' closest points."},
     {NULL, NULL, 0, NULL},
 };
 

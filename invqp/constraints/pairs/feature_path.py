@@ -12,17 +12,15 @@ from invqp import kernels
 from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs import jets
 from invqp.constraints.pairs.feature_distance import (
-    EXACT_PAIRS,
     body_frame_curvature_free,
     feature_distance,
     line_line_sign,
     normal_to_point,
-    reduce_pair,
 )
 from invqp.constraints.pairs.jets import Jet
 from invqp.constraints.pairs.switch_band import keep_weight
 from invqp.constraints.pairs.tables import CORE_CONTACT, DistanceJets, PairTables, WorldFeatures
-from invqp.geometry.features import LINE, POINT, TOLERANCE, LocalFeature, core_point
+from invqp.geometry.features import LINE, POINT, TOLERANCE
 from invqp.robot.kinematics import frame_points, point_jets
 
 Array = NDArray[np.float64]
@@ -210,38 +208,20 @@ class FeaturePath(PairTables):
         obst_rot = self._obstacle_rotation[po_idx]
         in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)
         in_obst = np.einsum("kwi,kij->kwj", witness - obs[po_idx, 0][:, None], obst_rot)
-        for n_i, i in enumerate(coal_pairs.tolist()):  # the feature of each side
-            bi, oi = pb_list[i], po_list[i]
-            x_a, x_b = in_body[i, 0], in_obst[i, 1]
-            is_apart, (tri_a, tri_b) = found[n_i][3], found[n_i][4]
-            fa = self.bodies[bi].shape.classify(
-                x_a,
-                self._body_planes[bi],
-                in_body[i, 1] if is_apart else None,
-                triangle=tri_a,
+        if len(coal_pairs):  # the feature of each side (`pair_features.py`)
+            f = self._classifier.classify(
+                pb_idx[coal_pairs],
+                po_idx[coal_pairs],
+                in_body[coal_pairs],
+                in_obst[coal_pairs],
+                apart[coal_pairs],
+                triangles[coal_pairs],
+                body_rot[coal_pairs],
+                obst_rot[coal_pairs],
             )
-            fb = self.obstacles[oi].shape.classify(
-                x_b,
-                self._obstacle_planes[oi],
-                in_obst[i, 0] if is_apart else None,
-                triangle=tri_b,
-            )
-            if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
-                red_a, red_b = reduce_pair(
-                    fa.kind, fb.kind, body_rot[i] @ fa.direction, obst_rot[i] @ fb.direction
-                )
-                if red_a:
-                    fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)
-                if red_b:
-                    fb = LocalFeature(POINT, core_point(fb, x_b), fb.direction, fb.radius)
-            kind[i] = fa.kind, fb.kind
-            local_a[i], local_b[i] = fa.point, fb.point
-            if fa.kind != POINT:
-                ldir_a[i] = fa.direction
-            if fb.kind != POINT:
-                ldir_b[i] = fb.direction
-            circle[i] = fa.circle_radius, fb.circle_radius
-            radius[i] = fa.radius + fb.radius
+            kind[coal_pairs], local_a[coal_pairs], local_b[coal_pairs] = f[:3]
+            ldir_a[coal_pairs], ldir_b[coal_pairs] = f.dir_a, f.dir_b
+            circle[coal_pairs], radius[coal_pairs] = f.circle, f.radius
         # features in the world: robot offsets from the anchor frame, obstacle points
         in_anchor = self.pair_local[sel] + np.einsum(
             "kij,kj->ki", self.body_rotation[pb_idx], local_a

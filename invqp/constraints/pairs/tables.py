@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.base import CycleContext
+from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.constraints.pairs.shape_codes import body_bound_code, shape_code
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
@@ -169,6 +170,12 @@ class PairTables:
         self._capsule_obstacle = np.ascontiguousarray(fo, dtype=np.int64)
         self._obstacle_rotation = np.array([o.rotation for o in self.obstacles])
         self._obstacle_planes = [o.shape.hull_planes() for o in self.obstacles]
+        self._classifier = PairClassifier(
+            [b.shape for b in self.bodies],
+            [o.shape for o in self.obstacles],
+            self._body_planes,
+            self._obstacle_planes,
+        )
         # the compiled sphere kernel's constant tables
         self._sphere_local = np.ascontiguousarray(self.pair_local[self.sphere_pairs])
         self._sphere_obstacle = np.ascontiguousarray(
