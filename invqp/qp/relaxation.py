@@ -149,9 +149,7 @@ class Relaxation:
         instead: a unit of their slack costs CONFLICT_WEIGHT units of their correction."""
         W, identity, weight_inverse, u_no, G, h, priority, hard = problem
         n = len(u_no)
-        k = G.shape[0]
-        N = n + k
-        rho = np.full(k, self.relax_weight)
+        rho = np.full(G.shape[0], self.relax_weight)
         if conflict is not None:
             Winv = weight_inverse()
             g = G[conflict]
@@ -159,45 +157,72 @@ class Relaxation:
             rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
         if priority is not None:
             rho *= base ** (priority - priority.min())
-        # slack s = σ t with σ = ρ^-½: ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well
-        # conditioned as W whatever the priorities (ρ up to 1e21 made solvers fail or, for
-        # clarabel, return a feasible but wrong point)
-        sigma = 1.0 / np.sqrt(rho)
+        Gr, hr = relaxed_rows(G, h, rho, hard, self.box)
+        N = Gr.shape[1]
         H = np.eye(N)
         H[:n, :n] = W
         f = np.zeros(N)
         f[:n] = -(u_no if identity else W @ u_no)
-        Gr = np.zeros((k, N))
-        Gr[:, :n] = G
-        Gr[np.arange(k), np.arange(n, N)] = -sigma
-        box = self.box
-        if box is not None:  # hard bounds lower ≤ u ≤ upper, without slack
-            eye = np.zeros((n, N))
-            eye[:, :n] = np.eye(n)
-            Gr_box, h_box = np.vstack((eye, -eye)), np.concatenate((box[1], -box[0]))
-        if hard is not None and np.any(hard):  # no slack on them: t_i ≤ 0 and −t_i ≤ 0
-            idx = np.nonzero(hard)[0]
-            Gr[idx, n + idx] = 0.0
-            pin_t = np.zeros((2 * len(idx), N))
-            pin_t[np.arange(len(idx)), n + idx] = 1.0
-            pin_t[len(idx) + np.arange(len(idx)), n + idx] = -1.0
-            Gr = np.vstack((Gr, pin_t))
-            h = np.concatenate((h, np.zeros(2 * len(idx))))
-        if box is not None:
-            Gr, h = np.vstack((Gr, Gr_box)), np.concatenate((h, h_box))
         used = self.backend.name
-        acc = accept(self.backend.solve(H, f, Gr, h), Gr, h, N)
+        acc = accept(self.backend.solve(H, f, Gr, hr), Gr, hr, N)
         if acc is None and self.backend.name != "analytic":
             used = "analytic"
-            acc = accept(self._analytic.solve(H, f, Gr, h), Gr, h, N)
+            acc = accept(self._analytic.solve(H, f, Gr, hr), Gr, hr, N)
         if acc is None:  # cannot happen for a strictly convex, feasible problem; stay finite
             u = u_no.copy()
             used, status = "nominal", "failed"
         else:
             u = acc[0][:n].copy()
             status = "relaxed"
-        slack = np.maximum(G @ u - h[:k], 0.0)
+        slack = np.maximum(G @ u - h, 0.0)
         worst = float(slack.max())
         return QPSolution(
             u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
         )
+
+
+def relaxed_rows(
+    G: Array,
+    h: Array,
+    rho: Array,
+    hard: NDArray[np.bool_] | None,
+    box: tuple[Array, Array] | None,
+) -> tuple[Array, Array]:
+    """Rows and bounds of the relaxed problem in x = (u, t), slack s_i = σ_i t_i, σ = ρ^-½.
+
+    ½ Σ ρ s² = ½ ‖t‖², so H = diag(W, I) stays as well conditioned as W whatever the
+    priorities (ρ up to 1e21 made solvers fail or, for clarabel, return a feasible but wrong
+    point). Only the relaxable rows have a t (hard rows and the box are rows in u alone),
+    and identical rows (same g, h and hardness: their slacks are equal at the optimum) share
+    one t with their summed ρ, which is the same problem in fewer variables and rows.
+
+    Args:
+        G, h: (k, n) rows and (k,) bounds [unit of h].
+        rho: (k,) slack weights [1/(unit of h)²].
+        hard: (k,) rows without slack, or None.
+        box: (lower, upper) hard bounds on u, or None.
+
+    Returns:
+        (Gr, hr): (k' + 2n·[box], n + k_soft') rows and their bounds.
+    """
+    k, n = G.shape
+    soft = np.ones(k, dtype=bool) if hard is None else ~hard
+    key = np.column_stack((G, h, soft))
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    if len(first) < k:  # identical rows: keep each first one, in order, with the summed ρ
+        order = np.argsort(first)
+        group = np.empty_like(order)
+        group[order] = np.arange(len(order))
+        summed = np.bincount(group[inverse.ravel()], weights=rho, minlength=len(order))
+        rho = summed.astype(np.float64, copy=False)
+        keep = first[order]
+        G, h, soft = G[keep], h[keep], soft[keep]
+    idx = np.flatnonzero(soft)
+    Gr = np.zeros((len(h), n + len(idx)))
+    Gr[:, :n] = G
+    Gr[idx, n + np.arange(len(idx))] = -1.0 / np.sqrt(rho[idx])
+    if box is None:
+        return Gr, h
+    eye = np.zeros((n, Gr.shape[1]))
+    eye[:, :n] = np.eye(n)
+    return np.vstack((Gr, eye, -eye)), np.concatenate((h, box[1], -box[0]))
