@@ -99,3 +99,27 @@ def test_repeated_rows_share_one_slack_with_the_summed_weight() -> None:
     assert np.array_equal(hr, [0.5, 1.0, 0.5])
     assert np.array_equal(Gr[:, :2], g[[0, 1, 3]])
     assert np.allclose(Gr[:, 2:], [[-0.5, 0.0], [0.0, -1.0 / 3.0], [0.0, 0.0]])
+
+
+def test_updated_factorisation_meets_kkt_through_many_drops() -> None:
+    """On 60 random feasible problems whose active set changes many times (rows added and dropped,
+    so the QR of the active rows is updated both ways), the analytic solution meets the
+    KKT conditions: stationarity, λ ≥ 0, feasibility and complementarity to 1e-9."""
+    rng = np.random.default_rng(5)
+    dropped = 0
+    for _ in range(60):
+        n, k = int(rng.integers(3, 15)), int(rng.integers(20, 80))
+        Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+        H = (Q * rng.uniform(0.1, 10.0, n)) @ Q.T
+        f = rng.standard_normal(n) * 20.0
+        G = rng.standard_normal((k, n))
+        h = rng.uniform(0.0, 1.0, k)  # x = 0 is feasible
+        r = AnalyticBackend().solve_kkt(H, f, G, h)
+        assert r.x is not None and r.lam is not None
+        dropped += r.iterations > len(r.active)
+        scale = 1.0 + np.abs(f).max() + np.abs(r.lam).max() * np.abs(G).max()
+        assert np.abs(H @ r.x + f + G.T @ r.lam).max() < 1e-9 * scale
+        assert r.lam.min() >= 0.0
+        assert (G @ r.x - h).max() < 1e-9
+        assert np.abs(r.lam * (G @ r.x - h)).max() < 1e-9 * scale
+    assert dropped >= 40

@@ -7,9 +7,10 @@ at a time, dropping rows whose multiplier would turn negative. It starts from th
 unconstrained minimum, needs no feasible start, detects infeasibility exactly (a violated
 row that is a non-negative combination of the active ones) and terminates finitely; an
 iteration cap guards against cycling from rounding. At the end the solution is
-recomputed from the final active set (one QR) so it is exact to rounding.
+recomputed from the final active set (one fresh QR) so it is exact to rounding.
 
-Python loops run per active-set change (≤ a few tens of iterations), never per row.
+Python loops run per active-set change (≤ a few tens of iterations), never per row; the
+factorisation of the active rows is updated per change, not recomputed.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import qr, qr_delete, qr_insert
+from scipy.linalg.lapack import dtrtrs
 
 from ..backend import FAILED, INFEASIBLE, SOLVED, BackendResult, QPBackend
 
@@ -118,7 +121,11 @@ class AnalyticBackend(QPBackend):
 def _goldfarb_idnani(
     A: Array, b: Array, tol: float, max_iter: int
 ) -> tuple[Array | None, Array, str, int, NDArray[np.intp]]:
-    """min ½‖y‖² s.t. A y ≤ b, rows of A unit (or zero with b = inf)."""
+    """min ½‖y‖² s.t. A y ≤ b, rows of A unit (or zero with b = inf).
+
+    The active normals are kept as A_Sᵀ = Q R (Q: (n, n) orthogonal, R: (n, q), upper
+    triangular), updated per added or dropped row (scipy's qr_insert / qr_delete, Givens
+    and Householder steps: O(n²) each, not a fresh O(n q²) QR per iteration)."""
     n = A.shape[1]
     finite_b = b[np.isfinite(b)]
     vtol = tol * (1.0 + (np.abs(finite_b).max() if finite_b.size else 0.0))
@@ -126,8 +133,8 @@ def _goldfarb_idnani(
     active: list[int] = []
     lam = np.zeros(0)
     it = 0
-    Q1 = np.zeros((n, 0))
-    R = np.zeros((0, 0))
+    Q = np.eye(n)
+    R = np.zeros((n, 0))
     while True:
         v = A @ y - b
         p = int(np.argmax(v))
@@ -142,8 +149,11 @@ def _goldfarb_idnani(
                 return None, lam, FAILED, it, np.empty(0, np.intp)
             q = len(active)
             if q:
+                Q1 = Q[:, :q]
                 c = Q1.T @ ap
-                r = np.linalg.solve(R, c)
+                r, info = dtrtrs(R[:q], c)
+                if info != 0:  # R is nonsingular while the active normals are independent
+                    return None, lam, FAILED, it, np.empty(0, np.intp)
                 z = Q1 @ c - ap  # −P⊥ a_p
             else:
                 r = np.zeros(0)
@@ -166,7 +176,10 @@ def _goldfarb_idnani(
                 y = y + t2 * z
                 lam = np.append(lam - t2 * r, lam_p + t2)
                 active.append(p)
-                Q1, R = np.linalg.qr(A[active].T)
+                if q:
+                    Q, R = qr_insert(Q, R, ap, q, which="col", check_finite=False)
+                else:
+                    Q, R = qr(ap[:, None], check_finite=False)
                 break
             # partial step, drop row l_idx
             if not dependent:
@@ -177,16 +190,17 @@ def _goldfarb_idnani(
             del active[l_idx]
             lam = np.delete(lam, l_idx)
             if active:
-                Q1, R = np.linalg.qr(A[active].T)
+                Q, R = qr_delete(Q, R, l_idx, which="col", check_finite=False)
             else:
-                Q1 = np.zeros((n, 0))
-                R = np.zeros((0, 0))
+                Q = np.eye(n)
+                R = np.zeros((n, 0))
     act = np.asarray(active, dtype=np.intp)
     if act.size:
-        # polish: exact solution on the final active set
-        w = np.linalg.solve(R.T, b[act])
+        # polish: exact solution on the final active set, from a fresh QR of its normals
+        Q1, R1 = np.linalg.qr(A[act].T)
+        w = np.linalg.solve(R1.T, b[act])
         y_ex = Q1 @ w
-        lam_ex = -np.linalg.solve(R, w)
+        lam_ex = -np.linalg.solve(R1, w)
         if np.all(np.isfinite(y_ex)) and np.all(lam_ex >= -1e-9 * (1.0 + np.abs(lam_ex).max())):
             v_ex = A @ y_ex - b
             if v_ex.max() <= max(vtol, 1e-9 * (1.0 + np.abs(y_ex).max())):
