@@ -96,15 +96,27 @@ def capsule_balls(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def _tetra_hull() -> Args:
+    """m, plane_range, p, normals, offsets, vertex_range, nv, vertices of one convex mesh
+    (the unit tetrahedron's hull), as the pair kernels read them."""
+    tetra = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    normals = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 1.0, 1.0]])
+    normals[3] /= np.sqrt(3.0)
+    offsets = np.array([0.0, 0.0, 0.0, 1 / np.sqrt(3.0)])
+    ranges = np.array([[0, 4]], np.int64)
+    return [1, ranges, 4, normals, offsets, ranges.copy(), 4, tetra]
+
+
 def sphere_features(n: int = 3) -> Args:
-    """Valid arguments of sphere_features (k = 3 pairs, 2 frames, a box and a cylinder,
-    degree 1, switch-safe)."""
+    """Valid arguments of sphere_features (k = 3 pairs, 2 frames, a box, a cylinder and a
+    convex mesh, degree 1, switch-safe)."""
     k, degree, od = 3, 1, 4
-    obs = np.random.default_rng(6).standard_normal((2, od, 3))
+    obs = np.random.default_rng(6).standard_normal((3, od, 3))
     return [
         n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64), np.zeros((k, 3)),
-        obs, np.array([0, 1, 0], np.int64), np.array([2, 4], np.int64),
-        np.array([[0.1, 0.2, 0.3, 0.0], [0.2, 0.05, 0.0, 0.0]]), np.tile(np.eye(3), (2, 1, 1)),
+        obs, np.array([0, 1, 2], np.int64), np.array([2, 4, 5], np.int64),
+        np.array([[0.1, 0.2, 0.3, 0.0], [0.2, 0.05, 0.0, 0.0], [0.0] * 4]),
+        np.tile(np.eye(3), (3, 1, 1)), np.array([-1, -1, 0], np.int64), *_tetra_hull(), 1e-6,
         True, 0.03, np.empty((k, od)), np.empty((k, n)), np.empty(k),
     ]  # fmt: skip
 
@@ -206,18 +218,13 @@ def pair_features() -> Args:
     k = 3
     code = np.array([3, 2, 5, 0, 1, 4], np.int64)
     mesh = np.array([-1, -1, 0, -1, -1, -1], np.int64)
-    tetra = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    normals = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 1.0, 1.0]])
-    normals[3] /= np.sqrt(3.0)
     witness = np.random.default_rng(6).standard_normal((k, 2, 3))
     return [
         k, code, np.full((6, 4), 0.1), mesh, np.array([0, 1, 2], np.int64),
         np.array([3, 4, 5], np.int64), witness, witness.copy(), np.ones(k, bool),
-        np.tile(np.eye(3), (k, 1, 1)), np.tile(np.eye(3), (k, 1, 1)), 1,
-        np.array([[0, 4]], np.int64), 4, normals, np.array([0.0, 0.0, 0.0, 1 / np.sqrt(3.0)]),
-        np.array([[0, 4]], np.int64), 4, tetra, 1e-6, 1e-6, np.empty((k, 2), np.int64),
-        np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)),
-        np.empty((k, 2)), np.empty(k),
+        np.tile(np.eye(3), (k, 1, 1)), np.tile(np.eye(3), (k, 1, 1)), *_tetra_hull(), 1e-6,
+        1e-6, np.empty((k, 2), np.int64), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)),
+        np.empty((k, 3)), np.empty((k, 2)), np.empty(k),
     ]  # fmt: skip
 
 
@@ -228,7 +235,7 @@ ENTRIES = {
     "frame_motion": (frame_motion, (0, 1), (), (13, 14, 15)),
     "sphere_pairs": (sphere_pairs, (0, 1), (), (13, 14)),
     "capsule_balls": (capsule_balls, (0, 1), (), (16, 17, 18)),
-    "sphere_features": (sphere_features, (0, 1), (17,), (18, 19, 20)),
+    "sphere_features": (sphere_features, (0, 1, 17, 19, 23), (25, 27), (28, 29, 30)),
     "self_pairs": (self_pairs, (0, 1), (), (18, 19, 20)),
     "feature_pairs": (feature_pairs, (0, 1), (22,), (23, 24)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
@@ -249,7 +256,10 @@ WRAPPED = {
     ("sphere_pairs", 1): (9, 10, 12, 13, 14, 15),
     ("capsule_balls", 0): (7, 8, 17),
     ("capsule_balls", 1): (9, 10, 11, 12, 13, 15, 16, 17, 18),
-    ("sphere_features", 1): (9, 10, 12, 18, 19, 20),
+    ("sphere_features", 1): (9, 10, 12, 28, 29, 30),
+    ("sphere_features", 17): (18, 22),
+    ("sphere_features", 19): (20, 21),
+    ("sphere_features", 23): (24,),
     ("self_pairs", 1): tuple(range(9, 21)),
     ("feature_pairs", 1): (*range(9, 22), 23, 24),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
@@ -412,12 +422,27 @@ def _qp_cases(args: Args) -> list[Case]:
 
 
 def _shape_cases(args: Args) -> list[Case]:
-    """sphere_features: an obstacle shape code beyond 0..4."""
+    """sphere_features: an obstacle shape code beyond 0..5, a convex mesh without a mesh,
+    hull ranges that are empty or leave the tables."""
     out: list[Case] = []
-    for bad in (-1, 5):
+    for bad in (-1, 6):
         shape = args[13].copy()
         shape[-1] = bad
         out.append((f"shape code {bad}", _with(args, 13, shape), VALUE, "shape"))
+    mesh = args[16].copy()
+    mesh[-1] = -1
+    out.append(("convex mesh without a mesh", _with(args, 16, mesh), VALUE, "shape"))
+    out += _hull_range_cases(args, (18, 22))
+    return out
+
+
+def _hull_range_cases(args: Args, positions: tuple[int, int]) -> list[Case]:
+    """Hull plane and vertex ranges (at `positions`) that are empty or leave the tables."""
+    out: list[Case] = []
+    for i in positions:
+        for name, bad in (("empty", [0, 0]), ("beyond", [1, 4]), ("negative", [-1, 2])):
+            ranges = np.array([bad], np.int64)
+            out.append((f"range {i} {name}", _with(args, i, ranges), VALUE, "ranges"))
     return out
 
 
@@ -461,11 +486,7 @@ def _pair_feature_cases(args: Args) -> list[Case]:
         codes, meshes = args[1].copy(), args[3].copy()
         codes[-1], meshes[-1] = code, mesh
         out.append((f"shape {name}", _with(_with(args, 1, codes), 3, meshes), VALUE, "code"))
-    for i in (12, 16):
-        for name, bad in (("empty", [0, 0]), ("beyond", [1, 4]), ("negative", [-1, 2])):
-            ranges = np.array([bad], np.int64)
-            out.append((f"range {i} {name}", _with(args, i, ranges), VALUE, "ranges"))
-    return out
+    return out + _hull_range_cases(args, (12, 16))
 
 
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {

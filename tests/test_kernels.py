@@ -170,15 +170,31 @@ def _box_region(pairs: object, ctx: CycleContext, rows: np.ndarray, obs: np.ndar
     return set((np.abs(local) > box.shape.half).sum(axis=1).tolist())
 
 
+#: a convex rock: a box with a pyramid on top (faces, edges and vertices of several kinds)
+ROCK = np.array(
+    [[x, y, z] for x in (-0.1, 0.1) for y in (-0.08, 0.08) for z in (-0.06, 0.06)]
+    + [[0.0, 0.0, 0.15]]
+)
+
+
+def _centres(pairs: object, ctx: CycleContext, rows: np.ndarray, j: int) -> np.ndarray:
+    """The world centres of the robot spheres paired with obstacle j [m]."""
+    at = pairs._sphere_obstacle == j  # type: ignore[attr-defined]
+    local = pairs._sphere_local[at]  # type: ignore[attr-defined]
+    rot = ctx.frames.rotation[rows[at]]
+    return ctx.frames.position[rows[at]] + (rot @ local[:, :, None])[:, :, 0]
+
+
 @pytest.mark.parametrize("switch_safe", [False, True])
 @pytest.mark.parametrize("degree", [0, 1])
 def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_safe: bool) -> None:
     """Robot spheres (offsets, several links) against a ball, a half-space, a rotated box, a
-    rotated capsule and a rotated cylinder, all moving, placed around the spheres so that
-    the centres fall on a box face, edge and vertex, inside the box, beside the capsule's
-    core and beyond its ends, on the cylinder's side, caps and rims, and within the switch
-    band: distances, derivatives (with the switch-safe blend), rows and radii agree with the
-    reference path."""
+    rotated capsule, a rotated cylinder and a rotated convex mesh, all moving, placed around
+    the spheres so that the centres fall on a box face, edge and vertex, inside the box,
+    beside the capsule's core and beyond its ends, on the cylinder's side, caps and rims, on
+    the mesh's faces, edges and vertices, and within the switch band: distances, derivatives
+    (with the switch-safe blend), rows and radii agree with the reference path (Coal's
+    nearest point of the mesh)."""
     from invqp.geometry import rpy_matrix
 
     robot = invqp.RobotModel(URDF)
@@ -191,6 +207,7 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
     rng = np.random.default_rng(11)
     regions: set[int] = set()
     cylinder: set[str] = set()
+    mesh_kinds: set[bool] = set()
     for trial in range(24):
         q, dq, tau = random_state(robot)
         hand = robot.frame_placement(q, "lwr_link_7")[0]
@@ -224,6 +241,12 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
                 invqp.Linear(hand + rng.uniform(-0.3, 0.3, 3), rng.standard_normal(3) * 0.2),
                 rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
             ),
+            "rock": invqp.Obstacle(
+                "rock",
+                invqp.ConvexMesh(ROCK),
+                invqp.Linear(wrist + rng.uniform(-0.3, 0.3, 3), rng.standard_normal(3) * 0.2),
+                rotation=rpy_matrix(rng.uniform(-np.pi, np.pi, 3)),
+            ),
         }
         state = (q, dq, tau)
         pairs, ctx, rows, obs = pair_context(
@@ -240,21 +263,28 @@ def test_sphere_feature_kernel_matches_the_numpy_reference(degree: int, switch_s
         feats = closest_features(pairs.obstacles[can], obs[can, 0], centres)
         kinds = zip(feats.circle, feats.planar, strict=True)
         cylinder |= {"rim" if c else "cap" if p else "side" for c, p in kinds}
+        rock = [o.name for o in pairs.obstacles].index("rock")
+        mesh_kinds |= set(
+            closest_features(
+                pairs.obstacles[rock], obs[rock, 0], _centres(pairs, ctx, rows, rock)
+            ).planar.tolist()
+        )
         assert kernels.compiled is not None
         fast = pairs._sphere_feature_kernel(kernels.compiled.sphere_features, ctx, rows, obs)
         ref = pairs._sphere_jets_reference(ctx, rows, obs)
-        assert fast.derivs.shape == (20, degree + 3)
+        assert fast.derivs.shape == (24, degree + 3)
         for name, a, b in zip(fast._fields, fast, ref, strict=True):
             assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
     assert regions == {0, 1, 2, 3}  # inside, face, edge and vertex of the box were checked
     assert cylinder == {"side", "cap", "rim"}
+    assert mesh_kinds == {False, True}  # mesh faces, and its edges or vertices
 
 
 @pytest.mark.parametrize("degree", [0, 1])
 def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(degree: int) -> None:
-    """Robot spheres against a box, a cylinder and a ball (the compiled kernel) and a convex
-    mesh (the reference) in one PairSet, switch-safe: `_sphere_jets` gives every pair what
-    the reference gives."""
+    """Robot spheres against a box, a cylinder, a ball and a convex mesh (the compiled
+    kernel) and a triangle mesh (the reference) in one PairSet, switch-safe: `_sphere_jets`
+    gives every pair what the reference gives."""
     robot = invqp.RobotModel(URDF)
     bodies = [
         invqp.RobotBody("a", "lwr_link_7", invqp.Sphere(0.1)),
@@ -278,11 +308,16 @@ def test_sphere_pairs_of_other_obstacles_take_the_reference_in_the_same_call(deg
             ),
             "ball": invqp.Obstacle("ball", invqp.Sphere(0.1), invqp.Static(hand + 0.4)),
             "mesh": invqp.Obstacle("mesh", invqp.ConvexMesh(tetra), invqp.Static(hand - 0.3)),
+            "shelf": invqp.Obstacle(
+                "shelf",
+                invqp.Mesh(tetra, np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])),
+                invqp.Static(hand + rng.uniform(-0.3, 0.3, 3)),
+            ),
         }
         pairs, ctx, rows, obs = pair_context(
             robot, bodies, obstacles, degree, (q, dq, tau), 0.1, True
         )
-        assert (len(pairs._closed_pairs), len(pairs._open_pairs)) == (6, 2)
+        assert (len(pairs._closed_pairs), len(pairs._open_pairs)) == (8, 2)
         got = pairs._sphere_jets(ctx, rows, obs)
         ref = pairs._sphere_jets_reference(ctx, rows, obs)
         for name, a, b in zip(got._fields, got, ref, strict=True):

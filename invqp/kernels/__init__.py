@@ -109,9 +109,9 @@ KERNELS: dict[str, Kernel] = {
                 spheres and closed_form and degree <= 1 and n <= MAX_JOINTS
             ),
             "every pair given is a robot sphere, some obstacle is a sphere, half-space, box, "
-            f"capsule or cylinder (a closed-form closest feature), the degree is ≤ 1 and n ≤ "
-            f"{MAX_JOINTS}; the pairs of other obstacles (meshes) take the reference in the "
-            "same call",
+            "capsule, cylinder (a closed-form closest feature) or convex mesh (its hull's "
+            f"nearest point found in the kernel), the degree is ≤ 1 and n ≤ {MAX_JOINTS}; the "
+            "pairs of other obstacles (triangle meshes) take the reference in the same call",
         ),
         Kernel(
             "self_pairs",

@@ -898,8 +898,157 @@ static PyObject *capsule_balls(PyObject *self, PyObject *args) {
 
 /* ---- robot spheres against the closest feature of closed-form obstacles -------------- */
 
-enum { SHAPE_SPHERE = 0, SHAPE_HALFSPACE = 1, SHAPE_BOX = 2, SHAPE_CAPSULE = 3, SHAPE_CYLINDER = 4 };
+/* the shape codes of the pair kernels (shape_codes.py; 5: a convex mesh's hull) and the
+ * feature kinds (invqp/geometry/features.py) */
+enum {
+    SHAPE_SPHERE = 0,
+    SHAPE_HALFSPACE = 1,
+    SHAPE_BOX = 2,
+    SHAPE_CAPSULE = 3,
+    SHAPE_CYLINDER = 4,
+    SHAPE_CONVEX = 5
+};
 enum { FEAT_POINT = 0, FEAT_LINE = 1, FEAT_PLANE = 2, FEAT_CIRCLE = 3 };
+
+/* one feature in its shape's frame (LocalFeature) */
+typedef struct {
+    int kind;
+    double point[3], dir[3], radius, circle;
+} Feature;
+
+static void set_feature(Feature *f, int kind, double px, double py, double pz, double dx,
+                        double dy, double dz, double radius, double circle) {
+    f->kind = kind;
+    f->point[0] = px; f->point[1] = py; f->point[2] = pz;
+    f->dir[0] = dx; f->dir[1] = dy; f->dir[2] = dz;
+    f->radius = radius;
+    f->circle = circle;
+}
+
+/* convex meshes' hulls (MeshPlanes): mesh j has the planes plane_range[j] = (first, count)
+ * of normals (p, 3) and offsets (p,) (n.x <= offset inside) and the vertices
+ * vertex_range[j] of vertices (nv, 3); a point within tol [m] of a plane is on it */
+typedef struct {
+    Py_ssize_t m, p, nv;
+    const long long *plane_range;
+    const double *normals, *offsets;
+    const long long *vertex_range;
+    const double *vertices;
+    double tol;
+} Hulls;
+
+static int range_ok(const long long *range, Py_ssize_t j, Py_ssize_t total) {
+    long long first = range[2 * j], count = range[2 * j + 1];
+    return first >= 0 && count >= 1 && first <= total && count <= total - first;
+}
+
+/* 0 when every mesh's ranges lie in the tables, else -1 with ValueError (argument `name`,
+ * position `at`, of entry point fn) */
+static int hulls_ok(const char *fn, const Hulls *h, const char *name, int at) {
+    for (Py_ssize_t j = 0; j < h->m; j++) {
+        if (!range_ok(h->plane_range, j, h->p) || !range_ok(h->vertex_range, j, h->nv)) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.%s: argument '%s' (%d): mesh %zd has planes "
+                         "(%lld, %lld) and vertices (%lld, %lld), expected (first, count >= 1) "
+                         "ranges within %zd planes and %zd vertices",
+                         fn, name, at, j, h->plane_range[2 * j], h->plane_range[2 * j + 1],
+                         h->vertex_range[2 * j], h->vertex_range[2 * j + 1], h->p, h->nv);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* the point of mesh j's hull nearest y (its frame) into x [m]: y itself when inside,
+ * else the nearest of the hull's vertices and of y's projections onto its face planes and
+ * edge lines (two planes' intersections) that lie in the hull within tol — the closest
+ * point is one of them (its active planes are a face, an edge or a vertex's) */
+static void hull_nearest(const Hulls *h, long long j, const double *y, double *x) {
+    long long first = h->plane_range[2 * j], count = h->plane_range[2 * j + 1];
+    const double *N = h->normals, *b = h->offsets;
+    double best = INFINITY, c[3];
+    int inside = 1;
+    for (long long l = first; l < first + count; l++)
+        if (N[3 * l] * y[0] + N[3 * l + 1] * y[1] + N[3 * l + 2] * y[2] - b[l] > 0.0) inside = 0;
+    if (inside) { memcpy(x, y, 3 * sizeof(double)); return; }
+#define HULL_TRY(P)                                                                          \
+    do {                                                                                     \
+        int in = 1;                                                                          \
+        for (long long q = first; q < first + count && in; q++)                              \
+            in = N[3 * q] * (P)[0] + N[3 * q + 1] * (P)[1] + N[3 * q + 2] * (P)[2] - b[q] <=   \
+                 h->tol;                                                                     \
+        double e0 = (P)[0] - y[0], e1 = (P)[1] - y[1], e2 = (P)[2] - y[2];                   \
+        double dist = e0 * e0 + e1 * e1 + e2 * e2;                                           \
+        if (in && dist < best) { best = dist; memcpy(x, (P), 3 * sizeof(double)); }         \
+    } while (0)
+    for (long long l = first; l < first + count; l++) {
+        const double *n1 = N + 3 * l;
+        double g1 = n1[0] * y[0] + n1[1] * y[1] + n1[2] * y[2] - b[l];
+        if (g1 <= 0.0) continue;
+        for (int a = 0; a < 3; a++) c[a] = y[a] - g1 * n1[a];
+        HULL_TRY(c);
+        for (long long m = first; m < first + count; m++) {
+            if (m == l) continue;
+            const double *n2 = N + 3 * m;
+            double g2 = n2[0] * y[0] + n2[1] * y[1] + n2[2] * y[2] - b[m];
+            double cc = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2], det = 1.0 - cc * cc;
+            if (det < 1e-12) continue; /* parallel planes: no edge */
+            double l1 = (g1 - cc * g2) / det, l2 = (g2 - cc * g1) / det;
+            for (int a = 0; a < 3; a++) c[a] = y[a] - l1 * n1[a] - l2 * n2[a];
+            HULL_TRY(c);
+        }
+    }
+    long long vf = h->vertex_range[2 * j], vc = h->vertex_range[2 * j + 1];
+    for (long long l = vf; l < vf + vc; l++) HULL_TRY(h->vertices + 3 * l);
+#undef HULL_TRY
+}
+
+/* the feature of a convex mesh's hull holding the surface point x (MeshPlanes.classify) */
+static void mesh_feature(const Hulls *a, long long j, const double *x, Feature *f) {
+    long long first = a->plane_range[2 * j], count = a->plane_range[2 * j + 1];
+    long long act[2] = {-1, -1}, nact = 0, best = first;
+    double best_gap = -INFINITY, gap[2] = {0.0, 0.0};
+    for (long long l = first; l < first + count; l++) {
+        const double *nl = a->normals + 3 * l;
+        double g = nl[0] * x[0] + nl[1] * x[1] + nl[2] * x[2] - a->offsets[l];
+        if (g > best_gap) { best_gap = g; best = l; }
+        if (fabs(g) < a->tol) {
+            if (nact < 2) { act[nact] = l; gap[nact] = g; }
+            nact++;
+        }
+    }
+    if (nact == 0) { act[0] = best; gap[0] = best_gap; nact = 1; }
+    if (nact == 1) {
+        const double *nl = a->normals + 3 * act[0];
+        set_feature(f, FEAT_PLANE, x[0] - nl[0] * gap[0], x[1] - nl[1] * gap[0],
+                    x[2] - nl[2] * gap[0], nl[0], nl[1], nl[2], 0.0, 0.0);
+        return;
+    }
+    if (nact == 2) { /* the edge: its direction and the point of its line nearest x */
+        const double *n1 = a->normals + 3 * act[0], *n2 = a->normals + 3 * act[1];
+        double e[3];
+        cross(n1, n2, e);
+        double norm = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        double c = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2], det = 1.0 - c * c;
+        double l1 = (gap[0] - c * gap[1]) / det, l2 = (gap[1] - c * gap[0]) / det;
+        set_feature(f, FEAT_LINE, x[0] - l1 * n1[0] - l2 * n2[0], x[1] - l1 * n1[1] - l2 * n2[1],
+                    x[2] - l1 * n1[2] - l2 * n2[2], e[0] / norm, e[1] / norm, e[2] / norm, 0.0,
+                    0.0);
+        return;
+    }
+    long long vf = a->vertex_range[2 * j], vc = a->vertex_range[2 * j + 1], near = vf;
+    double best_d = INFINITY;
+    for (long long l = vf; l < vf + vc; l++) {
+        const double *v = a->vertices + 3 * l;
+        double d0 = v[0] - x[0], d1 = v[1] - x[1], d2 = v[2] - x[2];
+        double d = d0 * d0 + d1 * d1 + d2 * d2;
+        if (d < best_d) { best_d = d; near = l; }
+    }
+    const double *v = a->vertices + 3 * near;
+    set_feature(f, FEAT_POINT, v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0, 0.0);
+}
+
+
 /* the robot body's shape for the switch-safe bound of a ball (feature_pairs' `bound`) */
 enum { BOUND_NONE = -1, BOUND_BOX = 2, BOUND_CAPSULE = 3, BOUND_CYLINDER = 4, BOUND_MESH = 5 };
 
@@ -913,14 +1062,15 @@ static void body_keep(long long bound, const double *size, long long kind_a, con
                       const double *dy, double band, double *keep, double *rate);
 
 /* The closest feature of obstacle `code` (size, rotation R, centre c) to the point p, y =
- * R^T (p - c) (invqp/geometry/shapes/: Box._fill_features, HalfSpace, Capsule, Cylinder):
+ * R^T (p - c) (invqp/geometry/shapes/: Box._fill_features, HalfSpace, Capsule, Cylinder,
+ * a convex mesh's hull: mesh `mesh` of h, ConvexMesh._fill_features):
  * a point of it ref, the projector P (I: a point, I - a a^T: a line, n n^T: a plane), the
  * plane's normal n and the obstacle's radius around it [m]; returns 1 for a plane, 2 for a
  * cylinder's rim (ref: the rim's nearest point; the caller takes the exact point-circle
  * distance), else 0. */
-static int shape_feature(long long code, const double *size, const double *R, const double *c,
-                         const double *y, double ref[3], double P[9], double n[3],
-                         double *radius) {
+static int shape_feature(long long code, const double *size, const Hulls *h, long long mesh,
+                         const double *R, const double *c, const double *y, double ref[3],
+                         double P[9], double n[3], double *radius) {
     double w[3] = {0.0, 0.0, 0.0}, dir[3] = {0.0, 0.0, 0.0};
     int kind = 0; /* 0 point, 1 line, 2 plane */
     *radius = 0.0;
@@ -972,11 +1122,19 @@ static int shape_feature(long long code, const double *size, const double *R, co
             w[2] = sg * h;
             kind = 3;
         }
+    } else if (code == SHAPE_CONVEX) { /* the hull's feature holding its point nearest y */
+        double x[3];
+        Feature f;
+        hull_nearest(h, mesh, y, x);
+        mesh_feature(h, mesh, x, &f);
+        memcpy(w, f.point, sizeof w);
+        for (int a = 0; a < 3; a++) dir[a] = R[3 * a] * f.dir[0] + R[3 * a + 1] * f.dir[1] + R[3 * a + 2] * f.dir[2];
+        kind = f.kind == FEAT_PLANE ? 2 : f.kind == FEAT_LINE ? 1 : 0;
     } else { /* capsule: the core segment along z */
-        double h = size[0];
-        w[2] = y[2] < -h ? -h : (y[2] > h ? h : y[2]);
+        double hz = size[0];
+        w[2] = y[2] < -hz ? -hz : (y[2] > hz ? hz : y[2]);
         *radius = size[1];
-        if (fabs(y[2]) < h) {
+        if (fabs(y[2]) < hz) {
             for (int a = 0; a < 3; a++) dir[a] = R[3 * a + 2];
             kind = 1;
         }
@@ -1040,18 +1198,21 @@ static void keep_weight(long long code, const double *size, const double *y, con
 }
 
 /* sphere_features(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, local, obs, pair_obs,
- *                 shape, size, orient, safe, band, dd, input_rows, radius)
+ *                 shape, size, orient, mesh, m, plane_range, p, normals, offsets,
+ *                 vertex_range, nv, vertices, tol, safe, band, dd, input_rows, radius)
  * Robot spheres (centre p: `local` (k, 3) in the frame rows[i]) against the closest feature
  * of obstacles of closed form (obs, pair_obs as sphere_pairs): shape (O,) int64, 0 sphere
  * (size[0] its radius), 1 half-space (size: the unit normal in its frame and the offset
  * [m]), 2 box (size: the half sides [m]), 3 capsule (size: the core's half-length and the
- * radius [m]); size (O, 4); orient (O, 3, 3) the obstacle's rotation R. The feature
+ * radius [m]), 5 a convex mesh (mesh[j] its hull in the tables m ... tol: Hulls; the hull's
+ * point nearest p found here, its feature as MeshPlanes.classify names it); size (O, 4);
+ * orient (O, 3, 3) the obstacle's rotation R. The feature
  * (shape_feature) gives ref, the projector P and, for planes, the normal n:
  * e = P (p - ref), e^(m) = P (p^(m) - c^(m)) (the feature translates with the obstacle);
  * d = |e| (kappa = 1) or n.e (a plane, kappa = 0), n = e / d;
  * dd = d, n.e', n.e'' + kappa (|e'|^2 - d'^2) / d, n.e''' + 3 kappa (e'.e'' - d' d'') / d
  * (the last the drift), row n^T (B_lin + B_ang x s). With `safe` (degree 1, switch-safe)
- * the pairs of boxes and capsules blend d'' and d''' towards the curvature-free
+ * the pairs of boxes, capsules and cylinders blend d'' and d''' towards the curvature-free (meshes: all of it)
  * n.e'', n.e''' + kappa (e'.e'' - d' n.e'') / d by the band weight kappa(y) of width
  * band [m] (switch_band.py, PairTables._blend). Writes dd (k, degree + 3), input_rows
  * (k, n), radius (k,) the obstacle's radius around its feature [m]. The NumPy reference is
@@ -1063,6 +1224,13 @@ typedef struct {
     const double *local, *obs;
     const long long *pair_obs, *shape;
     const double *size, *orient;
+    const long long *mesh;
+    Py_ssize_t m, p, nv;
+    const long long *plane_range;
+    const double *normals, *offsets;
+    const long long *vertex_range;
+    const double *vertices;
+    double tol;
     int safe;
     double band;
     double *dd, *input_rows, *radius;
@@ -1074,9 +1242,12 @@ static const Arg sphere_features_spec[] = {
     FRAME_ARGS(T), A1(T, rows, 'q', 0, 1, k), A1(T, local, 'd', 0, 3, k),
     ARRAY(T, obs, 'd', LENGTH, 3, offsetof(T, O), offsetof(T, od), NO_DIM, offsetof(T, O)),
     A1(T, pair_obs, 'q', 0, 1, k), A1(T, shape, 'q', 0, 1, O), A1(T, size, 'd', 0, 4, O),
-    A1(T, orient, 'd', 0, 9, O), TRUTH(T, safe), REAL(T, band),
-    A2(T, dd, 'd', OUT, 1, k, od), A2(T, input_rows, 'd', OUT, 1, k, n),
-    A1(T, radius, 'd', OUT, 1, k),
+    A1(T, orient, 'd', 0, 9, O), A1(T, mesh, 'q', 0, 1, O), SIZE(T, m, 0, PY_SSIZE_T_MAX),
+    A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX), A1(T, normals, 'd', 0, 3, p),
+    A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
+    SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv), REAL(T, tol),
+    TRUTH(T, safe), REAL(T, band), A2(T, dd, 'd', OUT, 1, k, od),
+    A2(T, input_rows, 'd', OUT, 1, k, n), A1(T, radius, 'd', OUT, 1, k),
 };
 #undef T
 
@@ -1097,15 +1268,23 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
     int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
     const long long *rows = x.rows, *pobs = x.pair_obs, *shape = x.shape;
     for (Py_ssize_t j = 0; j < O; j++) {
-        if (shape[j] < SHAPE_SPHERE || shape[j] > SHAPE_CYLINDER) {
+        if (shape[j] < SHAPE_SPHERE || shape[j] > SHAPE_CONVEX ||
+            (shape[j] == SHAPE_CONVEX && (x.mesh[j] < 0 || x.mesh[j] >= x.m))) {
             release(&bs);
             PyErr_Format(PyExc_ValueError,
                          "invqp.kernels._kernel.sphere_features: argument 'shape' (13): obstacle "
-                         "%zd has shape %lld, expected 0 (sphere), 1 (half-space), 2 (box), 3 "
-                         "(capsule) or 4 (cylinder)",
-                         j, shape[j]);
+                         "%zd has shape %lld and mesh %lld, expected 0 (sphere), 1 (half-space), "
+                         "2 (box), 3 (capsule), 4 (cylinder) or 5 (a convex mesh, with a mesh in "
+                         "0..%zd)",
+                         j, shape[j], x.mesh[j], x.m - 1);
             return NULL;
         }
+    }
+    Hulls hulls = {x.m, x.p, x.nv, x.plane_range, x.normals, x.offsets, x.vertex_range,
+                   x.vertices, x.tol};
+    if (hulls_ok(fn, &hulls, "plane_range", 18) < 0) {
+        release(&bs);
+        return NULL;
     }
     for (Py_ssize_t i = 0; i < k; i++) {
         if (rows[i] < 0 || rows[i] >= F || pobs[i] < 0 || pobs[i] >= O) {
@@ -1139,7 +1318,8 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
                 dy[a] += (p[1][b] - ob[3 + b]) * Ro[3 * b + a];
             }
         }
-        int feat = shape_feature(shape[j], sz, Ro, ob, y, ref, P, pn, x.radius + i);
+        int feat = shape_feature(shape[j], sz, &hulls, x.mesh[j], Ro, ob, y, ref, P, pn,
+                                 x.radius + i);
         int planar = feat == 1;
         for (int m = 0; m < od; m++) {
             double r[3];
@@ -1186,10 +1366,12 @@ static PyObject *sphere_features(PyObject *self, PyObject *args) {
                      row, flat);
         }
         int switching = shape[j] == SHAPE_BOX || shape[j] == SHAPE_CAPSULE ||
-                        shape[j] == SHAPE_CYLINDER;
+                        shape[j] == SHAPE_CYLINDER || shape[j] == SHAPE_CONVEX;
         if (degree >= 1 && x.safe && switching) {
-            double keep, rate;
-            if (shape[j] == SHAPE_CYLINDER)
+            double keep = 0.0, rate = 0.0; /* meshes: the curvature term always left out */
+            if (shape[j] == SHAPE_CONVEX)
+                ;
+            else if (shape[j] == SHAPE_CYLINDER)
                 body_keep(BOUND_CYLINDER, sz, feat == 2 ? FEAT_CIRCLE : FEAT_POINT, y, dy, x.band,
                           &keep, &rate);
             else
@@ -2689,7 +2871,6 @@ static PyObject *sensing_predict(PyObject *self, PyObject *args) {
  * feature's point and direction in its shape's frame (point_a, point_b, dir_a, dir_b (k,
  * 3); a point's direction 0), the circles' radii (k, 2) and the two radii around the
  * cores (k,) [m]. */
-enum { SHAPE_CONVEX = 5 };
 
 typedef struct {
     Py_ssize_t k, S, m, p, nv;
@@ -2725,21 +2906,6 @@ static const Arg pair_features_spec[] = {
 };
 #undef T
 
-/* one feature in its shape's frame (LocalFeature) */
-typedef struct {
-    int kind;
-    double point[3], dir[3], radius, circle;
-} Feature;
-
-static void set_feature(Feature *f, int kind, double px, double py, double pz, double dx,
-                        double dy, double dz, double radius, double circle) {
-    f->kind = kind;
-    f->point[0] = px; f->point[1] = py; f->point[2] = pz;
-    f->dir[0] = dx; f->dir[1] = dy; f->dir[2] = dz;
-    f->radius = radius;
-    f->circle = circle;
-}
-
 /* the closest point of a box, capsule or cylinder to y (its frame), 0 if y is inside
  * (Shape.voronoi) */
 static int voronoi(long long code, const double *s, const double *y, double *out) {
@@ -2764,55 +2930,10 @@ static int voronoi(long long code, const double *s, const double *y, double *out
     return 1;
 }
 
-/* the feature of a convex mesh's hull holding the surface point x (MeshPlanes.classify) */
-static void mesh_feature(const PairFeaturesArgs *a, long long j, const double *x, Feature *f) {
-    long long first = a->plane_range[2 * j], count = a->plane_range[2 * j + 1];
-    long long act[2] = {-1, -1}, nact = 0, best = first;
-    double best_gap = -INFINITY, gap[2] = {0.0, 0.0};
-    for (long long l = first; l < first + count; l++) {
-        const double *nl = a->normals + 3 * l;
-        double g = nl[0] * x[0] + nl[1] * x[1] + nl[2] * x[2] - a->offsets[l];
-        if (g > best_gap) { best_gap = g; best = l; }
-        if (fabs(g) < a->tol) {
-            if (nact < 2) { act[nact] = l; gap[nact] = g; }
-            nact++;
-        }
-    }
-    if (nact == 0) { act[0] = best; gap[0] = best_gap; nact = 1; }
-    if (nact == 1) {
-        const double *nl = a->normals + 3 * act[0];
-        set_feature(f, FEAT_PLANE, x[0] - nl[0] * gap[0], x[1] - nl[1] * gap[0],
-                    x[2] - nl[2] * gap[0], nl[0], nl[1], nl[2], 0.0, 0.0);
-        return;
-    }
-    if (nact == 2) { /* the edge: its direction and the point of its line nearest x */
-        const double *n1 = a->normals + 3 * act[0], *n2 = a->normals + 3 * act[1];
-        double e[3];
-        cross(n1, n2, e);
-        double norm = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-        double c = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2], det = 1.0 - c * c;
-        double l1 = (gap[0] - c * gap[1]) / det, l2 = (gap[1] - c * gap[0]) / det;
-        set_feature(f, FEAT_LINE, x[0] - l1 * n1[0] - l2 * n2[0], x[1] - l1 * n1[1] - l2 * n2[1],
-                    x[2] - l1 * n1[2] - l2 * n2[2], e[0] / norm, e[1] / norm, e[2] / norm, 0.0,
-                    0.0);
-        return;
-    }
-    long long vf = a->vertex_range[2 * j], vc = a->vertex_range[2 * j + 1], near = vf;
-    double best_d = INFINITY;
-    for (long long l = vf; l < vf + vc; l++) {
-        const double *v = a->vertices + 3 * l;
-        double d0 = v[0] - x[0], d1 = v[1] - x[1], d2 = v[2] - x[2];
-        double d = d0 * d0 + d1 * d1 + d2 * d2;
-        if (d < best_d) { best_d = d; near = l; }
-    }
-    const double *v = a->vertices + 3 * near;
-    set_feature(f, FEAT_POINT, v[0], v[1], v[2], 0.0, 0.0, 0.0, 0.0, 0.0);
-}
-
 /* the feature of shape s holding its closest point x (its frame); `other`: the other
  * shape's closest point when apart, else NULL (Shape.classify) */
-static void classify_shape(const PairFeaturesArgs *a, long long s, const double *x,
-                           const double *other, Feature *f) {
+static void classify_shape(const PairFeaturesArgs *a, const Hulls *h, long long s,
+                           const double *x, const double *other, Feature *f) {
     long long code = a->code[s];
     const double *sz = a->size + 4 * s;
     double tol = a->tol, p[3] = {x[0], x[1], x[2]};
@@ -2826,7 +2947,7 @@ static void classify_shape(const PairFeaturesArgs *a, long long s, const double 
         return;
     }
     if (code == SHAPE_CONVEX) {
-        mesh_feature(a, a->mesh[s], x, f);
+        mesh_feature(h, a->mesh[s], x, f);
         return;
     }
     if (other != NULL) {
@@ -2907,11 +3028,6 @@ static void rotate(const double *R, const double *v, double *out) {
     for (int i = 0; i < 3; i++) out[i] = R[3 * i] * v[0] + R[3 * i + 1] * v[1] + R[3 * i + 2] * v[2];
 }
 
-static int range_ok(const long long *range, Py_ssize_t j, Py_ssize_t total) {
-    long long first = range[2 * j], count = range[2 * j + 1];
-    return first >= 0 && count >= 1 && first <= total && count <= total - first;
-}
-
 static PyObject *pair_features(PyObject *self, PyObject *args) {
     static const char *fn = "pair_features";
     PairFeaturesArgs x;
@@ -2935,17 +3051,11 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
             return NULL;
         }
     }
-    for (Py_ssize_t j = 0; j < x.m; j++) {
-        if (!range_ok(x.plane_range, j, x.p) || !range_ok(x.vertex_range, j, x.nv)) {
-            release(&bs);
-            PyErr_Format(PyExc_ValueError,
-                         "invqp.kernels._kernel.pair_features: argument 'plane_range' (12): mesh "
-                         "%zd has planes (%lld, %lld) and vertices (%lld, %lld), expected "
-                         "(first, count >= 1) ranges within %zd planes and %zd vertices",
-                         j, x.plane_range[2 * j], x.plane_range[2 * j + 1],
-                         x.vertex_range[2 * j], x.vertex_range[2 * j + 1], x.p, x.nv);
-            return NULL;
-        }
+    Hulls h = {x.m, x.p, x.nv, x.plane_range, x.normals, x.offsets, x.vertex_range,
+               x.vertices, x.tol};
+    if (hulls_ok(fn, &h, "plane_range", 12) < 0) {
+        release(&bs);
+        return NULL;
     }
     for (Py_ssize_t i = 0; i < x.k; i++) {
         if (x.shape_a[i] < 0 || x.shape_a[i] >= x.S || x.shape_b[i] < 0 || x.shape_b[i] >= x.S) {
@@ -2961,8 +3071,8 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
         const double *wa = x.witness_a + 6 * i, *wb = x.witness_b + 6 * i;
         int apart = x.apart[i] != 0;
         Feature fa, fb;
-        classify_shape(&x, x.shape_a[i], wa, apart ? wa + 3 : NULL, &fa);
-        classify_shape(&x, x.shape_b[i], wb + 3, apart ? wb : NULL, &fb);
+        classify_shape(&x, &h, x.shape_a[i], wa, apart ? wa + 3 : NULL, &fa);
+        classify_shape(&x, &h, x.shape_b[i], wb + 3, apart ? wb : NULL, &fb);
         int ka = fa.kind, kb = fb.kind;
         if (ka == FEAT_LINE || !exact_pair(ka, kb)) { /* reduce_pair */
             int red_a = 0, red_b = 0;

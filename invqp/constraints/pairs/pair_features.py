@@ -86,24 +86,28 @@ class PairClassifier:
         self.planes = [*planes_a, *planes_b]
         self.first_b = len(shapes_a)
         S = len(self.shapes)
-        self._code = np.zeros(S, np.int64)
-        self._size = np.zeros((S, 4))
-        self._mesh = np.full(S, -1, np.int64)
-        #: shapes the kernel does not know (triangle meshes): their pairs take the reference
-        self._open = np.zeros(S, bool)
+        #: the shapes as the kernels read them (a's, then b's): the codes of `shape_code`
+        #: and CONVEX, their sizes, and the convex meshes' indices into `hull_tables` (-1)
+        self.code = np.zeros(S, np.int64)
+        self.size = np.zeros((S, 4))
+        self.mesh = np.full(S, -1, np.int64)
+        #: shapes the kernels do not know (triangle meshes): their pairs take the reference
+        self.open = np.zeros(S, bool)
         hulls: list[MeshPlanes] = []  # the convex meshes' planes, by the kernel's mesh index
         for s, (shape, planes) in enumerate(zip(self.shapes, self.planes, strict=True)):
             code = shape_code(shape)
             if code is not None:
-                self._code[s], self._size[s] = code
+                self.code[s], self.size[s] = code
             elif type(shape) is ConvexMesh and planes is not None:
-                self._code[s], self._mesh[s] = CONVEX, len(hulls)
+                self.code[s], self.mesh[s] = CONVEX, len(hulls)
                 hulls.append(planes)
             else:
-                self._open[s] = True
+                self.open[s] = True
         plane_count = np.array([len(h.offsets) for h in hulls], np.int64)
         vertex_count = np.array([len(h.vertices) for h in hulls], np.int64)
-        self._tables = (
+        #: the convex meshes' hulls as the kernels read them: m, plane_range, p, normals,
+        #: offsets, vertex_range, nv, vertices (invqp/kernels/_kernel.c, `Hulls`)
+        self.hull_tables = (
             len(hulls),
             _ranges(plane_count),
             int(plane_count.sum()),
@@ -137,16 +141,16 @@ class PairClassifier:
         """
         args = (a, b, witness_a, witness_b, apart, triangles, rotation_a, rotation_b)
         shape_b = np.asarray(b, np.int64) + self.first_b
-        open_pair = self._open[a] | self._open[shape_b]
+        open_pair = self.open[a] | self.open[shape_b]
         kernel = kernels.compiled_for("pair_features", convex=not bool(open_pair.all()))
         if kernel is None:
             return self.classify_reference(*args)
         out = empty_pair_features(len(a))
         kernel(
             len(a),
-            self._code,
-            self._size,
-            self._mesh,
+            self.code,
+            self.size,
+            self.mesh,
             np.ascontiguousarray(a, np.int64),
             shape_b,
             np.ascontiguousarray(witness_a),
@@ -154,7 +158,7 @@ class PairClassifier:
             np.ascontiguousarray(apart, bool),
             np.ascontiguousarray(rotation_a),
             np.ascontiguousarray(rotation_b),
-            *self._tables,
+            *self.hull_tables,
             TOLERANCE,
             PARALLEL,
             *out,

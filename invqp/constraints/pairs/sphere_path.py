@@ -16,7 +16,7 @@ from invqp.constraints.pairs.jets import Jet
 from invqp.constraints.pairs.switch_band import keep_weight
 from invqp.constraints.pairs.tables import DistanceJets, PairTables
 from invqp.geometry import Obstacle
-from invqp.geometry.features import CIRCLE, Features, MeshPlanes
+from invqp.geometry.features import CIRCLE, TOLERANCE, Features, MeshPlanes
 from invqp.robot.kinematics import PointJets, frame_points, point_jets
 
 Array = NDArray[np.float64]
@@ -44,7 +44,8 @@ class SpherePath(PairTables):
         Against sphere obstacles only (no feature to find), one compiled kernel
         (`invqp.kernels`) computes every pair; against obstacles whose closest feature has a
         closed form (spheres, half-spaces, boxes, capsules, cylinders) another one, features
-        and switch band included, and the pairs of other obstacles (meshes) take the
+        and switch band included (convex meshes: their hull's nearest point too), and the
+        pairs of other obstacles (triangle meshes) take the
         reference; `_sphere_jets_reference` is the NumPy reference of both."""
         kernel = kernels.compiled_for(
             "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
@@ -94,6 +95,9 @@ class SpherePath(PairTables):
             self._shape_code,
             self._shape_size,
             self._obstacle_orient,
+            self._obstacle_mesh,
+            *self._classifier.hull_tables,
+            TOLERANCE,
             self.switch_safe,
             self.band,
             dd,

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs.pair_features import PairClassifier
-from invqp.constraints.pairs.shape_codes import body_bound_code, shape_code
+from invqp.constraints.pairs.shape_codes import body_bound_code
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.robot.model import RobotModel
@@ -183,15 +183,17 @@ class PairTables:
         )
         # the compiled kernel of spheres against closed-form obstacles (`sphere_features`):
         # the sphere pairs of such obstacles (`_closed_pairs`, indices into sphere_pairs)
-        # take it, the others (meshes: `_open_pairs`) the reference; an obstacle
+        # take it, the others (triangle meshes: `_open_pairs`) the reference; an obstacle
         # of neither kind is given as a sphere (code 0), which no pair of the kernel reads
-        codes = [shape_code(o.shape) for o in self.obstacles]
-        closed = np.array([c is not None for c in codes], dtype=bool)[sphere_obs]
+        # (convex meshes: the hull tables of the classifier, code CONVEX)
+        first = self._classifier.first_b
+        self._shape_code = self._classifier.code[first:].copy()
+        self._shape_size = self._classifier.size[first:].copy()
+        self._obstacle_mesh = self._classifier.mesh[first:].copy()
+        closed = ~self._classifier.open[first:][sphere_obs]
         self._closed_pairs = np.nonzero(closed)[0]
         self._open_pairs = np.nonzero(~closed)[0]
         self._closed_form = bool(len(self._closed_pairs))
-        self._shape_code = np.array([c[0] if c else 0 for c in codes], dtype=np.int64)
-        self._shape_size = np.array([c[1] if c else np.zeros(4) for c in codes])
         self._obstacle_orient = np.ascontiguousarray(self._obstacle_rotation, dtype=float)
         # the compiled kernel of the feature path's distances (`feature_pairs`)
         bound = [body_bound_code(b.shape) for b in self.bodies]
