@@ -1,14 +1,19 @@
-"""The relaxed QP posed in fewer variables and rows (relaxation.relaxed_rows) is the same
-problem as the one with a slack per row and pinned slacks on the hard rows."""
+"""The relaxed QP made cheap: posed in fewer variables and rows (relaxation.relaxed_rows)
+it is the same problem as with a slack per row and pinned slacks on the hard rows; solved in
+u alone (relaxation.relaxed_in_u) it gives the QP's answer; the analytic solver's updated
+factorisation still meets the KKT conditions."""
 
 from __future__ import annotations
+
+from fractions import Fraction
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
 from invqp.qp.backends.analytic import AnalyticBackend
-from invqp.qp.relaxation import relaxed_rows
+from invqp.qp.registry import get_backend
+from invqp.qp.relaxation import NEWTON, Problem, Relaxation, relaxed_in_u, relaxed_rows
 
 Array = NDArray[np.float64]
 
@@ -123,3 +128,104 @@ def test_updated_factorisation_meets_kkt_through_many_drops() -> None:
         assert (G @ r.x - h).max() < 1e-9
         assert np.abs(r.lam * (G @ r.x - h)).max() < 1e-9 * scale
     assert dropped >= 40
+
+
+def relaxed_objective(W: Array, u_no: Array, G: Array, h: Array, rho: Array, u: Array) -> float:
+    """½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ max(0, G u − h)² (all rows soft)."""
+    d = u - u_no
+    return float(0.5 * d @ W @ d + 0.5 * np.sum(rho * np.maximum(G @ u - h, 0.0) ** 2))
+
+
+@pytest.mark.parametrize("identity", [False, True])
+def test_newton_in_u_matches_the_qp_in_u_and_t(identity: bool) -> None:
+    """On 40 random infeasible problems with non-binding hard rows, the semi-smooth Newton
+    solution in u (relaxed_in_u) is the (u, t) QP's to 1e-9, with the same slack."""
+    rng = np.random.default_rng(23)
+    rel = Relaxation(get_backend("daqp"), 1e3, False)
+    solved = 0
+    for _ in range(40):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        h[hard] = 50.0  # far away: the hard rows do not bind
+        W = np.eye(N) if identity else W
+        rho = 10.0 ** rng.integers(1, 5, len(h)).astype(float)
+        problem = Problem(W, identity, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        u = relaxed_in_u(problem, rho, None)
+        assert u is not None
+        u_qp, used, status = rel._solve_qp(problem, rho)
+        assert status == "relaxed" and used == "daqp"
+        assert np.abs(u - u_qp).max() < 1e-9 * (1.0 + np.abs(u_qp).max())
+        assert np.maximum(G @ u - h, 0.0).max() > 0.1  # really relaxed
+        solved += 1
+    assert solved == 40
+
+
+def exact_minimiser(
+    W: Array, u_no: Array, G: Array, h: Array, rho: Array, u_guess: Array
+) -> Array | None:
+    """The minimiser of ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ max(0, G u − h)² in rational
+    arithmetic, for the rows u_guess violates; None when it does not violate the same rows
+    (so the guess's set is not the optimum's)."""
+    n = len(u_no)
+    Wf = [[Fraction(x) for x in r] for r in W]
+    Gf = [[Fraction(x) for x in r] for r in G]
+    hf, rf = [Fraction(x) for x in h], [Fraction(x) for x in rho]
+    S = [i for i in range(len(h)) if G[i] @ u_guess > h[i]]
+    A = [
+        [Wf[a][c] + sum(rf[i] * Gf[i][a] * Gf[i][c] for i in S) for c in range(n)] for a in range(n)
+    ]
+    b = [
+        sum(Wf[a][c] * Fraction(u_no[c]) for c in range(n))
+        + sum(rf[i] * hf[i] * Gf[i][a] for i in S)
+        for a in range(n)
+    ]
+    for c in range(n):  # Gauss–Jordan elimination, exact (A is SPD: no pivoting needed)
+        for r in range(n):
+            if r != c and A[r][c]:
+                m = A[r][c] / A[c][c]
+                A[r] = [x - m * y for x, y in zip(A[r], A[c], strict=True)]
+                b[r] -= m * b[c]
+    u = [b[c] / A[c][c] for c in range(n)]
+    violated = [i for i in range(len(h)) if sum(Gf[i][j] * u[j] for j in range(n)) > hf[i]]
+    return np.array([float(x) for x in u]) if violated == S else None
+
+
+def test_newton_in_u_is_exact_for_weights_1e15_apart() -> None:
+    """Slack weights 1e3…1e15 (five priorities 1000× apart): the Newton solution is the exact
+    (rational-arithmetic) minimiser to 1e-8 on at least 7 of 10 problems (these random rows
+    are ill-conditioned at such weights; the (u, t) QP reaches the same or fails)."""
+    rng = np.random.default_rng(29)
+    checked = 0
+    for _ in range(10):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        h[hard] = 50.0
+        rho = 1e3 * 1000.0 ** rng.integers(0, 5, len(h)).astype(float)
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        u = relaxed_in_u(problem, rho, None)
+        if u is None:  # not converged (the relaxation then solves the (u, t) QP)
+            continue
+        soft = ~hard
+        u_exact = exact_minimiser(W, u_no, G[soft], h[soft], rho[soft], u)
+        if u_exact is None:  # a row at its bound to rounding: Newton's set is off by it
+            continue
+        assert np.abs(u - u_exact).max() < 1e-8 * (1.0 + np.abs(u_exact).max())
+        checked += 1
+    assert checked >= 7
+
+
+def test_binding_hard_rows_leave_the_newton_path() -> None:
+    """When the minimiser without the hard rows breaks one (a tight bound |u| ≤ 0.05, or a
+    box), relaxed_in_u gives None, and the relaxation's answer (the QP's) keeps them."""
+    rng = np.random.default_rng(31)
+    for with_box in (False, True):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        h[hard] = 50.0 if with_box else 0.05
+        box = (np.full(N, -0.05), np.full(N, 0.05)) if with_box else None
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        rho = np.full(len(h), 1e3)
+        assert relaxed_in_u(problem, rho, box) is None
+        rel = Relaxation(get_backend("daqp"), 1e3, False)
+        rel.box = box
+        sol = rel.solve(problem, False, 0.0)
+        assert sol.status == "relaxed" and sol.backend != NEWTON
+        assert (G[hard] @ sol.u <= h[hard] + 1e-6).all()
+        assert np.abs(sol.u).max() <= 0.05 + 1e-6

@@ -8,9 +8,11 @@ G x ≤ h by more than ACCEPT_TOL, the relaxed problem
     ρ_i = relax_weight · 1000**(priority_i − lowest priority present)
 
 (feasible whenever the hard rows — bounds on the input itself, e.g. torque and torque-rate
-limits — are; higher-priority rows relax less) is solved with the same backend, then with
-the analytic solver; when both fail (weights 1e12 apart lose digits), again with the
-priorities' ratio 1000 replaced by 30, then 1 (the priority ladder, PRIORITY_BASES). With
+limits — are; higher-priority rows relax less) is solved in u alone by a semi-smooth Newton
+method (relaxed_in_u: exact, also for weights 1e15 apart, when the hard rows do not bind);
+otherwise as a QP in (u, t) with the same backend, then with the analytic solver; when
+both fail (weights 1e12 apart lose digits), again with the priorities' ratio 1000
+replaced by 30, then 1 (the priority ladder, PRIORITY_BASES). With
 `soften_conflicts` (the plain supervisor: its input is the torque, with no rate budget),
 the rows that had to give way (slack > 0) are then re-weighted,
 ρ_i = CONFLICT_WEIGHT · 1000**(…) / (g_iᵀ W⁻¹ g_i), and the problem solved once more:
@@ -30,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dtrtrs
 
 from ..exceptions import InvalidInput
 from .backend import QPBackend
@@ -46,6 +49,14 @@ CONFLICT_WEIGHT = 100.0
 #: ratios of the slack weights of successive priorities, tried in turn by the relaxation
 #: until one is solved (see Relaxation.solve)
 PRIORITY_BASES = (1000.0, 30.0, 1.0)
+#: semi-smooth Newton steps of the relaxed problem in u (relaxed_in_u) before it is solved
+#: as a QP in (u, t) instead (seen: 3–7 on a crowded fuzzed scene)
+NEWTON_STEPS = 25
+#: a hard row (or the box) may be exceeded by this much, relative to 1 + |h|, by the
+#: minimiser of the relaxed problem without the hard rows [unit of h]
+HARD_TOL = 1e-9
+#: the solver QPSolution.backend names for a relaxed u from relaxed_in_u
+NEWTON = "relaxed_newton"
 
 
 def check_priority(priority: object, k: int) -> NDArray[np.float64]:
@@ -147,8 +158,7 @@ class Relaxation:
         """The relaxed problem with slack weights relax_weight · base^(priority − lowest);
         rows in `conflict` weigh CONFLICT_WEIGHT / (g_iᵀ W⁻¹ g_i) · base^(priority − lowest)
         instead: a unit of their slack costs CONFLICT_WEIGHT units of their correction."""
-        W, identity, weight_inverse, u_no, G, h, priority, hard = problem
-        n = len(u_no)
+        _, identity, weight_inverse, u_no, G, h, priority, _ = problem
         rho = np.full(G.shape[0], self.relax_weight)
         if conflict is not None:
             Winv = weight_inverse()
@@ -157,6 +167,22 @@ class Relaxation:
             rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
         if priority is not None:
             rho *= base ** (priority - priority.min())
+        u_newton = relaxed_in_u(problem, rho, self.box)
+        if u_newton is not None:
+            u, used, status = u_newton, NEWTON, "relaxed"
+        else:
+            u, used, status = self._solve_qp(problem, rho)
+        slack = np.maximum(G @ u - h, 0.0)
+        worst = float(slack.max())
+        return QPSolution(
+            u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
+        )
+
+    def _solve_qp(self, problem: Problem, rho: Array) -> tuple[Array, str, str]:
+        """(u, solver, status) of the relaxed problem as a QP in (u, t), by the backend,
+        then by the analytic solver; (u_no, "nominal", "failed") when both fail."""
+        W, identity, _, u_no, G, h, _, hard = problem
+        n = len(u_no)
         Gr, hr = relaxed_rows(G, h, rho, hard, self.box)
         N = Gr.shape[1]
         H = np.eye(N)
@@ -169,16 +195,76 @@ class Relaxation:
             used = "analytic"
             acc = accept(self._analytic.solve(H, f, Gr, hr), Gr, hr, N)
         if acc is None:  # cannot happen for a strictly convex, feasible problem; stay finite
-            u = u_no.copy()
-            used, status = "nominal", "failed"
-        else:
-            u = acc[0][:n].copy()
-            status = "relaxed"
-        slack = np.maximum(G @ u - h, 0.0)
-        worst = float(slack.max())
-        return QPSolution(
-            u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
-        )
+            return u_no.copy(), "nominal", "failed"
+        return acc[0][:n].copy(), used, "relaxed"
+
+
+def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) -> Array | None:
+    """The relaxed problem's u in n variables, or None (then it is solved as a QP).
+
+    Without the hard rows it is min f(u) = ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i max(0,
+    g_i u − h_i)² (the optimal slack of a row is its violation): convex, once continuously
+    differentiable and quadratic for a fixed set S of violated rows. A semi-smooth Newton
+    step minimises that quadratic, as the weighted least-squares problem ‖Lᵀ(u − u_no)‖² +
+    Σ_S ρ_i (g_i u − h_i)² (W = L Lᵀ) by a QR of its rows sorted by weight (accurate for
+    weights 1e15 apart, where the (u, t) form loses digits), damped (Armijo) when f would
+    not decrease enough; when the rows the minimiser violates are S again, ∇f(u) = 0, so u
+    is the exact minimiser, and the answer when it also keeps the hard rows and the box (to
+    HARD_TOL). Otherwise, or after NEWTON_STEPS steps, None.
+
+    Args:
+        problem: the corrective QP.
+        rho: (k,) slack weights [1/(unit of h)²].
+        box: (lower, upper) hard bounds on u, or None.
+    """
+    W, identity, _, u_no, G, h, _, hard = problem
+    n = len(u_no)
+    try:
+        Lt = np.eye(n) if identity else np.linalg.cholesky(W).T
+    except np.linalg.LinAlgError:
+        return None
+    top = Lt @ u_no
+    root = np.sqrt(rho)
+    Gw, hw = G * root[:, None], h * root
+    weight = np.einsum("ij,ij->i", Gw, Gw)
+    soft = np.ones(len(h), dtype=bool) if hard is None else ~hard
+    rho_soft = np.where(soft, rho, 0.0)
+
+    def value(u: Array) -> tuple[float, Array]:
+        """f(u) and G u − h."""
+        e = G @ u - h
+        d = Lt @ u - top
+        return float(d @ d + rho_soft @ np.maximum(e, 0.0) ** 2) / 2.0, e
+
+    u = u_no
+    f, e = value(u)
+    for _ in range(NEWTON_STEPS):
+        S = soft & (e > 0)
+        idx = np.flatnonzero(S)
+        idx = idx[np.argsort(-weight[idx], kind="stable")]
+        Q, R = np.linalg.qr(np.vstack((Gw[idx], Lt)))
+        u_new, info = dtrtrs(R, Q.T @ np.concatenate((hw[idx], top)))
+        if info != 0 or not np.isfinite(u_new).all():
+            return None
+        f_new, e_new = value(u_new)
+        if np.array_equal(soft & (e_new > 0), S):
+            u, e = u_new, e_new
+            break
+        # the full step may cycle among sets S: damp it until f decreases (Armijo)
+        step = u_new - u
+        slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
+        alpha = 1.0
+        while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
+            alpha /= 2.0
+            f_new, e_new = value(u + alpha * step)
+        u, f, e = u + alpha * step, f_new, e_new
+    else:
+        return None
+    if hard is not None and np.any(e[hard] > HARD_TOL * (1.0 + np.abs(h[hard]))):
+        return None
+    if box is not None and (np.any(u > box[1] + HARD_TOL) or np.any(u < box[0] - HARD_TOL)):
+        return None
+    return np.asarray(u, dtype=np.float64)
 
 
 def relaxed_rows(
