@@ -9,8 +9,10 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+import test_qp
 from numpy.typing import NDArray
 
+from invqp.qp import relaxation
 from invqp.qp.backends.analytic import AnalyticBackend
 from invqp.qp.registry import get_backend
 from invqp.qp.relaxation import NEWTON, Problem, Relaxation, relaxed_in_u, relaxed_rows
@@ -229,3 +231,18 @@ def test_binding_hard_rows_leave_the_newton_path() -> None:
         assert sol.status == "relaxed" and sol.backend != NEWTON
         assert (G[hard] @ sol.u <= h[hard] + 1e-6).all()
         assert np.abs(sol.u).max() <= 0.05 + 1e-6
+
+
+@pytest.mark.parametrize("name", test_qp.EXPECTED_BACKENDS)
+def test_the_qp_path_still_relaxes_with_every_backend(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the Newton path switched off, each backend's (u, t) QP (then the analytic
+    solver, then the ladder) still passes test_qp's relaxation tests: they keep testing the
+    backends, which the Newton path would otherwise bypass."""
+    monkeypatch.setattr(relaxation, "relaxed_in_u", lambda *args: None)
+    for soften in (False, True):
+        test_qp.test_infeasible_is_relaxed_by_priority(name, soften)
+        test_qp.test_infeasible_many_rows(name, soften)
+    if name in ("daqp", "proxqp", "clarabel", "analytic", "quadprog"):
+        test_qp.test_relaxation_over_five_priorities_is_solved(name)
