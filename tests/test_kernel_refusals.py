@@ -228,6 +228,39 @@ def pair_features() -> Args:
     ]  # fmt: skip
 
 
+def convex_distance() -> Args:
+    """Valid arguments of convex_distance (k = 3 pairs of 6 shapes: capsule-ball, box-half-
+    space, mesh-cylinder)."""
+    k = 3
+    code = np.array([3, 2, 5, 0, 1, 4], np.int64)
+    mesh = np.array([-1, -1, 0, -1, -1, -1], np.int64)
+    size = np.full((6, 4), 0.1)
+    size[4] = [0.0, 0.0, 1.0, -1.0]  # the half-space z <= -1
+    centre = np.random.default_rng(7).standard_normal((k, 3))
+    return [
+        k, code, size, mesh, np.array([0, 1, 2], np.int64), np.array([3, 4, 5], np.int64),
+        np.tile(np.eye(3), (k, 1, 1)), centre, np.tile(np.eye(3), (k, 1, 1)), centre + 3.0,
+        *_tetra_hull(), np.empty((k, 2, 3)), np.empty((k, 3)), np.empty(k), np.empty(k, bool),
+    ]  # fmt: skip
+
+
+def feature_features() -> Args:
+    """Valid arguments of feature_features (k = 3 pairs on 2 frames: capsule-ball, box-half-
+    space, mesh-cylinder)."""
+    k = 3
+    shapes = convex_distance()[1:4]
+    centre = np.random.default_rng(8).standard_normal((3, 3)) + 3.0
+    return [
+        k, np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), np.array([0, 1, 1], np.int64),
+        *shapes, np.array([0, 1, 2], np.int64), np.array([3, 4, 5], np.int64),
+        np.tile(np.eye(3), (k, 1, 1)), np.zeros((k, 3)), np.array([0, 1, 2], np.int64),
+        np.tile(np.eye(3), (3, 1, 1)), centre, *_tetra_hull(), 1e-6, 1e-6,
+        np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k), np.empty((k, 3)),
+        np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty(k),
+        np.empty((k, 3, 3)), np.empty(k, bool),
+    ]  # fmt: skip
+
+
 # entry point: (valid arguments, positions of the counts, of the floats, of the outputs)
 ENTRIES: dict[str, tuple[Callable[..., Args], tuple[int, ...], tuple[int, ...], tuple[int, ...]]]
 ENTRIES = {
@@ -245,6 +278,8 @@ ENTRIES = {
     "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
     "sensing_predict": (sensing_predict, (0, 1, 2), (13, 14, 15), (18, 19, 20)),
     "pair_features": (pair_features, (0, 11, 13, 17), (19, 20), tuple(range(21, 28))),
+    "convex_distance": (convex_distance, (0, 10, 12, 16), (), (18, 19, 20, 21)),
+    "feature_features": (feature_features, (0, 14, 16, 20), (22, 23), tuple(range(24, 34))),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -269,6 +304,14 @@ WRAPPED = {
     ("pair_features", 11): (12, 16),
     ("pair_features", 13): (14, 15),
     ("pair_features", 17): (18,),
+    ("convex_distance", 0): (4, 5, 6, 7, 8, 9, 18, 19, 20, 21),
+    ("convex_distance", 10): (11, 15),
+    ("convex_distance", 12): (13, 14),
+    ("convex_distance", 16): (17,),
+    ("feature_features", 0): (3, 7, 8, 9, 10, 11, *range(24, 34)),
+    ("feature_features", 14): (15, 19),
+    ("feature_features", 16): (17, 18),
+    ("feature_features", 20): (21,),
 }
 # (entry point, position) of the arrays for which None is valid: sphere_pairs' offset (the
 # distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample)
@@ -478,15 +521,20 @@ def _feature_cases(args: Args) -> list[Case]:
     return out
 
 
-def _pair_feature_cases(args: Args) -> list[Case]:
-    """pair_features: a shape code beyond 0..5, a convex mesh without a mesh, plane and
-    vertex ranges that are empty or leave the tables."""
+def _pair_feature_cases(
+    args: Args, ranges: tuple[int, int] = (12, 16), shapes: tuple[int, int] = (1, 3)
+) -> list[Case]:
+    """pair_features, convex_distance, feature_features: a shape code (at shapes[0]) beyond
+    0..5, a convex mesh without a mesh (at shapes[1]), plane and vertex ranges (at `ranges`)
+    that are empty or leave the tables."""
     out: list[Case] = []
+    at_code, at_mesh = shapes
     for name, code, mesh in (("code 6", 6, -1), ("code -1", -1, -1), ("mesh -1", 5, -1)):
-        codes, meshes = args[1].copy(), args[3].copy()
+        codes, meshes = args[at_code].copy(), args[at_mesh].copy()
         codes[-1], meshes[-1] = code, mesh
-        out.append((f"shape {name}", _with(_with(args, 1, codes), 3, meshes), VALUE, "code"))
-    return out + _hull_range_cases(args, (12, 16))
+        case = _with(_with(args, at_code, codes), at_mesh, meshes)
+        out.append((f"shape {name}", case, VALUE, "code"))
+    return out + _hull_range_cases(args, ranges)
 
 
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
@@ -503,6 +551,26 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "self_pairs": _index_cases(9, 13),
     "feature_pairs": lambda a: [*_index_cases(9)(a), *_feature_cases(a)],
     "pair_features": lambda a: [*_index_cases(4, 5)(a), *_pair_feature_cases(a)],
+    "convex_distance": lambda a: [
+        *_index_cases(4, 5)(a),
+        *_pair_feature_cases(a, (11, 15)),
+        (
+            "a half-space first",
+            _with(a, 4, np.array([0, 1, 4], np.int64)),
+            ("IndexError",),
+            "not a half-space",
+        ),
+    ],
+    "feature_features": lambda a: [
+        *_index_cases(3, 7, 8, 11)(a),
+        *_pair_feature_cases(a, (15, 19), (4, 6)),
+        (
+            "a half-space first",
+            _with(a, 7, np.array([0, 1, 4], np.int64)),
+            ("IndexError",),
+            "not a half-space",
+        ),
+    ],
 }
 
 

@@ -1221,6 +1221,10 @@ AGREEMENT = {
     "pair_features": (
         test_pair_features.test_pair_feature_kernel_matches_the_reference_at_every_feature_boundary
     ),
+    "convex_distance": test_pair_features.test_closest_points_agree_with_coal_and_are_never_farther,
+    "feature_features": (
+        test_pair_features.test_closest_features_are_the_same_with_either_implementation
+    ),
 }
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import invqp
 from invqp import kernels
 from invqp.constraints.base import CycleContext
+from invqp.constraints.pairs.closest_points import ClosestPoints
 from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.geometry import (
     Box,
@@ -123,9 +124,10 @@ def test_pair_feature_kernel_matches_the_reference_at_every_feature_boundary() -
 
 
 def test_closest_features_are_the_same_with_either_implementation() -> None:
-    """The feature path's closest features (Coal's points classified) at random LWR4+
-    configurations, against boxes, cylinders, capsules, meshes and a half-space, are the
-    same compiled as with the NumPy references (kinds exactly, the rest to 1e-12)."""
+    """The feature path's closest features at random LWR4+ configurations, against boxes,
+    cylinders, capsules, meshes and a half-space, compiled (GJK, the compiled
+    classification) and with the references (Coal, each shape's classify): the same kinds,
+    the same features where no cylinder is involved (1e-9), the same distances (1e-6 m)."""
     robot = invqp.RobotModel(URDF)
     bodies = [
         invqp.RobotBody("fore", "lwr_link_4", Capsule(0.06, 0.3), offset=np.array([0, 0, 0.1])),
@@ -173,5 +175,59 @@ def test_closest_features_are_the_same_with_either_implementation() -> None:
         with kernels.using("numpy"):
             slow = pairs._closest_features(ctx, rows, obs)
         assert np.array_equal(fast.kind, slow.kind)
+        # a cylinder's closest point is only as accurate as Coal's GJK (~1e-5 m along the
+        # surface, ~1e-7 m in distance): the features of polytopes and capsules are the same
+        curved = np.array([isinstance(pairs.bodies[i].shape, Cylinder) for i in pairs.pair_body])
+        curved |= [isinstance(pairs.obstacles[j].shape, Cylinder) for j in pairs.pair_obstacle]
+        exact = ~curved[fast.sel]
+        assert exact.sum() >= 15
         for name, x, y in zip(fast._fields, fast, slow, strict=True):
-            assert np.abs(np.asarray(x, float) - y).max() <= 1e-12, name
+            assert np.abs(np.asarray(x, float)[exact] - y[exact]).max() <= 1e-9, name
+        jets = pairs._feature_jets(ctx, rows, obs)
+        with kernels.using("numpy"):
+            ref = pairs._feature_jets(ctx, rows, obs)
+        assert np.abs(jets.derivs[:, 0] - ref.derivs[:, 0]).max() <= 1e-6  # d [m]
+
+
+def test_closest_points_agree_with_coal_and_are_never_farther() -> None:
+    """GJK's closest points of 3000 pairs (capsule, box, cylinder, convex mesh bodies
+    against ball, half-space, box, capsule, cylinder and convex mesh obstacles; near,
+    touching and overlapping): the distance is Coal's to 5e-6 m (Coal's GJK tolerance on
+    curved shapes) and never more than 1e-10 m above it; the points and normals of pairs
+    without a cylinder are Coal's to 1e-9 (with one, the normals 1e-2 apart beyond 1 mm);
+    overlapping pairs are Coal's exactly."""
+    c = classifier()
+    bodies, obstacles = c.shapes[: c.first_b - 1], c.shapes[c.first_b : -1]  # no triangles
+    closest = ClosestPoints(
+        c,
+        [s.to_coal() for s in c.shapes[: c.first_b]],
+        [s.to_coal() for s in c.shapes[c.first_b :]],
+        [False] * c.first_b,
+    )
+    rng = np.random.default_rng(8)
+    k = 3000
+    a = rng.integers(len(bodies), size=k)
+    b = rng.integers(len(obstacles), size=k)
+    rotation_a = np.array([rpy_matrix(rng.uniform(-np.pi, np.pi, 3)) for _ in range(k)])
+    rotation_b = np.array([rpy_matrix(rng.uniform(-np.pi, np.pi, 3)) for _ in range(k)])
+    centre_a = rng.uniform(-0.3, 0.3, (k, 3))
+    centre_b = centre_a + rng.uniform(-0.3, 0.3, (k, 3))
+    got = closest.find(a, b, rotation_a, centre_a, rotation_b, centre_b)
+    want = closest.find_reference(a, b, rotation_a, centre_a, rotation_b, centre_b)
+    assert np.array_equal(got.apart, want.apart)
+    assert 300 <= (~want.apart).sum() <= 2700  # overlapping pairs and pairs apart, both
+    gap = np.linalg.norm(got.points[:, 1] - got.points[:, 0], axis=1)
+    coal_gap = np.linalg.norm(want.points[:, 1] - want.points[:, 0], axis=1)
+    apart = want.apart
+    assert np.abs(gap - coal_gap)[apart].max() <= 5e-6
+    assert (gap - coal_gap)[apart].max() <= 1e-10
+    curved = np.array([isinstance(s, Cylinder) for s in bodies])[a]
+    curved |= np.array([isinstance(s, Cylinder) for s in obstacles])[b]
+    exact = apart & ~curved
+    assert np.abs(got.points - want.points)[exact].max() <= 1e-9
+    assert np.abs(got.normal - want.normal)[exact].max() <= 1e-9
+    own = (got.points[:, 1] - got.points[:, 0]) / np.maximum(gap, 1e-300)[:, None]
+    assert np.abs(got.normal - own)[apart].max() <= 1e-9  # from a's point towards b's
+    wide = apart & (gap > 1e-3)  # curved shapes: Coal's normal is as good as its points
+    assert np.abs(got.normal - want.normal)[wide].max() <= 1e-2
+    assert np.array_equal(got.points[~apart], want.points[~apart])

@@ -3,12 +3,13 @@ when the compiled one applies.
 
 The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
 (`invqp.robot.kinematics`), the distance jets of robot spheres against balls and against
-the closest features of half-spaces, boxes, capsules and cylinders, of capsules against
-balls, of self-collision pairs and of the feature path's pairs, and the features holding
-Coal's closest points of those pairs (`invqp.constraints.pairs`), the invariance functions with lookahead and policy
-(`invqp.invariance.policy`), the implicit nominal step (`invqp.supervisor.augmentation`),
-the Cartesian impedance law (`invqp.controllers.cartesian_impedance`), the QP's fast
-path (`invqp.qp.fast_path`), and the estimation: the extended-state observer's step and the
+the closest features of half-spaces, boxes, capsules, cylinders and convex meshes, of
+capsules against balls, of self-collision pairs and of the feature path's pairs, with
+their closest points (GJK) and the features holding them (`invqp.constraints.pairs`), the
+invariance functions with lookahead and policy (`invqp.invariance.policy`), the implicit
+nominal step (`invqp.supervisor.augmentation`), the Cartesian impedance law
+(`invqp.controllers.cartesian_impedance`), the QP's fast path (`invqp.qp.fast_path`), and
+the estimation: the extended-state observer's step and the
 sensing compensation's delay bridge (`invqp.estimation`, with the chain's ABA and CRBA).
 Each is an entry point of the C extension
 `invqp.kernels._kernel` (invqp/kernels/_kernel.c, built by `pip install`) and has a named
@@ -145,6 +146,23 @@ KERNELS: dict[str, Kernel] = {
             "some pair given has no triangle mesh (both shapes are spheres, half-spaces, "
             "boxes, capsules, cylinders or convex meshes); the pairs with one take the "
             "reference in the same call",
+        ),
+        Kernel(
+            "convex_distance",
+            "invqp.constraints.pairs.closest_points:ClosestPoints.find_reference",
+            lambda *, convex: convex,
+            "some pair given has no triangle mesh (both shapes are spheres, half-spaces, "
+            "boxes, capsules, cylinders or convex meshes); the pairs with one, and the pairs "
+            "that touch or overlap, take the reference (Coal) in the same call",
+        ),
+        Kernel(
+            "feature_features",
+            "invqp.constraints.pairs.feature_path:FeaturePath._closest_features_reference",
+            lambda *, convex: convex,
+            "some feature pair has no triangle mesh (its robot body a box, capsule, "
+            "cylinder or convex mesh, its obstacle a sphere, half-space, box, capsule, "
+            "cylinder or convex mesh); the pairs with one, and the pairs that touch or "
+            "overlap, take the reference in the same call",
         ),
         Kernel(
             "invariance_rows",

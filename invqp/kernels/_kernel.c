@@ -2930,13 +2930,36 @@ static int voronoi(long long code, const double *s, const double *y, double *out
     return 1;
 }
 
+/* the shapes of a pair kernel: code (S,) (SHAPE_*), size (S, 4) (shape_codes.py), mesh
+ * (S,) each convex mesh's index into the Hulls (-1: none) */
+typedef struct {
+    Py_ssize_t S;
+    const long long *code, *mesh;
+    const double *size;
+} Shapes;
+
+/* 0 when every shape has a code in 0..5 (5 with a mesh of h), else -1 with ValueError */
+static int shapes_ok(const char *fn, const Shapes *sh, const Hulls *h) {
+    for (Py_ssize_t s = 0; s < sh->S; s++) {
+        long long c = sh->code[s], j = sh->mesh[s];
+        if (c < SHAPE_SPHERE || c > SHAPE_CONVEX || (c == SHAPE_CONVEX && (j < 0 || j >= h->m))) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.%s: argument 'code' (1): shape %zd has code %lld "
+                         "and mesh %lld, expected a code in 0..5 (5 with a mesh in 0..%zd)",
+                         fn, s, c, j, h->m - 1);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* the feature of shape s holding its closest point x (its frame); `other`: the other
  * shape's closest point when apart, else NULL (Shape.classify) */
-static void classify_shape(const PairFeaturesArgs *a, const Hulls *h, long long s,
-                           const double *x, const double *other, Feature *f) {
+static void classify_shape(const Shapes *a, const Hulls *h, long long s, const double *x,
+                           const double *other, Feature *f) {
     long long code = a->code[s];
     const double *sz = a->size + 4 * s;
-    double tol = a->tol, p[3] = {x[0], x[1], x[2]};
+    double tol = h->tol, p[3] = {x[0], x[1], x[2]};
     if (code == SHAPE_SPHERE) {
         set_feature(f, FEAT_POINT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, sz[0], 0.0);
         return;
@@ -3028,6 +3051,39 @@ static void rotate(const double *R, const double *v, double *out) {
     for (int i = 0; i < 3; i++) out[i] = R[3 * i] * v[0] + R[3 * i + 1] * v[1] + R[3 * i + 2] * v[2];
 }
 
+/* The features of the pair (shapes sa, sb) holding its closest points: witness a and b
+ * (wa: both points in a's frame, wb: both in b's frame [m]; apart: the shapes do not
+ * touch) classified (Shape.classify), then reduce_pair where the pair has no closed form
+ * (Ra, Rb the shapes' world orientations; lines closer than `parallel` to parallel) */
+static void classify_pair(const Shapes *sh, const Hulls *h, long long sa, long long sb,
+                          const double *wa, const double *wb, int apart, const double *Ra,
+                          const double *Rb, double parallel, Feature *fa, Feature *fb) {
+    classify_shape(sh, h, sa, wa, apart ? wa + 3 : NULL, fa);
+    classify_shape(sh, h, sb, wb + 3, apart ? wb : NULL, fb);
+    int ka = fa->kind, kb = fb->kind;
+    if (ka == FEAT_LINE || !exact_pair(ka, kb)) { /* reduce_pair */
+        int red_a = 0, red_b = 0;
+        if (ka == FEAT_LINE && kb == FEAT_LINE) {
+            double a_w[3], b_w[3], c[3];
+            rotate(Ra, fa->dir, a_w);
+            rotate(Rb, fb->dir, b_w);
+            cross(a_w, b_w, c);
+            red_a = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) < parallel;
+        } else if (exact_pair(ka, kb)) {
+        } else if (ka == FEAT_PLANE) {
+            red_a = kb == FEAT_PLANE;
+            red_b = kb != FEAT_PLANE;
+        } else if (kb == FEAT_PLANE) {
+            red_a = 1;
+        } else {
+            red_a = ka == FEAT_CIRCLE;
+            red_b = ka != FEAT_CIRCLE;
+        }
+        if (red_a) reduce_to_point(fa, wa);
+        if (red_b) reduce_to_point(fb, wb + 3);
+    }
+}
+
 static PyObject *pair_features(PyObject *self, PyObject *args) {
     static const char *fn = "pair_features";
     PairFeaturesArgs x;
@@ -3039,21 +3095,10 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
         release(&bs);
         return NULL;
     }
-    for (Py_ssize_t s = 0; s < x.S; s++) {
-        long long c = x.code[s], j = x.mesh[s];
-        if (c < SHAPE_SPHERE || c > SHAPE_CONVEX || (c == SHAPE_CONVEX && (j < 0 || j >= x.m))) {
-            release(&bs);
-            PyErr_Format(PyExc_ValueError,
-                         "invqp.kernels._kernel.pair_features: argument 'code' (1): shape %zd has "
-                         "code %lld and mesh %lld, expected a code in 0..5 (5 with a mesh in "
-                         "0..%zd)",
-                         s, c, j, x.m - 1);
-            return NULL;
-        }
-    }
     Hulls h = {x.m, x.p, x.nv, x.plane_range, x.normals, x.offsets, x.vertex_range,
                x.vertices, x.tol};
-    if (hulls_ok(fn, &h, "plane_range", 12) < 0) {
+    Shapes sh = {x.S, x.code, x.mesh, x.size};
+    if (hulls_ok(fn, &h, "plane_range", 12) < 0 || shapes_ok(fn, &sh, &h) < 0) {
         release(&bs);
         return NULL;
     }
@@ -3069,32 +3114,9 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
     }
     for (Py_ssize_t i = 0; i < x.k; i++) {
         const double *wa = x.witness_a + 6 * i, *wb = x.witness_b + 6 * i;
-        int apart = x.apart[i] != 0;
         Feature fa, fb;
-        classify_shape(&x, &h, x.shape_a[i], wa, apart ? wa + 3 : NULL, &fa);
-        classify_shape(&x, &h, x.shape_b[i], wb + 3, apart ? wb : NULL, &fb);
-        int ka = fa.kind, kb = fb.kind;
-        if (ka == FEAT_LINE || !exact_pair(ka, kb)) { /* reduce_pair */
-            int red_a = 0, red_b = 0;
-            if (ka == FEAT_LINE && kb == FEAT_LINE) {
-                double a_w[3], b_w[3], c[3];
-                rotate(x.rotation_a + 9 * i, fa.dir, a_w);
-                rotate(x.rotation_b + 9 * i, fb.dir, b_w);
-                cross(a_w, b_w, c);
-                red_a = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) < x.parallel;
-            } else if (exact_pair(ka, kb)) {
-            } else if (ka == FEAT_PLANE) {
-                red_a = kb == FEAT_PLANE;
-                red_b = kb != FEAT_PLANE;
-            } else if (kb == FEAT_PLANE) {
-                red_a = 1;
-            } else {
-                red_a = ka == FEAT_CIRCLE;
-                red_b = ka != FEAT_CIRCLE;
-            }
-            if (red_a) reduce_to_point(&fa, wa);
-            if (red_b) reduce_to_point(&fb, wb + 3);
-        }
+        classify_pair(&sh, &h, x.shape_a[i], x.shape_b[i], wa, wb, x.apart[i] != 0,
+                      x.rotation_a + 9 * i, x.rotation_b + 9 * i, x.parallel, &fa, &fb);
         x.kind[2 * i] = fa.kind;
         x.kind[2 * i + 1] = fb.kind;
         for (int l = 0; l < 3; l++) {
@@ -3106,6 +3128,469 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
         x.circle[2 * i] = fa.circle;
         x.circle[2 * i + 1] = fb.circle;
         x.radius[i] = fa.radius + fb.radius;
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* ---- closest points of two convex shapes (GJK), for the feature path's pairs --------- */
+
+/* a shape as the pair kernels read it (shape_codes.py, Hulls for meshes), placed at
+ * (R, c) in the world */
+typedef struct {
+    long long code, mesh;
+    const double *size, *R, *c;
+} Placed;
+
+/* The support point of the shape's core (a sphere's centre, a capsule's segment, the
+ * solid itself for the others) in the world direction d, into p; returns the core's
+ * radius (the sphere's or capsule's) [m]. */
+static double support(const Placed *s, const Hulls *h, const double *d, double *p) {
+    const double *R = s->R, *sz = s->size;
+    double l[3], q[3] = {0.0, 0.0, 0.0}, radius = 0.0;
+    for (int a = 0; a < 3; a++) l[a] = R[a] * d[0] + R[3 + a] * d[1] + R[6 + a] * d[2];
+    if (s->code == SHAPE_SPHERE) {
+        radius = sz[0];
+    } else if (s->code == SHAPE_CAPSULE) {
+        q[2] = l[2] >= 0.0 ? sz[0] : -sz[0];
+        radius = sz[1];
+    } else if (s->code == SHAPE_BOX) {
+        for (int a = 0; a < 3; a++) q[a] = l[a] >= 0.0 ? sz[a] : -sz[a];
+    } else if (s->code == SHAPE_CYLINDER) {
+        double rho = hypot(l[0], l[1]);
+        if (rho > 0.0) {
+            q[0] = sz[1] * l[0] / rho;
+            q[1] = sz[1] * l[1] / rho;
+        }
+        q[2] = l[2] >= 0.0 ? sz[0] : -sz[0];
+    } else { /* a convex mesh: its hull vertex farthest along l */
+        long long first = h->vertex_range[2 * s->mesh], count = h->vertex_range[2 * s->mesh + 1];
+        double best = -INFINITY;
+        for (long long v = first; v < first + count; v++) {
+            const double *x = h->vertices + 3 * v;
+            double t = x[0] * l[0] + x[1] * l[1] + x[2] * l[2];
+            if (t > best) { best = t; memcpy(q, x, sizeof q); }
+        }
+    }
+    for (int a = 0; a < 3; a++) p[a] = s->c[a] + R[3 * a] * q[0] + R[3 * a + 1] * q[1] + R[3 * a + 2] * q[2];
+    return radius;
+}
+
+/* a vertex of GJK's simplex: w = a - b, a and b the support points on the two cores */
+typedef struct { double w[3], a[3], b[3]; } GjkVertex;
+
+static double dot3(const double *x, const double *y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; }
+
+/* The point of the simplex S (n vertices) nearest the origin, as barycentric weights lam;
+ * keeps only the vertices with a weight (Ericson, Real-Time Collision Detection, 5.1.2,
+ * 5.1.5, 5.1.6, for the point 0); returns 0 when the origin is inside a tetrahedron. */
+static int nearest_on_simplex(GjkVertex *S, int *n, double *lam);
+
+static void keep_vertices(GjkVertex *S, int *n, double *lam, const int *idx, const double *w, int m) {
+    GjkVertex T[4];
+    for (int i = 0; i < m; i++) { T[i] = S[idx[i]]; lam[i] = w[i]; }
+    for (int i = 0; i < m; i++) S[i] = T[i];
+    *n = m;
+}
+
+/* the triangle (i, j, l) of S: writes idx (up to 3) and weights, returns how many */
+static int triangle_region(const GjkVertex *S, int i, int j, int l, int *idx, double *w) {
+    const double *a = S[i].w, *b = S[j].w, *c = S[l].w;
+    double ab[3], ac[3], ap[3], bp[3], cp[3];
+    for (int m = 0; m < 3; m++) {
+        ab[m] = b[m] - a[m]; ac[m] = c[m] - a[m];
+        ap[m] = -a[m]; bp[m] = -b[m]; cp[m] = -c[m];
+    }
+    double d1 = dot3(ab, ap), d2 = dot3(ac, ap);
+    if (d1 <= 0.0 && d2 <= 0.0) { idx[0] = i; w[0] = 1.0; return 1; }
+    double d3 = dot3(ab, bp), d4 = dot3(ac, bp);
+    if (d3 >= 0.0 && d4 <= d3) { idx[0] = j; w[0] = 1.0; return 1; }
+    double vc = d1 * d4 - d3 * d2;
+    if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+        double v = d1 / (d1 - d3);
+        idx[0] = i; idx[1] = j; w[0] = 1.0 - v; w[1] = v;
+        return 2;
+    }
+    double d5 = dot3(ab, cp), d6 = dot3(ac, cp);
+    if (d6 >= 0.0 && d5 <= d6) { idx[0] = l; w[0] = 1.0; return 1; }
+    double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+        double v = d2 / (d2 - d6);
+        idx[0] = i; idx[1] = l; w[0] = 1.0 - v; w[1] = v;
+        return 2;
+    }
+    double va = d3 * d6 - d5 * d4;
+    if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+        double v = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        idx[0] = j; idx[1] = l; w[0] = 1.0 - v; w[1] = v;
+        return 2;
+    }
+    double denom = 1.0 / (va + vb + vc), v = vb * denom, u = vc * denom;
+    idx[0] = i; idx[1] = j; idx[2] = l;
+    w[0] = 1.0 - v - u; w[1] = v; w[2] = u;
+    return 3;
+}
+
+static void weighted(const GjkVertex *S, const int *idx, const double *w, int m, double *v) {
+    v[0] = v[1] = v[2] = 0.0;
+    for (int i = 0; i < m; i++)
+        for (int a = 0; a < 3; a++) v[a] += w[i] * S[idx[i]].w[a];
+}
+
+static int nearest_on_simplex(GjkVertex *S, int *n, double *lam) {
+    int idx[4];
+    double w[4];
+    if (*n == 1) { lam[0] = 1.0; return 1; }
+    if (*n == 2) {
+        double ab[3];
+        for (int m = 0; m < 3; m++) ab[m] = S[1].w[m] - S[0].w[m];
+        double den = dot3(ab, ab), t = den > 0.0 ? -dot3(S[0].w, ab) / den : 0.0;
+        if (t <= 0.0) { idx[0] = 0; w[0] = 1.0; keep_vertices(S, n, lam, idx, w, 1); }
+        else if (t >= 1.0) { idx[0] = 1; w[0] = 1.0; keep_vertices(S, n, lam, idx, w, 1); }
+        else { idx[0] = 0; idx[1] = 1; w[0] = 1.0 - t; w[1] = t; keep_vertices(S, n, lam, idx, w, 2); }
+        return 1;
+    }
+    if (*n == 3) {
+        int m = triangle_region(S, 0, 1, 2, idx, w);
+        keep_vertices(S, n, lam, idx, w, m);
+        return 1;
+    }
+    /* a tetrahedron: the nearest of the faces the origin lies beyond, inside if none */
+    static const int face[4][4] = {{0, 1, 2, 3}, {0, 2, 3, 1}, {0, 3, 1, 2}, {1, 3, 2, 0}};
+    double best = INFINITY;
+    int best_m = 0, best_idx[3] = {0, 0, 0}, outside_any = 0;
+    double best_w[3] = {0.0, 0.0, 0.0};
+    for (int f = 0; f < 4; f++) {
+        const double *a = S[face[f][0]].w, *b = S[face[f][1]].w, *c = S[face[f][2]].w;
+        const double *d = S[face[f][3]].w;
+        double ab[3], ac[3], nrm[3], ad[3];
+        for (int m = 0; m < 3; m++) { ab[m] = b[m] - a[m]; ac[m] = c[m] - a[m]; ad[m] = d[m] - a[m]; }
+        cross(ab, ac, nrm);
+        double side_o = -dot3(nrm, a), side_d = dot3(nrm, ad);
+        if (!(side_o * side_d < 0.0 || side_d == 0.0)) continue; /* origin on d's side */
+        outside_any = 1;
+        int fi[3];
+        double fw[3], v[3];
+        int m = triangle_region(S, face[f][0], face[f][1], face[f][2], fi, fw);
+        weighted(S, fi, fw, m, v);
+        double dd = dot3(v, v);
+        if (dd < best) {
+            best = dd;
+            best_m = m;
+            for (int q = 0; q < m; q++) { best_idx[q] = fi[q]; best_w[q] = fw[q]; }
+        }
+    }
+    if (!outside_any) return 0;
+    keep_vertices(S, n, lam, best_idx, best_w, best_m);
+    return 1;
+}
+
+/* The closest points of the cores of A and B by GJK, into pa and pb (world) with the cores'
+ * radii ra, rb; returns 1, or 0 when the cores overlap or GJK does not settle. */
+static int gjk_cores(const Placed *A, const Placed *B, const Hulls *h, double *pa, double *pb,
+                     double *ra, double *rb) {
+    GjkVertex S[4];
+    double lam[4], v[3], d[3];
+    int n = 0;
+    for (int a = 0; a < 3; a++) v[a] = A->c[a] - B->c[a];
+    if (dot3(v, v) == 0.0) v[0] = 1.0;
+    for (int it = 0; it < 128; it++) {
+        GjkVertex x;
+        for (int a = 0; a < 3; a++) d[a] = -v[a];
+        *ra = support(A, h, d, x.a);
+        *rb = support(B, h, v, x.b);
+        for (int a = 0; a < 3; a++) x.w[a] = x.a[a] - x.b[a];
+        double vv = dot3(v, v);
+        if (n > 0 && vv - dot3(v, x.w) <= 1e-14 * vv) break; /* no progress: v is nearest */
+        int again = 0;
+        for (int i = 0; i < n; i++)
+            if (S[i].w[0] == x.w[0] && S[i].w[1] == x.w[1] && S[i].w[2] == x.w[2]) again = 1;
+        if (again) break;
+        S[n++] = x;
+        if (!nearest_on_simplex(S, &n, lam)) return 0; /* the origin in the simplex */
+        for (int a = 0; a < 3; a++) {
+            v[a] = 0.0;
+            for (int i = 0; i < n; i++) v[a] += lam[i] * S[i].w[a];
+        }
+        if (dot3(v, v) < 1e-24) return 0; /* touching or overlapping cores */
+        if (it == 127) return 0;
+    }
+    for (int a = 0; a < 3; a++) {
+        pa[a] = pb[a] = 0.0;
+        for (int i = 0; i < n; i++) { pa[a] += lam[i] * S[i].a[a]; pb[a] += lam[i] * S[i].b[a]; }
+    }
+    return 1;
+}
+
+/* The closest points of the convex shapes A and B into wit (6: on A, on B, world [m]), the
+ * unit normal from A towards B and the distance [m]; returns 0 where they touch or overlap
+ * (then the caller asks Coal) or GJK does not settle. A half-space B: A's support point
+ * along its normal. */
+static int closest_pair(const Placed *A, const Placed *B, const Hulls *h, double *wit,
+                        double *nrm, double *dist) {
+    double pa[3] = {0.0, 0.0, 0.0}, pb[3] = {0.0, 0.0, 0.0}, ra = 0.0, rb = 0.0;
+    int ok;
+    if (B->code == SHAPE_HALFSPACE) { /* a's support point along -n, and its foot */
+        const double *sz = B->size, *R = B->R;
+        double nw[3], down[3];
+        for (int a = 0; a < 3; a++) {
+            nw[a] = R[3 * a] * sz[0] + R[3 * a + 1] * sz[1] + R[3 * a + 2] * sz[2];
+            down[a] = -nw[a];
+        }
+        ra = support(A, h, down, pa);
+        double gap = dot3(nw, pa) - (sz[3] + dot3(nw, B->c));
+        *dist = gap - ra;
+        ok = *dist > 0.0;
+        for (int a = 0; a < 3; a++) {
+            nrm[a] = down[a];
+            wit[a] = pa[a] - ra * nw[a];
+            wit[3 + a] = pa[a] - gap * nw[a];
+        }
+    } else {
+        ok = gjk_cores(A, B, h, pa, pb, &ra, &rb);
+        double gap[3];
+        for (int a = 0; a < 3; a++) gap[a] = pb[a] - pa[a];
+        double core = sqrt(dot3(gap, gap));
+        *dist = ok ? core - ra - rb : 0.0;
+        ok = ok && core > 0.0 && *dist > 0.0;
+        for (int a = 0; a < 3; a++) {
+            nrm[a] = ok ? gap[a] / core : 0.0;
+            wit[a] = pa[a] + ra * nrm[a];
+            wit[3 + a] = pb[a] - rb * nrm[a];
+        }
+    }
+    return ok;
+}
+
+/* convex_distance(k, code, size, mesh, shape_a, shape_b, rotation_a, centre_a, rotation_b,
+ *                 centre_b, m, plane_range, p, normals, offsets, vertex_range, nv, vertices,
+ *                 witness, normal, distance, found)
+ * The closest points of k pairs of convex shapes (the feature path's robot body a against
+ * obstacle b; ClosestPoints.find_reference asks Coal): shapes as pair_features
+ * reads them (code, size, mesh (S,), 1 a half-space, 5 a convex mesh of the hull tables
+ * m ... vertices), pair i of shapes shape_a[i] (placed at rotation_a[i] (3, 3), centre_a[i]
+ * (3,)) and shape_b[i]. GJK on the cores (a sphere's centre, a capsule's segment, the
+ * solid itself) and the cores' radii; a half-space b: the support point of a along its
+ * normal. Writes the witnesses (k, 2, 3) on a and on b (world) [m], the unit normal (k, 3)
+ * from a towards b and the distance (k,) [m]; found (k,) is 0 where the shapes overlap or
+ * touch (the caller asks Coal: penetration) and 1 elsewhere. */
+typedef struct {
+    Py_ssize_t k, S, m, p, nv;
+    const long long *code;
+    const double *size;
+    const long long *mesh, *shape_a, *shape_b;
+    const double *rotation_a, *centre_a, *rotation_b, *centre_b;
+    const long long *plane_range;
+    const double *normals, *offsets;
+    const long long *vertex_range;
+    const double *vertices;
+    double *witness, *normal, *distance;
+    unsigned char *found;
+} ConvexDistanceArgs;
+
+#define T ConvexDistanceArgs
+static const Arg convex_distance_spec[] = {
+    SIZE(T, k, 0, PY_SSIZE_T_MAX),
+    ARRAY(T, code, 'q', LENGTH, 1, offsetof(T, S), NO_DIM, NO_DIM, offsetof(T, S)),
+    A1(T, size, 'd', 0, 4, S), A1(T, mesh, 'q', 0, 1, S), A1(T, shape_a, 'q', 0, 1, k),
+    A1(T, shape_b, 'q', 0, 1, k), A1(T, rotation_a, 'd', 0, 9, k), A1(T, centre_a, 'd', 0, 3, k),
+    A1(T, rotation_b, 'd', 0, 9, k), A1(T, centre_b, 'd', 0, 3, k), SIZE(T, m, 0, PY_SSIZE_T_MAX),
+    A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX), A1(T, normals, 'd', 0, 3, p),
+    A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
+    SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv),
+    A1(T, witness, 'd', OUT, 6, k), A1(T, normal, 'd', OUT, 3, k), A1(T, distance, 'd', OUT, 1, k),
+    A1(T, found, 'b', OUT, 1, k),
+};
+#undef T
+
+static PyObject *convex_distance(PyObject *self, PyObject *args) {
+    static const char *fn = "convex_distance";
+    ConvexDistanceArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, convex_distance_spec, COUNT(convex_distance_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, convex_distance_spec, COUNT(convex_distance_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Hulls h = {x.m, x.p, x.nv, x.plane_range, x.normals, x.offsets, x.vertex_range,
+               x.vertices, 0.0};
+    if (hulls_ok(fn, &h, "plane_range", 11) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Shapes sh = {x.S, x.code, x.mesh, x.size};
+    if (shapes_ok(fn, &sh, &h) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        long long a = x.shape_a[i], b = x.shape_b[i];
+        if (a < 0 || a >= x.S || b < 0 || b >= x.S || x.code[a] == SHAPE_HALFSPACE) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.convex_distance: pair %zd has shapes (%lld, "
+                         "%lld), expected 0..%zd (the first not a half-space)",
+                         i, a, b, x.S - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        long long ia = x.shape_a[i], ib = x.shape_b[i];
+        Placed A = {x.code[ia], x.mesh[ia], x.size + 4 * ia, x.rotation_a + 9 * i, x.centre_a + 3 * i};
+        Placed B = {x.code[ib], x.mesh[ib], x.size + 4 * ib, x.rotation_b + 9 * i, x.centre_b + 3 * i};
+        double nrm[3], dist;
+        int ok = closest_pair(&A, &B, &h, x.witness + 6 * i, nrm, &dist);
+        memcpy(x.normal + 3 * i, nrm, sizeof nrm);
+        x.distance[i] = dist;
+        x.found[i] = (unsigned char)ok;
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* feature_features(k, position, rotation, rows, code, size, mesh, shape_a, shape_b,
+ *                  body_rotation, local, pair_obstacle, obstacle_rotation, obstacle_centre,
+ *                  m, plane_range, p, normals, offsets, vertex_range, nv, vertices, tol,
+ *                  parallel, kind, circle, radius, offset_a, dir_a, point_b, dir_b, sign,
+ *                  world_rotation, found)
+ * The features holding the closest points of the feature path's k pairs, in the world
+ * (FeaturePath._closest_features; its reference _closest_features_reference): robot body
+ * shape_a[i] on the frame rows[i] of the cycle's frames (position (F, 3), rotation (F, 3,
+ * 3)), placed in it at local[i] [m] with body_rotation[i] (3, 3); obstacle shape_b[i]
+ * (pair_obstacle[i] of obstacle_rotation (O, 3, 3), obstacle_centre (O, 3) [m]); shapes
+ * and hulls as pair_features reads them. Per pair: GJK's closest points (closest_pair),
+ * each side's feature (classify_pair), then as world offsets: the robot feature's point
+ * offset_a from the frame's origin and direction dir_a, the obstacle feature's point_b
+ * [m] and dir_b (k, 3), kind (k, 2), the circles' radii circle (k, 2) and the radii
+ * around the cores radius (k,) [m], the line-line sign (k,) (line_line_sign) and the
+ * body's world orientation world_rotation (k, 3, 3). found (k,) is 0 where the shapes
+ * touch or overlap (the pair's outputs are then not written: the caller asks Coal). */
+typedef struct {
+    Py_ssize_t k, F, S, O, m, p, nv;
+    const double *position, *rotation;
+    const long long *rows, *code;
+    const double *size;
+    const long long *mesh, *shape_a, *shape_b;
+    const double *body_rotation, *local;
+    const long long *pair_obstacle;
+    const double *obstacle_rotation, *obstacle_centre;
+    const long long *plane_range;
+    const double *normals, *offsets;
+    const long long *vertex_range;
+    const double *vertices;
+    double tol, parallel;
+    long long *kind;
+    double *circle, *radius, *offset_a, *dir_a, *point_b, *dir_b, *sign, *world_rotation;
+    unsigned char *found;
+} FeatureFeaturesArgs;
+
+#define T FeatureFeaturesArgs
+static const Arg feature_features_spec[] = {
+    SIZE(T, k, 0, PY_SSIZE_T_MAX),
+    ARRAY(T, position, 'd', LENGTH, 3, offsetof(T, F), NO_DIM, NO_DIM, offsetof(T, F)),
+    A1(T, rotation, 'd', 0, 9, F), A1(T, rows, 'q', 0, 1, k),
+    ARRAY(T, code, 'q', LENGTH, 1, offsetof(T, S), NO_DIM, NO_DIM, offsetof(T, S)),
+    A1(T, size, 'd', 0, 4, S), A1(T, mesh, 'q', 0, 1, S), A1(T, shape_a, 'q', 0, 1, k),
+    A1(T, shape_b, 'q', 0, 1, k), A1(T, body_rotation, 'd', 0, 9, k), A1(T, local, 'd', 0, 3, k),
+    A1(T, pair_obstacle, 'q', 0, 1, k),
+    ARRAY(T, obstacle_rotation, 'd', LENGTH, 9, offsetof(T, O), NO_DIM, NO_DIM, offsetof(T, O)),
+    A1(T, obstacle_centre, 'd', 0, 3, O), SIZE(T, m, 0, PY_SSIZE_T_MAX),
+    A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX), A1(T, normals, 'd', 0, 3, p),
+    A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
+    SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv), REAL(T, tol),
+    REAL(T, parallel), A1(T, kind, 'q', OUT, 2, k), A1(T, circle, 'd', OUT, 2, k),
+    A1(T, radius, 'd', OUT, 1, k), A1(T, offset_a, 'd', OUT, 3, k), A1(T, dir_a, 'd', OUT, 3, k),
+    A1(T, point_b, 'd', OUT, 3, k), A1(T, dir_b, 'd', OUT, 3, k), A1(T, sign, 'd', OUT, 1, k),
+    A1(T, world_rotation, 'd', OUT, 9, k), A1(T, found, 'b', OUT, 1, k),
+};
+#undef T
+
+/* C = A B of 3 x 3 row-major matrices */
+static void matmul3(const double *A, const double *B, double *C) {
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+
+/* R^T (x - c) */
+static void to_frame(const double *R, const double *c, const double *x, double *out) {
+    double d[3] = {x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+    for (int a = 0; a < 3; a++) out[a] = d[0] * R[a] + d[1] * R[3 + a] + d[2] * R[6 + a];
+}
+
+static PyObject *feature_features(PyObject *self, PyObject *args) {
+    static const char *fn = "feature_features";
+    FeatureFeaturesArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, feature_features_spec, COUNT(feature_features_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, feature_features_spec, COUNT(feature_features_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Hulls h = {x.m, x.p, x.nv, x.plane_range, x.normals, x.offsets, x.vertex_range,
+               x.vertices, x.tol};
+    Shapes sh = {x.S, x.code, x.mesh, x.size};
+    if (hulls_ok(fn, &h, "plane_range", 15) < 0 || shapes_ok(fn, &sh, &h) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        long long a = x.shape_a[i], b = x.shape_b[i], f = x.rows[i], j = x.pair_obstacle[i];
+        if (a < 0 || a >= x.S || b < 0 || b >= x.S || x.code[a] == SHAPE_HALFSPACE || f < 0 ||
+            f >= x.F || j < 0 || j >= x.O) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.feature_features: pair %zd has shapes (%lld, "
+                         "%lld), frame row %lld and obstacle %lld, expected shapes in 0..%zd "
+                         "(the first not a half-space), a row in 0..%zd and an obstacle in "
+                         "0..%zd",
+                         i, a, b, f, j, x.S - 1, x.F - 1, x.O - 1);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < x.k; i++) {
+        long long sa = x.shape_a[i], sb = x.shape_b[i], f = x.rows[i], j = x.pair_obstacle[i];
+        const double *Rf = x.rotation + 9 * f, *pf = x.position + 3 * f;
+        const double *Rb = x.obstacle_rotation + 9 * j, *cb = x.obstacle_centre + 3 * j;
+        const double *loc = x.local + 3 * i;
+        double *Ra = x.world_rotation + 9 * i, ca[3], wit[6], nrm[3], dist;
+        matmul3(Rf, x.body_rotation + 9 * i, Ra);
+        rotate(Rf, loc, ca);
+        for (int a = 0; a < 3; a++) ca[a] += pf[a];
+        Placed A = {x.code[sa], x.mesh[sa], x.size + 4 * sa, Ra, ca};
+        Placed B = {x.code[sb], x.mesh[sb], x.size + 4 * sb, Rb, cb};
+        x.found[i] = (unsigned char)closest_pair(&A, &B, &h, wit, nrm, &dist);
+        if (!x.found[i]) continue;
+        double wa[6], wb[6];
+        for (int w = 0; w < 2; w++) {
+            to_frame(Ra, ca, wit + 3 * w, wa + 3 * w);
+            to_frame(Rb, cb, wit + 3 * w, wb + 3 * w);
+        }
+        Feature fa, fb;
+        classify_pair(&sh, &h, sa, sb, wa, wb, 1, Ra, Rb, x.parallel, &fa, &fb);
+        x.kind[2 * i] = fa.kind;
+        x.kind[2 * i + 1] = fb.kind;
+        x.circle[2 * i] = fa.circle;
+        x.circle[2 * i + 1] = fb.circle;
+        x.radius[i] = fa.radius + fb.radius;
+        double anchor[3], la[3] = {0.0, 0.0, 0.0}, lb[3] = {0.0, 0.0, 0.0}, m[3];
+        if (fa.kind != FEAT_POINT) memcpy(la, fa.dir, sizeof la);
+        if (fb.kind != FEAT_POINT) memcpy(lb, fb.dir, sizeof lb);
+        rotate(x.body_rotation + 9 * i, fa.point, anchor);
+        for (int a = 0; a < 3; a++) anchor[a] += loc[a];
+        double *oa = x.offset_a + 3 * i, *da = x.dir_a + 3 * i, *pb = x.point_b + 3 * i;
+        double *db = x.dir_b + 3 * i;
+        rotate(Rf, anchor, oa);
+        rotate(Ra, la, da);
+        rotate(Rb, fb.point, pb);
+        for (int a = 0; a < 3; a++) pb[a] += cb[a];
+        rotate(Rb, lb, db);
+        cross(da, db, m);
+        x.sign[i] = dot3(m, nrm) <= 0.0 ? 1.0 : -1.0;
     }
     release(&bs);
     Py_RETURN_NONE;
@@ -3128,6 +3613,9 @@ static PyMethodDef methods[] = {
      "One step of the extended-state observer (ABA, CRBA)."},
     {"sensing_predict", sensing_predict, METH_VARARGS, "The state predicted over the delay."},
     {"pair_features", pair_features, METH_VARARGS, "The features holding two shapes' closest points."},
+    {"convex_distance", convex_distance, METH_VARARGS, "Closest points of convex shape pairs (GJK)."},
+    {"feature_features", feature_features, METH_VARARGS,
+     "The feature path's closest features, in the world."},
     {NULL, NULL, 0, NULL},
 };
 

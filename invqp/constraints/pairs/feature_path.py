@@ -4,7 +4,6 @@ capsule bodies against balls without Coal, in one compiled call when all are apa
 
 from __future__ import annotations
 
-import coal
 import numpy as np
 from numpy.typing import NDArray
 
@@ -12,6 +11,7 @@ from invqp import kernels
 from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs import jets
 from invqp.constraints.pairs.feature_distance import (
+    PARALLEL,
     body_frame_curvature_free,
     feature_distance,
     line_line_sign,
@@ -142,8 +142,66 @@ class FeaturePath(PairTables):
         obs: Array,
         subset: NDArray[np.int_] | None = None,
     ) -> WorldFeatures:
-        """The features holding Coal's closest points of the feature pairs `subset` (all by
-        default; rows: theirs), in the world (`WorldFeatures`)."""
+        """The features holding the closest points of the feature pairs `subset` (all by
+        default; rows: theirs), in the world (`WorldFeatures`): every pair of convex shapes
+        that are apart in one compiled call (`feature_features`: GJK, each side's feature),
+        the others (triangle meshes, touching shapes) by the reference in the same call."""
+        c = self._classifier
+        kernel = kernels.compiled_for("feature_features", convex=self._convex_features)
+        if kernel is None:
+            return self._closest_features_reference(ctx, rows, obs, subset)
+        sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
+        k = len(sub)
+        kind, circle, radius = np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k)
+        offset_a, dir_a, point_b, dir_b = (np.empty((k, 3)) for _ in range(4))
+        sign, body_rot, found = np.empty(k), np.empty((k, 3, 3)), np.empty(k, bool)
+        tables = self._feature_tables if subset is None else [t[sub] for t in self._feature_tables]
+        kernel(
+            k,
+            ctx.frames.position,
+            ctx.frames.rotation,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            c.code,
+            c.size,
+            c.mesh,
+            *tables,
+            self._obstacle_orient,
+            np.ascontiguousarray(obs[:, 0]),
+            *c.hull_tables,
+            TOLERANCE,
+            PARALLEL,
+            kind,
+            circle,
+            radius,
+            offset_a,
+            dir_a,
+            point_b,
+            dir_b,
+            sign,
+            body_rot,
+            found,
+        )
+        out = WorldFeatures(
+            self.feature_pairs[sub], kind, circle, radius, offset_a, dir_a, point_b, dir_b,
+            sign, body_rot,
+        )  # fmt: skip
+        left = np.nonzero(~(found & self._feature_closed[sub]))[0]
+        if len(left):  # triangle meshes, touching or overlapping shapes: the reference
+            ref = self._closest_features_reference(ctx, rows[left], obs, sub[left])
+            for mine, theirs in zip(out[1:], ref[1:], strict=True):
+                mine[left] = theirs
+        return out
+
+    def _closest_features_reference(
+        self,
+        ctx: CycleContext,
+        rows: Array,
+        obs: Array,
+        subset: NDArray[np.int_] | None = None,
+    ) -> WorldFeatures:
+        """`_closest_features` pair by pair: the closest points (`closest_points.py`: GJK,
+        or Coal), each side's feature (`pair_features.py`), then in the world (the NumPy
+        reference of the `feature_features` kernel)."""
         frames = ctx.frames
         sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
         sel = self.feature_pairs[sub]
@@ -152,14 +210,10 @@ class FeaturePath(PairTables):
         circle = np.zeros((k, 2))
         radius = np.empty(k)
         normal = np.empty((k, 3))
-        req = coal.DistanceRequest()
-        # body poses of every pair and obstacle transforms, batched before the Coal loop
+        # body poses of every pair
         rot = frames.rotation[rows]
         body_rot = rot @ self.body_rotation[self.pair_body[sel]]
         body_centre = frames.position[rows] + (rot @ self.pair_local[sel][:, :, None])[:, :, 0]
-        obstacle_tf = [
-            coal.Transform3s(o.rotation, obs[j, 0]) for j, o in enumerate(self.obstacles)
-        ]
         pb_idx, po_idx = self.pair_body[sel], self.pair_obstacle[sel]
         witness = np.zeros((k, 2, 3))
         apart = np.empty(k, bool)
@@ -175,35 +229,18 @@ class FeaturePath(PairTables):
             ends = analytic & ~line
             local_a[ends, 2] = self._end_height[ends]
         coal_pairs = np.nonzero(~analytic)[0]
-        # Coal only: the closest points of every other pair, gathered in lists (Python
-        # floats and Coal's arrays: no NumPy item access per pair) and stored at once
-        pb_list, po_list = pb_idx.tolist(), po_idx.tolist()
-        found: list[tuple[object, object, object, bool, tuple[int, int]]] = []
-        for i in coal_pairs.tolist():
-            bi, oi = pb_list[i], po_list[i]
-            res = coal.DistanceResult()  # fresh: Coal prunes with a reused result's distance
-            coal.distance(
-                self._coal_bodies[bi],
-                coal.Transform3s(body_rot[i], body_centre[i]),
-                self._coal_obstacles[oi],
-                obstacle_tf[oi],
-                req,
-                res,
+        if len(coal_pairs):  # the closest points of every other pair (`closest_points.py`)
+            po = po_idx[coal_pairs]
+            w = self._closest_points.find(
+                pb_idx[coal_pairs],
+                po,
+                body_rot[coal_pairs],
+                body_centre[coal_pairs],
+                self._obstacle_rotation[po],
+                obs[po, 0],
             )
-            found.append(
-                (
-                    res.getNearestPoint1(),
-                    res.getNearestPoint2(),
-                    res.normal,
-                    res.min_distance > 0.0,  # then each point's Voronoi region names the other's
-                    # Coal reports one BVH's triangle in b1, wherever it sits
-                    (res.b1, res.b2 if self._body_is_mesh[bi] else res.b1),
-                )
-            )
-        if found:
-            w1, w2, nrm, apart_of, tri = zip(*found, strict=True)
-            witness[coal_pairs, 0], witness[coal_pairs, 1] = w1, w2
-            normal[coal_pairs], apart[coal_pairs], triangles[coal_pairs] = nrm, apart_of, tri
+            witness[coal_pairs], normal[coal_pairs] = w.points, w.normal
+            apart[coal_pairs], triangles[coal_pairs] = w.apart, w.triangles
         # both witnesses in the body's and in the obstacle's frame (k, 2, 3)
         obst_rot = self._obstacle_rotation[po_idx]
         in_body = np.einsum("kwi,kij->kwj", witness - body_centre[:, None], body_rot)

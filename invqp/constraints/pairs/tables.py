@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.base import CycleContext
+from invqp.constraints.pairs.closest_points import ClosestPoints
 from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.constraints.pairs.shape_codes import body_bound_code
 from invqp.exceptions import InvalidInput, UnknownName
@@ -176,6 +177,25 @@ class PairTables:
             self._body_planes,
             self._obstacle_planes,
         )
+        self._closest_points = ClosestPoints(
+            self._classifier, self._coal_bodies, self._coal_obstacles, self._body_is_mesh
+        )
+        # the compiled closest features' tables (`feature_features`): each feature pair's
+        # shapes, the body's orientation and place in its anchor frame, the obstacle
+        fp = self.feature_pairs
+        shape_b = self.pair_obstacle[fp] + self._classifier.first_b
+        self._feature_tables = [
+            np.ascontiguousarray(self.pair_body[fp], dtype=np.int64),
+            np.ascontiguousarray(shape_b, dtype=np.int64),
+            np.ascontiguousarray(self.body_rotation[self.pair_body[fp]]),
+            np.ascontiguousarray(self.pair_local[fp]),
+            np.ascontiguousarray(self.pair_obstacle[fp], dtype=np.int64),
+        ]
+        #: feature pairs of two shapes the kernels know (no triangle mesh)
+        self._feature_closed = ~(
+            self._classifier.open[self.pair_body[fp]] | self._classifier.open[shape_b]
+        )
+        self._convex_features = bool(self._feature_closed.any())
         # the compiled sphere kernel's constant tables
         self._sphere_local = np.ascontiguousarray(self.pair_local[self.sphere_pairs])
         self._sphere_obstacle = np.ascontiguousarray(
