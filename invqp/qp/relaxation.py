@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dtrtrs
+from scipy.linalg.lapack import dgeqrf, dtrtrs
 
 from ..exceptions import InvalidInput
 from .backend import QPBackend
@@ -242,9 +242,14 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
         S = soft & (e > 0)
         idx = np.flatnonzero(S)
         idx = idx[np.argsort(-weight[idx], kind="stable")]
-        Q, R = np.linalg.qr(np.vstack((Gw[idx], Lt)))
-        u_new, info = dtrtrs(R, Q.T @ np.concatenate((hw[idx], top)))
-        if info != 0 or not np.isfinite(u_new).all():
+        # Householder QR of [A | b]: R's last column is Qᵀ b (LAPACK directly: 6 µs where
+        # np.linalg.qr, which also forms Q, takes 24)
+        Ab = np.empty((len(idx) + n, n + 1), order="F")
+        Ab[: len(idx), :n], Ab[: len(idx), n] = Gw[idx], hw[idx]
+        Ab[len(idx) :, :n], Ab[len(idx) :, n] = Lt, top
+        qr, _, _, info = dgeqrf(Ab, overwrite_a=True)
+        u_new, info_r = dtrtrs(qr[:n, :n], qr[:n, n])
+        if info != 0 or info_r != 0 or not np.isfinite(u_new).all():
             return None
         f_new, e_new = value(u_new)
         if np.array_equal(soft & (e_new > 0), S):
