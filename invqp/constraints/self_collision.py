@@ -11,21 +11,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import coal
 import numpy as np
 from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
-from invqp.constraints.pairs.feature_distance import (
-    feature_distance,
-    line_line_sign,
-    reduce_pair,
-)
+from invqp.constraints.pairs.closest_points import ClosestPoints
+from invqp.constraints.pairs.feature_distance import feature_distance, line_line_sign
 from invqp.constraints.pairs.jets import Jet
+from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
-from invqp.geometry.features import POINT, LocalFeature, core_point
 from invqp.robot.kinematics import frame_points, point_jets
 from invqp.robot.model import RobotModel
 
@@ -105,6 +101,11 @@ class SelfCollisionConstraint(Constraint):
         ]
         self._coal = [b.shape.to_coal() for b in self.bodies]
         self._planes = [b.shape.hull_planes() for b in self.bodies]
+        shapes = [b.shape for b in self.bodies]
+        self._classifier = PairClassifier(shapes, shapes, self._planes, self._planes)
+        self._closest = ClosestPoints(
+            self._classifier, self._coal, self._coal, [s.coal_triangles for s in shapes]
+        )
         self._rows: NDArray[np.int64] | None = None
         self._rows_key: object = None  # the frame_rows mapping the rows were read from
         # the compiled kernel's tables (`self_pairs`): sphere and capsule bodies' cores
@@ -117,9 +118,6 @@ class SelfCollisionConstraint(Constraint):
         self._core_half = [np.ascontiguousarray(half[p]) for p in sides]
         swept = np.array([b.shape.swept_radius for b in self.bodies])
         self._reach = swept[self.pair_a] + swept[self.pair_b]
-
-    def _feature(self, i: int, x: Array, other: Array | None, triangle: int) -> LocalFeature:
-        return self.bodies[i].shape.classify(x, self._planes[i], other, triangle=triangle)
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         """h = r_a + r_b + margin − d of every pair, its derivatives, row and drift: sphere
@@ -179,8 +177,9 @@ class SelfCollisionConstraint(Constraint):
     def _distances_reference(
         self, ctx: CycleContext, index: NDArray[np.int_]
     ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
-        """The Coal and NumPy path of the pairs `index`: Coal's closest points name each
-        side's feature, `feature_distance` differentiates their distance. Returns d, …,
+        """The path of the pairs `index` for every shape: their closest points (GJK, Coal
+        for triangle meshes and touching bodies) name each side's feature, and
+        `feature_distance` differentiates their distance. Returns d, …,
         d⁽ᵛ⁺²⁾ (k, v + 3) [m/sᵐ] (the last one its drift), the rows (k, n), the radii
         r_a + r_b (k,) [m] and the feature kinds (k, 2)."""
         frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
@@ -190,48 +189,23 @@ class SelfCollisionConstraint(Constraint):
         rot, pos = frames.rotation[row], frames.position[row]
         world_rot = rot @ self.rotation  # (bodies, 3, 3)
         centre = pos + (rot @ self.local[:, :, None])[:, :, 0]
-        kind = np.empty((k, 2), int)
         offset = np.empty((2, k, 3))
         direction = np.zeros((2, k, 3))
-        circle = np.zeros((2, k))
-        radius = np.empty(k)
-        normal = np.empty((k, 3))
-        req = coal.DistanceRequest()
-        for p, (a, b) in enumerate(zip(pair_a, pair_b, strict=True)):
-            res = coal.DistanceResult()
-            coal.distance(
-                self._coal[a],
-                coal.Transform3s(world_rot[a], centre[a]),
-                self._coal[b],
-                coal.Transform3s(world_rot[b], centre[b]),
-                req,
-                res,
-            )
-            w = (res.getNearestPoint1(), res.getNearestPoint2())
-            apart = res.min_distance > 0.0
-            feats = []
-            # Coal reports one BVH's triangle in b1, wherever it sits
-            tri = (res.b1, res.b2 if self.bodies[a].shape.coal_triangles else res.b1)
-            for s, i in enumerate((a, b)):
-                x = world_rot[i].T @ (w[s] - centre[i])
-                other = world_rot[i].T @ (w[1 - s] - centre[i]) if apart else None
-                feats.append((x, self._feature(i, x, other, tri[s])))
-            (xa, fa), (xb, fb) = feats
-            red = reduce_pair(
-                fa.kind, fb.kind, world_rot[a] @ fa.direction, world_rot[b] @ fb.direction
-            )
-            if red[0]:
-                fa = LocalFeature(POINT, core_point(fa, xa), fa.direction, fa.radius)
-            if red[1]:
-                fb = LocalFeature(POINT, core_point(fb, xb), fb.direction, fb.radius)
-            for s, (i, f) in enumerate(((a, fa), (b, fb))):
-                kind[p, s] = f.kind
-                offset[s, p] = rot[i] @ (self.local[i] + self.rotation[i] @ f.point)
-                if f.kind != POINT:
-                    direction[s, p] = world_rot[i] @ f.direction
-                circle[s, p] = f.circle_radius
-            radius[p] = fa.radius + fb.radius
-            normal[p] = res.normal
+        # the closest points (GJK, or Coal) and each side's feature (`pairs/`), batched
+        ra, rb = world_rot[pair_a], world_rot[pair_b]
+        w = self._closest.find(pair_a, pair_b, ra, centre[pair_a], rb, centre[pair_b])
+        in_a = np.einsum("kwi,kij->kwj", w.points - centre[pair_a][:, None], ra)
+        in_b = np.einsum("kwi,kij->kwj", w.points - centre[pair_b][:, None], rb)
+        f = self._classifier.classify(pair_a, pair_b, in_a, in_b, w.apart, w.triangles, ra, rb)
+        kind = f.kind
+        for s, (bodies, point_s, dir_s) in enumerate(
+            ((pair_a, f.point_a, f.dir_a), (pair_b, f.point_b, f.dir_b))
+        ):
+            in_anchor = self.local[bodies] + np.einsum("kij,kj->ki", self.rotation[bodies], point_s)
+            offset[s] = np.einsum("kij,kj->ki", rot[bodies], in_anchor)
+            direction[s] = np.einsum("kij,kj->ki", world_rot[bodies], dir_s)
+        circle = np.ascontiguousarray(f.circle.T)
+        radius, normal = f.radius, w.normal
         point, axis = [], []
         for s, bodies in enumerate((pair_a, pair_b)):
             rows = row[bodies]
