@@ -60,10 +60,12 @@ class FeaturePath(PairTables):
         """The distance jets of Coal's features in one compiled call (`_kernel.c`,
         `feature_pairs`), the body-frame bound of balls included."""
         sel, k, v, n = features.sel, len(features.sel), ctx.degree, ctx.robot.n
-        body = self.pair_body[sel]
+        full = k == len(self.feature_pairs)  # every feature pair: the constant tables
+        tables = self._distance_tables if full else self._distance_tables_of(sel)
+        body, ball_pair, size, local, obstacle = tables
         bound = np.full(k, -1, dtype=np.int64)
         if v >= 1 and self.switch_safe:
-            ball = (features.kind[:, 1] == POINT) & self._sphere_obstacle_pair[sel]
+            ball = (features.kind[:, 1] == POINT) & ball_pair
             bound[ball] = self._body_bound[body[ball]]
         rot = ctx.frames.rotation[rows]
         dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
@@ -75,12 +77,12 @@ class FeaturePath(PairTables):
             np.ascontiguousarray(rows, dtype=np.int64),
             np.ascontiguousarray(features.kind, dtype=np.int64),
             *(np.ascontiguousarray(a) for a in features[4:8]),
-            np.ascontiguousarray(obs[self.pair_obstacle[sel], 1:]),
+            np.ascontiguousarray(obs[obstacle, 1:]),
             np.ascontiguousarray(features.circle),
             features.sign,
             bound,
-            self._body_size[body],
-            (rot @ self.pair_local[sel][:, :, None])[:, :, 0],
+            size,
+            np.einsum("kij,kj->ki", rot, local),
             np.ascontiguousarray(features.body_rotation),
             self.band,
             dd,

@@ -4,7 +4,7 @@ what both distance paths share (`DistanceJets`, the obstacle jets, the frame row
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -221,6 +221,9 @@ class PairTables:
         self._known_bodies = all(bound[b] is not None for b in fbodies)
         self._body_bound = np.array([c[0] if c else -1 for c in bound], dtype=np.int64)
         self._body_size = np.array([c[1] if c else np.zeros(4) for c in bound])
+        # the feature_pairs kernel's constant tables of all feature pairs: body, ball
+        # obstacle, body size, body centre in its anchor frame, obstacle
+        self._distance_tables = self._distance_tables_of(self.feature_pairs)
         self._clearance_margin: float | None = None
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
@@ -233,6 +236,19 @@ class PairTables:
         self._closed_local = np.ascontiguousarray(self._sphere_local[self._closed_pairs])
         self._closed_obstacle = np.ascontiguousarray(self._sphere_obstacle[self._closed_pairs])
         self._closed_body_radius = self.pair_radius_body[self.sphere_pairs[self._closed_pairs]]
+
+    def _distance_tables_of(self, sel: NDArray[np.int_]) -> tuple[NDArray[Any], ...]:
+        """The `feature_pairs` kernel's tables of the pairs sel: each pair's body, whether
+        its obstacle is a ball, the body's size (`body_bound_code`), the body centre in its
+        anchor frame [m] and the obstacle."""
+        body = self.pair_body[sel]
+        return (
+            body,
+            self._sphere_obstacle_pair[sel],
+            self._body_size[body],
+            self.pair_local[sel],
+            self.pair_obstacle[sel],
+        )
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
         """Obstacle translations and derivatives (O, v + 3, 3): rows of the cycle's
