@@ -23,8 +23,9 @@ class QPSolution:
 
     Attributes:
         u: the corrected input (always finite).
-        backend: "nominal" (no row violated), "fast_path", or the name of the backend that
-            produced u ("analytic" when the analytic solver rescued a failed backend).
+        backend: "nominal" (no row violated), "fast_path", "relaxed_newton" (the relaxed
+            problem solved in u alone, `invqp.qp.relaxation`), or the name of the backend
+            that produced u ("analytic" when the analytic solver rescued a failed backend).
         fell_back: the fast path was enabled and rows were violated, but (8) was not
             applicable or its answer was rejected, so a backend was used.
         relaxed: the constraints had to be relaxed (infeasible set or failing backend).

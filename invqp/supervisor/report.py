@@ -44,7 +44,8 @@ class StepReport:
             phi: (K,) invariance functions Φ(t).
         active: (K,) rows with Φ(t) ≥ 0 or, with lookahead, Φ(t + Δt) ≥ 0;
             corrected: active rows whose bound the nominal input broke.
-        backend: who solved: "nominal", "fast_path" or a QP backend name.
+        backend: who solved: "nominal", "fast_path", "relaxed_newton" (the relaxed QP in
+            u alone) or a QP backend name.
         fell_back: the fast path was rejected and a QP solved.
         relaxed, relaxation: the active set was infeasible; largest slack used.
         recovering: (K,) rows inside (h > 0) driven back out by the recovery law.
