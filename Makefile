@@ -39,9 +39,9 @@ bench: $(VENV)
 	$(BIN)/python benchmarks/report.py
 
 # The compiled kernels under AddressSanitizer and UndefinedBehaviorSanitizer, run by
-# tests/test_kernels.py and tests/test_kernel_refusals.py (docs/kernel.md). gcc builds it
-# directly, not setup.py: Python's CFLAGS carry -fwrapv, which defines signed overflow and
-# so hides it from UBSan. The build goes to a copy of the package in build/sanitize/ (the
+# tests/test_kernels.py, tests/test_pair_features.py and tests/test_kernel_refusals.py
+# (docs/kernel.md). gcc builds it directly, not setup.py: Python's CFLAGS carry -fwrapv,
+# which defines signed overflow and so hides it from UBSan. The build goes to a copy of the package in build/sanitize/ (the
 # in-place extension the venv imports is not touched), which PYTHONPATH puts first; gcc's
 # libasan is preloaded into the (uninstrumented) interpreter, with libstdc++ (else ASan's
 # __cxa_throw interceptor fails on the first C++ exception of Pinocchio or Coal). Any
@@ -67,7 +67,8 @@ sanitize: $(VENV)
 		'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 	$(SANITIZE_ENV) $(BIN)/python -P -c "import invqp.kernels as k; f = k.compiled.__file__; \
 		print('make sanitize: testing', f); assert '/$(SANITIZE_DIR)/' in f, f"
-	$(SANITIZE_ENV) $(BIN)/pytest -p no:cacheprovider tests/test_kernels.py tests/test_kernel_refusals.py
+	$(SANITIZE_ENV) $(BIN)/pytest -p no:cacheprovider tests/test_kernels.py tests/test_pair_features.py \
+		tests/test_kernel_refusals.py
 
 clean:
 	rm -rf $(VENV) results .mypy_cache .pytest_cache .ruff_cache
