@@ -41,11 +41,11 @@ bench: $(VENV)
 # The compiled kernels under AddressSanitizer and UndefinedBehaviorSanitizer, run by
 # tests/test_kernels.py, tests/test_pair_features.py and tests/test_kernel_refusals.py
 # (docs/kernel.md). gcc builds it directly, not setup.py: Python's CFLAGS carry -fwrapv,
-# which defines signed overflow and so hides it from UBSan. The build goes to a copy of the package in build/sanitize/ (the
-# in-place extension the venv imports is not touched), which PYTHONPATH puts first; gcc's
-# libasan is preloaded into the (uninstrumented) interpreter, with libstdc++ (else ASan's
-# __cxa_throw interceptor fails on the first C++ exception of Pinocchio or Coal). Any
-# report aborts the run; the refusal tests' child processes inherit the environment.
+# which defines signed overflow and so hides it from UBSan. The build goes to a copy of the
+# package in build/sanitize/ (the in-place extension the venv imports is not touched),
+# which PYTHONPATH puts first; gcc's libasan is preloaded into the (uninstrumented)
+# interpreter, with libstdc++ (else ASan's __cxa_throw interceptor fails on the first C++
+# exception of Pinocchio or Coal). Any report aborts the run; the refusal tests' child processes inherit the environment.
 SANITIZE_DIR := build/sanitize
 SANITIZE_CFLAGS := -std=c99 -O1 -g -fno-omit-frame-pointer -fPIC -shared -Wall -Werror \
 	-fsanitize=address,undefined -fno-sanitize-recover=all
