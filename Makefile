@@ -45,7 +45,8 @@ bench: $(VENV)
 # package in build/sanitize/ (the in-place extension the venv imports is not touched),
 # which PYTHONPATH puts first; gcc's libasan is preloaded into the (uninstrumented)
 # interpreter, with libstdc++ (else ASan's __cxa_throw interceptor fails on the first C++
-# exception of Pinocchio or Coal). Any report aborts the run; the refusal tests' child processes inherit the environment.
+# exception of Pinocchio or Coal). Any report aborts the run; the refusal tests' child
+# processes inherit the environment.
 SANITIZE_DIR := build/sanitize
 SANITIZE_CFLAGS := -std=c99 -O1 -g -fno-omit-frame-pointer -fPIC -shared -Wall -Werror \
 	-fsanitize=address,undefined -fno-sanitize-recover=all
