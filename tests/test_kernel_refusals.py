@@ -223,8 +223,8 @@ def pair_features() -> Args:
         k, code, np.full((6, 4), 0.1), mesh, np.array([0, 1, 2], np.int64),
         np.array([3, 4, 5], np.int64), witness, witness.copy(), np.ones(k, bool),
         np.tile(np.eye(3), (k, 1, 1)), np.tile(np.eye(3), (k, 1, 1)), *_tetra_hull(), 1e-6,
-        1e-6, np.empty((k, 2), np.int64), np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)),
-        np.empty((k, 3)), np.empty((k, 2)), np.empty(k),
+        1e-6, 1e-3, np.empty((k, 2), np.int64), np.empty((k, 3)), np.empty((k, 3)),
+        np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 2)), np.empty(k),
     ]  # fmt: skip
 
 
@@ -254,7 +254,7 @@ def feature_features() -> Args:
         k, np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), np.array([0, 1, 1], np.int64),
         *shapes, np.array([0, 1, 2], np.int64), np.array([3, 4, 5], np.int64),
         np.tile(np.eye(3), (k, 1, 1)), np.zeros((k, 3)), np.array([0, 1, 2], np.int64),
-        np.tile(np.eye(3), (3, 1, 1)), centre, *_tetra_hull(), 1e-6, 1e-6,
+        np.tile(np.eye(3), (3, 1, 1)), centre, *_tetra_hull(), 1e-6, 1e-6, 1e-3,
         np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k), np.empty((k, 3)),
         np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty(k),
         np.empty((k, 3, 3)), np.empty(k, bool),
@@ -277,9 +277,9 @@ ENTRIES = {
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
     "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
     "sensing_predict": (sensing_predict, (0, 1, 2), (13, 14, 15), (18, 19, 20)),
-    "pair_features": (pair_features, (0, 11, 13, 17), (19, 20), tuple(range(21, 28))),
+    "pair_features": (pair_features, (0, 11, 13, 17), (19, 20, 21), tuple(range(22, 29))),
     "convex_distance": (convex_distance, (0, 10, 12, 16), (), (18, 19, 20, 21)),
-    "feature_features": (feature_features, (0, 14, 16, 20), (22, 23), tuple(range(24, 34))),
+    "feature_features": (feature_features, (0, 14, 16, 20), (22, 23, 24), tuple(range(25, 35))),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -300,7 +300,7 @@ WRAPPED = {
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
-    ("pair_features", 0): (4, 5, 6, 7, 8, 9, 10, *range(21, 28)),
+    ("pair_features", 0): (4, 5, 6, 7, 8, 9, 10, *range(22, 29)),
     ("pair_features", 11): (12, 16),
     ("pair_features", 13): (14, 15),
     ("pair_features", 17): (18,),
@@ -308,7 +308,7 @@ WRAPPED = {
     ("convex_distance", 10): (11, 15),
     ("convex_distance", 12): (13, 14),
     ("convex_distance", 16): (17,),
-    ("feature_features", 0): (3, 7, 8, 9, 10, 11, *range(24, 34)),
+    ("feature_features", 0): (3, 7, 8, 9, 10, 11, *range(25, 35)),
     ("feature_features", 14): (15, 19),
     ("feature_features", 16): (17, 18),
     ("feature_features", 20): (21,),

@@ -7,12 +7,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import coal
 import numpy as np
 
 import invqp
 from invqp import kernels
 from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs.closest_points import ClosestPoints
+from invqp.constraints.pairs.feature_distance import reduce_pair
 from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.geometry import (
     Box,
@@ -231,3 +233,39 @@ def test_closest_points_agree_with_coal_and_are_never_farther() -> None:
     wide = apart & (gap > 1e-3)  # curved shapes: Coal's normal is as good as its points
     assert np.abs(got.normal - want.normal)[wide].max() <= 1e-2
     assert np.array_equal(got.points[~apart], want.points[~apart])
+
+
+def test_nearly_parallel_edges_take_the_distance_of_the_edges_not_of_their_lines() -> None:
+    """Two box edges 7e-6 rad from parallel (a hand box turned by π about y beside a
+    crate): the infinite lines' common normal has nothing to do with the edges' gap, so the
+    pair is reduced (reduce_pair's ALIGNED) and the distance is the edges' — Coal's to 1e-6
+    m with either implementation — not the lines' 0.16 m."""
+    import test_pair_memo
+
+    sup = test_pair_memo.supervisor()
+    test_pair_memo.run(sup, 5)
+    pairs = next(c.pairs for c in sup.table.constraints if hasattr(c, "pairs"))
+    ctx = pairs.memo[0]
+    i = pairs.names.index("hand|crate")
+    a, b = pairs.bodies[pairs.pair_body[i]], pairs.obstacles[pairs.pair_obstacle[i]]
+    frame = ctx.frame_rows[pairs.pair_frame[i]]
+    rot, pos = ctx.frames.rotation[frame], ctx.frames.position[frame]
+    res = coal.DistanceResult()
+    coal.distance(
+        a.shape.to_coal(),
+        coal.Transform3s(
+            rot @ pairs.body_rotation[pairs.pair_body[i]], pos + rot @ pairs.pair_local[i]
+        ),
+        b.shape.to_coal(),
+        coal.Transform3s(b.rotation, b.motion.state(ctx.t).position),
+        coal.DistanceRequest(),
+        res,
+    )
+    lines = [0.0, 0.0, 1.0], [-7.3e-6, 0.0, -1.0]
+    assert reduce_pair(LINE, LINE, *map(np.array, lines)) == (False, False)  # not parallel
+    for implementation in ("compiled", "numpy"):
+        with kernels.using(implementation):
+            pairs.memo[:] = [None, None, None]
+            d = pairs.jets(ctx).derivs[i, 0]  # type: ignore[arg-type]
+        assert abs(d - res.min_distance) <= 1e-6, (implementation, d, res.min_distance)
+        assert abs(d - 0.16) > 0.1

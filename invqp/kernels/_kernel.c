@@ -2854,7 +2854,8 @@ static PyObject *sensing_predict(PyObject *self, PyObject *args) {
 
 /* pair_features(k, code, size, mesh, shape_a, shape_b, witness_a, witness_b, apart,
  *               rotation_a, rotation_b, m, plane_range, p, normals, offsets,
- *               vertex_range, nv, vertices, tol, parallel, kind, point_a, point_b, dir_a, dir_b,
+ *               vertex_range, nv, vertices, tol, parallel, aligned, kind, point_a, point_b,
+ *               dir_a, dir_b,
  *               circle, radius)
  * The features holding the closest points Coal found for k pairs of shapes (the feature
  * path's robot body a and obstacle b; FeaturePath._closest_features): what Shape.classify
@@ -2867,7 +2868,8 @@ static PyObject *sensing_predict(PyObject *self, PyObject *args) {
  * rotation_a, rotation_b (k, 3, 3) the shapes' world orientations. Convex mesh j: planes
  * plane_range[j] = (first, count) of normals (p, 3), offsets (p,), and hull vertices
  * vertex_range[j] of vertices (nv, 3). tol [m]: a point this near a face boundary is on
- * it; parallel: two lines whose |a x b| is below it are parallel (the first is reduced). Writes the feature kinds (k, 2) (0 point, 1 line, 2 plane, 3 circle), each
+ * it; parallel: two lines whose |a x b| is below it are parallel (the first is reduced);
+ * aligned: ALIGNED of reduce_pair (lines whose points' gap is off their common normal). Writes the feature kinds (k, 2) (0 point, 1 line, 2 plane, 3 circle), each
  * feature's point and direction in its shape's frame (point_a, point_b, dir_a, dir_b (k,
  * 3); a point's direction 0), the circles' radii (k, 2) and the two radii around the
  * cores (k,) [m]. */
@@ -2884,7 +2886,7 @@ typedef struct {
     const double *normals, *offsets;
     const long long *vertex_range;
     const double *vertices;
-    double tol, parallel;
+    double tol, parallel, aligned;
     long long *kind;
     double *point_a, *point_b, *dir_a, *dir_b, *circle, *radius;
 } PairFeaturesArgs;
@@ -2899,7 +2901,7 @@ static const Arg pair_features_spec[] = {
     SIZE(T, m, 0, PY_SSIZE_T_MAX), A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX),
     A1(T, normals, 'd', 0, 3, p), A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
     SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv), REAL(T, tol),
-    REAL(T, parallel),
+    REAL(T, parallel), REAL(T, aligned),
     A1(T, kind, 'q', OUT, 2, k), A1(T, point_a, 'd', OUT, 3, k), A1(T, point_b, 'd', OUT, 3, k),
     A1(T, dir_a, 'd', OUT, 3, k), A1(T, dir_b, 'd', OUT, 3, k), A1(T, circle, 'd', OUT, 2, k),
     A1(T, radius, 'd', OUT, 1, k),
@@ -3054,21 +3056,30 @@ static void rotate(const double *R, const double *v, double *out) {
 /* The features of the pair (shapes sa, sb) holding its closest points: witness a and b
  * (wa: both points in a's frame, wb: both in b's frame [m]; apart: the shapes do not
  * touch) classified (Shape.classify), then reduce_pair where the pair has no closed form
- * (Ra, Rb the shapes' world orientations; lines closer than `parallel` to parallel) */
+ * (Ra, Rb the shapes' world orientations; lines closer than `parallel` to parallel, or
+ * whose points' gap is off their common normal by more than `aligned`, are reduced) */
 static void classify_pair(const Shapes *sh, const Hulls *h, long long sa, long long sb,
                           const double *wa, const double *wb, int apart, const double *Ra,
-                          const double *Rb, double parallel, Feature *fa, Feature *fb) {
+                          const double *Rb, double parallel, double aligned, Feature *fa,
+                          Feature *fb) {
     classify_shape(sh, h, sa, wa, apart ? wa + 3 : NULL, fa);
     classify_shape(sh, h, sb, wb + 3, apart ? wb : NULL, fb);
     int ka = fa->kind, kb = fb->kind;
     if (ka == FEAT_LINE || !exact_pair(ka, kb)) { /* reduce_pair */
         int red_a = 0, red_b = 0;
         if (ka == FEAT_LINE && kb == FEAT_LINE) {
-            double a_w[3], b_w[3], c[3];
+            double a_w[3], b_w[3], c[3], g[3], gw[3];
             rotate(Ra, fa->dir, a_w);
             rotate(Rb, fb->dir, b_w);
             cross(a_w, b_w, c);
-            red_a = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) < parallel;
+            double norm = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+            red_a = norm < parallel;
+            if (!red_a && apart) { /* the gap along the common normal, else off the segments */
+                for (int l = 0; l < 3; l++) g[l] = wa[3 + l] - wa[l];
+                rotate(Ra, g, gw);
+                double along = fabs(c[0] * gw[0] + c[1] * gw[1] + c[2] * gw[2]) / norm;
+                red_a = along < (1.0 - aligned) * sqrt(gw[0] * gw[0] + gw[1] * gw[1] + gw[2] * gw[2]);
+            }
         } else if (exact_pair(ka, kb)) {
         } else if (ka == FEAT_PLANE) {
             red_a = kb == FEAT_PLANE;
@@ -3116,7 +3127,8 @@ static PyObject *pair_features(PyObject *self, PyObject *args) {
         const double *wa = x.witness_a + 6 * i, *wb = x.witness_b + 6 * i;
         Feature fa, fb;
         classify_pair(&sh, &h, x.shape_a[i], x.shape_b[i], wa, wb, x.apart[i] != 0,
-                      x.rotation_a + 9 * i, x.rotation_b + 9 * i, x.parallel, &fa, &fb);
+                      x.rotation_a + 9 * i, x.rotation_b + 9 * i, x.parallel, x.aligned, &fa,
+                      &fb);
         x.kind[2 * i] = fa.kind;
         x.kind[2 * i + 1] = fb.kind;
         for (int l = 0; l < 3; l++) {
@@ -3453,7 +3465,7 @@ static PyObject *convex_distance(PyObject *self, PyObject *args) {
 /* feature_features(k, position, rotation, rows, code, size, mesh, shape_a, shape_b,
  *                  body_rotation, local, pair_obstacle, obstacle_rotation, obstacle_centre,
  *                  m, plane_range, p, normals, offsets, vertex_range, nv, vertices, tol,
- *                  parallel, kind, circle, radius, offset_a, dir_a, point_b, dir_b, sign,
+ *                  parallel, aligned, kind, circle, radius, offset_a, dir_a, point_b, dir_b, sign,
  *                  world_rotation, found)
  * The features holding the closest points of the feature path's k pairs, in the world
  * (FeaturePath._closest_features; its reference _closest_features_reference): robot body
@@ -3480,7 +3492,7 @@ typedef struct {
     const double *normals, *offsets;
     const long long *vertex_range;
     const double *vertices;
-    double tol, parallel;
+    double tol, parallel, aligned;
     long long *kind;
     double *circle, *radius, *offset_a, *dir_a, *point_b, *dir_b, *sign, *world_rotation;
     unsigned char *found;
@@ -3500,7 +3512,7 @@ static const Arg feature_features_spec[] = {
     A1(T, plane_range, 'q', 0, 2, m), SIZE(T, p, 0, PY_SSIZE_T_MAX), A1(T, normals, 'd', 0, 3, p),
     A1(T, offsets, 'd', 0, 1, p), A1(T, vertex_range, 'q', 0, 2, m),
     SIZE(T, nv, 0, PY_SSIZE_T_MAX), A1(T, vertices, 'd', 0, 3, nv), REAL(T, tol),
-    REAL(T, parallel), A1(T, kind, 'q', OUT, 2, k), A1(T, circle, 'd', OUT, 2, k),
+    REAL(T, parallel), REAL(T, aligned), A1(T, kind, 'q', OUT, 2, k), A1(T, circle, 'd', OUT, 2, k),
     A1(T, radius, 'd', OUT, 1, k), A1(T, offset_a, 'd', OUT, 3, k), A1(T, dir_a, 'd', OUT, 3, k),
     A1(T, point_b, 'd', OUT, 3, k), A1(T, dir_b, 'd', OUT, 3, k), A1(T, sign, 'd', OUT, 1, k),
     A1(T, world_rotation, 'd', OUT, 9, k), A1(T, found, 'b', OUT, 1, k),
@@ -3571,7 +3583,7 @@ static PyObject *feature_features(PyObject *self, PyObject *args) {
             to_frame(Rb, cb, wit + 3 * w, wb + 3 * w);
         }
         Feature fa, fb;
-        classify_pair(&sh, &h, sa, sb, wa, wb, 1, Ra, Rb, x.parallel, &fa, &fb);
+        classify_pair(&sh, &h, sa, sb, wa, wb, 1, Ra, Rb, x.parallel, x.aligned, &fa, &fb);
         x.kind[2 * i] = fa.kind;
         x.kind[2 * i + 1] = fb.kind;
         x.circle[2 * i] = fa.circle;

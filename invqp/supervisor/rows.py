@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
+from invqp.constraints.pairs import PairConstraint
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
@@ -60,6 +61,12 @@ class ConstraintRows:
         self.constraints = list(constraints)
         for c in self.constraints:
             c.bind(robot, self.obstacles)
+        # constraints over the same pairs (a distance and an approach-speed constraint on
+        # the same bodies and obstacles) compute their distance jets once per cycle
+        memos: dict[object, list[object]] = {}
+        for c in self.constraints:
+            if isinstance(c, PairConstraint):
+                c.pairs.memo = memos.setdefault(c.pairs.memo_key(), c.pairs.memo)
         self.frame_ids = sorted({f for c in self.constraints for f in c.frames})
         self.frame_rows = {f: i for i, f in enumerate(self.frame_ids)}
         self.frame_table = robot.frame_table(self.frame_ids)

@@ -1,6 +1,7 @@
 """Distances between robot bodies and obstacles with their time derivatives: the pair set
 (`pair_set.py`, tables in `tables.py`), its point path for robot spheres
-(`sphere_path.py`) and its feature path for other bodies (`feature_path.py`), the exact
+(`sphere_path.py`) and its feature path for other bodies (`feature_path.py`: the closest
+points in `closest_points.py`, the features holding them in `pair_features.py`), the exact
 distances of moving features (`feature_distance.py`, on the jets of `jets.py`) and the band
 that fades the curvature term near a feature switch (`switch_band.py`)."""
 

@@ -45,16 +45,32 @@ EXACT_PAIRS = {
 
 #: |a × b| below this: two lines are treated as parallel
 PARALLEL = 1e-6
+#: two lines' closed form holds where the closest points' gap is along their common normal
+#: m: |mᵀgap| ≥ (1 − ALIGNED) ‖gap‖ (else the feet of the common perpendicular lie off the
+#: segments — nearly parallel edges — and the lines' distance is too small)
+ALIGNED = 1e-3
 
 
-def reduce_pair(kind_a: int, kind_b: int, dir_a: Array, dir_b: Array) -> tuple[bool, bool]:
+def reduce_pair(
+    kind_a: int, kind_b: int, dir_a: Array, dir_b: Array, gap: Array | None = None
+) -> tuple[bool, bool]:
     """Which of the two features to replace by its closest point: (reduce a, reduce b).
 
-    Lines are parallel when |a × b| < PARALLEL (a is reduced). Against a plane the other
-    feature is reduced (a point against the plane keeps its normal); otherwise the circle."""
+    Lines are reduced (a) when parallel, |a × b| < PARALLEL, or when `gap` (the closest
+    points' difference b − a [m], world; None when the shapes overlap) is not along their
+    common normal (ALIGNED): the distance of the infinite lines, never more than the
+    segments', is then not theirs. Against a plane the other feature is reduced (a point
+    against the plane keeps its normal); otherwise the circle."""
     pair = (kind_a, kind_b)
     if pair == (LINE, LINE):
-        return bool(np.linalg.norm(_cross(dir_a, dir_b)) < PARALLEL), False
+        w = np.asarray(_cross(dir_a, dir_b), dtype=float)
+        norm = float(np.linalg.norm(w))
+        if norm < PARALLEL:
+            return True, False
+        if gap is not None:
+            along = abs(float(w @ gap)) / norm
+            return bool(along < (1.0 - ALIGNED) * float(np.linalg.norm(gap))), False
+        return False, False
     if pair in EXACT_PAIRS:
         return False, False
     if kind_a == PLANE:

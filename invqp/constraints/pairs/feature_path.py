@@ -11,6 +11,7 @@ from invqp import kernels
 from invqp.constraints.base import CycleContext
 from invqp.constraints.pairs import jets
 from invqp.constraints.pairs.feature_distance import (
+    ALIGNED,
     PARALLEL,
     body_frame_curvature_free,
     feature_distance,
@@ -172,6 +173,7 @@ class FeaturePath(PairTables):
             *c.hull_tables,
             TOLERANCE,
             PARALLEL,
+            ALIGNED,
             kind,
             circle,
             radius,

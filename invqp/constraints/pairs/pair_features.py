@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from invqp import kernels
-from invqp.constraints.pairs.feature_distance import EXACT_PAIRS, PARALLEL, reduce_pair
+from invqp.constraints.pairs.feature_distance import ALIGNED, EXACT_PAIRS, PARALLEL, reduce_pair
 from invqp.constraints.pairs.shape_codes import shape_code
 from invqp.geometry import ConvexMesh, Shape
 from invqp.geometry.features import LINE, POINT, TOLERANCE, LocalFeature, MeshPlanes, core_point
@@ -161,6 +161,7 @@ class PairClassifier:
             *self.hull_tables,
             TOLERANCE,
             PARALLEL,
+            ALIGNED,
             *out,
         )
         left = np.nonzero(open_pair)[0]
@@ -212,8 +213,13 @@ class PairClassifier:
                 triangle=int(triangles[i, 1]),
             )
             if fa.kind == LINE or (fa.kind, fb.kind) not in EXACT_PAIRS:
+                gap = rotation_a[i] @ (witness_a[i, 1] - witness_a[i, 0]) if is_apart else None
                 red_a, red_b = reduce_pair(
-                    fa.kind, fb.kind, rotation_a[i] @ fa.direction, rotation_b[i] @ fb.direction
+                    fa.kind,
+                    fb.kind,
+                    rotation_a[i] @ fa.direction,
+                    rotation_b[i] @ fb.direction,
+                    gap,
                 )
                 if red_a:
                     fa = LocalFeature(POINT, core_point(fa, x_a), fa.direction, fa.radius)

@@ -34,6 +34,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp import kernels
 from invqp.constraints.base import Constraint, CycleContext
 from invqp.constraints.pairs.feature_path import FeaturePath
 from invqp.constraints.pairs.sphere_path import SpherePath
@@ -83,7 +84,28 @@ class PairSet(SpherePath, FeaturePath):
     """
 
     def jets(self, ctx: CycleContext) -> DistanceJets:
-        """Centre distances and derivatives of every pair (docs/paper.md, (5))."""
+        """Centre distances and derivatives of every pair (docs/paper.md, (5)); computed
+        once per cycle context and kernel selection for every PairSet sharing `memo` (the
+        consumers do not write to them)."""
+        memo, selection = self.memo, kernels.current()
+        if memo[0] is ctx and memo[1] == selection:
+            jets: DistanceJets = memo[2]  # type: ignore[assignment]
+            return jets
+        out = self._jets(ctx)
+        memo[:] = [ctx, selection, out]
+        return out
+
+    def memo_key(self) -> tuple[object, ...]:
+        """What the jets depend on besides the cycle: the same bodies (objects), the same
+        obstacles, switch_safe and the band. PairSets of equal keys may share `memo`."""
+        return (
+            tuple(id(b) for b in self.bodies),
+            tuple(o.name for o in self.obstacles),
+            self.switch_safe,
+            self.band,
+        )
+
+    def _jets(self, ctx: CycleContext) -> DistanceJets:
         rows = self._frame_rows_of(ctx)
         obs = self._obstacle_jets(ctx)
         if self.all_spheres:

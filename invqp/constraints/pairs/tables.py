@@ -81,6 +81,10 @@ class PairTables:
         self.bodies = list(bodies)
         self.obstacle_names = None if obstacle_names is None else list(obstacle_names)
         self.names: list[str] = []
+        #: [cycle context, kernel selection, jets] of the last `jets` call; PairSets over
+        #: the same pairs share the list (`ConstraintRows`: e.g. a distance and an
+        #: approach-speed constraint), so that the jets are computed once per cycle
+        self.memo: list[object] = [None, None, None]
 
     def bind(self, robot: RobotModel, obstacles: Mapping[str, Obstacle]) -> None:
         """Resolve frames and obstacle names; build the index arrays of the pairs.
