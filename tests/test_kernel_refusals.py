@@ -261,6 +261,31 @@ def feature_features() -> Args:
     ]  # fmt: skip
 
 
+def relaxed_newton(n: int = 3) -> Args:
+    """Valid arguments of relaxed_newton (k = 4 rows, two of them hard, bounds ±1)."""
+    k = 4
+    G = np.random.default_rng(9).standard_normal((k, n))
+    return [
+        n, k, np.eye(n), np.full(n, 2.0), G, -np.ones(k), np.full(k, 1e3),
+        np.array([True, True, False, False]), -np.ones(n), np.ones(n), 25, np.empty(n),
+    ]  # fmt: skip
+
+
+def _relaxed_newton_cases(args: Args) -> list[Case]:
+    """relaxed_newton: a lower bound above the upper one, a NaN bound, a weight ≤ 0, more
+    steps than 1000."""
+    out: list[Case] = []
+    for name, value in (("above the upper one", 2.0), ("NaN", np.nan)):
+        lo = args[8].copy()
+        lo[-1] = value
+        out.append((f"lower bound {name}", _with(args, 8, lo), VALUE, "lo <= hi"))
+    rho = args[6].copy()
+    rho[0] = 0.0
+    out.append(("a weight 0", _with(args, 6, rho), VALUE, "expected finite and > 0"))
+    out.append(("1001 steps", _with(args, 10, 1001), VALUE, "expected an integer"))
+    return out
+
+
 # entry point: (valid arguments, positions of the counts, of the floats, of the outputs)
 ENTRIES: dict[str, tuple[Callable[..., Args], tuple[int, ...], tuple[int, ...], tuple[int, ...]]]
 ENTRIES = {
@@ -280,6 +305,7 @@ ENTRIES = {
     "pair_features": (pair_features, (0, 11, 13, 17), (19, 20, 21), tuple(range(22, 29))),
     "convex_distance": (convex_distance, (0, 10, 12, 16), (), (18, 19, 20, 21)),
     "feature_features": (feature_features, (0, 14, 16, 20), (22, 23, 24), tuple(range(25, 35))),
+    "relaxed_newton": (relaxed_newton, (0, 1), (), (11,)),
 }
 # (entry point, count position): the arrays whose size is a multiple of that count. With
 # the count 2**61 their sizes in bytes are multiples of 2**64: a size check that wraps
@@ -312,6 +338,7 @@ WRAPPED = {
     ("feature_features", 14): (15, 19),
     ("feature_features", 16): (17, 18),
     ("feature_features", 20): (21,),
+    ("relaxed_newton", 1): (4, 5, 6, 7),
 }
 # (entry point, position) of the arrays for which None is valid: sphere_pairs' offset (the
 # distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample)
@@ -320,6 +347,7 @@ OPTIONAL_ARRAYS = {("sphere_pairs", 15), ("sensing_predict", 12), ("sensing_pred
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
     "extended_state_step", "sensing_predict", "self_pairs", "feature_pairs", "sphere_features",
+    "relaxed_newton",
 )  # fmt: skip
 
 
@@ -561,6 +589,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
             "not a half-space",
         ),
     ],
+    "relaxed_newton": _relaxed_newton_cases,
     "feature_features": lambda a: [
         *_index_cases(3, 7, 8, 11)(a),
         *_pair_feature_cases(a, (15, 19), (4, 6)),

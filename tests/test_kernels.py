@@ -1172,8 +1172,27 @@ def _implicit_nominal_args(rng: np.random.Generator, trial: int) -> list[object]
     return [n, c, dt, gain, Minv, 50.0 * rng.standard_normal(n), np.zeros(n)]
 
 
+def _relaxed_newton_args(rng: np.random.Generator, trial: int) -> list[object]:
+    """relaxed_newton(n, k, Lt, u_no, G, h, ρ, soft, lo, hi, steps, u): contradicting rows
+    with weights up to 1e9 apart, a third of them hard, bounds that bind in every other
+    trial (±inf in the others)."""
+    n, k = 7, 20
+    L = np.linalg.cholesky((lambda A: A @ A.T + n * np.eye(n))(rng.standard_normal((n, n))))
+    G = rng.standard_normal((k, n))
+    G[k // 2 :] = -G[: k // 2] + 0.1 * rng.standard_normal((k // 2, n))  # nearly opposed
+    h = rng.uniform(-1.0, 0.2, k)
+    rho = 1e3 * 1000.0 ** rng.integers(0, 3, k).astype(float)
+    soft = rng.uniform(size=k) > 1.0 / 3.0
+    bound = 0.2 if trial % 2 else np.inf
+    return [
+        n, k, np.ascontiguousarray(L.T), 3.0 * rng.standard_normal(n), G, h, rho, soft,
+        np.full(n, -bound), np.full(n, bound), 25, np.zeros(n),
+    ]  # fmt: skip
+
+
 #: the kernels whose reference takes the entry point's own arguments, and random ones
 SAME_ARGUMENTS = {
+    "relaxed_newton": _relaxed_newton_args,
     "qp_fast": _qp_fast_args,
     "invariance_rows": _invariance_rows_args,
     "implicit_nominal": _implicit_nominal_args,
@@ -1225,6 +1244,7 @@ AGREEMENT = {
     "feature_features": (
         test_pair_features.test_closest_features_are_the_same_with_either_implementation
     ),
+    "relaxed_newton": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
 }
 
 

@@ -1,7 +1,8 @@
 """The relaxed QP made cheap: posed in fewer variables and rows (relaxation.relaxed_rows)
 it is the same problem as with a slack per row and pinned slacks on the hard rows; solved in
-u alone (relaxation.relaxed_in_u) it gives the QP's answer; the analytic solver's updated
-factorisation still meets the KKT conditions."""
+u alone (relaxation.relaxed_in_u, and relaxed_newton.bounded_relaxed_in_u with its bounds
+kept) it gives the QP's answer; the analytic solver's updated factorisation still meets
+the KKT conditions."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from invqp.qp import relaxation
 from invqp.qp.backends.analytic import AnalyticBackend
 from invqp.qp.registry import get_backend
 from invqp.qp.relaxation import NEWTON, Problem, Relaxation, relaxed_in_u, relaxed_rows
+from invqp.qp.relaxed_newton import BOUNDED_SPREAD, bounded_relaxed_in_u
 
 Array = NDArray[np.float64]
 
@@ -216,7 +218,8 @@ def test_newton_in_u_is_exact_for_weights_1e15_apart() -> None:
 
 def test_binding_hard_rows_leave_the_newton_path() -> None:
     """When the minimiser without the hard rows breaks one (a tight bound |u| ≤ 0.05, or a
-    box), relaxed_in_u gives None, and the relaxation's answer (the QP's) keeps them."""
+    box), relaxed_in_u gives None, and the relaxation's answer keeps them: the bounded
+    Newton's (these are bounds on single inputs), which is the QP's to 1e-7."""
     rng = np.random.default_rng(31)
     for with_box in (False, True):
         W, u_no, G, h, hard = random_infeasible(rng)
@@ -228,7 +231,8 @@ def test_binding_hard_rows_leave_the_newton_path() -> None:
         rel = Relaxation(get_backend("daqp"), 1e3, False)
         rel.box = box
         sol = rel.solve(problem, False, 0.0)
-        assert sol.status == "relaxed" and sol.backend != NEWTON
+        assert sol.status == "relaxed" and sol.backend == NEWTON
+        assert np.abs(sol.u - qp_answer(problem, rho, box)).max() <= 1e-7
         assert (G[hard] @ sol.u <= h[hard] + 1e-6).all()
         assert np.abs(sol.u).max() <= 0.05 + 1e-6
 
@@ -246,3 +250,68 @@ def test_the_qp_path_still_relaxes_with_every_backend(
         test_qp.test_infeasible_many_rows(name, soften)
     if name in ("daqp", "proxqp", "clarabel", "analytic", "quadprog"):
         test_qp.test_relaxation_over_five_priorities_is_solved(name)
+
+
+def qp_answer(problem: Problem, rho: Array, box: tuple[Array, Array] | None) -> Array:
+    """u of the relaxed problem as the (u, t) QP gives it (the analytic solver)."""
+    rel = Relaxation(AnalyticBackend(), 1e3, False)
+    rel.box = box
+    u, used, status = rel._solve_qp(problem, rho)
+    assert status == "relaxed", used
+    return u
+
+
+def test_the_bounded_newton_keeps_binding_bounds() -> None:
+    """Binding hard rows on one input (|u| ≤ 0.05, as torque limits are) and a binding box
+    (the plain supervisor's step box), weights within BOUNDED_SPREAD: bounded_relaxed_in_u
+    keeps them to rounding, gives the QP's u to 1e-7 and meets the KKT conditions of f
+    within the bounds (zero gradient on the free inputs, pointing out at the others)."""
+    rng = np.random.default_rng(31)
+    kept = 0
+    for trial in range(12):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        with_box = trial % 2 == 1
+        h[hard] = 50.0 if with_box else 0.05
+        box = (np.full(N, -0.05), np.full(N, 0.05)) if with_box else None
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        rho = np.full(len(h), 1e3) * 10.0 ** rng.integers(0, 4, len(h))
+        assert relaxed_in_u(problem, rho, box) is None  # the LAPACK Newton declines
+        u = bounded_relaxed_in_u(problem, rho, box)
+        assert u is not None
+        assert np.abs(u).max() <= 0.05 + 1e-12
+        assert np.abs(u - qp_answer(problem, rho, box)).max() <= 1e-7
+        soft = ~hard
+        e = G[soft] @ u - h[soft]
+        grad = W @ (u - u_no) + G[soft].T @ (rho[soft] * np.maximum(e, 0.0))
+        at_upper, at_lower = u >= 0.05 - 1e-12, u <= -0.05 + 1e-12
+        free = ~(at_upper | at_lower)
+        scale = 1.0 + np.abs(grad).max()
+        assert np.abs(grad[free]).max(initial=0.0) <= 1e-8 * scale
+        assert (grad[at_upper] <= 1e-8 * scale).all() and (grad[at_lower] >= -1e-8 * scale).all()
+        kept += int((~free).sum())
+    assert kept >= 12  # the bounds did bind
+
+
+def test_the_bounded_newton_declines_far_apart_weights_and_other_hard_rows() -> None:
+    """Soft weights more than BOUNDED_SPREAD apart, or a binding hard row on two inputs
+    (not a bound): bounded_relaxed_in_u gives None (the LAPACK Newton or the QP solves it),
+    and the relaxation's answer keeps the hard row."""
+    rng = np.random.default_rng(32)
+    W, u_no, G, h, hard = random_infeasible(rng)
+    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+    rho = np.full(len(h), 1e3)
+    spread = rho.copy()
+    spread[0] *= 10.0 * BOUNDED_SPREAD
+    assert bounded_relaxed_in_u(problem, spread, None) is None
+    free = bounded_relaxed_in_u(problem, rho, None)
+    assert free is not None
+    row = np.zeros(N)
+    row[:2] = np.sign(free[:2].sum())  # binding: the answer without it breaks it
+    G2, h2 = np.vstack([G, row]), np.append(h, 0.5 * abs(free[:2].sum()))
+    hard2 = np.append(hard, True)
+    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G2, h2, None, hard2)
+    rho2 = np.full(len(h2), 1e3)
+    assert bounded_relaxed_in_u(problem, rho2, None) is None
+    sol = Relaxation(get_backend("daqp"), 1e3, False).solve(problem, False, 0.0)
+    assert sol.status == "relaxed"
+    assert (G2[hard2] @ sol.u <= h2[hard2] + 1e-6).all()

@@ -8,10 +8,11 @@ capsules against balls, of self-collision pairs and of the feature path's pairs,
 their closest points (GJK) and the features holding them (`invqp.constraints.pairs`), the
 invariance functions with lookahead and policy (`invqp.invariance.policy`), the implicit
 nominal step (`invqp.supervisor.augmentation`), the Cartesian impedance law
-(`invqp.controllers.cartesian_impedance`), the QP's fast path (`invqp.qp.fast_path`), and
-the estimation: the extended-state observer's step and the
-sensing compensation's delay bridge (`invqp.estimation`, with the chain's ABA and CRBA).
-Each is an entry point of the C extension
+(`invqp.controllers.cartesian_impedance`), the QP's fast path (`invqp.qp.fast_path`) and
+its relaxed problem in u alone (`invqp.qp.relaxed_newton`), and the estimation: the
+extended-state observer's step and the sensing compensation's delay bridge
+(`invqp.estimation`, with the chain's ABA and CRBA). Each is an entry point of the C
+extension
 `invqp.kernels._kernel` (invqp/kernels/_kernel.c, built by `pip install`) and has a named
 NumPy reference; `KERNELS` lists them with the condition under which the compiled one
 runs (docs/kernel.md prints the table and says how to add a kernel). The tests compare
@@ -188,6 +189,13 @@ KERNELS: dict[str, Kernel] = {
             "invqp.qp.fast_path:qp_fast_reference",
             lambda *, n: n <= MAX_JOINTS,
             f"n ≤ {MAX_JOINTS} (when the QP's fast path is on; off, neither runs)",
+        ),
+        Kernel(
+            "relaxed_newton",
+            "invqp.qp.relaxed_newton:relaxed_newton_reference",
+            lambda *, n: n <= MAX_JOINTS,
+            f"n ≤ {MAX_JOINTS} (the relaxed QP in u alone with its bounds kept, for soft "
+            "weights within BOUNDED_SPREAD of each other)",
         ),
         Kernel(
             "extended_state_step",

@@ -3608,6 +3608,269 @@ static PyObject *feature_features(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ---- the relaxed corrective QP in u alone (semi-smooth Newton, bounded) ------------- */
+
+/* argmin |A x - b| over the p columns cols of A (m x n row-major; m >= p) by Householder
+ * QR of [A_cols | b] (LAPACK's dlarfg reflectors) in the work array W (m x (p + 1),
+ * column-major) and back substitution into x (p); returns 0 when R is singular or the
+ * answer is not finite. Every operation in a fixed order, as relaxed_newton.py's scalar
+ * reference repeats it (ill-conditioned relaxed problems amplify any other rounding). */
+static int rn_least_squares(Py_ssize_t m, Py_ssize_t n, const double *A, const double *b,
+                            const int *cols, int p, double *W, double *x) {
+    for (int j = 0; j < p; j++)
+        for (Py_ssize_t i = 0; i < m; i++) W[j * m + i] = A[i * n + cols[j]];
+    for (Py_ssize_t i = 0; i < m; i++) W[p * m + i] = b[i];
+    for (int j = 0; j < p; j++) { /* LAPACK's dlarfg: H = I - tau v v^T, v = (1, c_tail s) */
+        double *c = W + j * m, tail = 0.0;
+        for (Py_ssize_t i = j + 1; i < m; i++) tail += c[i] * c[i];
+        double alpha = c[j], beta = -copysign(sqrt(alpha * alpha + tail), alpha);
+        if (beta == 0.0) return 0;
+        double tau = tail == 0.0 ? 0.0 : (beta - alpha) / beta, scal = 1.0 / (alpha - beta);
+        if (tail != 0.0)
+            for (Py_ssize_t i = j + 1; i < m; i++) c[i] *= scal;
+        else
+            beta = alpha;
+        for (int l = j + 1; l <= p; l++) { /* the later columns (and b): y - tau v (v.y) */
+            double *y = W + l * m, s = y[j];
+            for (Py_ssize_t i = j + 1; i < m; i++) s += c[i] * y[i];
+            s *= tau;
+            y[j] -= s;
+            for (Py_ssize_t i = j + 1; i < m; i++) y[i] -= s * c[i];
+        }
+        c[j] = beta;
+    }
+    for (int j = p - 1; j >= 0; j--) { /* R x = (Q^T b)[:p] */
+        double s = W[p * m + j];
+        for (int l = j + 1; l < p; l++) s -= W[l * m + j] * x[l];
+        double r = W[j * m + j];
+        if (r == 0.0) return 0;
+        x[j] = s / r;
+        if (!isfinite(x[j])) return 0;
+    }
+    return 1;
+}
+
+/* argmin |A u - b| s.t. lo <= u <= hi (the bounded-variable least squares of
+ * relaxed_newton._bounded_least_squares, step for step) into u; returns 0 when it does not
+ * settle or a least squares fails. work: (m + 2) * (n + 1) + 4 n doubles, cols: n ints. */
+static int rn_bounded(Py_ssize_t m, Py_ssize_t n, const double *A, const double *b,
+                      const double *lo, const double *hi, double *u, double *work, int *cols) {
+    double *W = work, *x = W + m * (n + 1), *cand = x + n, *grad = cand + n, *rhs = grad + n;
+    int *isfree = cols + n, p = 0;
+    for (Py_ssize_t j = 0; j < n; j++) cols[p++] = (int)j;
+    if (!rn_least_squares(m, n, A, b, cols, p, W, x)) return 0;
+    int inside = 1;
+    for (Py_ssize_t j = 0; j < n; j++) inside = inside && x[j] >= lo[j] && x[j] <= hi[j];
+    if (inside) { memcpy(u, x, n * sizeof(double)); return 1; }
+    double scale = 0.0;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double s = 0.0;
+        for (Py_ssize_t i = 0; i < m; i++) s += A[i * n + j] * b[i];
+        scale = fmax(scale, fabs(s));
+        isfree[j] = x[j] > lo[j] && x[j] < hi[j];
+        u[j] = fmin(fmax(x[j], lo[j]), hi[j]);
+    }
+    scale += 1.0;
+    for (Py_ssize_t it = 0; it < 4 * n + 10; it++) {
+        p = 0;
+        for (Py_ssize_t j = 0; j < n; j++) if (isfree[j]) cols[p++] = (int)j;
+        for (Py_ssize_t i = 0; i < m; i++) {
+            double s = b[i];
+            for (Py_ssize_t j = 0; j < n; j++) if (!isfree[j]) s -= A[i * n + j] * u[j];
+            rhs[i] = s;
+        }
+        if (p > 0 && !rn_least_squares(m, n, A, rhs, cols, p, W, x)) return 0;
+        memcpy(cand, u, n * sizeof(double));
+        for (int l = 0; l < p; l++) cand[cols[l]] = x[l];
+        int outside = 0;
+        for (Py_ssize_t j = 0; j < n; j++)
+            if (isfree[j] && (cand[j] < lo[j] || cand[j] > hi[j])) outside = 1;
+        if (!outside) {
+            memcpy(u, cand, n * sizeof(double));
+            for (Py_ssize_t j = 0; j < n; j++) grad[j] = 0.0;
+            for (Py_ssize_t i = 0; i < m; i++) {
+                double r = -b[i];
+                for (Py_ssize_t j = 0; j < n; j++) r += A[i * n + j] * u[j];
+                for (Py_ssize_t j = 0; j < n; j++) grad[j] += A[i * n + j] * r;
+            }
+            double tol = 1e-12 * scale, worst = -1.0;
+            Py_ssize_t release = -1;
+            for (Py_ssize_t j = 0; j < n; j++) {
+                int wrong = !isfree[j] && ((u[j] <= lo[j] && grad[j] < -tol) ||
+                                           (u[j] >= hi[j] && grad[j] > tol));
+                if (wrong && fabs(grad[j]) > worst) { worst = fabs(grad[j]); release = j; }
+            }
+            if (release < 0) return 1;
+            isfree[release] = 1;
+            continue;
+        }
+        double alpha = INFINITY;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double d = cand[j] - u[j];
+            if (!isfree[j] || !(cand[j] < lo[j] || cand[j] > hi[j])) continue;
+            double t = d < 0.0 ? (lo[j] - u[j]) / d : d > 0.0 ? (hi[j] - u[j]) / d : INFINITY;
+            alpha = fmin(alpha, t);
+        }
+        for (Py_ssize_t j = 0; j < n; j++) {
+            u[j] = fmin(fmax(u[j] + alpha * (cand[j] - u[j]), lo[j]), hi[j]);
+            isfree[j] = isfree[j] && u[j] > lo[j] && u[j] < hi[j];
+        }
+    }
+    return 0;
+}
+
+/* relaxed_newton(n, k, Lt, u_no, G, h, rho, soft, lo, hi, steps, u)
+ * The relaxed problem min ½|Lt (u - u_no)|² + ½ Σ_soft rho_i max(0, g_i u - h_i)² s.t.
+ * lo <= u <= hi (relaxed_newton.relaxed_in_u: Lt (n, n) the weight's factor W = Lt^T Lt,
+ * G (k, n), h, rho (k,) > 0, soft (k,) the rows that may relax, lo, hi (n,) the bounds,
+ * ±inf for none) by at most `steps` damped semi-smooth Newton steps, each the bounded
+ * least squares of the rows violated, sorted by weight rho_i |g_i|² (rn_bounded). Writes
+ * u (n,); returns 1 when the rows the minimiser violates repeat (u is then the exact
+ * minimiser), 0 otherwise (the caller solves the QP). The NumPy reference is
+ * relaxed_newton.relaxed_newton_reference. */
+typedef struct {
+    Py_ssize_t n, k, steps;
+    const double *Lt, *u_no, *G, *h, *rho;
+    const unsigned char *soft;
+    const double *lo, *hi;
+    double *u;
+} RelaxedNewtonArgs;
+
+#define T RelaxedNewtonArgs
+static const Arg relaxed_newton_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), A2(T, Lt, 'd', 0, 1, n, n),
+    A1(T, u_no, 'd', 0, 1, n), A2(T, G, 'd', 0, 1, k, n), A1(T, h, 'd', 0, 1, k),
+    A1(T, rho, 'd', POSITIVE, 1, k), A1(T, soft, 'b', 0, 1, k), A1(T, lo, 'd', 0, 1, n),
+    A1(T, hi, 'd', 0, 1, n), SIZE(T, steps, 0, 1000), A1(T, u, 'd', OUT, 1, n),
+};
+#undef T
+
+/* f at u and e = G u - h (relaxed_newton's `value`) */
+static double rn_value(const RelaxedNewtonArgs *x, const double *top, const double *u, double *e) {
+    Py_ssize_t n = x->n, k = x->k;
+    double f = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double d = -top[i];
+        for (Py_ssize_t j = 0; j < n; j++) d += x->Lt[i * n + j] * u[j];
+        f += d * d;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double s = -x->h[i];
+        for (Py_ssize_t j = 0; j < n; j++) s += x->G[i * n + j] * u[j];
+        e[i] = s;
+        if (x->soft[i] && s > 0.0) f += x->rho[i] * s * s;
+    }
+    return f / 2.0;
+}
+
+static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
+    static const char *fn = "relaxed_newton";
+    RelaxedNewtonArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, relaxed_newton_spec, COUNT(relaxed_newton_spec), &x) < 0)
+        return NULL;
+    if (parse_arrays(fn, args, relaxed_newton_spec, COUNT(relaxed_newton_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, m_max = k + n;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        if (isnan(x.lo[j]) || isnan(x.hi[j]) || x.lo[j] > x.hi[j]) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.relaxed_newton: argument 'lo' (8): input %zd has "
+                         "a lower bound above its upper one (or NaN), expected lo <= hi",
+                         j);
+            return NULL;
+        }
+    }
+    size_t doubles = (size_t)(5 * k + 8 * n + m_max * (n + 1) * 2 + (m_max + 2) * (n + 1) + 4 * n);
+    double *mem = PyMem_Malloc(doubles * sizeof(double));
+    int *ints = PyMem_Malloc((size_t)(k + 2 * n) * sizeof(int));
+    if (mem == NULL || ints == NULL) {
+        PyMem_Free(mem);
+        PyMem_Free(ints);
+        release(&bs);
+        return PyErr_NoMemory();
+    }
+    double *top = mem, *e = top + n, *e_new = e + k, *u_new = e_new + k, *step = u_new + n;
+    double *weight = step + n, *root = weight + k, *gradf = root + k, *trial = gradf + n;
+    double *A = trial + n, *b = A + m_max * n, *work = b + m_max;
+    int *order = ints, *cols = order + k;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double s = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) s += x.Lt[i * n + j] * x.u_no[j];
+        top[i] = s;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        root[i] = sqrt(x.rho[i]);
+        double s = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) s += x.G[i * n + j] * x.G[i * n + j];
+        weight[i] = x.rho[i] * s;
+    }
+    double *u = x.u;
+    for (Py_ssize_t j = 0; j < n; j++) u[j] = fmin(fmax(x.u_no[j], x.lo[j]), x.hi[j]);
+    double f = rn_value(&x, top, u, e);
+    int solved = 0;
+    for (Py_ssize_t it = 0; it < x.steps && !solved; it++) {
+        Py_ssize_t q = 0; /* the violated soft rows, by weight (descending, stable) */
+        for (Py_ssize_t i = 0; i < k; i++) {
+            if (!(x.soft[i] && e[i] > 0.0)) continue;
+            Py_ssize_t at = q++;
+            while (at > 0 && weight[order[at - 1]] < weight[i]) { order[at] = order[at - 1]; at--; }
+            order[at] = (int)i;
+        }
+        Py_ssize_t m = q + n;
+        for (Py_ssize_t r = 0; r < q; r++) {
+            int i = order[r];
+            for (Py_ssize_t j = 0; j < n; j++) A[r * n + j] = x.G[i * n + j] * root[i];
+            b[r] = x.h[i] * root[i];
+        }
+        memcpy(A + q * n, x.Lt, n * n * sizeof(double));
+        memcpy(b + q, top, n * sizeof(double));
+        if (!rn_bounded(m, n, A, b, x.lo, x.hi, u_new, work, cols)) break;
+        double f_new = rn_value(&x, top, u_new, e_new);
+        int same = 1;
+        for (Py_ssize_t i = 0; i < k && same; i++)
+            same = (x.soft[i] && e_new[i] > 0.0) == (x.soft[i] && e[i] > 0.0);
+        if (same) {
+            memcpy(u, u_new, n * sizeof(double));
+            solved = 1;
+            break;
+        }
+        /* damp the step until f decreases enough (Armijo) */
+        double slope = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) gradf[j] = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double d = -top[i];
+            for (Py_ssize_t j = 0; j < n; j++) d += x.Lt[i * n + j] * u[j];
+            for (Py_ssize_t j = 0; j < n; j++) gradf[j] += x.Lt[i * n + j] * d;
+        }
+        for (Py_ssize_t i = 0; i < k; i++) {
+            double w = x.soft[i] && e[i] > 0.0 ? x.rho[i] * e[i] : 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) gradf[j] += x.G[i * n + j] * w;
+        }
+        for (Py_ssize_t j = 0; j < n; j++) {
+            step[j] = u_new[j] - u[j];
+            slope += step[j] * gradf[j];
+        }
+        double alpha = 1.0;
+        while (f_new > f + 1e-4 * alpha * slope && alpha > 1e-6) {
+            alpha /= 2.0;
+            for (Py_ssize_t j = 0; j < n; j++) trial[j] = u[j] + alpha * step[j];
+            f_new = rn_value(&x, top, trial, e_new);
+        }
+        for (Py_ssize_t j = 0; j < n; j++) u[j] = u[j] + alpha * step[j];
+        f = f_new;
+        memcpy(e, e_new, k * sizeof(double));
+    }
+    PyMem_Free(mem);
+    PyMem_Free(ints);
+    release(&bs);
+    return PyLong_FromLong(solved);
+}
+
 static PyMethodDef methods[] = {
     {"frame_jets", frame_jets, METH_VARARGS, "Frame jets from the joint positions on."},
     {"frame_motion", frame_motion, METH_VARARGS, "Frame origins, Jacobians and their rates."},
@@ -3628,6 +3891,7 @@ static PyMethodDef methods[] = {
     {"convex_distance", convex_distance, METH_VARARGS, "Closest points of convex shape pairs (GJK)."},
     {"feature_features", feature_features, METH_VARARGS,
      "The feature path's closest features, in the world."},
+    {"relaxed_newton", relaxed_newton, METH_VARARGS, "The relaxed QP in u alone (bounded Newton)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -37,6 +37,7 @@ from scipy.linalg.lapack import dgeqrf, dtrtrs
 from ..exceptions import InvalidInput
 from .backend import QPBackend
 from .backends.analytic import AnalyticBackend
+from .relaxed_newton import HARD_TOL, NEWTON_STEPS, bounded_relaxed_in_u
 from .solution import QPSolution, accept
 
 Array = NDArray[np.float64]
@@ -49,12 +50,6 @@ CONFLICT_WEIGHT = 100.0
 #: ratios of the slack weights of successive priorities, tried in turn by the relaxation
 #: until one is solved (see Relaxation.solve)
 PRIORITY_BASES = (1000.0, 30.0, 1.0)
-#: semi-smooth Newton steps of the relaxed problem in u (relaxed_in_u) before it is solved
-#: as a QP in (u, t) instead (seen: 3–7 on a crowded fuzzed scene)
-NEWTON_STEPS = 25
-#: a hard row (or the box) may be exceeded by this much, relative to 1 + |h|, by the
-#: minimiser of the relaxed problem without the hard rows [unit of h]
-HARD_TOL = 1e-9
 #: the solver QPSolution.backend names for a relaxed u from relaxed_in_u
 NEWTON = "relaxed_newton"
 
@@ -167,7 +162,11 @@ class Relaxation:
             rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
         if priority is not None:
             rho *= base ** (priority - priority.min())
-        u_newton = relaxed_in_u(problem, rho, self.box)
+        # well-conditioned: the compiled bounded Newton (bounds kept); else, or when it
+        # declines, the LAPACK Newton (bounds checked); then the QP
+        u_newton = bounded_relaxed_in_u(problem, rho, self.box)
+        if u_newton is None:
+            u_newton = relaxed_in_u(problem, rho, self.box)
         if u_newton is not None:
             u, used, status = u_newton, NEWTON, "relaxed"
         else:

@@ -1,0 +1,324 @@
+"""The relaxed corrective QP solved in u alone with its bounds kept (`bounded_relaxed_in_u`):
+a semi-smooth Newton method on the penalty form, the hard bounds on single inputs (torque
+limits, the plain supervisor's step box) kept exactly by an active set, in one compiled
+call; what `Relaxation` tries first on well-conditioned relaxed problems, before the QP in
+(u, t)."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from invqp import kernels
+
+if TYPE_CHECKING:
+    from .relaxation import Problem
+
+Array = NDArray[np.float64]
+
+#: semi-smooth Newton steps of the relaxed problem in u (here and in
+#: relaxation.relaxed_in_u) before it is solved as a QP in (u, t) instead (seen: 3–7 on a
+#: crowded fuzzed scene)
+NEWTON_STEPS = 25
+#: the bounded Newton runs only while the soft rows' weights are within this factor of
+#: each other (beyond, `relaxation.relaxed_in_u`'s sorted-row LAPACK QR)
+BOUNDED_SPREAD = 1e6
+#: a hard row (or the box) may be exceeded by this much, relative to 1 + |h|, by the
+#: minimiser of the relaxed problem [unit of h]
+HARD_TOL = 1e-9
+
+
+def bounded_relaxed_in_u(
+    problem: Problem, rho: Array, box: tuple[Array, Array] | None
+) -> Array | None:
+    """The relaxed problem's u in n variables with its bounds kept, or None (then
+    `relaxation.relaxed_in_u` or the QP solves it).
+
+    It is min f(u) = ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i max(0, g_i u − h_i)² over the
+    soft rows (the optimal slack of a row is its violation) within lo ≤ u ≤ hi: the hard
+    rows on one input (g_i = c e_j: torque limits) and the box (the plain supervisor's step
+    box). A damped semi-smooth Newton method: each step minimises the quadratic of the rows
+    S violated within the bounds, the weighted least squares ‖Lᵀ(u − u_no)‖² + Σ_S ρ_i (g_i
+    u − h_i)² (W = L Lᵀ) by an active set of bounds; when the rows the minimiser violates
+    are S again, f and the quadratic have the same gradient there, so u meets f's KKT
+    conditions within the bounds: the exact minimiser. In one compiled call
+    (`relaxed_newton`). Only for soft weights within BOUNDED_SPREAD of each other (the
+    least squares of rows weighted 1e12 apart has a condition ~1e9: the sorted-row LAPACK
+    QR of `relaxation.relaxed_in_u` is used there); None also when another hard row binds,
+    or after NEWTON_STEPS steps.
+
+    Args:
+        problem: the corrective QP.
+        rho: (k,) slack weights [1/(unit of h)²].
+        box: (lower, upper) hard bounds on u, or None.
+    """
+    W, identity, _, u_no, G, h, _, hard = problem
+    n = len(u_no)
+    soft = np.ones(len(h), dtype=bool) if hard is None else ~hard
+    weights = rho[soft]
+    if weights.size and weights.max() > BOUNDED_SPREAD * weights.min():
+        return None
+    try:
+        Lt = np.eye(n) if identity else np.linalg.cholesky(W).T
+    except np.linalg.LinAlgError:
+        return None
+    bounds = _bounds(G, h, hard, box, n)
+    if bounds is None:
+        return None
+    lo, hi, other = bounds
+    u = np.empty(n)
+    c = np.ascontiguousarray
+    args = (n, len(h), c(Lt), c(u_no), c(G), c(h), c(rho), c(soft), lo, hi, NEWTON_STEPS)
+    kernel = kernels.compiled_for("relaxed_newton", n=n)
+    solved = (kernel or relaxed_newton_reference)(*args, u)
+    if not solved:
+        return None
+    e = G[other] @ u - h[other]
+    if np.any(e > HARD_TOL * (1.0 + np.abs(h[other]))):
+        return None
+    return u
+
+
+def relaxed_newton_reference(
+    n: int,
+    k: int,
+    Lt: Array,
+    u_no: Array,
+    G: Array,
+    h: Array,
+    rho: Array,
+    soft: NDArray[np.bool_],
+    lo: Array,
+    hi: Array,
+    steps: int,
+    u_out: Array,
+) -> int:
+    """The reference of the `relaxed_newton` kernel (its arguments): at most `steps` damped
+    semi-smooth Newton steps of min ½‖Lt (u − u_no)‖² + ½ Σ_soft ρ_i max(0, g_i u − h_i)²
+    within lo ≤ u ≤ hi; writes u_out, returns 1 when the violated rows repeat (the exact
+    minimiser), else 0. In plain floats, operation for operation as the kernel: these
+    problems are ill-conditioned (weights 1e12 apart: cond ~1e9), and two correct solvers
+    differ there by 1e-7 relative, which a closed loop carries on."""
+    L, un, Gl, hl, rl = Lt.tolist(), u_no.tolist(), G.tolist(), h.tolist(), rho.tolist()
+    sl, lol, hil = [bool(x) for x in soft.tolist()], lo.tolist(), hi.tolist()
+    top = [_dot(L[i], un) for i in range(n)]
+    root = [math.sqrt(r) for r in rl]
+    weight = [rl[i] * _dot(Gl[i], Gl[i]) for i in range(k)]
+
+    def value(u: list[float]) -> tuple[float, list[float]]:
+        f = 0.0
+        for i in range(n):
+            d = -top[i]
+            for j in range(n):
+                d += L[i][j] * u[j]
+            f += d * d
+        e = []
+        for i in range(k):
+            s = -hl[i]
+            for j in range(n):
+                s += Gl[i][j] * u[j]
+            e.append(s)
+            if sl[i] and s > 0.0:
+                f += rl[i] * s * s
+        return f / 2.0, e
+
+    u = [min(max(un[j], lol[j]), hil[j]) for j in range(n)]
+    f, e = value(u)
+    solved = 0
+    for _ in range(steps):
+        order: list[int] = []  # the violated soft rows by weight, descending, stable
+        for i in range(k):
+            if sl[i] and e[i] > 0.0:
+                at = len(order)
+                order.append(i)
+                while at > 0 and weight[order[at - 1]] < weight[i]:
+                    order[at] = order[at - 1]
+                    at -= 1
+                order[at] = i
+        A = [[Gl[i][j] * root[i] for j in range(n)] for i in order] + [list(r) for r in L]
+        b = [hl[i] * root[i] for i in order] + list(top)
+        u_new = _bounded(A, b, lol, hil, n)
+        if u_new is None:
+            break
+        f_new, e_new = value(u_new)
+        if all((sl[i] and e_new[i] > 0.0) == (sl[i] and e[i] > 0.0) for i in range(k)):
+            u = u_new
+            solved = 1
+            break
+        gradf = [0.0] * n  # damp the step until f decreases enough (Armijo)
+        for i in range(n):
+            d = -top[i]
+            for j in range(n):
+                d += L[i][j] * u[j]
+            for j in range(n):
+                gradf[j] += L[i][j] * d
+        for i in range(k):
+            w = rl[i] * e[i] if sl[i] and e[i] > 0.0 else 0.0
+            for j in range(n):
+                gradf[j] += Gl[i][j] * w
+        step, slope = [0.0] * n, 0.0
+        for j in range(n):
+            step[j] = u_new[j] - u[j]
+            slope += step[j] * gradf[j]
+        alpha = 1.0
+        while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
+            alpha /= 2.0
+            f_new, e_new = value([u[j] + alpha * step[j] for j in range(n)])
+        u = [u[j] + alpha * step[j] for j in range(n)]
+        f, e = f_new, e_new
+    u_out[:] = u
+    return solved
+
+
+def _dot(x: list[float], y: list[float]) -> float:
+    s = 0.0
+    for a, b in zip(x, y, strict=True):
+        s += a * b
+    return s
+
+
+def _least_squares(A: list[list[float]], b: list[float], cols: list[int]) -> list[float] | None:
+    """argmin ‖A_cols x − b‖ by Householder QR (LAPACK's dlarfg reflectors) of [A_cols | b]
+    and back substitution, in plain floats as the kernel's rn_least_squares; None when R is
+    singular or x not finite."""
+    m, p = len(b), len(cols)
+    W = [[A[i][c] for i in range(m)] for c in cols] + [list(b)]  # columns
+    for j in range(p):
+        c = W[j]
+        tail = 0.0
+        for i in range(j + 1, m):
+            tail += c[i] * c[i]
+        alpha = c[j]
+        beta = -math.copysign(math.sqrt(alpha * alpha + tail), alpha)
+        if beta == 0.0:
+            return None
+        tau = 0.0 if tail == 0.0 else (beta - alpha) / beta
+        scal = 1.0 / (alpha - beta)
+        if tail != 0.0:
+            for i in range(j + 1, m):
+                c[i] *= scal
+        else:
+            beta = alpha
+        for col in range(j + 1, p + 1):
+            y = W[col]
+            s = y[j]
+            for i in range(j + 1, m):
+                s += c[i] * y[i]
+            s *= tau
+            y[j] -= s
+            for i in range(j + 1, m):
+                y[i] -= s * c[i]
+        c[j] = beta
+    x = [0.0] * p
+    for j in range(p - 1, -1, -1):
+        s = W[p][j]
+        for col in range(j + 1, p):
+            s -= W[col][j] * x[col]
+        r = W[j][j]
+        if r == 0.0:
+            return None
+        x[j] = s / r
+        if not math.isfinite(x[j]):
+            return None
+    return x
+
+
+def _bounded(
+    A: list[list[float]], b: list[float], lo: list[float], hi: list[float], n: int
+) -> list[float] | None:
+    """argmin ‖A u − b‖ s.t. lo ≤ u ≤ hi by an active set of bounds (the bounded-variable
+    least squares of Stark & Parker), started at the bounds the unbounded minimum breaks:
+    the free inputs' least squares with the others at their bounds, a step to the first
+    bound it crosses, a bound released when its multiplier has the wrong sign; None when it
+    does not settle in 4 n + 10 changes. As the kernel's rn_bounded, in plain floats."""
+    m = len(b)
+    x = _least_squares(A, b, list(range(n)))
+    if x is None:
+        return None
+    if all(lo[j] <= x[j] <= hi[j] for j in range(n)):
+        return x
+    scale = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += A[i][j] * b[i]
+        scale = max(scale, abs(s))
+    scale += 1.0
+    free = [lo[j] < x[j] < hi[j] for j in range(n)]
+    u = [min(max(x[j], lo[j]), hi[j]) for j in range(n)]
+    for _ in range(4 * n + 10):
+        cols = [j for j in range(n) if free[j]]
+        rhs = []
+        for i in range(m):
+            s = b[i]
+            for j in range(n):
+                if not free[j]:
+                    s -= A[i][j] * u[j]
+            rhs.append(s)
+        cand = list(u)
+        if cols:
+            xs = _least_squares(A, rhs, cols)
+            if xs is None:
+                return None
+            for col, value in zip(cols, xs, strict=True):
+                cand[col] = value
+        outside = [free[j] and (cand[j] < lo[j] or cand[j] > hi[j]) for j in range(n)]
+        if not any(outside):
+            u = cand
+            grad = [0.0] * n
+            for i in range(m):
+                r = -b[i]
+                for j in range(n):
+                    r += A[i][j] * u[j]
+                for j in range(n):
+                    grad[j] += A[i][j] * r
+            tol, worst, release = 1e-12 * scale, -1.0, -1
+            for j in range(n):
+                wrong = not free[j] and (
+                    (u[j] <= lo[j] and grad[j] < -tol) or (u[j] >= hi[j] and grad[j] > tol)
+                )
+                if wrong and abs(grad[j]) > worst:
+                    worst, release = abs(grad[j]), j
+            if release < 0:
+                return u
+            free[release] = True
+            continue
+        alpha = math.inf
+        for j in range(n):
+            if not outside[j]:
+                continue
+            d = cand[j] - u[j]
+            t = (lo[j] - u[j]) / d if d < 0.0 else (hi[j] - u[j]) / d if d > 0.0 else math.inf
+            alpha = min(alpha, t)
+        for j in range(n):
+            u[j] = min(max(u[j] + alpha * (cand[j] - u[j]), lo[j]), hi[j])
+            free[j] = free[j] and lo[j] < u[j] < hi[j]
+    return None
+
+
+def _bounds(
+    G: Array, h: Array, hard: NDArray[np.bool_] | None, box: tuple[Array, Array] | None, n: int
+) -> tuple[Array, Array, NDArray[np.bool_]] | None:
+    """(lo, hi, other): the bounds on u of the hard rows on one input and of the box, and
+    the other hard rows; None when the bounds contradict each other."""
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    if box is not None:
+        lo, hi = np.maximum(lo, box[0]), np.minimum(hi, box[1])
+    other = np.zeros(len(h), dtype=bool)
+    if hard is not None and hard.any():
+        rows = np.flatnonzero(hard)
+        nonzero = G[rows] != 0.0
+        single = nonzero.sum(axis=1) == 1
+        other[rows[~single]] = True
+        rows = rows[single]
+        j = np.argmax(nonzero[single], axis=1)  # the input of each bound row
+        c = G[rows, j]
+        bound = h[rows] / c
+        np.minimum.at(hi, j[c > 0], bound[c > 0])
+        np.maximum.at(lo, j[c < 0], bound[c < 0])
+    if np.any(lo > hi):
+        return None
+    return lo, hi, other
