@@ -37,7 +37,7 @@ from scipy.linalg.lapack import dgeqrf, dtrtrs
 from ..exceptions import InvalidInput
 from .backend import QPBackend
 from .backends.analytic import AnalyticBackend
-from .relaxed_newton import HARD_TOL, NEWTON_STEPS, bounded_relaxed_in_u
+from .relaxed_newton import HARD_TOL, NEWTON_STEPS, bounded_relaxed_in_u, weight_factor
 from .solution import QPSolution, accept
 
 Array = NDArray[np.float64]
@@ -218,9 +218,8 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
     """
     W, identity, _, u_no, G, h, _, hard = problem
     n = len(u_no)
-    try:
-        Lt = np.eye(n) if identity else np.linalg.cholesky(W).T
-    except np.linalg.LinAlgError:
+    Lt = weight_factor(W, identity)
+    if Lt is None:
         return None
     top = Lt @ u_no
     root = np.sqrt(rho)

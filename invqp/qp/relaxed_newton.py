@@ -61,9 +61,8 @@ def bounded_relaxed_in_u(
     weights = rho[soft]
     if weights.size and weights.max() > BOUNDED_SPREAD * weights.min():
         return None
-    try:
-        Lt = np.eye(n) if identity else np.linalg.cholesky(W).T
-    except np.linalg.LinAlgError:
+    Lt = weight_factor(W, identity)
+    if Lt is None:
         return None
     bounds = _bounds(G, h, hard, box, n)
     if bounds is None:
@@ -80,6 +79,17 @@ def bounded_relaxed_in_u(
     if np.any(e > HARD_TOL * (1.0 + np.abs(h[other]))):
         return None
     return u
+
+
+def weight_factor(W: Array, identity: bool) -> Array | None:
+    """Lᵀ of the weight W = L Lᵀ (the identity when `identity`), None when W is not
+    positive definite (the relaxation then leaves the problem to the QP)."""
+    if identity:
+        return np.eye(len(W))
+    try:
+        return np.asarray(np.linalg.cholesky(W).T)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def relaxed_newton_reference(

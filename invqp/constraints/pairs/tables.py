@@ -184,22 +184,6 @@ class PairTables:
         self._closest_points = ClosestPoints(
             self._classifier, self._coal_bodies, self._coal_obstacles, self._body_is_mesh
         )
-        # the compiled closest features' tables (`feature_features`): each feature pair's
-        # shapes, the body's orientation and place in its anchor frame, the obstacle
-        fp = self.feature_pairs
-        shape_b = self.pair_obstacle[fp] + self._classifier.first_b
-        self._feature_tables = [
-            np.ascontiguousarray(self.pair_body[fp], dtype=np.int64),
-            np.ascontiguousarray(shape_b, dtype=np.int64),
-            np.ascontiguousarray(self.body_rotation[self.pair_body[fp]]),
-            np.ascontiguousarray(self.pair_local[fp]),
-            np.ascontiguousarray(self.pair_obstacle[fp], dtype=np.int64),
-        ]
-        #: feature pairs of two shapes the kernels know (no triangle mesh)
-        self._feature_closed = ~(
-            self._classifier.open[self.pair_body[fp]] | self._classifier.open[shape_b]
-        )
-        self._convex_features = bool(self._feature_closed.any())
         # the compiled sphere kernel's constant tables
         self._sphere_local = np.ascontiguousarray(self.pair_local[self.sphere_pairs])
         self._sphere_obstacle = np.ascontiguousarray(
@@ -211,9 +195,9 @@ class PairTables:
         # of neither kind is given as a sphere (code 0), which no pair of the kernel reads
         # (convex meshes: the hull tables of the classifier, code CONVEX)
         first = self._classifier.first_b
-        self._shape_code = self._classifier.code[first:].copy()
-        self._shape_size = self._classifier.size[first:].copy()
-        self._obstacle_mesh = self._classifier.mesh[first:].copy()
+        self._shape_code = self._classifier.code[first:]
+        self._shape_size = self._classifier.size[first:]
+        self._obstacle_mesh = self._classifier.mesh[first:]
         closed = ~self._classifier.open[first:][sphere_obs]
         self._closed_pairs = np.nonzero(closed)[0]
         self._open_pairs = np.nonzero(~closed)[0]
@@ -228,6 +212,21 @@ class PairTables:
         # the feature_pairs kernel's constant tables of all feature pairs: body, ball
         # obstacle, body size, body centre in its anchor frame, obstacle
         self._distance_tables = self._distance_tables_of(self.feature_pairs)
+        # the compiled closest features' tables (`feature_features`): each feature pair's
+        # shapes, the body's orientation and place in its anchor frame, the obstacle (the
+        # body, centre and obstacle arrays are feature_pairs' own)
+        body, _, _, local, obstacle = self._distance_tables
+        shape_b = np.ascontiguousarray(obstacle + self._classifier.first_b, dtype=np.int64)
+        self._feature_tables = [
+            body,
+            shape_b,
+            np.ascontiguousarray(self.body_rotation[body]),
+            local,
+            obstacle,
+        ]
+        #: feature pairs of two shapes the kernels know (no triangle mesh)
+        self._feature_closed = ~(self._classifier.open[body] | self._classifier.open[shape_b])
+        self._convex_features = bool(self._feature_closed.any())
         self._clearance_margin: float | None = None
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
@@ -245,13 +244,13 @@ class PairTables:
         """The `feature_pairs` kernel's tables of the pairs sel: each pair's body, whether
         its obstacle is a ball, the body's size (`body_bound_code`), the body centre in its
         anchor frame [m] and the obstacle."""
-        body = self.pair_body[sel]
+        body = np.ascontiguousarray(self.pair_body[sel], dtype=np.int64)
         return (
             body,
             self._sphere_obstacle_pair[sel],
             self._body_size[body],
-            self.pair_local[sel],
-            self.pair_obstacle[sel],
+            np.ascontiguousarray(self.pair_local[sel]),
+            np.ascontiguousarray(self.pair_obstacle[sel], dtype=np.int64),
         )
 
     def _obstacle_jets(self, ctx: CycleContext) -> Array:
