@@ -158,6 +158,49 @@ def invariance_rows(k: int = 4) -> Args:
     ]  # fmt: skip
 
 
+def policy_blocks(n: int = 3) -> Args:
+    """Valid arguments of policy_blocks (augmented, lookahead on, a margin: a constraint of
+    relative degree 2 and one on the input, 2 rows each)."""
+    rng = np.random.default_rng(5)
+    terms = [
+        (rng.standard_normal((2, 2)), rng.standard_normal((2, n)), rng.standard_normal(2)),
+        (np.zeros((2, 0)), rng.standard_normal((2, n)), rng.standard_normal(2)),
+    ]
+    K = 4
+    return [
+        terms, np.array([[2, 0, 2], [0, 2, 4]], np.int64), n, 1, True, np.ones(n),
+        np.full(K, -5.0), np.array([2e-3**i for i in range(8)]), np.full(n, 0.5),
+        np.empty((K, n)), np.empty(K), np.empty(K), np.empty(K), np.empty(K, bool),
+        np.empty(K), np.empty(K), np.empty(K, bool), np.empty(2, np.int64),
+    ]  # fmt: skip
+
+
+def _policy_blocks_cases(args: Args) -> list[Case]:
+    """terms that are not a sequence or not one per block, a block's rows beyond the K
+    rows or reversed, γ not finite and negative, a Taylor coefficient not positive."""
+    bad_blocks = [
+        ("stop beyond K", [[2, 0, 2], [0, 2, 5]]),
+        ("start negative", [[2, -1, 2], [0, 2, 4]]),
+        ("stop before start", [[2, 2, 1], [0, 2, 4]]),
+        ("r negative", [[-1, 0, 2], [0, 2, 4]]),
+    ]
+    out: list[Case] = [
+        ("terms not a sequence", _with(args, 0, 3), ("TypeError",), "sequence"),
+        ("one term too few", _with(args, 0, args[0][:1]), VALUE, "one per block"),
+    ]
+    for name, rows in bad_blocks:
+        case = _with(args, 1, np.array(rows, np.int64))
+        out.append((f"blocks: {name}", case, VALUE, "expected (r >= 0"))
+    for bad in (np.nan, np.inf, 0.0, 1.0):
+        gamma = args[6].copy()
+        gamma[-1] = bad
+        out.append((f"gamma = {bad}", _with(args, 6, gamma), VALUE, "gamma"))
+    taylor = args[7].copy()
+    taylor[1] = 0.0
+    out.append(("taylor[1] = 0", _with(args, 7, taylor), VALUE, "taylor"))
+    return out
+
+
 def impedance_at(n: int = 3) -> Args:
     """Valid arguments of impedance_at (order 1, null space on, inertial damping)."""
     q = np.linspace(0.1, 0.5, n)
@@ -198,6 +241,15 @@ def extended_state_step(n: int = 3) -> Args:
     return [
         n, *_chain(n), *_bodies(n), np.zeros(n), np.array([0.3, 20.0, 500.0]), 0.002, q,
         np.ones(n), np.array([q, q, q]), np.zeros(n), np.zeros(n),
+    ]  # fmt: skip
+
+
+def momentum_step(n: int = 3) -> Args:
+    """Valid arguments of momentum_step (a torque given: the full update, order 1)."""
+    q = np.linspace(0.1, 0.5, n)
+    return [
+        n, *_chain(n), *_bodies(n), np.zeros(n), 100.0, 0.002, 1, q, np.ones(n), np.zeros(n),
+        np.zeros((2, n)), np.zeros(n), np.zeros(n), np.zeros(n),
     ]  # fmt: skip
 
 
@@ -297,10 +349,12 @@ ENTRIES = {
     "self_pairs": (self_pairs, (0, 1), (), (18, 19, 20)),
     "feature_pairs": (feature_pairs, (0, 1), (22,), (23, 24)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
+    "policy_blocks": (policy_blocks, (2,), (), tuple(range(9, 18))),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),
     "extended_state_step": (extended_state_step, (0,), (10,), (13, 14, 15)),
+    "momentum_step": (momentum_step, (0,), (9, 10), (15, 16, 17, 18)),
     "sensing_predict": (sensing_predict, (0, 1, 2), (13, 14, 15), (18, 19, 20)),
     "pair_features": (pair_features, (0, 11, 13, 17), (19, 20, 21), tuple(range(22, 29))),
     "convex_distance": (convex_distance, (0, 10, 12, 16), (), (18, 19, 20, 21)),
@@ -324,6 +378,7 @@ WRAPPED = {
     ("self_pairs", 1): tuple(range(9, 21)),
     ("feature_pairs", 1): (*range(9, 22), 23, 24),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
+    ("policy_blocks", 2): (5, 8, 9),
     ("qp_fast", 1): (2, 3, 10),
     ("sensing_predict", 1): (11,),
     ("pair_features", 0): (4, 5, 6, 7, 8, 9, 10, *range(22, 29)),
@@ -341,13 +396,17 @@ WRAPPED = {
     ("relaxed_newton", 1): (4, 5, 6, 7),
 }
 # (entry point, position) of the arrays for which None is valid: sphere_pairs' offset (the
-# distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample)
-OPTIONAL_ARRAYS = {("sphere_pairs", 15), ("sensing_predict", 12), ("sensing_predict", 16)}
+# distances themselves), sensing_predict's disturbance (0) and acceleration (no new sample),
+# momentum_step's torque (the first measurement: only its terms), policy_blocks' margin (none)
+OPTIONAL_ARRAYS = {
+    ("sphere_pairs", 15), ("policy_blocks", 8), ("sensing_predict", 12), ("sensing_predict", 16),
+    ("momentum_step", 14),
+}  # fmt: skip
 # entry points with stack buffers of 64 joints
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
-    "extended_state_step", "sensing_predict", "self_pairs", "feature_pairs", "sphere_features",
-    "relaxed_newton",
+    "extended_state_step", "momentum_step", "sensing_predict", "self_pairs", "feature_pairs",
+    "sphere_features", "relaxed_newton",
 )  # fmt: skip
 
 
@@ -525,6 +584,17 @@ def _extended_state_cases(args: Args) -> list[Case]:
     ]
 
 
+def _momentum_cases(args: Args) -> list[Case]:
+    """A gain or (with a torque) a period that is not > 0, an order beyond 1..2, the chain."""
+    return [
+        *[(f"gain = {k}", _with(args, 9, k), VALUE, "bandwidth > 0") for k in (0.0, -100.0)],
+        *[(f"dt = {dt}", _with(args, 10, dt), VALUE, "period > 0") for dt in (0.0, -0.002)],
+        *[(f"order {k}", _with(args, 11, k), VALUE, "expected an integer") for k in (0, 3)],
+        ("order a float", _with(args, 11, 1.0), ("TypeError",), "order"),
+        *_chain_cases(1)(args),
+    ]
+
+
 def _sensing_cases(args: Args) -> list[Case]:
     """No coefficient (m = 0), more than 16, the chain."""
     return [
@@ -567,6 +637,7 @@ def _pair_feature_cases(
 
 SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "invariance_rows": _invariance_cases,
+    "policy_blocks": _policy_blocks_cases,
     "impedance_at": _impedance_cases,
     "qp_fast": _qp_cases,
     "frame_jets": lambda a: [*_chain_cases(7)(a), *_index_cases(13)(a)],
@@ -574,6 +645,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "sphere_pairs": _index_cases(9, 12),
     "capsule_balls": _index_cases(9, 15),
     "extended_state_step": _extended_state_cases,
+    "momentum_step": _momentum_cases,
     "sensing_predict": _sensing_cases,
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
     "self_pairs": _index_cases(9, 13),
@@ -614,6 +686,9 @@ def run_entry(kernel: Any, entry: str) -> None:
         calls.append(("valid, no offset", _with(make(), 15, None)))
     if entry == "sensing_predict":  # no disturbance, no new sample
         calls.append(("valid, no disturbance nor sample", _with(_with(make(), 12, None), 16, None)))
+    if entry == "momentum_step":  # no torque (the first measurement): dt is not read
+        calls.append(("valid, no torque", _with(_with(make(), 14, None), 10, 0.0)))
+        calls.append(("valid, order 2", _with(make(), 11, 2)))
     calls += [(name, args) for name, args, _, _ in cases(entry)]
     for name, args in calls:
         print(json.dumps({"case": name}), flush=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_momentum_kernel  # the momentum observer's kernel agreement test (likewise)
 import test_observers  # the estimation kernels' agreement tests (a module: not collected twice)
 import test_pair_features  # the classification kernel's (likewise)
 
@@ -1190,11 +1191,44 @@ def _relaxed_newton_args(rng: np.random.Generator, trial: int) -> list[object]:
     ]  # fmt: skip
 
 
+def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
+    """policy_blocks(terms, blocks, n, v, lookahead, u_no, γ, Δtⁱ/i!, margin, A, z_nom, h,
+    Φ, active, z_c, z_pol, input_rows, inside): 1 to 6 constraints of degree 0 to 3 (1 to
+    12 rows each), plain or augmented, lookahead on or off, a disturbance margin in every
+    other augmented trial, rows inside the set and rows the lookahead alone activates."""
+    from math import factorial
+
+    from invqp.constraints.base import ConstraintTerms
+
+    n, v, lookahead = 7, trial % 2, trial % 3 != 0
+    terms, blocks, start = [], [], 0
+    for _ in range(rng.integers(1, 7)):
+        r, k = int(rng.integers(0, 4)), int(rng.integers(1, 13))
+        d = rng.standard_normal((k, r)) * np.array([0.01, 0.1, 1.0][:r])
+        if r:
+            d[::4, 0] = -rng.uniform(0.0, 0.02, len(d[::4, 0]))
+            d[::5, 1:] = 0.0
+        rows = rng.standard_normal((k, n))
+        terms.append(ConstraintTerms(d, rows, 5.0 * rng.standard_normal(k)))
+        blocks.append((r, start, start + k))
+        start += k
+    K = start
+    margin = rng.uniform(0.0, 2.0, n) if v and trial % 4 == 1 else None
+    taylor = np.array([0.002**i / factorial(i) for i in range(8)])
+    return [
+        terms, np.array(blocks, dtype=np.int64), n, v, lookahead, 3.0 * rng.standard_normal(n),
+        -rng.uniform(0.5, 20.0, K), taylor, margin, np.zeros((K, n)), np.zeros(K),
+        np.zeros(K), np.zeros(K), np.zeros(K, bool), np.zeros(K), np.zeros(K),
+        np.zeros(K, bool), np.zeros(len(blocks), dtype=np.int64),
+    ]  # fmt: skip
+
+
 #: the kernels whose reference takes the entry point's own arguments, and random ones
 SAME_ARGUMENTS = {
     "relaxed_newton": _relaxed_newton_args,
     "qp_fast": _qp_fast_args,
     "invariance_rows": _invariance_rows_args,
+    "policy_blocks": _policy_blocks_args,
     "implicit_nominal": _implicit_nominal_args,
 }
 
@@ -1232,10 +1266,14 @@ AGREEMENT = {
     "self_pairs": test_self_pair_kernel_matches_the_coal_path,
     "feature_pairs": test_feature_pair_kernel_matches_the_numpy_reference,
     "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
+    "policy_blocks": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "impedance_at": test_impedance_kernel_matches_the_numpy_reference,
     "implicit_nominal": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "qp_fast": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "extended_state_step": test_observers.test_extended_state_kernel_matches_its_reference,
+    "momentum_step": (
+        test_momentum_kernel.test_momentum_kernel_matches_its_reference_on_random_states
+    ),
     "sensing_predict": test_observers.test_sensing_kernel_matches_its_pinocchio_reference,
     "pair_features": (
         test_pair_features.test_pair_feature_kernel_matches_the_reference_at_every_feature_boundary

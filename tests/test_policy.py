@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from invqp import kernels
+from invqp.constraints.base import ConstraintTerms
 from invqp.exceptions import NumericalFailure
 from invqp.invariance.policy import invariance_rows_reference
 from invqp.supervisor.augmentation import implicit_nominal_reference, implicit_nominal_step
@@ -74,3 +75,73 @@ def test_a_singular_implicit_step_raises_numerical_failure(name: str) -> None:
     n = 4
     with kernels.using(name), pytest.raises(NumericalFailure, match="implicit nominal"):
         implicit_nominal_step(np.zeros((n, n)), np.full((n, n), np.nan), np.ones(n), 1.0, DT)
+
+
+def _policy_call(terms: list, v: int, margin: np.ndarray | None) -> list:
+    """policy_blocks' arguments for `terms` (one block per term, degrees from their shapes)."""
+    n = terms[0][1].shape[1]
+    blocks, start = [], 0
+    for d, _, _ in terms:
+        blocks.append((d.shape[1], start, start + len(d)))
+        start += len(d)
+    K = start
+    taylor = np.array([DT**i / math.factorial(i) for i in range(8)])
+    return [
+        terms, np.array(blocks, np.int64), n, v, True, RNG.standard_normal(n),
+        np.full(K, -5.0), taylor, margin, np.empty((K, n)), np.empty(K), np.empty(K),
+        np.empty(K), np.empty(K, bool), np.empty(K), np.empty(K), np.zeros(K, bool),
+        np.empty(len(terms), np.int64),
+    ]  # fmt: skip
+
+
+def _terms(r: int, k: int = 3, n: int = 7, dtype: type = np.float64) -> ConstraintTerms:
+    """Random terms of k rows of degree r in `dtype`."""
+    parts = (0.1 * RNG.standard_normal((k, r)), RNG.standard_normal((k, n)), RNG.standard_normal(k))
+    return ConstraintTerms(*(np.asarray(x, dtype) for x in parts))
+
+
+def test_policy_blocks_leaves_what_it_does_not_read_to_the_reference() -> None:
+    """The compiled policy returns −1 (the caller runs the reference) for float32 terms, a
+    relative degree above 3 and a plain supervisor's margin, and −2 − b for a non-finite
+    derivative in block b, as the reference does."""
+    from invqp.invariance.policy import policy_blocks_reference
+
+    assert kernels.compiled is not None
+    run = kernels.compiled.policy_blocks
+    assert run(*_policy_call([_terms(2), _terms(0)], 1, None)) == 0
+    assert run(*_policy_call([_terms(2), _terms(1, dtype=np.float32)], 1, None)) == -1
+    assert run(*_policy_call([_terms(2), _terms(4)], 1, None)) == -1
+    assert run(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == -1
+    assert policy_blocks_reference(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == 0
+    bad = _terms(3)
+    bad[0][1, 2] = np.nan
+    for call in (run, policy_blocks_reference):
+        assert call(*_policy_call([_terms(2), _terms(0), bad], 1, None)) == -2 - 2
+
+
+def test_the_policy_names_a_constraint_with_non_finite_terms_in_either_implementation() -> None:
+    """InvariancePolicy.evaluate raises NumericalFailure naming the block whose derivatives
+    are not finite, compiled or not, and gives the same rows for float32 terms as for
+    float64 ones."""
+    from invqp.invariance.policy import InvariancePolicy, RowBlock
+
+    blocks = [RowBlock("speed", 1, slice(0, 3)), RowBlock("reach", 2, slice(3, 6))]
+    policy = InvariancePolicy(blocks, np.full(6, -5.0), 1, DT, True, None, 0.0)
+    good = [_terms(1), _terms(2)]
+    u = RNG.standard_normal(7)
+    want = policy.evaluate(good, u)
+    low = [
+        ConstraintTerms(*(np.asarray(x, np.float32).astype(np.float64) for x in t)) for t in good
+    ]
+    as32 = [ConstraintTerms(*(np.asarray(x, np.float32) for x in t)) for t in good]
+    with kernels.using("numpy"):
+        ref = policy.evaluate(low, u)
+    got = policy.evaluate(as32, u)
+    for a, b in zip((got.z_c, got.phi, got.active), (ref.z_c, ref.phi, ref.active), strict=True):
+        assert np.array_equal(a, b)
+    assert np.allclose(want.z_nom, ref.z_nom, atol=1e-5)
+    bad = ConstraintTerms(good[1][0].copy(), good[1][1], good[1][2])
+    bad[0][0, 1] = np.inf
+    for selection in ("compiled", "numpy"):
+        with kernels.using(selection), pytest.raises(NumericalFailure, match="reach"):
+            policy.evaluate([good[0], bad], u)

@@ -43,6 +43,7 @@ __all__ = [
     "PolicyRows",
     "RowBlock",
     "invariance_rows_reference",
+    "policy_blocks_reference",
     "lookahead_policy",
     "policy",
     "policy_rows",
@@ -318,6 +319,11 @@ class InvariancePolicy:
         self.margin = margin
         self.recovery_rate = recovery_rate
         self.has_input_rows = any(b.degree == 0 for b in self.blocks)
+        self._max_degree = max((b.degree for b in self.blocks), default=0)
+        #: (nb, 3) each block's (r, start, stop), the compiled policy's block table
+        self._table = np.array(
+            [(b.degree, b.rows.start, b.rows.stop) for b in self.blocks], dtype=np.int64
+        ).reshape(-1, 3)
         self.taylor = np.array([dt**i / math.factorial(i) for i in range(8)])  # Δtⁱ/i!
         lam = recovery_rate
         # (s + λ)^r = Σ_k C(r, k) λ^(r−k) s^k: coefficients of h, …, h^(r−1) per degree r
@@ -326,7 +332,9 @@ class InvariancePolicy:
         }
 
     def evaluate(self, terms: Sequence[ConstraintTerms], u_no: FloatArray) -> PolicyRows:
-        """Φ, the active rows and their bounds under the nominal input u_no.
+        """Φ, the active rows and their bounds under the nominal input u_no: every block in
+        one compiled call (``policy_blocks``) where it applies, else `policy_blocks_reference`
+        with the compiled ``invariance_rows`` per block where that applies.
 
         Raises:
             NumericalFailure: a constraint's derivatives or nominal h⁽ʳ⁾ are not finite.
@@ -334,47 +342,35 @@ class InvariancePolicy:
         K, n, v, margin = len(self.gamma), len(u_no), self.degree, self.margin
         out = PolicyRows(
             *(np.empty((K, n)), np.empty(K), np.empty(K), np.empty(K), np.empty(K, bool)),
-            *(np.empty(K), np.empty(K), np.zeros(K, bool)),
-            np.zeros(K, bool) if self.has_input_rows else _NO_ROWS,
+            *(np.empty(K), np.empty(K), np.zeros(K, bool), np.zeros(K, bool)),
         )
-        for block, tm in zip(self.blocks, terms, strict=True):
-            r, sl, g = block.degree, block.rows, self.gamma[block.rows]
-            out.A[sl] = tm.rows
-            z_no = out.z_nom[sl] = np.dot(tm.rows, u_no) + tm.drifts
-            if r == 0:  # a bound on the input itself holds whatever the other rows do
-                out.h[sl] = out.phi[sl] = z_no
-                res = policy_rows(tm.derivatives, out.phi[sl], z_no, g)
-                out.active[sl], out.z_pol[sl] = res.active, res.z_c
-                out.z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
-                out.input_rows[sl] = True
+        inside = np.empty(len(self.blocks), dtype=np.int64)
+        args = (
+            terms, self._table, n, v, self.lookahead, _as_doubles(u_no), self.gamma,
+            self.taylor, margin, out.A, out.z_nom, out.h, out.phi, out.active, out.z_c,
+            out.z_pol, out.input_rows, inside,
+        )  # fmt: skip
+        kernel = kernels.compiled_for("policy_blocks", max_degree=self._max_degree)
+        code = kernel(*args) if kernel is not None else -1
+        if code == -1:  # a term the kernel does not read (e.g. float32), or a plain margin
+            code = _policy_blocks(*args, compiled=kernel is not None)
+        if code <= -2:
+            b = -2 - code
+            raise NumericalFailure(self.blocks[b].name, terms[b].derivatives, "finite terms")
+        if not self.has_input_rows:
+            out.input_rows = _NO_ROWS
+        for b, (block, tm) in enumerate(zip(self.blocks, terms, strict=True)):
+            r, sl = block.degree, block.rows
+            if r == 0:
                 continue
-            d = tm.derivatives
-            out.h[sl] = d[:, 0]
-            # worst effect of a τ_d error within ±margin on h^(b), b = r − v (b = 0: torque
-            # rows, which no disturbance reaches); the torque enters h^(b) through a_i
-            eps = np.dot(np.abs(tm.rows), margin) if margin is not None and r > v else None
-            if eps is not None and v:
-                d = d.copy()
-                d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
-            plain_margin = eps if eps is not None and not v else None
-            args = (len(g), r, self.lookahead, _as_doubles(d), _as_doubles(tm.derivatives))
-            outputs = (out.phi[sl], out.active[sl], out.z_pol[sl])
-            compiled = kernels.compiled_for(
-                "invariance_rows", relative_degree=r, plain_margin=plain_margin is not None
-            )
-            if compiled is not None:
-                inside = compiled(*args, _as_doubles(z_no), g, self.taylor[: r + 1], *outputs)
-            else:  # plain: the deceleration γ and the lookahead bound are asked with margin
-                inside = invariance_rows_reference(
-                    *args, z_no, g, self.taylor[: r + 1], *outputs, margin=plain_margin
-                )
-            if inside < 0:
-                raise NumericalFailure(block.name, d, "finite terms")
-            if self.recovery_rate and inside:
+            if self.recovery_rate and inside[b]:
                 self._recover(tm.derivatives, r, out.z_pol[sl], out.recovering[sl])
-            if r == 1 and self.lookahead:  # h of Φ (with the margins), plain margin, terms
-                out.pushable.append((sl, d[:, 0], plain_margin, tm))
-            out.z_c[sl] = out.z_pol[sl] - tm.drifts  # the bound on a_iᵀu
+                out.z_c[sl] = out.z_pol[sl] - tm.drifts  # the bound on a_iᵀu
+            if r == 1 and self.lookahead:  # h of Φ, plain margin, terms
+                plain_margin = (
+                    np.dot(np.abs(tm.rows), margin) if margin is not None and not v else None
+                )
+                out.pushable.append((sl, tm.derivatives[:, 0], plain_margin, tm))
         return out
 
     def _recover(
@@ -396,3 +392,103 @@ def _as_doubles(x: FloatArray) -> FloatArray:
     if x.dtype == np.float64 and x.flags.c_contiguous:
         return x
     return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def policy_blocks_reference(
+    terms: Sequence[ConstraintTerms],
+    blocks: NDArray[np.int64],
+    n: int,
+    v: int,
+    lookahead: bool,
+    u_no: FloatArray,
+    gamma: FloatArray,
+    taylor: FloatArray,
+    margin: FloatArray | None,
+    A: FloatArray,
+    z_nom: FloatArray,
+    h: FloatArray,
+    phi: FloatArray,
+    active: NDArray[np.bool_],
+    z_c: FloatArray,
+    z_pol: FloatArray,
+    input_rows: NDArray[np.bool_],
+    inside: NDArray[np.int64],
+) -> int:
+    """The NumPy reference of the compiled ``policy_blocks`` (its arguments): the policy
+    over every constraint of a cycle, block by block. terms: each constraint's
+    ConstraintTerms; blocks (nb, 3): its (r, start, stop) among the K rows; n joints,
+    augmentation degree v, the lookahead on or off, u_no (n,), γ (K,) < 0, Δtⁱ/i! (8,),
+    the disturbance margin (n,) [Nm] or None. Writes, per row, A = a_i, z_nom = a_iᵀu_no +
+    b_i, h, Φ, active, z_c (the bound on a_iᵀu), z_pol (on h⁽ʳ⁾) and input_rows (r = 0);
+    inside (nb,): each block's rows with h > 0 (r ≥ 1). Returns 0, or −2 − b when block b
+    has a non-finite derivative or nominal value."""
+    return _policy_blocks(
+        terms, blocks, n, v, lookahead, u_no, gamma, taylor, margin, A, z_nom, h, phi,
+        active, z_c, z_pol, input_rows, inside, compiled=False,
+    )  # fmt: skip
+
+
+def _policy_blocks(
+    terms: Sequence[ConstraintTerms],
+    blocks: NDArray[np.int64],
+    n: int,
+    v: int,
+    lookahead: bool,
+    u_no: FloatArray,
+    gamma: FloatArray,
+    taylor: FloatArray,
+    margin: FloatArray | None,
+    A: FloatArray,
+    z_nom: FloatArray,
+    h: FloatArray,
+    phi: FloatArray,
+    active: NDArray[np.bool_],
+    z_c: FloatArray,
+    z_pol: FloatArray,
+    input_rows: NDArray[np.bool_],
+    inside: NDArray[np.int64],
+    compiled: bool,
+) -> int:
+    """`policy_blocks_reference`, with the compiled ``invariance_rows`` per block where it
+    applies when `compiled`."""
+    for b, ((r, start, stop), tm) in enumerate(zip(blocks.tolist(), terms, strict=True)):
+        sl, g = slice(start, stop), gamma[start:stop]
+        A[sl] = tm.rows
+        z_no = z_nom[sl] = np.dot(tm.rows, u_no) + tm.drifts
+        inside[b] = 0
+        if r == 0:  # a bound on the input itself holds whatever the other rows do
+            h[sl] = phi[sl] = z_no
+            res = policy_rows(tm.derivatives, phi[sl], z_no, g)
+            active[sl], z_pol[sl] = res.active, res.z_c
+            z_c[sl] = -tm.drifts  # h = aᵀu + b ≤ 0
+            input_rows[sl] = True
+            continue
+        d = tm.derivatives
+        h[sl] = d[:, 0]
+        # worst effect of a τ_d error within ±margin on h^(b), b = r − v (b = 0: torque
+        # rows, which no disturbance reaches); the torque enters h^(b) through a_i
+        eps = np.dot(np.abs(tm.rows), margin) if margin is not None and r > v else None
+        if eps is not None and v:
+            d = d.copy()
+            d[:, r - v] += eps  # augmented: Φ of the worst case of h^(b)
+        plain_margin = eps if eps is not None and not v else None
+        row_args = (len(g), r, lookahead, _as_doubles(d), _as_doubles(tm.derivatives))
+        outputs = (phi[sl], active[sl], z_pol[sl])
+        kernel = (
+            kernels.compiled_for(
+                "invariance_rows", relative_degree=r, plain_margin=plain_margin is not None
+            )
+            if compiled
+            else None
+        )
+        if kernel is not None:
+            count = kernel(*row_args, _as_doubles(z_no), g, taylor[: r + 1], *outputs)
+        else:  # plain: the deceleration γ and the lookahead bound are asked with margin
+            count = invariance_rows_reference(
+                *row_args, z_no, g, taylor[: r + 1], *outputs, margin=plain_margin
+            )
+        if count < 0:
+            return -2 - b
+        inside[b] = count
+        z_c[sl] = z_pol[sl] - tm.drifts  # the bound on a_iᵀu
+    return 0

@@ -10,9 +10,9 @@ invariance functions with lookahead and policy (`invqp.invariance.policy`), the 
 nominal step (`invqp.supervisor.augmentation`), the Cartesian impedance law
 (`invqp.controllers.cartesian_impedance`), the QP's fast path (`invqp.qp.fast_path`) and
 its relaxed problem in u alone (`invqp.qp.relaxed_newton`), and the estimation: the
-extended-state observer's step and the sensing compensation's delay bridge
-(`invqp.estimation`, with the chain's ABA and CRBA). Each is an entry point of the C
-extension
+extended-state observer's step, the momentum observer's update and the sensing
+compensation's delay bridge (`invqp.estimation`, with the chain's ABA and CRBA). Each is
+an entry point of the C extension
 `invqp.kernels._kernel` (invqp/kernels/_kernel.c, built by `pip install`) and has a named
 NumPy reference; `KERNELS` lists them with the condition under which the compiled one
 runs (docs/kernel.md prints the table and says how to add a kernel). The tests compare
@@ -173,6 +173,14 @@ KERNELS: dict[str, Kernel] = {
             "plain supervisor's deceleration",
         ),
         Kernel(
+            "policy_blocks",
+            "invqp.invariance.policy:policy_blocks_reference",
+            lambda *, max_degree: max_degree <= 3,
+            "every constraint's relative degree is at most 3; a plain supervisor with a "
+            "disturbance margin, and terms that are not float64 C-contiguous arrays, take "
+            "the reference (with invariance_rows per block) in the same call",
+        ),
+        Kernel(
             "impedance_at",
             "invqp.controllers.cartesian_impedance:CartesianImpedance._torques_reference",
             _has_chain,
@@ -200,6 +208,12 @@ KERNELS: dict[str, Kernel] = {
         Kernel(
             "extended_state_step",
             "invqp.estimation.observers.extended_state:ExtendedStateObserver._step_reference",
+            _has_chain,
+            _CHAIN,
+        ),
+        Kernel(
+            "momentum_step",
+            "invqp.estimation.observers.momentum:MomentumObserver._step_reference",
             _has_chain,
             _CHAIN,
         ),

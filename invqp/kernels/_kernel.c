@@ -1976,6 +1976,53 @@ static inline double phi_row(const double *d, int r, double g) {
     return p > h ? p : h;
 }
 
+/* invariance_core: the rows of invariance_rows (its arguments, checked by the caller:
+ * every entry finite, 1 <= r <= 3); returns the rows inside (d_policy[:, 0] > 0). */
+static long invariance_core(Py_ssize_t k, long r, int look, const double *dp, const double *dpol,
+                            const double *z, const double *g, const double *tay, double *phi,
+                            unsigned char *act, double *zc) {
+    if (r < 1 || r > 3) return -1; /* the table's range, restated for the compiler (ahead[3]) */
+    long inside = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *d = dp + i * r;
+        double ph = phi_row(d, (int)r, g[i]), sw = ph;
+        phi[i] = ph;
+        if (look) {
+            double full[4], ahead[3] = {0.0, 0.0, 0.0};
+            for (int j = 0; j < r; j++) full[j] = d[j];
+            full[r] = z[i];
+            for (int j = 0; j < r; j++) {
+                double s = 0.0;
+                for (int l = 0; l <= r - j; l++) s += full[j + l] * tay[l];
+                ahead[j] = s;
+            }
+            double pa = phi_row(ahead, (int)r, g[i]);
+            if (pa > sw) sw = pa;
+        }
+        const double *q = dpol + i * r;
+        inside += q[0] > 0.0;
+        int active = sw >= 0.0, some_pos = 0, all_zero = 1;
+        for (int j = 1; j < r; j++) {
+            if (q[j] > 0.0) some_pos = 1;
+            if (q[j] != 0.0) all_zero = 0;
+        }
+        int in_iv = (active && some_pos) || (sw > 0.0 && all_zero);
+        act[i] = (unsigned char)active;
+        if (active) {
+            double cap = in_iv ? g[i] : 0.0;
+            if (look && r == 1) { /* (26), or back on the boundary by the period's end */
+                double ahead_cap = -d[0] / tay[1];
+                if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
+            }
+            /* degree 1 with lookahead: the bound itself, not pinned at z_no */
+            zc[i] = (look && r == 1) || z[i] > cap ? cap : z[i];
+        } else {
+            zc[i] = z[i];
+        }
+    }
+    return inside;
+}
+
 /* invariance_rows(k, r, lookahead, d_phi, d_policy, z_no, gamma, taylor, phi, active, z_c)
  * Per row of relative degree r (1..3): Phi of d_phi (k, r); with `lookahead` the switch
  * value is max(Phi, Phi one period ahead under z_no (Taylor coefficients
@@ -2034,46 +2081,213 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         release(&bs);
         return PyLong_FromLong(-1);
     }
-    long inside = 0;
-    for (Py_ssize_t i = 0; i < k; i++) {
-        const double *d = dp + i * r;
-        double ph = phi_row(d, (int)r, g[i]), sw = ph;
-        phi[i] = ph;
-        if (look) {
-            double full[4], ahead[3];
-            for (int j = 0; j < r; j++) full[j] = d[j];
-            full[r] = z[i];
-            for (int j = 0; j < r; j++) {
-                double s = 0.0;
-                for (int l = 0; l <= r - j; l++) s += full[j + l] * tay[l];
-                ahead[j] = s;
-            }
-            double pa = phi_row(ahead, (int)r, g[i]);
-            if (pa > sw) sw = pa;
-        }
-        const double *q = dpol + i * r;
-        inside += q[0] > 0.0;
-        int active = sw >= 0.0, some_pos = 0, all_zero = 1;
-        for (int j = 1; j < r; j++) {
-            if (q[j] > 0.0) some_pos = 1;
-            if (q[j] != 0.0) all_zero = 0;
-        }
-        int in_iv = (active && some_pos) || (sw > 0.0 && all_zero);
-        act[i] = (unsigned char)active;
-        if (active) {
-            double cap = in_iv ? g[i] : 0.0;
-            if (look && r == 1) { /* (26), or back on the boundary by the period's end */
-                double ahead_cap = -d[0] / tay[1];
-                if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
-            }
-            /* degree 1 with lookahead: the bound itself, not pinned at z_no */
-            zc[i] = (look && r == 1) || z[i] > cap ? cap : z[i];
-        } else {
-            zc[i] = z[i];
-        }
-    }
+    long inside = invariance_core(k, r, look, dp, dpol, z, g, tay, phi, act, zc);
     release(&bs);
     return PyLong_FromLong(inside);
+}
+
+/* policy_blocks(terms, blocks, n, v, lookahead, u_no, gamma, taylor, margin, A, z_nom, h, phi,
+ *               active, z_c, z_pol, input_rows, inside)
+ * The policy (26) over every constraint of a cycle in one call (invariance.policy's
+ * InvariancePolicy.evaluate; NumPy reference: invariance.policy.policy_blocks_reference).
+ * terms: a sequence of (derivatives (k, r), rows (k, n), drifts (k,)) float64 C-contiguous
+ * triples (ConstraintTerms), one per row of `blocks` (nb, 3): (r, start, stop) of the
+ * constraint's rows among the K rows. Per row: A = a, z_nom = a.u_no + b; r = 0 (a bound on
+ * the input): h = phi = z_nom, active = z_nom >= 0, z_pol = min(z_nom, 0), z_c = -b,
+ * input_rows = 1; 1 <= r <= 3: h = d[:, 0], Phi of d with its column r - v raised by the
+ * margin's |a|.margin when r > v (augmented, margin given), the lookahead and (26) as
+ * invariance_rows (d_policy = d), z_c = z_pol - b, inside[block] = rows with h > 0.
+ * Returns 0; -1 when a term is not as read here (not a triple of float64 C-contiguous
+ * arrays of those shapes, r beyond 0..3, or a plain supervisor's margin): the caller runs
+ * the reference, which converts or names it; -2 - b when block b has a non-finite
+ * derivative or nominal value (its rows from r >= 1 on are not written). */
+typedef struct {
+    PyObject *terms;
+    Py_ssize_t nb, n, v, K, r1;
+    int lookahead;
+    const long long *blocks;
+    const double *u_no, *gamma, *taylor, *margin;
+    double *A, *z_nom, *h, *phi;
+    unsigned char *active;
+    double *z_c, *z_pol;
+    unsigned char *input_rows;
+    long long *inside;
+} PolicyBlocksArgs;
+
+#define T PolicyBlocksArgs
+static const Arg policy_blocks_spec[] = {
+    {"terms", 'o', 0, 0, 0, 0, NONE_, 0, offsetof(T, terms)},
+    ARRAY(T, blocks, 'q', LENGTH, 3, offsetof(T, nb), NO_DIM, NO_DIM, offsetof(T, nb)),
+    SIZE(T, n, 1, PY_SSIZE_T_MAX), SIZE(T, v, 0, 7), TRUTH(T, lookahead),
+    A1(T, u_no, 'd', 0, 1, n), ARRAY(T, gamma, 'd', NEGATIVE | LENGTH, 1, offsetof(T, K), NO_DIM, NO_DIM, offsetof(T, K)),
+    A1(T, taylor, 'd', POSITIVE, 1, r1), A1(T, margin, 'd', OPTIONAL, 1, n), A2(T, A, 'd', OUT, 1, K, n), A1(T, z_nom, 'd', OUT, 1, K),
+    A1(T, h, 'd', OUT, 1, K), A1(T, phi, 'd', OUT, 1, K), A1(T, active, 'b', OUT, 1, K),
+    A1(T, z_c, 'd', OUT, 1, K), A1(T, z_pol, 'd', OUT, 1, K), A1(T, input_rows, 'b', OUT, 1, K),
+    A1(T, inside, 'q', OUT, 1, nb),
+};
+#undef T
+
+/* one float64 C-contiguous array of ndim dims and these sizes (d1 < 0: one dimension),
+ * its buffer in b; 0 when it is, -1 (no error set, nothing held) when it is not */
+static int term_array(PyObject *o, Py_buffer *b, Py_ssize_t d0, Py_ssize_t d1) {
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyErr_Clear();
+        return -1;
+    }
+    const char *fmt = b->format ? b->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+    int ndim = d1 < 0 ? 1 : 2;
+    int ok = fmt[0] == 'd' && fmt[1] == '\0' && b->itemsize == 8 && b->ndim == ndim &&
+             b->shape != NULL && b->shape[0] == d0 && (ndim == 1 || b->shape[1] == d1);
+    if (!ok) {
+        PyBuffer_Release(b);
+        return -1;
+    }
+    return 0;
+}
+
+static int overlaps(const Py_buffer *b, const Buffers *bs) {
+    const char *lo = b->buf, *hi = lo + b->len;
+    for (int j = 0; j < bs->n; j++) {
+        const char *lo2 = bs->b[j].buf, *hi2 = lo2 + bs->b[j].len;
+        if (bs->out[j] && b->len && bs->b[j].len && lo < hi2 && lo2 < hi) return 1;
+    }
+    return 0;
+}
+
+static PyObject *policy_blocks(PyObject *self, PyObject *args) {
+    static const char *fn = "policy_blocks";
+    PolicyBlocksArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, policy_blocks_spec, COUNT(policy_blocks_spec), &x) < 0) return NULL;
+    x.terms = PyTuple_GET_ITEM(args, 0);
+    x.r1 = 8; /* taylor: dt^i / i! for i = 0..7, as InvariancePolicy.taylor */
+    if (parse_arrays(fn, args, policy_blocks_spec, COUNT(policy_blocks_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    PyObject *seq = PySequence_Fast(x.terms, "invqp.kernels._kernel.policy_blocks: argument 'terms' (0): expected a sequence of (derivatives, rows, drifts)");
+    if (seq == NULL) {
+        release(&bs);
+        return NULL;
+    }
+    if (PySequence_Fast_GET_SIZE(seq) != x.nb) {
+        PyErr_Format(PyExc_ValueError,
+                     "invqp.kernels._kernel.policy_blocks: argument 'terms' (0) has %zd items, "
+                     "expected one per block (%zd)",
+                     PySequence_Fast_GET_SIZE(seq), x.nb);
+        Py_DECREF(seq);
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, v = x.v, K = x.K;
+    long result = 0;
+    int refused = 0;
+    for (Py_ssize_t b = 0; b < x.nb && result == 0 && !refused; b++) {
+        long long r = x.blocks[3 * b], start = x.blocks[3 * b + 1], stop = x.blocks[3 * b + 2];
+        if (r < 0 || start < 0 || stop < start || stop > K) {
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.policy_blocks: argument 'blocks' (1): row %zd is "
+                         "(%lld, %lld, %lld), expected (r >= 0, start, stop) with 0 <= start <= "
+                         "stop <= %zd",
+                         b, r, start, stop, K);
+            refused = 1;
+            break;
+        }
+        PyObject *item = PySequence_Fast_GET_ITEM(seq, b);
+        Py_ssize_t k = (Py_ssize_t)(stop - start);
+        if (r > 3 || (v == 0 && x.margin != NULL) || !PyTuple_Check(item) ||
+            PyTuple_GET_SIZE(item) < 3) {
+            result = -1;
+            break;
+        }
+        Py_buffer bd, br, bb;
+        if (term_array(PyTuple_GET_ITEM(item, 0), &bd, k, (Py_ssize_t)r) < 0) {
+            result = -1;
+            break;
+        }
+        if (term_array(PyTuple_GET_ITEM(item, 1), &br, k, n) < 0) {
+            PyBuffer_Release(&bd);
+            result = -1;
+            break;
+        }
+        if (term_array(PyTuple_GET_ITEM(item, 2), &bb, k, -1) < 0) {
+            PyBuffer_Release(&bd);
+            PyBuffer_Release(&br);
+            result = -1;
+            break;
+        }
+        if (overlaps(&bd, &bs) || overlaps(&br, &bs) || overlaps(&bb, &bs)) {
+            PyBuffer_Release(&bd);
+            PyBuffer_Release(&br);
+            PyBuffer_Release(&bb);
+            result = -1;
+            break;
+        }
+        const double *d = bd.buf, *a = br.buf, *drift = bb.buf;
+        double *A = x.A + start * n, *z = x.z_nom + start;
+        for (Py_ssize_t i = 0; i < k; i++) {
+            double s = 0.0;
+            for (Py_ssize_t j = 0; j < n; j++) {
+                A[i * n + j] = a[i * n + j];
+                s += a[i * n + j] * x.u_no[j];
+            }
+            z[i] = s + drift[i];
+        }
+        if (r == 0) {
+            for (Py_ssize_t i = 0; i < k; i++) {
+                Py_ssize_t row = start + i;
+                x.h[row] = x.phi[row] = z[i];
+                x.active[row] = z[i] >= 0.0;
+                x.z_pol[row] = z[i] > 0.0 ? 0.0 : z[i];
+                x.z_c[row] = -drift[i];
+                x.input_rows[row] = 1;
+            }
+            x.inside[b] = 0;
+        } else {
+            double check = 0.0;
+            for (Py_ssize_t i = 0; i < k * r; i++) check += d[i] * 0.0;
+            for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
+            int worst = x.margin != NULL && r > v;
+            double dphi[3 * 64];
+            Py_ssize_t done = 0;
+            long inside = 0;
+            while (isfinite(check) && done < k) { /* in chunks of 64 rows: the stack copy */
+                Py_ssize_t m = k - done < 64 ? k - done : 64;
+                const double *dm = d + done * r;
+                const double *dp = dm;
+                if (worst) {
+                    for (Py_ssize_t i = 0; i < m; i++) {
+                        double eps = 0.0;
+                        for (Py_ssize_t j = 0; j < n; j++)
+                            eps += fabs(a[(done + i) * n + j]) * x.margin[j];
+                        for (long long c = 0; c < r; c++) dphi[i * r + c] = dm[i * r + c];
+                        dphi[i * r + (r - v)] += eps;
+                    }
+                    dp = dphi;
+                }
+                Py_ssize_t row = start + done;
+                for (Py_ssize_t i = 0; i < m; i++) {
+                    x.h[row + i] = dm[i * r];
+                    x.input_rows[row + i] = 0;
+                }
+                inside += invariance_core(m, (long)r, x.lookahead, dp, dm, z + done, x.gamma + row,
+                                          x.taylor, x.phi + row, x.active + row, x.z_pol + row);
+                for (Py_ssize_t i = 0; i < m; i++) x.z_c[row + i] = x.z_pol[row + i] - drift[done + i];
+                done += m;
+            }
+            if (!isfinite(check)) result = -2 - (long)b;
+            x.inside[b] = inside;
+        }
+        PyBuffer_Release(&bd);
+        PyBuffer_Release(&br);
+        PyBuffer_Release(&bb);
+    }
+    Py_DECREF(seq);
+    release(&bs);
+    if (refused) return NULL;
+    return PyLong_FromLong(result);
 }
 
 /* impedance_core: the Cartesian impedance law (28) with joint, inertial and null-space terms and its time
@@ -2757,6 +2971,124 @@ static PyObject *extended_state_step(PyObject *self, PyObject *args) {
         a.rate[i] = (s - a.torque[i]) / h;
         a.torque[i] = s;
     }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
+/* momentum_step(n, parent, kind, jR, jt, axis, body, gravity, damping, gain, dt, order, q, dq,
+ *               tau, terms, raw, r, rate)
+ * One update of invqp/estimation/observers/momentum.py (MomentumObserver.update, its
+ * reference MomentumObserver._step_reference, Pinocchio's crba, Coriolis matrix and
+ * gravity). At (q, q') the generalized momentum p = M(q) q' [Nm s] and
+ * beta = C^T q' - g - D q' [Nm] in one pass over the chain: with the body velocities V_k,
+ * the subtree momenta H_k = sum over k's subtree of I_j V_j and the subtree gravity forces
+ * F_k = sum of I_j a_j (a_j the base's acceleration -gravity seen in body j), all in joint
+ * k's frame, p_k = S_k . H_k + armature_k q'_k, g_k = S_k . F_k and
+ * (C^T q')_k = d/dq_k (1/2 q'^T M q') = (V_k x S_k) . H_k (a turn of joint k moves its
+ * subtree's velocities by S_k x (V - V_parent); the inertias' own turn cancels all but the
+ * parent's velocity term, and V_parent x S_k = V_k x S_k). terms (2, n) holds the previous
+ * (p, beta) and receives the new ones. With tau (n,) the mean torque of the interval dt
+ * [s] > 0 (None: only the terms, e.g. the first measurement):
+ * y = (p - p_prev) / dt - tau - (beta + beta_prev) / 2,
+ * raw += (1 - e^{-gain dt}) (y - raw), r = raw (order 1) or r += (1 - e^{-gain dt})
+ * (raw - r) (order 2), rate = (r_new - r_old) / dt. */
+typedef struct {
+    Py_ssize_t n;
+    CHAIN_FIELDS;
+    BODY_FIELDS;
+    const double *damping;
+    double gain, dt;
+    Py_ssize_t order;
+    const double *q, *dq, *tau;
+    double *terms, *raw, *r, *rate;
+} MomentumArgs;
+
+#define T MomentumArgs
+static const Arg momentum_step_spec[] = {
+    SIZE(T, n, 1, 64), CHAIN_ARGS(T), BODY_ARGS(T), A1(T, damping, 'd', 0, 1, n), REAL(T, gain),
+    REAL(T, dt), SIZE(T, order, 1, 2), A1(T, q, 'd', 0, 1, n), A1(T, dq, 'd', 0, 1, n),
+    A1(T, tau, 'd', OPTIONAL, 1, n), A1(T, terms, 'd', OUT, 2, n), A1(T, raw, 'd', OUT, 1, n),
+    A1(T, r, 'd', OUT, 1, n), A1(T, rate, 'd', OUT, 1, n),
+};
+#undef T
+
+/* p = M(q) q' and beta = C^T q' - g - D q' of the chain (see momentum_step) */
+static void momentum_terms(const Bodies *b, const double *damping, const double *q,
+                           const double *dq, double *p, double *beta) {
+    Py_ssize_t n = b->n;
+    double R[64][9], P[64][3], S[64][6], V[64][6], A[64][6], H[64][6], F[64][6];
+    const double a0[6] = {-b->gravity[0], -b->gravity[1], -b->gravity[2], 0.0, 0.0, 0.0};
+    poses(b, q, R, P, S);
+    for (Py_ssize_t k = 0; k < n; k++) {
+        long long up = b->parent[k];
+        double I[36];
+        if (up < 0) memset(V[k], 0, sizeof V[k]);
+        else motion_in(R[k], P[k], V[up], V[k]);
+        for (int i = 0; i < 6; i++) V[k][i] += S[k][i] * dq[k];
+        motion_in(R[k], P[k], up < 0 ? a0 : A[up], A[k]);
+        body_matrix(b->body + 14 * k, I);
+        mat6_vec(I, V[k], H[k]);
+        mat6_vec(I, A[k], F[k]);
+    }
+    for (Py_ssize_t k = n - 1; k >= 0; k--) {
+        double w[6], mom = b->body[14 * k + 13] * dq[k], ct = 0.0, g = 0.0;
+        mcross(V[k], S[k], w);
+        for (int i = 0; i < 6; i++) {
+            mom += S[k][i] * H[k][i];
+            ct += w[i] * H[k][i];
+            g += S[k][i] * F[k][i];
+        }
+        p[k] = mom;
+        beta[k] = ct - g - damping[k] * dq[k];
+        long long up = b->parent[k];
+        if (up < 0) continue;
+        double f[6];
+        force_out(R[k], P[k], H[k], f);
+        for (int i = 0; i < 6; i++) H[up][i] += f[i];
+        force_out(R[k], P[k], F[k], f);
+        for (int i = 0; i < 6; i++) F[up][i] += f[i];
+    }
+}
+
+static PyObject *momentum_step(PyObject *self, PyObject *args) {
+    static const char *fn = "momentum_step";
+    MomentumArgs a;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, momentum_step_spec, COUNT(momentum_step_spec), &a) < 0)
+        return NULL;
+    if (!(a.gain > 0.0)) {
+        PyErr_Format(PyExc_ValueError, "invqp.kernels._kernel.%s: argument 'gain' (9) is %R, "
+                     "expected an observer bandwidth > 0 [1/s]", fn, PyTuple_GET_ITEM(args, 9));
+        return NULL;
+    }
+    if (PyTuple_GET_ITEM(args, 14) != Py_None && !(a.dt > 0.0)) {
+        PyErr_Format(PyExc_ValueError, "invqp.kernels._kernel.%s: argument 'dt' (10) is %R, "
+                     "expected a period > 0 [s]", fn, PyTuple_GET_ITEM(args, 10));
+        return NULL;
+    }
+    if (parse_arrays(fn, args, momentum_step_spec, COUNT(momentum_step_spec), &a, &bs) < 0 ||
+        chain_check(fn, a.n, a.parent, a.kind) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Bodies b = {a.n, a.parent, a.kind, a.jR, a.jt, a.axis, a.body, a.gravity};
+    Py_ssize_t n = a.n;
+    double p[64], beta[64], *p0 = a.terms, *beta0 = a.terms + n;
+    momentum_terms(&b, a.damping, a.q, a.dq, p, beta);
+    if (a.tau) {
+        double h = a.dt, k = -expm1(-a.gain * h);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double y = (p[i] - p0[i]) / h - a.tau[i] - 0.5 * (beta[i] + beta0[i]);
+            double raw = a.raw[i] + k * (y - a.raw[i]), old = a.r[i];
+            double r = a.order == 1 ? raw : old + k * (raw - old);
+            a.raw[i] = raw;
+            a.r[i] = r;
+            a.rate[i] = (r - old) / h;
+        }
+    }
+    memcpy(p0, p, n * sizeof(double));
+    memcpy(beta0, beta, n * sizeof(double));
     release(&bs);
     Py_RETURN_NONE;
 }
@@ -3881,11 +4213,14 @@ static PyMethodDef methods[] = {
     {"self_pairs", self_pairs, METH_VARARGS, "Robot sphere/capsule pair distance jets."},
     {"feature_pairs", feature_pairs, METH_VARARGS, "Robot-feature to obstacle-feature distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
+    {"policy_blocks", policy_blocks, METH_VARARGS, "The policy (26) over every constraint of a cycle."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},
     {"implicit_nominal", implicit_nominal, METH_VARARGS, "Implicit step of the nominal input."},
     {"qp_fast", qp_fast, METH_VARARGS, "Analytic QP solution (8) of the violated rows."},
     {"extended_state_step", extended_state_step, METH_VARARGS,
      "One step of the extended-state observer (ABA, CRBA)."},
+    {"momentum_step", momentum_step, METH_VARARGS,
+     "One update of the momentum observer (p = M q', C^T q' - g - D q')."},
     {"sensing_predict", sensing_predict, METH_VARARGS, "The state predicted over the delay."},
     {"pair_features", pair_features, METH_VARARGS, "The features holding two shapes' closest points."},
     {"convex_distance", convex_distance, METH_VARARGS, "Closest points of convex shape pairs (GJK)."},
