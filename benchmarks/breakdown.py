@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cycle  # noqa: E402
 
 from invqp.controllers.cartesian_impedance import CartesianImpedance  # noqa: E402
-from invqp.invariance.policy import InvariancePolicy  # noqa: E402
+from invqp.invariance.cycle_policy import InvariancePolicy  # noqa: E402
 from invqp.qp.problem import CorrectiveQP  # noqa: E402
 from invqp.robot.model import RobotModel  # noqa: E402
 from invqp.sim.plants.pinocchio import PinocchioPlant  # noqa: E402

@@ -104,7 +104,7 @@ def test_policy_blocks_leaves_what_it_does_not_read_to_the_reference() -> None:
     """The compiled policy returns −1 (the caller runs the reference) for float32 terms, a
     relative degree above 3 and a plain supervisor's margin, and −2 − b for a non-finite
     derivative in block b, as the reference does."""
-    from invqp.invariance.policy import policy_blocks_reference
+    from invqp.invariance.cycle_policy import policy_blocks_reference
 
     assert kernels.compiled is not None
     run = kernels.compiled.policy_blocks
@@ -123,7 +123,7 @@ def test_the_policy_names_a_constraint_with_non_finite_terms_in_either_implement
     """InvariancePolicy.evaluate raises NumericalFailure naming the block whose derivatives
     are not finite, compiled or not, and gives the same rows for float32 terms as for
     float64 ones."""
-    from invqp.invariance.policy import InvariancePolicy, RowBlock
+    from invqp.invariance.cycle_policy import InvariancePolicy, RowBlock
 
     blocks = [RowBlock("speed", 1, slice(0, 3)), RowBlock("reach", 2, slice(3, 6))]
     policy = InvariancePolicy(blocks, np.full(6, -5.0), 1, DT, True, None, 0.0)

@@ -1,6 +1,8 @@
 """invqp/invariance: the invariance functions Φ (23)-(25, `functions`) and the switching
-policy (26) with lookahead, margin and recovery over all rows (`policy`)."""
+policy (26) with lookahead (`policy`), with margin and recovery over all rows
+(`cycle_policy`)."""
 
+from invqp.invariance.cycle_policy import InvariancePolicy, PolicyRows, RowBlock
 from invqp.invariance.functions import (
     invariance_function,
     invariance_functions,
@@ -9,10 +11,7 @@ from invqp.invariance.functions import (
     validate_gamma,
 )
 from invqp.invariance.policy import (
-    InvariancePolicy,
     PolicyResult,
-    PolicyRows,
-    RowBlock,
     invariance_rows_reference,
     lookahead_policy,
     policy,

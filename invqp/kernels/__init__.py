@@ -6,8 +6,9 @@ The kernels carry most of a cycle's arithmetic: the frame jets and frame motion
 the closest features of half-spaces, boxes, capsules, cylinders and convex meshes, of
 capsules against balls, of self-collision pairs and of the feature path's pairs, with
 their closest points (GJK) and the features holding them (`invqp.constraints.pairs`), the
-invariance functions with lookahead and policy (`invqp.invariance.policy`), the implicit
-nominal step (`invqp.supervisor.augmentation`), the Cartesian impedance law
+invariance functions with lookahead and policy over every row in one call
+(`invqp.invariance.cycle_policy`), the implicit nominal step
+(`invqp.supervisor.augmentation`), the Cartesian impedance law
 (`invqp.controllers.cartesian_impedance`), the QP's fast path (`invqp.qp.fast_path`) and
 its relaxed problem in u alone (`invqp.qp.relaxed_newton`), and the estimation: the
 extended-state observer's step, the momentum observer's update and the sensing
@@ -174,7 +175,7 @@ KERNELS: dict[str, Kernel] = {
         ),
         Kernel(
             "policy_blocks",
-            "invqp.invariance.policy:policy_blocks_reference",
+            "invqp.invariance.cycle_policy:policy_blocks_reference",
             lambda *, max_degree: max_degree <= 3,
             "every constraint's relative degree is at most 3; a plain supervisor with a "
             "disturbance margin, and terms that are not float64 C-contiguous arrays, take "

@@ -2088,8 +2088,8 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
 
 /* policy_blocks(terms, blocks, n, v, lookahead, u_no, gamma, taylor, margin, A, z_nom, h, phi,
  *               active, z_c, z_pol, input_rows, inside)
- * The policy (26) over every constraint of a cycle in one call (invariance.policy's
- * InvariancePolicy.evaluate; NumPy reference: invariance.policy.policy_blocks_reference).
+ * The policy (26) over every constraint of a cycle in one call (invariance.cycle_policy's
+ * InvariancePolicy.evaluate; NumPy reference: invariance.cycle_policy.policy_blocks_reference).
  * terms: a sequence of (derivatives (k, r), rows (k, n), drifts (k,)) float64 C-contiguous
  * triples (ConstraintTerms), one per row of `blocks` (nb, 3): (r, start, stop) of the
  * constraint's rows among the K rows. Per row: A = a, z_nom = a.u_no + b; r = 0 (a bound on

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.invariance.policy import PolicyRows
+from invqp.invariance.cycle_policy import PolicyRows
 from invqp.qp import CorrectiveQP
 from invqp.qp.solution import QPSolution
 from invqp.supervisor.fail_safe import StopRequest

@@ -9,10 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.supervisor.correction import row_selector
-
 if TYPE_CHECKING:  # for annotations only
-    from invqp.invariance.policy import PolicyRows
+    from invqp.invariance.cycle_policy import PolicyRows
     from invqp.qp.solution import QPSolution
     from invqp.supervisor.estimate import Estimate
 
@@ -113,9 +111,9 @@ def supervised_report(
     itself is set here, at u), the QP's solution with the rows it held (`in_qp`, whose
     slack it reports); times: the cycle's start and now [s]."""
     v, u, est = len(coefficients) - 1, sol.u, estimate.est
-    if np.count_nonzero(rows.input_rows):  # rows on the input itself: their value at u
-        inputs = row_selector(rows.input_rows)
-        rows.h[inputs] = rows.z_nom[inputs] + np.dot(rows.A[inputs], u - u_no)
+    inputs = rows.inputs
+    if inputs is not None:  # rows on the input itself (h = z_nom there): their value at u
+        rows.h[inputs] += np.dot(rows.A[inputs], u - u_no)
     slack = np.zeros(len(rows.h))
     if sol.relaxed and sol.slack is not None:
         slack[in_qp] = sol.slack
@@ -129,10 +127,7 @@ def supervised_report(
         tau_c, tau_rate = coefficients[0].copy(), np.array(coefficients[1])
     corrected = rows.z_nom > rows.z_pol + 1e-12  # active rows whose bound u_no broke
     corrected &= rows.active
-    if sol.relaxed:
-        status = "relaxed"
-    else:
-        status = "recovering" if np.count_nonzero(rows.recovering) else "ok"
+    status = "relaxed" if sol.relaxed else "recovering" if rows.any_recovering else "ok"
     return StepReport(
         t=t,
         tau_c=tau_c,

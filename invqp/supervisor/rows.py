@@ -13,7 +13,7 @@ from invqp.constraints.pairs import PairConstraint
 from invqp.exceptions import InvalidInput
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.geometry.obstacle_table import ObstacleStates, ObstacleTable
-from invqp.invariance.policy import RowBlock
+from invqp.invariance.cycle_policy import RowBlock
 from invqp.robot.dynamics import Dynamics
 from invqp.robot.kinematics import frame_jets, joint_jet
 from invqp.robot.model import RobotModel

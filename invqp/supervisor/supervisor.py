@@ -3,7 +3,7 @@
 Every cycle (`Supervisor.step`): the state estimate (`estimate`), the constraints
 linearised at relative degree r + v (`rows`), the nominal input — for v ≥ 1 that of the
 integrator chain (12)/(27) (`augmentation`) —, the invariance functions Φ (23)-(25) and
-the policy (26) over every row (`invqp.invariance.policy`), the corrective QP (7)/(8)
+the policy (26) over every row (`invqp.invariance.cycle_policy`), the corrective QP (7)/(8)
 (`correction`), the chain's step, and the report (`report`). With v = 0 (plain, Fig. 1)
 u = τ_c; with v ≥ 1 (augmented, Fig. 2) τ_c is the state of the chain (Assumption 3) and
 u = τ_c⁽ᵛ⁾. When no safe torque is found the fail-safe stop takes over (`fail_safe`).
@@ -24,8 +24,8 @@ from invqp.estimation.sensing import Sensing
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.geometry import Obstacle, ObstacleState
 from invqp.geometry.obstacle_table import ObstacleStates
+from invqp.invariance.cycle_policy import InvariancePolicy, PolicyRows
 from invqp.invariance.functions import validate_gamma
-from invqp.invariance.policy import InvariancePolicy, PolicyRows
 from invqp.qp import CorrectiveQP
 from invqp.qp.solution import QPSolution
 from invqp.robot.dynamics import Dynamics
@@ -76,7 +76,7 @@ class Supervisor:
         disturbance_margin: bound on the estimate's error |τ_d − τ̂_d| per joint [Nm]
             (scalar or n; None/0: none), e.g. the Coulomb friction the observer cannot
             follow through a stick-slip; each row's worst case enters (26)
-            (`invqp.invariance.policy`).
+            (`invqp.invariance.cycle_policy`).
         stale_decay: k_s [1/s] (augmented, v = 1; None: off, the paper's (27)): the part of
             e = τ_c − τ_no that neither a state row nor the nominal's task can use decays at
             k_s instead of k₀ (`invqp.supervisor.augmentation.StaleDecay`).
