@@ -111,7 +111,7 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
         return np.asarray(L @ dtrsm(1.0, L, (U @ Vt).T, lower=1, trans_a=1).T)
     MB = Minv @ B
     gram = B.T @ MB
-    gram[np.diag_indices_from(gram)] += 1e-10 * float(np.trace(gram)) + 1e-300
+    gram.flat[:: m + 1] += 1e-10 * float(np.trace(gram)) + 1e-300  # its diagonal
     chol, info = dpotrf(gram, lower=1)
     if info != 0:
         raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
