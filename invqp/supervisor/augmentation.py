@@ -111,7 +111,8 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
         return np.asarray(L @ dtrsm(1.0, L, (U @ Vt).T, lower=1, trans_a=1).T)
     MB = Minv @ B
     gram = B.T @ MB
-    gram.flat[:: m + 1] += 1e-10 * float(np.trace(gram)) + 1e-300  # its diagonal
+    diagonal = gram.reshape(-1)[:: m + 1]  # a view (gram is C-contiguous, a fresh product)
+    diagonal += 1e-10 * float(np.trace(gram)) + 1e-300
     chol, info = dpotrf(gram, lower=1)
     if info != 0:
         raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
@@ -176,7 +177,7 @@ class StaleDecay:
         # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
         # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
         # (an end-effector's distance rows) make it singular, and add nothing to P
-        B = np.hstack([task, *(dyn.M @ c.T for c in cols)]) if cols else task
+        B = np.concatenate([task, *(dyn.M @ c.T for c in cols)], axis=1) if cols else task
         P = _projector(B, dyn.M, dyn.Minv)
         PM = P @ dyn.M
         self._cache = (P, PM)
