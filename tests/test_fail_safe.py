@@ -177,3 +177,39 @@ def test_a_solver_that_raises_a_linear_algebra_error_stops_the_arm(
     assert rep.status == "failed" and sup.stopped
     assert rep.stop_reason is not None and "Singular matrix" in rep.stop_reason
     assert np.isfinite(tau).all()
+
+
+def test_a_plain_correction_predicted_to_spin_a_joint_names_it(robot: invqp.RobotModel) -> None:
+    """spun_by_correction: a torque that, held over the cycle, takes the last joint beyond
+    stop_speed × its velocity limit by the next sample is refused with the joint named; the
+    same torque as the nominal, a torque that slows it, and stop_speed=None are not."""
+    from invqp.supervisor.stopping import spun_by_correction
+
+    sup = invqp.PlainInvarianceControl(robot, controller(), [], dt=0.002)
+    dq = np.zeros(robot.n)
+    dyn = robot.dynamics(Q0, dq)
+    j = robot.n - 1
+    limit = sup.stop_speed * robot.velocity_limit[j]
+    accel = np.zeros(robot.n)
+    accel[j] = 2.0 * limit / sup.dt  # twice the stop speed after one cycle
+    u = dyn.nle + dyn.M @ accel
+    reason = spun_by_correction(sup, dyn, dq, u, dyn.nle)
+    assert reason is not None and robot.joint_names[j] in reason and "next sample" in reason
+    assert spun_by_correction(sup, dyn, dq, u, u) is None  # the nominal would do the same
+    assert spun_by_correction(sup, dyn, dq, dyn.nle - dyn.M @ accel / 4.0, dyn.nle) is None
+    free = invqp.PlainInvarianceControl(robot, controller(), [], dt=0.002, stop_speed=None)
+    assert spun_by_correction(free, dyn, dq, u, dyn.nle) is None
+
+
+def test_a_plain_correction_that_would_spin_a_light_wrist_stops_the_arm() -> None:
+    """tests/scenes/spun_wrist_ur10.toml (fuzz seed 2030, sample 5): at 0.8 s the plain
+    supervisor's correction for a distance row asks 23 Nm of the UR10's wrist_3, 89 rad/s
+    one cycle later; the plant diverged there. Now the fail-safe stop starts at that cycle,
+    names the joint, and the run does not diverge."""
+    scene = invqp.load_scene(Path(__file__).resolve().parent / "scenes" / "spun_wrist_ur10.toml")
+    result = invqp.simulate(scene, supervisor="plain", progress=False, duration=0.9)
+    m = result.metrics
+    assert m["diverged_at_s"] is None
+    assert m["stopped_at_s"] == pytest.approx(0.8, abs=0.01)
+    assert "wrist_3_joint" in m["stop_reason"] and "next sample" in m["stop_reason"]
+    assert np.isfinite(result.log["dq"]).all() and np.abs(result.log["dq"]).max() < 10.0

@@ -54,7 +54,8 @@ class StepReport:
         status: "ok"; "relaxed" (the active set was infeasible and lower priorities gave
             way); "recovering" (rows inside the set are driven out); "failed" (this cycle
             the supervisor could not find a safe torque — the QP failed, the hard rows
-            contradict each other, a numerical failure, or a state beyond recovery — and
+            contradict each other, a numerical failure, a state beyond recovery or a
+            correction that would make it so — and
             started its fail-safe stop); "stopping" (the stop goes on: braking, then
             holding). Never is the nominal torque passed through in place of a failure.
         stop_reason: why the fail-safe stop started (None while not stopping).

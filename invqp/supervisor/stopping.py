@@ -1,5 +1,6 @@
 """The supervisor's side of the fail-safe stop (`invqp.supervisor.fail_safe`): when a
-state is beyond recovery, and one cycle of the stop with its report."""
+state is beyond recovery, when a plain correction would put it there, and one cycle of
+the stop with its report."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from invqp.supervisor.estimate import Estimate
 from invqp.supervisor.report import StepReport, stopping_report
 
 if TYPE_CHECKING:
+    from invqp.robot.dynamics import Dynamics
     from invqp.supervisor.supervisor import Supervisor
 
 Array = NDArray[np.float64]
@@ -32,6 +34,35 @@ def beyond_recovery(sup: Supervisor, dq: Array) -> str | None:
     return (
         f"state beyond recovery: joint {sup.robot.joint_names[j]} at {dq[j]:.3g} rad/s, "
         f"beyond {sup.stop_speed:g} × its velocity limit ({limit[j]:.3g} rad/s)"
+    )
+
+
+def spun_by_correction(
+    sup: Supervisor, dyn: Dynamics, dq: Array, u: Array, u_no: Array
+) -> str | None:
+    """Why the plain supervisor's corrected torque u [Nm] may not be applied, or None: the
+    model predicts that, held over the cycle, it spins a joint beyond recovery (stop_speed
+    × its velocity limit [rad/s]) by the next sample, faster than the nominal torque u_no
+    would. A torque step is not bounded by the rows (a light wrist that no speed row
+    watches can reach 100 rad/s within one cycle of a correction for a distance); the
+    fail-safe stop brakes instead."""
+    limit = sup._stop_speed
+    if limit is None:
+        return None
+    dt = sup.dt
+    speed = np.abs(dq + dt * np.dot(dyn.Minv, u - dyn.nle))  # q̇(t + Δt) under u held
+    over = speed > limit
+    if not over.any():
+        return None
+    nominal = np.abs(dq + dt * np.dot(dyn.Minv, u_no - dyn.nle))
+    worse = over & (speed > nominal)
+    if not worse.any():
+        return None
+    j = int(np.argmax(np.where(worse, speed / limit, 0.0)))
+    return (
+        f"the correction would spin joint {sup.robot.joint_names[j]} to {speed[j]:.3g} rad/s "
+        f"by the next sample (the nominal torque: {nominal[j]:.3g} rad/s), beyond "
+        f"{sup.stop_speed:g} × its velocity limit ({limit[j]:.3g} rad/s)"
     )
 
 

@@ -39,7 +39,7 @@ from invqp.supervisor.fail_safe import FailSafeStop, StopRequest
 from invqp.supervisor.report import StepReport, supervised_report
 from invqp.supervisor.rows import ConstraintRows
 from invqp.supervisor.safe_start import safe_start
-from invqp.supervisor.stopping import beyond_recovery, stopping_cycle
+from invqp.supervisor.stopping import beyond_recovery, spun_by_correction, stopping_cycle
 
 Array = NDArray[np.float64]
 States = Mapping[str, ObstacleState]
@@ -86,9 +86,9 @@ class Supervisor:
         compensate_sensing: pair the observer with torques of the measurements' age and
             filtering, and predict the state to the current time (`invqp.estimation.sensing`).
             False: use the measurement as if it were the current state.
-        stop_speed: a joint faster than this multiple of its URDF velocity limit means the
-            state is beyond recovery and starts the fail-safe stop (None: never; joints
-            without a limit are not watched).
+        stop_speed: a joint faster than this multiple of its URDF velocity limit (or a
+            plain correction making it so by the next sample) starts the fail-safe stop
+            (None: never; joints without a limit are not watched).
         braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.supervisor.fail_safe`).
         drive_limits: what a drive delivers bounds every correction: the URDF's efforts and,
             augmented, a torque rate, where no constraint states them
@@ -293,7 +293,7 @@ class Supervisor:
                 dyn, nominal, terms = self._linearise(t, estimate, states)
                 u_no = self._nominal_input(estimate, dyn, nominal, terms)
                 rows = self.policy.evaluate(terms, u_no)
-                sol, in_qp = self._correct(dyn, u_no, rows)
+                sol, in_qp = self._correct(dyn, u_no, rows, estimate.dq)
                 coefficients = self._advance(dyn, sol.u)
                 return self._report(
                     start, t, estimate, nominal, u_no, rows, sol, in_qp, coefficients
@@ -358,15 +358,19 @@ class Supervisor:
         )
 
     def _correct(
-        self, dyn: Dynamics, u_no: Array, rows: PolicyRows
+        self, dyn: Dynamics, u_no: Array, rows: PolicyRows, dq: Array
     ) -> tuple[QPSolution, NDArray[np.bool_]]:
-        """The corrective QP in the supervisor's norm (`correction.correct`)."""
+        """The corrective QP in the supervisor's norm (`correction.correct`); a plain
+        correction that would put a joint beyond recovery by the next sample stops."""
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         if self.degree == 0 and self.drive_limits:  # no relaxed step beyond a joint's speed
             prev = self._previous_torque
             self.qp.relaxed_box = None if prev is None else (prev - self._step, prev + self._step)
-        return correct(self.qp, u_no, rows, self.table.priority, self.row_names, self.dt)
+        sol, in_qp = correct(self.qp, u_no, rows, self.table.priority, self.row_names, self.dt)
+        if self.degree == 0 and (spun := spun_by_correction(self, dyn, dq, sol.u, u_no)):
+            raise StopRequest(spun)  # a torque step no row bounds (`spun_by_correction`)
+        return sol, in_qp
 
     def _advance(self, dyn: Dynamics, u: Array) -> Array:
         """Commit the cycle: the chain's step and the torque history; returns the torque
@@ -379,17 +383,9 @@ class Supervisor:
         return coefficients
 
     def _report(
-        self,
-        start: float,
-        t: float,
-        estimate: Estimate,
-        nominal: Array,
-        u_no: Array,
-        rows: PolicyRows,
-        sol: QPSolution,
-        in_qp: NDArray[np.bool_],
-        coefficients: Array,
-    ) -> tuple[Array, StepReport]:
+        self, start: float, t: float, estimate: Estimate, nominal: Array, u_no: Array,
+        rows: PolicyRows, sol: QPSolution, in_qp: NDArray[np.bool_], coefficients: Array,
+    ) -> tuple[Array, StepReport]:  # fmt: skip
         """The torque τ_c [Nm] and the StepReport of a supervised cycle."""
         times = (start, time.perf_counter())
         report = supervised_report(
