@@ -67,6 +67,8 @@ class Sensing:
 def ramp_mean(coefficients: Array, duration: float) -> Array:
     """Mean over [0, T] of τ(s) = Σ_j c_j s^j / j! (c: (m, n) Taylor coefficients)."""
     c = np.asarray(coefficients, dtype=float)
+    if len(c) == 1:  # a torque held over the cycle (the plain supervisor's): its value
+        return np.array(c[0])
     mean: Array = np.dot(_mean_weights(len(c), float(duration)), c)
     return mean
 
@@ -154,6 +156,9 @@ class SensingCompensator:
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         self._ideal = sensing.ideal  # (a frozen dataclass)
         self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
+        # the acceleration kept for ideal sensing, which never reads it (read-only)
+        self._zero = np.zeros(robot.n)
+        self._zero.setflags(write=False)
         self.reset()
 
     def reset(self) -> None:
@@ -178,10 +183,12 @@ class SensingCompensator:
         predicts over it (None: not needed, ideal sensing)."""
         self._torques.append(np.array(coefficients, dtype=float))
         self._means.append(ramp_mean(coefficients, self.dt) if mean is None else mean)
-        if acceleration is None and self.needs_acceleration:
-            raise InvalidInput("acceleration", None, "the model's mean joint acceleration")
-        zero = acceleration is None
-        self._accels.append(np.zeros(self.robot.n) if zero else np.array(acceleration, float))
+        if acceleration is None:
+            if not self._ideal:
+                raise InvalidInput("acceleration", None, "the model's mean joint acceleration")
+            self._accels.append(self._zero)
+        else:
+            self._accels.append(np.array(acceleration, float))
         self._pending = True
 
     def replace_last(self, coefficients: Array, acceleration: Array | None) -> None:

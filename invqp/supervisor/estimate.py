@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -14,6 +15,7 @@ from invqp.estimation.observers import (
     DisturbanceEstimate,
     DisturbanceEstimator,
     ExtendedStateObserver,
+    MomentumObserver,
 )
 from invqp.estimation.sensing import Sensing, SensingCompensator, ramp_mean
 from invqp.exceptions import InvalidInput, NumericalFailure
@@ -21,6 +23,8 @@ from invqp.robot.dynamics import Dynamics
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
+#: an observer's update: (t [s], q [rad], q̇ [rad/s], mean torque [Nm] or None) → τ̂_d
+Update = Callable[[float, Array, Array, Array | None], DisturbanceEstimate]
 
 
 class Estimate(NamedTuple):
@@ -65,6 +69,17 @@ class CycleEstimator:
         )
         self.tau_d: Array | None = None  # this cycle's τ̂_d and dτ̂_d/dt (None: none)
         self.tau_d_rate: Array | None = None
+        # what the cycle asks of the observer, decided once: its state replaces the
+        # measurement; it is the extended-state observer, whose state is a copy the
+        # prediction may overwrite; its update at the supervisor's checked state (the
+        # observers of invqp, not subclasses: a subclass may override `update`)
+        self._observed = observer is not None and observer.estimates_state
+        self._ideal = self.compensator.sensing.ideal  # (a frozen dataclass)
+        self._owned = isinstance(observer, ExtendedStateObserver)
+        self._update: Update | None = None if observer is None else observer.update
+        ours = (MomentumObserver, ExtendedStateObserver)
+        if isinstance(observer, ours) and type(observer) in ours:
+            self._update = observer._update
 
     @property
     def keeps_history(self) -> bool:
@@ -80,38 +95,40 @@ class CycleEstimator:
     def estimate(
         self, t: float, q: Array, dq: Array, given: Array | DisturbanceEstimate | None
     ) -> Estimate:
-        """τ̂_d and the state the cycle is computed at (observer state, sensing prediction)."""
+        """τ̂_d and the state the cycle is computed at (observer state, sensing prediction)
+        from the measured (q [rad], q̇ [rad/s]) at t [s], checked by the caller
+        (`RobotModel.check_state`)."""
         t_est = time.perf_counter()
         est = self._disturbance(t, q, dq, given)
         tau_d = None if est is None else est.torque
         self.tau_d = tau_d
         self.tau_d_rate = None if est is None or not self.disturbance_rate else est.rate
-        observed = self.observer is not None and self.observer.estimates_state
+        observed = self._observed
         if observed:
             q, dq = self.observer.state  # type: ignore[union-attr]
-        # the extended-state observer's state is a copy: the prediction may overwrite it
-        owned = isinstance(self.observer, ExtendedStateObserver)
-        q, dq = self.compensator.predict(q, dq, tau_d, velocity_lag=not observed, owned=owned)
+        if not self._ideal:  # (the prediction of ideal sensing is the measurement)
+            q, dq = self.compensator.predict(
+                q, dq, tau_d, velocity_lag=not observed, owned=self._owned
+            )
         return Estimate(q, dq, est, time.perf_counter() - t_est)
 
     def _disturbance(
         self, t: float, q: Array, dq: Array, given: Array | DisturbanceEstimate | None
     ) -> DisturbanceEstimate | None:
         """τ̂_d from the caller (this cycle), else from the observer, else None."""
-        n = self.robot.n
         if given is not None:
             if isinstance(given, DisturbanceEstimate):
                 tau_d, rate = given
             else:
-                tau_d, rate = given, np.zeros(n)
+                tau_d, rate = given, np.zeros(self.robot.n)
             tau_d = self.robot.check_configuration(tau_d, "disturbance")
             rate = self.robot.check_configuration(rate, "disturbance rate")
             return DisturbanceEstimate(tau_d, rate)
-        if self.observer is None:
+        if self._update is None:
             return None
         comp = self.compensator
-        tau = comp.applied_torque() if self.observer.estimates_state else comp.observer_torque()
-        est = self.observer.update(t, q, dq, tau)
+        tau = comp.applied_torque() if self._observed else comp.observer_torque()
+        est = self._update(t, q, dq, tau)
         if not math.isfinite(est.torque.dot(est.torque) + est.rate.dot(est.rate)):
             raise NumericalFailure("observer", est, "a finite disturbance estimate")
         return est
@@ -129,7 +146,7 @@ class CycleEstimator:
         compensation; the mean torque is computed once, the acceleration only if read."""
         comp = self.compensator
         mean = ramp_mean(coefficients, self.dt)
-        accel = _acceleration(dyn, mean) if comp.needs_acceleration else None
+        accel = None if self._ideal else _acceleration(dyn, mean)
         comp.push(coefficients, accel, mean)
 
     def replace_applied(self, dyn: Dynamics, coefficients: Array) -> None:

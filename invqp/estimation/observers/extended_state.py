@@ -60,6 +60,8 @@ class ExtendedStateObserver(DisturbanceEstimator):
         self._bodies = inertia_table(robot.model)
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
+        # RobotModel.joint_damping and its float64 (n,) form for the kernel
+        self._damping: tuple[Array | None, Array] = (None, np.zeros(robot.n))
         self.reset()
 
     def _place(self, pole: float) -> Array:
@@ -90,11 +92,27 @@ class ExtendedStateObserver(DisturbanceEstimator):
             q = self.robot.check_configuration(q, "q")
             if self._x is None:
                 dq = self.robot.check_configuration(dq, "dq")
-                self._x = np.array((q, dq, np.zeros(self.robot.n)))
-            else:
-                self._x[0] = q
-            return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
+            return self._restart(q, dq)
         q, tau = _checked(self.robot, q, tau)
+        return self._advance(q, tau)
+
+    def _update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
+        """`update` at a state already checked (q [rad], q̇ [rad/s] finite float64 (n,)
+        arrays, as `RobotModel.check_state` gives them: the supervisor's cycle)."""
+        if self._x is None or tau is None:
+            return self._restart(q, dq)
+        return self._advance(q, self.robot.check_configuration(tau, "tau"))
+
+    def _restart(self, q: Array, dq: Array) -> DisturbanceEstimate:
+        """(Re)start at the measured q [rad] (and, the first time, q̇ [rad/s], w = 0)."""
+        if self._x is None:
+            self._x = np.array((q, dq, np.zeros(self.robot.n)))
+        else:
+            self._x[0] = q
+        return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
+
+    def _advance(self, q: Array, tau: Array) -> DisturbanceEstimate:
+        """One predict and correct from the checked measurement q [rad] under τ̄ [Nm]."""
         selection = kernels.current()
         if self._kernel[0] != selection:  # asked once per selection, not every cycle
             self._kernel = (
@@ -105,11 +123,12 @@ class ExtendedStateObserver(DisturbanceEstimator):
         if kernel is None or self._chain is None:
             self._step_reference(q, tau)
         else:
-            n = self.robot.n
+            damping = self.robot.joint_damping
+            if damping is not self._damping[0]:  # a new D given to the robot: converted once
+                self._damping = (damping, kernel_damping(damping, self.robot.n))
             kernel(
-                n, *self._chain, self._bodies, self._gravity,
-                kernel_damping(self.robot.joint_damping, n), self.gains, self.dt, q, tau,
-                self._x, self._torque, self._rate,
+                self.robot.n, *self._chain, self._bodies, self._gravity, self._damping[1],
+                self.gains, self.dt, q, tau, self._x, self._torque, self._rate,
             )  # fmt: skip
         return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
 

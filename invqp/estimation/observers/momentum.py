@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from invqp import kernels
 from invqp.estimation.observers.estimator import Array, DisturbanceEstimate, DisturbanceEstimator
 from invqp.exceptions import InvalidInput
+from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel, symmetrised
 
 
@@ -29,14 +31,22 @@ class MomentumObserver(DisturbanceEstimator):
     (r_k − r_{k−1})/Δt. An error δ = τ_d − r obeys δ̇ = −K_O δ + τ̇_d: a torque step Δ is
     seen within |Δ| e^{−K_O t}, a ramp at ρ [Nm/s] with a lag ρ/K_O.
 
+    The update is one compiled call (`momentum_step`: p and β in one pass over the chain,
+    Cᵀq̇ = ∂(½ q̇ᵀ M q̇)/∂q from the subtree momenta, no Pinocchio pass); its reference
+    `_step_reference` computes p and β with Pinocchio (`momentum_terms`).
+
     Args:
         robot: the model whose missing torques are estimated (its own Pinocchio data).
         gain: K_O [1/s] > 0 (bandwidth; 100 1/s suits 500 Hz: higher gains pass more
             measurement noise and react to sensing lag).
+        order: 1: τ̂_d is r; 2: r once more through the same low-pass
+            (r₂ ← r₂ + (1 − e^{−K_O Δt})(r − r₂): less noise, twice the lag).
     """
 
     def __init__(self, robot: RobotModel, gain: float = 100.0, order: int = 1) -> None:
-        self.order = order
+        if order not in (1, 2) or isinstance(order, bool):
+            raise InvalidInput("order", order, "1 (a first-order low-pass of τ_d) or 2")
+        self.order = int(order)
         if not isinstance(robot, RobotModel):
             raise InvalidInput("robot", type(robot).__name__, "an invqp.RobotModel")
         if not (isinstance(gain, int | float) and math.isfinite(gain) and gain > 0):
@@ -44,6 +54,13 @@ class MomentumObserver(DisturbanceEstimator):
         self.robot = robot
         self.gain = float(gain)
         self.data = robot.data  # shared scratch (see NominalController.bind)
+        # the model as the compiled step reads it (bind time, as the frame tables)
+        self._chain = chain_table(robot.model)
+        self._bodies = inertia_table(robot.model)
+        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
+        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
+        # RobotModel.joint_damping and its float64 (n,) form for the kernel
+        self._damping: tuple[Array | None, Array] = (None, np.zeros(robot.n))
         self.reset()
 
     def reset(self) -> None:
@@ -51,7 +68,8 @@ class MomentumObserver(DisturbanceEstimator):
         self._r = np.zeros(n)
         self._raw = np.zeros(n)
         self._rate = np.zeros(n)
-        self._prev: tuple[float, Array, Array] | None = None  # (t, p, β)
+        self._terms = np.zeros((2, n))  # (p, β) at the previous measurement
+        self._t: float | None = None  # its time [s] (None: no measurement yet)
 
     @property
     def estimate(self) -> DisturbanceEstimate:
@@ -59,7 +77,7 @@ class MomentumObserver(DisturbanceEstimator):
         return DisturbanceEstimate(self._r.copy(), self._rate.copy())
 
     def momentum_terms(self, q: Array, dq: Array) -> tuple[Array, Array]:
-        """p = M q̇ [Nm s] and β = Cᵀq̇ − g − D q̇ [Nm] at (q, q̇)."""
+        """p = M q̇ [Nm s] and β = Cᵀq̇ − g − D q̇ [Nm] at (q, q̇), with Pinocchio."""
         m, d, robot = self.robot.model, self.data, self.robot
         M = symmetrised(pin.crba(m, d, q))
         C = pin.computeCoriolisMatrix(m, d, q, dq)
@@ -68,20 +86,51 @@ class MomentumObserver(DisturbanceEstimator):
         return M @ dq, beta
 
     def update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
-        q = self.robot.check_configuration(q, "q")
-        dq = self.robot.check_configuration(dq, "dq")
-        p, beta = self.momentum_terms(q, dq)
-        prev, self._prev = self._prev, (float(t), p, beta)
-        if tau is None or prev is None:
-            return self.estimate
-        dt = float(t) - prev[0]
-        if not dt > 0:
-            raise InvalidInput("t", t, f"a time after the previous update ({prev[0]} s)")
-        tau = self.robot.check_configuration(tau, "tau")
-        y = (p - prev[1]) / dt - tau - 0.5 * (beta + prev[2])
-        a = -math.expm1(-self.gain * dt)
-        self._raw = self._raw + a * (y - self._raw)
-        old = self._r
-        self._r = self._raw if self.order == 1 else old + a * (self._raw - old)
-        self._rate = (self._r - old) / dt
+        q, dq = self.robot.check_state(q, dq)
+        return self._update(t, q, dq, tau)
+
+    def _update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
+        """`update` at a state already checked (q [rad], q̇ [rad/s] finite float64 (n,)
+        arrays, as `RobotModel.check_state` gives them: the supervisor's cycle)."""
+        t = float(t)
+        dt = 0.0
+        if tau is not None and self._t is not None:
+            dt = t - self._t
+            if not dt > 0:
+                raise InvalidInput("t", t, f"a time after the previous update ({self._t} s)")
+            tau = self.robot.check_configuration(tau, "tau")
+        else:
+            tau = None  # (re)start: only the terms of this measurement
+        selection = kernels.current()
+        if self._kernel[0] != selection:  # asked once per selection, not every cycle
+            self._kernel = (selection, kernels.compiled_for("momentum_step", chain=self._chain))
+        kernel = self._kernel[1]
+        if kernel is None or self._chain is None:
+            self._step_reference(q, dq, tau, dt)
+        else:
+            damping = self.robot.joint_damping
+            if damping is not self._damping[0]:  # a new D given to the robot: converted once
+                self._damping = (damping, kernel_damping(damping, self.robot.n))
+            kernel(
+                self.robot.n, *self._chain, self._bodies, self._gravity, self._damping[1],
+                self.gain, dt, self.order, q, dq, tau, self._terms, self._raw, self._r,
+                self._rate,
+            )  # fmt: skip
+        self._t = t
         return self.estimate
+
+    def _step_reference(self, q: Array, dq: Array, tau: Array | None, dt: float) -> None:
+        """The update of the compiled `momentum_step` with Pinocchio: p and β at the
+        measurement (q [rad], q̇ [rad/s]) replace the previous ones (`_terms`); with the
+        mean torque τ̄ [Nm] of the dt [s] since the previous measurement (None: none, only
+        the terms), the discrete update above of the raw estimate, τ̂_d and its rate (in
+        place)."""
+        p, beta = self.momentum_terms(q, dq)
+        if tau is not None:
+            y = (p - self._terms[0]) / dt - tau - 0.5 * (beta + self._terms[1])
+            a = -math.expm1(-self.gain * dt)
+            self._raw[...] = self._raw + a * (y - self._raw)
+            old = self._r.copy()
+            self._r[...] = self._raw if self.order == 1 else old + a * (self._raw - old)
+            self._rate[...] = (self._r - old) / dt
+        self._terms[0], self._terms[1] = p, beta
