@@ -278,6 +278,43 @@ def test_plots_drawn_here_when_the_child_cannot(scenes, tmp_path, monkeypatch):
     }
 
 
+def test_module_command_leaves_with_its_output_exit_code_and_files(scenes, tmp_path):
+    """`python -m invqp.cli run` skips the interpreter's teardown yet exits 3 when stopped
+    (here 0: the run is fine), prints the whole metrics JSON, writes its files and plots."""
+    out_dir = tmp_path / "module"
+    argv = ["run", str(scenes["short"]), "--duration", "0.1", "--out", str(out_dir)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "invqp.cli", *argv], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == json.loads((out_dir / "metrics.json").read_text())
+    assert {"force.png", "h.png", "activation.png", "path.png", "log.npz"} <= {
+        p.name for p in out_dir.iterdir()
+    }
+
+
+@pytest.mark.parametrize("thread", [False, True])
+def test_leave_runs_exit_handlers_flushes_and_keeps_the_code(thread):
+    """`leave(code)`: the atexit handlers run, buffered stdout is flushed, the exit status is
+    the code; with another thread running it waits for it (an ordinary exit)."""
+    script = (
+        "import atexit, sys, threading, time\n"
+        "from invqp.cli.__main__ import leave\n"
+        "atexit.register(lambda: print('handler', flush=True))\n"
+        f"if {thread}:\n"
+        "    threading.Thread(target=lambda: (time.sleep(0.3), print('thread'))).start()\n"
+        "sys.stdout.write('buffered ')\n"
+        "leave(3)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stdout.split() == (
+        ["buffered", "thread", "handler"] if thread else ["buffered", "handler"]
+    )
+
+
 def test_unsupervised_run_violates_what_augmented_prevents(scenes, tmp_path, capsys):
     """Over 6 s `--supervisor none` lets the ball 5+ cm into the margin; augmented keeps ≤ 1 mm."""
     results = {}

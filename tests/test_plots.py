@@ -123,3 +123,32 @@ def test_thinned_series_keeps_every_peak_at_its_time() -> None:
     assert np.isnan(y2).any()  # a gap stays a gap
     short = np.arange(10.0)
     assert _thin(short, short)[1] is short
+
+
+def test_figures_are_the_bytes_drawn_with_the_layout_engine_left_on(
+    run: Result, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Removing tight_layout's placeholder engine (savefig's second draw) changes no byte
+    of the four PNGs nor of a comparison's: drawn as before (plain ``fig.tight_layout()``)
+    and as now, the files are equal."""
+    from invqp.sim import plots
+
+    now, before = tmp_path / "now", tmp_path / "before"
+    for folder in (now, before):
+        (folder / "compare").mkdir(parents=True)
+    runs = {"plain": run, "augmented": run}
+    import matplotlib.pyplot as plt
+
+    fig = constraint_figure({"augmented": run})  # savefig then draws it once, not twice
+    assert fig.get_layout_engine() is None
+    plt.close(fig)
+    plot_run(run, now)
+    plots.plot_comparison(runs, now / "compare")
+    monkeypatch.setattr(plots, "_tight_layout", lambda fig: fig.tight_layout())
+    plot_run(run, before)
+    plots.plot_comparison(runs, before / "compare")
+    names = sorted(p.relative_to(now) for p in now.rglob("*.png"))
+    assert len(names) == 8
+    assert names == sorted(p.relative_to(before) for p in before.rglob("*.png"))
+    for name in names:
+        assert (now / name).read_bytes() == (before / name).read_bytes(), name

@@ -44,6 +44,20 @@ def _pyplot() -> Any:
     return plt
 
 
+def _tight_layout(fig: Any) -> None:
+    """``fig.tight_layout()``, the layout done once: matplotlib then leaves a placeholder
+    layout engine on the figure, for which `savefig` draws the whole figure once more
+    before it draws it into the file (legend placement, text layout: ~0.2 s of h.png).
+    Without an engine (unless the rcParams ask for one) `savefig` draws it once, into the
+    same pixels: the PNG files are the same byte for byte (tests/test_plots.py)."""
+    import matplotlib
+
+    fig.tight_layout()
+    rc = matplotlib.rcParams
+    if not (rc["figure.autolayout"] or rc["figure.constrained_layout.use"]):
+        fig.set_layout_engine(None)
+
+
 def _thin(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(x, y) (N,) of a time series, thinned for drawing (see `THIN_ABOVE`)."""
     n = len(y)
@@ -129,7 +143,7 @@ def constraint_figure(runs: Mapping[str, Result]) -> Any:
     if not groups:
         axes[0, 0].set_title("no constraint rows")
     axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
+    _tight_layout(fig)
     return fig
 
 
@@ -157,7 +171,7 @@ def _force_figure(runs: Mapping[str, Result]) -> Any:
     )
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    _tight_layout(fig)
     return fig
 
 
@@ -179,7 +193,7 @@ def _activation_figure(runs: Mapping[str, Result]) -> Any:
         ax.grid(alpha=0.3)
     axes[0, 0].set_title("Constraint active (Φ ≥ 0)")
     axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
+    _tight_layout(fig)
     return fig
 
 
@@ -200,7 +214,7 @@ def _path_figure(runs: Mapping[str, Result]) -> Any:
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    _tight_layout(fig)
     return fig
 
 
@@ -277,7 +291,7 @@ def plot_sweep(report: Mapping[str, Any], path: str | Path, max_keys: int = 4) -
             ax.legend(fontsize=7)
         ax.set(xlabel=key, ylabel="max violation [mm]")
         ax.xaxis.label.set_fontsize(8)
-    fig.tight_layout()
+    _tight_layout(fig)
     out = Path(path)
     fig.savefig(out, dpi=110)
     plt.close(fig)

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from invqp.constraints import Constraint
@@ -186,6 +187,19 @@ def simulate(
     diverged_at: float | None = None
     stopped_at: float | None = None  # the first cycle of a fail-safe stop
     stop_reason: str | None = None
+    # the log's columns as locals (one row of each written per cycle, no dict look-up)
+    log_t, log_q, log_dq, log_p = log["t"], log["q"], log["dq"], log["p"]
+    log_tau_c, log_tau_no, log_h, log_phi = log["tau_c"], log["tau_no"], log["h"], log["phi"]
+    log_h_true, log_active, log_status = log["h_true"], log["active"], log["status"]
+    log_slack, log_recovering, log_target = log["slack"], log["recovering"], log["target"]
+    log_cycle, log_fallback, log_relaxed = log["cycle_time_s"], log["fallback"], log["relaxed"]
+    log_dist, log_dist_rate, log_obstacles = (
+        log["disturbance"],
+        log["disturbance_rate"],
+        log["obstacles"],
+    )
+    # the end effector's Jacobian and position, and g(q) when the plant's is the model's
+    kinematics = _EndEffector(robot, fid, model_gravity=not mismatched_gravity)
     for k in range(N):
         t = k * dt
         _, q_meas, dq_meas = plant.measure()
@@ -198,16 +212,16 @@ def simulate(
             tau = rep.tau_no
             coefficients = tau[None]
             monitor.record_applied(coefficients)
-            log["active"][k] = False
+            log_active[k] = False
         else:
             coefficients = rep.torque_coefficients
-            log["active"][k] = rep.active
+            log_active[k] = rep.active
         # the plain monitor of an unsupervised run applies nothing: its status is no stop
         status = "ok" if sup is None else getattr(rep, "status", "ok")
         code = _STATUS_CODES.get(status)
         if code is None:
             raise InvqpError(f"StepReport.status {status!r} is none of {', '.join(STATUSES)}")
-        log["status"][k] = code
+        log_status[k] = code
         if stopped_at is None and status in STOP_STATUSES:
             stopped_at, stop_reason = t, getattr(rep, "stop_reason", None)
         if on_cycle is not None:
@@ -216,30 +230,28 @@ def simulate(
         obstacles = plant.obstacle_states if plants_obstacles else monitor.obstacle_states(t)
         plant.apply(tau, coefficients=coefficients)
         # "forces without gravity": the plant's own gravity (the model's may be wrong)
-        g = plant.gravity(q) if mismatched_gravity else robot.gravity(q)
-        jac[k] = robot.frame_jacobian(q, fid)[:3]
-        effort[k] = tau - g
-        log["p"][k] = robot.frame_placement(q, fid)[0]
+        g = kinematics.at(q, jac[k], log_p[k])
+        np.subtract(tau, plant.gravity(q) if g is None else g, out=effort[k])
         target = getattr(controller, "target", None)
-        log["target"][k] = target if target is not None and np.shape(target) == (3,) else np.nan
-        log["t"][k], log["q"][k], log["dq"][k] = t, q, dq
-        log["tau_c"][k], log["tau_no"][k] = tau, rep.tau_no
-        log["h"][k], log["phi"][k] = rep.h, rep.phi
+        log_target[k] = target if target is not None and np.shape(target) == (3,) else np.nan
+        log_t[k], log_q[k], log_dq[k] = t, q, dq
+        log_tau_c[k], log_tau_no[k] = tau, rep.tau_no
+        log_h[k], log_phi[k] = rep.h, rep.phi
         if true_values:  # rows on the torque at the torque applied (rates: since the last)
-            previous = log["tau_c"][k - 1] if k else None
-            log["h_true"][k] = monitor.values(
+            previous = log_tau_c[k - 1] if k else None
+            log_h_true[k] = monitor.values(
                 t, q, dq, obstacles=obstacles, tau=tau, previous_tau=previous
             )
         else:
-            log["h_true"][k] = rep.h
-        log["slack"][k] = rep.slack
-        log["recovering"][k] = rep.recovering
+            log_h_true[k] = rep.h
+        log_slack[k] = rep.slack
+        log_recovering[k] = rep.recovering
         if k == 0:
             start_phi = rep.phi.copy()
-        log["cycle_time_s"][k] = rep.cycle_time_s
-        log["fallback"][k], log["relaxed"][k] = rep.fell_back, rep.relaxed
-        log["disturbance"][k], log["disturbance_rate"][k] = rep.disturbance, rep.disturbance_rate
-        log["obstacles"][k] = obstacles.jets[:, 0]
+        log_cycle[k] = rep.cycle_time_s
+        log_fallback[k], log_relaxed[k] = rep.fell_back, rep.relaxed
+        log_dist[k], log_dist_rate[k] = rep.disturbance, rep.disturbance_rate
+        log_obstacles[k] = obstacles.jets[:, 0]
         if k % 50 == 0:
             bar.update(min(50, N - k))
     bar.close()
@@ -290,9 +302,41 @@ def simulate(
 _STATUS_CODES = {name: i for i, name in enumerate(STATUSES)}
 
 
+class _EndEffector:
+    """The logged frame's kinematics at q, in two Pinocchio passes on the robot's data:
+    the world-aligned Jacobian (its forward pass places the joints), the frame's position
+    from those joint placements, and g(q); each bit for bit as `RobotModel.frame_jacobian`,
+    `frame_placement` and `gravity` give it (one forward kinematics pass fewer).
+
+    Args:
+        robot: the supervisor's model; fid: the frame's id; model_gravity: also g(q).
+    """
+
+    def __init__(self, robot: RobotModel, fid: int, model_gravity: bool) -> None:
+        self.model, self.data, self.fid = robot.model, robot.data, int(fid)
+        self.model_gravity = model_gravity
+
+    def at(
+        self, q: NDArray[np.float64], jac: NDArray[np.float64], p: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        """Write the linear Jacobian (3, n) into `jac` and the position (3,) [m] into `p`;
+        return g(q) (n,) [Nm] (None unless `model_gravity`)."""
+        m, d = self.model, self.data
+        jac[:] = pin.computeFrameJacobian(m, d, q, self.fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        p[:] = pin.updateFramePlacement(m, d, self.fid).translation
+        return np.array(pin.computeGeneralizedGravity(m, d, q)) if self.model_gravity else None
+
+
 def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
-    """Finite state and joint speeds below DIVERGED_SPEED."""
-    return math.isfinite(q.dot(q) + dq.dot(dq)) and float(np.abs(dq).max()) < DIVERGED_SPEED
+    """Finite state and joint speeds below DIVERGED_SPEED (|q̇|² below its square says so
+    at once: no joint is faster than the norm)."""
+    speed2 = dq.dot(dq)
+    if not math.isfinite(q.dot(q) + speed2):
+        return False
+    return speed2 < _DIVERGED_SPEED2 or float(np.abs(dq).max()) < DIVERGED_SPEED
+
+
+_DIVERGED_SPEED2 = DIVERGED_SPEED * DIVERGED_SPEED
 
 
 def _plant(

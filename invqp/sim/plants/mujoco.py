@@ -22,6 +22,7 @@ can be made (`invqp.sim.plants.camera`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -32,6 +33,7 @@ from invqp.sim.plants import headless  # noqa: F401  (first: MUJOCO_GL before mu
 # isort: split
 import mujoco
 
+from invqp.estimation.sensing import _substep_weights as substep_weights
 from invqp.estimation.sensing import substep_torques
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Obstacle
@@ -138,6 +140,8 @@ class MujocoPlant:
         #: every obstacle's state at `time` (positions, velocities, ... from the motions)
         self.obstacle_states: ObstacleStates = self._obstacle_table.at(0.0)
         self.applied_ctrl = np.zeros((self.substeps, n))
+        self._weights: dict[int, Array] = {}  # number of coefficients → substep weights
+        self._ones = np.ones(self.substeps * n)
         self.reset(q_init, dq0)
 
     def _check_kinematics(self, q: Array, locked: Mapping[str, float]) -> None:
@@ -254,18 +258,19 @@ class MujocoPlant:
         ``mj_step(nstep=physics_substeps)`` call, a varying one a ctrl write and an mj_step
         per substep from the precomputed (substeps, n) array (`mujoco.rollout` gives the
         same states bit for bit but costs more per cycle here: its state copies outweigh
-        the three Python iterations it saves). The obstacles move to motion.state(t) at
-        the cycle's end (`obstacle_states`, the mocap bodies), not inside it: they touch
-        nothing (no contacts), so where they are inside the cycle changes no state of the
-        arm. A new measurement is then sampled; the data is made consistent (mj_forward)
-        when it is next read (`data`, `frame_position`, `render`): it changes no state.
+        the three Python iterations it saves; MuJoCo's actuator history with a delay could
+        feed the substeps to one mj_step(nstep) too, but the public `model` would then
+        read ctrl late for anyone stepping it, for ~5 µs of a cycle's 25 µs of stepping).
+        The obstacles move to motion.state(t) at the cycle's end (`obstacle_states`, the
+        mocap bodies), not inside it: they touch nothing (no contacts), so where they are
+        inside the cycle changes no state of the arm. A new measurement is then sampled;
+        the data is made consistent (mj_forward) when it is next read (`data`,
+        `frame_position`, `render`): it changes no state.
         """
-        torques = substep_torques(
-            tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
-        )
+        torques, held = self._substep_torques(tau_c, tau_rate, coefficients)
         m, d = self._model, self._data
         self.applied_ctrl[:] = torques
-        if (torques == torques[0]).all():  # held: MuJoCo's own loop
+        if held:  # held: MuJoCo's own loop
             d.ctrl[:] = torques[0]
             mujoco.mj_step(m, d, self.substeps)
         else:
@@ -277,6 +282,42 @@ class MujocoPlant:
         self._move_obstacles()
         self._stale = True
         self._sample()
+
+    def _substep_torques(
+        self, tau_c: NDArray, tau_rate: NDArray | None, coefficients: NDArray | None
+    ) -> tuple[Array, bool]:
+        """(substeps, n) torques of `apply` [Nm] and whether they are one torque held.
+
+        `substep_torques` (the same weights, the same product) with its checks folded into
+        one: float (m, n) coefficients whose torques and τ_c are finite are taken as they
+        are; anything else goes through `substep_torques`, which refuses it. Held: no
+        coefficient beyond the first (the rows are then τ_c itself, 1.0 · τ_c)."""
+        c = coefficients
+        if (
+            tau_rate is None
+            and isinstance(c, np.ndarray)
+            and c.dtype == np.float64
+            and c.ndim == 2
+            and c.shape[1] == self.n
+            and isinstance(tau_c, np.ndarray)
+            and tau_c.shape == (self.n,)
+        ):
+            weights = self._weights.get(c.shape[0])
+            if weights is None:
+                weights = self._weights[c.shape[0]] = substep_weights(
+                    c.shape[0], self.control_period, self.substeps
+                )
+            torques: Array = weights @ c
+            # their sum is finite when every one is (a sum beyond 1e308: the full check)
+            ones = self._ones
+            if math.isfinite(
+                torques.reshape(-1).dot(ones[: torques.size]) + tau_c.dot(ones[: self.n])
+            ):
+                return torques, c.shape[0] == 1 or not c[1:].any()
+        torques = substep_torques(
+            tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
+        )
+        return torques, bool((torques == torques[0]).all())
 
     # -- queries ---------------------------------------------------------------------------
     def _at(self, q: NDArray) -> mujoco.MjData:
