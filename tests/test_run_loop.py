@@ -164,3 +164,40 @@ def test_each_obstacle_motion_is_evaluated_once_per_cycle() -> None:
     assert calls == [0.0] + [k * dt for k in range(n + 1)]
     positions = np.array([motion.state(t).position for t in result.log["t"]])
     assert np.array_equal(result.log["obstacles"][:, 0], positions)
+
+
+def test_log_npz_deflates_what_shrinks_and_reads_back_equal(tmp_path: Path) -> None:
+    """log.npz deflates the near-constant columns (flags, zeros, statuses, time) and stores
+    the noisy ones, a column at rest over its first samples too; numpy.load gives every
+    array back equal, and the zip's CRCs check."""
+    import zipfile
+
+    from invqp.sim.result import ConstraintRows, Result
+
+    rng = np.random.default_rng(3)
+    n = 20_000
+    # at rest over its first quarter (more than a first 64 KB would show), noisy after
+    settling = np.concatenate((np.zeros(n // 4), rng.normal(size=n - n // 4)))
+    log = {
+        "t": np.arange(n) * 0.002,
+        "noisy": rng.normal(size=(n, 7)),
+        "settling": settling,  # the sample spans it: stored
+        "active": np.zeros((n, 3), bool),
+        "slack": np.zeros((n, 3)),
+        "status": np.zeros(n, np.int8),
+        "empty": np.zeros((0, 3)),
+    }
+    result = Result("s", "augmented", {"scene": "s"}, log, ["a:0", "a:1", "a:2"], [0, 1, 2])
+    result.constraints = [ConstraintRows("a", "m", 0, 3)]
+    out = result.save(tmp_path / "run")
+    with zipfile.ZipFile(out / "log.npz") as z:
+        assert z.testzip() is None
+        kinds = {i.filename: i.compress_type for i in z.infolist()}
+    stored = {name for name, kind in kinds.items() if kind == zipfile.ZIP_STORED}
+    assert {"noisy.npy", "settling.npy"} <= stored
+    assert not {"active.npy", "slack.npy", "status.npy", "t.npy"} & stored
+    back = Result.load(out)
+    assert back.log.keys() == log.keys()
+    for key, value in log.items():
+        assert back.log[key].dtype == value.dtype and np.array_equal(back.log[key], value)
+    assert back.row_names == result.row_names and back.constraints == result.constraints

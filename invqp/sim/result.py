@@ -8,7 +8,9 @@ nor matplotlib.
 from __future__ import annotations
 
 import json
+import time
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -35,6 +37,12 @@ UNKNOWN_UNIT = "its unit"
 #: zlib level of log.npz: 1 deflates a log to the size of the default level (6) within
 #: 1 %, in two thirds of the time (its float columns hardly compress at any level)
 NPZ_COMPRESSLEVEL = 1
+#: a member of log.npz is deflated when NPZ_SAMPLE bytes of its data deflate to at most
+#: NPZ_DEFLATE_BELOW of their size, else stored: flags, statuses, slacks and other
+#: near-constant columns shrink 5–1000×, states, torques and forces by 0–25 % at most of
+#: the write's time (paper_lwr4: 0.15 → 0.03 s, the file 4.5 → 6.9 MB; multi_obstacle_lwr4,
+#: whose h deflates to 57 %: 0.25 → 0.22 s, 7.1 → 7.5 MB)
+NPZ_SAMPLE, NPZ_DEFLATE_BELOW = 65536, 0.5
 
 
 class ConstraintRows(NamedTuple):
@@ -143,9 +151,31 @@ class Result:
 
 
 def _save_npz(path: Path, arrays: dict[str, Any]) -> None:
-    """`numpy.savez_compressed` at zlib level `NPZ_COMPRESSLEVEL`: the same .npz format
-    (`numpy.load` reads it), one NAME.npy member per array."""
+    """`numpy.savez_compressed` at zlib level `NPZ_COMPRESSLEVEL` for the members worth
+    deflating (`NPZ_DEFLATE_BELOW`), the others stored: the same .npz format (`numpy.load`
+    reads it), one NAME.npy member per array."""
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESSLEVEL) as z:
         for name, value in arrays.items():
-            with z.open(f"{name}.npy", "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=True)
+            array = np.asanyarray(value)
+            member_name: str | zipfile.ZipInfo = f"{name}.npy"
+            if not _worth_deflating(array):
+                member_name = zipfile.ZipInfo(f"{name}.npy", time.localtime(time.time())[:6])
+                member_name.compress_type = zipfile.ZIP_STORED
+            with z.open(member_name, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, array, allow_pickle=True)
+
+
+def _worth_deflating(array: NDArray[Any]) -> bool:
+    """`NPZ_SAMPLE` bytes of the array's data, in four runs spread over it (a log often
+    starts at rest), deflate (level `NPZ_COMPRESSLEVEL`) to at most `NPZ_DEFLATE_BELOW` of
+    their size (object arrays and empty ones: True)."""
+    if array.dtype.hasobject or array.size == 0:
+        return True
+    flat = np.ravel(array)
+    run = max(1, NPZ_SAMPLE // (4 * max(1, array.itemsize)))
+    if flat.size <= 4 * run:
+        sample = flat.tobytes()
+    else:
+        starts = np.linspace(0, flat.size - run, 4).astype(int)
+        sample = b"".join(flat[i : i + run].tobytes() for i in starts)
+    return len(zlib.compress(sample, NPZ_COMPRESSLEVEL)) <= NPZ_DEFLATE_BELOW * len(sample)
