@@ -33,5 +33,12 @@ def leave(code: int) -> None:
     os._exit(code)
 
 
-if __name__ == "__main__":
+def command() -> None:
+    """The `invqp` command as a console-script entry point: `main` on sys.argv, then
+    `leave` with its exit status (``[project.scripts] invqp = "invqp.cli.__main__:command"``
+    gives the installed command the same exit as ``python -m invqp.cli``)."""
     leave(main())
+
+
+if __name__ == "__main__":
+    command()
