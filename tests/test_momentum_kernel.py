@@ -166,20 +166,32 @@ def test_invqp_kernel_numpy_in_the_environment_runs_the_reference() -> None:
 
 
 def test_a_refused_update_leaves_the_observer_as_it_was() -> None:
-    """A measurement not after the previous one, or a torque of the wrong size, raises
-    InvalidInput and changes neither the terms nor the estimate."""
+    """A measurement not after the previous one, or a torque of the wrong size or not
+    finite (also through the supervisor's `_update`), raises InvalidInput and changes
+    neither the terms nor the estimate; so does a NaN torque of the extended-state
+    observer's `_update`."""
     obs = invqp.MomentumObserver(invqp.RobotModel(URDF))
     obs.update(0.0, Q0, np.ones(7), None)
     obs.update(DT, Q0 + 0.01, np.ones(7), np.ones(7))
     before = (obs._terms.copy(), obs._r.copy(), obs._rate.copy(), obs._t)
-    for t, tau in ((DT, np.ones(7)), (0.0, np.ones(7)), (2 * DT, np.ones(6))):
+    nan = np.full(7, np.nan)
+    for t, tau, call in (
+        (DT, np.ones(7), obs.update), (0.0, np.ones(7), obs.update),
+        (2 * DT, np.ones(6), obs.update), (2 * DT, nan, obs.update), (2 * DT, nan, obs._update),
+    ):  # fmt: skip
         with pytest.raises(invqp.InvalidInput):
-            obs.update(t, Q0 + 0.02, np.zeros(7), tau)
+            call(t, Q0 + 0.02, np.zeros(7), tau)
         assert np.array_equal(before[0], obs._terms)
         assert np.array_equal(before[1], obs._r) and np.array_equal(before[2], obs._rate)
         assert obs._t == before[3]
     with pytest.raises(invqp.InvalidInput):
         invqp.MomentumObserver(invqp.RobotModel(URDF), order=3)
+    eso = invqp.ExtendedStateObserver(invqp.RobotModel(URDF), 60.0, DT)
+    eso._update(0.0, Q0, np.zeros(7), None)
+    state = eso._x.copy() if eso._x is not None else None
+    with pytest.raises(invqp.InvalidInput):
+        eso._update(DT, Q0, np.zeros(7), nan)
+    assert state is not None and np.array_equal(state, eso._x)
 
 
 @pytest.mark.parametrize("degree", [0, 1])

@@ -98,10 +98,13 @@ class ExtendedStateObserver(DisturbanceEstimator):
 
     def _update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
         """`update` at a state already checked (q [rad], q̇ [rad/s] finite float64 (n,)
-        arrays, as `RobotModel.check_state` gives them: the supervisor's cycle)."""
+        arrays, as `RobotModel.check_state` gives them) under a torque τ̄ [Nm] that is a
+        float64 (n,) array or None: the supervisor's cycle."""
         if self._x is None or tau is None:
             return self._restart(q, dq)
-        return self._advance(q, self.robot.check_configuration(tau, "tau"))
+        if not math.isfinite(tau.dot(tau)):  # refused, named by check_configuration
+            tau = self.robot.check_configuration(tau, "tau")
+        return self._advance(q, tau)
 
     def _restart(self, q: Array, dq: Array) -> DisturbanceEstimate:
         """(Re)start at the measured q [rad] (and, the first time, q̇ [rad/s], w = 0)."""

@@ -87,18 +87,27 @@ class MomentumObserver(DisturbanceEstimator):
 
     def update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
         q, dq = self.robot.check_state(q, dq)
-        return self._update(t, q, dq, tau)
+        return self._step(t, q, dq, tau)
 
     def _update(self, t: float, q: Array, dq: Array, tau: Array | None) -> DisturbanceEstimate:
         """`update` at a state already checked (q [rad], q̇ [rad/s] finite float64 (n,)
-        arrays, as `RobotModel.check_state` gives them: the supervisor's cycle)."""
+        arrays, as `RobotModel.check_state` gives them) under a torque τ̄ [Nm] that is a
+        float64 (n,) array or None: the supervisor's cycle."""
+        return self._step(t, q, dq, tau, checked=True)
+
+    def _step(
+        self, t: float, q: Array, dq: Array, tau: Array | None, checked: bool = False
+    ) -> DisturbanceEstimate:
+        """The update at a checked state; τ̄ [Nm] checked here (only for finite values
+        when `checked`: a float64 (n,) array already)."""
         t = float(t)
         dt = 0.0
         if tau is not None and self._t is not None:
             dt = t - self._t
             if not dt > 0:
                 raise InvalidInput("t", t, f"a time after the previous update ({self._t} s)")
-            tau = self.robot.check_configuration(tau, "tau")
+            if not (checked and math.isfinite(tau.dot(tau))):
+                tau = self.robot.check_configuration(tau, "tau")
         else:
             tau = None  # (re)start: only the terms of this measurement
         selection = kernels.current()
