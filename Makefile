@@ -39,11 +39,14 @@ bench: $(VENV)
 	$(BIN)/python benchmarks/report.py
 
 # The compiled kernels under AddressSanitizer and UndefinedBehaviorSanitizer, run by
-# tests/test_kernels.py, tests/test_pair_features.py and tests/test_kernel_refusals.py
-# (docs/kernel.md). gcc builds it directly, not setup.py: Python's CFLAGS carry -fwrapv,
-# which defines signed overflow and so hides it from UBSan. The build goes to a copy of the
-# package in build/sanitize/ (the in-place extension the venv imports is not touched),
-# which PYTHONPATH puts first; gcc's libasan is preloaded into the (uninstrumented)
+# tests/test_kernels.py, tests/test_pair_features.py, tests/test_kernel_refusals.py,
+# tests/test_policy.py and tests/test_momentum_kernel.py (docs/kernel.md). gcc builds it
+# directly, not setup.py: Python's CFLAGS carry -fwrapv, which defines signed overflow and
+# so hides it from UBSan. The build replaces the extension in a copy of the package in
+# build/sanitize/ (the in-place extension the venv imports is not touched), which
+# PYTHONPATH puts first; the check before the tests asserts that the module imported is
+# that build and is instrumented (until 2026-12-17 the build went to the copy's top level,
+# and the copied uninstrumented extension was the one tested); gcc's libasan is preloaded into the (uninstrumented)
 # interpreter, with libstdc++ (else ASan's __cxa_throw interceptor fails on the first C++
 # exception of Pinocchio or Coal). Any report aborts the run; the refusal tests' child
 # processes inherit the environment.
@@ -59,17 +62,18 @@ sanitize: $(VENV)
 	rm -rf $(SANITIZE_DIR)
 	mkdir -p $(SANITIZE_DIR)
 	cp -R invqp $(SANITIZE_DIR)/invqp
-	rm -f $(SANITIZE_DIR)/invqp/*.so
+	rm -f $(SANITIZE_DIR)/invqp/kernels/*.so
 	find $(SANITIZE_DIR) -name __pycache__ -type d -prune -exec rm -rf {} +
 	ln -s ../../robots ../../scenes $(SANITIZE_DIR)/
 	gcc $(SANITIZE_CFLAGS) \
 		-I"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')" \
-		invqp/kernels/_kernel.c -o $(SANITIZE_DIR)/invqp/_kernel$$($(BIN)/python -c \
+		invqp/kernels/_kernel.c -o $(SANITIZE_DIR)/invqp/kernels/_kernel$$($(BIN)/python -c \
 		'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 	$(SANITIZE_ENV) $(BIN)/python -P -c "import invqp.kernels as k; f = k.compiled.__file__; \
-		print('make sanitize: testing', f); assert '/$(SANITIZE_DIR)/' in f, f"
+		print('make sanitize: testing', f); assert '/$(SANITIZE_DIR)/' in f, f; \
+		assert b'__asan_report' in open(f, 'rb').read(), f + ' is not instrumented'"
 	$(SANITIZE_ENV) $(BIN)/pytest -p no:cacheprovider tests/test_kernels.py tests/test_pair_features.py \
-		tests/test_kernel_refusals.py
+		tests/test_kernel_refusals.py tests/test_policy.py tests/test_momentum_kernel.py
 
 clean:
 	rm -rf $(VENV) results .mypy_cache .pytest_cache .ruff_cache
