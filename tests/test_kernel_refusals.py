@@ -191,13 +191,19 @@ def _policy_blocks_cases(args: Args) -> list[Case]:
     for name, rows in bad_blocks:
         case = _with(args, 1, np.array(rows, np.int64))
         out.append((f"blocks: {name}", case, VALUE, "expected (r >= 0"))
-    for bad in (np.nan, np.inf, 0.0, 1.0):
-        gamma = args[6].copy()
+    return out + _gamma_taylor_cases(args, 6, 7)
+
+
+def _gamma_taylor_cases(args: Args, at_gamma: int, at_taylor: int) -> list[Case]:
+    """γ (at `at_gamma`) not finite and negative, a Taylor coefficient not positive."""
+    out: list[Case] = []
+    for bad in (np.nan, np.inf, -np.inf, 0.0, 1.0):
+        gamma = args[at_gamma].copy()
         gamma[-1] = bad
-        out.append((f"gamma = {bad}", _with(args, 6, gamma), VALUE, "gamma"))
-    taylor = args[7].copy()
+        out.append((f"gamma = {bad}", _with(args, at_gamma, gamma), VALUE, "gamma"))
+    taylor = args[at_taylor].copy()
     taylor[1] = 0.0
-    out.append(("taylor[1] = 0", _with(args, 7, taylor), VALUE, "taylor"))
+    out.append(("taylor[1] = 0", _with(args, at_taylor, taylor), VALUE, "taylor"))
     return out
 
 
@@ -486,14 +492,7 @@ def _same_layout(a: np.ndarray, b: Any) -> bool:
 
 def _invariance_cases(args: Args) -> list[Case]:
     """γ not finite and negative, a Taylor coefficient not positive, r beyond 1..3."""
-    out: list[Case] = []
-    for bad in (np.nan, np.inf, -np.inf, 0.0, 1.0):
-        gamma = args[6].copy()
-        gamma[-1] = bad
-        out.append((f"gamma = {bad}", _with(args, 6, gamma), VALUE, "gamma"))
-    taylor = args[7].copy()
-    taylor[1] = 0.0
-    out.append(("taylor[1] = 0", _with(args, 7, taylor), VALUE, "taylor"))
+    out = _gamma_taylor_cases(args, 6, 7)
     for r in (0, 4):
         out.append((f"r = {r}", _with(args, 1, r), VALUE, "expected an integer"))
     return out

@@ -149,7 +149,7 @@ class InvariancePolicy:
         kernel = kernels.compiled_for("policy_blocks", max_degree=self._max_degree)
         code = kernel(*args) if kernel is not None else -1
         if code == -1:  # a term the kernel does not read (e.g. float32), or a plain margin
-            code = _policy_blocks(*args, compiled=kernel is not None)
+            code = policy_blocks_reference(*args, compiled=kernel is not None)
         if code <= -2:
             b = -2 - code
             raise NumericalFailure(self.blocks[b].name, terms[b].derivatives, "finite terms")
@@ -227,6 +227,8 @@ def policy_blocks_reference(
     z_pol: FloatArray,
     input_rows: NDArray[np.bool_],
     inside: NDArray[np.int64],
+    *,
+    compiled: bool = False,
 ) -> int:
     """The NumPy reference of the compiled ``policy_blocks`` (its arguments): the policy
     over every constraint of a cycle, block by block. terms: each constraint's
@@ -235,36 +237,9 @@ def policy_blocks_reference(
     the disturbance margin (n,) [Nm] or None. Writes, per row, A = a_i, z_nom = a_iᵀu_no +
     b_i, h, Φ, active, z_c (the bound on a_iᵀu), z_pol (on h⁽ʳ⁾) and input_rows (r = 0);
     inside (nb,): each block's rows with h > 0 (r ≥ 1). Returns 0, or −2 − b when block b
-    has a non-finite derivative or nominal value."""
-    return _policy_blocks(
-        terms, blocks, n, v, lookahead, u_no, gamma, taylor, margin, A, z_nom, h, phi,
-        active, z_c, z_pol, input_rows, inside, compiled=False,
-    )  # fmt: skip
-
-
-def _policy_blocks(
-    terms: Sequence[ConstraintTerms],
-    blocks: NDArray[np.int64],
-    n: int,
-    v: int,
-    lookahead: bool,
-    u_no: FloatArray,
-    gamma: FloatArray,
-    taylor: FloatArray,
-    margin: FloatArray | None,
-    A: FloatArray,
-    z_nom: FloatArray,
-    h: FloatArray,
-    phi: FloatArray,
-    active: NDArray[np.bool_],
-    z_c: FloatArray,
-    z_pol: FloatArray,
-    input_rows: NDArray[np.bool_],
-    inside: NDArray[np.int64],
-    compiled: bool,
-) -> int:
-    """`policy_blocks_reference`, with the compiled ``invariance_rows`` per block where it
-    applies when `compiled`."""
+    has a non-finite derivative or nominal value. `compiled`: run the compiled
+    ``invariance_rows`` per block where it applies (`InvariancePolicy.evaluate`'s fallback).
+    """
     for b, ((r, start, stop), tm) in enumerate(zip(blocks.tolist(), terms, strict=True)):
         sl, g = slice(start, stop), gamma[start:stop]
         A[sl] = tm.rows
