@@ -23,9 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from invqp import kernels
+from invqp.estimation.chain_kernel import ChainKernel
 from invqp.exceptions import InvalidInput
-from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -150,12 +149,8 @@ class SensingCompensator:
         tau_f = sensing.velocity_filter
         self._alpha = 1.0 if tau_f == 0 else -math.expm1(-self.dt / tau_f)
         self._half = 0.5 * self.dt if sensing.velocity_from_positions else 0.0
-        # the model as the compiled delay bridge reads it (ABA; bind time)
-        self._chain = chain_table(robot.model)
-        self._bodies = inertia_table(robot.model)
-        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
+        self._kernel = ChainKernel(robot, "sensing_predict")  # the delay bridge's model (ABA)
         self._ideal = sensing.ideal  # (a frozen dataclass)
-        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
         # the acceleration kept for ideal sensing, which never reads it (read-only)
         self._zero = np.zeros(robot.n)
         self._zero.setflags(write=False)
@@ -248,11 +243,8 @@ class SensingCompensator:
         self._pending = False
         # the cycles applied since the measurement (none before the first cycle), oldest first
         applied = [self._torques[-1 - age] for age in range(min(D, len(self._torques)) - 1, -1, -1)]
-        selection = kernels.current()
-        if self._kernel[0] != selection:  # asked once per selection, not every cycle
-            self._kernel = (selection, kernels.compiled_for("sensing_predict", chain=self._chain))
-        kernel = self._kernel[1]
-        if kernel is None or self._chain is None:
+        kernel = self._kernel.entry()
+        if kernel is None:
             return self._predict_reference(q, dq, disturbance, applied, accel, velocity_lag)
         coefficients = _stacked(applied, self.robot.n)
         if not owned:
@@ -260,9 +252,8 @@ class SensingCompensator:
         n = self.robot.n
         tau_d = None if disturbance is None else np.ascontiguousarray(disturbance, np.float64)
         kernel(
-            n, *coefficients.shape[:2], *self._chain, self._bodies, self._gravity,
-            kernel_damping(self.robot.joint_damping, n), coefficients, tau_d, self.dt,
-            self._alpha, self._half, accel, velocity_lag, self._lag, q, dq,
+            n, *coefficients.shape[:2], *self._kernel.model_arguments(), coefficients, tau_d,
+            self.dt, self._alpha, self._half, accel, velocity_lag, self._lag, q, dq,
         )  # fmt: skip
         return q, dq
 

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from invqp import kernels
+from invqp.estimation.chain_kernel import ChainKernel
 from invqp.estimation.observers.estimator import Array, DisturbanceEstimate, DisturbanceEstimator
 from invqp.exceptions import InvalidInput
-from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel, symmetrised
 
 
@@ -55,13 +54,8 @@ class ExtendedStateObserver(DisturbanceEstimator):
         self._A = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
         self._B = np.array([h * h / 2, h, 0.0])
         self.gains = self._place(math.exp(-self.bandwidth * h))
-        # the model as the compiled step reads it (ABA, CRBA; bind time, as frame tables)
-        self._chain = chain_table(robot.model)
-        self._bodies = inertia_table(robot.model)
-        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
-        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
-        # RobotModel.joint_damping and its float64 (n,) form for the kernel
-        self._damping: tuple[Array | None, Array] = (None, np.zeros(robot.n))
+        # the model as the compiled step reads it (ABA, CRBA)
+        self._kernel = ChainKernel(robot, "extended_state_step")
         self.reset()
 
     def _place(self, pole: float) -> Array:
@@ -116,22 +110,13 @@ class ExtendedStateObserver(DisturbanceEstimator):
 
     def _advance(self, q: Array, tau: Array) -> DisturbanceEstimate:
         """One predict and correct from the checked measurement q [rad] under τ̄ [Nm]."""
-        selection = kernels.current()
-        if self._kernel[0] != selection:  # asked once per selection, not every cycle
-            self._kernel = (
-                selection,
-                kernels.compiled_for("extended_state_step", chain=self._chain),
-            )
-        kernel = self._kernel[1]
-        if kernel is None or self._chain is None:
+        kernel = self._kernel.entry()
+        if kernel is None:
             self._step_reference(q, tau)
         else:
-            damping = self.robot.joint_damping
-            if damping is not self._damping[0]:  # a new D given to the robot: converted once
-                self._damping = (damping, kernel_damping(damping, self.robot.n))
             kernel(
-                self.robot.n, *self._chain, self._bodies, self._gravity, self._damping[1],
-                self.gains, self.dt, q, tau, self._x, self._torque, self._rate,
+                self.robot.n, *self._kernel.model_arguments(), self.gains, self.dt, q, tau,
+                self._x, self._torque, self._rate,
             )  # fmt: skip
         return DisturbanceEstimate(self._torque.copy(), self._rate.copy())
 

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from invqp import kernels
+from invqp.estimation.chain_kernel import ChainKernel
 from invqp.estimation.observers.estimator import Array, DisturbanceEstimate, DisturbanceEstimator
 from invqp.exceptions import InvalidInput
-from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import RobotModel, symmetrised
 
 
@@ -54,13 +53,7 @@ class MomentumObserver(DisturbanceEstimator):
         self.robot = robot
         self.gain = float(gain)
         self.data = robot.data  # shared scratch (see NominalController.bind)
-        # the model as the compiled step reads it (bind time, as the frame tables)
-        self._chain = chain_table(robot.model)
-        self._bodies = inertia_table(robot.model)
-        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
-        self._kernel: tuple[str, kernels.EntryPoint | None] = ("", None)
-        # RobotModel.joint_damping and its float64 (n,) form for the kernel
-        self._damping: tuple[Array | None, Array] = (None, np.zeros(robot.n))
+        self._kernel = ChainKernel(robot, "momentum_step")  # the model as the kernel reads it
         self.reset()
 
     def reset(self) -> None:
@@ -110,20 +103,13 @@ class MomentumObserver(DisturbanceEstimator):
                 tau = self.robot.check_configuration(tau, "tau")
         else:
             tau = None  # (re)start: only the terms of this measurement
-        selection = kernels.current()
-        if self._kernel[0] != selection:  # asked once per selection, not every cycle
-            self._kernel = (selection, kernels.compiled_for("momentum_step", chain=self._chain))
-        kernel = self._kernel[1]
-        if kernel is None or self._chain is None:
+        kernel = self._kernel.entry()
+        if kernel is None:
             self._step_reference(q, dq, tau, dt)
         else:
-            damping = self.robot.joint_damping
-            if damping is not self._damping[0]:  # a new D given to the robot: converted once
-                self._damping = (damping, kernel_damping(damping, self.robot.n))
             kernel(
-                self.robot.n, *self._chain, self._bodies, self._gravity, self._damping[1],
-                self.gain, dt, self.order, q, dq, tau, self._terms, self._raw, self._r,
-                self._rate,
+                self.robot.n, *self._kernel.model_arguments(), self.gain, dt, self.order, q,
+                dq, tau, self._terms, self._raw, self._r, self._rate,
             )  # fmt: skip
         self._t = t
         return self.estimate
