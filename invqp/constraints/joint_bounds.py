@@ -61,6 +61,7 @@ class JointBounds(Constraint):
         k = len(names)
         self.rows_index = np.concatenate((index, index))
         self.sign = np.concatenate((np.ones(k), -np.ones(k)))
+        self._sign_column = self.sign[:, None]  # (2k, 1), formed once
         self.offset = np.concatenate((-upper, lower))
         self.row_names = [f"{self.name}:{j}:upper" for j in names] + [
             f"{self.name}:{j}:lower" for j in names
@@ -71,7 +72,12 @@ class JointBounds(Constraint):
         joint jet: h⁽ᵏ⁾ = ±q⁽ᵏ⁺²⁻ᵇ⁾, the top one ±(M⁻¹u + drift)."""
         start, r = 2 - self.base_degree, ctx.degree + self.base_degree
         jet = ctx.joints
-        derivs = (jet.lower[start : start + r, self.rows_index] * self.sign).T.copy()
+        idx, column = self.rows_index, self._sign_column  # take: the same values, fewer µs
+        derivs = jet.lower[start : start + r].T.take(idx, axis=0)  # (2k, r), C-contiguous
+        derivs *= column
         derivs[:, 0] += self.offset
-        rows = jet.input_map[self.rows_index] * self.sign[:, None]
-        return ConstraintTerms(derivs, rows, jet.top_drift[self.rows_index] * self.sign)
+        rows = jet.input_map.take(idx, axis=0)
+        rows *= column
+        drifts = jet.top_drift.take(idx)
+        drifts *= self.sign
+        return ConstraintTerms(derivs, rows, drifts)
