@@ -231,6 +231,7 @@ class PairTables:
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
         self._obstacle_key: object = None  # the obstacle_rows mapping of _obstacle_rows
+        self._every_obstacle = False  # _obstacle_rows is every row of the table, in order
         self._obstacle_rows = np.zeros(0, dtype=int)
         self._clearance_offset = np.zeros(0)
         self._sphere_radius = (
@@ -258,12 +259,17 @@ class PairTables:
         obstacle table when there is one (one indexing), else from the states."""
         v = ctx.degree
         if ctx.obstacle_jets is not None and ctx.obstacle_rows is not None and v <= 1:
+            jets = ctx.obstacle_jets
             if self._obstacle_key is not ctx.obstacle_rows:
                 self._obstacle_rows = np.array(
                     [ctx.obstacle_rows[o.name] for o in self.obstacles], dtype=int
                 )
                 self._obstacle_key = ctx.obstacle_rows
-            return ctx.obstacle_jets[self._obstacle_rows, : v + 3]
+                # every obstacle of the table, in its order: the table itself serves
+                self._every_obstacle = np.array_equal(self._obstacle_rows, np.arange(len(jets)))
+            if self._every_obstacle and v + 3 == jets.shape[1] and jets.flags.c_contiguous:
+                return jets  # read only by the pair kernels
+            return jets[self._obstacle_rows, : v + 3]
         obs = np.zeros((len(self.obstacles), v + 3, 3))
         for j, o in enumerate(self.obstacles):
             st = ctx.obstacles[o.name]
