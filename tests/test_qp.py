@@ -455,3 +455,23 @@ def test_soften_conflicts_stops_buying_slack_with_torque() -> None:
     assert stiff.relaxed and soft.relaxed
     assert np.abs(stiff.u).max() > 499.0
     assert np.abs(soft.u).max() < 5.0
+
+
+def test_a_scene_naming_one_backend_imports_no_other_solver_library() -> None:
+    """Loading the paper scene and building its supervisor (daqp) imports none of the
+    qpsolvers backends' libraries (each backend's imports are tried on its own first use;
+    before, the scene check imported all of them, 0.1 s of every `invqp run`)."""
+    import subprocess
+    import sys
+
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "paper_lwr4.toml"
+    code = (
+        "import sys, invqp\n"
+        f"sc = invqp.load_scene({str(scene)!r})\n"
+        "sup = sc.build_supervisor()\n"
+        "print(sorted(m for m in ('qpsolvers', 'osqp', 'proxsuite', 'clarabel', 'piqp',"
+        " 'quadprog') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+    assert "daqp" in available_backends() and "analytic" in available_backends()

@@ -173,3 +173,32 @@ def test_options_held_by_the_parts_cannot_disagree_with_them() -> None:
         with pytest.raises(AttributeError, match=name):
             setattr(sup, name, 1.0)
     assert sup.stopped is False and sup.stop_reason is None and sup.stopped_at is None
+
+
+def test_the_reported_cycle_time_includes_the_making_of_the_report(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """StepReport.cycle_time_s is taken after the report is made: a report that takes 5 ms
+    to make shows in it, and it never exceeds the step's wall time measured outside."""
+    import time
+
+    import invqp.supervisor.supervisor as module
+
+    robot = invqp.RobotModel(URDF)
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static([0.6, 0.6, 0.4]))
+    ctrl = invqp.CartesianImpedance("lwr_link_7", 300.0, 100.0, **HOLD)  # type: ignore[arg-type]
+    sup = invqp.AugmentedInvarianceControl(
+        robot, ctrl, [invqp.DistanceConstraint([ee])], [ball], dt=DT
+    )
+    made = module.supervised_report
+
+    def slow(*args: object) -> object:
+        time.sleep(0.005)
+        return made(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(module, "supervised_report", slow)
+    t0 = time.perf_counter()
+    _, rep = sup.step(0.0, Q0, np.zeros(robot.n))
+    wall = time.perf_counter() - t0
+    assert 0.005 <= rep.cycle_time_s <= wall

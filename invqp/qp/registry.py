@@ -1,4 +1,4 @@
-"""Backend names → factories, filled by try-imports (done once, on first use).
+"""Backend names → factories, filled by try-imports (once per name, on its first use).
 
 Names: "analytic" (numpy, always), "daqp" (direct, warm-started daqp.Model), and the
 qpsolvers adapters "quadprog", "proxqp", "osqp", "piqp", "clarabel", "qpsolvers-daqp".
@@ -64,34 +64,33 @@ def _factory(name: str) -> Callable[[], QPBackend]:
 
 
 @functools.cache
-def _probe() -> tuple[dict[str, Callable[[], QPBackend]], dict[str, str]]:
-    """Try the imports once: (factories of available names, import error of the others)."""
-    factories: dict[str, Callable[[], QPBackend]] = {}
-    errors: dict[str, str] = {}
-    for name in KNOWN_BACKENDS:
-        try:
-            for module in _REQUIRES[name]:
-                importlib.import_module(module)
-        except ImportError as exc:
-            errors[name] = f"{type(exc).__name__}: {exc}"
-            continue
-        if name in _QPSOLVERS_NAME:
-            import qpsolvers
+def _probe_one(name: str) -> Callable[[], QPBackend] | str:
+    """Try the imports of one backend, once: its factory, or why it is not available."""
+    try:
+        for module in _REQUIRES[name]:
+            importlib.import_module(module)
+    except ImportError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    if name in _QPSOLVERS_NAME:
+        import qpsolvers
 
-            if _QPSOLVERS_NAME[name] not in qpsolvers.available_solvers:
-                errors[name] = (
-                    f"qpsolvers does not list {_QPSOLVERS_NAME[name]!r} among "
-                    f"available_solvers {qpsolvers.available_solvers}"
-                )
-                continue
-        factories[name] = _factory(name)
-    return factories, errors
+        if _QPSOLVERS_NAME[name] not in qpsolvers.available_solvers:
+            return (
+                f"qpsolvers does not list {_QPSOLVERS_NAME[name]!r} among "
+                f"available_solvers {qpsolvers.available_solvers}"
+            )
+    return _factory(name)
+
+
+def is_available(name: str) -> bool:
+    """The named backend's libraries import here (only its own are tried: a scene that
+    names one backend does not import the others)."""
+    return name in KNOWN_BACKENDS and not isinstance(_probe_one(name), str)
 
 
 def available_backends() -> list[str]:
     """Names of the backends whose libraries import here, "analytic" first."""
-    factories, _ = _probe()
-    return [name for name in KNOWN_BACKENDS if name in factories]
+    return [name for name in KNOWN_BACKENDS if is_available(name)]
 
 
 def get_backend(name: str) -> QPBackend:
@@ -103,7 +102,7 @@ def get_backend(name: str) -> QPBackend:
     """
     if name not in KNOWN_BACKENDS:
         raise UnknownName("backend", name, KNOWN_BACKENDS)
-    factories, errors = _probe()
-    if name not in factories:
-        raise BackendUnavailable(name, errors[name])
-    return factories[name]()
+    factory = _probe_one(name)
+    if isinstance(factory, str):
+        raise BackendUnavailable(name, factory)
+    return factory()

@@ -24,7 +24,7 @@ from invqp.estimation.observers import DisturbanceEstimator, ExtendedStateObserv
 from invqp.estimation.sensing import Sensing, friction_margin
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Box, Capsule, Cylinder, Obstacle, RobotBody, Shape, Sphere
-from invqp.qp.registry import available_backends
+from invqp.qp.registry import available_backends, is_available
 from invqp.robot.model import RobotModel
 from invqp.scene.errors import SceneError, at
 from invqp.scene.models import (
@@ -190,7 +190,7 @@ class Scene:
             return None
         backend = s.backend if backend is None else backend
         assert backend is not None
-        if backend not in available_backends():
+        if not is_available(backend):
             raise UnknownName("backend", backend, available_backends())
         robot = self.build_robot()
         augmented = kind == "augmented"

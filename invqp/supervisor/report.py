@@ -104,13 +104,13 @@ def supervised_report(
     rows: PolicyRows,
     sol: QPSolution,
     in_qp: NDArray[np.bool_],
-    times: tuple[float, float],
     row_names: list[str],
 ) -> StepReport:
     """The report of a supervised cycle: its estimate, the torque polynomial (v + 1, n)
     applied, τ_no … (`nominal`), u_no, the policy's rows (h of the rows on the input
     itself is set here, at u), the QP's solution with the rows it held (`in_qp`, whose
-    slack it reports); times: the cycle's start and now [s]."""
+    slack it reports). Its cycle_time_s is 0 here: the supervisor sets it once the report
+    is made."""
     v, u, est = len(coefficients) - 1, sol.u, estimate.est
     inputs = rows.inputs
     if inputs is not None:  # rows on the input itself (h = z_nom there): their value at u
@@ -151,7 +151,7 @@ def supervised_report(
         relaxation=sol.relaxation,
         slack=slack,
         recovering=rows.recovering,
-        cycle_time_s=times[1] - times[0],
+        cycle_time_s=0.0,
         estimation_time_s=estimate.time_s,
         qp_time_s=sol.solve_time_s,
         row_names=row_names,
@@ -166,13 +166,13 @@ def stopping_report(
     tau_rate: Array,
     tau_no: Array,
     h: Array,
-    times: tuple[float, float],
     row_names: list[str],
     status: str,
     reason: str | None,
 ) -> StepReport:
     """The report of a cycle of the fail-safe stop (status "failed" or "stopping"): no row
-    active, Φ unknown (NaN); u is τ_c (plain) or τ̇_c (augmented)."""
+    active, Φ unknown (NaN); u is τ_c (plain) or τ̇_c (augmented); cycle_time_s 0 (set by
+    the caller once the report is made)."""
     v, n, K, est = len(coefficients) - 1, len(tau_rate), len(h), estimate.est
     zeros = np.zeros(n)
     tau_c = coefficients[0].copy()
@@ -199,7 +199,7 @@ def stopping_report(
         relaxation=0.0,
         slack=np.zeros(K),
         recovering=np.zeros(K, bool),
-        cycle_time_s=times[1] - times[0],
+        cycle_time_s=0.0,
         estimation_time_s=estimate.time_s,
         qp_time_s=0.0,
         row_names=row_names,

@@ -92,9 +92,8 @@ def stopping_cycle(
     if sup.estimator.keeps_history:
         sup.estimator.push_applied(robot.dynamics(q, dq), coefficients)
     sup._previous_torque = coefficients[0].copy() if v == 0 else None
-    times = (start, time.perf_counter())
     report = stopping_report(
-        t, estimate, coefficients, tau_rate, tau_no, h, times, sup.row_names, status,
-        sup._stop.reason,
+        t, estimate, coefficients, tau_rate, tau_no, h, sup.row_names, status, sup._stop.reason,
     )  # fmt: skip
+    report.cycle_time_s = time.perf_counter() - start  # the report's making included
     return report.tau_c, report

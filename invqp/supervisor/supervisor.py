@@ -387,8 +387,8 @@ class Supervisor:
         rows: PolicyRows, sol: QPSolution, in_qp: NDArray[np.bool_], coefficients: Array,
     ) -> tuple[Array, StepReport]:  # fmt: skip
         """The torque τ_c [Nm] and the StepReport of a supervised cycle."""
-        times = (start, time.perf_counter())
         report = supervised_report(
-            t, estimate, coefficients, nominal, u_no, rows, sol, in_qp, times, self.row_names
+            t, estimate, coefficients, nominal, u_no, rows, sol, in_qp, self.row_names
         )
+        report.cycle_time_s = time.perf_counter() - start  # the report's making included
         return report.tau_c, report

@@ -7,7 +7,7 @@ from typing import Any
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from invqp.qp.registry import available_backends
+from invqp.qp.registry import available_backends, is_available
 from invqp.robot.kinematics import MAX_DEGREE
 from invqp.scene.models.base import NominalRate, Observer, SceneModel, SupervisorType, Weight
 from invqp.scene.models.context import check_length, fail, fmt
@@ -30,7 +30,7 @@ def _supervisor_default(name: str) -> Any:
 
 
 def _default_backend() -> str:
-    return "daqp" if "daqp" in available_backends() else "analytic"
+    return "daqp" if is_available("daqp") else "analytic"
 
 
 class SupervisorSection(SceneModel):
@@ -124,8 +124,8 @@ class SupervisorSection(SceneModel):
     @field_validator("backend")
     @classmethod
     def _usable(cls, name: str) -> str:
-        backends = available_backends()
-        if name not in backends:
+        if not is_available(name):
+            backends = available_backends()
             fail(f"must be one of the backends usable here: {', '.join(backends)}, got {fmt(name)}")
         return name
 
