@@ -1194,7 +1194,8 @@ def _relaxed_newton_args(rng: np.random.Generator, trial: int) -> list[object]:
 def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
     """policy_blocks(terms, blocks, n, v, lookahead, u_no, γ, Δtⁱ/i!, margin, A, z_nom, h,
     Φ, active, z_c, z_pol, input_rows, inside): 1 to 6 constraints of degree 0 to 3 (1 to
-    12 rows each), plain or augmented, lookahead on or off, a disturbance margin in every
+    12 rows each), half of them with derivatives and drifts that are views of one wider
+    array (strided), plain or augmented, lookahead on or off, a disturbance margin in every
     other augmented trial, rows inside the set and rows the lookahead alone activates."""
     from math import factorial
 
@@ -1209,7 +1210,11 @@ def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
             d[::4, 0] = -rng.uniform(0.0, 0.02, len(d[::4, 0]))
             d[::5, 1:] = 0.0
         rows = rng.standard_normal((k, n))
-        terms.append(ConstraintTerms(d, rows, 5.0 * rng.standard_normal(k)))
+        drifts = 5.0 * rng.standard_normal(k)
+        if rng.uniform() < 0.5:  # views of one wider array, as the pair paths return them
+            wide = np.concatenate((d, drifts[:, None]), axis=1)
+            d, drifts = wide[:, :r], wide[:, r]
+        terms.append(ConstraintTerms(d, rows, drifts))
         blocks.append((r, start, start + k))
         start += k
     K = start

@@ -102,14 +102,26 @@ def _terms(r: int, k: int = 3, n: int = 7, dtype: type = np.float64) -> Constrai
 
 def test_policy_blocks_leaves_what_it_does_not_read_to_the_reference() -> None:
     """The compiled policy returns −1 (the caller runs the reference) for float32 terms, a
-    relative degree above 3 and a plain supervisor's margin, and −2 − b for a non-finite
-    derivative in block b, as the reference does."""
+    negative stride, a relative degree above 3 and a plain supervisor's margin (0 for views
+    with positive strides), and −2 − b for a non-finite derivative in block b, as the
+    reference does."""
     from invqp.invariance.cycle_policy import policy_blocks_reference
 
     assert kernels.compiled is not None
     run = kernels.compiled.policy_blocks
     assert run(*_policy_call([_terms(2), _terms(0)], 1, None)) == 0
     assert run(*_policy_call([_terms(2), _terms(1, dtype=np.float32)], 1, None)) == -1
+    reversed_rows = _terms(1)._replace(rows=_terms(1).rows[::-1])  # a negative stride
+    assert run(*_policy_call([_terms(2), reversed_rows], 1, None)) == -1
+    wide = RNG.standard_normal((3, 3))  # derivatives and drifts as views: read as they are
+    assert (
+        run(
+            *_policy_call(
+                [_terms(0), _terms(1)._replace(derivatives=wide[:, :2], drifts=wide[:, 2])], 1, None
+            )
+        )
+        == 0
+    )
     assert run(*_policy_call([_terms(2), _terms(4)], 1, None)) == -1
     assert run(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == -1
     assert policy_blocks_reference(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == 0

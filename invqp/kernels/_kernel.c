@@ -2090,15 +2090,15 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
  *               active, z_c, z_pol, input_rows, inside)
  * The policy (26) over every constraint of a cycle in one call (invariance.cycle_policy's
  * InvariancePolicy.evaluate; NumPy reference: invariance.cycle_policy.policy_blocks_reference).
- * terms: a sequence of (derivatives (k, r), rows (k, n), drifts (k,)) float64 C-contiguous
- * triples (ConstraintTerms), one per row of `blocks` (nb, 3): (r, start, stop) of the
+ * terms: a sequence of (derivatives (k, r), rows (k, n), drifts (k,)) float64 triples
+ * (ConstraintTerms; views of wider arrays are read through their strides), one per row of `blocks` (nb, 3): (r, start, stop) of the
  * constraint's rows among the K rows. Per row: A = a, z_nom = a.u_no + b; r = 0 (a bound on
  * the input): h = phi = z_nom, active = z_nom >= 0, z_pol = min(z_nom, 0), z_c = -b,
  * input_rows = 1; 1 <= r <= 3: h = d[:, 0], Phi of d with its column r - v raised by the
  * margin's |a|.margin when r > v (augmented, margin given), the lookahead and (26) as
  * invariance_rows (d_policy = d), z_c = z_pol - b, inside[block] = rows with h > 0.
- * Returns 0; -1 when a term is not as read here (not a triple of float64 C-contiguous
- * arrays of those shapes, r beyond 0..3, or a plain supervisor's margin): the caller runs
+ * Returns 0; -1 when a term is not as read here (not a triple of float64 arrays of those
+ * shapes with strides >= 0, sharing no memory with an output, r beyond 0..3, or a plain supervisor's margin): the caller runs
  * the reference, which converts or names it; -2 - b when block b has a non-finite
  * derivative or nominal value (its rows from r >= 1 on are not written). */
 typedef struct {
@@ -2127,10 +2127,22 @@ static const Arg policy_blocks_spec[] = {
 };
 #undef T
 
-/* one float64 C-contiguous array of ndim dims and these sizes (d1 < 0: one dimension),
- * its buffer in b; 0 when it is, -1 (no error set, nothing held) when it is not */
-static int term_array(PyObject *o, Py_buffer *b, Py_ssize_t d0, Py_ssize_t d1) {
-    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+/* a term's float64 array (derivatives, rows or drifts) as the caller gave it, views included:
+ * its buffer and its strides in bytes (s1 = 0 for one dimension) */
+typedef struct {
+    Py_buffer b;
+    Py_ssize_t s0, s1;
+} TermArray;
+
+#define TERM2(t, i, j) (*(const double *)((const char *)(t).b.buf + (i) * (t).s0 + (j) * (t).s1))
+#define TERM1(t, i) (*(const double *)((const char *)(t).b.buf + (i) * (t).s0))
+
+/* one float64 array of ndim dims and these sizes (d1 < 0: one dimension), any strides >= 0
+ * (a view: a constraint's slice of a wider array), its buffer in t; 0 when it is, -1 (no
+ * error set, nothing held) when it is not, or when it shares memory with an output of bs */
+static int term_array(PyObject *o, TermArray *t, Py_ssize_t d0, Py_ssize_t d1, const Buffers *bs) {
+    Py_buffer *b = &t->b;
+    if (PyObject_GetBuffer(o, b, PyBUF_STRIDES | PyBUF_FORMAT) < 0) {
         PyErr_Clear();
         return -1;
     }
@@ -2138,19 +2150,24 @@ static int term_array(PyObject *o, Py_buffer *b, Py_ssize_t d0, Py_ssize_t d1) {
     if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
     int ndim = d1 < 0 ? 1 : 2;
     int ok = fmt[0] == 'd' && fmt[1] == '\0' && b->itemsize == 8 && b->ndim == ndim &&
-             b->shape != NULL && b->shape[0] == d0 && (ndim == 1 || b->shape[1] == d1);
+             b->shape != NULL && b->strides != NULL && b->shape[0] == d0 &&
+             (ndim == 1 || b->shape[1] == d1);
+    if (ok) {
+        t->s0 = b->strides[0];
+        t->s1 = ndim == 2 ? b->strides[1] : 0;
+        ok = t->s0 >= 0 && t->s1 >= 0;
+    }
+    if (ok && d0 > 0 && (ndim == 1 || d1 > 0)) { /* the bytes it spans, against the outputs */
+        const char *lo = b->buf;
+        const char *hi = lo + (d0 - 1) * t->s0 + (ndim == 2 ? (d1 - 1) * t->s1 : 0) + 8;
+        for (int j = 0; j < bs->n && ok; j++) {
+            const char *lo2 = bs->b[j].buf, *hi2 = lo2 + bs->b[j].len;
+            if (bs->out[j] && bs->b[j].len && lo < hi2 && lo2 < hi) ok = 0;
+        }
+    }
     if (!ok) {
         PyBuffer_Release(b);
         return -1;
-    }
-    return 0;
-}
-
-static int overlaps(const Py_buffer *b, const Buffers *bs) {
-    const char *lo = b->buf, *hi = lo + b->len;
-    for (int j = 0; j < bs->n; j++) {
-        const char *lo2 = bs->b[j].buf, *hi2 = lo2 + bs->b[j].len;
-        if (bs->out[j] && b->len && bs->b[j].len && lo < hi2 && lo2 < hi) return 1;
     }
     return 0;
 }
@@ -2202,38 +2219,31 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
             result = -1;
             break;
         }
-        Py_buffer bd, br, bb;
-        if (term_array(PyTuple_GET_ITEM(item, 0), &bd, k, (Py_ssize_t)r) < 0) {
+        TermArray bd, br, bb;
+        if (term_array(PyTuple_GET_ITEM(item, 0), &bd, k, (Py_ssize_t)r, &bs) < 0) {
             result = -1;
             break;
         }
-        if (term_array(PyTuple_GET_ITEM(item, 1), &br, k, n) < 0) {
-            PyBuffer_Release(&bd);
+        if (term_array(PyTuple_GET_ITEM(item, 1), &br, k, n, &bs) < 0) {
+            PyBuffer_Release(&bd.b);
             result = -1;
             break;
         }
-        if (term_array(PyTuple_GET_ITEM(item, 2), &bb, k, -1) < 0) {
-            PyBuffer_Release(&bd);
-            PyBuffer_Release(&br);
+        if (term_array(PyTuple_GET_ITEM(item, 2), &bb, k, -1, &bs) < 0) {
+            PyBuffer_Release(&bd.b);
+            PyBuffer_Release(&br.b);
             result = -1;
             break;
         }
-        if (overlaps(&bd, &bs) || overlaps(&br, &bs) || overlaps(&bb, &bs)) {
-            PyBuffer_Release(&bd);
-            PyBuffer_Release(&br);
-            PyBuffer_Release(&bb);
-            result = -1;
-            break;
-        }
-        const double *d = bd.buf, *a = br.buf, *drift = bb.buf;
         double *A = x.A + start * n, *z = x.z_nom + start;
         for (Py_ssize_t i = 0; i < k; i++) {
             double s = 0.0;
             for (Py_ssize_t j = 0; j < n; j++) {
-                A[i * n + j] = a[i * n + j];
-                s += a[i * n + j] * x.u_no[j];
+                double a = TERM2(br, i, j);
+                A[i * n + j] = a;
+                s += a * x.u_no[j];
             }
-            z[i] = s + drift[i];
+            z[i] = s + TERM1(bb, i);
         }
         if (r == 0) {
             for (Py_ssize_t i = 0; i < k; i++) {
@@ -2241,48 +2251,51 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
                 x.h[row] = x.phi[row] = z[i];
                 x.active[row] = z[i] >= 0.0;
                 x.z_pol[row] = z[i] > 0.0 ? 0.0 : z[i];
-                x.z_c[row] = -drift[i];
+                x.z_c[row] = -TERM1(bb, i);
                 x.input_rows[row] = 1;
             }
             x.inside[b] = 0;
         } else {
             double check = 0.0;
-            for (Py_ssize_t i = 0; i < k * r; i++) check += d[i] * 0.0;
+            for (Py_ssize_t i = 0; i < k; i++)
+                for (long long c = 0; c < r; c++) check += TERM2(bd, i, c) * 0.0;
             for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
             int worst = x.margin != NULL && r > v;
-            double dphi[3 * 64];
+            double dloc[3 * 64], dphi[3 * 64]; /* a chunk of the derivatives, contiguous */
             Py_ssize_t done = 0;
             long inside = 0;
-            while (isfinite(check) && done < k) { /* in chunks of 64 rows: the stack copy */
+            while (isfinite(check) && done < k) { /* in chunks of 64 rows */
                 Py_ssize_t m = k - done < 64 ? k - done : 64;
-                const double *dm = d + done * r;
-                const double *dp = dm;
+                for (Py_ssize_t i = 0; i < m; i++)
+                    for (long long c = 0; c < r; c++) dloc[i * r + c] = TERM2(bd, done + i, c);
+                const double *dp = dloc;
                 if (worst) {
                     for (Py_ssize_t i = 0; i < m; i++) {
                         double eps = 0.0;
                         for (Py_ssize_t j = 0; j < n; j++)
-                            eps += fabs(a[(done + i) * n + j]) * x.margin[j];
-                        for (long long c = 0; c < r; c++) dphi[i * r + c] = dm[i * r + c];
+                            eps += fabs(A[(done + i) * n + j]) * x.margin[j];
+                        for (long long c = 0; c < r; c++) dphi[i * r + c] = dloc[i * r + c];
                         dphi[i * r + (r - v)] += eps;
                     }
                     dp = dphi;
                 }
                 Py_ssize_t row = start + done;
                 for (Py_ssize_t i = 0; i < m; i++) {
-                    x.h[row + i] = dm[i * r];
+                    x.h[row + i] = dloc[i * r];
                     x.input_rows[row + i] = 0;
                 }
-                inside += invariance_core(m, (long)r, x.lookahead, dp, dm, z + done, x.gamma + row,
+                inside += invariance_core(m, (long)r, x.lookahead, dp, dloc, z + done, x.gamma + row,
                                           x.taylor, x.phi + row, x.active + row, x.z_pol + row);
-                for (Py_ssize_t i = 0; i < m; i++) x.z_c[row + i] = x.z_pol[row + i] - drift[done + i];
+                for (Py_ssize_t i = 0; i < m; i++)
+                    x.z_c[row + i] = x.z_pol[row + i] - TERM1(bb, done + i);
                 done += m;
             }
             if (!isfinite(check)) result = -2 - (long)b;
             x.inside[b] = inside;
         }
-        PyBuffer_Release(&bd);
-        PyBuffer_Release(&br);
-        PyBuffer_Release(&bb);
+        PyBuffer_Release(&bd.b);
+        PyBuffer_Release(&br.b);
+        PyBuffer_Release(&bb.b);
     }
     Py_DECREF(seq);
     release(&bs);
