@@ -213,3 +213,30 @@ def test_a_plain_correction_that_would_spin_a_light_wrist_stops_the_arm() -> Non
     assert m["stopped_at_s"] == pytest.approx(0.8, abs=0.01)
     assert "wrist_3_joint" in m["stop_reason"] and "next sample" in m["stop_reason"]
     assert np.isfinite(result.log["dq"]).all() and np.abs(result.log["dq"]).max() < 10.0
+
+
+def test_an_augmented_ramp_predicted_to_spin_a_joint_names_it(robot: invqp.RobotModel) -> None:
+    """spun_by_correction, augmented: the cycle's torque is the chain's ramp τ_c + s u, of
+    mean τ_c + Δt/2 u; a ramp whose mean takes the last joint beyond stop_speed × its
+    limit by the next sample is refused with the joint named, the same ramp under the
+    nominal input is not, nor a chain holding the joint still."""
+    from invqp.supervisor.stopping import spun_by_correction
+
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static([0.6, 0.6, 0.4]))
+    sup = invqp.AugmentedInvarianceControl(
+        robot, controller(), [invqp.DistanceConstraint([ee])], [ball], dt=0.002
+    )
+    dq = np.zeros(robot.n)
+    sup.step(0.0, Q0, dq)  # the chain starts
+    dyn = robot.dynamics(Q0, dq)
+    assert sup.chain.values is not None
+    sup.chain.values[0] = dyn.nle  # τ_c holds the arm: q̈ = 0
+    j = robot.n - 1
+    accel = np.zeros(robot.n)
+    accel[j] = 2.0 * sup.stop_speed * robot.velocity_limit[j] / sup.dt
+    rate = 2.0 / sup.dt * (dyn.M @ accel)  # mean τ_c + Δt/2 · rate = nle + M accel
+    reason = spun_by_correction(sup, dyn, dq, rate, np.zeros(robot.n))
+    assert reason is not None and robot.joint_names[j] in reason
+    assert spun_by_correction(sup, dyn, dq, rate, rate) is None
+    assert spun_by_correction(sup, dyn, dq, np.zeros(robot.n), np.zeros(robot.n)) is None

@@ -4,6 +4,7 @@ the stop with its report."""
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
@@ -40,17 +41,25 @@ def beyond_recovery(sup: Supervisor, dq: Array) -> str | None:
 def spun_by_correction(
     sup: Supervisor, dyn: Dynamics, dq: Array, u: Array, u_no: Array
 ) -> str | None:
-    """Why the plain supervisor's corrected torque u [Nm] may not be applied, or None: the
-    model predicts that, held over the cycle, it spins a joint beyond recovery (stop_speed
-    × its velocity limit [rad/s]) by the next sample, faster than the nominal torque u_no
-    would. A torque step is not bounded by the rows (a light wrist that no speed row
-    watches can reach 100 rad/s within one cycle of a correction for a distance); the
-    fail-safe stop brakes instead."""
+    """Why the corrected input u may not be applied, or None: the model predicts that the
+    cycle's torque under u spins a joint beyond recovery (stop_speed × its velocity limit
+    [rad/s]) by the next sample, faster than under the nominal input u_no. Plain: u is the
+    torque held [Nm]; augmented: u = τ_c⁽ᵛ⁾ and the torque is the chain's polynomial over
+    the cycle, of mean Σ_j τ_c⁽ʲ⁾ Δtʲ/(j+1)! + u Δtᵛ/(v+1)!. A torque step (plain) or a
+    ramp within a user's torque-rate limit (augmented) is not bounded by the rows: a light
+    wrist that no speed row holds can reach 40–100 rad/s within one cycle of a correction
+    (fuzz seeds 2030 and 2032); the fail-safe stop brakes instead."""
     limit = sup._stop_speed
     if limit is None:
         return None
-    dt = sup.dt
-    speed = np.abs(dq + dt * np.dot(dyn.Minv, u - dyn.nle))  # q̇(t + Δt) under u held
+    dt, v = sup.dt, sup.degree
+    if v:  # the mean torque of the cycle's polynomial (22) under u, and under u_no
+        chain = sup.chain.values
+        assert chain is not None
+        lower = sum(chain[j] * (dt**j / math.factorial(j + 1)) for j in range(v))
+        top = dt**v / math.factorial(v + 1)
+        u, u_no = lower + top * u, lower + top * u_no
+    speed = np.abs(dq + dt * np.dot(dyn.Minv, u - dyn.nle))  # q̇(t + Δt) under u
     over = speed > limit
     if not over.any():
         return None

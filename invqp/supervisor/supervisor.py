@@ -87,7 +87,7 @@ class Supervisor:
             filtering, and predict the state to the current time (`invqp.estimation.sensing`).
             False: use the measurement as if it were the current state.
         stop_speed: a joint faster than this multiple of its URDF velocity limit (or a
-            plain correction making it so by the next sample) starts the fail-safe stop
+            correction making it so by the next sample) starts the fail-safe stop
             (None: never; joints without a limit are not watched).
         braking_rate: λ [1/s] of the fail-safe stop's deceleration (`invqp.supervisor.fail_safe`).
         drive_limits: what a drive delivers bounds every correction: the URDF's efforts and,
@@ -360,16 +360,16 @@ class Supervisor:
     def _correct(
         self, dyn: Dynamics, u_no: Array, rows: PolicyRows, dq: Array
     ) -> tuple[QPSolution, NDArray[np.bool_]]:
-        """The corrective QP in the supervisor's norm (`correction.correct`); a plain
-        correction that would put a joint beyond recovery by the next sample stops."""
+        """The corrective QP in the supervisor's norm (`correction.correct`); a correction
+        that would put a joint beyond recovery by the next sample stops."""
         if self.weight == "inverse_inertia":
             self.qp.set_inertia_weight(dyn.Minv, dyn.M)
         if self.degree == 0 and self.drive_limits:  # no relaxed step beyond a joint's speed
             prev = self._previous_torque
             self.qp.relaxed_box = None if prev is None else (prev - self._step, prev + self._step)
         sol, in_qp = correct(self.qp, u_no, rows, self.table.priority, self.row_names, self.dt)
-        if self.degree == 0 and (spun := spun_by_correction(self, dyn, dq, sol.u, u_no)):
-            raise StopRequest(spun)  # a torque step no row bounds (`spun_by_correction`)
+        if spun := spun_by_correction(self, dyn, dq, sol.u, u_no):
+            raise StopRequest(spun)  # a torque step or ramp no row bounds
         return sol, in_qp
 
     def _advance(self, dyn: Dynamics, u: Array) -> Array:
