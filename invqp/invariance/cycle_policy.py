@@ -27,7 +27,7 @@ from invqp.invariance.policy import invariance_rows_reference, policy_rows
 if TYPE_CHECKING:  # for annotations only: the constraints import invqp.invariance
     from invqp.constraints.base import ConstraintTerms
 
-__all__ = ["InvariancePolicy", "PolicyRows", "RowBlock", "policy_blocks_reference"]
+__all__ = ["InvariancePolicy", "PolicyRows", "RowBlock", "one_run", "policy_blocks_reference"]
 
 FloatArray = NDArray[np.float64]
 
@@ -184,6 +184,15 @@ class InvariancePolicy:
             recovering[:] = inside
 
 
+def one_run(mask: NDArray[np.bool_]) -> slice | None:
+    """The slice of the rows of `mask` when they are one contiguous, non-empty run (it
+    indexes the same rows as the mask, as a view), else None."""
+    idx = np.flatnonzero(mask)
+    if len(idx) and int(idx[-1]) - int(idx[0]) + 1 == len(idx):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return None
+
+
 def _input_index(blocks: Sequence[RowBlock], K: int) -> slice | NDArray[np.bool_] | None:
     """The index of the rows on the input itself (r = 0) among K: a slice when they are
     one run, else their mask; None without any."""
@@ -191,11 +200,11 @@ def _input_index(blocks: Sequence[RowBlock], K: int) -> slice | NDArray[np.bool_
     for b in blocks:
         if b.degree == 0:
             mask[b.rows] = True
-    idx = np.flatnonzero(mask)
-    if not len(idx):
+    if not mask.any():
         return None
-    if int(idx[-1]) - int(idx[0]) + 1 == len(idx):
-        return slice(int(idx[0]), int(idx[-1]) + 1)
+    run = one_run(mask)
+    if run is not None:
+        return run
     mask.setflags(write=False)
     return mask
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.invariance.cycle_policy import PolicyRows
+from invqp.invariance.cycle_policy import PolicyRows, one_run
 from invqp.qp import CorrectiveQP
 from invqp.qp.solution import QPSolution
 from invqp.supervisor.fail_safe import StopRequest
@@ -25,11 +25,9 @@ def row_selector(mask: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
     active near one obstacle)."""
     key = mask.tobytes()
     if key not in _RUNS:
-        idx = np.flatnonzero(mask)
-        run = len(idx) > 0 and int(idx[-1]) - int(idx[0]) + 1 == len(idx)
         if len(_RUNS) > 4096:  # bounded: a pathological caller cannot grow it forever
             _RUNS.clear()
-        _RUNS[key] = slice(int(idx[0]), int(idx[-1]) + 1) if run else None
+        _RUNS[key] = one_run(mask)
     sel = _RUNS[key]
     return mask if sel is None else sel
 

@@ -4,13 +4,13 @@ the stop with its report."""
 
 from __future__ import annotations
 
-import math
 import time
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from invqp.estimation.sensing import ramp_mean
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.supervisor.estimate import Estimate
 from invqp.supervisor.report import StepReport, stopping_report
@@ -56,9 +56,7 @@ def spun_by_correction(
     if v:  # the mean torque of the cycle's polynomial (22) under u, and under u_no
         chain = sup.chain.values
         assert chain is not None
-        lower = sum(chain[j] * (dt**j / math.factorial(j + 1)) for j in range(v))
-        top = dt**v / math.factorial(v + 1)
-        u, u_no = lower + top * u, lower + top * u_no
+        u, u_no = (ramp_mean(np.concatenate((chain, x[None])), dt) for x in (u, u_no))
     speed = np.abs(dq + dt * np.dot(dyn.Minv, u - dyn.nle))  # q̇(t + Δt) under u
     over = speed > limit
     if not over.any():

@@ -5,14 +5,14 @@ for the rest (triangle meshes, overlapping shapes) and as the reference."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import coal
 import numpy as np
 from numpy.typing import NDArray
 
 from invqp import kernels
-from invqp.constraints.pairs.pair_features import PairClassifier
+from invqp.constraints.pairs.pair_features import PairClassifier, fill_rows
 
 Array = NDArray[np.float64]
 
@@ -62,11 +62,12 @@ class ClosestPoints:
         """The closest points of the k pairs (shape a[i] of the a's placed at rotation_a[i]
         (3, 3), centre_a[i] [m]; b[i] of the b's at rotation_b[i], centre_b[i])."""
         c = self.classifier
+        args: tuple[Any, ...] = (a, b, rotation_a, centre_a, rotation_b, centre_b)
         shape_b = np.asarray(b, np.int64) + c.first_b
         convex = ~(c.open[a] | c.open[shape_b])
         kernel = kernels.compiled_for("convex_distance", convex=bool(convex.any()))
         if kernel is None:
-            return self.find_reference(a, b, rotation_a, centre_a, rotation_b, centre_b)
+            return self.find_reference(*args)
         k = len(a)
         points, normal = np.empty((k, 2, 3)), np.empty((k, 3))
         distance, found = np.empty(k), np.empty(k, bool)
@@ -88,18 +89,8 @@ class ClosestPoints:
             found,
         )
         out = Witnesses(points, normal, found.copy(), np.zeros((k, 2), np.int64))
-        left = np.nonzero(~(convex & found))[0]
-        if len(left):  # triangle meshes, touching or overlapping shapes: Coal
-            ref = self.find_reference(
-                a[left],
-                b[left],
-                rotation_a[left],
-                centre_a[left],
-                rotation_b[left],
-                centre_b[left],
-            )
-            for mine, theirs in zip(out, ref, strict=True):
-                mine[left] = theirs
+        left = np.nonzero(~(convex & found))[0]  # triangle meshes, touching shapes: Coal
+        fill_rows(out, left, lambda: self.find_reference(*(x[left] for x in args)))
         return out
 
     def find_reference(

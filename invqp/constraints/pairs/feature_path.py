@@ -19,6 +19,7 @@ from invqp.constraints.pairs.feature_distance import (
     normal_to_point,
 )
 from invqp.constraints.pairs.jets import Jet
+from invqp.constraints.pairs.pair_features import fill_rows
 from invqp.constraints.pairs.switch_band import keep_weight
 from invqp.constraints.pairs.tables import CORE_CONTACT, DistanceJets, PairTables, WorldFeatures
 from invqp.geometry.features import LINE, POINT, TOLERANCE
@@ -189,11 +190,12 @@ class FeaturePath(PairTables):
             self.feature_pairs[sub], kind, circle, radius, offset_a, dir_a, point_b, dir_b,
             sign, body_rot,
         )  # fmt: skip
-        left = np.nonzero(~(found & self._feature_closed[sub]))[0]
-        if len(left):  # triangle meshes, touching or overlapping shapes: the reference
-            ref = self._closest_features_reference(ctx, rows[left], obs, sub[left])
-            for mine, theirs in zip(out[1:], ref[1:], strict=True):
-                mine[left] = theirs
+        left = np.nonzero(~(found & self._feature_closed[sub]))[0]  # meshes, touching shapes
+        fill_rows(  # every field but the pairs' indices, which are the same
+            out[1:],
+            left,
+            lambda: self._closest_features_reference(ctx, rows[left], obs, sub[left])[1:],
+        )
         return out
 
     def _closest_features_reference(

@@ -7,8 +7,8 @@ same call."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,6 +57,19 @@ def empty_pair_features(k: int) -> PairFeatures:
         np.zeros((k, 2)),
         np.empty(k),
     )
+
+
+def fill_rows(
+    outputs: Sequence[NDArray[np.generic]],
+    rows: NDArray[np.int_],
+    reference: Callable[[], Sequence[NDArray[np.generic]]],
+) -> None:
+    """Where a kernel left `rows` to its reference (triangle meshes, touching shapes):
+    each output's rows set to the reference's answer for them (`reference()`, called
+    only when there are rows to fill)."""
+    if len(rows):
+        for mine, theirs in zip(outputs, reference(), strict=True):
+            mine[rows] = theirs
 
 
 def _ranges(counts: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -139,7 +152,9 @@ class PairClassifier:
                 (Coal's b1, b2; read for triangle meshes only).
             rotation_a, rotation_b: (k, 3, 3) the shapes' world orientations.
         """
-        args = (a, b, witness_a, witness_b, apart, triangles, rotation_a, rotation_b)
+        args: tuple[Any, ...] = (
+            a, b, witness_a, witness_b, apart, triangles, rotation_a, rotation_b,
+        )  # fmt: skip
         shape_b = np.asarray(b, np.int64) + self.first_b
         open_pair = self.open[a] | self.open[shape_b]
         kernel = kernels.compiled_for("pair_features", convex=not bool(open_pair.all()))
@@ -164,20 +179,8 @@ class PairClassifier:
             ALIGNED,
             *out,
         )
-        left = np.nonzero(open_pair)[0]
-        if len(left):  # triangle meshes: the reference, in the same call
-            ref = self.classify_reference(
-                a[left],
-                b[left],
-                witness_a[left],
-                witness_b[left],
-                apart[left],
-                triangles[left],
-                rotation_a[left],
-                rotation_b[left],
-            )
-            for mine, theirs in zip(out, ref, strict=True):
-                mine[left] = theirs
+        left = np.nonzero(open_pair)[0]  # triangle meshes: the reference, in the same call
+        fill_rows(out, left, lambda: self.classify_reference(*(x[left] for x in args)))
         return out
 
     def classify_reference(
