@@ -68,12 +68,12 @@ def ramp_mean(coefficients: Array, duration: float) -> Array:
     c = np.asarray(coefficients, dtype=float)
     if len(c) == 1:  # a torque held over the cycle (the plain supervisor's): its value
         return np.array(c[0])
-    mean: Array = np.dot(_mean_weights(len(c), float(duration)), c)
+    mean: Array = np.dot(mean_weights(len(c), float(duration)), c)
     return mean
 
 
 @functools.lru_cache(maxsize=64)
-def _mean_weights(m: int, duration: float) -> Array:
+def mean_weights(m: int, duration: float) -> Array:
     """(m,) T^j / (j + 1)!: the mean of s^j / j! over [0, T] (read-only, cached)."""
     w = np.array([duration**j / math.factorial(j + 1) for j in range(m)])
     w.setflags(write=False)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from invqp.estimation.sensing import ramp_mean
+from invqp.estimation.sensing import mean_weights
 from invqp.exceptions import InvalidInput, NumericalFailure
 from invqp.supervisor.estimate import Estimate
 from invqp.supervisor.report import StepReport, stopping_report
@@ -52,18 +52,25 @@ def spun_by_correction(
     limit = sup._stop_speed
     if limit is None:
         return None
-    dt, v = sup.dt, sup.degree
-    if v:  # the mean torque of the cycle's polynomial (22) under u, and under u_no
+    # q̇(t + Δt) = q̇ + Δt M⁻¹(τ̄ − nle), the cycle's mean torque τ̄ = held + w u affine in the
+    # input: held = 0, w = 1 (plain); held = Σ_{j<v} τ_c⁽ʲ⁾ Δtʲ/(j+1)!, w = Δtᵛ/(v+1)!
+    dt, v, Minv = sup.dt, sup.degree, dyn.Minv
+    if v:
         chain = sup.chain.values
         assert chain is not None
-        u, u_no = (ramp_mean(np.concatenate((chain, x[None])), dt) for x in (u, u_no))
-    speed = np.abs(dq + dt * np.dot(dyn.Minv, u - dyn.nle))  # q̇(t + Δt) under u
+        weights = mean_weights(v + 1, dt)
+        free = (chain[0] if v == 1 else np.dot(weights[:v], chain)) - dyn.nle
+        w = float(weights[v])
+    else:
+        free, w = -dyn.nle, 1.0
+    free *= dt
+    speed = np.abs(np.dot(Minv, free + (dt * w) * u) + dq)  # q̇(t + Δt) under u
     over = speed > limit
-    if not over.any():
+    if not np.count_nonzero(over):
         return None
-    nominal = np.abs(dq + dt * np.dot(dyn.Minv, u_no - dyn.nle))
+    nominal = np.abs(np.dot(Minv, free + (dt * w) * u_no) + dq)
     worse = over & (speed > nominal)
-    if not worse.any():
+    if not np.count_nonzero(worse):
         return None
     j = int(np.argmax(np.where(worse, speed / limit, 0.0)))
     return (
