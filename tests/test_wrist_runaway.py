@@ -96,3 +96,44 @@ def test_stale_projector_leaves_the_rows_and_the_task_alone() -> None:
         if r > 1:
             np.testing.assert_allclose(tm.rows @ (np.eye(7) - P), 0.0, atol=1e-8)
     assert np.linalg.matrix_rank(P, tol=1e-8) < 7  # something is left to decay fast
+
+
+def _projector_of(joints: list[str] | None) -> tuple[invqp.Supervisor, np.ndarray, np.ndarray]:
+    """A supervisor with an elbow distance row and position limits of `joints` (None: all),
+    its stale projector computed afresh at one state, and the general factorisation's."""
+    from invqp.supervisor.augmentation import _projector
+
+    scene = neighbour_scene()
+    base = scene.build_supervisor("augmented", None, scene.plant, ())
+    elbow = invqp.RobotBody("elbow", "lwr_link_4", invqp.Sphere(0.08))
+    constraints = [invqp.DistanceConstraint([elbow]), invqp.JointPositionConstraint(joints)]
+    sup = invqp.Supervisor(
+        base.robot, base.controller, constraints, [base.obstacles["ball"]], degree=1
+    )
+    q, dq = np.array([0.1, -0.4, 0.2, 1.2, -0.1, -1.4, 0.3]), np.full(7, 0.05)
+    sup.step(0.0, q, dq)
+    chain = sup.chain.values
+    dyn = sup.robot.dynamics(q, dq, chain[0], True)
+    terms = sup.table.terms(0.0, q, dq, dyn, chain, sup.obstacle_states(0.0), 1)
+    task = sup.controller.task_directions(q)
+    assert sup.chain.stale is not None
+    sup.chain.stale.reset()
+    P, PM = sup.chain.stale.projector(task, dyn, terms, sup.table.degrees)
+    np.testing.assert_allclose(PM, P @ dyn.M, atol=1e-12)
+    cols = [tm.rows for r, tm in zip(sup.table.degrees, terms, strict=True) if r > 1]
+    B = np.concatenate([task, *(dyn.M @ c.T for c in cols)], axis=1)
+    return sup, P, _projector(B, dyn.M, dyn.Minv)
+
+
+def test_position_limits_on_every_joint_make_the_stale_projector_the_identity() -> None:
+    """Position limits on all seven joints span the joint space (M a_i = ±e_j): the split
+    decay's P is I without a factorisation, which the regularised one approaches to 1e-5;
+    limits on three joints leave the factorised P, a proper projector of rank < 7."""
+    sup, P, general = _projector_of(None)
+    assert sup.chain.stale is not None and sup.chain.stale.full_span
+    np.testing.assert_array_equal(P, np.eye(7))
+    np.testing.assert_allclose(general, np.eye(7), atol=1e-5)
+    sup, P, general = _projector_of(["lwr_joint_1", "lwr_joint_2", "lwr_joint_3"])
+    assert sup.chain.stale is not None and not sup.chain.stale.full_span
+    np.testing.assert_array_equal(P, general)
+    assert np.linalg.matrix_rank(P, tol=1e-8) < 7

@@ -146,6 +146,9 @@ class StaleDecay:
         self._cache: tuple[Array, Array] | None = None  # (P, P M)
         self._scaled_PM = np.zeros(0)
         self._cycle = 0
+        #: the state rows span the joint space (joint bounds on every joint): P = I, no
+        #: factorisation (the regularised one is within ~1e-6 of I there)
+        self.full_span = False
 
     def reset(self) -> None:
         """Forget the projector (it is computed again on the next cycle)."""
@@ -188,6 +191,11 @@ class StaleDecay:
         if cache is not None and self._cycle < STALE_REFRESH:  # the rows are fixed
             return cache
         self._cycle = 0
+        if self.full_span:
+            P, PM = np.eye(len(dyn.M)), dyn.M.copy()
+            self._cache = (P, PM)
+            self._scaled_PM = (self.ks - self.k0) * PM
+            return P, PM
         cols = [tm.rows for r, tm in zip(degrees, terms, strict=True) if r > 1]
         # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
         # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span

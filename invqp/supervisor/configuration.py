@@ -12,6 +12,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from invqp.constraints.base import Constraint
+from invqp.constraints.joint_bounds import JointBounds
 from invqp.constraints.torque import TorqueConstraint
 from invqp.constraints.torque_rate import TorqueRateConstraint
 from invqp.exceptions import InvalidInput
@@ -141,6 +142,17 @@ def stop_limits(robot: RobotModel, constraints: Sequence[Constraint]) -> tuple[A
             target = max_torque if isinstance(c, TorqueConstraint) else max_rate
             np.minimum.at(target, c.rows_index, bound)
     return max_torque, max_rate
+
+
+def joint_rows_span(robot: RobotModel, constraints: Sequence[Constraint]) -> bool:
+    """Whether the state rows (relative degree r > 1) of joint bounds cover every joint: then
+    span{M a_i} of the stale decay's projector is the whole joint space (a joint bound's row
+    is a_i = ±M⁻¹e_j, so M a_i = ±e_j whatever the configuration) and its projector is I."""
+    covered: set[int] = set()
+    for c in constraints:
+        if isinstance(c, JointBounds) and c.relative_degree(0) > 1:
+            covered.update(int(j) for j in c.rows_index)
+    return len(covered) == robot.n
 
 
 def departures(sup: Supervisor) -> list[str]:

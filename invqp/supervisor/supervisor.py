@@ -168,6 +168,8 @@ class Supervisor:
         self.obstacles, self.constraints = self.table.obstacles, self.table.constraints
         self.frame_ids, self.frame_rows = self.table.frame_ids, self.table.frame_rows
         self.row_names, self.rows = self.table.row_names, len(self.table)
+        if self.chain.stale is not None:
+            self.chain.stale.full_span = config.joint_rows_span(robot, self.constraints)
         self.policy = InvariancePolicy(
             self.table.blocks, self.table.gamma, v, self.dt, bool(lookahead),
             config.disturbance_margin(disturbance_margin, robot.n),
