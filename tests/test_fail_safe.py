@@ -240,3 +240,32 @@ def test_an_augmented_ramp_predicted_to_spin_a_joint_names_it(robot: invqp.Robot
     assert reason is not None and robot.joint_names[j] in reason
     assert spun_by_correction(sup, dyn, dq, rate, rate) is None
     assert spun_by_correction(sup, dyn, dq, np.zeros(robot.n), np.zeros(robot.n)) is None
+
+
+def test_the_spin_prediction_is_the_models_next_sample(robot: invqp.RobotModel) -> None:
+    """spun_by_correction predicts q̇(t + Δt) = q̇ + Δt M⁻¹(τ̄ − nle), τ̄ the ramp's mean
+    τ_c + Δt/2 u, from a moving arm whose τ_c does not hold it: a ramp that takes the last
+    joint 1 % beyond stop_speed × its limit is refused, 1 % within it is not."""
+    from invqp.supervisor.stopping import spun_by_correction
+
+    ee = invqp.RobotBody("ee", "lwr_link_7", invqp.Sphere(0.1))
+    ball = invqp.Obstacle("ball", invqp.Sphere(0.2), invqp.Static([0.6, 0.6, 0.4]))
+    sup = invqp.AugmentedInvarianceControl(
+        robot, controller(), [invqp.DistanceConstraint([ee])], [ball], dt=0.002
+    )
+    dq = np.linspace(-0.3, 0.4, robot.n)
+    sup.step(0.0, Q0, dq)
+    dyn = robot.dynamics(Q0, dq)
+    assert sup.chain.values is not None
+    tau_c = dyn.nle + dyn.M @ np.linspace(20.0, -30.0, robot.n)  # q̈ of ±20–30 rad/s²
+    sup.chain.values[0] = tau_c
+    j, dt = robot.n - 1, sup.dt
+    free = dq + dt * np.linalg.solve(dyn.M, tau_c - dyn.nle)  # under u = 0
+    assert abs(free[j]) < sup.stop_speed * robot.velocity_limit[j] / 2
+    for factor, refused in ((1.01, True), (0.99, False)):
+        target = free.copy()
+        target[j] = factor * sup.stop_speed * robot.velocity_limit[j]
+        mean = dyn.nle + dyn.M @ ((target - dq) / dt)  # the mean torque that reaches it
+        u = (mean - tau_c) * 2.0 / dt
+        reason = spun_by_correction(sup, dyn, dq, u, np.zeros(robot.n))
+        assert (reason is not None) == refused, (factor, reason)
