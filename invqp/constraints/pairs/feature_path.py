@@ -26,6 +26,8 @@ from invqp.geometry.features import LINE, POINT, TOLERANCE
 from invqp.robot.kinematics import frame_points, point_jets
 
 Array = NDArray[np.float64]
+_NONE = np.zeros(0, dtype=np.intp)  # no pair left to the reference (read-only)
+_NONE.setflags(write=False)
 
 
 class FeaturePath(PairTables):
@@ -35,14 +37,15 @@ class FeaturePath(PairTables):
         """Other robot bodies: the pair of features holding Coal's closest points, both
         moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row. Capsule bodies
         against balls, all apart, take one compiled call (`capsule_balls`)."""
-        kernel = kernels.compiled_for(
-            "capsule_balls",
-            capsule_balls=bool(self._capsule_ball.all()),
-            degree=ctx.degree,
-            switch_safe=self.switch_safe,
-        )
-        if kernel is not None:
-            return self._capsule_ball_kernel(kernel, ctx, rows, obs)
+        if self._all_capsule_balls:
+            kernel = kernels.compiled_for(
+                "capsule_balls",
+                capsule_balls=True,
+                degree=ctx.degree,
+                switch_safe=self.switch_safe,
+            )
+            if kernel is not None:
+                return self._capsule_ball_kernel(kernel, ctx, rows, obs)
         kernel = kernels.compiled_for(
             "feature_pairs", known_bodies=self._known_bodies, degree=ctx.degree, n=ctx.robot.n
         )
@@ -65,7 +68,8 @@ class FeaturePath(PairTables):
         full = k == len(self.feature_pairs)  # every feature pair: the constant tables
         tables = self._distance_tables if full else self._distance_tables_of(sel)
         body, ball_pair, size, local, obstacle = tables
-        bound = np.full(k, -1, dtype=np.int64)
+        bound = np.empty(k, dtype=np.int64)
+        bound.fill(-1)
         if v >= 1 and self.switch_safe:
             ball = (features.kind[:, 1] == POINT) & ball_pair
             bound[ball] = self._body_bound[body[ball]]
@@ -154,10 +158,10 @@ class FeaturePath(PairTables):
         kernel = kernels.compiled_for("feature_features", convex=self._convex_features)
         if kernel is None:
             return self._closest_features_reference(ctx, rows, obs, subset)
-        sub: NDArray[np.int_] = np.arange(len(self.feature_pairs)) if subset is None else subset
+        sub: NDArray[np.int_] = self._every_feature if subset is None else subset
         k = len(sub)
         kind, circle, radius = np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k)
-        offset_a, dir_a, point_b, dir_b = (np.empty((k, 3)) for _ in range(4))
+        offset_a, dir_a, point_b, dir_b = np.empty((4, k, 3))  # four C-contiguous (k, 3)
         sign, body_rot, found = np.empty(k), np.empty((k, 3, 3)), np.empty(k, bool)
         tables = self._feature_tables if subset is None else [t[sub] for t in self._feature_tables]
         kernel(
@@ -187,10 +191,14 @@ class FeaturePath(PairTables):
             found,
         )
         out = WorldFeatures(
-            self.feature_pairs[sub], kind, circle, radius, offset_a, dir_a, point_b, dir_b,
+            self.feature_pairs if subset is None else self.feature_pairs[sub], kind, circle,
+            radius, offset_a, dir_a, point_b, dir_b,
             sign, body_rot,
         )  # fmt: skip
-        left = np.nonzero(~(found & self._feature_closed[sub]))[0]  # meshes, touching shapes
+        if subset is None and self._all_closed and np.count_nonzero(found) == k:
+            left = _NONE  # every pair found by the kernel (the usual case)
+        else:  # meshes, touching shapes
+            left = np.nonzero(~(found & self._feature_closed[sub]))[0]
         fill_rows(  # every field but the pairs' indices, which are the same
             out[1:],
             left,

@@ -114,11 +114,11 @@ class PairSet(SpherePath, FeaturePath):
         derivs = np.empty((k, ctx.degree + 3))
         input_rows = np.empty((k, n))
         radius = np.empty(k)
-        for sel, part in (
-            (self.sphere_pairs, self._sphere_jets),
-            (self.feature_pairs, self._feature_jets),
+        for pairs, sel, part in (
+            (self.sphere_pairs, self._sphere_part, self._sphere_jets),
+            (self.feature_pairs, self._feature_part, self._feature_jets),
         ):
-            if len(sel):
+            if len(pairs):  # sel: a slice of the pairs when they are one run
                 out = part(ctx, rows[sel], obs)
                 derivs[sel], input_rows[sel], radius[sel] = out
         return DistanceJets(derivs, input_rows, radius)

@@ -47,11 +47,12 @@ class SpherePath(PairTables):
         and switch band included (convex meshes: their hull's nearest point too), and the
         pairs of other obstacles (triangle meshes) take the
         reference; `_sphere_jets_reference` is the NumPy reference of both."""
-        kernel = kernels.compiled_for(
-            "sphere_pairs", spheres=True, featured=bool(self._featured), degree=ctx.degree
-        )
-        if kernel is not None:
-            return self._sphere_point_kernel(kernel, ctx, rows, obs)
+        if not self._featured:  # (the point kernel reads no obstacle feature)
+            kernel = kernels.compiled_for(
+                "sphere_pairs", spheres=True, featured=False, degree=ctx.degree
+            )
+            if kernel is not None:
+                return self._sphere_point_kernel(kernel, ctx, rows, obs)
         kernel = kernels.compiled_for(
             "sphere_features",
             spheres=True,
@@ -111,11 +112,10 @@ class SpherePath(PairTables):
         """h = radius + margin − d of every pair with its derivatives, row and drift in one
         compiled call, when every pair is a robot sphere against a sphere obstacle (else
         None: the caller negates `jets`)."""
+        if not self.all_spheres or self._featured:  # (where the kernel cannot apply)
+            return None
         kernel = kernels.compiled_for(
-            "sphere_pairs",
-            spheres=self.all_spheres,
-            featured=bool(self._featured),
-            degree=ctx.degree,
+            "sphere_pairs", spheres=True, featured=False, degree=ctx.degree
         )
         if kernel is None:
             return None

@@ -15,6 +15,7 @@ from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.constraints.pairs.shape_codes import body_bound_code
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
+from invqp.invariance.cycle_policy import one_run
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -227,6 +228,13 @@ class PairTables:
         #: feature pairs of two shapes the kernels know (no triangle mesh)
         self._feature_closed = ~(self._classifier.open[body] | self._classifier.open[shape_b])
         self._convex_features = bool(self._feature_closed.any())
+        self._all_closed = bool(self._feature_closed.all())
+        self._all_capsule_balls = bool(self._capsule_ball.all())
+        self._every_feature = np.arange(len(self.feature_pairs))
+        # the two paths' pairs as slices of the pair list when each is one run (bodies in
+        # order: the usual case), else the index arrays (`PairSet._jets`)
+        self._sphere_part = one_run(self.pair_sphere) or self.sphere_pairs
+        self._feature_part = one_run(~self.pair_sphere) or self.feature_pairs
         self._clearance_margin: float | None = None
         #: (k, 2) feature kinds (robot, obstacle) of the feature pairs, last cycle
         self.feature_kinds: NDArray[np.int_] = np.zeros((len(self.feature_pairs), 2), int)
