@@ -4,17 +4,26 @@ The supervisor evaluates its obstacles' motion models once per cycle, batched by
 type (static and constant-velocity obstacles in one NumPy operation each, other motions one
 call each), and hands constraints both the array (`CycleContext.obstacle_jets`, rows in
 `CycleContext.obstacle_rows`) and a read-only name → ObstacleState mapping over it.
+
+A caller that knows the times ahead (`invqp.simulate`: the cycles t_k = k Δt) has the
+table evaluate them in one batch (`ObstacleTable.plan`): each motion over all the times at
+once, as NumPy operations on arrays where the motion's own `state` applies them to one
+time (the same IEEE operations in the same order: the same bits, tests/test_obstacle_plan.py);
+`at` then returns a planned time's states without evaluating anything (multi_obstacle_lwr4:
+~40 µs of each cycle before).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from invqp.exceptions import InvalidInput
 from invqp.geometry.bodies import Obstacle
-from invqp.geometry.motions import Linear, ObstacleState, Static
+from invqp.geometry.motions import Circular, Linear, Motion, ObstacleState, Static, Waypoints
 
 Array = NDArray[np.float64]
 
@@ -36,6 +45,8 @@ class ObstacleTable:
         """Group the motions by type; remembers which motion objects it read."""
         obstacles = self.obstacles
         self._last: tuple[float, ObstacleStates] | None = None  # the last `at`, (t, states)
+        self._planned: dict[float, int] = {}  # a planned time → its row of `_plan_jets`
+        self._plan_jets = np.zeros((0, len(obstacles), 4, 3))
         self._motions = [o.motion for o in obstacles]
         self._base = np.zeros((len(obstacles), 4, 3))  # the parts that do not change
         # exact types only: a subclass may move otherwise
@@ -73,6 +84,11 @@ class ObstacleTable:
                 break
         if self._last is not None and self._last[0] == t:
             return self._last[1]
+        row = self._planned.get(t)
+        if row is not None:
+            states = ObstacleStates(self, self._plan_jets[row])
+            self._last = (t, states)
+            return states
         jets = self._base.copy()
         if len(self._linear):
             jets[self._linear, 0] = self._start + t * self._velocity
@@ -83,6 +99,46 @@ class ObstacleTable:
         self._last = (t, states)
         return states
 
+    def plan(self, times: ArrayLike) -> None:
+        """Evaluate every obstacle at each of `times` (M,) [s] now, for `at` to return
+        (the same values, bit for bit, as `at` evaluating one time); replaces the last plan.
+        Linear, Static, Circular and Waypoints motions (exact types) are evaluated as
+        arrays over the times, other motions by their `state` at each time.
+
+        Raises:
+            InvalidInput: times that are not a 1-D array of finite numbers."""
+        ts = np.asarray(times, dtype=np.float64)
+        if ts.ndim != 1 or not np.isfinite(ts).all():
+            raise InvalidInput("times", np.shape(times), "a 1-D array of finite times [s]")
+        for o, m in zip(self.obstacles, self._motions, strict=True):
+            if o.motion is not m:
+                self._compile()
+                break
+        jets = np.broadcast_to(self._base, (ts.size, *self._base.shape)).copy()
+        # the times already evaluated (the last plan's, the last `at`'s) are copied, so that
+        # a motion is evaluated once per time (its `state`, where it is called, too)
+        listed: list[float] = ts.tolist()
+        fresh = np.ones(ts.size, dtype=bool)
+        last = self._last
+        for k, t in enumerate(listed):
+            row = self._planned.get(t)
+            if row is not None:
+                jets[k], fresh[k] = self._plan_jets[row], False
+            elif last is not None and last[0] == t:
+                jets[k], fresh[k] = last[1].jets, False
+        new = ts[fresh]
+        if len(self._linear) and new.size:
+            # (M, L, 3): the `start + t * velocity` of `at`, one row per time
+            block = jets[fresh]
+            block[:, self._linear, 0] = self._start + new[:, None, None] * self._velocity
+            jets[fresh] = block
+        for i, motion in self._other:
+            if new.size:
+                jets[fresh, i] = _motion_jets(motion, new)
+        jets.setflags(write=False)
+        self._plan_jets = jets
+        self._planned = {t: k for k, t in enumerate(listed)}
+
     def of(self, states: Mapping[str, ObstacleState]) -> ObstacleStates:
         """The table of given states (one per obstacle, checked by the caller)."""
         if isinstance(states, ObstacleStates) and states.table is self:
@@ -91,6 +147,53 @@ class ObstacleTable:
         for i, nm in enumerate(self.names):
             jets[i, 0], jets[i, 1], jets[i, 2], jets[i, 3] = states[nm]
         return ObstacleStates(self, jets)
+
+
+def _motion_jets(motion: Motion, ts: Array) -> Array:
+    """(M, 4, 3) position, velocity, acceleration and jerk of `motion` at the times `ts`
+    (M,) [s]: for a Circular or Waypoints motion (exact types) `state`'s arithmetic applied
+    to arrays (elementwise, in its order: the same bits; its scalar powers through
+    `math.pow`, as NumPy's scalar powers are: an array's power may round otherwise), for
+    any other motion its `state` at each time."""
+    out = np.zeros((ts.size, 4, 3))
+    if type(motion) is Circular:
+        e1, e2 = motion._plane  # type: ignore[attr-defined]
+        w, r = float(motion.angular_velocity), float(motion.radius)
+        a = w * ts + motion.phase
+        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+        out[:, 0] = np.asarray(motion.center, float) + r * (c * e1 + s * e2)
+        out[:, 1] = r * w * (-s * e1 + c * e2)
+        out[:, 2] = -r * w**2 * (c * e1 + s * e2)
+        out[:, 3] = r * w**3 * (s * e1 - c * e2)
+        return out
+    if type(motion) is Waypoints:
+        p, knots = np.asarray(motion.points, float), np.asarray(motion.times, float)
+        out[:, 0] = p[0]
+        out[ts >= knots[-1], 0] = p[-1]
+        inside = np.flatnonzero((ts > knots[0]) & (ts < knots[-1]))
+        if inside.size:
+            t = ts[inside]
+            i = np.searchsorted(knots, t, side="right") - 1
+            T = knots[i + 1] - knots[i]
+            x = (t - knots[i]) / T
+
+            def power(v: Array, e: float) -> Array:
+                return np.array([math.pow(u, e) for u in v.tolist()])
+
+            x2, x3, y2 = power(x, 2.0), power(x, 3.0), power(1 - x, 2.0)
+            s0 = x3 * (10 - 15 * x + 6 * x2)
+            s1 = 30 * x2 * y2
+            s2 = 60 * x * (1 - x) * (1 - 2 * x)
+            s3 = 60 * (1 - 6 * x + 6 * x2)
+            dp = p[i + 1] - p[i]
+            out[inside, 0] = p[i] + s0[:, None] * dp
+            out[inside, 1] = (s1 / T)[:, None] * dp
+            out[inside, 2] = (s2 / power(T, 2.0))[:, None] * dp
+            out[inside, 3] = (s3 / power(T, 3.0))[:, None] * dp
+        return out
+    for k, t in enumerate(ts.tolist()):
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = motion.state(t)
+    return out
 
 
 class ObstacleStates(Mapping[str, ObstacleState]):

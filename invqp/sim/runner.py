@@ -200,8 +200,13 @@ def simulate(
     )
     # the end effector's Jacobian and position, and g(q) when the plant's is the model's
     kinematics = _EndEffector(robot, fid, model_gravity=not mismatched_gravity)
+    # the obstacles of the next PLAN_CYCLES cycles (and the end of the last) in one batch,
+    # for the plant and the supervisor, which share the table (the same bits as one by one)
+    table = monitor.table.obstacle_table
     for k in range(N):
         t = k * dt
+        if k % PLAN_CYCLES == 0 and table.obstacles:
+            table.plan(np.arange(k, min(k + PLAN_CYCLES, N) + 1) * dt)
         _, q_meas, dq_meas = plant.measure()
         _, q, dq = plant.true_state()
         if not _sane(q, dq):
@@ -300,6 +305,9 @@ def simulate(
 
 
 _STATUS_CODES = {name: i for i, name in enumerate(STATUSES)}
+#: the cycles whose obstacle states `simulate` has the table evaluate at once
+#: (`ObstacleTable.plan`)
+PLAN_CYCLES = 1000
 
 
 class _EndEffector:

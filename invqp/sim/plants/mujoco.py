@@ -129,6 +129,17 @@ class MujocoPlant:
             ],
             dtype=int,
         )
+        # views of the data's buffers (MuJoCo keeps them for the data's life) and the
+        # mocap rows as a slice where they are contiguous: written every cycle
+        self._ctrl, self._mocap_pos = self._data.ctrl, self._data.mocap_pos
+        contiguous = len(self._mocap) and np.array_equal(
+            self._mocap, np.arange(self._mocap[0], self._mocap[0] + len(self._mocap))
+        )
+        self._mocap_rows: slice | NDArray = (
+            slice(int(self._mocap[0]), int(self._mocap[0]) + len(self._mocap))
+            if contiguous
+            else self._mocap
+        )
         if opts.mass_scale != 1.0:
             model.body_mass[:] *= opts.mass_scale
             model.body_inertia[:] *= opts.mass_scale
@@ -239,7 +250,7 @@ class MujocoPlant:
         """The obstacles at the current time: `obstacle_states` and the mocap bodies."""
         self.obstacle_states = self._obstacle_table.at(self.time)
         if len(self._mocap):
-            self._data.mocap_pos[self._mocap] = self.obstacle_states.jets[:, 0]
+            self._mocap_pos[self._mocap_rows] = self.obstacle_states.jets[:, 0]
 
     # -- stepping --------------------------------------------------------------------------
     def apply(
@@ -270,12 +281,13 @@ class MujocoPlant:
         torques, held = self._substep_torques(tau_c, tau_rate, coefficients)
         m, d = self._model, self._data
         self.applied_ctrl[:] = torques
+        ctrl = self._ctrl
         if held:  # held: MuJoCo's own loop
-            d.ctrl[:] = torques[0]
+            ctrl[:] = torques[0]
             mujoco.mj_step(m, d, self.substeps)
         else:
             for row in torques:
-                d.ctrl[:] = row
+                ctrl[:] = row
                 mujoco.mj_step(m, d)
         self._cycle += 1
         d.time = self.time
@@ -313,7 +325,7 @@ class MujocoPlant:
             if math.isfinite(
                 torques.reshape(-1).dot(ones[: torques.size]) + tau_c.dot(ones[: self.n])
             ):
-                return torques, c.shape[0] == 1 or not c[1:].any()
+                return torques, not np.count_nonzero(c[1:])
         torques = substep_torques(
             tau_c, tau_rate, coefficients, self.n, self.control_period, self.substeps
         )
