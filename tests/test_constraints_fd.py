@@ -588,6 +588,30 @@ def test_frame_jets_match_fd_of_placements(robot, traj, v, t0):
         assert e_pt <= TOL, (k, e_pt)
 
 
+@pytest.mark.parametrize("v", [0, 1])
+def test_point_jets_at_frame_origins_are_the_limit_of_offset_points(robot, traj, v):
+    """point_jets of points at their frames' origins (the path without cross products) are
+    the limit of the general path's as the offset goes to 0 (the gap shrinks with it), and
+    the frames' own ȯ, ö, (o⃛) and input rows."""
+    fids = [robot.frame_id(f) for f in JET_FRAMES]
+    q, dq = traj.state(0.05)
+    dyn = robot.dynamics(q, dq, traj.tau(0.05), derivatives=v == 1)
+    fj = frame_jets(robot, fids, joint_jet(q, dq, dyn, v), v)
+    idx = np.arange(len(fids))
+    at_origin = point_jets(fj, idx, np.zeros((len(fids), 3)))
+
+    def gap(eps: float) -> float:
+        near = point_jets(fj, idx, np.full((len(fids), 3), eps))
+        d = np.abs(near.derivs - at_origin.derivs).max()
+        return float(max(d, np.abs(near.input_map - at_origin.input_map).max()))
+
+    assert gap(1e-6) < 0.1  # the offset terms are linear in s near 0: the path's limit
+    assert gap(1e-8) <= 0.02 * gap(1e-6) + 1e-12
+    np.testing.assert_array_equal(at_origin.derivs[:, 0], fj.position)
+    np.testing.assert_array_equal(at_origin.derivs[:, 1:], fj.lin)
+    np.testing.assert_array_equal(at_origin.input_map, fj.input_lin)
+
+
 # --------------------------------------------------------------------------- ABA derivatives
 
 

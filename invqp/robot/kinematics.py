@@ -326,10 +326,14 @@ def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> P
     """
     s = offsets_world
     lin = frames.lin[frame_index]
-    ang = frames.ang[frame_index]
     degree = lin.shape[1] - 2
     k = s.shape[0]
     out = np.empty((k, degree + 3, 3))
+    if not np.count_nonzero(s):  # points at their frames' origins: every ω × s term is 0
+        out[:, 0] = frames.position[frame_index]
+        out[:, 1:] = lin
+        return PointJets(out, frames.input_lin[frame_index])  # (fancy indexing: a copy)
+    ang = frames.ang[frame_index]
     out[:, 0] = frames.position[frame_index] + s
     w, dw = ang[:, 0], ang[:, 1]
     if degree == 0:
