@@ -127,7 +127,7 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
     MB = Minv @ B
     gram = B.T @ MB
     diagonal = gram.reshape(-1)[:: m + 1]  # a view (gram is C-contiguous, a fresh product)
-    diagonal += 1e-10 * float(np.trace(gram)) + 1e-300
+    diagonal += 1e-10 * float(diagonal.sum()) + 1e-300  # (np.trace's sum, without its wrapper)
     chol, info = dpotrf(gram, lower=1)
     if info != 0:
         raise NumericalFailure("stale_decay projector", info, "a positive Gram matrix")
