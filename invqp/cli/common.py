@@ -122,7 +122,9 @@ def simulate_recorded(
     kind = supervisor or scene.supervisor.type
     recorders, on_cycle, snap = recorders_for(args, scene, kind)
     try:
-        return simulate(scene, supervisor, backend, duration=duration, on_cycle=on_cycle)
+        return simulate(
+            scene, supervisor, backend, duration=duration, on_cycle=on_cycle, deflate_log=True
+        )
     finally:
         finish_recorders(recorders, snap)
 

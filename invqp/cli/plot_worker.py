@@ -16,6 +16,7 @@ there.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import pickle
 import subprocess
@@ -67,7 +68,8 @@ class PlotWorker:
         """Hand `result` to the child, which draws its plots into the existing folder `out`."""
         self._result, self._out = result, Path(out)
         try:
-            pickle.dump((result, str(out)), self._pipe, protocol=pickle.HIGHEST_PROTOCOL)
+            drawn = dataclasses.replace(result, deflated={})  # the log.npz streams: not drawn
+            pickle.dump((drawn, str(out)), self._pipe, protocol=pickle.HIGHEST_PROTOCOL)
             self._pipe.close()
         except (BrokenPipeError, OSError):  # the child died: `wait` draws here
             pass

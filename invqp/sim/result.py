@@ -7,7 +7,10 @@ nor matplotlib.
 
 from __future__ import annotations
 
+import io
 import json
+import queue
+import threading
 import time
 import zipfile
 import zlib
@@ -43,6 +46,9 @@ NPZ_COMPRESSLEVEL = 1
 #: the write's time (paper_lwr4: 0.15 → 0.03 s, the file 4.5 → 6.9 MB; multi_obstacle_lwr4,
 #: whose h deflates to 57 %: 0.25 → 0.22 s, 7.1 → 7.5 MB)
 NPZ_SAMPLE, NPZ_DEFLATE_BELOW = 65536, 0.5
+#: the columns of a log that `LogDeflater` deflates while the run fills them: those of at
+#: least this many bytes [B] (multi_obstacle_lwr4: h, h_true, phi and slack, 3.3 MB each)
+DEFLATE_AHEAD_BYTES = 1 << 20
 
 
 class ConstraintRows(NamedTuple):
@@ -77,6 +83,9 @@ class Result:
     row_names: list[str] = field(default_factory=list)
     distance_columns: list[int] = field(default_factory=list)
     constraints: list[ConstraintRows] = field(default_factory=list)
+    #: log columns deflated ahead (`LogDeflater`): `save` writes them without deflating
+    #: them again when they still hold the data deflated
+    deflated: dict[str, Deflated] = field(default_factory=dict, repr=False, compare=False)
 
     def statuses(self) -> list[str]:
         """Each logged cycle's `StepReport.status` ("ok", "relaxed", ...) by name."""
@@ -113,7 +122,7 @@ class Result:
             CONSTRAINT_SIZES_KEY: np.array([c.stop - c.start for c in self.constraints], dtype=int),
             **self.log,
         }
-        _save_npz(out / LOG_FILE, arrays)
+        _save_npz(out / LOG_FILE, arrays, self.deflated)
         return out
 
     @classmethod
@@ -150,18 +159,169 @@ class Result:
         )
 
 
-def _save_npz(path: Path, arrays: dict[str, Any]) -> None:
+class Deflated(NamedTuple):
+    """One .npy member (header and data) deflated ahead: its raw deflate stream (zlib level
+    `NPZ_COMPRESSLEVEL`, as zipfile writes it), the CRC-32 and the size [B] of what it
+    holds."""
+
+    stream: bytes
+    crc: int
+    size: int
+
+
+class _HeaderWritten(Exception):
+    """`_npy_header`'s stop once `write_array` has written the header."""
+
+
+class _HeaderOnly(io.RawIOBase):
+    """A file that keeps the first write (the header) and stops `write_array` there."""
+
+    header = b""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data: Any) -> int:
+        self.header = bytes(data)
+        raise _HeaderWritten
+
+
+def _npy_header(array: NDArray[Any]) -> bytes:
+    """The header `numpy.lib.format.write_array` writes before the data of `array` (its
+    first write, which this takes before it writes the data)."""
+    sink = _HeaderOnly()
+    try:
+        np.lib.format.write_array(sink, array, allow_pickle=False)
+    except _HeaderWritten:
+        return sink.header
+    raise AssertionError("write_array wrote no header")  # pragma: no cover
+
+
+class LogDeflater:
+    """Deflates the large columns of a log (`DEFLATE_AHEAD_BYTES`) in a thread while a run
+    fills them: `rows(stop)` says that rows [0, stop) of every column are final (zlib
+    releases the GIL: the thread runs on another core); `finish(rows)` deflates the rest
+    and returns the `Deflated` members for `Result.deflated` (none unless every row was
+    filled: a run that ended early keeps fewer rows). `Result.save` then writes those
+    members without deflating them again (multi_obstacle_lwr4: 0.21 → 0.05 s of
+    `invqp run`'s write), the same log.npz for `numpy.load`.
+
+    Args:
+        log: the run's preallocated columns (C-contiguous, first axis the cycles).
+    """
+
+    def __init__(self, log: dict[str, NDArray[Any]]) -> None:
+        self._columns: dict[str, tuple[NDArray[Any], Any]] = {}
+        self._crc: dict[str, int] = {}
+        self._chunks: dict[str, list[bytes]] = {}
+        self._done = 0
+        for name, array in log.items():
+            if (
+                array.nbytes >= DEFLATE_AHEAD_BYTES
+                and array.ndim >= 1
+                and array.flags.c_contiguous
+                and not array.dtype.hasobject
+            ):
+                header = _npy_header(array)
+                compressor = zlib.compressobj(NPZ_COMPRESSLEVEL, zlib.DEFLATED, -15)
+                self._columns[name] = (array, compressor)
+                self._chunks[name] = [compressor.compress(header)]
+                self._crc[name] = zlib.crc32(header)
+        self._queue: queue.SimpleQueue[int | None] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        if self._columns:
+            self._thread = threading.Thread(target=self._run, name="invqp-deflate", daemon=True)
+            self._thread.start()
+
+    def rows(self, stop: int) -> None:
+        """Rows [0, stop) of every column are final: deflate them (in the thread)."""
+        if self._thread is not None:
+            self._queue.put(int(stop))
+
+    def _run(self) -> None:
+        while (stop := self._queue.get()) is not None:
+            for name, (array, compressor) in self._columns.items():
+                if stop > self._done:
+                    data = array[self._done : stop].data.cast("B")
+                    self._crc[name] = zlib.crc32(data, self._crc[name])
+                    self._chunks[name].append(compressor.compress(data))
+            self._done = max(self._done, stop)
+
+    def finish(self, rows: int) -> dict[str, Deflated]:
+        """The members deflated, once the thread has deflated the `rows` rows of the run
+        and ended; none when `rows` is not every row of the columns."""
+        if self._thread is None:
+            return {}
+        self._queue.put(int(rows))
+        self._queue.put(None)
+        self._thread.join()
+        self._thread = None
+        out: dict[str, Deflated] = {}
+        for name, (array, compressor) in self._columns.items():
+            if rows != array.shape[0]:
+                return {}
+            stream = b"".join([*self._chunks[name], compressor.flush()])
+            size = len(_npy_header(array)) + array.nbytes
+            out[name] = Deflated(stream, self._crc[name], size)
+        self._columns, self._chunks = {}, {}
+        return out
+
+    def cancel(self) -> None:
+        """End the thread without a result (the run failed)."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+
+
+class _Deflated:
+    """A zipfile compressor that gives a stream deflated ahead instead of deflating."""
+
+    def __init__(self, stream: bytes) -> None:
+        self._stream = stream
+
+    def compress(self, data: object) -> bytes:
+        stream, self._stream = self._stream, b""
+        return stream
+
+    def flush(self) -> bytes:
+        return b""
+
+
+def _deflated_ahead(array: NDArray[Any], deflated: Deflated | None) -> Deflated | None:
+    """`deflated` when it holds `array` as it is now (its header and data: the same size
+    and CRC-32), else None."""
+    if deflated is None or not array.flags.c_contiguous:
+        return None
+    header = _npy_header(array)
+    if len(header) + array.nbytes != deflated.size:
+        return None
+    crc = zlib.crc32(array.data.cast("B"), zlib.crc32(header))
+    return deflated if crc == deflated.crc else None
+
+
+def _save_npz(
+    path: Path, arrays: dict[str, Any], deflated: dict[str, Deflated] | None = None
+) -> None:
     """`numpy.savez_compressed` at zlib level `NPZ_COMPRESSLEVEL` for the members worth
     deflating (`NPZ_DEFLATE_BELOW`), the others stored: the same .npz format (`numpy.load`
-    reads it), one NAME.npy member per array."""
+    reads it), one NAME.npy member per array. A member in `deflated` (`LogDeflater`) that
+    still holds the array is written from its stream (zipfile computes its CRC and sizes
+    from the data written, as for any member)."""
+    deflated = deflated or {}
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESSLEVEL) as z:
         for name, value in arrays.items():
             array = np.asanyarray(value)
             member_name: str | zipfile.ZipInfo = f"{name}.npy"
+            ahead = None
             if not _worth_deflating(array):
                 member_name = zipfile.ZipInfo(f"{name}.npy", time.localtime(time.time())[:6])
                 member_name.compress_type = zipfile.ZIP_STORED
+            else:
+                ahead = _deflated_ahead(array, deflated.get(name))
             with z.open(member_name, "w", force_zip64=True) as member:
+                if ahead is not None and hasattr(member, "_compressor"):
+                    member._compressor = _Deflated(ahead.stream)
                 np.lib.format.write_array(member, array, allow_pickle=True)
 
 

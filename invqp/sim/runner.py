@@ -39,7 +39,7 @@ from invqp.sim.metrics import STATUSES, STOP_STATUSES, compute_metrics, end_effe
 from invqp.sim.plants.base import Plant
 from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions
 from invqp.sim.plants.pinocchio import PinocchioPlant, scaled_masses
-from invqp.sim.result import Result
+from invqp.sim.result import LogDeflater, Result
 from invqp.supervisor.supervisor import StepReport, Supervisor
 
 SUPERVISORS = ("augmented", "plain", "none")
@@ -98,6 +98,7 @@ def simulate(
     on_cycle: OnCycle | None = None,
     constraints: Sequence[Constraint] = (),
     plant: str | Plant | None = None,
+    deflate_log: bool = False,
 ) -> Result:
     """Run `scene` with the chosen supervisor ("augmented", "plain", "none").
 
@@ -115,6 +116,9 @@ def simulate(
             [plant] options), "pinocchio" (`PinocchioPlant` with the same masses, damping,
             friction and sensing; no armature), or a `Plant` instance, reset to the
             scene's q0 and used as it is.
+        deflate_log: deflate the log's large columns for `Result.save` in a thread while
+            the run goes on (`invqp.sim.result.LogDeflater`: the save then writes them
+            without deflating them; the same files); for a run that will be saved.
     """
     kind = supervisor or scene.supervisor.type
     if kind not in SUPERVISORS:
@@ -203,64 +207,75 @@ def simulate(
     # the obstacles of the next PLAN_CYCLES cycles (and the end of the last) in one batch,
     # for the plant and the supervisor, which share the table (the same bits as one by one)
     table = monitor.table.obstacle_table
-    for k in range(N):
-        t = k * dt
-        if k % PLAN_CYCLES == 0 and table.obstacles:
-            table.plan(np.arange(k, min(k + PLAN_CYCLES, N) + 1) * dt)
-        _, q_meas, dq_meas = plant.measure()
-        _, q, dq = plant.true_state()
-        if not _sane(q, dq):
-            diverged_at = t
-            break
-        tau, rep = monitor.step(t, q_meas, dq_meas)
-        if sup is None:
-            tau = rep.tau_no
-            coefficients = tau[None]
-            monitor.record_applied(coefficients)
-            log_active[k] = False
-        else:
-            coefficients = rep.torque_coefficients
-            log_active[k] = rep.active
-        # the plain monitor of an unsupervised run applies nothing: its status is no stop
-        status = "ok" if sup is None else getattr(rep, "status", "ok")
-        code = _STATUS_CODES.get(status)
-        if code is None:
-            raise InvqpError(f"StepReport.status {status!r} is none of {', '.join(STATUSES)}")
-        log_status[k] = code
-        if stopped_at is None and status in STOP_STATUSES:
-            stopped_at, stop_reason = t, getattr(rep, "stop_reason", None)
-        if on_cycle is not None:
-            on_cycle(k, t, plant, rep)
-        # the obstacles at t: evaluated once, by the plant, for the log and the true values
-        obstacles = plant.obstacle_states if plants_obstacles else monitor.obstacle_states(t)
-        plant.apply(tau, coefficients=coefficients)
-        # "forces without gravity": the plant's own gravity (the model's may be wrong)
-        g = kinematics.at(q, jac[k], log_p[k])
-        np.subtract(tau, plant.gravity(q) if g is None else g, out=effort[k])
-        target = getattr(controller, "target", None)
-        log_target[k] = target if target is not None and np.shape(target) == (3,) else np.nan
-        log_t[k], log_q[k], log_dq[k] = t, q, dq
-        log_tau_c[k], log_tau_no[k] = tau, rep.tau_no
-        log_h[k], log_phi[k] = rep.h, rep.phi
-        if true_values:  # rows on the torque at the torque applied (rates: since the last)
-            previous = log_tau_c[k - 1] if k else None
-            log_h_true[k] = monitor.values(
-                t, q, dq, obstacles=obstacles, tau=tau, previous_tau=previous
-            )
-        else:
-            log_h_true[k] = rep.h
-        log_slack[k] = rep.slack
-        log_recovering[k] = rep.recovering
-        if k == 0:
-            start_phi = rep.phi.copy()
-        log_cycle[k] = rep.cycle_time_s
-        log_fallback[k], log_relaxed[k] = rep.fell_back, rep.relaxed
-        log_dist[k], log_dist_rate[k] = rep.disturbance, rep.disturbance_rate
-        log_obstacles[k] = obstacles.jets[:, 0]
-        if k % 50 == 0:
-            bar.update(min(50, N - k))
+    # the large columns deflated for log.npz by a thread while the run fills them
+    # (not F: its rows are computed after the loop)
+    deflater = LogDeflater({c: a for c, a in log.items() if c != "F"}) if deflate_log else None
+    try:
+        for k in range(N):
+            t = k * dt
+            if k % PLAN_CYCLES == 0 and table.obstacles:
+                table.plan(np.arange(k, min(k + PLAN_CYCLES, N) + 1) * dt)
+            if deflater is not None and k % DEFLATE_CYCLES == 0:
+                deflater.rows(k)  # the rows of the cycles before k are final
+            _, q_meas, dq_meas = plant.measure()
+            _, q, dq = plant.true_state()
+            if not _sane(q, dq):
+                diverged_at = t
+                break
+            tau, rep = monitor.step(t, q_meas, dq_meas)
+            if sup is None:
+                tau = rep.tau_no
+                coefficients = tau[None]
+                monitor.record_applied(coefficients)
+                log_active[k] = False
+            else:
+                coefficients = rep.torque_coefficients
+                log_active[k] = rep.active
+            # the plain monitor of an unsupervised run applies nothing: its status is no stop
+            status = "ok" if sup is None else getattr(rep, "status", "ok")
+            code = _STATUS_CODES.get(status)
+            if code is None:
+                raise InvqpError(f"StepReport.status {status!r} is none of {', '.join(STATUSES)}")
+            log_status[k] = code
+            if stopped_at is None and status in STOP_STATUSES:
+                stopped_at, stop_reason = t, getattr(rep, "stop_reason", None)
+            if on_cycle is not None:
+                on_cycle(k, t, plant, rep)
+            # the obstacles at t: evaluated once, by the plant, for the log and the true values
+            obstacles = plant.obstacle_states if plants_obstacles else monitor.obstacle_states(t)
+            plant.apply(tau, coefficients=coefficients)
+            # "forces without gravity": the plant's own gravity (the model's may be wrong)
+            g = kinematics.at(q, jac[k], log_p[k])
+            np.subtract(tau, plant.gravity(q) if g is None else g, out=effort[k])
+            target = getattr(controller, "target", None)
+            log_target[k] = target if target is not None and np.shape(target) == (3,) else np.nan
+            log_t[k], log_q[k], log_dq[k] = t, q, dq
+            log_tau_c[k], log_tau_no[k] = tau, rep.tau_no
+            log_h[k], log_phi[k] = rep.h, rep.phi
+            if true_values:  # rows on the torque at the torque applied (rates: since the last)
+                previous = log_tau_c[k - 1] if k else None
+                log_h_true[k] = monitor.values(
+                    t, q, dq, obstacles=obstacles, tau=tau, previous_tau=previous
+                )
+            else:
+                log_h_true[k] = rep.h
+            log_slack[k] = rep.slack
+            log_recovering[k] = rep.recovering
+            if k == 0:
+                start_phi = rep.phi.copy()
+            log_cycle[k] = rep.cycle_time_s
+            log_fallback[k], log_relaxed[k] = rep.fell_back, rep.relaxed
+            log_dist[k], log_dist_rate[k] = rep.disturbance, rep.disturbance_rate
+            log_obstacles[k] = obstacles.jets[:, 0]
+            if k % 50 == 0:
+                bar.update(min(50, N - k))
+    except BaseException:
+        if deflater is not None:
+            deflater.cancel()
+        raise
     bar.close()
     ran = N if diverged_at is None else int(round(diverged_at / dt))
+    deflated = deflater.finish(ran) if deflater is not None else {}
     # end-effector force of every cycle by damped least squares, in one batch
     log["F"][:ran] = end_effector_forces(jac[:ran], effort[:ran])
     if diverged_at is not None:  # keep what ran; the metrics say the run diverged
@@ -300,7 +315,14 @@ def simulate(
     }
     rows = constraint_rows(monitor)
     return Result(
-        scene.name, kind, metrics, log, list(monitor.row_names), distance_cols.tolist(), rows
+        scene.name,
+        kind,
+        metrics,
+        log,
+        list(monitor.row_names),
+        distance_cols.tolist(),
+        rows,
+        deflated,
     )
 
 
@@ -308,6 +330,9 @@ _STATUS_CODES = {name: i for i, name in enumerate(STATUSES)}
 #: the cycles whose obstacle states `simulate` has the table evaluate at once
 #: (`ObstacleTable.plan`)
 PLAN_CYCLES = 1000
+#: with `deflate_log`, the rows of every DEFLATE_CYCLES cycles are handed to the
+#: `LogDeflater` (what is left for the end: the last DEFLATE_CYCLES rows)
+DEFLATE_CYCLES = 250
 
 
 class _EndEffector:
