@@ -111,8 +111,10 @@ def _projector(B: Array, M: Array, Minv: Array) -> Array:
         # the triangular solves by BLAS's trsm: LAPACK's trtrs (scipy's solve_triangular,
         # the same answers bit for bit) runs in OpenBLAS threads and stalls for
         # milliseconds when the other cores are busy (p99 8 ms under load; trsm 8 µs)
-        # LAPACK directly, not numpy.linalg's wrappers (the same routines, the same answers
-        # bit for bit, in half the time: 62 → 33 µs at m = 43)
+        # LAPACK directly, not numpy.linalg's wrappers: half the time (62 → 33 µs at m = 43);
+        # geqrf, gesdd and trmm give numpy's answers bit for bit, potrf differs from
+        # numpy's cholesky in the last bit for a few matrices (12 of 300: numpy bundles
+        # its own OpenBLAS), which moves the torques by rounding only
         L, info = dpotrf(M, lower=1)
         if info != 0:
             raise NumericalFailure("stale_decay projector", info, "a positive mass matrix")
