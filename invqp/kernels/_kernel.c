@@ -1808,7 +1808,7 @@ static void body_keep(long long bound, const double *size, long long kind_a, con
 }
 
 /* feature_pairs(n, k, degree, pos, rot, lin, ang, ilin, iang, rows, kind, offset_a, dir_a,
- *               point_b, dir_b, motion, circle, sign, bound, body_size, body_origin,
+ *               point_b, dir_b, motion, circle, sign, bound, body_size, body_local,
  *               body_axes, band, dd, input_rows)
  * The features Coal's closest points named (FeaturePath._closest_features): per pair
  * kind (k, 2) int64 (0 point, 1 line, 2 plane, 3 circle; the pairs of EXACT_PAIRS), the
@@ -1820,8 +1820,9 @@ static void body_keep(long long bound, const double *size, long long kind_a, con
  * degree + 3) and the input row into input_rows (k, n), by C versions of jets.py's
  * operations on the formulas of feature_distance.py. With bound[i] >= 0 (a ball against
  * the robot body, switch-safe, degree 1; BOUND_* its shape of sizes body_size (k, 4)) the
- * curvature-free d'' and d''' in the body's frame (origin body_origin (k, 3), a world
- * offset from the frame's origin; axes body_axes (k, 3, 3), columns) blended by the band
+ * curvature-free d'' and d''' in the body's frame (origin body_local (k, 3) in its frame's
+ * axes, turned here into the world offset R_f b summed as numpy's einsum "kij,kj->ki" sums
+ * it, (R0 b0 + R2 b2) + R1 b1, bit for bit; axes body_axes (k, 3, 3), columns) blended by the band
  * weight of width band [m] (FeaturePath._body_frame_bound). The NumPy reference is
  * FeaturePath._feature_distances_reference. */
 typedef struct {
@@ -1830,7 +1831,7 @@ typedef struct {
     const long long *rows, *kind;
     const double *offset_a, *dir_a, *point_b, *dir_b, *motion, *circle, *sign;
     const long long *bound;
-    const double *body_size, *body_origin, *body_axes;
+    const double *body_size, *body_local, *body_axes;
     double band;
     double *dd, *input_rows;
 } FeaturePairsArgs;
@@ -1841,7 +1842,7 @@ static const Arg feature_pairs_spec[] = {
     A1(T, rows, 'q', 0, 1, k), A1(T, kind, 'q', 0, 2, k), A1(T, offset_a, 'd', 0, 3, k),
     A1(T, dir_a, 'd', 0, 3, k), A1(T, point_b, 'd', 0, 3, k), A1(T, dir_b, 'd', 0, 3, k),
     A2(T, motion, 'd', 0, 3, k, o), A1(T, circle, 'd', 0, 2, k), A1(T, sign, 'd', 0, 1, k),
-    A1(T, bound, 'q', 0, 1, k), A1(T, body_size, 'd', 0, 4, k), A1(T, body_origin, 'd', 0, 3, k),
+    A1(T, bound, 'q', 0, 1, k), A1(T, body_size, 'd', 0, 4, k), A1(T, body_local, 'd', 0, 3, k),
     A1(T, body_axes, 'd', 0, 9, k), REAL(T, band), A2(T, dd, 'd', OUT, 1, k, od),
     A2(T, input_rows, 'd', OUT, 1, k, n),
 };
@@ -1936,7 +1937,11 @@ static PyObject *feature_pairs(PyObject *self, PyObject *args) {
             sj_reciprocal(&len, od, n, &inv);
             sv_mul(&inv, &c, od, n, &nrm);
         }
-        link_jet(n, degree, 1, pos, L, G, BL, BA, x.body_origin + 3 * i, &origin);
+        const double *Rf = x.rotation + 9 * f, *lb = x.body_local + 3 * i;
+        double offset[3];
+        for (int r = 0; r < 3; r++)
+            offset[r] = (Rf[3 * r] * lb[0] + Rf[3 * r + 2] * lb[2]) + Rf[3 * r + 1] * lb[1];
+        link_jet(n, degree, 1, pos, L, G, BL, BA, offset, &origin);
         vj_sub(&pb, &origin, od, n, &rel);
         double flat0 = 0.0, flat1 = 0.0, y[3], dy[3];
         const double *ax = x.body_axes + 9 * i;

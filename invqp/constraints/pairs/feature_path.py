@@ -73,7 +73,6 @@ class FeaturePath(PairTables):
         if v >= 1 and self.switch_safe:
             ball = (features.kind[:, 1] == POINT) & ball_pair
             bound[ball] = self._body_bound[body[ball]]
-        rot = ctx.frames.rotation[rows]
         dd, input_rows = np.empty((k, v + 3)), np.empty((k, n))
         kernel(
             n,
@@ -88,7 +87,7 @@ class FeaturePath(PairTables):
             features.sign,
             bound,
             size,
-            np.einsum("kij,kj->ki", rot, local),
+            local,  # the body's centre in its frame's axes (the kernel turns it)
             np.ascontiguousarray(features.body_rotation),
             self.band,
             dd,
