@@ -236,10 +236,10 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
 
     u = u_no
     f, e = value(u)
+    order = np.argsort(-weight, kind="stable")  # any S's rows in this order: S's own sort
     for _ in range(NEWTON_STEPS):
         S = soft & (e > 0)
-        idx = np.flatnonzero(S)
-        idx = idx[np.argsort(-weight[idx], kind="stable")]
+        idx = order[S[order]]  # the rows of S, heaviest first (ties in row order)
         # Householder QR of [A | b]: R's last column is Qᵀ b (LAPACK directly: 6 µs where
         # np.linalg.qr, which also forms Q, takes 24)
         Ab = np.empty((len(idx) + n, n + 1), order="F")
@@ -250,7 +250,7 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
         if info != 0 or info_r != 0 or not np.isfinite(u_new).all():
             return None
         f_new, e_new = value(u_new)
-        if np.array_equal(soft & (e_new > 0), S):
+        if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
             u, e = u_new, e_new
             break
         # the full step may cycle among sets S: damp it until f decreases (Armijo)
