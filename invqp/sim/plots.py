@@ -68,8 +68,12 @@ def _thin(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     starts = np.arange(THIN_BINS) * width
     low = np.where(np.isnan(runs), np.inf, runs).argmin(axis=1)
     high = np.where(np.isnan(runs), -np.inf, runs).argmax(axis=1)
-    keep = np.concatenate((starts, starts + low, starts + high, starts + width - 1))
-    keep = np.concatenate((np.unique(keep), np.arange(width * THIN_BINS, n)))
+    # the kept indices in order, each once (a mask: np.unique's sort or hash cost more)
+    kept = np.zeros(n, dtype=bool)
+    kept[starts], kept[starts + low], kept[starts + high] = True, True, True
+    kept[starts + width - 1] = True
+    kept[width * THIN_BINS :] = True
+    keep = np.flatnonzero(kept)
     return x[keep], y[keep]
 
 
@@ -78,8 +82,10 @@ def _thin_path(points: np.ndarray) -> np.ndarray:
     n = len(points)
     if n <= THIN_ABOVE:
         return points
-    keep = np.unique(np.append(np.arange(0, n, n // THIN_BINS), n - 1))
-    return points[keep]
+    kept = np.zeros(n, dtype=bool)
+    kept[:: n // THIN_BINS] = True
+    kept[-1] = True
+    return points[np.flatnonzero(kept)]
 
 
 def _true_h(r: Result) -> np.ndarray:

@@ -37,14 +37,13 @@ from invqp.sim.findings import (
 )
 from invqp.sim.metrics import STATUSES, STOP_STATUSES, compute_metrics, end_effector_forces
 from invqp.sim.plants.base import Plant
+from invqp.sim.plants.choice import PLANTS, build_plant
 from invqp.sim.plants.mujoco import MujocoPlant, PlantOptions
-from invqp.sim.plants.pinocchio import PinocchioPlant, scaled_masses
+from invqp.sim.plants.pinocchio import PinocchioPlant
 from invqp.sim.result import LogDeflater, Result
 from invqp.supervisor.supervisor import StepReport, Supervisor
 
 SUPERVISORS = ("augmented", "plain", "none")
-#: the plants `simulate(plant=...)` builds from the scene by name
-PLANTS = ("mujoco", "pinocchio")
 
 #: called once per control cycle k at time t [s], before the torque is applied: the plant
 #: (a `MujocoPlant` unless `simulate` was given another) holds the state at t and `report`
@@ -139,7 +138,7 @@ def simulate(
     assert monitor is not None
     controller = monitor.controller
     options = PlantOptions(physics_substeps=scene.physics_substeps, **plant_opts)
-    plant = _plant(plant, scene, robot, monitor, options)
+    plant = build_plant(plant, scene, robot, monitor, options)
     dt = 1.0 / scene.control_rate
     # gains the cycle cannot hold, at q0 with the plant's inertia (armature included)
     gain_warnings = sampled_data_warnings(
@@ -370,47 +369,3 @@ def _sane(q: NDArray[np.float64], dq: NDArray[np.float64]) -> bool:
 
 
 _DIVERGED_SPEED2 = DIVERGED_SPEED * DIVERGED_SPEED
-
-
-def _plant(
-    plant: str | Plant | None,
-    scene: Scene,
-    robot: RobotModel,
-    monitor: Supervisor,
-    options: PlantOptions,
-) -> Plant:
-    """The plant `simulate` runs: built from the scene by name, or the one given, reset."""
-    obstacles = list(monitor.obstacles.values())
-    # the supervisor's table: its evaluation of each cycle serves the plant (and the log)
-    table = monitor.table.obstacle_table
-    if plant is None or plant == "mujoco":
-        return MujocoPlant(
-            robot, obstacles, scene.control_rate, scene.q0, options, obstacle_table=table
-        )
-    if plant == "pinocchio":
-        if np.any(np.asarray(options.armature, dtype=float) != 0.0):
-            raise InvalidInput("plant.armature", options.armature, "0 for the Pinocchio plant")
-        gravity = np.asarray(options.gravity, dtype=float)
-        if not np.array_equal(gravity, np.asarray(robot.model.gravity.linear)):
-            raise InvalidInput(
-                "plant.gravity", options.gravity, "the model's gravity for the Pinocchio plant"
-            )
-        truth = scaled_masses(robot, options.mass_scale, options.joint_damping)
-        return PinocchioPlant(
-            truth,
-            scene.q0,
-            scene.control_rate,
-            substeps=options.physics_substeps,
-            friction=options.joint_friction,
-            position_noise=options.position_noise,
-            velocity_from_positions=options.velocity_from_positions,
-            velocity_filter=options.velocity_filter,
-            delay_cycles=options.delay_cycles,
-            seed=options.seed,
-            obstacles=obstacles,
-            obstacle_table=table,
-        )
-    if isinstance(plant, str) or not isinstance(plant, Plant):
-        raise InvalidInput("plant", plant, f"one of {', '.join(PLANTS)} or a Plant instance")
-    plant.reset(scene.q0)
-    return plant
