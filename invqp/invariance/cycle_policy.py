@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.exceptions import NumericalFailure
+from invqp.invariance.functions import phi_rows
 from invqp.invariance.policy import invariance_rows_reference, policy_rows
 
 if TYPE_CHECKING:  # for annotations only: the constraints import invqp.invariance
@@ -32,6 +33,10 @@ __all__ = ["InvariancePolicy", "PolicyRows", "RowBlock", "one_run", "policy_bloc
 FloatArray = NDArray[np.float64]
 
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
+#: a row found outside its augmented safe set (Φ > 0 ≥ h, with the lookahead) brakes at up
+#: to this multiple of its γ until Φ is back to 0 (`restoring_gamma`)
+RESTORE_BRAKING = 2.0
+RESTORE_STEPS = 20  # bisection steps of `restoring_gamma` (2⁻²⁰ of the bracket)
 
 
 @dataclass(frozen=True)
@@ -164,12 +169,38 @@ class InvariancePolicy:
                 self._recover(tm.derivatives, r, out.z_pol[sl], out.recovering[sl])
                 out.any_recovering = out.any_recovering or bool(out.recovering[sl].any())
                 out.z_c[sl] = out.z_pol[sl] - tm.drifts  # the bound on a_iᵀu
+            if r >= 2 and self.lookahead:
+                self._restore(tm, r, sl, out)
             if r == 1 and self.lookahead:  # h of Φ, plain margin, terms
                 plain_margin = (
                     np.dot(np.abs(tm.rows), margin) if margin is not None and not v else None
                 )
                 out.pushable.append((sl, tm.derivatives[:, 0], plain_margin, tm))
         return out
+
+    def _restore(self, tm: ConstraintTerms, r: int, sl: slice, out: PolicyRows) -> None:
+        """Rows outside their augmented safe set but not inside the constraint (Φ > 0 ≥ h:
+        sampled data, or a correction for another row, let Φ cross 0 within a cycle): (26)'s
+        bound γ only holds Φ there, so h would end Φ inside; the bound is lowered to the
+        mildest γ' ∈ [RESTORE_BRAKING γ, γ] that brings Φ back to 0 (`restoring_gamma`).
+        Measured: multi_obstacle_lwr4 (augmented) came 1.19 mm inside when its rounding
+        changed by 1e-16 (the box's row crossed at 320 mm and was held at Φ = 1.2 mm); with
+        the restoration 0.3 µm, paper_lwr4_real 0.70 → 0.55 mm, franka_ball 0.41 → 0.02 mm."""
+        outside = np.flatnonzero((out.phi[sl] > 0.0) & (tm.derivatives[:, 0] <= 0.0))
+        if not len(outside):
+            return
+        margin, v = self.margin, self.degree
+        d = tm.derivatives[outside]
+        eps = np.dot(np.abs(tm.rows[outside]), margin) if margin is not None and r > v else None
+        if eps is not None and v:  # Φ of the worst case of h^(r − v), as the policy's
+            d = d.copy()
+            d[:, r - v] += eps
+        g = restoring_gamma(d, self.gamma[sl][outside])
+        if eps is not None and not v:  # the plain margin lowers the bound as it lowers γ
+            g = g - eps
+        idx = sl.start + outside
+        out.z_pol[idx] = np.minimum(out.z_pol[idx], g)
+        out.z_c[idx] = out.z_pol[idx] - tm.drifts[outside]
 
     def _recover(
         self, d: FloatArray, r: int, z_pol: FloatArray, recovering: NDArray[np.bool_]
@@ -290,3 +321,18 @@ def policy_blocks_reference(
         inside[b] = count
         z_c[sl] = z_pol[sl] - tm.drifts  # the bound on a_iᵀu
     return 0
+
+
+def restoring_gamma(d: FloatArray, gamma: FloatArray) -> FloatArray:
+    """(k,) the mildest deceleration γ' ∈ [RESTORE_BRAKING γ, γ] [unit/sʳ] with Φ(d, γ') ≤ 0
+    for rows outside (Φ(d, γ) > 0), to 2^-RESTORE_STEPS of the bracket on the safe side;
+    RESTORE_BRAKING γ where even that leaves Φ > 0. Φ (23) grows with γ (p(s) does for
+    every s ≥ 0), so bisection. d: (k, r) derivatives [unit/sʲ], γ (k,) < 0."""
+    hi = np.array(gamma, dtype=float)  # Φ > 0 here
+    lo = RESTORE_BRAKING * hi
+    for _ in range(RESTORE_STEPS):
+        mid = 0.5 * (lo + hi)
+        out = phi_rows(d, mid) > 0.0
+        hi = np.where(out, mid, hi)
+        lo = np.where(out, lo, mid)
+    return lo

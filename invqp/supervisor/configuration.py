@@ -160,7 +160,10 @@ def departures(sup: Supervisor) -> list[str]:
     empty: the paper's (7), (23)-(26), (27) as printed, with the corrected set (II))."""
     out = []
     if sup.lookahead:
-        out.append("lookahead: a row is also activated when Φ(t + Δt) ≥ 0 (sampled data)")
+        out.append(
+            "lookahead: a row is also activated when Φ(t + Δt) ≥ 0, and one found outside "
+            "(Φ > 0 ≥ h) brakes at up to 2γ until Φ is back to 0 (sampled data)"
+        )
     if sup.augmented and sup.implicit_nominal:
         out.append("implicit_nominal: implicit-Euler step of (27) (stiff damping terms)")
     if sup.augmented and sup.nominal_rate == "measured":

@@ -26,8 +26,7 @@ from invqp.geometry.features import LINE, POINT, TOLERANCE
 from invqp.robot.kinematics import frame_points, point_jets
 
 Array = NDArray[np.float64]
-_NONE = np.zeros(0, dtype=np.intp)  # no pair left to the reference (read-only)
-_NONE.setflags(write=False)
+_NONE = np.zeros(0, dtype=np.intp)  # no pair left to the reference (meshes, touching shapes)
 
 
 class FeaturePath(PairTables):
@@ -37,15 +36,11 @@ class FeaturePath(PairTables):
         """Other robot bodies: the pair of features holding Coal's closest points, both
         moving (`feature_distance.py`): exact d, ḋ, d̈, d⃛ and input row. Capsule bodies
         against balls, all apart, take one compiled call (`capsule_balls`)."""
-        if self._all_capsule_balls:
-            kernel = kernels.compiled_for(
-                "capsule_balls",
-                capsule_balls=True,
-                degree=ctx.degree,
-                switch_safe=self.switch_safe,
-            )
-            if kernel is not None:
-                return self._capsule_ball_kernel(kernel, ctx, rows, obs)
+        kernel = self._all_capsule_balls and kernels.compiled_for(
+            "capsule_balls", capsule_balls=True, degree=ctx.degree, switch_safe=self.switch_safe
+        )
+        if kernel:
+            return self._capsule_ball_kernel(kernel, ctx, rows, obs)
         kernel = kernels.compiled_for(
             "feature_pairs", known_bodies=self._known_bodies, degree=ctx.degree, n=ctx.robot.n
         )
@@ -194,10 +189,8 @@ class FeaturePath(PairTables):
             radius, offset_a, dir_a, point_b, dir_b,
             sign, body_rot,
         )  # fmt: skip
-        if subset is None and self._all_closed and np.count_nonzero(found) == k:
-            left = _NONE  # every pair found by the kernel (the usual case)
-        else:  # meshes, touching shapes
-            left = np.nonzero(~(found & self._feature_closed[sub]))[0]
+        every = subset is None and self._all_closed and np.count_nonzero(found) == k
+        left = _NONE if every else np.nonzero(~(found & self._feature_closed[sub]))[0]
         fill_rows(  # every field but the pairs' indices, which are the same
             out[1:],
             left,
