@@ -27,7 +27,7 @@ def outside_rows(r: int, k: int = 400) -> tuple[np.ndarray, np.ndarray]:
     Φ(d, γ) > 0 (some approaching fast), γ (k,) < 0."""
     rows, gammas = [], []
     while len(rows) < k:
-        d = RNG.standard_normal(r) * np.array([0.05, 0.5, 5.0][:r])
+        d = RNG.standard_normal(r) * np.array([0.05, 0.5, 5.0, 50.0][:r])
         d[0] = -abs(d[0])
         g = -RNG.uniform(0.5, 20.0)
         if phi_rows(d[None], g)[0] > 0.0:
@@ -36,12 +36,13 @@ def outside_rows(r: int, k: int = 400) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rows), np.array(gammas)
 
 
-@pytest.mark.parametrize("r", [2, 3])
+@pytest.mark.parametrize("r", [2, 3, 4])
 def test_restoring_gamma_is_the_mildest_braking_that_brings_phi_back(r: int) -> None:
     """γ' lies in [2γ, γ]; where braking at 2γ reaches Φ ≤ 0, Φ(d, γ') ≤ 0 and 1e-5 |γ|
-    milder does not (the mildest, to the bisection's precision); elsewhere γ' = 2γ. For
-    r = 2 it is the closed form γ' = ḣ²/(2h) of Φ = h − ḣ²/(2γ') = 0, from below."""
-    d, g = outside_rows(r)
+    milder does not (the mildest: the tangency's closed form for r = 2, 3, the bisection
+    for r = 4), Φ checked by the batched closed forms; elsewhere γ' = 2γ. For r = 2 it is
+    γ' = ḣ²/(2h) of Φ = h − ḣ²/(2γ') = 0, from below."""
+    d, g = outside_rows(r, 400 if r < 4 else 60)
     got = restoring_gamma(d, g)
     assert np.all(got >= RESTORE_BRAKING * g) and np.all(got <= g)
     reach = phi_rows(d, RESTORE_BRAKING * g) <= 0.0

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.exceptions import NumericalFailure
-from invqp.invariance.functions import phi_rows
+from invqp.invariance.functions import phi_scalar
 from invqp.invariance.policy import invariance_rows_reference, policy_rows
 
 if TYPE_CHECKING:  # for annotations only: the constraints import invqp.invariance
@@ -325,14 +325,48 @@ def policy_blocks_reference(
 
 def restoring_gamma(d: FloatArray, gamma: FloatArray) -> FloatArray:
     """(k,) the mildest deceleration γ' ∈ [RESTORE_BRAKING γ, γ] [unit/sʳ] with Φ(d, γ') ≤ 0
-    for rows outside (Φ(d, γ) > 0), to 2^-RESTORE_STEPS of the bracket on the safe side;
-    RESTORE_BRAKING γ where even that leaves Φ > 0. Φ (23) grows with γ (p(s) does for
-    every s ≥ 0), so bisection. d: (k, r) derivatives [unit/sʲ], γ (k,) < 0."""
-    hi = np.array(gamma, dtype=float)  # Φ > 0 here
-    lo = RESTORE_BRAKING * hi
-    for _ in range(RESTORE_STEPS):
-        mid = 0.5 * (lo + hi)
-        out = phi_rows(d, mid) > 0.0
-        hi = np.where(out, mid, hi)
-        lo = np.where(out, lo, mid)
-    return lo
+    for rows outside (Φ(d, γ) > 0 ≥ h), RESTORE_BRAKING γ where even that leaves Φ > 0.
+    d: (k, r) derivatives [unit/sʲ], γ (k,) < 0. Row by row in plain floats (a cycle has
+    one or two such rows): `tangent_gamma`'s closed form where it checks out (Φ ≤ 0, nudged
+    1e-12 towards braking), else bisection to 2^-RESTORE_STEPS of the bracket on the safe
+    side (Φ (23) grows with γ: p(s) does for every s ≥ 0)."""
+    out = []
+    for row, g in zip(d.tolist(), np.asarray(gamma, dtype=float).tolist(), strict=True):
+        lo, hi = RESTORE_BRAKING * g, g
+        t = tangent_gamma(row) * (1.0 + 1e-12)
+        if t < lo:  # the tangency needs more braking than allowed: Φ(2γ) > 0
+            out.append(lo)
+            continue
+        if t == t and phi_scalar(row, min(t, hi)) <= 0.0:  # (t == t: not NaN)
+            out.append(min(t, hi))
+            continue
+        for _ in range(RESTORE_STEPS):  # the closed form's edge cases
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if phi_scalar(row, mid) > 0.0 else (mid, hi)
+        out.append(lo)
+    return np.array(out)
+
+
+def tangent_gamma(d: Sequence[float]) -> float:
+    """γ [unit/sʳ] with max_{s ≥ 0} p(s) = 0, p(s) = Σ_j h⁽ʲ⁾ sʲ/j! + γ sʳ/r!, for a row with
+    h < 0 outside its set (NaN without such a closed form: r > 3, or no tangency at s > 0).
+    r = 2: h − ḣ²/(2γ) = 0. r = 3: p(t) = p'(t) = 0 at the tangency t > 0 eliminates γ =
+    −2(ḣ + ḧt)/t² and leaves ḧt² + 4ḣt + 6h = 0, whose roots are taken in the form without
+    cancellation; of the positive ones, the mildest γ < 0."""
+    if len(d) == 2:
+        return d[1] * d[1] / (2.0 * d[0]) if d[1] > 0.0 and d[0] < 0.0 else math.nan
+    if len(d) != 3:
+        return math.nan
+    h, hd, hdd = d
+    b, c = 4.0 * hd, 6.0 * h
+    disc = b * b - 4.0 * hdd * c
+    if disc < 0.0:
+        return math.nan
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    best = math.nan
+    for t in (q / hdd if hdd != 0.0 else math.nan, c / q if q != 0.0 else math.nan):
+        if t > 0.0:
+            g = -2.0 * (hd + hdd * t) / (t * t)
+            if g < 0.0 and not best >= g:  # the larger (milder) one
+                best = g
+    return best
