@@ -202,17 +202,17 @@ def test_a_plain_correction_predicted_to_spin_a_joint_names_it(robot: invqp.Robo
 
 
 def test_a_plain_correction_that_would_spin_a_light_wrist_stops_the_arm() -> None:
-    """tests/scenes/spun_wrist_ur10.toml (fuzz seed 2030, sample 5): at 0.8 s the plain
-    supervisor's correction for a distance row asked 23 Nm of the UR10's wrist_3, 89 rad/s
-    one cycle later, and the plant diverged. Since rows outside their set are restored
-    (`InvariancePolicy._restore`) that correction no longer arises; one at 1.32 s would
-    spin wrist_3 to 28 rad/s: the fail-safe stop starts at that cycle, names the joint, and
-    the run does not diverge."""
+    """tests/scenes/spun_wrist_ur10.toml (fuzz seed 2030, sample 5): the plain supervisor's
+    correction for a distance row asks the UR10's light wrist_3 for a torque step that
+    would spin it to about 100 rad/s by the next sample (at 0.80 s before rows outside
+    their set were restored, `InvariancePolicy._restore`, at 0.89 s since); the plant
+    diverged there. The fail-safe stop starts at that cycle, names the joint, and the run
+    does not diverge."""
     scene = invqp.load_scene(Path(__file__).resolve().parent / "scenes" / "spun_wrist_ur10.toml")
-    result = invqp.simulate(scene, supervisor="plain", progress=False, duration=1.4)
+    result = invqp.simulate(scene, supervisor="plain", progress=False, duration=1.0)
     m = result.metrics
     assert m["diverged_at_s"] is None
-    assert m["stopped_at_s"] == pytest.approx(1.32, abs=0.01)
+    assert m["stopped_at_s"] == pytest.approx(0.89, abs=0.01)
     assert "wrist_3_joint" in m["stop_reason"] and "next sample" in m["stop_reason"]
     assert np.isfinite(result.log["dq"]).all() and np.abs(result.log["dq"]).max() < 10.0
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +13,17 @@ import invqp
 from invqp.constraints.base import ConstraintTerms
 from invqp.invariance.cycle_policy import (
     RESTORE_BRAKING,
+    RESTORE_SCALE,
     InvariancePolicy,
     RowBlock,
     restoring_gamma,
 )
 from invqp.invariance.functions import phi_rows
+from invqp.invariance.policy import shift_rows
 
 RNG = np.random.default_rng(77)
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
+DT = 0.002
 
 
 def outside_rows(r: int, k: int = 400) -> tuple[np.ndarray, np.ndarray]:
@@ -36,24 +40,24 @@ def outside_rows(r: int, k: int = 400) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rows), np.array(gammas)
 
 
-@pytest.mark.parametrize("r", [2, 3, 4])
-def test_restoring_gamma_is_the_mildest_braking_that_brings_phi_back(r: int) -> None:
-    """γ' lies in [2γ, γ]; where braking at 2γ reaches Φ ≤ 0, Φ(d, γ') ≤ 0 and 1e-5 |γ|
-    milder does not (the mildest: the tangency's closed form for r = 2, 3, the bisection
-    for r = 4), Φ checked by the batched closed forms; elsewhere γ' = 2γ. For r = 2 it is
-    γ' = ḣ²/(2h) of Φ = h − ḣ²/(2γ') = 0, from below."""
-    d, g = outside_rows(r, 400 if r < 4 else 60)
-    got = restoring_gamma(d, g)
-    assert np.all(got >= RESTORE_BRAKING * g) and np.all(got <= g)
-    reach = phi_rows(d, RESTORE_BRAKING * g) <= 0.0
-    assert reach.any() and (~reach).any()  # both cases drawn
-    assert np.all(phi_rows(d[reach], got[reach]) <= 0.0)
-    assert np.all(phi_rows(d[reach], got[reach] + 1e-5 * np.abs(g[reach])) > 0.0)
-    np.testing.assert_array_equal(got[~reach], RESTORE_BRAKING * g[~reach])
-    if r == 2:
-        exact = d[reach, 1] ** 2 / (2.0 * d[reach, 0])
-        assert np.all(got[reach] <= exact)
-        np.testing.assert_allclose(got[reach], exact, rtol=0, atol=2e-6 * np.abs(g).max())
+@pytest.mark.parametrize("r", [2, 3])
+def test_the_restoring_bound_lowers_phi_in_proportion_to_it(r: int) -> None:
+    """γ' = γ (1 + min(1, Φ / 1e-3)): γ at Φ → 0 (continuous), 2γ from Φ = 1e-3 on; held
+    over a period, γ' ends every row outside with a lower Φ than (26)'s γ, which holds Φ
+    (to its sampling error), by more the further out the row is."""
+    d, g = outside_rows(r)
+    phi = phi_rows(d, g)
+    got = restoring_gamma(phi, g)
+    np.testing.assert_allclose(got, g * (1.0 + np.minimum(1.0, phi / RESTORE_SCALE)))
+    assert np.all(got < g) and np.all(got >= RESTORE_BRAKING * g)
+    np.testing.assert_allclose(restoring_gamma(np.full(3, 1e-15), np.full(3, -2.0)), -2.0)
+    taylor = np.array([DT**i / math.factorial(i) for i in range(r + 1)])
+    held = phi_rows(shift_rows(d, g, taylor), g)
+    restored = phi_rows(shift_rows(d, got, taylor), g)
+    assert np.all(restored < held)
+    gain = held - restored
+    far = phi > np.median(phi)
+    assert np.median(gain[far]) > np.median(gain[~far])
 
 
 def _policy(lookahead: bool) -> InvariancePolicy:
@@ -63,19 +67,19 @@ def _policy(lookahead: bool) -> InvariancePolicy:
 
 
 def test_the_policy_lowers_the_bound_of_rows_outside_their_set() -> None:
-    """With the lookahead, a row with Φ > 0 ≥ h gets the bound γ' < γ on h⁽ʳ⁾ (and z_c =
-    γ' − b on aᵀu), a row inside its set keeps (26)'s, a row inside the constraint (h > 0)
-    the recovery law's; without the lookahead (26) as printed: min(z, γ)."""
+    """With the lookahead, a row with Φ > 0 ≥ h gets the bound γ' < γ of its Φ on h⁽ʳ⁾
+    (and z_c = γ' − b on aᵀu), a row inside its set keeps (26)'s, a row inside the
+    constraint (h > 0) the recovery law's; without the lookahead (26) as printed:
+    min(z, γ)."""
     d = np.array([[-0.2, 0.3, 0.5], [-0.5, -0.1, 0.0], [0.002, 0.1, 0.0]])
     rows = RNG.standard_normal((3, 7))
     drifts = np.array([0.3, -0.2, 0.1])
     terms = [ConstraintTerms(d, rows, drifts)]
     u_no = np.zeros(7)  # z_nom = the drifts
-    g = np.full(1, -2.0)
-    expect = restoring_gamma(d[:1], g)[0]
-    assert -4.0 < expect < -2.0  # reachable: milder than twice γ
     out = _policy(True).evaluate(terms, u_no)
     assert out.phi[0] > 0.0 and out.active[0]
+    expect = restoring_gamma(out.phi[:1], np.full(1, -2.0))[0]
+    assert expect < -2.0
     assert out.z_pol[0] == pytest.approx(expect, abs=0.0)
     assert out.z_c[0] == pytest.approx(expect - drifts[0], abs=1e-15)
     assert not out.active[1]  # inside its set: untouched

@@ -22,7 +22,6 @@ from numpy.typing import NDArray
 
 from invqp import kernels
 from invqp.exceptions import NumericalFailure
-from invqp.invariance.functions import phi_scalar
 from invqp.invariance.policy import invariance_rows_reference, policy_rows
 
 if TYPE_CHECKING:  # for annotations only: the constraints import invqp.invariance
@@ -33,10 +32,11 @@ __all__ = ["InvariancePolicy", "PolicyRows", "RowBlock", "one_run", "policy_bloc
 FloatArray = NDArray[np.float64]
 
 RECOVERY_DEPTH = 1e-3  # [unit of h] the recovery law aims this far back inside the set
-#: a row found outside its augmented safe set (Φ > 0 ≥ h, with the lookahead) brakes at up
-#: to this multiple of its γ until Φ is back to 0 (`restoring_gamma`)
+#: a row found outside its augmented safe set (Φ > 0 ≥ h, with the lookahead) brakes at
+#: γ (1 + (RESTORE_BRAKING − 1) min(1, Φ / RESTORE_SCALE)): up to twice γ, from Φ = 1e-3
+#: [unit of h] on (`restoring_gamma`)
 RESTORE_BRAKING = 2.0
-RESTORE_STEPS = 20  # bisection steps of `restoring_gamma` (2⁻²⁰ of the bracket)
+RESTORE_SCALE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -181,23 +181,19 @@ class InvariancePolicy:
     def _restore(self, tm: ConstraintTerms, r: int, sl: slice, out: PolicyRows) -> None:
         """Rows outside their augmented safe set but not inside the constraint (Φ > 0 ≥ h:
         sampled data, or a correction for another row, let Φ cross 0 within a cycle): (26)'s
-        bound γ only holds Φ there, so h would end Φ inside; the bound is lowered to the
-        mildest γ' ∈ [RESTORE_BRAKING γ, γ] that brings Φ back to 0 (`restoring_gamma`).
-        Measured: multi_obstacle_lwr4 (augmented) came 1.19 mm inside when its rounding
-        changed by 1e-16 (the box's row crossed at 320 mm and was held at Φ = 1.2 mm); with
-        the restoration 0.3 µm, paper_lwr4_real 0.70 → 0.55 mm, franka_ball 0.41 → 0.02 mm."""
-        outside = np.flatnonzero((out.phi[sl] > 0.0) & (tm.derivatives[:, 0] <= 0.0))
+        bound γ only holds Φ there, so h would end Φ inside; braking harder than γ lowers Φ
+        (the worst case at γ), so the bound is lowered to `restoring_gamma`, in proportion
+        to Φ. Measured: multi_obstacle_lwr4 (augmented) came 1.19 mm inside when its
+        rounding changed by 1e-16 (the box's row crossed at 320 mm and was held at Φ =
+        1.2 mm); docs/reliability.md §8."""
+        phi = out.phi[sl]
+        outside = np.flatnonzero((phi > 0.0) & (tm.derivatives[:, 0] <= 0.0))
         if not len(outside):
             return
-        margin, v = self.margin, self.degree
-        d = tm.derivatives[outside]
-        eps = np.dot(np.abs(tm.rows[outside]), margin) if margin is not None and r > v else None
-        if eps is not None and v:  # Φ of the worst case of h^(r − v), as the policy's
-            d = d.copy()
-            d[:, r - v] += eps
-        g = restoring_gamma(d, self.gamma[sl][outside])
-        if eps is not None and not v:  # the plain margin lowers the bound as it lowers γ
-            g = g - eps
+        g = restoring_gamma(phi[outside], self.gamma[sl][outside])
+        margin = self.margin
+        if margin is not None and not self.degree:  # the plain margin lowers γ by ε_i
+            g = g - np.dot(np.abs(tm.rows[outside]), margin)
         idx = sl.start + outside
         out.z_pol[idx] = np.minimum(out.z_pol[idx], g)
         out.z_c[idx] = out.z_pol[idx] - tm.drifts[outside]
@@ -323,50 +319,12 @@ def policy_blocks_reference(
     return 0
 
 
-def restoring_gamma(d: FloatArray, gamma: FloatArray) -> FloatArray:
-    """(k,) the mildest deceleration γ' ∈ [RESTORE_BRAKING γ, γ] [unit/sʳ] with Φ(d, γ') ≤ 0
-    for rows outside (Φ(d, γ) > 0 ≥ h), RESTORE_BRAKING γ where even that leaves Φ > 0.
-    d: (k, r) derivatives [unit/sʲ], γ (k,) < 0. Row by row in plain floats (a cycle has
-    one or two such rows): `tangent_gamma`'s closed form where it checks out (Φ ≤ 0, nudged
-    1e-12 towards braking), else bisection to 2^-RESTORE_STEPS of the bracket on the safe
-    side (Φ (23) grows with γ: p(s) does for every s ≥ 0)."""
-    out = []
-    for row, g in zip(d.tolist(), np.asarray(gamma, dtype=float).tolist(), strict=True):
-        lo, hi = RESTORE_BRAKING * g, g
-        t = tangent_gamma(row) * (1.0 + 1e-12)
-        if t < lo:  # the tangency needs more braking than allowed: Φ(2γ) > 0
-            out.append(lo)
-            continue
-        if t == t and phi_scalar(row, min(t, hi)) <= 0.0:  # (t == t: not NaN)
-            out.append(min(t, hi))
-            continue
-        for _ in range(RESTORE_STEPS):  # the closed form's edge cases
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if phi_scalar(row, mid) > 0.0 else (mid, hi)
-        out.append(lo)
-    return np.array(out)
-
-
-def tangent_gamma(d: Sequence[float]) -> float:
-    """γ [unit/sʳ] with max_{s ≥ 0} p(s) = 0, p(s) = Σ_j h⁽ʲ⁾ sʲ/j! + γ sʳ/r!, for a row with
-    h < 0 outside its set (NaN without such a closed form: r > 3, or no tangency at s > 0).
-    r = 2: h − ḣ²/(2γ) = 0. r = 3: p(t) = p'(t) = 0 at the tangency t > 0 eliminates γ =
-    −2(ḣ + ḧt)/t² and leaves ḧt² + 4ḣt + 6h = 0, whose roots are taken in the form without
-    cancellation; of the positive ones, the mildest γ < 0."""
-    if len(d) == 2:
-        return d[1] * d[1] / (2.0 * d[0]) if d[1] > 0.0 and d[0] < 0.0 else math.nan
-    if len(d) != 3:
-        return math.nan
-    h, hd, hdd = d
-    b, c = 4.0 * hd, 6.0 * h
-    disc = b * b - 4.0 * hdd * c
-    if disc < 0.0:
-        return math.nan
-    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
-    best = math.nan
-    for t in (q / hdd if hdd != 0.0 else math.nan, c / q if q != 0.0 else math.nan):
-        if t > 0.0:
-            g = -2.0 * (hd + hdd * t) / (t * t)
-            if g < 0.0 and not best >= g:  # the larger (milder) one
-                best = g
-    return best
+def restoring_gamma(phi: FloatArray, gamma: FloatArray) -> FloatArray:
+    """(k,) γ (1 + (RESTORE_BRAKING − 1) min(1, Φ / RESTORE_SCALE)) [unit/sʳ]: the bound on
+    h⁽ʳ⁾ of rows outside their set (Φ > 0 [unit of h], γ < 0). Any γ' < γ lowers Φ (Φ is
+    the final h when braking at γ, and grows with γ); in proportion to Φ the bound is
+    continuous at Φ = 0 and its gain |γ| / RESTORE_SCALE small, where the γ' that would
+    bring Φ back to 0 within the tangency time t grows as Φ/t³ (its rounding, 1e-15,
+    became 1e-10 and failed the closed-loop test's 1e-8 in 750 cycles)."""
+    scale = np.minimum(1.0, phi / RESTORE_SCALE)
+    return np.asarray(gamma * (1.0 + (RESTORE_BRAKING - 1.0) * scale))

@@ -19,7 +19,6 @@ A safety layer fails safe: non-finite inputs and ``gamma >= 0`` raise
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import overload
 
 import numpy as np
@@ -129,18 +128,6 @@ def _phi3_scalar(h: float, hd: float, hdd: float, g: float) -> float:
     p_t = h + t * (hd + t * (0.5 * hdd + t * g / 6.0))
     # hd <= 0 < hdd: both roots >= 0, s = 0 may still be the maximum.
     return max(h, p_t)
-
-
-def phi_scalar(d: Sequence[float], g: float) -> float:
-    """Φ of one row of degree r ≤ 3 from plain floats (checked by the caller; r > 3: the
-    general root method): the closed forms without numpy's per-call overhead."""
-    if len(d) == 3:
-        return _phi3_scalar(d[0], d[1], d[2], g)
-    if len(d) == 2:
-        return d[0] - d[1] * d[1] / (2.0 * g) if d[1] > 0.0 else d[0]
-    if len(d) == 1:
-        return d[0]
-    return float(_phi_general(np.array([d], dtype=float), g)[0])
 
 
 def invariance_function(derivatives: ArrayLike, gamma: float) -> float:

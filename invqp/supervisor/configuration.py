@@ -162,7 +162,7 @@ def departures(sup: Supervisor) -> list[str]:
     if sup.lookahead:
         out.append(
             "lookahead: a row is also activated when Φ(t + Δt) ≥ 0, and one found outside "
-            "(Φ > 0 ≥ h) brakes at up to 2γ until Φ is back to 0 (sampled data)"
+            "(Φ > 0 ≥ h) brakes beyond γ in proportion to Φ, up to 2γ (sampled data)"
         )
     if sup.augmented and sup.implicit_nominal:
         out.append("implicit_nominal: implicit-Euler step of (27) (stiff damping terms)")
