@@ -187,7 +187,10 @@ class InvariancePolicy:
         rounding changed by 1e-16 (the box's row crossed at 320 mm and was held at Φ =
         1.2 mm); docs/reliability.md §8."""
         phi = out.phi[sl]
-        outside = np.flatnonzero((phi > 0.0) & (tm.derivatives[:, 0] <= 0.0))
+        above = phi > 0.0
+        if not np.count_nonzero(above):  # (the usual cycle: one comparison)
+            return
+        outside = np.flatnonzero(above & (tm.derivatives[:, 0] <= 0.0))
         if not len(outside):
             return
         g = restoring_gamma(phi[outside], self.gamma[sl][outside])
