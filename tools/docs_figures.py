@@ -105,6 +105,12 @@ def mm(metres: float) -> str:
     return sig(value, 3 if abs(value) >= 0.01 else 2)
 
 
+def violation(metres: float) -> str:
+    """A worst violation [m] in mm, "0" where the constraint was never reached (≤ 0: the
+    closest approach stayed outside by that much)."""
+    return "0" if metres <= 0.0 else mm(metres)
+
+
 def change(reduction: float) -> str:
     """A reduction 1 − augmented/plain as the change of augmented, e.g. "−43.1 %"."""
     return f"{-100.0 * reduction:+.1f} %".replace("-", "−")
@@ -151,7 +157,8 @@ def paper_lwr4_table() -> str:
         "| metric | ours plain | ours augmented | ours change | paper (real LWR4+) "
         "| issue target | met? |",
         "|---|---|---|---|---|---|---|",
-        f"| max violation [mm] | {mm(p['max_violation_m'])} | {mm(a['max_violation_m'])} | — "
+        f"| max violation [mm] | {violation(p['max_violation_m'])} "
+        f"| {violation(a['max_violation_m'])} | — "
         f"| {paper['max_violation']} | ≤ {sig(VIOLATION_TARGET_MM)} mm both "
         f"| {yes(worst <= VIOLATION_TARGET_MM)} |",
         f"| ∫\\|F_z\\| dt [Ns] | {sig(p['integrated_abs_force_Ns'])} "
@@ -231,10 +238,10 @@ def lookahead() -> str:
     """README: the lookahead's effect on the violation (ideal plant)."""
     on, off = compare("paper_lwr4")["runs"], compare("paper_lwr4_nolookahead")["runs"]
     return (
-        f"violation {mm(off['plain']['max_violation_m'])} mm → "
-        f"{mm(on['plain']['max_violation_m'])} mm plain, "
-        f"{mm(off['augmented']['max_violation_m'])} mm → "
-        f"{mm(on['augmented']['max_violation_m'])} mm augmented"
+        f"violation {violation(off['plain']['max_violation_m'])} mm → "
+        f"{violation(on['plain']['max_violation_m'])} mm plain, "
+        f"{violation(off['augmented']['max_violation_m'])} mm → "
+        f"{violation(on['augmented']['max_violation_m'])} mm augmented"
     )
 
 
@@ -251,10 +258,11 @@ def lookahead_bullets() -> str:
     return "\n".join(
         [
             "",
-            f"* Violations: plain {mm(off['plain']['max_violation_m'])} mm, augmented "
-            f"{mm(off['augmented']['max_violation_m'])} mm. {verdict}; with lookahead they are "
-            f"{mm(on['plain']['max_violation_m'])} and "
-            f"{mm(on['augmented']['max_violation_m'])} mm.",
+            f"* Violations: plain {violation(off['plain']['max_violation_m'])} mm, augmented "
+            f"{violation(off['augmented']['max_violation_m'])} mm. {verdict}; "
+            "with lookahead they are "
+            f"{violation(on['plain']['max_violation_m'])} and "
+            f"{violation(on['augmented']['max_violation_m'])} mm.",
             f"* Pulses: plain {off['plain']['activation_pulses']} "
             f"({sig(off['plain']['chattering_hz'])} Hz), augmented "
             f"{off['augmented']['activation_pulses']} "
@@ -352,8 +360,9 @@ def realistic_readme() -> str:
     bare = realistic("realistic (paper_lwr4_real)", "paper", "plain")
     return (
         f"both supervisors keep h ≤ {sig(np.ceil(worst * 1e3), 1)} mm "
-        f"({mm(real['plain']['max_violation_m'])} mm plain, "
-        f"{mm(real['augmented']['max_violation_m'])} mm augmented), where without estimation "
+        f"({violation(real['plain']['max_violation_m'])} mm plain, "
+        f"{violation(real['augmented']['max_violation_m'])} mm augmented), "
+        "where without estimation "
         f"plain let the ball in by {sig(bare['max_violation_m'] * 1e3)} mm"
     )
 
