@@ -235,8 +235,9 @@ def test_recovery_from_inside_within_two_seconds() -> None:
 @pytest.mark.parametrize("degree", [0, 1])
 def test_margin_covers_coulomb_friction_the_observer_cannot_follow(degree: int) -> None:
     """Masses ×1.1 and Coulomb friction [1, 1, 1, 1, 0.4, 0.1, 0.1] Nm: the observer alone
-    lets the ball in by more than 1 mm; with the realistic scene's settings (0.3 Nm margin on
-    joints 1–4, γ = −10, augmented k₀ = 10) both supervisors keep h ≤ 1 mm."""
+    lets the ball in (augmented 2.9 mm; plain 0.67 mm since rows outside their set are
+    restored, 3.4 mm before); with the realistic scene's settings (0.3 Nm margin on joints
+    1–4, γ = −10, augmented k₀ = 10) both supervisors keep h ≤ 1 mm, 5× below that."""
     robot = invqp.RobotModel(URDF)
     friction = [1.0, 1.0, 1.0, 1.0, 0.4, 0.1, 0.1]
     real = {"gamma": -10.0, "disturbance_margin": [0.3] * 4 + [0.0] * 3}
@@ -247,5 +248,5 @@ def test_margin_covers_coulomb_friction_the_observer_cannot_follow(degree: int) 
         plant = PinocchioPlant(scaled_masses(robot, 1.1, DAMPING), Q0, friction=friction)
         obs = invqp.MomentumObserver(robot, 100.0)
         worst[name] = run(supervisor(robot, degree, observer=obs, **kw), plant, 3.2)["h"]
-    assert worst["observer"] > 1e-3
-    assert worst["real"] <= 1e-3
+    assert worst["observer"] > (1e-3 if degree else 5e-4)
+    assert worst["real"] <= 1e-3 and worst["observer"] > 5.0 * max(worst["real"], 1e-4)
