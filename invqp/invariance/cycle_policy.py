@@ -170,7 +170,7 @@ class InvariancePolicy:
                 out.any_recovering = out.any_recovering or bool(out.recovering[sl].any())
                 out.z_c[sl] = out.z_pol[sl] - tm.drifts  # the bound on a_iᵀu
             if r >= 2 and self.lookahead:
-                self._restore(tm, r, sl, out)
+                self._restore(tm, sl, out)
             if r == 1 and self.lookahead:  # h of Φ, plain margin, terms
                 plain_margin = (
                     np.dot(np.abs(tm.rows), margin) if margin is not None and not v else None
@@ -178,7 +178,7 @@ class InvariancePolicy:
                 out.pushable.append((sl, tm.derivatives[:, 0], plain_margin, tm))
         return out
 
-    def _restore(self, tm: ConstraintTerms, r: int, sl: slice, out: PolicyRows) -> None:
+    def _restore(self, tm: ConstraintTerms, sl: slice, out: PolicyRows) -> None:
         """Rows outside their augmented safe set but not inside the constraint (Φ > 0 ≥ h:
         sampled data, or a correction for another row, let Φ cross 0 within a cycle): (26)'s
         bound γ only holds Φ there, so h would end Φ inside; braking harder than γ lowers Φ
