@@ -60,7 +60,8 @@ class SupervisorSection(SceneModel):
     lookahead: Bool = Field(
         True,
         description="also activate a constraint whose Φ would reach 0 within the cycle under "
-        "the nominal input",
+        "the nominal input, and brake one found outside its set (Φ > 0 ≥ h) beyond γ in "
+        "proportion to Φ, up to 2γ",
     )
     nominal_rate: NominalRate = Field(
         "model",
