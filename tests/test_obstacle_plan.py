@@ -103,3 +103,23 @@ def test_plan_refuses_times_that_are_not_finite_1d(times: object) -> None:
     """A 2-D array of times or a non-finite time is refused with InvalidInput."""
     with pytest.raises(InvalidInput):
         ObstacleTable(_obstacles()).plan(times)  # type: ignore[arg-type]
+
+
+class RaisedCircle(Circular):
+    """A Circular motion whose subclass moves otherwise: 1 m higher."""
+
+    def state(self, t: float) -> ObstacleState:
+        p, v, a, j = super().state(t)
+        return ObstacleState(p + np.array([0.0, 0.0, 1.0]), v, a, j)
+
+
+def test_a_subclass_that_moves_otherwise_is_planned_by_its_own_state() -> None:
+    """Circular's batch form serves Circular itself only: a subclass overriding `state`
+    is planned through its `state` (1 m higher), the parent's array form left alone."""
+    motion = RaisedCircle([0.4, 0.0, 0.78], 0.3, 0.3)
+    table = ObstacleTable([Obstacle("raised", Sphere(0.1), motion)])
+    times = np.arange(20) / RATE
+    table.plan(times)
+    for t in times.tolist():
+        np.testing.assert_array_equal(table.at(t)["raised"].position, motion.state(t).position)
+    assert motion.jets(times)[0, 0, 2] == pytest.approx(1.78)

@@ -6,6 +6,7 @@ jerk enter the drift b_i of (5) exactly.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -46,6 +47,20 @@ class Motion(ABC):
     @abstractmethod
     def state(self, t: float) -> ObstacleState:
         """Position and derivatives at time t [s]."""
+
+    def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(M, 4, 3) position, velocity, acceleration and jerk at the times `ts` (M,) [s]:
+        `state` at each (a motion with a batch form overrides this with the same values,
+        bit for bit)."""
+        out = np.zeros((ts.size, 4, 3))
+        for k, t in enumerate(ts.tolist()):
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = self.state(t)
+        return out
+
+    def _moves_as(self, cls: type) -> bool:
+        """Whether this motion's `state` is `cls`'s own (a subclass that overrides it moves
+        otherwise, and its batch form must not be `cls`'s)."""
+        return type(self).state is cls.state  # type: ignore[attr-defined]
 
 
 _ZERO = np.zeros(3)
@@ -117,6 +132,21 @@ class Circular(Motion):
         jerk = r * w**3 * (s * e1 - c * e2)
         return ObstacleState(pos, vel, acc, jerk)
 
+    def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """`state`'s arithmetic on arrays of times, elementwise in its order (the same bits)."""
+        if not self._moves_as(Circular):
+            return super().jets(ts)
+        out = np.zeros((ts.size, 4, 3))
+        e1, e2 = self._plane  # type: ignore[attr-defined]
+        w, r = float(self.angular_velocity), float(self.radius)
+        a = w * ts + self.phase
+        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+        out[:, 0] = np.asarray(self.center, float) + r * (c * e1 + s * e2)
+        out[:, 1] = r * w * (-s * e1 + c * e2)
+        out[:, 2] = -r * w**2 * (c * e1 + s * e2)
+        out[:, 3] = r * w**3 * (s * e1 - c * e2)
+        return out
+
 
 @dataclass(frozen=True)
 class Waypoints(Motion):
@@ -150,3 +180,36 @@ class Waypoints(Motion):
         s3 = 60 * (1 - 6 * x + 6 * x**2)
         dp = p[i + 1] - p[i]
         return ObstacleState(p[i] + s0 * dp, s1 / T * dp, s2 / T**2 * dp, s3 / T**3 * dp)
+
+    def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """`state`'s arithmetic on arrays of times, elementwise in its order (the same bits;
+        its scalar powers through `math.pow`, as NumPy's scalar powers are: an array's power
+        may round otherwise)."""
+        if not self._moves_as(Waypoints):
+            return super().jets(ts)
+        out = np.zeros((ts.size, 4, 3))
+        p, knots = np.asarray(self.points, float), np.asarray(self.times, float)
+        out[:, 0] = p[0]
+        out[ts >= knots[-1], 0] = p[-1]
+        inside = np.flatnonzero((ts > knots[0]) & (ts < knots[-1]))
+        if not inside.size:
+            return out
+        t = ts[inside]
+        i = np.searchsorted(knots, t, side="right") - 1
+        T = knots[i + 1] - knots[i]
+        x = (t - knots[i]) / T
+
+        def power(v: NDArray[np.float64], e: float) -> NDArray[np.float64]:
+            return np.array([math.pow(u, e) for u in v.tolist()])
+
+        x2, x3, y2 = power(x, 2.0), power(x, 3.0), power(1 - x, 2.0)
+        s0 = x3 * (10 - 15 * x + 6 * x2)
+        s1 = 30 * x2 * y2
+        s2 = 60 * x * (1 - x) * (1 - 2 * x)
+        s3 = 60 * (1 - 6 * x + 6 * x2)
+        dp = p[i + 1] - p[i]
+        out[inside, 0] = p[i] + s0[:, None] * dp
+        out[inside, 1] = (s1 / T)[:, None] * dp
+        out[inside, 2] = (s2 / power(T, 2.0))[:, None] * dp
+        out[inside, 3] = (s3 / power(T, 3.0))[:, None] * dp
+        return out

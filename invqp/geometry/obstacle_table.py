@@ -15,7 +15,6 @@ time (the same IEEE operations in the same order: the same bits, tests/test_obst
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
@@ -23,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from invqp.exceptions import InvalidInput
 from invqp.geometry.bodies import Obstacle
-from invqp.geometry.motions import Circular, Linear, Motion, ObstacleState, Static, Waypoints
+from invqp.geometry.motions import Linear, ObstacleState, Static
 
 Array = NDArray[np.float64]
 
@@ -102,8 +101,8 @@ class ObstacleTable:
     def plan(self, times: ArrayLike) -> None:
         """Evaluate every obstacle at each of `times` (M,) [s] now, for `at` to return
         (the same values, bit for bit, as `at` evaluating one time); replaces the last plan.
-        Linear, Static, Circular and Waypoints motions (exact types) are evaluated as
-        arrays over the times, other motions by their `state` at each time.
+        Linear and Static motions (exact types) are evaluated as arrays over the times,
+        the others by their `Motion.jets` (a batch form for Circular and Waypoints).
 
         Raises:
             InvalidInput: times that are not a 1-D array of finite numbers."""
@@ -134,7 +133,7 @@ class ObstacleTable:
             jets[fresh] = block
         for i, motion in self._other:
             if new.size:
-                jets[fresh, i] = _motion_jets(motion, new)
+                jets[fresh, i] = motion.jets(new)
         jets.setflags(write=False)
         self._plan_jets = jets
         self._planned = {t: k for k, t in enumerate(listed)}
@@ -147,53 +146,6 @@ class ObstacleTable:
         for i, nm in enumerate(self.names):
             jets[i, 0], jets[i, 1], jets[i, 2], jets[i, 3] = states[nm]
         return ObstacleStates(self, jets)
-
-
-def _motion_jets(motion: Motion, ts: Array) -> Array:
-    """(M, 4, 3) position, velocity, acceleration and jerk of `motion` at the times `ts`
-    (M,) [s]: for a Circular or Waypoints motion (exact types) `state`'s arithmetic applied
-    to arrays (elementwise, in its order: the same bits; its scalar powers through
-    `math.pow`, as NumPy's scalar powers are: an array's power may round otherwise), for
-    any other motion its `state` at each time."""
-    out = np.zeros((ts.size, 4, 3))
-    if type(motion) is Circular:
-        e1, e2 = motion._plane  # type: ignore[attr-defined]
-        w, r = float(motion.angular_velocity), float(motion.radius)
-        a = w * ts + motion.phase
-        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
-        out[:, 0] = np.asarray(motion.center, float) + r * (c * e1 + s * e2)
-        out[:, 1] = r * w * (-s * e1 + c * e2)
-        out[:, 2] = -r * w**2 * (c * e1 + s * e2)
-        out[:, 3] = r * w**3 * (s * e1 - c * e2)
-        return out
-    if type(motion) is Waypoints:
-        p, knots = np.asarray(motion.points, float), np.asarray(motion.times, float)
-        out[:, 0] = p[0]
-        out[ts >= knots[-1], 0] = p[-1]
-        inside = np.flatnonzero((ts > knots[0]) & (ts < knots[-1]))
-        if inside.size:
-            t = ts[inside]
-            i = np.searchsorted(knots, t, side="right") - 1
-            T = knots[i + 1] - knots[i]
-            x = (t - knots[i]) / T
-
-            def power(v: Array, e: float) -> Array:
-                return np.array([math.pow(u, e) for u in v.tolist()])
-
-            x2, x3, y2 = power(x, 2.0), power(x, 3.0), power(1 - x, 2.0)
-            s0 = x3 * (10 - 15 * x + 6 * x2)
-            s1 = 30 * x2 * y2
-            s2 = 60 * x * (1 - x) * (1 - 2 * x)
-            s3 = 60 * (1 - 6 * x + 6 * x2)
-            dp = p[i + 1] - p[i]
-            out[inside, 0] = p[i] + s0[:, None] * dp
-            out[inside, 1] = (s1 / T)[:, None] * dp
-            out[inside, 2] = (s2 / power(T, 2.0))[:, None] * dp
-            out[inside, 3] = (s3 / power(T, 3.0))[:, None] * dp
-        return out
-    for k, t in enumerate(ts.tolist()):
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = motion.state(t)
-    return out
 
 
 class ObstacleStates(Mapping[str, ObstacleState]):
