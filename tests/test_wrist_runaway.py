@@ -8,11 +8,14 @@ from __future__ import annotations
 import copy
 import tomllib
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 import invqp
+from invqp.constraints.base import Constraint, ConstraintTerms
+from invqp.robot.dynamics import Dynamics
 from invqp.scene import Scene, load_scene
 
 PAPER = Path(__file__).resolve().parents[1] / "scenes" / "paper_lwr4.toml"
@@ -68,45 +71,24 @@ def test_the_split_decay_holds_the_wrist_the_paper_decay_does_not() -> None:
     assert split["max_violation_m"] <= 1e-3
 
 
-def test_stale_projector_leaves_the_rows_and_the_task_alone() -> None:
-    """P of the split decay is a projector (P² = P) that keeps the nominal's task
-    directions (P Jᵀ = Jᵀ) and every state row's direction M a_i: a_iᵀ(I − P) = 0, so the
-    faster decay moves no row's h⁽ʳ⁾."""
-    scene = neighbour_scene()
-    sup = scene.build_supervisor("augmented", None, scene.plant, ())
-    elbow = invqp.RobotBody("elbow", "lwr_link_4", invqp.Sphere(0.08))
-    ball = sup.obstacles["ball"]
-    extra = invqp.Supervisor(
-        sup.robot, sup.controller, [invqp.DistanceConstraint([elbow])], [ball], degree=1
-    )
-    q = np.array([0.1, -0.4, 0.2, 1.2, -0.1, -1.4, 0.3])
-    dq = np.full(7, 0.05)
-    extra.step(0.0, q, dq)
-    chain = extra.chain.values
-    dyn = extra.robot.dynamics(q, dq, chain[0], True)
-    terms = extra.table.terms(0.0, q, dq, dyn, chain, extra.obstacle_states(0.0), 1)
-    task = extra.controller.task_directions(q)
-    assert extra.chain.stale is not None
-    extra.chain.stale.reset()  # computed afresh, not the step's cached one
-    P, PM = extra.chain.stale.projector(task, dyn, terms, extra.table.degrees)
-    np.testing.assert_allclose(P @ P, P, atol=1e-8)
-    np.testing.assert_allclose(P @ task, task, atol=1e-8)
-    np.testing.assert_allclose(PM, P @ dyn.M, atol=1e-12)
-    for r, tm in zip(extra.table.degrees, terms, strict=True):
-        if r > 1:
-            np.testing.assert_allclose(tm.rows @ (np.eye(7) - P), 0.0, atol=1e-8)
-    assert np.linalg.matrix_rank(P, tol=1e-8) < 7  # something is left to decay fast
+class FreshProjector(NamedTuple):
+    """A supervisor's stale projector computed afresh at one state, with what it read."""
+
+    sup: invqp.Supervisor
+    P: np.ndarray
+    PM: np.ndarray
+    dyn: Dynamics
+    terms: list[ConstraintTerms]
+    task: np.ndarray
 
 
-def _projector_of(joints: list[str] | None) -> tuple[invqp.Supervisor, np.ndarray, np.ndarray]:
-    """A supervisor with an elbow distance row and position limits of `joints` (None: all),
-    its stale projector computed afresh at one state, and the general factorisation's."""
-    from invqp.supervisor.augmentation import _projector
-
+def fresh_projector(extra: list[Constraint]) -> FreshProjector:
+    """The neighbour scene's arm with an elbow distance row and the `extra` constraints,
+    stepped once at a fixed state; P and P M computed afresh (not the step's cached)."""
     scene = neighbour_scene()
     base = scene.build_supervisor("augmented", None, scene.plant, ())
     elbow = invqp.RobotBody("elbow", "lwr_link_4", invqp.Sphere(0.08))
-    constraints = [invqp.DistanceConstraint([elbow]), invqp.JointPositionConstraint(joints)]
+    constraints = [invqp.DistanceConstraint([elbow]), *extra]
     sup = invqp.Supervisor(
         base.robot, base.controller, constraints, [base.obstacles["ball"]], degree=1
     )
@@ -119,6 +101,29 @@ def _projector_of(joints: list[str] | None) -> tuple[invqp.Supervisor, np.ndarra
     assert sup.chain.stale is not None
     sup.chain.stale.reset()
     P, PM = sup.chain.stale.projector(task, dyn, terms, sup.table.degrees)
+    return FreshProjector(sup, P, PM, dyn, terms, task)
+
+
+def test_stale_projector_leaves_the_rows_and_the_task_alone() -> None:
+    """P of the split decay is a projector (P² = P) that keeps the nominal's task
+    directions (P Jᵀ = Jᵀ) and every state row's direction M a_i: a_iᵀ(I − P) = 0, so the
+    faster decay moves no row's h⁽ʳ⁾."""
+    sup, P, PM, dyn, terms, task = fresh_projector([])
+    np.testing.assert_allclose(P @ P, P, atol=1e-8)
+    np.testing.assert_allclose(P @ task, task, atol=1e-8)
+    np.testing.assert_allclose(PM, P @ dyn.M, atol=1e-12)
+    for r, tm in zip(sup.table.degrees, terms, strict=True):
+        if r > 1:
+            np.testing.assert_allclose(tm.rows @ (np.eye(7) - P), 0.0, atol=1e-8)
+    assert np.linalg.matrix_rank(P, tol=1e-8) < 7  # something is left to decay fast
+
+
+def _projector_of(joints: list[str] | None) -> tuple[invqp.Supervisor, np.ndarray, np.ndarray]:
+    """`fresh_projector` with position limits of `joints` (None: all): the supervisor, its
+    stale projector and the general factorisation's."""
+    from invqp.supervisor.augmentation import _projector
+
+    sup, P, PM, dyn, terms, task = fresh_projector([invqp.JointPositionConstraint(joints)])
     np.testing.assert_allclose(PM, P @ dyn.M, atol=1e-12)
     cols = [tm.rows for r, tm in zip(sup.table.degrees, terms, strict=True) if r > 1]
     B = np.concatenate([task, *(dyn.M @ c.T for c in cols)], axis=1)
