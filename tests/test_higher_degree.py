@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from lwr4 import HOLD, Q0, URDF
 from scipy.integrate import solve_ivp
 
 import invqp
 from invqp.sim.plants.pinocchio import PinocchioPlant
 from invqp.supervisor.augmentation import flow_stencil
-
-URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
-Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
-HOLD = {
-    "inertial_damping": 2.0,
-    "nullspace_stiffness": [50.0] * 6 + [1.0],
-    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
-}
 
 
 def flow_terms(sup: invqp.Supervisor, t, q, dq, dyn, chain, states):  # type: ignore[no-untyped-def]

@@ -11,6 +11,7 @@ import pytest
 import test_momentum_kernel  # the momentum observer's kernel agreement test (likewise)
 import test_observers  # the estimation kernels' agreement tests (a module: not collected twice)
 import test_pair_features  # the classification kernel's (likewise)
+from lwr4 import HOLD, Q0, URDF
 
 import invqp
 from invqp import kernels
@@ -29,13 +30,6 @@ from invqp.robot.kinematics import (
 from invqp.sim.plants.pinocchio import PinocchioPlant
 from invqp.supervisor.augmentation import implicit_nominal_step
 
-URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
-Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
-HOLD = {
-    "inertial_damping": 2.0,
-    "nullspace_stiffness": [50.0] * 6 + [1.0],
-    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
-}
 RNG = np.random.default_rng(7)
 
 

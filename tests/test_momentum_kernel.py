@@ -7,11 +7,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from lwr4 import HOLD, Q0, URDF
 
 import invqp
 from invqp import kernels
@@ -19,16 +19,7 @@ from invqp.robot.frames import chain_table, inertia_table, kernel_damping
 from invqp.robot.model import symmetrised
 from invqp.sim.plants.pinocchio import PinocchioPlant, scaled_masses
 
-ROOT = Path(__file__).resolve().parents[1]
-URDF = ROOT / "robots" / "lwr4plus" / "lwr4plus.urdf"
-Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
-# the paper scene's hold of the arm's free degrees of freedom (scenes/paper_lwr4.toml)
-HOLD = {
-    "inertial_damping": 2.0,
-    "nullspace_stiffness": [50.0] * 6 + [1.0],
-    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
-}
 ARMS = ("lwr4plus", "ur5", "panda")
 
 

@@ -4,23 +4,16 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from lwr4 import HOLD, Q0, URDF
 
 import invqp
 from invqp.estimation.sensing import ramp_mean, ramp_value
 from invqp.sim.plants.pinocchio import PinocchioPlant, scaled_masses
 
-URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
-Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
-HOLD = {
-    "inertial_damping": 2.0,
-    "nullspace_stiffness": [50.0] * 6 + [1.0],
-    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
-}
 FRICTION = [0.02, 0.02, 0.02, 0.02, 0.0, 0.0, 0.0]  # [Nm] smoothed Coulomb (see docs)
 DAMPING = [0.5, 0.5, 0.5, 0.5, 0.05, 0.01, 0.0]  # [Nms/rad] viscous, unknown to the model
 

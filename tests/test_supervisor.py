@@ -2,25 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from lwr4 import HOLD, Q0, URDF
 
 import invqp
 from invqp.invariance.policy import shift_rows
 from invqp.sim.plants.pinocchio import PinocchioPlant
 
-URDF = Path(__file__).resolve().parents[1] / "robots" / "lwr4plus" / "lwr4plus.urdf"
-Q0 = np.array([0.0, -0.5236, 0.0, 1.0472, 0.0, -1.5708, 0.0])
 DT = 0.002
 SUBSTEPS = 8
-# the paper scene's controller terms that hold the arm's free degrees of freedom
-HOLD = {
-    "inertial_damping": 2.0,
-    "nullspace_stiffness": [50.0] * 6 + [1.0],
-    "nullspace_damping": [5.0] * 4 + [0.5, 0.5, 0.01],
-}
 
 
 def closed_loop(
