@@ -193,17 +193,15 @@ class StaleDecay:
         if cache is not None and self._cycle < STALE_REFRESH:  # the rows are fixed
             return cache
         self._cycle = 0
-        if self.full_span:
-            P, PM = np.eye(len(dyn.M)), dyn.M.copy()
-            self._cache = (P, PM)
-            self._scaled_PM = (self.ks - self.k0) * PM
-            return P, PM
-        cols = [tm.rows for r, tm in zip(degrees, terms, strict=True) if r > 1]
-        # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹ Bᵀ M⁻¹,
-        # the Gram matrix regularised by 1e-10 of its trace: rows inside the task's span
-        # (an end-effector's distance rows) make it singular, and add nothing to P
-        B = np.concatenate([task, *(dyn.M @ c.T for c in cols)], axis=1) if cols else task
-        P = _projector(B, dyn.M, dyn.Minv)
+        if self.full_span:  # P M = M exactly (each entry 1·m plus zeros)
+            P = np.eye(len(dyn.M))
+        else:
+            cols = [tm.rows for r, tm in zip(degrees, terms, strict=True) if r > 1]
+            # span{M a_i} of the state rows and the task's directions; P = B (Bᵀ M⁻¹ B)⁻¹
+            # Bᵀ M⁻¹, the Gram matrix regularised by 1e-10 of its trace: rows inside the
+            # task's span (an end-effector's distance rows) make it singular, add nothing
+            B = np.concatenate([task, *(dyn.M @ c.T for c in cols)], axis=1) if cols else task
+            P = _projector(B, dyn.M, dyn.Minv)
         PM = P @ dyn.M
         self._cache = (P, PM)
         self._scaled_PM = (self.ks - self.k0) * PM  # (k_s − k₀) P M of `nominal`, once
