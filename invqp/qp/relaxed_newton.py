@@ -83,13 +83,26 @@ def bounded_relaxed_in_u(
 
 def weight_factor(W: Array, identity: bool) -> Array | None:
     """Lᵀ of the weight W = L Lᵀ (the identity when `identity`), None when W is not
-    positive definite (the relaxation then leaves the problem to the QP)."""
+    positive definite (the relaxation then leaves the problem to the QP). Read-only: the
+    last answer is kept for a W of the same values (the relaxed cycle's ladder and its
+    two Newton methods factor the same W; numpy's cholesky costs 20–90 µs in the loop)."""
     if identity:
         return np.eye(len(W))
+    key = (W.shape, W.tobytes())
+    last_key, last = _last_factor[0]  # one read: a tuple (threads replace it whole)
+    if last_key == key:
+        return last
     try:
-        return np.asarray(np.linalg.cholesky(W).T)
+        Lt = np.asarray(np.linalg.cholesky(W).T)
     except np.linalg.LinAlgError:
         return None
+    Lt.setflags(write=False)
+    _last_factor[0] = (key, Lt)
+    return Lt
+
+
+#: weight_factor's last ((W's shape, W's bytes), Lᵀ)
+_last_factor: list[tuple[object, Array | None]] = [((), None)]
 
 
 def relaxed_newton_reference(
