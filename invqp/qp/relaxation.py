@@ -67,7 +67,7 @@ def check_priority(priority: object, k: int) -> NDArray[np.float64]:
         p.dtype.kind != "f" or not np.isfinite(p).all() or np.any(p != np.round(p))
     ):
         raise InvalidInput("priority", priority, "an integer array")
-    if np.any(p < 0) or np.any(p > 5):
+    if p.size and (p.min() < 0 or p.max() > 5):  # (two reductions: a third of the compares)
         raise InvalidInput("priority", priority, "integers in 0..5")
     return p.astype(np.float64)
 
@@ -225,7 +225,9 @@ def relaxed_in_u(
     With a `guess` of S (the rows the last cycle's minimiser violated) its step is tried
     first: when the rows its minimiser violates are S again, that is the exact minimiser
     (the test above does not depend on where S came from), in one QR where the iteration
-    from u_no takes about four; otherwise the iteration starts from u_no as without it.
+    from u_no takes about four; otherwise the iteration starts from that point instead of
+    u_no (any start converges to the one minimiser; the answer can differ from the cold
+    start's only where a row is at its bound to rounding).
 
     Args:
         problem: the corrective QP.
@@ -267,33 +269,38 @@ def relaxed_in_u(
             return None
         return np.asarray(u_new)
 
-    u = u_no
-    if guess is not None and guess.shape == soft.shape:
-        S = soft & guess
-        u_guess = minimiser(S) if S.any() else None
-        if u_guess is not None:
-            u = u_guess
-    f, e = value(u)
-    for _ in range(NEWTON_STEPS):
-        S = soft & (e > 0)
-        u_new = minimiser(S)
-        if u_new is None:
-            return None
-        f_new, e_new = value(u_new)
-        if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
-            u, e = u_new, e_new
-            break
-        # the full step may cycle among sets S: damp it until f decreases (Armijo)
-        step = u_new - u
-        slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
-        alpha = 1.0
-        while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
-            alpha /= 2.0
-            f_new, e_new = value(u + alpha * step)
-        u, f, e = u + alpha * step, f_new, e_new
-    else:
+    def iterate(u: Array) -> tuple[Array, Array] | None:
+        """The damped Newton iteration from u: (u, G u − h) at the minimiser, or None."""
+        f, e = value(u)
+        for _ in range(NEWTON_STEPS):
+            S = soft & (e > 0)
+            u_new = minimiser(S)
+            if u_new is None:
+                return None
+            f_new, e_new = value(u_new)
+            if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
+                return u_new, e_new
+            # the full step may cycle among sets S: damp it until f decreases (Armijo)
+            step = u_new - u
+            slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
+            alpha = 1.0
+            while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
+                alpha /= 2.0
+                f_new, e_new = value(u + alpha * step)
+            u, f, e = u + alpha * step, f_new, e_new
         return None
-    return _kept(u, e, h, hard, box)
+
+    found = None
+    if guess is not None and guess.shape == soft.shape and np.any(S_guess := soft & guess):
+        u_guess = minimiser(S_guess)
+        if u_guess is not None:
+            e_guess = G @ u_guess - h
+            if not np.count_nonzero((soft & (e_guess > 0)) ^ S_guess):  # S again
+                return _kept(u_guess, e_guess, h, hard, box)
+            found = iterate(u_guess)  # from there: nearer than u_no, mostly
+    if found is None:  # no guess, or the iteration from it did not converge
+        found = iterate(u_no)
+    return None if found is None else _kept(*found, h, hard, box)
 
 
 def _kept(
