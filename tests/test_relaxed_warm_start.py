@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import test_relaxation_speed as trs
 
-from invqp.qp import relaxation, relaxed_newton
-from invqp.qp.backends.daqp_direct import DEFAULT_SETTINGS, DaqpBackend
+from invqp.qp import relaxation
 from invqp.qp.backend import INFEASIBLE, SOLVED
+from invqp.qp.backends.daqp_direct import DEFAULT_SETTINGS, DaqpBackend
 from invqp.qp.relaxation import Problem, relaxed_in_u
 from invqp.qp.relaxed_newton import weight_factor
 
