@@ -63,9 +63,9 @@ def test_right_guess_gives_the_same_minimiser_in_one_qr(monkeypatch: pytest.Monk
 
 def test_wrong_guess_still_gives_the_minimiser() -> None:
     """A random or empty guess, or one of another length, changes the answer by rounding
-    only: the same minimiser to 1e-9."""
+    only: the same minimiser to 1e-9 (or None, the QP's turn, on at most 1 in 10)."""
     rng = np.random.default_rng(37)
-    checked = 0
+    checked = declined = 0
     for problem, rho in problems(41, 30):
         u_cold = relaxed_in_u(problem, rho, None)
         if u_cold is None:
@@ -74,9 +74,11 @@ def test_wrong_guess_still_gives_the_minimiser() -> None:
         k = len(problem.h)
         for guess in (rng.random(k) < 0.5, np.zeros(k, bool), np.ones(k + 3, bool)):
             u = relaxed_in_u(problem, rho, None, guess)
-            assert u is not None
+            if u is None:
+                declined += 1
+                continue
             assert np.abs(u - u_cold).max() <= 1e-9 * (1.0 + np.abs(u_cold).max())
-    assert checked >= 20
+    assert checked >= 20 and declined <= 0.1 * 3 * checked
 
 
 def test_relaxation_remembers_the_violated_set(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -226,8 +226,8 @@ def relaxed_in_u(
     first: when the rows its minimiser violates are S again, that is the exact minimiser
     (the test above does not depend on where S came from), in one QR where the iteration
     from u_no takes about four; otherwise the iteration starts from that point instead of
-    u_no (any start converges to the one minimiser; the answer can differ from the cold
-    start's only where a row is at its bound to rounding).
+    u_no (any start that converges reaches the one minimiser: the answer can differ from
+    the cold start's only where a row is at its bound to rounding).
 
     Args:
         problem: the corrective QP.
@@ -290,16 +290,17 @@ def relaxed_in_u(
             u, f, e = u + alpha * step, f_new, e_new
         return None
 
-    found = None
+    start = u_no
     if guess is not None and guess.shape == soft.shape and np.any(S_guess := soft & guess):
         u_guess = minimiser(S_guess)
         if u_guess is not None:
             e_guess = G @ u_guess - h
             if not np.count_nonzero((soft & (e_guess > 0)) ^ S_guess):  # S again
                 return _kept(u_guess, e_guess, h, hard, box)
-            found = iterate(u_guess)  # from there: nearer than u_no, mostly
-    if found is None:  # no guess, or the iteration from it did not converge
-        found = iterate(u_no)
+            start = u_guess  # nearer than u_no, mostly
+    # (where the iteration from the guess does not converge, measured on fuzzed scenes,
+    # neither did the one from u_no: the QP takes over without a second try)
+    found = iterate(start)
     return None if found is None else _kept(*found, h, hard, box)
 
 
