@@ -372,7 +372,8 @@ class Supervisor:
             prev = self._previous_torque
             self.qp.relaxed_box = None if prev is None else (prev - self._step, prev + self._step)
         sol, in_qp = correct(self.qp, u_no, rows, self.table.priority, self.row_names, self.dt)
-        if spun := spun_by_correction(self, dyn, dq, sol.u, u_no):
+        # (u = u_no when nothing was corrected: no faster than the nominal, nothing to check)
+        if sol.backend != "nominal" and (spun := spun_by_correction(self, dyn, dq, sol.u, u_no)):
             raise StopRequest(spun)  # a torque step or ramp no row bounds
         return sol, in_qp
 
