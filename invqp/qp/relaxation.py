@@ -115,9 +115,6 @@ class Relaxation:
         self.soften_conflicts = soften_conflicts
         self.box: tuple[Array, Array] | None = None
         self._analytic = AnalyticBackend()
-        #: the rows the last Newton solution violated, by (rows, ladder base, softened):
-        #: relaxed_in_u's first guess of S (a relaxed cycle's set mostly repeats)
-        self._violated: dict[tuple[int, float, bool], NDArray[np.bool_]] = {}
 
     def solve(self, problem: Problem, fell_back: bool, t0: float) -> QPSolution:
         """The relaxed solution closest to u_no in W, down the priority ladder, then with
@@ -167,17 +164,14 @@ class Relaxation:
             rho *= base ** (priority - priority.min())
         # well-conditioned: the compiled bounded Newton (bounds kept); else, or when it
         # declines, the LAPACK Newton (bounds checked); then the QP
-        key = (len(h), base, conflict is not None)
         u_newton = bounded_relaxed_in_u(problem, rho, self.box)
         if u_newton is None:
-            u_newton = relaxed_in_u(problem, rho, self.box, self._violated.get(key))
+            u_newton = relaxed_in_u(problem, rho, self.box)
         if u_newton is not None:
             u, used, status = u_newton, NEWTON, "relaxed"
         else:
             u, used, status = self._solve_qp(problem, rho)
         slack = np.maximum(G @ u - h, 0.0)
-        if used == NEWTON:
-            self._violated[key] = slack > 0.0
         worst = float(slack.max())
         return QPSolution(
             u, used, fell_back, True, worst, slack, worst, time.perf_counter() - t0, status
@@ -204,12 +198,7 @@ class Relaxation:
         return acc[0][:n].copy(), used, "relaxed"
 
 
-def relaxed_in_u(
-    problem: Problem,
-    rho: Array,
-    box: tuple[Array, Array] | None,
-    guess: NDArray[np.bool_] | None = None,
-) -> Array | None:
+def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) -> Array | None:
     """The relaxed problem's u in n variables, or None (then it is solved as a QP).
 
     Without the hard rows it is min f(u) = ½ (u − u_no)ᵀ W (u − u_no) + ½ Σ ρ_i max(0,
@@ -222,18 +211,10 @@ def relaxed_in_u(
     is the exact minimiser, and the answer when it also keeps the hard rows and the box (to
     HARD_TOL). Otherwise, or after NEWTON_STEPS steps, None.
 
-    With a `guess` of S (the rows the last cycle's minimiser violated) its step is tried
-    first: when the rows its minimiser violates are S again, that is the exact minimiser
-    (the test above does not depend on where S came from), in one QR where the iteration
-    from u_no takes about four; otherwise the iteration starts from that point instead of
-    u_no (any start that converges reaches the one minimiser: the answer can differ from
-    the cold start's only where a row is at its bound to rounding).
-
     Args:
         problem: the corrective QP.
         rho: (k,) slack weights [1/(unit of h)²].
         box: (lower, upper) hard bounds on u, or None.
-        guess: (k,) rows guessed violated at the minimiser, or None.
     """
     W, identity, _, u_no, G, h, _, hard = problem
     n = len(u_no)
@@ -253,10 +234,11 @@ def relaxed_in_u(
         d = Lt @ u - top
         return float(d @ d + rho_soft @ np.maximum(e, 0.0) ** 2) / 2.0, e
 
+    u = u_no
+    f, e = value(u)
     order = np.argsort(-weight, kind="stable")  # any S's rows in this order: S's own sort
-
-    def minimiser(S: NDArray[np.bool_]) -> Array | None:
-        """The minimiser of the quadratic of the rows S (None: the QR failed)."""
+    for _ in range(NEWTON_STEPS):
+        S = soft & (e > 0)
         idx = order[S[order]]  # the rows of S, heaviest first (ties in row order)
         # Householder QR of [A | b]: R's last column is Qᵀ b (LAPACK directly: 6 µs where
         # np.linalg.qr, which also forms Q, takes 24)
@@ -267,51 +249,20 @@ def relaxed_in_u(
         u_new, info_r = dtrtrs(qr[:n, :n], qr[:n, n])
         if info != 0 or info_r != 0 or not np.isfinite(u_new).all():
             return None
-        return np.asarray(u_new)
-
-    def iterate(u: Array) -> tuple[Array, Array] | None:
-        """The damped Newton iteration from u: (u, G u − h) at the minimiser, or None."""
-        f, e = value(u)
-        for _ in range(NEWTON_STEPS):
-            S = soft & (e > 0)
-            u_new = minimiser(S)
-            if u_new is None:
-                return None
-            f_new, e_new = value(u_new)
-            if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
-                return u_new, e_new
-            # the full step may cycle among sets S: damp it until f decreases (Armijo)
-            step = u_new - u
-            slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
-            alpha = 1.0
-            while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
-                alpha /= 2.0
-                f_new, e_new = value(u + alpha * step)
-            u, f, e = u + alpha * step, f_new, e_new
+        f_new, e_new = value(u_new)
+        if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
+            u, e = u_new, e_new
+            break
+        # the full step may cycle among sets S: damp it until f decreases (Armijo)
+        step = u_new - u
+        slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
+        alpha = 1.0
+        while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
+            alpha /= 2.0
+            f_new, e_new = value(u + alpha * step)
+        u, f, e = u + alpha * step, f_new, e_new
+    else:
         return None
-
-    start = u_no
-    if guess is not None and guess.shape == soft.shape and np.any(S_guess := soft & guess):
-        u_guess = minimiser(S_guess)
-        if u_guess is not None:
-            e_guess = G @ u_guess - h
-            if not np.count_nonzero((soft & (e_guess > 0)) ^ S_guess):  # S again
-                return _kept(u_guess, e_guess, h, hard, box)
-            start = u_guess  # nearer than u_no, mostly
-    # (where the iteration from the guess does not converge, measured on fuzzed scenes,
-    # neither did the one from u_no: the QP takes over without a second try)
-    found = iterate(start)
-    return None if found is None else _kept(*found, h, hard, box)
-
-
-def _kept(
-    u: Array,
-    e: Array,
-    h: Array,
-    hard: NDArray[np.bool_] | None,
-    box: tuple[Array, Array] | None,
-) -> Array | None:
-    """u when it keeps the hard rows (e = G u − h) and the box to HARD_TOL, else None."""
     if hard is not None and np.any(e[hard] > HARD_TOL * (1.0 + np.abs(h[hard]))):
         return None
     if box is not None and (np.any(u > box[1] + HARD_TOL) or np.any(u < box[0] - HARD_TOL)):
