@@ -85,7 +85,7 @@ def weight_factor(W: Array, identity: bool) -> Array | None:
     """Lᵀ of the weight W = L Lᵀ (the identity when `identity`), None when W is not
     positive definite (the relaxation then leaves the problem to the QP). Read-only: the
     last answer is kept for a W of the same values (the relaxed cycle's ladder and its
-    two Newton methods factor the same W; numpy's cholesky costs 20–90 µs in the loop)."""
+    two Newton methods factor the same W; numpy's cholesky costs tens of µs in the loop)."""
     if identity:
         return np.eye(len(W))
     key = (W.shape, W.tobytes())
