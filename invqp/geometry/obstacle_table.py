@@ -70,6 +70,13 @@ class ObstacleTable:
             if type(o.motion) is not Linear and type(o.motion) is not Static
         ]
 
+    def _follow_motions(self) -> None:
+        """Compile again when an obstacle was given a new motion object since the last."""
+        for o, m in zip(self.obstacles, self._motions, strict=True):
+            if o.motion is not m:
+                self._compile()
+                return
+
     def at(self, t: float) -> ObstacleStates:
         """Every obstacle's state at t [s] from its motion model (an obstacle given a new
         motion object since the last call is read anew).
@@ -77,10 +84,7 @@ class ObstacleTable:
         The last evaluation is kept: asked again for the same t (a plant and the supervisor
         sharing the table in one control cycle), the table returns the same read-only states
         without evaluating the motions again."""
-        for o, m in zip(self.obstacles, self._motions, strict=True):
-            if o.motion is not m:
-                self._compile()
-                break
+        self._follow_motions()
         if self._last is not None and self._last[0] == t:
             return self._last[1]
         row = self._planned.get(t)
@@ -109,10 +113,7 @@ class ObstacleTable:
         ts = np.asarray(times, dtype=np.float64)
         if ts.ndim != 1 or not np.isfinite(ts).all():
             raise InvalidInput("times", np.shape(times), "a 1-D array of finite times [s]")
-        for o, m in zip(self.obstacles, self._motions, strict=True):
-            if o.motion is not m:
-                self._compile()
-                break
+        self._follow_motions()
         jets = np.broadcast_to(self._base, (ts.size, *self._base.shape)).copy()
         # the times already evaluated (the last plan's, the last `at`'s) are copied, so that
         # a motion is evaluated once per time (its `state`, where it is called, too)

@@ -212,6 +212,7 @@ class LogDeflater:
 
     def __init__(self, log: dict[str, NDArray[Any]]) -> None:
         self._columns: dict[str, tuple[NDArray[Any], Any]] = {}
+        self._header_bytes: dict[str, int] = {}
         self._crc: dict[str, int] = {}
         self._chunks: dict[str, list[bytes]] = {}
         self._done = 0
@@ -227,6 +228,7 @@ class LogDeflater:
                 self._columns[name] = (array, compressor)
                 self._chunks[name] = [compressor.compress(header)]
                 self._crc[name] = zlib.crc32(header)
+                self._header_bytes[name] = len(header)
         self._queue: queue.SimpleQueue[int | None] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         if self._columns:
@@ -261,7 +263,7 @@ class LogDeflater:
             if rows != array.shape[0]:
                 return {}
             stream = b"".join([*self._chunks[name], compressor.flush()])
-            size = len(_npy_header(array)) + array.nbytes
+            size = self._header_bytes[name] + array.nbytes
             out[name] = Deflated(stream, self._crc[name], size)
         self._columns, self._chunks = {}, {}
         return out
