@@ -235,6 +235,43 @@ def test_closest_points_agree_with_coal_and_are_never_farther() -> None:
     assert np.array_equal(got.points[~apart], want.points[~apart])
 
 
+def test_gjk_settles_on_cylinders_where_its_progress_test_stalls() -> None:
+    """20000 random cylinder–cylinder pairs: GJK leaves at most 1.5 % of the pairs that Coal
+    finds apart to Coal (it gave up on 9.5 % at its iteration cap before the settling test:
+    a cylinder's rim converges slowly), and every distance it gives is Coal's to 5e-6 m and
+    never more than 1e-10 m above it."""
+    c = classifier()
+    closest = ClosestPoints(
+        c,
+        [s.to_coal() for s in c.shapes[: c.first_b]],
+        [s.to_coal() for s in c.shapes[c.first_b :]],
+        [False] * c.first_b,
+    )
+    body = next(i for i, s in enumerate(c.shapes[: c.first_b]) if isinstance(s, Cylinder))
+    obstacle = next(i for i, s in enumerate(c.shapes[c.first_b :]) if isinstance(s, Cylinder))
+    rng = np.random.default_rng(1)
+    k = 20000
+    a, b = np.full(k, body, np.int64), np.full(k, obstacle, np.int64)
+    rotation_a = np.array([rpy_matrix(rng.uniform(-np.pi, np.pi, 3)) for _ in range(k)])
+    rotation_b = np.array([rpy_matrix(rng.uniform(-np.pi, np.pi, 3)) for _ in range(k)])
+    centre_a = rng.uniform(-0.3, 0.3, (k, 3))
+    centre_b = centre_a + rng.uniform(-0.3, 0.3, (k, 3))
+    points, normal = np.empty((k, 2, 3)), np.empty((k, 3))
+    distance, found = np.empty(k), np.empty(k, bool)
+    assert kernels.compiled is not None
+    kernels.compiled.convex_distance(
+        k, c.code, c.size, c.mesh, a, b + c.first_b, rotation_a, centre_a, rotation_b,
+        centre_b, *c.hull_tables, points, normal, distance, found,
+    )  # fmt: skip
+    want = closest.find_reference(a, b, rotation_a, centre_a, rotation_b, centre_b)
+    coal_gap = np.linalg.norm(want.points[:, 1] - want.points[:, 0], axis=1)
+    assert want.apart.sum() > 15000
+    assert not (found & ~want.apart).any()  # never apart where Coal finds them touching
+    assert (want.apart & ~found).sum() <= 0.015 * want.apart.sum()
+    assert np.abs(distance - coal_gap)[found].max() <= 5e-6
+    assert (distance - coal_gap)[found].max() <= 1e-10
+
+
 def test_nearly_parallel_edges_take_the_distance_of_the_edges_not_of_their_lines() -> None:
     """Two box edges 7e-6 rad from parallel (a hand box turned by π about y beside a
     crate): the infinite lines' common normal has nothing to do with the edges' gap, so the

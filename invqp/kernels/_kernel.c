@@ -3647,12 +3647,19 @@ static int nearest_on_simplex(GjkVertex *S, int *n, double *lam) {
     return 1;
 }
 
+/* GJK on a curved core (a cylinder's rim) converges slowly near the end: after 128
+ * iterations the relative progress test (1e-14) may still be unmet with the distance known
+ * far better than Coal knows it (5e-6 m). The iterations' support points bound the core
+ * distance from below (v.w / |v|, a separating plane) and |v| bounds it from above; GJK
+ * settles at the cap when the two are GJK_SETTLED [m] apart or closer. */
+#define GJK_SETTLED 1e-10
+
 /* The closest points of the cores of A and B by GJK, into pa and pb (world) with the cores'
  * radii ra, rb; returns 1, or 0 when the cores overlap or GJK does not settle. */
 static int gjk_cores(const Placed *A, const Placed *B, const Hulls *h, double *pa, double *pb,
                      double *ra, double *rb) {
     GjkVertex S[4];
-    double lam[4], v[3], d[3];
+    double lam[4], v[3], d[3], lower = 0.0; /* the best lower bound on the distance [m] */
     int n = 0;
     for (int a = 0; a < 3; a++) v[a] = A->c[a] - B->c[a];
     if (dot3(v, v) == 0.0) v[0] = 1.0;
@@ -3662,8 +3669,9 @@ static int gjk_cores(const Placed *A, const Placed *B, const Hulls *h, double *p
         *ra = support(A, h, d, x.a);
         *rb = support(B, h, v, x.b);
         for (int a = 0; a < 3; a++) x.w[a] = x.a[a] - x.b[a];
-        double vv = dot3(v, v);
-        if (n > 0 && vv - dot3(v, x.w) <= 1e-14 * vv) break; /* no progress: v is nearest */
+        double vv = dot3(v, v), vw = dot3(v, x.w);
+        if (n > 0 && vv - vw <= 1e-14 * vv) break; /* no progress: v is nearest */
+        if (vw > 0.0 && vw / sqrt(vv) > lower) lower = vw / sqrt(vv);
         int again = 0;
         for (int i = 0; i < n; i++)
             if (S[i].w[0] == x.w[0] && S[i].w[1] == x.w[1] && S[i].w[2] == x.w[2]) again = 1;
@@ -3675,7 +3683,7 @@ static int gjk_cores(const Placed *A, const Placed *B, const Hulls *h, double *p
             for (int i = 0; i < n; i++) v[a] += lam[i] * S[i].w[a];
         }
         if (dot3(v, v) < 1e-24) return 0; /* touching or overlapping cores */
-        if (it == 127) return 0;
+        if (it == 127 && sqrt(dot3(v, v)) - lower > GJK_SETTLED) return 0; /* unsettled */
     }
     for (int a = 0; a < 3; a++) {
         pa[a] = pb[a] = 0.0;
