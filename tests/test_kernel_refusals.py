@@ -133,6 +133,19 @@ def self_pairs(n: int = 3) -> Args:
     ]  # fmt: skip
 
 
+def self_features(n: int = 3) -> Args:
+    """Valid arguments of self_features (k = 3 pairs: line-point, plane-point, point-circle;
+    2 frames, degree 1)."""
+    k, degree = 3, 1
+    unit = np.tile([0.0, 0.0, 1.0], (k, 1))
+    return [
+        n, k, degree, *_frames(2, n, degree), np.array([0, 1, 1], np.int64),
+        np.array([1, 0, 0], np.int64), np.array([[1, 0], [2, 0], [0, 3]], np.int64),
+        np.full((k, 3), 0.1), unit, np.ones((k, 3)), unit.copy(), np.full((k, 2), 0.05),
+        np.ones(k), np.empty((k, degree + 3)), np.empty((k, n)),
+    ]  # fmt: skip
+
+
 def feature_pairs(n: int = 3) -> Args:
     """Valid arguments of feature_pairs (k = 3 pairs: line-point with a box's bound, plane-
     point, point-circle; 2 frames, degree 1)."""
@@ -354,6 +367,7 @@ ENTRIES = {
     "sphere_features": (sphere_features, (0, 1, 17, 19, 23), (25, 27), (28, 29, 30)),
     "self_pairs": (self_pairs, (0, 1), (), (18, 19, 20)),
     "feature_pairs": (feature_pairs, (0, 1), (22,), (23, 24)),
+    "self_features": (self_features, (0, 1), (), (18, 19)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
     "policy_blocks": (policy_blocks, (2,), (), tuple(range(9, 18))),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
@@ -383,6 +397,7 @@ WRAPPED = {
     ("sphere_features", 23): (24,),
     ("self_pairs", 1): tuple(range(9, 21)),
     ("feature_pairs", 1): (*range(9, 22), 23, 24),
+    ("self_features", 1): tuple(range(9, 20)),
     ("invariance_rows", 0): (3, 4, 5, 6, 8, 9, 10),
     ("policy_blocks", 2): (5, 8, 9),
     ("qp_fast", 1): (2, 3, 10),
@@ -412,7 +427,7 @@ OPTIONAL_ARRAYS = {
 BOUNDED = (
     "frame_jets", "frame_motion", "impedance_at", "implicit_nominal", "qp_fast",
     "extended_state_step", "momentum_step", "sensing_predict", "self_pairs", "feature_pairs",
-    "sphere_features", "relaxed_newton",
+    "sphere_features", "relaxed_newton", "self_features",
 )  # fmt: skip
 
 
@@ -618,6 +633,16 @@ def _feature_cases(args: Args) -> list[Case]:
     return out
 
 
+def _self_feature_cases(args: Args) -> list[Case]:
+    """self_features: a pair of features without a closed form (plane-plane, a kind 4)."""
+    out: list[Case] = []
+    for name, pair in (("plane-plane", [2, 2]), ("kind 4", [4, 0])):
+        kind = args[11].copy()
+        kind[-1] = pair
+        out.append((f"features {name}", _with(args, 11, kind), VALUE, "closed form"))
+    return out
+
+
 def _pair_feature_cases(
     args: Args, ranges: tuple[int, int] = (12, 16), shapes: tuple[int, int] = (1, 3)
 ) -> list[Case]:
@@ -649,6 +674,7 @@ SPECIFIC: dict[str, Callable[[Args], list[Case]]] = {
     "sphere_features": lambda a: [*_index_cases(9, 12)(a), *_shape_cases(a)],
     "self_pairs": _index_cases(9, 13),
     "feature_pairs": lambda a: [*_index_cases(9)(a), *_feature_cases(a)],
+    "self_features": lambda a: [*_index_cases(9, 10)(a), *_self_feature_cases(a)],
     "pair_features": lambda a: [*_index_cases(4, 5)(a), *_pair_feature_cases(a)],
     "convex_distance": lambda a: [
         *_index_cases(4, 5)(a),

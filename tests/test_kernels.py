@@ -464,6 +464,73 @@ def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     assert left > 0  # some surfaces touched
 
 
+@pytest.mark.parametrize("degree", [0, 1])
+def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
+    """Box, cylinder, convex-mesh and capsule bodies on six links, every non-adjacent pair,
+    at random configurations: with the same closest features (points, lines, planes and
+    circles on both sides), the compiled self_features gives the NumPy reference's
+    distances, derivatives and rows to 1e-11 relative, and the supervisor's own path
+    (SelfCollisionConstraint.terms, not sphere or capsule bodies only) runs it."""
+    from invqp.geometry import rpy_matrix
+
+    tetra = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.0], [0.0, 0.08, 0.0], [0.0, 0.0, 0.08]])
+    robot = invqp.RobotModel(URDF)
+    bodies = [
+        invqp.RobotBody(
+            "upper", "lwr_link_2", invqp.Box((0.06, 0.08, 0.3)), rotation=rpy_matrix([0.2, 0.1, 0])
+        ),
+        invqp.RobotBody(
+            "elbow", "lwr_link_3", invqp.Cylinder(0.06, 0.12), offset=np.array([0, 0.02, 0.1])
+        ),
+        invqp.RobotBody(
+            "fore", "lwr_link_4", invqp.Capsule(0.05, 0.25), offset=np.array([0, 0, 0.1])
+        ),
+        invqp.RobotBody(
+            "wrist", "lwr_link_5", invqp.Box((0.05, 0.05, 0.2)), rotation=rpy_matrix([1.2, 0, 0.3])
+        ),
+        invqp.RobotBody("palm", "lwr_link_6", invqp.ConvexMesh(tetra)),
+        invqp.RobotBody(
+            "tool", "lwr_link_7", invqp.Cylinder(0.03, 0.15), offset=np.array([0.0, 0.0, 0.1])
+        ),
+    ]
+    constraint = invqp.SelfCollisionConstraint(bodies, margin=0.002)
+    constraint.bind(robot, {})
+    assert not constraint._cores
+    frame_ids = constraint.frames
+    frame_rows = {f: i for i, f in enumerate(frame_ids)}
+    rng = np.random.default_rng(7)
+    kinds_seen: set[int] = set()
+    assert kernels.compiled is not None
+    calls = []
+    original = constraint._feature_distances
+
+    def spy(ctx: CycleContext, index: np.ndarray, jets: object) -> object:
+        calls.append(jets)
+        return original(ctx, index, jets)  # type: ignore[arg-type]
+
+    for trial in range(30):
+        q = rng.uniform(-2.5, 2.5, robot.n)
+        dq, tau = rng.standard_normal(robot.n), rng.standard_normal(robot.n) * 5
+        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+        jet = joint_jet(q, dq, dyn, degree)
+        frames = frame_jets(robot, frame_ids, jet, degree)
+        ctx = CycleContext(
+            0.0, degree, robot, jet, np.zeros((degree, robot.n)), {}, frames, frame_rows, 0.002
+        )
+        every = np.arange(len(constraint.pair_a))
+        fast = constraint._feature_distances(ctx, every, kernels.compiled.self_features)
+        ref = constraint._distances_reference(ctx, every)
+        assert np.array_equal(fast[3], ref[3]), trial  # the same features
+        kinds_seen |= set(ref[3].ravel().tolist())
+        for name, a, b in zip(("derivs", "rows", "radius"), fast[:3], ref[:3], strict=True):
+            assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
+        constraint._feature_distances = spy  # type: ignore[method-assign]
+        constraint.terms(ctx)
+        constraint._feature_distances = original  # type: ignore[method-assign]
+    assert kinds_seen == {0, 1, 2, 3}, kinds_seen  # points, lines, planes and circles
+    assert calls and all(c is kernels.compiled.self_features for c in calls)
+
+
 def test_self_pair_kernel_matches_the_coal_path_where_the_surfaces_overlap() -> None:
     """Fat capsules on every link and a ball, every non-adjacent pair, many of them
     overlapping: the compiled kernel (which leaves only touching cores and parallel lines to
@@ -1035,6 +1102,9 @@ def test_each_kernels_reference_is_a_named_function_that_imports(name: str) -> N
         ("self_pairs", {"cores": False, "degree": 1, "n": 7}, False),
         ("self_pairs", {"cores": True, "degree": 2, "n": 7}, False),
         ("self_pairs", {"cores": True, "degree": 0, "n": 65}, False),
+        ("self_features", {"degree": 1, "n": 7}, True),
+        ("self_features", {"degree": 2, "n": 7}, False),
+        ("self_features", {"degree": 0, "n": 65}, False),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": False}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 0, "switch_safe": True}, True),
         ("capsule_balls", {"capsule_balls": True, "degree": 1, "switch_safe": True}, False),
@@ -1263,6 +1333,7 @@ AGREEMENT = {
     "capsule_balls": test_capsule_ball_kernel_matches_the_coal_path,
     "sphere_features": test_sphere_feature_kernel_matches_the_numpy_reference,
     "self_pairs": test_self_pair_kernel_matches_the_coal_path,
+    "self_features": test_self_feature_kernel_matches_the_numpy_reference,
     "feature_pairs": test_feature_pair_kernel_matches_the_numpy_reference,
     "invariance_rows": test_a_reference_with_the_entry_points_arguments_agrees_with_it,
     "policy_blocks": test_a_reference_with_the_entry_points_arguments_agrees_with_it,

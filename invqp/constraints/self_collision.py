@@ -22,7 +22,7 @@ from invqp.constraints.pairs.jets import Jet
 from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
-from invqp.robot.kinematics import frame_points, point_jets
+from invqp.robot.kinematics import FrameJets, frame_points, point_jets
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -122,11 +122,14 @@ class SelfCollisionConstraint(Constraint):
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         """h = r_a + r_b + margin − d of every pair, its derivatives, row and drift: sphere
         and capsule bodies in one compiled call (`self_pairs`), the pairs it leaves (the
-        cores touching, parallel core lines) and other shapes by the Coal path."""
+        cores touching, parallel core lines) by the reference; other shapes by their
+        closest points and features, then the features' distance jets in one compiled call
+        (`self_features`)."""
         v = ctx.degree
         kernel = kernels.compiled_for("self_pairs", cores=self._cores, degree=v, n=ctx.robot.n)
-        if kernel is None:
-            d, u, radius, kind = self._distances_reference(ctx, np.arange(len(self.pair_a)))
+        if kernel is None:  # other shapes: their features, then their jets in one call
+            jets = kernels.compiled_for("self_features", degree=v, n=ctx.robot.n)
+            d, u, radius, kind = self._feature_distances(ctx, np.arange(len(self.pair_a)), jets)
         else:
             d, u, radius, kind = self._distances_kernel(kernel, ctx)
         self.feature_kinds = kind  # of the last cycle (diagnostics)
@@ -182,6 +185,13 @@ class SelfCollisionConstraint(Constraint):
         `feature_distance` differentiates their distance. Returns d, …,
         d⁽ᵛ⁺²⁾ (k, v + 3) [m/sᵐ] (the last one its drift), the rows (k, n), the radii
         r_a + r_b (k,) [m] and the feature kinds (k, 2)."""
+        return self._feature_distances(ctx, index, None)
+
+    def _feature_distances(
+        self, ctx: CycleContext, index: NDArray[np.int_], jets: kernels.EntryPoint | None
+    ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
+        """`_distances_reference` with the features' distance jets by the compiled
+        `self_features` when `jets` is it, else by `self_feature_jets_reference`."""
         frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
         pair_a, pair_b = self.pair_a[index], self.pair_b[index]
         k = len(index)
@@ -204,31 +214,74 @@ class SelfCollisionConstraint(Constraint):
             in_anchor = self.local[bodies] + np.einsum("kij,kj->ki", self.rotation[bodies], point_s)
             offset[s] = np.einsum("kij,kj->ki", rot[bodies], in_anchor)
             direction[s] = np.einsum("kij,kj->ki", world_rot[bodies], dir_s)
-        circle = np.ascontiguousarray(f.circle.T)
-        radius, normal = f.radius, w.normal
-        point, axis = [], []
-        for s, bodies in enumerate((pair_a, pair_b)):
-            rows = row[bodies]
-            pj = point_jets(frames, rows, offset[s])
-            point.append(Jet(pj.derivs, pj.input_map))
-            origin = frame_points(frames, rows)
-            dj = point_jets(frames, rows, direction[s])
-            axis.append(Jet(dj.derivs - origin.derivs, dj.input_map - origin.input_map))
-        sign = line_line_sign(direction[0], direction[1], normal)
-        d = np.empty((k, v + 3))
-        u = np.empty((k, n))
-        for ka, kb in {tuple(x) for x in kind.tolist()}:
-            idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
-            dist = feature_distance(
-                ka,
-                kb,
-                point[0].take(idx),
-                axis[0].take(idx),
-                point[1].take(idx),
-                axis[1].take(idx),
-                circle[0, idx],
-                circle[1, idx],
-                sign[idx],
-            )
-            d[idx], u[idx] = dist.d, dist.u
-        return d, u, radius, kind
+        sign = line_line_sign(direction[0], direction[1], w.normal)
+        c = np.ascontiguousarray
+        rows_a, rows_b = c(row[pair_a]), c(row[pair_b])
+        offset_a, dir_a = c(offset[0]), c(direction[0])
+        offset_b, dir_b = c(offset[1]), c(direction[1])
+        circle = c(f.circle)
+        if jets is None:
+            d, u = self_feature_jets_reference(
+                n, k, v, *frames, rows_a, rows_b, kind, offset_a, dir_a, offset_b, dir_b,
+                circle, sign,
+            )  # fmt: skip
+        else:
+            d, u = np.empty((k, v + 3)), np.empty((k, n))
+            jets(
+                n, k, v, *frames, rows_a, rows_b, c(kind, dtype=np.int64), offset_a, dir_a,
+                offset_b, dir_b, circle, c(sign), d, u,
+            )  # fmt: skip
+        return d, u, f.radius, kind
+
+
+def self_feature_jets_reference(
+    n: int,
+    k: int,
+    degree: int,
+    position: Array,
+    rotation: Array,
+    lin: Array,
+    ang: Array,
+    input_lin: Array,
+    input_ang: Array,
+    rows_a: NDArray[np.int_],
+    rows_b: NDArray[np.int_],
+    kind: NDArray[np.int_],
+    offset_a: Array,
+    dir_a: Array,
+    offset_b: Array,
+    dir_b: Array,
+    circle: Array,
+    sign: Array,
+) -> tuple[Array, Array]:
+    """The NumPy reference of the compiled ``self_features`` (its arguments but the
+    outputs): k self-collision feature pairs of kinds (k, 2) (`feature_distance`), each
+    side's feature point and direction as world offsets (k, 3) [m] from the origin of its
+    frame (rows_a, rows_b into the frame jets position … input_ang of degree `degree`),
+    the circles' radii (k, 2) [m] and the line–line signs (k,). Returns d, …, d⁽ᵛ⁺²⁾
+    (k, degree + 3) [m/sᵐ] (the last one its drift) and the rows (k, n)."""
+    frames = FrameJets(position, rotation, lin, ang, input_lin, input_ang)
+    point, axis = [], []
+    for rows, offset, direction in ((rows_a, offset_a, dir_a), (rows_b, offset_b, dir_b)):
+        pj = point_jets(frames, rows, offset)
+        point.append(Jet(pj.derivs, pj.input_map))
+        origin = frame_points(frames, rows)
+        dj = point_jets(frames, rows, direction)
+        axis.append(Jet(dj.derivs - origin.derivs, dj.input_map - origin.input_map))
+    d = np.empty((k, degree + 3))
+    u = np.empty((k, n))
+    for ka, kb in {tuple(x) for x in kind.tolist()}:
+        idx = np.nonzero((kind[:, 0] == ka) & (kind[:, 1] == kb))[0]
+        dist = feature_distance(
+            ka,
+            kb,
+            point[0].take(idx),
+            axis[0].take(idx),
+            point[1].take(idx),
+            axis[1].take(idx),
+            circle[idx, 0],
+            circle[idx, 1],
+            sign[idx],
+        )
+        d[idx], u[idx] = dist.d, dist.u
+    return d, u

@@ -125,6 +125,13 @@ KERNELS: dict[str, Kernel] = {
             "parallel are left to the reference)",
         ),
         Kernel(
+            "self_features",
+            "invqp.constraints.self_collision:self_feature_jets_reference",
+            lambda *, degree, n: degree <= 1 and n <= MAX_JOINTS,
+            "some self-collision body is not a sphere or a capsule (its closest points and "
+            f"features found first), the degree is ≤ 1 and n ≤ {MAX_JOINTS}",
+        ),
+        Kernel(
             "feature_pairs",
             "invqp.constraints.pairs.feature_path:FeaturePath._feature_distances_reference",
             lambda *, known_bodies, degree, n: known_bodies and degree <= 1 and n <= MAX_JOINTS,

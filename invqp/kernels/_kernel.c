@@ -1967,6 +1967,91 @@ static PyObject *feature_pairs(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* self_features(n, k, degree, pos, rot, lin, ang, ilin, iang, rows_a, rows_b, kind,
+ *               offset_a, dir_a, offset_b, dir_b, circle, sign, dd, input_rows)
+ * Self-collision pairs of any body shapes, once their closest points have named the
+ * features (SelfCollisionConstraint._features): per pair the kinds (k, 2) int64 (0 point,
+ * 1 line, 2 plane, 3 circle; the pairs of EXACT_PAIRS), each side's feature point and
+ * direction as world offsets from its own frame's origin (frame rows rows_a[i], rows_b[i]):
+ * offset_a, dir_a, offset_b, dir_b (k, 3) [m]; circle (k, 2) the circles' radii [m]; sign
+ * (k,) of line-line (line_line_sign). Both sides move with their links (link_jet), unlike
+ * feature_pairs' obstacle. The distance and its derivatives d, ..., d^(degree + 2) (the
+ * last its drift) into dd (k, degree + 3) and the input row into input_rows (k, n). The
+ * NumPy reference is SelfCollisionConstraint._feature_jets_reference. */
+typedef struct {
+    Py_ssize_t n, k, degree, F, o, od;
+    FRAME_FIELDS;
+    const long long *rows_a, *rows_b, *kind;
+    const double *offset_a, *dir_a, *offset_b, *dir_b, *circle, *sign;
+    double *dd, *input_rows;
+} SelfFeaturesArgs;
+
+#define T SelfFeaturesArgs
+static const Arg self_features_spec[] = {
+    SIZE(T, n, 1, 64), SIZE(T, k, 0, PY_SSIZE_T_MAX), SIZE(T, degree, 0, 1), FRAME_ARGS(T),
+    A1(T, rows_a, 'q', 0, 1, k), A1(T, rows_b, 'q', 0, 1, k), A1(T, kind, 'q', 0, 2, k),
+    A1(T, offset_a, 'd', 0, 3, k), A1(T, dir_a, 'd', 0, 3, k), A1(T, offset_b, 'd', 0, 3, k),
+    A1(T, dir_b, 'd', 0, 3, k), A1(T, circle, 'd', 0, 2, k), A1(T, sign, 'd', 0, 1, k),
+    A2(T, dd, 'd', OUT, 1, k, od), A2(T, input_rows, 'd', OUT, 1, k, n),
+};
+#undef T
+
+static PyObject *self_features(PyObject *self, PyObject *args) {
+    static const char *fn = "self_features";
+    SelfFeaturesArgs x;
+    Buffers bs;
+    bs.n = 0;
+    if (parse_scalars(fn, args, self_features_spec, COUNT(self_features_spec), &x) < 0)
+        return NULL;
+    x.o = x.degree + 2;
+    x.od = x.degree + 3;
+    if (parse_arrays(fn, args, self_features_spec, COUNT(self_features_spec), &x, &bs) < 0) {
+        release(&bs);
+        return NULL;
+    }
+    Py_ssize_t n = x.n, k = x.k, F = x.F;
+    int o = (int)x.o, od = (int)x.od, degree = (int)x.degree;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        long long ka = x.kind[2 * i], kb = x.kind[2 * i + 1];
+        if (x.rows_a[i] < 0 || x.rows_a[i] >= F || x.rows_b[i] < 0 || x.rows_b[i] >= F) {
+            release(&bs);
+            PyErr_Format(PyExc_IndexError,
+                         "invqp.kernels._kernel.self_features: pair %zd has frame rows (%lld, "
+                         "%lld), expected 0..%zd",
+                         i, x.rows_a[i], x.rows_b[i], F - 1);
+            return NULL;
+        }
+        if (!exact_pair(ka, kb)) {
+            release(&bs);
+            PyErr_Format(PyExc_ValueError,
+                         "invqp.kernels._kernel.self_features: argument 'kind' (12): pair %zd "
+                         "has features (%lld, %lld), expected a pair with a closed form (point "
+                         "with any, line-line)",
+                         i, ka, kb);
+            return NULL;
+        }
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        VJet pa, da, pb, db;
+        SJet d;
+        for (int s = 0; s < 2; s++) {
+            Py_ssize_t f = s == 0 ? x.rows_a[i] : x.rows_b[i];
+            const double *pos = x.position + 3 * f, *L = x.lin + f * o * 3, *G = x.ang + f * o * 3;
+            const double *BL = x.input_lin + f * 3 * n, *BA = x.input_ang + f * 3 * n;
+            const double *off = (s == 0 ? x.offset_a : x.offset_b) + 3 * i;
+            const double *dir = (s == 0 ? x.dir_a : x.dir_b) + 3 * i;
+            link_jet(n, degree, 1, pos, L, G, BL, BA, off, s == 0 ? &pa : &pb);
+            link_jet(n, degree, 0, pos, L, G, BL, BA, dir, s == 0 ? &da : &db);
+        }
+        feature_distance_jet(x.kind[2 * i], x.kind[2 * i + 1], &pa, &da, &pb, &db,
+                             x.circle[2 * i], x.circle[2 * i + 1], x.sign[i], od, n, &d);
+        memcpy(x.dd + i * od, d.d, od * sizeof(double));
+        memcpy(x.input_rows + i * n, d.u, n * sizeof(double));
+    }
+    release(&bs);
+    Py_RETURN_NONE;
+}
+
 /* closed-form Phi (23)-(25), corrected (II), for r = 1, 2, 3 */
 static inline double phi_row(const double *d, int r, double g) {
     if (r == 1) return d[0];
@@ -4238,6 +4323,7 @@ static PyMethodDef methods[] = {
      "Robot-sphere to closed-form obstacle feature distance jets."},
     {"self_pairs", self_pairs, METH_VARARGS, "Robot sphere/capsule pair distance jets."},
     {"feature_pairs", feature_pairs, METH_VARARGS, "Robot-feature to obstacle-feature distance jets."},
+    {"self_features", self_features, METH_VARARGS, "Self-collision feature pair distance jets."},
     {"invariance_rows", invariance_rows, METH_VARARGS, "Phi, lookahead and policy (26)."},
     {"policy_blocks", policy_blocks, METH_VARARGS, "The policy (26) over every constraint of a cycle."},
     {"impedance_at", impedance_at, METH_VARARGS, "impedance with the frame's kinematics."},

@@ -312,7 +312,9 @@ def frame_points(frames: FrameJets, frame_index: NDArray[np.int_] | Array) -> Po
     return PointJets(out, frames.input_lin[frame_index])
 
 
-def point_jets(frames: FrameJets, frame_index: Array, offsets_world: Array) -> PointJets:
+def point_jets(
+    frames: FrameJets, frame_index: NDArray[np.int_] | Array, offsets_world: Array
+) -> PointJets:
     """Jets of k points rigidly attached to frames.
 
     Args:
