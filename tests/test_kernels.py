@@ -467,10 +467,12 @@ def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
 @pytest.mark.parametrize("degree", [0, 1])
 def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
     """Box, cylinder, convex-mesh and capsule bodies on six links, every non-adjacent pair,
-    at random configurations: with the same closest features (points, lines, planes and
-    circles on both sides), the compiled self_features gives the NumPy reference's
-    distances, derivatives and rows to 1e-11 relative, and the supervisor's own path
-    (SelfCollisionConstraint.terms, not sphere or capsule bodies only) runs it."""
+    at random configurations: on the reference's features the compiled self_features gives
+    its distances, derivatives and rows to 1e-11 relative (points, lines, planes and circles
+    on both sides); the compiled features (feature_features, body b posed as an obstacle)
+    are the reference's kinds, directions and radii, their points within GJK's tolerance
+    (1e-8 m), and their jets the reference's to 1e-6 relative; SelfCollisionConstraint.terms
+    runs both kernels."""
     from invqp.geometry import rpy_matrix
 
     tetra = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.0], [0.0, 0.08, 0.0], [0.0, 0.0, 0.08]])
@@ -502,11 +504,11 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
     kinds_seen: set[int] = set()
     assert kernels.compiled is not None
     calls = []
-    original = constraint._feature_distances
+    original = constraint._jets_of
 
-    def spy(ctx: CycleContext, index: np.ndarray, jets: object) -> object:
+    def spy(ctx: CycleContext, features: object, jets: object) -> object:
         calls.append(jets)
-        return original(ctx, index, jets)  # type: ignore[arg-type]
+        return original(ctx, features, jets)  # type: ignore[arg-type]
 
     for trial in range(30):
         q = rng.uniform(-2.5, 2.5, robot.n)
@@ -518,15 +520,26 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
             0.0, degree, robot, jet, np.zeros((degree, robot.n)), {}, frames, frame_rows, 0.002
         )
         every = np.arange(len(constraint.pair_a))
-        fast = constraint._feature_distances(ctx, every, kernels.compiled.self_features)
+        found = constraint._features_kernel(ctx, kernels.compiled.feature_features)
+        want = constraint._features_reference(ctx, every)
+        assert np.array_equal(found.kind, want.kind), trial  # the same features
+        for name, a, b in zip(found._fields, found, want, strict=True):
+            # a point of a plane or line feature is GJK's witness: where on the feature it
+            # lies follows the poses' rounding (9e-10 m seen); it does not change d
+            tol = 1e-8 if name.startswith("offset") else 1e-12
+            assert np.abs(a - b).max() <= tol, (name, trial)
         ref = constraint._distances_reference(ctx, every)
-        assert np.array_equal(fast[3], ref[3]), trial  # the same features
+        exact = constraint._jets_of(ctx, want, kernels.compiled.self_features)
+        fast = constraint._jets_of(ctx, found, kernels.compiled.self_features)
+        assert np.array_equal(exact[3], ref[3]) and np.array_equal(fast[3], ref[3]), trial
         kinds_seen |= set(ref[3].ravel().tolist())
-        for name, a, b in zip(("derivs", "rows", "radius"), fast[:3], ref[:3], strict=True):
-            assert np.abs(a - b).max() <= 1e-11 * (1.0 + np.abs(b).max()), (name, trial)
-        constraint._feature_distances = spy  # type: ignore[method-assign]
+        for name, a, b, c in zip(("derivs", "rows"), exact[:2], fast[:2], ref[:2], strict=True):
+            scale = 1.0 + np.abs(c).max(axis=0)
+            assert (np.abs(a - c) / scale).max() <= 1e-11, (name, trial)  # the same features
+            assert (np.abs(b - c) / scale).max() <= 1e-6, (name, trial)  # 6.7e-8 seen
+        constraint._jets_of = spy  # type: ignore[method-assign]
         constraint.terms(ctx)
-        constraint._feature_distances = original  # type: ignore[method-assign]
+        constraint._jets_of = original  # type: ignore[method-assign]
     assert kinds_seen == {0, 1, 2, 3}, kinds_seen  # points, lines, planes and circles
     assert calls and all(c is kernels.compiled.self_features for c in calls)
 

@@ -10,6 +10,7 @@ same nor adjacent in the kinematic tree (parent and child overlap at their joint
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,15 +18,45 @@ from numpy.typing import NDArray
 from invqp import kernels
 from invqp.constraints.base import Constraint, ConstraintTerms, CycleContext
 from invqp.constraints.pairs.closest_points import ClosestPoints
-from invqp.constraints.pairs.feature_distance import feature_distance, line_line_sign
+from invqp.constraints.pairs.feature_distance import (
+    ALIGNED,
+    PARALLEL,
+    feature_distance,
+    line_line_sign,
+)
 from invqp.constraints.pairs.jets import Jet
 from invqp.constraints.pairs.pair_features import PairClassifier
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
+from invqp.geometry.features import TOLERANCE
 from invqp.robot.kinematics import FrameJets, frame_points, point_jets
 from invqp.robot.model import RobotModel
 
 Array = NDArray[np.float64]
+
+
+class SelfFeatures(NamedTuple):
+    """The features of k self-collision pairs, as `self_features` reads them.
+
+    Attributes:
+        rows_a, rows_b: (k,) each side's frame row in the cycle's frame jets.
+        kind: (k, 2) the features' kinds (POINT, LINE, PLANE, CIRCLE).
+        offset_a, dir_a, offset_b, dir_b: (k, 3) each side's feature point as a world
+            offset from its frame's origin [m], and its direction.
+        circle: (k, 2) the circles' radii [m]; sign: (k,) of line–line (`line_line_sign`).
+        radius: (k,) the radii around the cores, summed [m].
+    """
+
+    rows_a: NDArray[np.int64]
+    rows_b: NDArray[np.int64]
+    kind: NDArray[np.int64]
+    offset_a: Array
+    dir_a: Array
+    offset_b: Array
+    dir_b: Array
+    circle: Array
+    sign: Array
+    radius: Array
 
 
 class SelfCollisionConstraint(Constraint):
@@ -118,6 +149,17 @@ class SelfCollisionConstraint(Constraint):
         self._core_half = [np.ascontiguousarray(half[p]) for p in sides]
         swept = np.array([b.shape.swept_radius for b in self.bodies])
         self._reach = swept[self.pair_a] + swept[self.pair_b]
+        # the compiled features' tables (`feature_features`, body b posed as an obstacle)
+        c = self._classifier
+        self._closed = ~(c.open[self.pair_a] | c.open[self.pair_b + c.first_b])
+        self._convex = bool(self._closed.any())
+        self._kernel_tables = [
+            np.ascontiguousarray(self.pair_a, dtype=np.int64),
+            np.ascontiguousarray(self.pair_b + c.first_b, dtype=np.int64),
+            np.ascontiguousarray(self.rotation[self.pair_a]),
+            np.ascontiguousarray(self.local[self.pair_a]),
+            np.ascontiguousarray(self.pair_b, dtype=np.int64),
+        ]
 
     def terms(self, ctx: CycleContext) -> ConstraintTerms:
         """h = r_a + r_b + margin − d of every pair, its derivatives, row and drift: sphere
@@ -129,7 +171,14 @@ class SelfCollisionConstraint(Constraint):
         kernel = kernels.compiled_for("self_pairs", cores=self._cores, degree=v, n=ctx.robot.n)
         if kernel is None:  # other shapes: their features, then their jets in one call
             jets = kernels.compiled_for("self_features", degree=v, n=ctx.robot.n)
-            d, u, radius, kind = self._feature_distances(ctx, np.arange(len(self.pair_a)), jets)
+            find = kernels.compiled_for("feature_features", convex=self._convex)
+            every = np.arange(len(self.pair_a))
+            features = (
+                self._features_reference(ctx, every)
+                if find is None
+                else self._features_kernel(ctx, find)
+            )
+            d, u, radius, kind = self._jets_of(ctx, features, jets)
         else:
             d, u, radius, kind = self._distances_kernel(kernel, ctx)
         self.feature_kinds = kind  # of the last cycle (diagnostics)
@@ -192,7 +241,30 @@ class SelfCollisionConstraint(Constraint):
     ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
         """`_distances_reference` with the features' distance jets by the compiled
         `self_features` when `jets` is it, else by `self_feature_jets_reference`."""
-        frames, v, n = ctx.frames, ctx.degree, ctx.robot.n
+        return self._jets_of(ctx, self._features_reference(ctx, index), jets)
+
+    def _jets_of(
+        self, ctx: CycleContext, f: SelfFeatures, jets: kernels.EntryPoint | None
+    ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
+        """d, …, d⁽ᵛ⁺²⁾, the rows, the radii and the kinds of the pairs of features `f`:
+        by the compiled `self_features` when `jets` is it, else the reference."""
+        frames, v, n, k = ctx.frames, ctx.degree, ctx.robot.n, len(f.kind)
+        args = (f.rows_a, f.rows_b, f.kind, f.offset_a, f.dir_a, f.offset_b, f.dir_b)
+        if jets is None:
+            d, u = self_feature_jets_reference(
+                n, k, v, *frames, f.rows_a, f.rows_b, f.kind, f.offset_a, f.dir_a, f.offset_b,
+                f.dir_b, f.circle, f.sign,
+            )  # fmt: skip
+        else:
+            d, u = np.empty((k, v + 3)), np.empty((k, n))
+            jets(n, k, v, *frames, *args, f.circle, f.sign, d, u)
+        return d, u, f.radius, f.kind
+
+    def _features_reference(self, ctx: CycleContext, index: NDArray[np.int_]) -> SelfFeatures:
+        """The features of the pairs `index`: their closest points (GJK, Coal for triangle
+        meshes and touching bodies) name each side's feature (`pairs/`), as world offsets
+        from each side's frame origin."""
+        frames = ctx.frames
         pair_a, pair_b = self.pair_a[index], self.pair_b[index]
         k = len(index)
         row = self._body_rows(ctx)
@@ -207,31 +279,51 @@ class SelfCollisionConstraint(Constraint):
         in_a = np.einsum("kwi,kij->kwj", w.points - centre[pair_a][:, None], ra)
         in_b = np.einsum("kwi,kij->kwj", w.points - centre[pair_b][:, None], rb)
         f = self._classifier.classify(pair_a, pair_b, in_a, in_b, w.apart, w.triangles, ra, rb)
-        kind = f.kind
         for s, (bodies, point_s, dir_s) in enumerate(
             ((pair_a, f.point_a, f.dir_a), (pair_b, f.point_b, f.dir_b))
         ):
             in_anchor = self.local[bodies] + np.einsum("kij,kj->ki", self.rotation[bodies], point_s)
             offset[s] = np.einsum("kij,kj->ki", rot[bodies], in_anchor)
             direction[s] = np.einsum("kij,kj->ki", world_rot[bodies], dir_s)
-        sign = line_line_sign(direction[0], direction[1], w.normal)
         c = np.ascontiguousarray
-        rows_a, rows_b = c(row[pair_a]), c(row[pair_b])
-        offset_a, dir_a = c(offset[0]), c(direction[0])
-        offset_b, dir_b = c(offset[1]), c(direction[1])
-        circle = c(f.circle)
-        if jets is None:
-            d, u = self_feature_jets_reference(
-                n, k, v, *frames, rows_a, rows_b, kind, offset_a, dir_a, offset_b, dir_b,
-                circle, sign,
-            )  # fmt: skip
-        else:
-            d, u = np.empty((k, v + 3)), np.empty((k, n))
-            jets(
-                n, k, v, *frames, rows_a, rows_b, c(kind, dtype=np.int64), offset_a, dir_a,
-                offset_b, dir_b, circle, c(sign), d, u,
-            )  # fmt: skip
-        return d, u, f.radius, kind
+        return SelfFeatures(
+            c(row[pair_a]), c(row[pair_b]), c(f.kind, dtype=np.int64), c(offset[0]),
+            c(direction[0]), c(offset[1]), c(direction[1]), c(f.circle),
+            line_line_sign(direction[0], direction[1], w.normal), f.radius,
+        )  # fmt: skip
+
+    def _features_kernel(self, ctx: CycleContext, kernel: kernels.EntryPoint) -> SelfFeatures:
+        """`_features_reference` of every pair in one compiled call (`feature_features`:
+        GJK's closest points and each side's feature, body b posed as the kernel poses an
+        obstacle); the pairs it leaves (touching bodies, triangle meshes) by the reference."""
+        frames, c, k = ctx.frames, self._classifier, len(self.pair_a)
+        row = self._body_rows(ctx)
+        rot = frames.rotation[row]
+        world_rot = np.ascontiguousarray(rot @ self.rotation)  # body b's pose, as an obstacle's
+        centre = np.ascontiguousarray(
+            frames.position[row] + (rot @ self.local[:, :, None])[:, :, 0]
+        )
+        kind, circle, radius = np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k)
+        offset_a, dir_a, point_b, dir_b = np.empty((4, k, 3))
+        sign, body_rot, found = np.empty(k), np.empty((k, 3, 3)), np.empty(k, bool)
+        rows_a = np.ascontiguousarray(row[self.pair_a])
+        kernel(
+            k, frames.position, frames.rotation, rows_a, c.code, c.size, c.mesh,
+            *self._kernel_tables, world_rot, centre, *c.hull_tables, TOLERANCE, PARALLEL,
+            ALIGNED, kind, circle, radius, offset_a, dir_a, point_b, dir_b, sign, body_rot,
+            found,
+        )  # fmt: skip
+        rows_b = np.ascontiguousarray(row[self.pair_b])
+        out = SelfFeatures(
+            rows_a, rows_b, kind, offset_a, dir_a, point_b - frames.position[rows_b], dir_b,
+            circle, sign, radius,
+        )  # fmt: skip
+        left = np.nonzero(~(found & self._closed))[0]
+        if len(left):  # touching bodies, triangle meshes: Coal's witnesses decide
+            ref = self._features_reference(ctx, left)
+            for mine, theirs in zip(out[2:], ref[2:], strict=True):
+                mine[left] = theirs
+        return out
 
 
 def self_feature_jets_reference(
