@@ -145,12 +145,34 @@ def constraint_figure(runs: Mapping[str, Result]) -> Any:
             for kind in runs:
                 handles.append(plt.Line2D([], [], color="k", ls=STYLES.get(kind, "-")))
                 labels.append(kind)
-        ax.legend(handles, labels, fontsize=6, ncol=2 if len(labels) > 6 else 1, loc="best")
+        ncol = 2 if len(labels) > 6 else 1
+        ax.legend(handles, labels, fontsize=6, ncol=ncol, loc=_emptiest_corner(ax))
     if not groups:
         axes[0, 0].set_title("no constraint rows")
     axes[-1, 0].set_xlabel("t [s]")
     _tight_layout(fig)
     return fig
+
+
+def _emptiest_corner(ax: Any) -> str:
+    """The corner of `ax` (a legend location) that the fewest drawn points fall in, each
+    corner the outer 40 % of both axes; ties in matplotlib's order (upper right first).
+    matplotlib's "best" tests every segment of every line against nine boxes, and drew
+    the legend twice (layout, then the PNG): 0.5 s of h.png's 0.9 s for the 68 rows of
+    multi_obstacle_lwr4."""
+    points = [np.asarray(line.get_xydata(), dtype=float) for line in ax.get_lines()]
+    xy = np.concatenate(points) if points else np.zeros((0, 2))
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    u = (xy[:, 0] - x0) / (x1 - x0 if x1 != x0 else 1.0)
+    v = (xy[:, 1] - y0) / (y1 - y0 if y1 != y0 else 1.0)
+    right, top, left, bottom = u > 0.6, v > 0.6, u < 0.4, v < 0.4
+    crowd = {
+        "upper right": right & top,
+        "upper left": left & top,
+        "lower left": left & bottom,
+        "lower right": right & bottom,
+    }
+    return min(crowd, key=lambda corner: int(np.count_nonzero(crowd[corner])))
 
 
 def _limits(ax: Any) -> tuple[float, float]:
