@@ -184,13 +184,14 @@ def policy_blocks(n: int = 3) -> Args:
         terms, np.array([[2, 0, 2], [0, 2, 4]], np.int64), n, 1, True, np.ones(n),
         np.full(K, -5.0), np.array([2e-3**i for i in range(8)]), np.full(n, 0.5),
         np.empty((K, n)), np.empty(K), np.empty(K), np.empty(K), np.empty(K, bool),
-        np.empty(K), np.empty(K), np.empty(K, bool), np.empty(2, np.int64),
+        np.empty(K), np.empty(K), np.empty(K, bool), np.empty(2, np.int64), 2.0, 1e-3,
     ]  # fmt: skip
 
 
 def _policy_blocks_cases(args: Args) -> list[Case]:
     """terms that are not a sequence or not one per block, a block's rows beyond the K
-    rows or reversed, γ not finite and negative, a Taylor coefficient not positive."""
+    rows or reversed, a braking below 1 or a restoration scale not positive, γ not finite
+    and negative, a Taylor coefficient not positive."""
     bad_blocks = [
         ("stop beyond K", [[2, 0, 2], [0, 2, 5]]),
         ("start negative", [[2, -1, 2], [0, 2, 4]]),
@@ -204,6 +205,8 @@ def _policy_blocks_cases(args: Args) -> list[Case]:
     for name, rows in bad_blocks:
         case = _with(args, 1, np.array(rows, np.int64))
         out.append((f"blocks: {name}", case, VALUE, "expected (r >= 0"))
+    for name, at, bad in (("braking 0.5", 18, 0.5), ("restore scale 0", 19, 0.0)):
+        out.append((name, _with(args, at, bad), VALUE, "expected a finite braking >= 1"))
     return out + _gamma_taylor_cases(args, 6, 7)
 
 
@@ -369,7 +372,7 @@ ENTRIES = {
     "feature_pairs": (feature_pairs, (0, 1), (22,), (23, 24)),
     "self_features": (self_features, (0, 1), (), (18, 19)),
     "invariance_rows": (invariance_rows, (0,), (), (8, 9, 10)),
-    "policy_blocks": (policy_blocks, (2,), (), tuple(range(9, 18))),
+    "policy_blocks": (policy_blocks, (2,), (18, 19), tuple(range(9, 18))),
     "impedance_at": (impedance_at, (0,), (3,), (26, 27, 28, 29)),
     "implicit_nominal": (implicit_nominal, (0,), (1, 2), (6,)),
     "qp_fast": (qp_fast, (0, 1), (7, 8, 9), (10, 11)),

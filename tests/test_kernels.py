@@ -1270,10 +1270,11 @@ def _relaxed_newton_args(rng: np.random.Generator, trial: int) -> list[object]:
 
 def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
     """policy_blocks(terms, blocks, n, v, lookahead, u_no, γ, Δtⁱ/i!, margin, A, z_nom, h,
-    Φ, active, z_c, z_pol, input_rows, inside): 1 to 6 constraints of degree 0 to 3 (1 to
-    12 rows each), half of them with derivatives and drifts that are views of one wider
-    array (strided), plain or augmented, lookahead on or off, a disturbance margin in every
-    other augmented trial, rows inside the set and rows the lookahead alone activates."""
+    Φ, active, z_c, z_pol, input_rows, inside, braking, restore_scale): 1 to 6 constraints
+    of degree 0 to 3 (1 to 12 rows each), half of them with derivatives and drifts that are
+    views of one wider array (strided), plain or augmented, lookahead on or off, a
+    disturbance margin in every other augmented trial, rows inside the set, rows the
+    lookahead alone activates and rows outside their set (Φ > 0 ≥ h: restored)."""
     from math import factorial
 
     from invqp.constraints.base import ConstraintTerms
@@ -1301,7 +1302,8 @@ def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
         terms, np.array(blocks, dtype=np.int64), n, v, lookahead, 3.0 * rng.standard_normal(n),
         -rng.uniform(0.5, 20.0, K), taylor, margin, np.zeros((K, n)), np.zeros(K),
         np.zeros(K), np.zeros(K), np.zeros(K, bool), np.zeros(K), np.zeros(K),
-        np.zeros(K, bool), np.zeros(len(blocks), dtype=np.int64),
+        np.zeros(K, bool), np.zeros(len(blocks), dtype=np.int64), rng.uniform(1.0, 3.0),
+        10.0 ** rng.uniform(-4.0, -1.0),
     ]  # fmt: skip
 
 

@@ -1,5 +1,6 @@
 """The lookahead's restoration of rows found outside their augmented safe set (Φ > 0 ≥ h):
-`restoring_gamma` and `InvariancePolicy._restore` (invqp/invariance/cycle_policy.py)."""
+`restoring_gamma` and `restore_rows`, in the compiled `policy_blocks` too
+(invqp/invariance/cycle_policy.py)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 
 import invqp
 from invqp.constraints.base import ConstraintTerms
+from invqp.invariance import cycle_policy
 from invqp.invariance.cycle_policy import (
     RESTORE_BRAKING,
     RESTORE_SCALE,
@@ -97,10 +99,8 @@ def test_the_restoration_keeps_the_multi_obstacle_scene_within_micrometres() -> 
     kept = invqp.simulate(scene, "augmented", progress=False, duration=7.5).metrics
     assert kept["diverged_at_s"] is None and kept["stopped_at_s"] is None
     assert max(kept["violations"].values()) <= 2e-5
-    original = InvariancePolicy._restore
-    try:
-        InvariancePolicy._restore = lambda *args: None  # type: ignore[method-assign]
+    # braking 1: γ' = γ, the bound (26) gives already (the restoration off)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cycle_policy, "RESTORE_BRAKING", 1.0)
         held = invqp.simulate(scene, "augmented", progress=False, duration=7.5).metrics
-    finally:
-        InvariancePolicy._restore = original  # type: ignore[method-assign]
     assert held["violations"]["collision"] > 2e-5

@@ -149,7 +149,7 @@ class InvariancePolicy:
         args = (
             terms, self._table, n, v, self.lookahead, _as_doubles(u_no), self.gamma,
             self.taylor, margin, out.A, out.z_nom, out.h, out.phi, out.active, out.z_c,
-            out.z_pol, out.input_rows, inside,
+            out.z_pol, out.input_rows, inside, RESTORE_BRAKING, RESTORE_SCALE,
         )  # fmt: skip
         kernel = kernels.compiled_for("policy_blocks", max_degree=self._max_degree)
         code = kernel(*args) if kernel is not None else -1
@@ -169,37 +169,12 @@ class InvariancePolicy:
                 self._recover(tm.derivatives, r, out.z_pol[sl], out.recovering[sl])
                 out.any_recovering = out.any_recovering or bool(out.recovering[sl].any())
                 out.z_c[sl] = out.z_pol[sl] - tm.drifts  # the bound on a_iᵀu
-            if r >= 2 and self.lookahead:
-                self._restore(tm, sl, out)
             if r == 1 and self.lookahead:  # h of Φ, plain margin, terms
                 plain_margin = (
                     np.dot(np.abs(tm.rows), margin) if margin is not None and not v else None
                 )
                 out.pushable.append((sl, tm.derivatives[:, 0], plain_margin, tm))
         return out
-
-    def _restore(self, tm: ConstraintTerms, sl: slice, out: PolicyRows) -> None:
-        """Rows outside their augmented safe set but not inside the constraint (Φ > 0 ≥ h:
-        sampled data, or a correction for another row, let Φ cross 0 within a cycle): (26)'s
-        bound γ only holds Φ there, so h would end Φ inside; braking harder than γ lowers Φ
-        (the worst case at γ), so the bound is lowered to `restoring_gamma`, in proportion
-        to Φ. Measured: multi_obstacle_lwr4 (augmented) came 1.19 mm inside when its
-        rounding changed by 1e-16 (the box's row crossed at 320 mm and was held at Φ =
-        1.2 mm); docs/reliability.md §8."""
-        phi = out.phi[sl]
-        above = phi > 0.0
-        if not np.count_nonzero(above):  # (the usual cycle: one comparison)
-            return
-        outside = np.flatnonzero(above & (tm.derivatives[:, 0] <= 0.0))
-        if not len(outside):
-            return
-        g = restoring_gamma(phi[outside], self.gamma[sl][outside])
-        margin = self.margin
-        if margin is not None and not self.degree:  # the plain margin lowers γ by ε_i
-            g = g - np.dot(np.abs(tm.rows[outside]), margin)
-        idx = sl.start + outside
-        out.z_pol[idx] = np.minimum(out.z_pol[idx], g)
-        out.z_c[idx] = out.z_pol[idx] - tm.drifts[outside]
 
     def _recover(
         self, d: FloatArray, r: int, z_pol: FloatArray, recovering: NDArray[np.bool_]
@@ -266,6 +241,8 @@ def policy_blocks_reference(
     z_pol: FloatArray,
     input_rows: NDArray[np.bool_],
     inside: NDArray[np.int64],
+    braking: float = RESTORE_BRAKING,
+    restore_scale: float = RESTORE_SCALE,
     *,
     compiled: bool = False,
 ) -> int:
@@ -319,15 +296,60 @@ def policy_blocks_reference(
             return -2 - b
         inside[b] = count
         z_c[sl] = z_pol[sl] - tm.drifts  # the bound on a_iᵀu
+        if r >= 2 and lookahead:
+            restore_rows(
+                tm.derivatives, tm.rows, tm.drifts, g, None if v else margin, phi[sl],
+                z_pol[sl], z_c[sl], braking, restore_scale,
+            )  # fmt: skip
     return 0
 
 
-def restoring_gamma(phi: FloatArray, gamma: FloatArray) -> FloatArray:
+def restore_rows(
+    d: FloatArray,
+    rows: FloatArray,
+    drifts: FloatArray,
+    gamma: FloatArray,
+    margin: FloatArray | None,
+    phi: FloatArray,
+    z_pol: FloatArray,
+    z_c: FloatArray,
+    braking: float = RESTORE_BRAKING,
+    restore_scale: float = RESTORE_SCALE,
+) -> None:
+    """Rows outside their augmented safe set but not inside the constraint (Φ > 0 ≥ h:
+    sampled data, or a correction for another row, let Φ cross 0 within a cycle), one
+    block's (derivatives d, rows, drifts, γ, Φ; z_pol and z_c written in place): (26)'s bound
+    γ only holds Φ there, so h would end Φ inside; braking harder than γ lowers Φ (the worst
+    case at γ), so the bound is lowered to `restoring_gamma` (`braking`, `restore_scale`),
+    in proportion to Φ; `margin`: the plain supervisor's (n,) [Nm], which lowers γ by ε_i,
+    else None. Measured:
+    multi_obstacle_lwr4 (augmented) came 1.19 mm inside when its rounding changed by 1e-16
+    (the box's row crossed at 320 mm and was held at Φ = 1.2 mm); docs/reliability.md §8.
+    The compiled ``policy_blocks`` does the same in its loop."""
+    above = phi > 0.0
+    if not np.count_nonzero(above):  # (the usual cycle: one comparison)
+        return
+    outside = np.flatnonzero(above & (d[:, 0] <= 0.0))
+    if not len(outside):
+        return
+    g = restoring_gamma(phi[outside], gamma[outside], braking, restore_scale)
+    if margin is not None:  # the plain margin lowers γ by ε_i
+        g = g - np.dot(np.abs(rows[outside]), margin)
+    z_pol[outside] = np.minimum(z_pol[outside], g)
+    z_c[outside] = z_pol[outside] - drifts[outside]
+
+
+def restoring_gamma(
+    phi: FloatArray,
+    gamma: FloatArray,
+    braking: float = RESTORE_BRAKING,
+    restore_scale: float = RESTORE_SCALE,
+) -> FloatArray:
     """(k,) γ (1 + (RESTORE_BRAKING − 1) min(1, Φ / RESTORE_SCALE)) [unit/sʳ]: the bound on
     h⁽ʳ⁾ of rows outside their set (Φ > 0 [unit of h], γ < 0). Any γ' < γ lowers Φ (Φ is
     the final h when braking at γ, and grows with γ); in proportion to Φ the bound is
     continuous at Φ = 0 and its gain |γ| / RESTORE_SCALE small, where the γ' that would
     bring Φ back to 0 within the tangency time t grows as Φ/t³ (its rounding, 1e-15,
     became 1e-10 and failed the closed-loop test's 1e-8 in 750 cycles)."""
-    scale = np.minimum(1.0, phi / RESTORE_SCALE)
-    return np.asarray(gamma * (1.0 + (RESTORE_BRAKING - 1.0) * scale))
+    scale = np.minimum(1.0, phi / restore_scale)
+    return np.asarray(gamma * (1.0 + (braking - 1.0) * scale))

@@ -2177,7 +2177,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
 }
 
 /* policy_blocks(terms, blocks, n, v, lookahead, u_no, gamma, taylor, margin, A, z_nom, h, phi,
- *               active, z_c, z_pol, input_rows, inside)
+ *               active, z_c, z_pol, input_rows, inside, braking, restore_scale)
  * The policy (26) over every constraint of a cycle in one call (invariance.cycle_policy's
  * InvariancePolicy.evaluate; NumPy reference: invariance.cycle_policy.policy_blocks_reference).
  * terms: a sequence of (derivatives (k, r), rows (k, n), drifts (k,)) float64 triples
@@ -2186,7 +2186,10 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
  * the input): h = phi = z_nom, active = z_nom >= 0, z_pol = min(z_nom, 0), z_c = -b,
  * input_rows = 1; 1 <= r <= 3: h = d[:, 0], Phi of d with its column r - v raised by the
  * margin's |a|.margin when r > v (augmented, margin given), the lookahead and (26) as
- * invariance_rows (d_policy = d), z_c = z_pol - b, inside[block] = rows with h > 0.
+ * invariance_rows (d_policy = d), then with the lookahead the restoration of rows outside
+ * their set (r >= 2, Phi > 0 >= h): z_pol lowered to gamma (1 + (braking - 1) min(1, Phi /
+ * restore_scale)) (cycle_policy.restoring_gamma), z_c = z_pol - b, inside[block] = rows
+ * with h > 0.
  * Returns 0; -1 when a term is not as read here (not a triple of float64 arrays of those
  * shapes with strides >= 0, sharing no memory with an output, r beyond 0..3, or a plain supervisor's margin): the caller runs
  * the reference, which converts or names it; -2 - b when block b has a non-finite
@@ -2202,6 +2205,7 @@ typedef struct {
     double *z_c, *z_pol;
     unsigned char *input_rows;
     long long *inside;
+    double braking, restore_scale;
 } PolicyBlocksArgs;
 
 #define T PolicyBlocksArgs
@@ -2213,7 +2217,7 @@ static const Arg policy_blocks_spec[] = {
     A1(T, taylor, 'd', POSITIVE, 1, r1), A1(T, margin, 'd', OPTIONAL, 1, n), A2(T, A, 'd', OUT, 1, K, n), A1(T, z_nom, 'd', OUT, 1, K),
     A1(T, h, 'd', OUT, 1, K), A1(T, phi, 'd', OUT, 1, K), A1(T, active, 'b', OUT, 1, K),
     A1(T, z_c, 'd', OUT, 1, K), A1(T, z_pol, 'd', OUT, 1, K), A1(T, input_rows, 'b', OUT, 1, K),
-    A1(T, inside, 'q', OUT, 1, nb),
+    A1(T, inside, 'q', OUT, 1, nb), REAL(T, braking), REAL(T, restore_scale),
 };
 #undef T
 
@@ -2272,6 +2276,16 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
     x.r1 = 8; /* taylor: dt^i / i! for i = 0..7, as InvariancePolicy.taylor */
     if (parse_arrays(fn, args, policy_blocks_spec, COUNT(policy_blocks_spec), &x, &bs) < 0) {
         release(&bs);
+        return NULL;
+    }
+    if (!(x.braking >= 1.0) || !(x.restore_scale > 0.0) || !isfinite(x.braking) ||
+        !isfinite(x.restore_scale)) {
+        release(&bs);
+        PyErr_Format(PyExc_ValueError,
+                     "invqp.kernels._kernel.policy_blocks: arguments 'braking' (18) and "
+                     "'restore_scale' (19) are %g and %g, expected a finite braking >= 1 and "
+                     "a finite scale > 0",
+                     x.braking, x.restore_scale);
         return NULL;
     }
     PyObject *seq = PySequence_Fast(x.terms, "invqp.kernels._kernel.policy_blocks: argument 'terms' (0): expected a sequence of (derivatives, rows, drifts)");
@@ -2376,6 +2390,14 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
                 }
                 inside += invariance_core(m, (long)r, x.lookahead, dp, dloc, z + done, x.gamma + row,
                                           x.taylor, x.phi + row, x.active + row, x.z_pol + row);
+                if (r >= 2 && x.lookahead) /* the restoration of rows outside (Phi > 0 >= h) */
+                    for (Py_ssize_t i = 0; i < m; i++) {
+                        double phi = x.phi[row + i];
+                        if (!(phi > 0.0 && dloc[i * r] <= 0.0)) continue;
+                        double scale = phi / x.restore_scale < 1.0 ? phi / x.restore_scale : 1.0;
+                        double g = x.gamma[row + i] * (1.0 + (x.braking - 1.0) * scale);
+                        if (g < x.z_pol[row + i]) x.z_pol[row + i] = g;
+                    }
                 for (Py_ssize_t i = 0; i < m; i++)
                     x.z_c[row + i] = x.z_pol[row + i] - TERM1(bb, done + i);
                 done += m;

@@ -70,7 +70,7 @@ class Supervisor:
         lookahead: also activate a row whose Φ would reach 0 by the end of the cycle under
             the nominal input (`invqp.invariance.policy`), and bring a row found outside
             (Φ > 0 ≥ h) back by braking beyond γ in proportion to Φ, up to 2γ
-            (`InvariancePolicy._restore`); False: (26) at the samples only.
+            (`invqp.invariance.cycle_policy.restore_rows`); False: (26) at the samples only.
         observer: a disturbance estimator (`invqp.MomentumObserver`, `invqp.ExternalEstimate`)
             or None. Its τ̂_d enters every prediction of q̈ = M⁻¹(τ_c + τ̂_d − n) — row drifts,
             Φ, τ̇_no, the v ≥ 2 stencil, the delay prediction — for plain and augmented.
