@@ -10,6 +10,7 @@ import pytest
 from invqp import kernels
 from invqp.constraints.base import ConstraintTerms
 from invqp.exceptions import NumericalFailure
+from invqp.invariance.cycle_policy import RESTORE_BRAKING, RESTORE_SCALE
 from invqp.invariance.policy import invariance_rows_reference
 from invqp.supervisor.augmentation import implicit_nominal_reference, implicit_nominal_step
 
@@ -90,7 +91,7 @@ def _policy_call(terms: list, v: int, margin: np.ndarray | None) -> list:
         terms, np.array(blocks, np.int64), n, v, True, RNG.standard_normal(n),
         np.full(K, -5.0), taylor, margin, np.empty((K, n)), np.empty(K), np.empty(K),
         np.empty(K), np.empty(K, bool), np.empty(K), np.empty(K), np.zeros(K, bool),
-        np.empty(len(terms), np.int64),
+        np.empty(len(terms), np.int64), RESTORE_BRAKING, RESTORE_SCALE,
     ]  # fmt: skip
 
 
