@@ -464,15 +464,17 @@ def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     assert left > 0  # some surfaces touched
 
 
+@pytest.mark.parametrize("bodies_set", ["convex", "sphere_and_triangles"])
 @pytest.mark.parametrize("degree", [0, 1])
-def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
+def test_self_feature_kernel_matches_the_numpy_reference(degree: int, bodies_set: str) -> None:
     """Box, cylinder, convex-mesh and capsule bodies on six links, every non-adjacent pair,
     at random configurations: on the reference's features the compiled self_features gives
     its distances, derivatives and rows to 1e-11 relative (points, lines, planes and circles
     on both sides); the compiled features (feature_features, body b posed as an obstacle)
     are the reference's kinds, directions and radii, their points within GJK's tolerance
     (1e-8 m), and their jets the reference's to 1e-6 relative; SelfCollisionConstraint.terms
-    runs both kernels."""
+    runs both kernels. With a sphere body and a triangle-mesh body in place of two of them,
+    the same, the triangle mesh's pairs by the reference in the same call."""
     from invqp.geometry import rpy_matrix
 
     tetra = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.0], [0.0, 0.08, 0.0], [0.0, 0.0, 0.08]])
@@ -495,6 +497,10 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
             "tool", "lwr_link_7", invqp.Cylinder(0.03, 0.15), offset=np.array([0.0, 0.0, 0.1])
         ),
     ]
+    if bodies_set == "sphere_and_triangles":
+        triangles = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+        bodies[1] = invqp.RobotBody("elbow", "lwr_link_3", invqp.Sphere(0.07))
+        bodies[4] = invqp.RobotBody("palm", "lwr_link_6", invqp.Mesh(2.0 * tetra, triangles))
     constraint = invqp.SelfCollisionConstraint(bodies, margin=0.002)
     constraint.bind(robot, {})
     assert not constraint._cores
@@ -540,7 +546,9 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int) -> None:
         constraint._jets_of = spy  # type: ignore[method-assign]
         constraint.terms(ctx)
         constraint._jets_of = original  # type: ignore[method-assign]
-    assert kinds_seen == {0, 1, 2, 3}, kinds_seen  # points, lines, planes and circles
+    # points, lines, planes and circles; the triangle mesh's pairs left to the reference
+    assert kinds_seen == {0, 1, 2, 3}, kinds_seen
+    assert constraint._closed.all() == (bodies_set == "convex")
     assert calls and all(c is kernels.compiled.self_features for c in calls)
 
 
