@@ -404,6 +404,24 @@ def test_feature_pair_kernel_matches_the_numpy_reference(degree: int, switch_saf
     assert len(kinds_seen) >= 6, kinds_seen  # points, lines, planes and circles on both sides
 
 
+def _self_context(
+    robot: invqp.RobotModel,
+    frame_ids: list[int],
+    q: np.ndarray,
+    dq: np.ndarray,
+    tau: np.ndarray,
+    degree: int,
+) -> CycleContext:
+    """The cycle context of a self-collision constraint's frames at (q, q̇) under τ, no
+    obstacles."""
+    dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
+    jet = joint_jet(q, dq, dyn, degree)
+    frames = frame_jets(robot, frame_ids, jet, degree)
+    frame_rows = {f: i for i, f in enumerate(frame_ids)}
+    zeros = np.zeros((degree, robot.n))
+    return CycleContext(0.0, degree, robot, jet, zeros, {}, frames, frame_rows, 0.002)
+
+
 @pytest.mark.parametrize("degree", [0, 1])
 def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     """Sphere and capsule bodies (offsets, rotated) on six links, every non-adjacent pair,
@@ -437,19 +455,13 @@ def test_self_pair_kernel_matches_the_coal_path(degree: int) -> None:
     constraint.bind(robot, {})
     assert constraint._cores
     frame_ids = constraint.frames
-    frame_rows = {f: i for i, f in enumerate(frame_ids)}
     rng = np.random.default_rng(5)
     kinds_seen: set[tuple[int, int]] = set()
     left = 0
     for trial in range(30):
         q = rng.uniform(-2.5, 2.5, robot.n)
         dq, tau = rng.standard_normal(robot.n), rng.standard_normal(robot.n) * 5
-        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
-        jet = joint_jet(q, dq, dyn, degree)
-        frames = frame_jets(robot, frame_ids, jet, degree)
-        ctx = CycleContext(
-            0.0, degree, robot, jet, np.zeros((degree, robot.n)), {}, frames, frame_rows, 0.002
-        )
+        ctx = _self_context(robot, frame_ids, q, dq, tau, degree)
         assert kernels.compiled is not None
         k = len(constraint.pair_a)
         fast = constraint._distances_kernel(kernels.compiled.self_pairs, ctx)
@@ -505,7 +517,6 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int, bodies_set
     constraint.bind(robot, {})
     assert not constraint._cores
     frame_ids = constraint.frames
-    frame_rows = {f: i for i, f in enumerate(frame_ids)}
     rng = np.random.default_rng(7)
     kinds_seen: set[int] = set()
     assert kernels.compiled is not None
@@ -519,12 +530,7 @@ def test_self_feature_kernel_matches_the_numpy_reference(degree: int, bodies_set
     for trial in range(30):
         q = rng.uniform(-2.5, 2.5, robot.n)
         dq, tau = rng.standard_normal(robot.n), rng.standard_normal(robot.n) * 5
-        dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
-        jet = joint_jet(q, dq, dyn, degree)
-        frames = frame_jets(robot, frame_ids, jet, degree)
-        ctx = CycleContext(
-            0.0, degree, robot, jet, np.zeros((degree, robot.n)), {}, frames, frame_rows, 0.002
-        )
+        ctx = _self_context(robot, frame_ids, q, dq, tau, degree)
         every = np.arange(len(constraint.pair_a))
         found = constraint._features_kernel(ctx, kernels.compiled.feature_features)
         want = constraint._features_reference(ctx, every)
@@ -565,18 +571,12 @@ def test_self_pair_kernel_matches_the_coal_path_where_the_surfaces_overlap() -> 
     )
     constraint = invqp.SelfCollisionConstraint(bodies)
     constraint.bind(robot, {})
-    frame_rows = {f: i for i, f in enumerate(constraint.frames)}
     rng = np.random.default_rng(1)
     overlapping = 0
     for _ in range(20):
         q, dq, tau = rng.uniform(-2.5, 2.5, 7), rng.standard_normal(7), rng.standard_normal(7)
         for degree in (0, 1):
-            dyn = robot.dynamics(q, dq, tau, derivatives=degree == 1)
-            jet = joint_jet(q, dq, dyn, degree)
-            frames = frame_jets(robot, constraint.frames, jet, degree)
-            ctx = CycleContext(
-                0.0, degree, robot, jet, np.zeros((degree, 7)), {}, frames, frame_rows, 0.002
-            )
+            ctx = _self_context(robot, constraint.frames, q, dq, tau, degree)
             assert kernels.compiled is not None
             fast = constraint._distances_kernel(kernels.compiled.self_pairs, ctx)
             ref = constraint._distances_reference(ctx, np.arange(len(constraint.pair_a)))

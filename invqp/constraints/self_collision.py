@@ -25,7 +25,7 @@ from invqp.constraints.pairs.feature_distance import (
     line_line_sign,
 )
 from invqp.constraints.pairs.jets import Jet
-from invqp.constraints.pairs.pair_features import PairClassifier
+from invqp.constraints.pairs.pair_features import PairClassifier, fill_rows
 from invqp.exceptions import InvalidInput, UnknownName
 from invqp.geometry import Capsule, Obstacle, RobotBody, Sphere
 from invqp.geometry.features import TOLERANCE
@@ -234,14 +234,7 @@ class SelfCollisionConstraint(Constraint):
         `feature_distance` differentiates their distance. Returns d, …,
         d⁽ᵛ⁺²⁾ (k, v + 3) [m/sᵐ] (the last one its drift), the rows (k, n), the radii
         r_a + r_b (k,) [m] and the feature kinds (k, 2)."""
-        return self._feature_distances(ctx, index, None)
-
-    def _feature_distances(
-        self, ctx: CycleContext, index: NDArray[np.int_], jets: kernels.EntryPoint | None
-    ) -> tuple[Array, Array, Array, NDArray[np.int_]]:
-        """`_distances_reference` with the features' distance jets by the compiled
-        `self_features` when `jets` is it, else by `self_feature_jets_reference`."""
-        return self._jets_of(ctx, self._features_reference(ctx, index), jets)
+        return self._jets_of(ctx, self._features_reference(ctx, index), None)
 
     def _jets_of(
         self, ctx: CycleContext, f: SelfFeatures, jets: kernels.EntryPoint | None
@@ -264,13 +257,9 @@ class SelfCollisionConstraint(Constraint):
         """The features of the pairs `index`: their closest points (GJK, Coal for triangle
         meshes and touching bodies) name each side's feature (`pairs/`), as world offsets
         from each side's frame origin."""
-        frames = ctx.frames
         pair_a, pair_b = self.pair_a[index], self.pair_b[index]
         k = len(index)
-        row = self._body_rows(ctx)
-        rot, pos = frames.rotation[row], frames.position[row]
-        world_rot = rot @ self.rotation  # (bodies, 3, 3)
-        centre = pos + (rot @ self.local[:, :, None])[:, :, 0]
+        row, rot, world_rot, centre = self._body_poses(ctx)
         offset = np.empty((2, k, 3))
         direction = np.zeros((2, k, 3))
         # the closest points (GJK, or Coal) and each side's feature (`pairs/`), batched
@@ -297,12 +286,7 @@ class SelfCollisionConstraint(Constraint):
         GJK's closest points and each side's feature, body b posed as the kernel poses an
         obstacle); the pairs it leaves (touching bodies, triangle meshes) by the reference."""
         frames, c, k = ctx.frames, self._classifier, len(self.pair_a)
-        row = self._body_rows(ctx)
-        rot = frames.rotation[row]
-        world_rot = np.ascontiguousarray(rot @ self.rotation)  # body b's pose, as an obstacle's
-        centre = np.ascontiguousarray(
-            frames.position[row] + (rot @ self.local[:, :, None])[:, :, 0]
-        )
+        row, _, world_rot, centre = self._body_poses(ctx)  # body b's pose, as an obstacle's
         kind, circle, radius = np.empty((k, 2), np.int64), np.empty((k, 2)), np.empty(k)
         offset_a, dir_a, point_b, dir_b = np.empty((4, k, 3))
         sign, body_rot, found = np.empty(k), np.empty((k, 3, 3)), np.empty(k, bool)
@@ -318,12 +302,19 @@ class SelfCollisionConstraint(Constraint):
             rows_a, rows_b, kind, offset_a, dir_a, point_b - frames.position[rows_b], dir_b,
             circle, sign, radius,
         )  # fmt: skip
-        left = np.nonzero(~(found & self._closed))[0]
-        if len(left):  # touching bodies, triangle meshes: Coal's witnesses decide
-            ref = self._features_reference(ctx, left)
-            for mine, theirs in zip(out[2:], ref[2:], strict=True):
-                mine[left] = theirs
+        left = np.nonzero(~(found & self._closed))[0]  # touching bodies, triangle meshes
+        fill_rows(out[2:], left, lambda: self._features_reference(ctx, left)[2:])
         return out
+
+    def _body_poses(self, ctx: CycleContext) -> tuple[NDArray[np.int64], Array, Array, Array]:
+        """Each body's frame row, its frame's rotation, the body's world rotation (bodies,
+        3, 3) and its centre in the world (bodies, 3) [m]."""
+        frames = ctx.frames
+        row = self._body_rows(ctx)
+        rot = frames.rotation[row]
+        world_rot = rot @ self.rotation
+        centre = frames.position[row] + (rot @ self.local[:, :, None])[:, :, 0]
+        return row, rot, world_rot, centre
 
 
 def self_feature_jets_reference(
