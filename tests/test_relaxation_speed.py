@@ -13,6 +13,7 @@ import pytest
 import test_qp
 from numpy.typing import NDArray
 
+from invqp import kernels
 from invqp.qp import relaxation
 from invqp.qp.backends.analytic import AnalyticBackend
 from invqp.qp.registry import get_backend
@@ -214,6 +215,38 @@ def test_newton_in_u_is_exact_for_weights_1e15_apart() -> None:
         assert np.abs(u - u_exact).max() < 1e-8 * (1.0 + np.abs(u_exact).max())
         checked += 1
     assert checked >= 7
+
+
+@pytest.mark.parametrize("implementation", ["compiled", "numpy"])
+def test_newton_in_u_is_exact_to_1e_11_with_opposed_rows_violated_together(
+    implementation: str,
+) -> None:
+    """Slack weights 1e3…1e15 on rows of which some are repeated or opposed (g and −g both
+    violated: a joint speed's two bounds when the set between them is empty): the compiled
+    Newton in u and its reference give the exact (rational-arithmetic) minimiser to 1e-11
+    relative on at least 8 of 10 problems; unmerged, such a pair is a rank-deficient block
+    of the heaviest rows and the QR lost 1e-9…1e-7 of u."""
+    rng = np.random.default_rng(29)
+    checked = merged = 0
+    for _ in range(10):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        h[hard] = 50.0
+        rho = 1e3 * 1000.0 ** rng.integers(0, 5, len(h)).astype(float)
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        with kernels.using(implementation):
+            u = relaxed_in_u(problem, rho, None)
+        if u is None:  # not settled in NEWTON_STEPS (the relaxation then solves the QP)
+            continue
+        soft = ~hard
+        u_exact = exact_minimiser(W, u_no, G[soft], h[soft], rho[soft], u)
+        if u_exact is None:  # a row at its bound to rounding: Newton's set is off by it
+            continue
+        assert np.abs(u - u_exact).max() < 1e-11 * (1.0 + np.abs(u_exact).max())
+        violated = np.flatnonzero(soft & (G @ u > h))
+        merged += int(any((G[i] == -G[j]).all() for i in violated for j in violated if i < j))
+        checked += 1
+    assert checked >= 8
+    assert merged >= 3  # opposed rows were violated together
 
 
 def test_binding_hard_rows_leave_the_newton_path() -> None:

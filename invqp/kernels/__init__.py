@@ -210,8 +210,8 @@ KERNELS: dict[str, Kernel] = {
             "relaxed_newton",
             "invqp.qp.relaxed_newton:relaxed_newton_reference",
             lambda *, n: n <= MAX_JOINTS,
-            f"n ≤ {MAX_JOINTS} (the relaxed QP in u alone with its bounds kept, for soft "
-            "weights within BOUNDED_SPREAD of each other)",
+            f"n ≤ {MAX_JOINTS} (the relaxed QP in u alone: its bounds kept for soft weights "
+            "within BOUNDED_SPREAD of each other, else without bounds)",
         ),
         Kernel(
             "extended_state_step",

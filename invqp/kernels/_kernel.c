@@ -4189,7 +4189,11 @@ static int rn_bounded(Py_ssize_t m, Py_ssize_t n, const double *A, const double 
  * lo <= u <= hi (relaxed_newton.relaxed_in_u: Lt (n, n) the weight's factor W = Lt^T Lt,
  * G (k, n), h, rho (k,) > 0, soft (k,) the rows that may relax, lo, hi (n,) the bounds,
  * ±inf for none) by at most `steps` damped semi-smooth Newton steps, each the bounded
- * least squares of the rows violated, sorted by weight rho_i |g_i|² (rn_bounded). Writes
+ * least squares of the rows violated, sorted by weight rho_i |g_i|² (rn_bounded); violated
+ * rows that are the same row up to its sign (g_j = ±g_i bit for bit: both bounds of one
+ * joint's speed, when the set between them is empty) are one row of the summed weight at
+ * their weighted mean bound (rn_violated), the same quadratic without the rank-deficient
+ * pair that loses 1e-7 of u in the QR. Writes
  * u (n,); returns 1 when the rows the minimiser violates repeat (u is then the exact
  * minimiser), 0 otherwise (the caller solves the QP). The NumPy reference is
  * relaxed_newton.relaxed_newton_reference. */
@@ -4209,6 +4213,61 @@ static const Arg relaxed_newton_spec[] = {
     A1(T, hi, 'd', 0, 1, n), SIZE(T, steps, 0, 1000), A1(T, u, 'd', OUT, 1, n),
 };
 #undef T
+
+/* The least-squares rows of the soft rows violated at e (e_i > 0), by weight descending
+ * (stable) into A (rows sqrt(w) g) and b (their sqrt(w) bound); returns their count. A
+ * violated row equal to an earlier one's g up to the sign (bit for bit, |g|² equal
+ * first) joins that row: rho_i (g u - h_i)² + rho_j (s g u - h_j)² is (rho_i + rho_j)
+ * (g u - c)² plus a constant, c = (rho_i h_i + s rho_j h_j) / (rho_i + rho_j). A row
+ * alone keeps sqrt(rho_i) g_i and sqrt(rho_i) h_i. As relaxed_newton._violated. */
+static Py_ssize_t rn_violated(const RelaxedNewtonArgs *x, const double *e, const double *gn2,
+                              const double *weight, const double *root, double *acc_rho,
+                              double *acc_h, double *eff, int *count, int *order,
+                              double *A, double *b) {
+    Py_ssize_t n = x->n, k = x->k, q = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (!(x->soft[i] && e[i] > 0.0)) continue;
+        const double *g = x->G + i * n;
+        int joined = 0;
+        for (Py_ssize_t r = 0; r < q && !joined; r++) {
+            int j = order[r];
+            if (gn2[j] != gn2[i]) continue;
+            const double *gj = x->G + j * n;
+            int same = 1, opposite = 1;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                same = same && g[c] == gj[c];
+                opposite = opposite && g[c] == -gj[c];
+            }
+            if (!same && !opposite) continue;
+            acc_rho[j] += x->rho[i];
+            acc_h[j] += (same ? x->h[i] : -x->h[i]) * x->rho[i];
+            count[j]++;
+            joined = 1;
+        }
+        if (joined) continue;
+        acc_rho[i] = x->rho[i];
+        acc_h[i] = x->h[i] * x->rho[i];
+        count[i] = 1;
+        order[q++] = (int)i; /* in row order; sorted by weight below */
+    }
+    for (Py_ssize_t r = 0; r < q; r++) {
+        int i = order[r];
+        eff[i] = count[i] == 1 ? weight[i] : acc_rho[i] * gn2[i];
+    }
+    for (Py_ssize_t r = 1; r < q; r++) { /* insertion sort: descending, stable */
+        int i = order[r];
+        Py_ssize_t at = r;
+        while (at > 0 && eff[order[at - 1]] < eff[i]) { order[at] = order[at - 1]; at--; }
+        order[at] = i;
+    }
+    for (Py_ssize_t r = 0; r < q; r++) {
+        int i = order[r];
+        double rt = count[i] == 1 ? root[i] : sqrt(acc_rho[i]);
+        for (Py_ssize_t j = 0; j < n; j++) A[r * n + j] = x->G[i * n + j] * rt;
+        b[r] = count[i] == 1 ? x->h[i] * root[i] : acc_h[i] / rt;
+    }
+    return q;
+}
 
 /* f at u and e = G u - h (relaxed_newton's `value`) */
 static double rn_value(const RelaxedNewtonArgs *x, const double *top, const double *u, double *e) {
@@ -4250,9 +4309,9 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
             return NULL;
         }
     }
-    size_t doubles = (size_t)(5 * k + 8 * n + m_max * (n + 1) * 2 + (m_max + 2) * (n + 1) + 4 * n);
+    size_t doubles = (size_t)(9 * k + 8 * n + m_max * (n + 1) * 2 + (m_max + 2) * (n + 1) + 4 * n);
     double *mem = PyMem_Malloc(doubles * sizeof(double));
-    int *ints = PyMem_Malloc((size_t)(k + 2 * n) * sizeof(int));
+    int *ints = PyMem_Malloc((size_t)(2 * k + 2 * n) * sizeof(int));
     if (mem == NULL || ints == NULL) {
         PyMem_Free(mem);
         PyMem_Free(ints);
@@ -4262,7 +4321,9 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
     double *top = mem, *e = top + n, *e_new = e + k, *u_new = e_new + k, *step = u_new + n;
     double *weight = step + n, *root = weight + k, *gradf = root + k, *trial = gradf + n;
     double *A = trial + n, *b = A + m_max * n, *work = b + m_max;
-    int *order = ints, *cols = order + k;
+    double *gn2 = work + (m_max + 2) * (n + 1) + 4 * n, *acc_rho = gn2 + k, *acc_h = acc_rho + k;
+    double *eff = acc_h + k;
+    int *order = ints, *cols = order + k, *count = cols + 2 * n;
     for (Py_ssize_t i = 0; i < n; i++) {
         double s = 0.0;
         for (Py_ssize_t j = 0; j < n; j++) s += x.Lt[i * n + j] * x.u_no[j];
@@ -4272,6 +4333,7 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
         root[i] = sqrt(x.rho[i]);
         double s = 0.0;
         for (Py_ssize_t j = 0; j < n; j++) s += x.G[i * n + j] * x.G[i * n + j];
+        gn2[i] = s;
         weight[i] = x.rho[i] * s;
     }
     double *u = x.u;
@@ -4279,19 +4341,9 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
     double f = rn_value(&x, top, u, e);
     int solved = 0;
     for (Py_ssize_t it = 0; it < x.steps && !solved; it++) {
-        Py_ssize_t q = 0; /* the violated soft rows, by weight (descending, stable) */
-        for (Py_ssize_t i = 0; i < k; i++) {
-            if (!(x.soft[i] && e[i] > 0.0)) continue;
-            Py_ssize_t at = q++;
-            while (at > 0 && weight[order[at - 1]] < weight[i]) { order[at] = order[at - 1]; at--; }
-            order[at] = (int)i;
-        }
+        Py_ssize_t q =
+            rn_violated(&x, e, gn2, weight, root, acc_rho, acc_h, eff, count, order, A, b);
         Py_ssize_t m = q + n;
-        for (Py_ssize_t r = 0; r < q; r++) {
-            int i = order[r];
-            for (Py_ssize_t j = 0; j < n; j++) A[r * n + j] = x.G[i * n + j] * root[i];
-            b[r] = x.h[i] * root[i];
-        }
         memcpy(A + q * n, x.Lt, n * n * sizeof(double));
         memcpy(b + q, top, n * sizeof(double));
         if (!rn_bounded(m, n, A, b, x.lo, x.hi, u_new, work, cols)) break;

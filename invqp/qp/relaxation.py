@@ -32,12 +32,11 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dgeqrf, dtrtrs
 
 from ..exceptions import InvalidInput
 from .backend import QPBackend
 from .backends.analytic import AnalyticBackend
-from .relaxed_newton import HARD_TOL, NEWTON_STEPS, bounded_relaxed_in_u, weight_factor
+from .relaxed_newton import HARD_TOL, bounded_relaxed_in_u, newton_in_u, weight_factor
 from .solution import QPSolution, accept
 
 Array = NDArray[np.float64]
@@ -205,11 +204,13 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
     g_i u − h_i)² (the optimal slack of a row is its violation): convex, once continuously
     differentiable and quadratic for a fixed set S of violated rows. A semi-smooth Newton
     step minimises that quadratic, as the weighted least-squares problem ‖Lᵀ(u − u_no)‖² +
-    Σ_S ρ_i (g_i u − h_i)² (W = L Lᵀ) by a QR of its rows sorted by weight (accurate for
-    weights 1e15 apart, where the (u, t) form loses digits), damped (Armijo) when f would
-    not decrease enough; when the rows the minimiser violates are S again, ∇f(u) = 0, so u
-    is the exact minimiser, and the answer when it also keeps the hard rows and the box (to
-    HARD_TOL). Otherwise, or after NEWTON_STEPS steps, None.
+    Σ_S ρ_i (g_i u − h_i)² (W = L Lᵀ) by a Householder QR of its rows sorted by weight
+    (accurate for weights 1e15 apart, where the (u, t) form loses digits; a violated row
+    that is another's up to its sign, both bounds of one joint's speed, is merged with it),
+    damped (Armijo) when f would not decrease enough; when the rows the minimiser violates
+    are S again, ∇f(u) = 0, so u is the exact minimiser, and the answer when it also keeps
+    the hard rows and the box (to HARD_TOL). Otherwise, or after NEWTON_STEPS steps, None.
+    The compiled `relaxed_newton` without bounds (`relaxed_newton.newton_in_u`).
 
     Args:
         problem: the corrective QP.
@@ -221,53 +222,17 @@ def relaxed_in_u(problem: Problem, rho: Array, box: tuple[Array, Array] | None) 
     Lt = weight_factor(W, identity)
     if Lt is None:
         return None
-    top = Lt @ u_no
-    root = np.sqrt(rho)
-    Gw, hw = G * root[:, None], h * root
-    weight = np.einsum("ij,ij->i", Gw, Gw)
     soft = np.ones(len(h), dtype=bool) if hard is None else ~hard
-    rho_soft = np.where(soft, rho, 0.0)
-
-    def value(u: Array) -> tuple[float, Array]:
-        """f(u) and G u − h."""
-        e = G @ u - h
-        d = Lt @ u - top
-        return float(d @ d + rho_soft @ np.maximum(e, 0.0) ** 2) / 2.0, e
-
-    u = u_no
-    f, e = value(u)
-    order = np.argsort(-weight, kind="stable")  # any S's rows in this order: S's own sort
-    for _ in range(NEWTON_STEPS):
-        S = soft & (e > 0)
-        idx = order[S[order]]  # the rows of S, heaviest first (ties in row order)
-        # Householder QR of [A | b]: R's last column is Qᵀ b (LAPACK directly: 6 µs where
-        # np.linalg.qr, which also forms Q, takes 24)
-        Ab = np.empty((len(idx) + n, n + 1), order="F")
-        Ab[: len(idx), :n], Ab[: len(idx), n] = Gw[idx], hw[idx]
-        Ab[len(idx) :, :n], Ab[len(idx) :, n] = Lt, top
-        qr, _, _, info = dgeqrf(Ab, overwrite_a=True)
-        u_new, info_r = dtrtrs(qr[:n, :n], qr[:n, n])
-        if info != 0 or info_r != 0 or not np.isfinite(u_new).all():
+    u = newton_in_u(Lt, u_no, G, h, rho, soft, np.full(n, -np.inf), np.full(n, np.inf))
+    if u is None:
+        return None
+    if hard is not None:
+        e = G[hard] @ u - h[hard]
+        if np.any(e > HARD_TOL * (1.0 + np.abs(h[hard]))):
             return None
-        f_new, e_new = value(u_new)
-        if not np.count_nonzero((soft & (e_new > 0)) ^ S):  # the same rows violated
-            u, e = u_new, e_new
-            break
-        # the full step may cycle among sets S: damp it until f decreases (Armijo)
-        step = u_new - u
-        slope = float(step @ (Lt.T @ (Lt @ u - top) + G.T @ (rho_soft * np.maximum(e, 0.0))))
-        alpha = 1.0
-        while f_new > f + 1e-4 * alpha * slope and alpha > 1e-6:
-            alpha /= 2.0
-            f_new, e_new = value(u + alpha * step)
-        u, f, e = u + alpha * step, f_new, e_new
-    else:
-        return None
-    if hard is not None and np.any(e[hard] > HARD_TOL * (1.0 + np.abs(h[hard]))):
-        return None
     if box is not None and (np.any(u > box[1] + HARD_TOL) or np.any(u < box[0] - HARD_TOL)):
         return None
-    return np.asarray(u, dtype=np.float64)
+    return u
 
 
 def relaxed_rows(

@@ -1,7 +1,8 @@
-"""The relaxed corrective QP solved in u alone with its bounds kept (`bounded_relaxed_in_u`):
-a semi-smooth Newton method on the penalty form, the hard bounds on single inputs (torque
-limits, the plain supervisor's step box) kept exactly by an active set, in one compiled
-call; what `Relaxation` tries first on well-conditioned relaxed problems, before the QP in
+"""The relaxed corrective QP solved in u alone (`newton_in_u`): a semi-smooth Newton method on
+the penalty form in one compiled call, with the hard bounds on single inputs (torque
+limits, the plain supervisor's step box) kept exactly by an active set
+(`bounded_relaxed_in_u`, what `Relaxation` tries first on well-conditioned relaxed
+problems) or without bounds (`relaxation.relaxed_in_u`, any weights), before the QP in
 (u, t)."""
 
 from __future__ import annotations
@@ -45,10 +46,12 @@ def bounded_relaxed_in_u(
     u − h_i)² (W = L Lᵀ) by an active set of bounds; when the rows the minimiser violates
     are S again, f and the quadratic have the same gradient there, so u meets f's KKT
     conditions within the bounds: the exact minimiser. In one compiled call
-    (`relaxed_newton`). Only for soft weights within BOUNDED_SPREAD of each other (the
-    least squares of rows weighted 1e12 apart has a condition ~1e9: the sorted-row LAPACK
-    QR of `relaxation.relaxed_in_u` is used there); None also when another hard row binds,
-    or after NEWTON_STEPS steps.
+    (`relaxed_newton`). Only for soft weights within BOUNDED_SPREAD of each other: with
+    weights 1e12 apart the active set's release test (a gradient within 1e-12 of the
+    largest |Aᵀb|) no longer tells a binding bound from rounding, and it stops at a point
+    whose f is up to 3× the minimum (seen on the plain supervisor's step box of a fuzzed
+    scene); `relaxation.relaxed_in_u`, the same Newton without bounds, is used there.
+    None also when another hard row binds, or after NEWTON_STEPS steps.
 
     Args:
         problem: the corrective QP.
@@ -68,17 +71,30 @@ def bounded_relaxed_in_u(
     if bounds is None:
         return None
     lo, hi, other = bounds
-    u = np.empty(n)
-    c = np.ascontiguousarray
-    args = (n, len(h), c(Lt), c(u_no), c(G), c(h), c(rho), c(soft), lo, hi, NEWTON_STEPS)
-    kernel = kernels.compiled_for("relaxed_newton", n=n)
-    solved = (kernel or relaxed_newton_reference)(*args, u)
-    if not solved:
+    u = newton_in_u(Lt, u_no, G, h, rho, soft, lo, hi)
+    if u is None:
         return None
     e = G[other] @ u - h[other]
     if np.any(e > HARD_TOL * (1.0 + np.abs(h[other]))):
         return None
     return u
+
+
+def newton_in_u(
+    Lt: Array, u_no: Array, G: Array, h: Array, rho: Array, soft: NDArray[np.bool_],
+    lo: Array, hi: Array,
+) -> Array | None:  # fmt: skip
+    """At most NEWTON_STEPS damped semi-smooth Newton steps of min ½‖Lt (u − u_no)‖² +
+    ½ Σ_soft ρ_i max(0, g_i u − h_i)² within lo ≤ u ≤ hi (±inf: no bound), by the compiled
+    `relaxed_newton` (or its reference): the exact minimiser, or None when the violated
+    rows do not repeat within those steps or a least squares fails."""
+    n = len(u_no)
+    u = np.empty(n)
+    c = np.ascontiguousarray
+    args = (n, len(h), c(Lt), c(u_no), c(G), c(h), c(rho), c(soft), c(lo), c(hi), NEWTON_STEPS)
+    kernel = kernels.compiled_for("relaxed_newton", n=n)
+    solved = (kernel or relaxed_newton_reference)(*args, u)
+    return u if solved else None
 
 
 def weight_factor(W: Array, identity: bool) -> Array | None:
@@ -129,7 +145,8 @@ def relaxed_newton_reference(
     sl, lol, hil = [bool(x) for x in soft.tolist()], lo.tolist(), hi.tolist()
     top = [_dot(L[i], un) for i in range(n)]
     root = [math.sqrt(r) for r in rl]
-    weight = [rl[i] * _dot(Gl[i], Gl[i]) for i in range(k)]
+    gn2 = [_dot(Gl[i], Gl[i]) for i in range(k)]
+    weight = [rl[i] * gn2[i] for i in range(k)]
 
     def value(u: list[float]) -> tuple[float, list[float]]:
         f = 0.0
@@ -152,17 +169,8 @@ def relaxed_newton_reference(
     f, e = value(u)
     solved = 0
     for _ in range(steps):
-        order: list[int] = []  # the violated soft rows by weight, descending, stable
-        for i in range(k):
-            if sl[i] and e[i] > 0.0:
-                at = len(order)
-                order.append(i)
-                while at > 0 and weight[order[at - 1]] < weight[i]:
-                    order[at] = order[at - 1]
-                    at -= 1
-                order[at] = i
-        A = [[Gl[i][j] * root[i] for j in range(n)] for i in order] + [list(r) for r in L]
-        b = [hl[i] * root[i] for i in order] + list(top)
+        A, b = _violated(Gl, hl, rl, sl, e, gn2, weight, root)
+        A, b = A + [list(r) for r in L], b + list(top)
         u_new = _bounded(A, b, lol, hil, n)
         if u_new is None:
             break
@@ -194,6 +202,60 @@ def relaxed_newton_reference(
         f, e = f_new, e_new
     u_out[:] = u
     return solved
+
+
+def _violated(
+    G: list[list[float]],
+    h: list[float],
+    rho: list[float],
+    soft: list[bool],
+    e: list[float],
+    gn2: list[float],
+    weight: list[float],
+    root: list[float],
+) -> tuple[list[list[float]], list[float]]:
+    """The least-squares rows (√w g, √w bound) of the soft rows violated at e, by weight
+    descending (stable), as the kernel's rn_violated. A violated row equal to an earlier
+    one's g up to the sign, bit for bit (both bounds of one joint's speed when the set
+    between them is empty), joins it: ρ_i (g u − h_i)² + ρ_j (s g u − h_j)² = (ρ_i + ρ_j)
+    (g u − c)² + const with c = (ρ_i h_i + s ρ_j h_j)/(ρ_i + ρ_j). Without it the pair is a
+    rank-deficient block of the heaviest rows, and the QR loses 1e-7 of u."""
+    n = len(G[0]) if G else 0
+    leaders: list[int] = []
+    acc_rho: dict[int, float] = {}
+    acc_h: dict[int, float] = {}
+    count: dict[int, int] = {}
+    for i, g in enumerate(G):
+        if not (soft[i] and e[i] > 0.0):
+            continue
+        for j in leaders:
+            if gn2[j] != gn2[i]:
+                continue
+            same = all(g[c] == G[j][c] for c in range(n))
+            if not same and not all(g[c] == -G[j][c] for c in range(n)):
+                continue
+            acc_rho[j] += rho[i]
+            acc_h[j] += (h[i] if same else -h[i]) * rho[i]
+            count[j] += 1
+            break
+        else:
+            leaders.append(i)
+            acc_rho[i], acc_h[i], count[i] = rho[i], h[i] * rho[i], 1
+    eff = {i: weight[i] if count[i] == 1 else acc_rho[i] * gn2[i] for i in leaders}
+    order: list[int] = []
+    for i in leaders:  # insertion sort: descending, stable
+        at = len(order)
+        order.append(i)
+        while at > 0 and eff[order[at - 1]] < eff[i]:
+            order[at] = order[at - 1]
+            at -= 1
+        order[at] = i
+    A, b = [], []
+    for i in order:
+        rt = root[i] if count[i] == 1 else math.sqrt(acc_rho[i])
+        A.append([G[i][j] * rt for j in range(n)])
+        b.append(h[i] * root[i] if count[i] == 1 else acc_h[i] / rt)
+    return A, b
 
 
 def _dot(x: list[float], y: list[float]) -> float:
