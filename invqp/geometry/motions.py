@@ -6,6 +6,7 @@ jerk enter the drift b_i of (5) exactly.
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -47,6 +48,11 @@ class Motion(ABC):
     @abstractmethod
     def state(self, t: float) -> ObstacleState:
         """Position and derivatives at time t [s]."""
+
+    def jet(self, t: float) -> Array:
+        """(4, 3) position, velocity, acceleration and jerk at time t [s]: `state`'s (a
+        motion with a faster form overrides this with the same values, bit for bit)."""
+        return np.array(self.state(t))
 
     def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         """(M, 4, 3) position, velocity, acceleration and jerk at the times `ts` (M,) [s]:
@@ -119,18 +125,38 @@ class Circular(Motion):
         ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = np.cross(axis, ref)
         e1 /= np.linalg.norm(e1)
-        object.__setattr__(self, "_plane", (e1, np.cross(axis, e1)))
+        e2 = np.cross(axis, e1)
+        object.__setattr__(self, "_plane", (e1, e2))
+        # the same as Python floats for `state` (a 3-vector's NumPy operation costs more
+        # than its three float operations, which round alike)
+        center = np.asarray(self.center, float).tolist()
+        object.__setattr__(self, "_scalars", (center, e1.tolist(), e2.tolist()))
 
     def state(self, t: float) -> ObstacleState:
-        e1, e2 = self._plane  # type: ignore[attr-defined]
+        out = self._jet(t)
+        return ObstacleState(out[0], out[1], out[2], out[3])
+
+    def jet(self, t: float) -> Array:
+        return self._jet(t) if self._moves_as(Circular) else super().jet(t)
+
+    def _jet(self, t: float) -> Array:
+        """`state` as one (4, 3) array."""
+        center, e1, e2 = self._scalars  # type: ignore[attr-defined]
         w, r = float(self.angular_velocity), float(self.radius)
         a = w * t + self.phase
-        c, s = np.cos(a), np.sin(a)
-        pos = np.asarray(self.center, float) + r * (c * e1 + s * e2)
-        vel = r * w * (-s * e1 + c * e2)
-        acc = -r * w**2 * (c * e1 + s * e2)
-        jerk = r * w**3 * (s * e1 - c * e2)
-        return ObstacleState(pos, vel, acc, jerk)
+        c, s = float(np.cos(a)), float(np.sin(a))
+        rw, rw2, rw3 = r * w, -r * w**2, r * w**3
+        (x1, y1, z1), (x2, y2, z2) = e1, e2
+        u = (c * x1 + s * x2, c * y1 + s * y2, c * z1 + s * z2)  # c e1 + s e2
+        out = np.array(
+            (
+                (center[0] + r * u[0], center[1] + r * u[1], center[2] + r * u[2]),
+                (rw * (-s * x1 + c * x2), rw * (-s * y1 + c * y2), rw * (-s * z1 + c * z2)),
+                (rw2 * u[0], rw2 * u[1], rw2 * u[2]),
+                (rw3 * (s * x1 - c * x2), rw3 * (s * y1 - c * y2), rw3 * (s * z1 - c * z2)),
+            )
+        )
+        return out
 
     def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         """`state`'s arithmetic on arrays of times, elementwise in its order (the same bits)."""
@@ -163,14 +189,24 @@ class Waypoints(Motion):
             raise InvalidInput("points", p.shape, "at least two 3-D points")
         if t.shape != (p.shape[0],) or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
             raise InvalidInput("times", self.times, "increasing times, one per point")
+        # as Python floats for `state` (their operations round as NumPy's scalar ones do)
+        object.__setattr__(self, "_scalars", (p.astype(float).tolist(), t.astype(float).tolist()))
 
     def state(self, t: float) -> ObstacleState:
-        p, ts = np.asarray(self.points, float), np.asarray(self.times, float)
-        if t <= ts[0]:
-            return ObstacleState(p[0].copy(), _ZERO, _ZERO, _ZERO)
-        if t >= ts[-1]:
-            return ObstacleState(p[-1].copy(), _ZERO, _ZERO, _ZERO)
-        i = int(np.searchsorted(ts, t, side="right") - 1)
+        out = self._jet(t)
+        return ObstacleState(out[0], out[1], out[2], out[3])
+
+    def jet(self, t: float) -> Array:
+        return self._jet(t) if self._moves_as(Waypoints) else super().jet(t)
+
+    def _jet(self, t: float) -> Array:
+        """`state` as one (4, 3) array."""
+        p, ts = self._scalars  # type: ignore[attr-defined]
+        if t <= ts[0] or t >= ts[-1]:
+            out = np.zeros((4, 3))
+            out[0] = p[0] if t <= ts[0] else p[-1]
+            return out
+        i = bisect.bisect_right(ts, t) - 1
         T = ts[i + 1] - ts[i]
         x = (t - ts[i]) / T
         # s(x) = 10x³ − 15x⁴ + 6x⁵ and its derivatives in x
@@ -178,8 +214,18 @@ class Waypoints(Motion):
         s1 = 30 * x**2 * (1 - x) ** 2
         s2 = 60 * x * (1 - x) * (1 - 2 * x)
         s3 = 60 * (1 - 6 * x + 6 * x**2)
-        dp = p[i + 1] - p[i]
-        return ObstacleState(p[i] + s0 * dp, s1 / T * dp, s2 / T**2 * dp, s3 / T**3 * dp)
+        (ax, ay, az), (bx, by, bz) = p[i], p[i + 1]
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        f1, f2, f3 = s1 / T, s2 / T**2, s3 / T**3
+        out = np.array(
+            (
+                (ax + s0 * dx, ay + s0 * dy, az + s0 * dz),
+                (f1 * dx, f1 * dy, f1 * dz),
+                (f2 * dx, f2 * dy, f2 * dz),
+                (f3 * dx, f3 * dy, f3 * dz),
+            )
+        )
+        return out
 
     def jets(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         """`state`'s arithmetic on arrays of times, elementwise in its order (the same bits;

@@ -51,6 +51,11 @@ class ObstacleTable:
         # exact types only: a subclass may move otherwise
         linear = [i for i, o in enumerate(obstacles) if type(o.motion) is Linear]
         self._linear = np.array(linear, dtype=int)
+        # the same rows as a slice when they are one run (a slice assigns in half the time)
+        run = linear == list(range(linear[0], linear[0] + len(linear))) if linear else False
+        self._linear_rows: slice | NDArray[np.int_] = (
+            slice(linear[0], linear[0] + len(linear)) if run else self._linear
+        )
         starts, velocities = [], []
         for i in linear:
             motion = obstacles[i].motion
@@ -94,10 +99,9 @@ class ObstacleTable:
             return states
         jets = self._base.copy()
         if len(self._linear):
-            jets[self._linear, 0] = self._start + t * self._velocity
+            jets[self._linear_rows, 0] = self._start + t * self._velocity
         for i, motion in self._other:
-            st = motion.state(t)
-            jets[i, 0], jets[i, 1], jets[i, 2], jets[i, 3] = st
+            jets[i] = motion.jet(t)
         states = ObstacleStates(self, jets)
         self._last = (t, states)
         return states
