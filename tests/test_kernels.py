@@ -1281,7 +1281,7 @@ def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
     Φ, active, z_c, z_pol, input_rows, inside, braking, restore_scale): 1 to 6 constraints
     of degree 0 to 3 (1 to 12 rows each), half of them with derivatives and drifts that are
     views of one wider array (strided), plain or augmented, lookahead on or off, a
-    disturbance margin in every other augmented trial, rows inside the set, rows the
+    disturbance margin in every other trial of each, rows inside the set, rows the
     lookahead alone activates and rows outside their set (Φ > 0 ≥ h: restored)."""
     from math import factorial
 
@@ -1304,7 +1304,7 @@ def _policy_blocks_args(rng: np.random.Generator, trial: int) -> list[object]:
         blocks.append((r, start, start + k))
         start += k
     K = start
-    margin = rng.uniform(0.0, 2.0, n) if v and trial % 4 == 1 else None
+    margin = rng.uniform(0.0, 2.0, n) if trial % 4 in (1, 2) else None  # augmented, plain
     taylor = np.array([0.002**i / factorial(i) for i in range(8)])
     return [
         terms, np.array(blocks, dtype=np.int64), n, v, lookahead, 3.0 * rng.standard_normal(n),

@@ -103,9 +103,9 @@ def _terms(r: int, k: int = 3, n: int = 7, dtype: type = np.float64) -> Constrai
 
 def test_policy_blocks_leaves_what_it_does_not_read_to_the_reference() -> None:
     """The compiled policy returns −1 (the caller runs the reference) for float32 terms, a
-    negative stride, a relative degree above 3 and a plain supervisor's margin (0 for views
-    with positive strides), and −2 − b for a non-finite derivative in block b, as the
-    reference does."""
+    negative stride and a relative degree above 3 (0 for views with positive strides, and
+    for a plain supervisor's margin, as the reference), and −2 − b for a non-finite
+    derivative in block b, as the reference does."""
     from invqp.invariance.cycle_policy import policy_blocks_reference
 
     assert kernels.compiled is not None
@@ -124,8 +124,8 @@ def test_policy_blocks_leaves_what_it_does_not_read_to_the_reference() -> None:
         == 0
     )
     assert run(*_policy_call([_terms(2), _terms(4)], 1, None)) == -1
-    assert run(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == -1
-    assert policy_blocks_reference(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == 0
+    for call in (run, policy_blocks_reference):
+        assert call(*_policy_call([_terms(2), _terms(1)], 0, np.ones(7))) == 0
     bad = _terms(3)
     bad[0][1, 2] = np.nan
     for call in (run, policy_blocks_reference):

@@ -153,7 +153,7 @@ class InvariancePolicy:
         )  # fmt: skip
         kernel = kernels.compiled_for("policy_blocks", max_degree=self._max_degree)
         code = kernel(*args) if kernel is not None else -1
-        if code == -1:  # a term the kernel does not read (e.g. float32), or a plain margin
+        if code == -1:  # a term the kernel does not read (e.g. float32)
             code = policy_blocks_reference(*args, compiled=kernel is not None)
         if code <= -2:
             b = -2 - code

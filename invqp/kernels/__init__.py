@@ -184,9 +184,8 @@ KERNELS: dict[str, Kernel] = {
             "policy_blocks",
             "invqp.invariance.cycle_policy:policy_blocks_reference",
             lambda *, max_degree: max_degree <= 3,
-            "every constraint's relative degree is at most 3; a plain supervisor with a "
-            "disturbance margin, and terms that are not float64 C-contiguous arrays, take "
-            "the reference (with invariance_rows per block) in the same call",
+            "every constraint's relative degree is at most 3; terms that are not float64 "
+            "arrays take the reference (with invariance_rows per block) in the same call",
         ),
         Kernel(
             "impedance_at",

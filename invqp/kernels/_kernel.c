@@ -2067,10 +2067,12 @@ static inline double phi_row(const double *d, int r, double g) {
 }
 
 /* invariance_core: the rows of invariance_rows (its arguments, checked by the caller:
- * every entry finite, 1 <= r <= 3); returns the rows inside (d_policy[:, 0] > 0). */
+ * every entry finite, 1 <= r <= 3); eps (k,) or NULL: the plain supervisor's margin
+ * |a_i|.margin, which lowers the bound gamma of (26) and the lookahead's -h/dt by eps_i
+ * (invariance.policy.lookahead_policy); returns the rows inside (d_policy[:, 0] > 0). */
 static long invariance_core(Py_ssize_t k, long r, int look, const double *dp, const double *dpol,
-                            const double *z, const double *g, const double *tay, double *phi,
-                            unsigned char *act, double *zc) {
+                            const double *z, const double *g, const double *tay,
+                            const double *eps, double *phi, unsigned char *act, double *zc) {
     if (r < 1 || r > 3) return -1; /* the table's range, restated for the compiler (ahead[3]) */
     long inside = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
@@ -2099,9 +2101,9 @@ static long invariance_core(Py_ssize_t k, long r, int look, const double *dp, co
         int in_iv = (active && some_pos) || (sw > 0.0 && all_zero);
         act[i] = (unsigned char)active;
         if (active) {
-            double cap = in_iv ? g[i] : 0.0;
+            double cap = in_iv ? (eps ? g[i] - eps[i] : g[i]) : 0.0;
             if (look && r == 1) { /* (26), or back on the boundary by the period's end */
-                double ahead_cap = -d[0] / tay[1];
+                double ahead_cap = eps ? -d[0] / tay[1] - eps[i] : -d[0] / tay[1];
                 if (ph < 0.0 || ahead_cap > cap) cap = ahead_cap;
             }
             /* degree 1 with lookahead: the bound itself, not pinned at z_no */
@@ -2171,7 +2173,7 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
         release(&bs);
         return PyLong_FromLong(-1);
     }
-    long inside = invariance_core(k, r, look, dp, dpol, z, g, tay, phi, act, zc);
+    long inside = invariance_core(k, r, look, dp, dpol, z, g, tay, NULL, phi, act, zc);
     release(&bs);
     return PyLong_FromLong(inside);
 }
@@ -2185,13 +2187,14 @@ static PyObject *invariance_rows(PyObject *self, PyObject *args) {
  * constraint's rows among the K rows. Per row: A = a, z_nom = a.u_no + b; r = 0 (a bound on
  * the input): h = phi = z_nom, active = z_nom >= 0, z_pol = min(z_nom, 0), z_c = -b,
  * input_rows = 1; 1 <= r <= 3: h = d[:, 0], Phi of d with its column r - v raised by the
- * margin's |a|.margin when r > v (augmented, margin given), the lookahead and (26) as
- * invariance_rows (d_policy = d), then with the lookahead the restoration of rows outside
- * their set (r >= 2, Phi > 0 >= h): z_pol lowered to gamma (1 + (braking - 1) min(1, Phi /
- * restore_scale)) (cycle_policy.restoring_gamma), z_c = z_pol - b, inside[block] = rows
+ * margin's eps = |a|.margin when r > v (augmented, margin given), the lookahead and (26) as
+ * invariance_rows (d_policy = d; plain with a margin: gamma and -h/dt lowered by eps), then
+ * with the lookahead the restoration of rows outside their set (r >= 2, Phi > 0 >= h):
+ * z_pol lowered to gamma (1 + (braking - 1) min(1, Phi / restore_scale))
+ * (cycle_policy.restoring_gamma; plain: minus eps), z_c = z_pol - b, inside[block] = rows
  * with h > 0.
  * Returns 0; -1 when a term is not as read here (not a triple of float64 arrays of those
- * shapes with strides >= 0, sharing no memory with an output, r beyond 0..3, or a plain supervisor's margin): the caller runs
+ * shapes with strides >= 0, sharing no memory with an output, or r beyond 0..3): the caller runs
  * the reference, which converts or names it; -2 - b when block b has a non-finite
  * derivative or nominal value (its rows from r >= 1 on are not written). */
 typedef struct {
@@ -2318,7 +2321,7 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
         }
         PyObject *item = PySequence_Fast_GET_ITEM(seq, b);
         Py_ssize_t k = (Py_ssize_t)(stop - start);
-        if (r > 3 || (v == 0 && x.margin != NULL) || !PyTuple_Check(item) ||
+        if (r > 3 || !PyTuple_Check(item) ||
             PyTuple_GET_SIZE(item) < 3) {
             result = -1;
             break;
@@ -2364,8 +2367,9 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
             for (Py_ssize_t i = 0; i < k; i++)
                 for (long long c = 0; c < r; c++) check += TERM2(bd, i, c) * 0.0;
             for (Py_ssize_t i = 0; i < k; i++) check += z[i] * 0.0;
-            int worst = x.margin != NULL && r > v;
-            double dloc[3 * 64], dphi[3 * 64]; /* a chunk of the derivatives, contiguous */
+            /* the margin's worst case: augmented, on Phi's column r - v; plain, on the bounds */
+            int worst = x.margin != NULL && r > v && v > 0, plain = x.margin != NULL && v == 0;
+            double dloc[3 * 64], dphi[3 * 64], eps[64]; /* a chunk of the rows, contiguous */
             Py_ssize_t done = 0;
             long inside = 0;
             while (isfinite(check) && done < k) { /* in chunks of 64 rows */
@@ -2373,13 +2377,17 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
                 for (Py_ssize_t i = 0; i < m; i++)
                     for (long long c = 0; c < r; c++) dloc[i * r + c] = TERM2(bd, done + i, c);
                 const double *dp = dloc;
+                if (worst || plain)
+                    for (Py_ssize_t i = 0; i < m; i++) {
+                        double e = 0.0;
+                        for (Py_ssize_t j = 0; j < n; j++)
+                            e += fabs(A[(done + i) * n + j]) * x.margin[j];
+                        eps[i] = e;
+                    }
                 if (worst) {
                     for (Py_ssize_t i = 0; i < m; i++) {
-                        double eps = 0.0;
-                        for (Py_ssize_t j = 0; j < n; j++)
-                            eps += fabs(A[(done + i) * n + j]) * x.margin[j];
                         for (long long c = 0; c < r; c++) dphi[i * r + c] = dloc[i * r + c];
-                        dphi[i * r + (r - v)] += eps;
+                        dphi[i * r + (r - v)] += eps[i];
                     }
                     dp = dphi;
                 }
@@ -2389,13 +2397,15 @@ static PyObject *policy_blocks(PyObject *self, PyObject *args) {
                     x.input_rows[row + i] = 0;
                 }
                 inside += invariance_core(m, (long)r, x.lookahead, dp, dloc, z + done, x.gamma + row,
-                                          x.taylor, x.phi + row, x.active + row, x.z_pol + row);
+                                          x.taylor, plain ? eps : NULL, x.phi + row,
+                                          x.active + row, x.z_pol + row);
                 if (r >= 2 && x.lookahead) /* the restoration of rows outside (Phi > 0 >= h) */
                     for (Py_ssize_t i = 0; i < m; i++) {
                         double phi = x.phi[row + i];
                         if (!(phi > 0.0 && dloc[i * r] <= 0.0)) continue;
                         double scale = phi / x.restore_scale < 1.0 ? phi / x.restore_scale : 1.0;
                         double g = x.gamma[row + i] * (1.0 + (x.braking - 1.0) * scale);
+                        if (plain) g -= eps[i]; /* the plain margin lowers gamma by eps_i */
                         if (g < x.z_pol[row + i]) x.z_pol[row + i] = g;
                     }
                 for (Py_ssize_t i = 0; i < m; i++)
