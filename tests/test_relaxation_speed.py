@@ -194,38 +194,16 @@ def exact_minimiser(
     return np.array([float(x) for x in u]) if violated == S else None
 
 
-def test_newton_in_u_is_exact_for_weights_1e15_apart() -> None:
-    """Slack weights 1e3…1e15 (five priorities 1000× apart): the Newton solution is the exact
-    (rational-arithmetic) minimiser to 1e-8 on at least 7 of 10 problems (these random rows
-    are ill-conditioned at such weights; the (u, t) QP reaches the same or fails)."""
-    rng = np.random.default_rng(29)
-    checked = 0
-    for _ in range(10):
-        W, u_no, G, h, hard = random_infeasible(rng)
-        h[hard] = 50.0
-        rho = 1e3 * 1000.0 ** rng.integers(0, 5, len(h)).astype(float)
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
-        u = relaxed_in_u(problem, rho, None)
-        if u is None:  # not converged (the relaxation then solves the (u, t) QP)
-            continue
-        soft = ~hard
-        u_exact = exact_minimiser(W, u_no, G[soft], h[soft], rho[soft], u)
-        if u_exact is None:  # a row at its bound to rounding: Newton's set is off by it
-            continue
-        assert np.abs(u - u_exact).max() < 1e-8 * (1.0 + np.abs(u_exact).max())
-        checked += 1
-    assert checked >= 7
-
-
 @pytest.mark.parametrize("implementation", ["compiled", "numpy"])
-def test_newton_in_u_is_exact_to_1e_11_with_opposed_rows_violated_together(
+def test_newton_in_u_is_exact_for_weights_1e15_apart_with_opposed_rows(
     implementation: str,
 ) -> None:
-    """Slack weights 1e3…1e15 on rows of which some are repeated or opposed (g and −g both
-    violated: a joint speed's two bounds when the set between them is empty): the compiled
-    Newton in u and its reference give the exact (rational-arithmetic) minimiser to 1e-11
-    relative on at least 8 of 10 problems; unmerged, such a pair is a rank-deficient block
-    of the heaviest rows and the QR lost 1e-9…1e-7 of u."""
+    """Slack weights 1e3…1e15 (five priorities 1000× apart, where the (u, t) QP loses
+    digits) on rows of which some are repeated or opposed (g and −g both violated: a joint
+    speed's two bounds when the set between them is empty): the compiled Newton in u and
+    its reference give the exact (rational-arithmetic) minimiser to 1e-11 relative on at
+    least 8 of 10 problems; unmerged, such a pair is a rank-deficient block of the
+    heaviest rows and the QR lost 1e-9…1e-7 of u."""
     rng = np.random.default_rng(29)
     checked = merged = 0
     for _ in range(10):
