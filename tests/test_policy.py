@@ -158,3 +158,36 @@ def test_the_policy_names_a_constraint_with_non_finite_terms_in_either_implement
     for selection in ("compiled", "numpy"):
         with kernels.using(selection), pytest.raises(NumericalFailure, match="reach"):
             policy.evaluate([good[0], bad], u)
+
+
+@pytest.mark.parametrize("lookahead", [False, True])
+def test_a_plain_margin_lowers_the_bounds_as_the_reference_does(lookahead: bool) -> None:
+    """With the plain supervisor's margin (γ, −h/Δt and the restoration lowered by ε_i), the
+    compiled policy writes the reference's Φ, active rows and bounds (to rounding: both sum
+    aᵀu_no and ε_i, in their own orders) on random constraints of degree 1 to 3, rows
+    outside their set included, and the margin lowers the bounds of active rows against
+    the same call without it."""
+    from invqp.invariance.cycle_policy import policy_blocks_reference
+
+    assert kernels.compiled is not None
+    lowered = 0
+    for _ in range(40):
+        terms = [_terms(int(r), k=int(RNG.integers(1, 70))) for r in RNG.integers(1, 4, 3)]
+        for tm in terms:
+            tm.derivatives[::3, 0] = -np.abs(tm.derivatives[::3, 0])
+        margin = RNG.uniform(0.0, 2.0, 7)
+        calls = [_policy_call(terms, 0, margin) for _ in range(3)]
+        for call in calls[1:]:
+            call[:9] = calls[0][:9]  # the same inputs
+        calls[2][8] = None  # no margin
+        for call in calls:
+            call[4] = lookahead
+        assert kernels.compiled.policy_blocks(*calls[0]) == 0
+        assert policy_blocks_reference(*calls[1]) == 0
+        assert kernels.compiled.policy_blocks(*calls[2]) == 0
+        assert np.array_equal(calls[0][13], calls[1][13])  # active
+        for i in (12, 14, 15):  # Φ, z_c, z_pol
+            assert np.allclose(calls[0][i], calls[1][i], rtol=1e-12, atol=1e-12), i
+        active = calls[0][13]
+        lowered += int((calls[0][15][active] < calls[2][15][active] - 1e-9).sum())
+    assert lowered > 100

@@ -194,6 +194,46 @@ def exact_minimiser(
     return np.array([float(x) for x in u]) if violated == S else None
 
 
+def test_the_compiled_newton_repeats_its_reference_bit_for_bit_on_crowded_rows() -> None:
+    """relaxed_newton and its scalar reference give the same bits on 1500 crowded problems:
+    n = 1…3 inputs, 8…30 soft rows, half of them repeated or opposed copies of their
+    neighbour, weights up to 1e5 apart, bounds ±0.3 that bind, 1 or 20 Newton steps (the
+    kernel's bounded least squares once wrote past its work space into the merge's
+    weights, a 1-ulp difference in 1 of 6000 such calls)."""
+    from invqp.qp.relaxed_newton import relaxed_newton_reference
+
+    assert kernels.compiled is not None
+    kernel = kernels.compiled.relaxed_newton
+    rng = np.random.default_rng(0)
+    solved = 0
+    for _ in range(750):
+        n, k = int(rng.integers(1, 4)), int(rng.integers(8, 31))
+        Lt = np.eye(n) * rng.uniform(0.5, 2.0, n)
+        u_no = 3.0 * rng.standard_normal(n)
+        G = rng.standard_normal((k, n))
+        for i in range(1, k, 2):
+            if rng.random() < 0.6:
+                G[i] = -G[i - 1] if rng.random() < 0.7 else G[i - 1]
+        h = rng.standard_normal(k) - 2.0
+        rho = 10.0 ** rng.integers(0, 6, k).astype(float)
+        soft, lo, hi = np.ones(k, bool), np.full(n, -0.3), np.full(n, 0.3)
+        for steps in (1, 20):
+            got, want = np.empty(n), np.empty(n)
+            a = kernel(n, k, Lt, u_no, G, h, rho, soft, lo, hi, steps, got)
+            b = relaxed_newton_reference(n, k, Lt, u_no, G, h, rho, soft, lo, hi, steps, want)
+            assert a == b and got.tobytes() == want.tobytes(), (n, k, steps, got, want)
+            solved += a
+    g = [-2.04, 2.04, -2.69, -2.08, 2.73, -0.79, 1.59, 2.28, -0.27, -2.56, -2.18, 2.41]
+    h = np.array([-1.61, -2.05, -1.71, -0.6, -2.52, -2.43, -0.73, 0.13, -0.65, 0.31, -2.01, -1.76])
+    rho = np.array([1e3, 10, 10, 10, 10, 10, 10, 1e3, 1e3, 100, 10, 10], dtype=float)
+    args = (1, 12, np.eye(1), np.array([-0.17]), np.array(g)[:, None].copy(), h, rho,
+            np.ones(12, bool), np.array([-0.5]), np.array([0.5]), 25)  # fmt: skip
+    got, want = np.empty(1), np.empty(1)
+    assert kernel(*args, got) == relaxed_newton_reference(*args, want)
+    assert got.tobytes() == want.tobytes()
+    assert solved > 300  # the Newton did settle on many
+
+
 @pytest.mark.parametrize("implementation", ["compiled", "numpy"])
 def test_newton_in_u_is_exact_for_weights_1e15_apart_with_opposed_rows(
     implementation: str,
@@ -326,3 +366,16 @@ def test_the_bounded_newton_declines_far_apart_weights_and_other_hard_rows() -> 
     sol = Relaxation(get_backend("daqp"), 1e3, False).solve(problem, False, 0.0)
     assert sol.status == "relaxed"
     assert (G2[hard2] @ sol.u <= h2[hard2] + 1e-6).all()
+
+
+def test_an_infinite_slack_weight_leaves_the_newton_to_the_qp() -> None:
+    """A weight that overflowed to inf (a conflict's weight times the priorities' factor):
+    both Newton variants give None (the QP solves it) instead of the kernel's refusal."""
+    rng = np.random.default_rng(33)
+    W, u_no, G, h, hard = random_infeasible(rng)
+    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+    rho = np.full(len(h), 1e3)
+    assert relaxed_in_u(problem, rho, None) is not None  # finite: answered
+    rho[0] = np.inf
+    assert relaxed_in_u(problem, rho, None) is None
+    assert bounded_relaxed_in_u(problem, rho, None) is None

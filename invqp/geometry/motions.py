@@ -167,7 +167,7 @@ class Circular(Motion):
         w, r = float(self.angular_velocity), float(self.radius)
         a = w * ts + self.phase
         c, s = np.cos(a)[:, None], np.sin(a)[:, None]
-        out[:, 0] = np.asarray(self.center, float) + r * (c * e1 + s * e2)
+        out[:, 0] = np.array(self._scalars[0]) + r * (c * e1 + s * e2)  # type: ignore[attr-defined]
         out[:, 1] = r * w * (-s * e1 + c * e2)
         out[:, 2] = -r * w**2 * (c * e1 + s * e2)
         out[:, 3] = r * w**3 * (s * e1 - c * e2)
@@ -234,7 +234,7 @@ class Waypoints(Motion):
         if not self._moves_as(Waypoints):
             return super().jets(ts)
         out = np.zeros((ts.size, 4, 3))
-        p, knots = np.asarray(self.points, float), np.asarray(self.times, float)
+        p, knots = (np.array(x) for x in self._scalars)  # type: ignore[attr-defined]
         out[:, 0] = p[0]
         out[ts >= knots[-1], 0] = p[-1]
         inside = np.flatnonzero((ts > knots[0]) & (ts < knots[-1]))

@@ -4127,7 +4127,7 @@ static int rn_least_squares(Py_ssize_t m, Py_ssize_t n, const double *A, const d
 
 /* argmin |A u - b| s.t. lo <= u <= hi (the bounded-variable least squares of
  * relaxed_newton._bounded_least_squares, step for step) into u; returns 0 when it does not
- * settle or a least squares fails. work: (m + 2) * (n + 1) + 4 n doubles, cols: n ints. */
+ * settle or a least squares fails. work: m (n + 2) + 3 n doubles, cols: 2 n ints. */
 static int rn_bounded(Py_ssize_t m, Py_ssize_t n, const double *A, const double *b,
                       const double *lo, const double *hi, double *u, double *work, int *cols) {
     double *W = work, *x = W + m * (n + 1), *cand = x + n, *grad = cand + n, *rhs = grad + n;
@@ -4319,7 +4319,8 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
             return NULL;
         }
     }
-    size_t doubles = (size_t)(9 * k + 8 * n + m_max * (n + 1) * 2 + (m_max + 2) * (n + 1) + 4 * n);
+    /* 8 k + 5 n for the vectors, m_max (n + 1) for A and b, m_max (n + 2) + 3 n for rn_bounded */
+    size_t doubles = (size_t)(8 * k + 8 * n + m_max * (n + 1) + m_max * (n + 2));
     double *mem = PyMem_Malloc(doubles * sizeof(double));
     int *ints = PyMem_Malloc((size_t)(2 * k + 2 * n) * sizeof(int));
     if (mem == NULL || ints == NULL) {
@@ -4330,9 +4331,8 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
     }
     double *top = mem, *e = top + n, *e_new = e + k, *u_new = e_new + k, *step = u_new + n;
     double *weight = step + n, *root = weight + k, *gradf = root + k, *trial = gradf + n;
-    double *A = trial + n, *b = A + m_max * n, *work = b + m_max;
-    double *gn2 = work + (m_max + 2) * (n + 1) + 4 * n, *acc_rho = gn2 + k, *acc_h = acc_rho + k;
-    double *eff = acc_h + k;
+    double *gn2 = trial + n, *acc_rho = gn2 + k, *acc_h = acc_rho + k, *eff = acc_h + k;
+    double *A = eff + k, *b = A + m_max * n, *work = b + m_max;
     int *order = ints, *cols = order + k, *count = cols + 2 * n;
     for (Py_ssize_t i = 0; i < n; i++) {
         double s = 0.0;

@@ -161,8 +161,8 @@ class Relaxation:
             rho[conflict] = CONFLICT_WEIGHT / np.maximum(sens, 1e-300)
         if priority is not None:
             rho *= base ** (priority - priority.min())
-        # well-conditioned: the compiled bounded Newton (bounds kept); else, or when it
-        # declines, the LAPACK Newton (bounds checked); then the QP
+        # well-conditioned: the compiled Newton with the bounds kept; else, or when it
+        # declines, the same Newton without bounds (bounds checked after); then the QP
         u_newton = bounded_relaxed_in_u(problem, rho, self.box)
         if u_newton is None:
             u_newton = relaxed_in_u(problem, rho, self.box)

@@ -25,7 +25,7 @@ Array = NDArray[np.float64]
 #: crowded fuzzed scene)
 NEWTON_STEPS = 25
 #: the bounded Newton runs only while the soft rows' weights are within this factor of
-#: each other (beyond, `relaxation.relaxed_in_u`'s sorted-row LAPACK QR)
+#: each other (beyond, `relaxation.relaxed_in_u`: the same Newton without bounds)
 BOUNDED_SPREAD = 1e6
 #: a hard row (or the box) may be exceeded by this much, relative to 1 + |h|, by the
 #: minimiser of the relaxed problem [unit of h]
@@ -87,7 +87,11 @@ def newton_in_u(
     """At most NEWTON_STEPS damped semi-smooth Newton steps of min ½‖Lt (u − u_no)‖² +
     ½ Σ_soft ρ_i max(0, g_i u − h_i)² within lo ≤ u ≤ hi (±inf: no bound), by the compiled
     `relaxed_newton` (or its reference): the exact minimiser, or None when the violated
-    rows do not repeat within those steps or a least squares fails."""
+    rows do not repeat within those steps, a least squares fails, or a weight is not
+    finite (a conflict's CONFLICT_WEIGHT / sensitivity times the priorities' factor can
+    overflow: the QP then solves it)."""
+    if not np.isfinite(rho).all():
+        return None
     n = len(u_no)
     u = np.empty(n)
     c = np.ascontiguousarray
