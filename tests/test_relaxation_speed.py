@@ -200,7 +200,7 @@ def test_the_compiled_newton_repeats_its_reference_bit_for_bit_on_crowded_rows()
     neighbour, weights up to 1e5 apart, bounds ±0.3 that bind, 1 or 20 Newton steps (the
     kernel's bounded least squares once wrote past its work space into the merge's
     weights, a 1-ulp difference in 1 of 6000 such calls)."""
-    from invqp.qp.relaxed_newton import relaxed_newton_reference
+    from invqp.qp.relaxed_newton_reference import relaxed_newton_reference
 
     assert kernels.compiled is not None
     kernel = kernels.compiled.relaxed_newton

@@ -207,7 +207,7 @@ KERNELS: dict[str, Kernel] = {
         ),
         Kernel(
             "relaxed_newton",
-            "invqp.qp.relaxed_newton:relaxed_newton_reference",
+            "invqp.qp.relaxed_newton_reference:relaxed_newton_reference",
             lambda *, n: n <= MAX_JOINTS,
             f"n ≤ {MAX_JOINTS} (the relaxed QP in u alone: its bounds kept for soft weights "
             "within BOUNDED_SPREAD of each other, else without bounds)",

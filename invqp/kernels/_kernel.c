@@ -4088,7 +4088,7 @@ static PyObject *feature_features(PyObject *self, PyObject *args) {
 /* argmin |A x - b| over the p columns cols of A (m x n row-major; m >= p) by Householder
  * QR of [A_cols | b] (LAPACK's dlarfg reflectors) in the work array W (m x (p + 1),
  * column-major) and back substitution into x (p); returns 0 when R is singular or the
- * answer is not finite. Every operation in a fixed order, as relaxed_newton.py's scalar
+ * answer is not finite. Every operation in a fixed order, as relaxed_newton_reference.py's scalar
  * reference repeats it (ill-conditioned relaxed problems amplify any other rounding). */
 static int rn_least_squares(Py_ssize_t m, Py_ssize_t n, const double *A, const double *b,
                             const int *cols, int p, double *W, double *x) {
@@ -4126,7 +4126,7 @@ static int rn_least_squares(Py_ssize_t m, Py_ssize_t n, const double *A, const d
 }
 
 /* argmin |A u - b| s.t. lo <= u <= hi (the bounded-variable least squares of
- * relaxed_newton._bounded_least_squares, step for step) into u; returns 0 when it does not
+ * relaxed_newton_reference._bounded, step for step) into u; returns 0 when it does not
  * settle or a least squares fails. work: m (n + 2) + 3 n doubles, cols: 2 n ints. */
 static int rn_bounded(Py_ssize_t m, Py_ssize_t n, const double *A, const double *b,
                       const double *lo, const double *hi, double *u, double *work, int *cols) {
@@ -4206,7 +4206,7 @@ static int rn_bounded(Py_ssize_t m, Py_ssize_t n, const double *A, const double 
  * pair that loses 1e-7 of u in the QR. Writes
  * u (n,); returns 1 when the rows the minimiser violates repeat (u is then the exact
  * minimiser), 0 otherwise (the caller solves the QP). The NumPy reference is
- * relaxed_newton.relaxed_newton_reference. */
+ * relaxed_newton_reference.relaxed_newton_reference. */
 typedef struct {
     Py_ssize_t n, k, steps;
     const double *Lt, *u_no, *G, *h, *rho;
@@ -4229,7 +4229,7 @@ static const Arg relaxed_newton_spec[] = {
  * violated row equal to an earlier one's g up to the sign (bit for bit, |g|² equal
  * first) joins that row: rho_i (g u - h_i)² + rho_j (s g u - h_j)² is (rho_i + rho_j)
  * (g u - c)² plus a constant, c = (rho_i h_i + s rho_j h_j) / (rho_i + rho_j). A row
- * alone keeps sqrt(rho_i) g_i and sqrt(rho_i) h_i. As relaxed_newton._violated. */
+ * alone keeps sqrt(rho_i) g_i and sqrt(rho_i) h_i. As relaxed_newton_reference._violated. */
 static Py_ssize_t rn_violated(const RelaxedNewtonArgs *x, const double *e, const double *gn2,
                               const double *weight, const double *root, double *acc_rho,
                               double *acc_h, double *eff, int *count, int *order,
