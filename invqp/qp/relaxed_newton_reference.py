@@ -71,13 +71,7 @@ def relaxed_newton_reference(
             u = u_new
             solved = 1
             break
-        gradf = [0.0] * n  # damp the step until f decreases enough (Armijo)
-        for i in range(n):
-            d = -top[i]
-            for j in range(n):
-                d += L[i][j] * u[j]
-            for j in range(n):
-                gradf[j] += L[i][j] * d
+        gradf = _gradient(L, top, u, n)  # damp the step until f decreases enough (Armijo)
         for i in range(k):
             w = rl[i] * e[i] if sl[i] and e[i] > 0.0 else 0.0
             for j in range(n):
@@ -148,6 +142,18 @@ def _violated(
         A.append([G[i][j] * rt for j in range(n)])
         b.append(h[i] * root[i] if count[i] == 1 else acc_h[i] / rt)
     return A, b
+
+
+def _gradient(A: list[list[float]], b: list[float], u: list[float], n: int) -> list[float]:
+    """Aᵀ(A u − b), row by row in the kernel's order."""
+    grad = [0.0] * n
+    for row, bi in zip(A, b, strict=True):
+        r = -bi
+        for j in range(n):
+            r += row[j] * u[j]
+        for j in range(n):
+            grad[j] += row[j] * r
+    return grad
 
 
 def _dot(x: list[float], y: list[float]) -> float:
@@ -245,13 +251,7 @@ def _bounded(
         outside = [free[j] and (cand[j] < lo[j] or cand[j] > hi[j]) for j in range(n)]
         if not any(outside):
             u = cand
-            grad = [0.0] * n
-            for i in range(m):
-                r = -b[i]
-                for j in range(n):
-                    r += A[i][j] * u[j]
-                for j in range(n):
-                    grad[j] += A[i][j] * r
+            grad = _gradient(A, b, u, n)
             tol, worst, release = 1e-12 * scale, -1.0, -1
             for j in range(n):
                 wrong = not free[j] and (
