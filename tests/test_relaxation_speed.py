@@ -379,3 +379,34 @@ def test_an_infinite_slack_weight_leaves_the_newton_to_the_qp() -> None:
     rho[0] = np.inf
     assert relaxed_in_u(problem, rho, None) is None
     assert bounded_relaxed_in_u(problem, rho, None) is None
+
+
+@pytest.mark.parametrize("implementation", ["compiled", "numpy"])
+def test_newton_in_u_settles_with_rows_exactly_on_their_bounds(implementation: str) -> None:
+    """Two rows put exactly on their bounds at the optimum (a kink of f: the quadratics with
+    and without them share the minimiser, and by rounding the violated set would cycle
+    between them; 36 of 58 such problems went unsettled): the Newton in u settles on at
+    least 55 of them, at the (u, t) QP's answer to 1e-6."""
+    rng = np.random.default_rng(41)
+    settled = tried = 0
+    for _ in range(60):
+        W, u_no, G, h, hard = random_infeasible(rng)
+        h[hard] = 50.0
+        rho = 1e3 * 1000.0 ** rng.integers(0, 3, len(h)).astype(float)
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        with kernels.using(implementation):
+            u = relaxed_in_u(problem, rho, None)
+        free = np.flatnonzero(~hard & (G @ u - h < 0)) if u is not None else []
+        if not len(free):
+            continue
+        for j in free[:2]:
+            h[j] = G[j] @ u  # on its bound at the optimum, to rounding
+        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        tried += 1
+        with kernels.using(implementation):
+            u = relaxed_in_u(problem, rho, None)
+        if u is not None:
+            settled += 1
+            want = qp_answer(problem, rho, None)
+            assert np.abs(u - want).max() <= 1e-6 * (1.0 + np.abs(want).max())
+    assert tried >= 50 and settled >= tried - 3

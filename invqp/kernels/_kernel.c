@@ -4279,6 +4279,10 @@ static Py_ssize_t rn_violated(const RelaxedNewtonArgs *x, const double *e, const
     return q;
 }
 
+/* a row within this much of its boundary, relative to 1 + |h_i| + sum_j |g_ij u_j|, is on it
+ * (relaxed_newton_reference.EDGE) */
+#define RN_EDGE 1e-12
+
 /* f at u and e = G u - h (relaxed_newton's `value`) */
 static double rn_value(const RelaxedNewtonArgs *x, const double *top, const double *u, double *e) {
     Py_ssize_t n = x->n, k = x->k;
@@ -4358,9 +4362,16 @@ static PyObject *relaxed_newton(PyObject *self, PyObject *args) {
         memcpy(b + q, top, n * sizeof(double));
         if (!rn_bounded(m, n, A, b, x.lo, x.hi, u_new, work, cols)) break;
         double f_new = rn_value(&x, top, u_new, e_new);
+        /* the rows the minimiser violates are S again (a row that left or joined S within
+         * rounding of its boundary, RN_EDGE, counts as either: on a kink of f the two
+         * quadratics share the minimiser, and S would cycle between them) */
         int same = 1;
-        for (Py_ssize_t i = 0; i < k && same; i++)
-            same = (x.soft[i] && e_new[i] > 0.0) == (x.soft[i] && e[i] > 0.0);
+        for (Py_ssize_t i = 0; i < k && same; i++) {
+            if (!x.soft[i] || (e_new[i] > 0.0) == (e[i] > 0.0)) continue;
+            double scale = 1.0 + fabs(x.h[i]);
+            for (Py_ssize_t j = 0; j < n; j++) scale += fabs(x.G[i * n + j] * u_new[j]);
+            same = fabs(e_new[i]) <= RN_EDGE * scale;
+        }
         if (same) {
             memcpy(u, u_new, n * sizeof(double));
             solved = 1;

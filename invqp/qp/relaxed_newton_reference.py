@@ -67,7 +67,7 @@ def relaxed_newton_reference(
         if u_new is None:
             break
         f_new, e_new = value(u_new)
-        if all((sl[i] and e_new[i] > 0.0) == (sl[i] and e[i] > 0.0) for i in range(k)):
+        if _same_rows(Gl, hl, sl, e, e_new, u_new):
             u = u_new
             solved = 1
             break
@@ -142,6 +142,35 @@ def _violated(
         A.append([G[i][j] * rt for j in range(n)])
         b.append(h[i] * root[i] if count[i] == 1 else acc_h[i] / rt)
     return A, b
+
+
+#: a row within this much of its boundary, relative to 1 + |h_i| + Σ_j |g_ij u_j|, is on
+#: it (the kernel's RN_EDGE)
+EDGE = 1e-12
+
+
+def _same_rows(
+    G: list[list[float]],
+    h: list[float],
+    soft: list[bool],
+    e: list[float],
+    e_new: list[float],
+    u: list[float],
+) -> bool:
+    """The soft rows violated at the minimiser u (e_new) are those of S (violated at e),
+    a row that left or joined S within EDGE of its boundary counting as either: on a kink of
+    f (a row exactly on its bound at the optimum) the quadratics with and without it share
+    the minimiser, and the set would cycle between them by rounding (seen: two joint
+    bounds at ±2e-15 on a fuzzed lwr4 scene, 25 steps without settling)."""
+    for i, g in enumerate(G):
+        if not soft[i] or (e_new[i] > 0.0) == (e[i] > 0.0):
+            continue
+        scale = 1.0 + abs(h[i])
+        for j in range(len(u)):
+            scale += abs(g[j] * u[j])
+        if abs(e_new[i]) > EDGE * scale:
+            return False
+    return True
 
 
 def _gradient(A: list[list[float]], b: list[float], u: list[float], n: int) -> list[float]:
