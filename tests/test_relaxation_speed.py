@@ -76,6 +76,23 @@ def random_infeasible(
     return W, rng.standard_normal(N) * 3, G, h, hard
 
 
+def weighted(W: Array, u_no: Array, G: Array, h: Array, hard: NDArray[np.bool_]) -> Problem:
+    """The corrective QP in the weight W (not the identity, W⁻¹ on demand), all rows of one
+    priority."""
+    return Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+
+
+def far_apart(
+    rng: np.random.Generator, levels: int
+) -> tuple[Array, Array, Array, Array, NDArray[np.bool_], Array]:
+    """(W, u_no, G, h, hard, ρ): `random_infeasible` with its hard rows far away (they do
+    not bind) and slack weights 1e3 · 1000^(0 … levels − 1), as priorities give them."""
+    W, u_no, G, h, hard = random_infeasible(rng)
+    h[hard] = 50.0
+    rho = 1e3 * 1000.0 ** rng.integers(0, levels, len(h)).astype(float)
+    return W, u_no, G, h, hard, rho
+
+
 @pytest.mark.parametrize("with_box", [False, True])
 def test_reduced_relaxation_matches_full(with_box: bool) -> None:
     """On 40 random infeasible problems with repeated rows, hard rows and (optionally) a box,
@@ -247,10 +264,8 @@ def test_newton_in_u_is_exact_for_weights_1e15_apart_with_opposed_rows(
     rng = np.random.default_rng(29)
     checked = merged = 0
     for _ in range(10):
-        W, u_no, G, h, hard = random_infeasible(rng)
-        h[hard] = 50.0
-        rho = 1e3 * 1000.0 ** rng.integers(0, 5, len(h)).astype(float)
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        W, u_no, G, h, hard, rho = far_apart(rng, 5)
+        problem = weighted(W, u_no, G, h, hard)
         with kernels.using(implementation):
             u = relaxed_in_u(problem, rho, None)
         if u is None:  # not settled in NEWTON_STEPS (the relaxation then solves the QP)
@@ -276,7 +291,7 @@ def test_binding_hard_rows_leave_the_newton_path() -> None:
         W, u_no, G, h, hard = random_infeasible(rng)
         h[hard] = 50.0 if with_box else 0.05
         box = (np.full(N, -0.05), np.full(N, 0.05)) if with_box else None
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        problem = weighted(W, u_no, G, h, hard)
         rho = np.full(len(h), 1e3)
         assert relaxed_in_u(problem, rho, box) is None
         rel = Relaxation(get_backend("daqp"), 1e3, False)
@@ -324,7 +339,7 @@ def test_the_bounded_newton_keeps_binding_bounds() -> None:
         with_box = trial % 2 == 1
         h[hard] = 50.0 if with_box else 0.05
         box = (np.full(N, -0.05), np.full(N, 0.05)) if with_box else None
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        problem = weighted(W, u_no, G, h, hard)
         rho = np.full(len(h), 1e3) * 10.0 ** rng.integers(0, 4, len(h))
         assert relaxed_in_u(problem, rho, box) is None  # the LAPACK Newton declines
         u = bounded_relaxed_in_u(problem, rho, box)
@@ -349,7 +364,7 @@ def test_the_bounded_newton_declines_far_apart_weights_and_other_hard_rows() -> 
     and the relaxation's answer keeps the hard row."""
     rng = np.random.default_rng(32)
     W, u_no, G, h, hard = random_infeasible(rng)
-    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+    problem = weighted(W, u_no, G, h, hard)
     rho = np.full(len(h), 1e3)
     spread = rho.copy()
     spread[0] *= 10.0 * BOUNDED_SPREAD
@@ -360,7 +375,7 @@ def test_the_bounded_newton_declines_far_apart_weights_and_other_hard_rows() -> 
     row[:2] = np.sign(free[:2].sum())  # binding: the answer without it breaks it
     G2, h2 = np.vstack([G, row]), np.append(h, 0.5 * abs(free[:2].sum()))
     hard2 = np.append(hard, True)
-    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G2, h2, None, hard2)
+    problem = weighted(W, u_no, G2, h2, hard2)
     rho2 = np.full(len(h2), 1e3)
     assert bounded_relaxed_in_u(problem, rho2, None) is None
     sol = Relaxation(get_backend("daqp"), 1e3, False).solve(problem, False, 0.0)
@@ -373,7 +388,7 @@ def test_an_infinite_slack_weight_leaves_the_newton_to_the_qp() -> None:
     both Newton variants give None (the QP solves it) instead of the kernel's refusal."""
     rng = np.random.default_rng(33)
     W, u_no, G, h, hard = random_infeasible(rng)
-    problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+    problem = weighted(W, u_no, G, h, hard)
     rho = np.full(len(h), 1e3)
     assert relaxed_in_u(problem, rho, None) is not None  # finite: answered
     rho[0] = np.inf
@@ -390,10 +405,8 @@ def test_newton_in_u_settles_with_rows_exactly_on_their_bounds(implementation: s
     rng = np.random.default_rng(41)
     settled = tried = 0
     for _ in range(60):
-        W, u_no, G, h, hard = random_infeasible(rng)
-        h[hard] = 50.0
-        rho = 1e3 * 1000.0 ** rng.integers(0, 3, len(h)).astype(float)
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        W, u_no, G, h, hard, rho = far_apart(rng, 3)
+        problem = weighted(W, u_no, G, h, hard)
         with kernels.using(implementation):
             u = relaxed_in_u(problem, rho, None)
         free = np.flatnonzero(~hard & (G @ u - h < 0)) if u is not None else []
@@ -401,7 +414,7 @@ def test_newton_in_u_settles_with_rows_exactly_on_their_bounds(implementation: s
             continue
         for j in free[:2]:
             h[j] = G[j] @ u  # on its bound at the optimum, to rounding
-        problem = Problem(W, False, lambda W=W: np.linalg.inv(W), u_no, G, h, None, hard)
+        problem = weighted(W, u_no, G, h, hard)
         tried += 1
         with kernels.using(implementation):
             u = relaxed_in_u(problem, rho, None)
